@@ -1,0 +1,1 @@
+"""leaderboard: see README.md."""

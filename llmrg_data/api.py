@@ -1,0 +1,55 @@
+"""Notebook-facing loading of prepared splits."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+from llmrg_data.errors import InputError
+
+if TYPE_CHECKING:
+    import pandas as pd
+    import pyarrow as pa
+
+
+def resolve_split_path(path_or_dir: str | Path, split: str | None = None, dataset: str | None = None) -> Path:
+    """Find the Parquet file for ``split``: a file itself, ``DIR/{split}.parquet`` or ``DIR/*/{split}.parquet``."""
+    path = Path(path_or_dir)
+    if path.is_file():
+        return path
+    if not path.exists():
+        raise InputError(path, "not found")
+    if split is None:
+        raise InputError(path, "is a folder: say which split to load")
+    direct = path / f"{split}.parquet"
+    if direct.is_file():
+        return direct
+    pattern = f"{dataset}/{split}.parquet" if dataset else f"*/{split}.parquet"
+    matches = sorted(path.glob(pattern))
+    if len(matches) == 1:
+        return matches[0]
+    if not matches:
+        raise InputError(path, f"no {split}.parquet in this folder or its dataset folders")
+    names = ", ".join(str(m.parent.name) for m in matches)
+    raise InputError(path, f"{split}.parquet exists for several datasets ({names}): pass dataset=")
+
+
+def load_table(path_or_dir: str | Path, split: str | None = None, dataset: str | None = None) -> pa.Table:
+    """The prepared split as a typed pyarrow Table (validated, metadata kept)."""
+    from llmrg_data.schema import read_table
+
+    table, _ = read_table(resolve_split_path(path_or_dir, split, dataset))
+    return table
+
+
+def load(path_or_dataset: Any, split: str | None = None, dataset: str | None = None) -> pd.DataFrame:
+    """The rows of a prepared split as a pandas DataFrame.
+
+    ``path_or_dataset`` is a Parquet file, a prepare output folder (with ``split``), or a
+    Hugging Face ``datasets.Dataset``/``DatasetDict`` loaded from such files.
+    """
+    if hasattr(path_or_dataset, "to_pandas"):  # datasets.Dataset
+        return path_or_dataset.to_pandas()
+    if hasattr(path_or_dataset, "keys") and split is not None and hasattr(path_or_dataset[split], "to_pandas"):
+        return path_or_dataset[split].to_pandas()
+    return load_table(path_or_dataset, split, dataset).to_pandas()

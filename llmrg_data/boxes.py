@@ -1,0 +1,106 @@
+"""Box conventions and IoU, as plain functions over numpy arrays.
+
+The toolkit's one box convention is ``[x, y, w, h]`` in float pixels with a top-left origin
+(``xywh``), as in Talk2Car's ``2d_box`` and COCO. ``xyxy`` is ``[x1, y1, x2, y2]`` with
+``x2 = x + w``. A box of zero width or height is degenerate and has IoU 0 with everything.
+
+    xyxy = xywh_to_xyxy(boxes)          # (N, 4) -> (N, 4)
+    ious = iou_xywh(pred, target)       # row-wise IoU of two (N, 4) arrays
+    matrix = iou_matrix_xywh(a, b)      # (N, 4) x (M, 4) -> (N, M)
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import numpy.typing as npt
+
+FloatArray = npt.NDArray[np.float64]
+
+
+def as_boxes(boxes: npt.ArrayLike) -> FloatArray:
+    """``boxes`` as a float64 (N, 4) array; a single box becomes (1, 4)."""
+    array = np.asarray(boxes, dtype=np.float64)
+    if array.ndim == 1:
+        array = array.reshape(1, -1)
+    if array.ndim != 2 or array.shape[1] != 4:
+        raise ValueError(f"expected boxes of shape (N, 4), got {array.shape}")
+    return array
+
+
+def xywh_to_xyxy(boxes: npt.ArrayLike) -> FloatArray:
+    """``[x, y, w, h]`` -> ``[x1, y1, x2, y2]``."""
+    array = as_boxes(boxes).copy()
+    array[:, 2] += array[:, 0]
+    array[:, 3] += array[:, 1]
+    return array
+
+
+def xyxy_to_xywh(boxes: npt.ArrayLike) -> FloatArray:
+    """``[x1, y1, x2, y2]`` -> ``[x, y, w, h]``."""
+    array = as_boxes(boxes).copy()
+    array[:, 2] -= array[:, 0]
+    array[:, 3] -= array[:, 1]
+    return array
+
+
+def box_area_xywh(boxes: npt.ArrayLike) -> FloatArray:
+    """Areas ``w * h`` of (N, 4) xywh boxes."""
+    array = as_boxes(boxes)
+    return array[:, 2] * array[:, 3]
+
+
+def box_center_xywh(boxes: npt.ArrayLike) -> FloatArray:
+    """Centres ``(x + w/2, y + h/2)`` of (N, 4) xywh boxes, shape (N, 2)."""
+    array = as_boxes(boxes)
+    return array[:, :2] + array[:, 2:] / 2.0
+
+
+def iou_xywh(pred: npt.ArrayLike, target: npt.ArrayLike) -> FloatArray:
+    """Row-wise IoU of two (N, 4) xywh arrays (no pairing across rows).
+
+    Continuous-coordinate IoU (no +1 pixel convention), the same as pycocotools' ``iou``
+    for boxes and Talk2Car's ``jaccard``.
+    """
+    a = as_boxes(pred)
+    b = as_boxes(target)
+    if a.shape != b.shape:
+        raise ValueError(f"shape mismatch: {a.shape} vs {b.shape}")
+    ix = np.minimum(a[:, 0] + a[:, 2], b[:, 0] + b[:, 2]) - np.maximum(a[:, 0], b[:, 0])
+    iy = np.minimum(a[:, 1] + a[:, 3], b[:, 1] + b[:, 3]) - np.maximum(a[:, 1], b[:, 1])
+    inter = np.clip(ix, 0.0, None) * np.clip(iy, 0.0, None)
+    union = a[:, 2] * a[:, 3] + b[:, 2] * b[:, 3] - inter
+    with np.errstate(divide="ignore", invalid="ignore"):
+        iou = np.where(union > 0, inter / union, 0.0)
+    return iou
+
+
+def iou_matrix_xywh(a: npt.ArrayLike, b: npt.ArrayLike) -> FloatArray:
+    """IoU of every box in ``a`` (N, 4) with every box in ``b`` (M, 4): an (N, M) array."""
+    boxes_a = as_boxes(a)[:, None, :]
+    boxes_b = as_boxes(b)[None, :, :]
+    ix = np.minimum(boxes_a[..., 0] + boxes_a[..., 2], boxes_b[..., 0] + boxes_b[..., 2]) - np.maximum(
+        boxes_a[..., 0], boxes_b[..., 0]
+    )
+    iy = np.minimum(boxes_a[..., 1] + boxes_a[..., 3], boxes_b[..., 1] + boxes_b[..., 3]) - np.maximum(
+        boxes_a[..., 1], boxes_b[..., 1]
+    )
+    inter = np.clip(ix, 0.0, None) * np.clip(iy, 0.0, None)
+    union = boxes_a[..., 2] * boxes_a[..., 3] + boxes_b[..., 2] * boxes_b[..., 3] - inter
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return np.where(union > 0, inter / union, 0.0)
+
+
+def clip_xywh(boxes: npt.ArrayLike, width: float, height: float) -> FloatArray:
+    """Clip xywh boxes to the image ``[0, width] x [0, height]``."""
+    xyxy = xywh_to_xyxy(boxes)
+    xyxy[:, [0, 2]] = np.clip(xyxy[:, [0, 2]], 0.0, width)
+    xyxy[:, [1, 3]] = np.clip(xyxy[:, [1, 3]], 0.0, height)
+    return xyxy_to_xywh(xyxy)
+
+
+def outside_image_xywh(boxes: npt.ArrayLike, width: npt.ArrayLike, height: npt.ArrayLike) -> npt.NDArray[np.bool_]:
+    """True where a box extends past any image border (partly or wholly outside)."""
+    array = as_boxes(boxes)
+    w = np.asarray(width, dtype=np.float64)
+    h = np.asarray(height, dtype=np.float64)
+    return (array[:, 0] < 0) | (array[:, 1] < 0) | (array[:, 0] + array[:, 2] > w) | (array[:, 1] + array[:, 3] > h)

@@ -1,0 +1,1 @@
+"""The ``llmrg-data`` command line: thin wrappers over library functions."""

@@ -1,0 +1,83 @@
+"""What every command shares: the error convention, the console, progress bars.
+
+Commands raise :class:`~llmrg_data.errors.InputError` for bad input; :func:`main` in
+``llmrg_data.cli.main`` prints it as one line on stderr and exits with status 2.
+"""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from rich.console import Console
+    from rich.progress import Progress
+
+_console: Console | None = None
+_err_console: Console | None = None
+
+
+def console() -> Console:
+    """The stdout console (created on first use, so ``--help`` stays fast)."""
+    global _console
+    if _console is None:
+        from rich.console import Console
+
+        _console = Console()
+    return _console
+
+
+def err_console() -> Console:
+    """The stderr console, for warnings, errors and progress bars."""
+    global _err_console
+    if _err_console is None:
+        from rich.console import Console
+
+        _err_console = Console(stderr=True)
+    return _err_console
+
+
+def warn(message: str) -> None:
+    """Print one warning line on stderr."""
+    from rich.markup import escape
+
+    err_console().print(f"[yellow]warning:[/yellow] {escape(message)}", highlight=False, soft_wrap=True)
+
+
+def _rate_column_class():
+    from rich.progress import ProgressColumn
+    from rich.text import Text
+
+    class RateColumn(ProgressColumn):
+        """Items per second."""
+
+        def render(self, task) -> Text:  # type: ignore[no-untyped-def]
+            speed = task.finished_speed or task.speed
+            return Text("" if speed is None else f"{speed:,.0f}/s", style="progress.data.speed")
+
+    return RateColumn
+
+
+def progress(transient: bool = True) -> Progress:
+    """A rich progress bar on stderr with count, rate and ETA."""
+    from rich.progress import (
+        BarColumn,
+        MofNCompleteColumn,
+        Progress,
+        TaskProgressColumn,
+        TextColumn,
+        TimeElapsedColumn,
+        TimeRemainingColumn,
+    )
+
+    TransferSpeedlessRateColumn = _rate_column_class()
+    return Progress(
+        TextColumn("[bold]{task.description}"),
+        BarColumn(),
+        MofNCompleteColumn(),
+        TaskProgressColumn(),
+        TransferSpeedlessRateColumn(),
+        TimeElapsedColumn(),
+        TimeRemainingColumn(),
+        console=err_console(),
+        transient=transient,
+    )

@@ -1,0 +1,52 @@
+"""``llmrg-data prepare ...``: dataset files -> the shared Parquet schema."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Optional
+
+import typer
+
+prepare_app = typer.Typer(help="Normalise a dataset into the shared Parquet schema.", no_args_is_help=True)
+
+
+def register(app: typer.Typer) -> None:
+    """Add the ``prepare`` group to the main app."""
+    app.add_typer(prepare_app, name="prepare")
+
+
+@prepare_app.command("talk2car")
+def prepare_talk2car_command(
+    root: Path = typer.Option(
+        ..., "--root", help="Talk2Car root: holds commands/ (or data/commands/), optionally images/."
+    ),
+    out: Path = typer.Option(..., "--out", help="Output folder; files go to OUT/talk2car/{split}.parquet."),
+    split: Optional[list[str]] = typer.Option(
+        None, "--split", help="Split to prepare (repeatable). Default: all present."
+    ),
+    proposals: Optional[Path] = typer.Option(
+        None, "--proposals", help="C4AV CenterNet proposals file talk2car_w_rpn_no_duplicates.json -> candidates."
+    ),
+    expr: Optional[Path] = typer.Option(
+        None, "--expr", help="Folder with Talk2Car-Expr talk2car_expr_{split}.json -> target_attributes."
+    ),
+) -> None:
+    """Prepare Talk2Car commands (every released variant) into the shared schema."""
+    from llmrg_data.cli.common import console, progress, warn
+    from llmrg_data.cli.summary import print_prepare_summary
+    from llmrg_data.loaders.talk2car import prepare_talk2car
+
+    with progress() as bar:
+        tasks: dict[str, int] = {}
+
+        def on_progress(name: str, done: int, total: int) -> None:
+            if name not in tasks:
+                tasks[name] = bar.add_task(f"talk2car {name}", total=total)
+            bar.update(tasks[name], completed=done)
+
+        result = prepare_talk2car(root, out, splits=split, proposals=proposals, expr_dir=expr, on_progress=on_progress)
+    for summary in result.summaries.values():
+        if summary.missing_images and summary.images_found:
+            examples = ", ".join(summary.missing_image_examples)
+            warn(f"{summary.split}: {summary.missing_images} images missing (e.g. {examples}); recorded as 1600x900")
+    print_prepare_summary(console(), "talk2car", result)

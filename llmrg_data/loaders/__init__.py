@@ -1,0 +1,1 @@
+"""Loaders: turn a dataset's own files into the shared schema (:mod:`llmrg_data.schema`)."""

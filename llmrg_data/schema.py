@@ -1,0 +1,287 @@
+"""The shared table: one row per referring expression, as a typed pyarrow schema.
+
+Every loader writes it, every method and the scorer read it. The schema version and the
+provenance travel in the Parquet key-value metadata (key ``llmrg_data``), and the Hugging Face
+``datasets`` features travel under the key ``huggingface``, so a file is self-describing and
+loads typed with pandas, pyarrow and ``datasets.load_dataset("parquet", ...)`` alike.
+
+    table = rows_to_table(rows)                       # list of dicts -> typed pyarrow.Table
+    validate_table(table, source="val.parquet")       # raises InputError on the first problem
+    write_table(table, path, provenance)              # atomic write, metadata attached
+    table, meta = read_table(path)                    # typed table and its provenance
+
+Candidates (ground-truth objects, region proposals, detections) are a nested list column
+``candidates`` on each row, so a row is self-contained; frames with several expressions repeat
+their candidates (Talk2Car: 64 proposals per command, about 2x duplication at worst).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from collections.abc import Iterable, Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+import pyarrow as pa
+import pyarrow.parquet as pq
+
+from llmrg_data import __version__
+from llmrg_data.errors import InputError
+from llmrg_data.fileio import atomic_path
+
+SCHEMA_VERSION = "1.0"
+METADATA_KEY = b"llmrg_data"
+HF_METADATA_KEY = b"huggingface"
+
+_float_list = pa.list_(pa.float64())
+
+POSE_TYPE = pa.struct([("translation", _float_list), ("rotation", _float_list)])
+
+BOX3D_TYPE = pa.struct(
+    [
+        ("center", _float_list),  # x, y, z in metres
+        ("size", _float_list),  # w, l, h in metres (nuScenes order)
+        ("rotation", _float_list),  # quaternion w, x, y, z
+        ("frame", pa.string()),  # "camera" (Talk2Car), "ego", "global"
+    ]
+)
+
+CANDIDATE_TYPE = pa.struct(
+    [
+        ("id", pa.string()),
+        ("category", pa.string()),
+        ("box", _float_list),  # xywh float pixels
+        ("score", pa.float64()),
+        ("source", pa.string()),  # "gt", "proposal", "detection"
+        ("center_3d", _float_list),  # camera frame, metres
+        ("size_3d", _float_list),
+        ("rotation_3d", _float_list),
+        ("distance", pa.float64()),  # |center_3d| in metres
+        ("visibility", pa.string()),
+        ("lidar_centroid", _float_list),  # median of LiDAR points in the box, camera frame
+        ("lidar_points", pa.int32()),
+        ("is_target", pa.bool_()),
+    ]
+)
+
+ATTRIBUTES_TYPE = pa.struct(
+    [
+        ("color", pa.string()),
+        ("action", pa.string()),
+        ("location", pa.string()),
+        ("description", pa.string()),
+        ("category", pa.string()),
+        ("box", _float_list),
+    ]
+)
+
+# (name, type, nullable, meaning) — the README's schema table is written from this list.
+COLUMNS: list[tuple[str, pa.DataType, bool, str]] = [
+    ("sample_id", pa.string(), False, "unique id of the expression (Talk2Car: command_token)"),
+    ("dataset", pa.string(), False, "talk2car, talk2car-nuscenes, robot, demo, ..."),
+    ("split", pa.string(), False, "train, val, test, ..."),
+    ("expression", pa.string(), False, "the referring expression / command text"),
+    ("frame_id", pa.string(), False, "the image/frame (Talk2Car: sample_token); expressions cluster on it"),
+    ("scene_id", pa.string(), True, "the scene or recording (Talk2Car: scene_token)"),
+    ("image_path", pa.string(), True, "image path relative to the data root"),
+    ("image_width", pa.int32(), False, "image width in pixels"),
+    ("image_height", pa.int32(), False, "image height in pixels"),
+    ("target_box", _float_list, True, "[x, y, w, h] float pixels, top-left origin; null where hidden"),
+    ("target_category", pa.string(), True, "category of the referred object (nuScenes name for Talk2Car)"),
+    ("target_id", pa.string(), True, "id of the referred object (Talk2Car: box_token)"),
+    ("target_box_3d", BOX3D_TYPE, True, "centre xyz, size wlh, rotation wxyz and the frame they are in"),
+    ("camera_intrinsic", pa.list_(_float_list), True, "3x3 camera matrix, row-major"),
+    ("camera_extrinsic", POSE_TYPE, True, "sensor -> ego pose (translation xyz, rotation wxyz)"),
+    ("ego_pose", POSE_TYPE, True, "ego -> global pose at the image timestamp"),
+    ("timestamp", pa.int64(), True, "capture time in microseconds"),
+    ("depth_path", pa.string(), True, "depth image path relative to the data root"),
+    ("candidates", pa.list_(CANDIDATE_TYPE), True, "candidate objects of the frame (see CANDIDATE_FIELDS)"),
+    ("target_attributes", ATTRIBUTES_TYPE, True, "annotated attributes of the target (Talk2Car-Expr)"),
+    ("expression_tags", pa.list_(pa.string()), True, "expression-type tags given by the data (optional)"),
+]
+
+SCHEMA = pa.schema([pa.field(name, dtype, nullable=nullable) for name, dtype, nullable, _ in COLUMNS])
+COLUMN_NAMES = [name for name, *_ in COLUMNS]
+
+CANDIDATE_FIELDS: list[tuple[str, str]] = [
+    ("id", "candidate id, unique within the row"),
+    ("category", "category name (detector label or dataset category)"),
+    ("box", "[x, y, w, h] float pixels"),
+    ("score", "detector/proposal score, null for ground truth"),
+    ("source", "gt, proposal or detection"),
+    ("center_3d", "3D centre in the camera frame (m), nullable"),
+    ("size_3d", "w, l, h (m), nullable"),
+    ("rotation_3d", "quaternion w, x, y, z in the camera frame, nullable"),
+    ("distance", "distance of the 3D centre from the camera (m), nullable"),
+    ("visibility", "visibility level (nuScenes: v0-40 ... v80-100), nullable"),
+    ("lidar_centroid", "median of the LiDAR points inside the box, camera frame, nullable"),
+    ("lidar_points", "number of LiDAR points inside the box, nullable"),
+    ("is_target", "true for the referred object when it is known"),
+]
+
+
+def empty_row() -> dict[str, Any]:
+    """A row with every column present and set to null."""
+    return {name: None for name in COLUMN_NAMES}
+
+
+def rows_to_table(rows: Sequence[Mapping[str, Any]]) -> pa.Table:
+    """Build a typed table from row dicts; missing keys become null, unknown keys are an error."""
+    columns: dict[str, list[Any]] = {name: [] for name in COLUMN_NAMES}
+    for index, row in enumerate(rows):
+        unknown = set(row) - set(columns)
+        if unknown:
+            raise ValueError(f"row {index}: unknown columns {sorted(unknown)}")
+        for name in COLUMN_NAMES:
+            columns[name].append(row.get(name))
+    arrays = [pa.array(columns[field.name], type=field.type) for field in SCHEMA]
+    return pa.Table.from_arrays(arrays, schema=SCHEMA)
+
+
+def _record(table: pa.Table, index: int) -> str:
+    sample_ids = table.column("sample_id")
+    return f"row {index} (sample_id {sample_ids[index].as_py()})"
+
+
+def validate_table(table: pa.Table, source: str | Path = "<table>") -> None:
+    """Check ``table`` against the shared schema; raise :class:`InputError` on the first problem.
+
+    Checks the columns and their types, non-null required fields, unique ``sample_id``,
+    4-number finite boxes with positive size, 3x3 intrinsics, and candidate ids unique per row.
+    """
+    missing = [name for name in COLUMN_NAMES if name not in table.column_names]
+    if missing:
+        raise InputError(source, f"missing columns {missing} (schema {SCHEMA_VERSION})")
+    for field in SCHEMA:
+        actual = table.schema.field(field.name).type
+        if not actual.equals(field.type):
+            raise InputError(source, f"column {field.name!r} has type {actual}, expected {field.type}")
+        if not field.nullable and table.column(field.name).null_count:
+            index = table.column(field.name).is_null().to_pylist().index(True)
+            raise InputError(source, f"column {field.name!r} is null", _record(table, index))
+    sample_ids = table.column("sample_id").to_pylist()
+    seen: set[str] = set()
+    for index, sample_id in enumerate(sample_ids):
+        if sample_id in seen:
+            raise InputError(source, f"duplicate sample_id {sample_id!r}", f"row {index}")
+        seen.add(sample_id)
+    widths = table.column("image_width").to_pylist()
+    heights = table.column("image_height").to_pylist()
+    for index, (box, width, height) in enumerate(zip(table.column("target_box").to_pylist(), widths, heights)):
+        if width <= 0 or height <= 0:
+            raise InputError(source, f"image size {width}x{height} is not positive", _record(table, index))
+        if box is not None:
+            problem = box_problem(box)
+            if problem:
+                raise InputError(source, f"target_box {problem}", _record(table, index))
+    for index, matrix in enumerate(table.column("camera_intrinsic").to_pylist()):
+        if matrix is not None and (len(matrix) != 3 or any(len(r) != 3 for r in matrix)):
+            raise InputError(source, "camera_intrinsic is not 3x3", _record(table, index))
+    for index, candidates in enumerate(table.column("candidates").to_pylist()):
+        if not candidates:
+            continue
+        ids = [c["id"] for c in candidates]
+        if len(set(ids)) != len(ids):
+            raise InputError(source, "candidate ids are not unique", _record(table, index))
+        for candidate in candidates:
+            problem = box_problem(candidate["box"])
+            if problem:
+                raise InputError(source, f"candidate {candidate['id']!r} box {problem}", _record(table, index))
+
+
+def box_problem(box: Any) -> str | None:
+    """Why ``box`` is not a valid xywh box (4 finite numbers, w > 0, h > 0), or None."""
+    if not isinstance(box, (list, tuple)) or len(box) != 4:
+        return f"must be 4 numbers [x, y, w, h], got {box!r}"
+    if not all(isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) for v in box):
+        return f"must be 4 finite numbers, got {box!r}"
+    if box[2] <= 0 or box[3] <= 0:
+        return f"has non-positive size w={box[2]}, h={box[3]}"
+    return None
+
+
+def _hf_feature(dtype: pa.DataType) -> dict[str, Any]:
+    """The Hugging Face ``datasets`` feature dict for an arrow type (the subset we use)."""
+    if pa.types.is_struct(dtype):
+        return {dtype.field(i).name: _hf_feature(dtype.field(i).type) for i in range(dtype.num_fields)}
+    if pa.types.is_list(dtype):
+        return {"feature": _hf_feature(dtype.value_type), "_type": "List"}
+    names = {
+        pa.string(): "string",
+        pa.int32(): "int32",
+        pa.int64(): "int64",
+        pa.float64(): "float64",
+        pa.bool_(): "bool",
+    }
+    return {"dtype": names[dtype], "_type": "Value"}
+
+
+def hf_features() -> dict[str, Any]:
+    """The ``datasets`` features of :data:`SCHEMA`, as stored under the ``huggingface`` key."""
+    return {field.name: _hf_feature(field.type) for field in SCHEMA}
+
+
+def provenance(
+    dataset: str,
+    split: str,
+    sources: Iterable[Mapping[str, str]],
+    options: Mapping[str, Any] | None = None,
+) -> dict[str, Any]:
+    """The provenance record stored in each file: schema/toolkit versions, source files with sha256."""
+    return {
+        "schema_version": SCHEMA_VERSION,
+        "toolkit": "llmrg-data",
+        "toolkit_version": __version__,
+        "dataset": dataset,
+        "split": split,
+        "sources": [dict(source) for source in sources],
+        "options": dict(options or {}),
+    }
+
+
+def with_metadata(table: pa.Table, meta: Mapping[str, Any]) -> pa.Table:
+    """Attach the provenance and the Hugging Face features to the table's schema metadata."""
+    metadata = dict(table.schema.metadata or {})
+    metadata[METADATA_KEY] = json.dumps(meta, sort_keys=True).encode()
+    metadata[HF_METADATA_KEY] = json.dumps({"info": {"features": hf_features()}}).encode()
+    return table.replace_schema_metadata(metadata)
+
+
+def write_table(table: pa.Table, path: str | Path, meta: Mapping[str, Any]) -> Path:
+    """Validate and write ``table`` to ``path`` atomically, with its metadata. Returns the path."""
+    path = Path(path)
+    validate_table(table, source=path)
+    table = with_metadata(table, meta)
+    with atomic_path(path) as tmp:
+        pq.write_table(table, tmp, compression="zstd")
+    return path
+
+
+def read_metadata(path: str | Path) -> dict[str, Any]:
+    """The provenance record of a prepared Parquet file (empty dict if it has none)."""
+    metadata = pq.read_schema(path).metadata or {}
+    raw = metadata.get(METADATA_KEY)
+    return json.loads(raw) if raw else {}
+
+
+def read_table(path: str | Path, validate: bool = True) -> tuple[pa.Table, dict[str, Any]]:
+    """Read a prepared Parquet file; check its schema version and (optionally) its rows."""
+    path = Path(path)
+    if not path.exists():
+        raise InputError(path, "file not found")
+    if path.is_dir():
+        raise InputError(path, "is a directory, expected a .parquet file")
+    try:
+        table = pq.read_table(path)
+    except (pa.ArrowException, OSError) as error:
+        raise InputError(path, f"not a readable Parquet file ({error})") from None
+    meta = read_metadata(path)
+    version = meta.get("schema_version")
+    if version is None:
+        raise InputError(path, "has no llmrg_data metadata: not a file written by llmrg-data prepare")
+    if version.split(".")[0] != SCHEMA_VERSION.split(".")[0]:
+        raise InputError(path, f"schema version {version} is not compatible with {SCHEMA_VERSION}")
+    if validate:
+        validate_table(table.select(COLUMN_NAMES) if set(COLUMN_NAMES) <= set(table.column_names) else table, path)
+    return table, meta
