@@ -1,0 +1,1 @@
+"""Model backends: OpenAI-compatible HTTP and local Hugging Face transformers."""

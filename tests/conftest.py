@@ -1,0 +1,49 @@
+"""Shared fixtures: the real Talk2Car data in ../shared/data (skipped with a reason when absent)."""
+
+from __future__ import annotations
+
+import shutil
+from pathlib import Path
+
+import pytest
+
+REPO = Path(__file__).resolve().parents[1]
+SHARED_DATA = REPO.parent / "shared" / "data"
+
+
+def _require(path: Path) -> Path:
+    if not path.exists():
+        pytest.skip(f"real data not available: {path} is absent (it lives in ../shared/data beside the checkout)")
+    return path
+
+
+@pytest.fixture(scope="session")
+def shared_data() -> Path:
+    """``../shared/data`` (skips when absent)."""
+    return _require(SHARED_DATA)
+
+
+@pytest.fixture(scope="session")
+def talk2car_root(tmp_path_factory: pytest.TempPathFactory, shared_data: Path) -> Path:
+    """A Talk2Car root with ``commands/{val,test}_commands.json`` copied from the shared data."""
+    root = tmp_path_factory.mktemp("talk2car_root")
+    (root / "commands").mkdir()
+    for split in ("val", "test"):
+        shutil.copy(_require(shared_data / "talk2car" / f"{split}_commands.json"), root / "commands")
+    return root
+
+
+@pytest.fixture(scope="session")
+def prepared_talk2car(tmp_path_factory: pytest.TempPathFactory, talk2car_root: Path) -> Path:
+    """The real val and test splits prepared once per session: returns the OUT folder."""
+    from llmrg_data.loaders.talk2car import prepare_talk2car
+
+    out = tmp_path_factory.mktemp("prepared")
+    prepare_talk2car(talk2car_root, out)
+    return out
+
+
+@pytest.fixture(scope="session")
+def c4av_predictions(shared_data: Path) -> Path:
+    """The official C4AV baseline predictions (val + test, 3,610 ids)."""
+    return _require(shared_data / "talk2car" / "predictions" / "c4av_baseline.json")
