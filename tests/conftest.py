@@ -47,3 +47,37 @@ def prepared_talk2car(tmp_path_factory: pytest.TempPathFactory, talk2car_root: P
 def c4av_predictions(shared_data: Path) -> Path:
     """The official C4AV baseline predictions (val + test, 3,610 ids)."""
     return _require(shared_data / "talk2car" / "predictions" / "c4av_baseline.json")
+
+
+class CliResult:
+    """Exit code and captured output of one in-process ``llmrg-data`` call."""
+
+    def __init__(self, code: int, stdout: str, stderr: str) -> None:
+        self.code = code
+        self.stdout = stdout
+        self.stderr = stderr
+
+    def __repr__(self) -> str:
+        return f"CliResult(code={self.code}, stdout={self.stdout[-500:]!r}, stderr={self.stderr[-500:]!r})"
+
+
+@pytest.fixture
+def cli(capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch):
+    """Run ``llmrg-data ARGS...`` in-process through the real entry point (``main``)."""
+    import sys
+
+    from llmrg_data.cli.main import main
+
+    def run(*args: object) -> CliResult:
+        capsys.readouterr()
+        monkeypatch.setattr(sys, "argv", ["llmrg-data", *map(str, args)])
+        monkeypatch.setenv("COLUMNS", "200")
+        code = 0
+        try:
+            main()
+        except SystemExit as exit_:
+            code = exit_.code if isinstance(exit_.code, int) else (0 if exit_.code is None else 1)
+        captured = capsys.readouterr()
+        return CliResult(code, captured.out, captured.err)
+
+    return run

@@ -1,0 +1,44 @@
+"""``llmrg-data demo``: the whole pipeline on a generated sample, no dataset needed."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import typer
+
+
+def register(app: typer.Typer) -> None:
+    """Add the ``demo`` command to the main app."""
+    app.command("demo")(demo_command)
+
+
+def demo_command(
+    out: Path = typer.Option(Path("llmrg-demo"), "--out", help="Folder for everything the demo writes."),
+    frames: int = typer.Option(30, "--frames", min=3, help="Number of synthetic frames to generate."),
+    seed: int = typer.Option(0, "--seed", help="Seed of the generator."),
+) -> None:
+    """Generate a small synthetic Talk2Car and run prepare -> method -> score -> leaderboard on it."""
+    from rich.table import Table
+
+    from llmrg_data.cli.common import console
+    from llmrg_data.demo.pipeline import run_demo
+
+    def on_step(name: str, path: Path) -> None:
+        console().print(f"[green]✓[/green] {name}: {path}", highlight=False)
+
+    outputs = run_demo(out, n_frames=frames, seed=seed, on_step=on_step)
+    if outputs.scores:
+        table = Table(title="demo scores (Acc@0.5, paper rule IoU ≥ 0.5)", title_justify="left")
+        for column in ("method / split", "n", "Acc@0.5", "95% CI", "mean IoU"):
+            table.add_column(column, justify="left" if column.startswith("method") else "right")
+        for key, result in outputs.scores.items():
+            low, high = result["ci95"]["acc@0.5"]  # type: ignore[index]
+            table.add_row(
+                key,
+                str(result["n"]),
+                f"{100 * result['acc@0.5']:.2f}",  # type: ignore[operator]
+                f"[{100 * low:.1f}, {100 * high:.1f}]",
+                f"{result['mean_iou']:.3f}",
+            )
+        console().print(table)
+    console().print(f"Open {outputs.steps[-1][1]} in a browser to see the leaderboard.", highlight=False)
