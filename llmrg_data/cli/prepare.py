@@ -50,3 +50,64 @@ def prepare_talk2car_command(
             examples = ", ".join(summary.missing_image_examples)
             warn(f"{summary.split}: {summary.missing_images} images missing (e.g. {examples}); recorded as 1600x900")
     print_prepare_summary(console(), "talk2car", result)
+
+
+@prepare_app.command("nuscenes")
+def prepare_nuscenes_command(
+    root: Path = typer.Option(..., "--root", help="nuScenes dataroot: holds VERSION/*.json, samples/, sweeps/, maps/."),
+    version: str = typer.Option("v1.0-trainval", "--version", help="nuScenes tables version (folder under ROOT)."),
+    commands: Path = typer.Option(
+        ..., "--commands", help="Folder with Talk2Car {split}_commands.json (or a Talk2Car root with commands/)."
+    ),
+    out: Path = typer.Option(..., "--out", help="Output folder; files go to OUT/talk2car-nuscenes/{split}.parquet."),
+    split: Optional[list[str]] = typer.Option(
+        None, "--split", help="Split to prepare (repeatable). Default: all present."
+    ),
+    lidar: bool = typer.Option(
+        False, "--lidar", help="Add each candidate box's LiDAR centroid (median) and point count."
+    ),
+    proposals: Optional[Path] = typer.Option(
+        None, "--proposals", help="C4AV CenterNet proposals file: candidates are these instead of the GT objects."
+    ),
+) -> None:
+    """Prepare Talk2Car on the full nuScenes: GT candidates with 3D boxes, optional LiDAR cues."""
+    from llmrg_data.cli.common import console, progress, warn
+    from llmrg_data.cli.summary import print_prepare_summary
+    from llmrg_data.loaders.nuscenes import AGREEMENT_IOU, prepare_nuscenes
+
+    with progress() as bar:
+        tasks: dict[str, int] = {}
+
+        def on_progress(name: str, done: int, total: int) -> None:
+            if name not in tasks:
+                tasks[name] = bar.add_task(f"nuscenes {name}", total=total)
+            bar.update(tasks[name], completed=done)
+
+        result = prepare_nuscenes(
+            root,
+            out,
+            commands,
+            version=version,
+            splits=split,
+            lidar=lidar,
+            proposals=proposals,
+            on_progress=on_progress,
+        )
+    for summary in result.summaries.values():
+        if summary.missing_images:
+            examples = ", ".join(summary.missing_image_examples)
+            warn(f"{summary.split}: {summary.missing_images} camera images missing under {root} (e.g. {examples})")
+        if summary.disagreements:
+            examples = ", ".join(summary.disagreement_examples)
+            warn(
+                f"{summary.split}: {summary.disagreements} referred objects project to a box with IoU < "
+                f"{AGREEMENT_IOU} against the command's 2d_box (e.g. {examples})"
+            )
+        if summary.target_not_visible:
+            warn(f"{summary.split}: {summary.target_not_visible} referred objects have no 2D projection in the image")
+        if lidar and summary.candidates:
+            console().print(
+                f"{summary.split}: {summary.lidar_points / summary.candidates:.1f} LiDAR points per candidate box, "
+                f"{summary.boxes_without_points:,} boxes without points"
+            )
+    print_prepare_summary(console(), "talk2car-nuscenes", result)

@@ -1,0 +1,295 @@
+"""Camera geometry in plain numpy: poses, projections, 2D boxes of 3D boxes, LiDAR cues.
+
+Everything is float64 and vectorised; conventions follow nuScenes (quaternions ``w, x, y, z``,
+box sizes ``w, l, h``, camera frame x right / y down / z forward, row-vector point arrays).
+
+    R = quaternion_to_matrix([w, x, y, z])                  # (3, 3), or (..., 3, 3) for (..., 4)
+    T = pose_matrix(translation, rotation)                  # (4, 4): child frame -> parent frame
+    T_inv = pose_matrix(translation, rotation, inverse=True)
+    xyz = transform_points(T, points)                       # (N, 3) -> (N, 3)
+    uvz = view_points(points_3xn, intrinsic, normalize=True)  # the devkit's view_points, (3, N)
+    corners = box_corners(centers, sizes, rotations)        # (M, 8, 3), the devkit's corner order
+    boxes = project_boxes_2d(corners, intrinsic, w, h)      # (M, 4) xywh, NaN rows where not visible
+    inside = points_in_boxes_2d(uv, boxes)                  # (M, N) bool
+    centroids, counts = lidar_cues(points_cam, uv, boxes)   # (M, 3) medians, (M,) counts
+
+The 2D-box rule (:func:`box_2d_from_corners`) is the nuScenes devkit's own rule from
+``export_2d_annotations_as_json``: project the box corners that lie in front of the camera
+(``z > 0``), take their convex hull, intersect it with the image rectangle ``[0, W] x [0, H]``
+and return the bounds of the intersection. A box cut off by the image border thus gets its
+visible part; a box crossing the image plane (some corners behind the camera) is boxed from its
+in-front corners only. A box with no in-front corners, or whose hull misses the image, has no
+2D box.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import numpy.typing as npt
+
+FloatArray = npt.NDArray[np.float64]
+
+# Corner order of nuscenes.utils.data_classes.Box.corners(): x along the length, y along the
+# width, z up; the first four corners face forward (+x), the last four backward.
+_CORNER_SIGNS = np.array(
+    [
+        [1, 1, 1, 1, -1, -1, -1, -1],  # x * l/2
+        [1, -1, -1, 1, 1, -1, -1, 1],  # y * w/2
+        [1, 1, -1, -1, 1, 1, -1, -1],  # z * h/2
+    ],
+    dtype=np.float64,
+).T  # (8, 3)
+
+
+def quaternion_to_matrix(quaternion: npt.ArrayLike) -> FloatArray:
+    """Rotation matrix of a unit quaternion ``w, x, y, z`` (normalised first); works on (..., 4)."""
+    q = np.asarray(quaternion, dtype=np.float64)
+    if q.shape[-1] != 4:
+        raise ValueError(f"expected quaternions of shape (..., 4), got {q.shape}")
+    norm = np.linalg.norm(q, axis=-1, keepdims=True)
+    if np.any(norm == 0) or not np.all(np.isfinite(norm)):
+        raise ValueError("quaternion has zero or non-finite norm")
+    w, x, y, z = np.moveaxis(q / norm, -1, 0)
+    matrix = np.stack(
+        [
+            np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)], axis=-1),
+            np.stack([2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)], axis=-1),
+            np.stack([2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)], axis=-1),
+        ],
+        axis=-2,
+    )
+    return matrix
+
+
+def quaternion_multiply(a: npt.ArrayLike, b: npt.ArrayLike) -> FloatArray:
+    """Hamilton product ``a * b`` of quaternions ``w, x, y, z`` (broadcast over leading axes)."""
+    qa = np.asarray(a, dtype=np.float64)
+    qb = np.asarray(b, dtype=np.float64)
+    aw, ax, ay, az = np.moveaxis(qa, -1, 0)
+    bw, bx, by, bz = np.moveaxis(qb, -1, 0)
+    return np.stack(
+        [
+            aw * bw - ax * bx - ay * by - az * bz,
+            aw * bx + ax * bw + ay * bz - az * by,
+            aw * by - ax * bz + ay * bw + az * bx,
+            aw * bz + ax * by - ay * bx + az * bw,
+        ],
+        axis=-1,
+    )
+
+
+def quaternion_conjugate(quaternion: npt.ArrayLike) -> FloatArray:
+    """The conjugate ``w, -x, -y, -z`` (the inverse of a unit quaternion)."""
+    q = np.array(quaternion, dtype=np.float64)
+    q[..., 1:] *= -1.0
+    return q
+
+
+def pose_matrix(translation: npt.ArrayLike, rotation: npt.ArrayLike, inverse: bool = False) -> FloatArray:
+    """The 4x4 transform of a pose (``child -> parent``), or its inverse (``parent -> child``).
+
+    Same as the devkit's ``transform_matrix(translation, Quaternion(rotation), inverse)``.
+    """
+    t = np.asarray(translation, dtype=np.float64).reshape(3)
+    r = quaternion_to_matrix(rotation)
+    matrix = np.eye(4)
+    if inverse:
+        matrix[:3, :3] = r.T
+        matrix[:3, 3] = -r.T @ t
+    else:
+        matrix[:3, :3] = r
+        matrix[:3, 3] = t
+    return matrix
+
+
+def transform_points(matrix: npt.ArrayLike, points: npt.ArrayLike) -> FloatArray:
+    """Apply a 4x4 transform to (N, 3) points; returns (N, 3) float64."""
+    m = np.asarray(matrix, dtype=np.float64)
+    p = np.asarray(points, dtype=np.float64)
+    return p @ m[:3, :3].T + m[:3, 3]
+
+
+def view_points(points: npt.ArrayLike, view: npt.ArrayLike, normalize: bool) -> FloatArray:
+    """The devkit's ``view_points``: (3, N) points through a <=4x4 ``view``, optionally divided by depth."""
+    p = np.asarray(points, dtype=np.float64)
+    v = np.asarray(view, dtype=np.float64)
+    if p.ndim != 2 or p.shape[0] != 3:
+        raise ValueError(f"expected points of shape (3, N), got {p.shape}")
+    if v.ndim != 2 or v.shape[0] > 4 or v.shape[1] > 4:
+        raise ValueError(f"expected a view matrix of at most 4x4, got {v.shape}")
+    pad = np.eye(4)
+    pad[: v.shape[0], : v.shape[1]] = v
+    out = pad[:3, :3] @ p + pad[:3, 3:4]
+    if normalize:
+        out = out / out[2:3, :]
+    return out
+
+
+def project_to_image(points: npt.ArrayLike, intrinsic: npt.ArrayLike) -> FloatArray:
+    """Pixel coordinates (N, 2) of (N, 3) camera-frame points (perspective division by z)."""
+    p = np.asarray(points, dtype=np.float64)
+    k = np.asarray(intrinsic, dtype=np.float64)
+    homogeneous = p @ k.T
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return homogeneous[:, :2] / homogeneous[:, 2:3]
+
+
+def backproject(uv: npt.ArrayLike, depth: npt.ArrayLike, intrinsic: npt.ArrayLike) -> FloatArray:
+    """Camera-frame points (N, 3) of pixels (N, 2) at depths ``z`` (N,): the inverse of the projection."""
+    pixels = np.asarray(uv, dtype=np.float64).reshape(-1, 2)
+    z = np.asarray(depth, dtype=np.float64).reshape(-1)
+    k_inv = np.linalg.inv(np.asarray(intrinsic, dtype=np.float64))
+    rays = np.column_stack([pixels, np.ones(len(pixels))]) @ k_inv.T
+    return rays * z[:, None]
+
+
+def box_corners(centers: npt.ArrayLike, sizes: npt.ArrayLike, rotations: npt.ArrayLike) -> FloatArray:
+    """Corners (M, 8, 3) of M boxes (centres (M, 3), sizes ``w, l, h`` (M, 3), quaternions (M, 4)).
+
+    Same corners, in the same order, as the devkit's ``Box.corners()`` (transposed).
+    """
+    c = np.asarray(centers, dtype=np.float64).reshape(-1, 3)
+    s = np.asarray(sizes, dtype=np.float64).reshape(-1, 3)
+    r = quaternion_to_matrix(np.asarray(rotations, dtype=np.float64).reshape(-1, 4))
+    half = np.column_stack([s[:, 1], s[:, 0], s[:, 2]]) / 2.0  # l, w, h along x, y, z
+    local = _CORNER_SIGNS[None, :, :] * half[:, None, :]  # (M, 8, 3)
+    return np.einsum("mij,mkj->mki", r, local) + c[:, None, :]
+
+
+def transform_boxes(
+    matrix: npt.ArrayLike, rotation: npt.ArrayLike, centers: npt.ArrayLike, rotations: npt.ArrayLike
+) -> tuple[FloatArray, FloatArray]:
+    """Move boxes by a rigid transform: ``matrix`` (4x4) and its rotation as a quaternion.
+
+    Returns the new centres (M, 3) and orientations (M, 4, ``w, x, y, z``, sign fixed so w >= 0).
+    """
+    new_centers = transform_points(matrix, np.asarray(centers, dtype=np.float64).reshape(-1, 3))
+    q = quaternion_multiply(np.asarray(rotation, dtype=np.float64), np.asarray(rotations, dtype=np.float64))
+    q = q / np.linalg.norm(q, axis=-1, keepdims=True)
+    q = np.where(q[:, :1] < 0, -q, q)
+    return new_centers, q.reshape(-1, 4)
+
+
+def _convex_hull(points: FloatArray) -> FloatArray:
+    """Counter-clockwise convex hull of (N, 2) points (Andrew's monotone chain)."""
+    unique = np.unique(points, axis=0)
+    if len(unique) <= 2:
+        return unique
+
+    def cross(o: FloatArray, a: FloatArray, b: FloatArray) -> float:
+        return float((a[0] - o[0]) * (b[1] - o[1]) - (a[1] - o[1]) * (b[0] - o[0]))
+
+    lower: list[FloatArray] = []
+    for p in unique:
+        while len(lower) >= 2 and cross(lower[-2], lower[-1], p) <= 0:
+            lower.pop()
+        lower.append(p)
+    upper: list[FloatArray] = []
+    for p in unique[::-1]:
+        while len(upper) >= 2 and cross(upper[-2], upper[-1], p) <= 0:
+            upper.pop()
+        upper.append(p)
+    return np.array(lower[:-1] + upper[:-1])
+
+
+def _clip_polygon(polygon: FloatArray, width: float, height: float) -> FloatArray:
+    """Sutherland-Hodgman clip of a convex polygon (K, 2) to ``[0, width] x [0, height]``."""
+    # Each edge of the rectangle as (axis, bound, keep_greater).
+    for axis, bound, greater in ((0, 0.0, True), (0, width, False), (1, 0.0, True), (1, height, False)):
+        if len(polygon) == 0:
+            break
+        values = polygon[:, axis] - bound
+        inside = values >= 0 if greater else values <= 0
+        out: list[FloatArray] = []
+        count = len(polygon)
+        for i in range(count):
+            j = (i + 1) % count
+            if inside[i]:
+                out.append(polygon[i])
+            if inside[i] != inside[j]:
+                t = values[i] / (values[i] - values[j])
+                out.append(polygon[i] + t * (polygon[j] - polygon[i]))
+        polygon = np.array(out) if out else np.zeros((0, 2))
+    return polygon
+
+
+def box_2d_from_corners(
+    corners: npt.ArrayLike, intrinsic: npt.ArrayLike, width: float, height: float
+) -> FloatArray | None:
+    """The 2D box ``[x, y, w, h]`` of one 3D box's camera-frame corners (8, 3), or None.
+
+    The devkit's rule (see the module docstring): convex hull of the projected corners with
+    ``z > 0``, intersected with the image, bounded. None when no corner is in front of the
+    camera or the intersection has no area.
+    """
+    c = np.asarray(corners, dtype=np.float64).reshape(-1, 3)
+    front = c[c[:, 2] > 0]
+    if len(front) < 3:
+        return None
+    uv = project_to_image(front, intrinsic)
+    x1, y1 = uv.min(axis=0)
+    x2, y2 = uv.max(axis=0)
+    if x1 >= 0 and y1 >= 0 and x2 <= width and y2 <= height:
+        polygon = uv  # wholly inside: the hull's bounds are the points' bounds
+    else:
+        hull = _convex_hull(uv)
+        if len(hull) < 3:
+            return None
+        polygon = _clip_polygon(hull, float(width), float(height))
+        if len(polygon) < 3:
+            return None
+    x1, y1 = polygon.min(axis=0)
+    x2, y2 = polygon.max(axis=0)
+    if x2 - x1 <= 0 or y2 - y1 <= 0:
+        return None
+    return np.array([x1, y1, x2 - x1, y2 - y1])
+
+
+def project_boxes_2d(corners: npt.ArrayLike, intrinsic: npt.ArrayLike, width: float, height: float) -> FloatArray:
+    """2D boxes (M, 4) xywh of M boxes' camera-frame corners (M, 8, 3); NaN rows where not visible."""
+    c = np.asarray(corners, dtype=np.float64).reshape(-1, 8, 3)
+    out = np.full((len(c), 4), np.nan)
+    for index, box_corners_ in enumerate(c):
+        box = box_2d_from_corners(box_corners_, intrinsic, width, height)
+        if box is not None:
+            out[index] = box
+    return out
+
+
+def in_image_mask(uv: npt.ArrayLike, width: float, height: float, margin: float = 0.0) -> npt.NDArray[np.bool_]:
+    """True for pixels strictly inside the image shrunk by ``margin`` (the devkit uses margin 1)."""
+    p = np.asarray(uv, dtype=np.float64)
+    return (p[:, 0] > margin) & (p[:, 0] < width - margin) & (p[:, 1] > margin) & (p[:, 1] < height - margin)
+
+
+def points_in_boxes_2d(uv: npt.ArrayLike, boxes: npt.ArrayLike) -> npt.NDArray[np.bool_]:
+    """(M, N) mask: pixel n lies in xywh box m (borders included; NaN boxes contain nothing)."""
+    p = np.asarray(uv, dtype=np.float64).reshape(-1, 2)
+    b = np.asarray(boxes, dtype=np.float64).reshape(-1, 4)
+    u = p[None, :, 0]
+    v = p[None, :, 1]
+    with np.errstate(invalid="ignore"):
+        return (u >= b[:, 0:1]) & (u <= b[:, 0:1] + b[:, 2:3]) & (v >= b[:, 1:2]) & (v <= b[:, 1:2] + b[:, 3:4])
+
+
+def lidar_cues(
+    points_cam: npt.ArrayLike,
+    uv: npt.ArrayLike,
+    boxes: npt.ArrayLike,
+    min_depth: float = 1.0,
+) -> tuple[FloatArray, npt.NDArray[np.int64]]:
+    """Median 3D centroid (M, 3; NaN where empty) and count (M,) of the points inside each 2D box.
+
+    ``points_cam`` (N, 3) are camera-frame points and ``uv`` (N, 2) their pixels; only points
+    deeper than ``min_depth`` metres count. One mask for all boxes; the medians are per box.
+    """
+    p = np.asarray(points_cam, dtype=np.float64).reshape(-1, 3)
+    pixels = np.asarray(uv, dtype=np.float64).reshape(-1, 2)
+    keep = p[:, 2] > min_depth
+    p = p[keep]
+    inside = points_in_boxes_2d(pixels[keep], boxes)
+    counts = inside.sum(axis=1)
+    centroids = np.full((inside.shape[0], 3), np.nan)
+    for index in np.flatnonzero(counts):
+        centroids[index] = np.median(p[inside[index]], axis=0)
+    return centroids, counts.astype(np.int64)

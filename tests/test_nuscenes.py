@@ -1,0 +1,327 @@
+"""``prepare nuscenes`` on a tiny nuScenes built here, checked against the devkit itself.
+
+2D-box rule per object of the test scene (see llmrg_data.geometry): ``car_ahead`` and
+``pedestrian`` lie wholly in the image (bounds of the projected corners); ``border_car`` is cut
+by the left border (hull of its corners intersected with the image: x starts at 0);
+``crossing_truck`` crosses the image plane (hull of its in-front corners only, then clipped);
+``behind_car`` and ``off_to_the_side`` have no 2D box and are no candidates.
+"""
+
+from __future__ import annotations
+
+import json
+import shutil
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+from typer.testing import CliRunner
+
+from llmrg_data import geometry
+from llmrg_data.cli.main import app, main
+from llmrg_data.errors import InputError
+from llmrg_data.loaders import nuscenes as loader
+from llmrg_data.loaders.nuscenes_synthetic import SyntheticNuScenes, write_synthetic_nuscenes
+from llmrg_data.schema import read_table
+
+devkit = pytest.importorskip("nuscenes.nuscenes")
+pyquaternion = pytest.importorskip("pyquaternion")
+from nuscenes.scripts.export_2d_annotations_as_json import post_process_coords  # noqa: E402
+from nuscenes.utils.geometry_utils import BoxVisibility, transform_matrix, view_points  # noqa: E402
+
+runner = CliRunner()
+
+
+@pytest.fixture(scope="module")
+def scene(tmp_path_factory: pytest.TempPathFactory) -> SyntheticNuScenes:
+    return write_synthetic_nuscenes(tmp_path_factory.mktemp("nusc"))
+
+
+@pytest.fixture(scope="module")
+def nusc(scene: SyntheticNuScenes):  # type: ignore[no-untyped-def]
+    return devkit.NuScenes(version=scene.version, dataroot=str(scene.root), verbose=False)
+
+
+def write_commands(folder: Path, scene: SyntheticNuScenes, nusc, **overrides) -> Path:  # type: ignore[no-untyped-def]
+    """Talk2Car-style commands on the scene: car_ahead (with a 2d_box) and the crossing truck (without)."""
+    frame = loader.camera_frame(nusc, scene.camera_token)
+    car = scene.annotation_tokens["car_ahead"]
+    box = frame.boxes[frame.annotation_tokens.index(car)]
+    commands = [
+        {
+            "command_token": "a" * 32,
+            "command": "follow the car in front of us",
+            "sample_token": scene.camera_token,
+            "scene_token": scene.scene_token,
+            "box_token": car,
+            "obj_name": "vehicle.car",
+            "2d_box": [int(round(v)) for v in box],
+            **overrides,
+        },
+        {
+            "command_token": "b" * 32,
+            "command": "stop next to the truck on the right",
+            "sample_token": scene.camera_token,
+            "scene_token": scene.scene_token,
+            "box_token": scene.annotation_tokens["crossing_truck"],
+            "obj_name": "vehicle.truck",
+        },
+    ]
+    folder.mkdir(parents=True, exist_ok=True)
+    (folder / "val_commands.json").write_text(json.dumps({"commands": commands, "scene_tokens": [scene.scene_token]}))
+    return folder
+
+
+def camera_boxes(nusc, scene: SyntheticNuScenes) -> dict[str, object]:  # type: ignore[no-untyped-def]
+    _, boxes, _ = nusc.get_sample_data(scene.camera_token, box_vis_level=BoxVisibility.NONE)
+    names = {token: name for name, token in scene.annotation_tokens.items()}
+    return {names[box.token]: box for box in boxes}
+
+
+def test_devkit_loads_the_tiny_nuscenes(nusc, scene: SyntheticNuScenes) -> None:  # type: ignore[no-untyped-def]
+    assert len(nusc.sample) == 1 and len(nusc.scene) == 1 and len(nusc.map) == 1
+    sample = nusc.get("sample", scene.sample_token)
+    assert set(sample["data"]) == {"CAM_FRONT", "LIDAR_TOP"}
+    assert len(sample["anns"]) == 6
+
+
+def test_box_projections_equal_devkit_view_points(nusc, scene: SyntheticNuScenes) -> None:  # type: ignore[no-untyped-def]
+    frame = loader.camera_frame(nusc, scene.camera_token)
+    boxes = camera_boxes(nusc, scene)
+    intrinsic = np.array(
+        nusc.get("calibrated_sensor", nusc.get("sample_data", scene.camera_token)["calibrated_sensor_token"])[
+            "camera_intrinsic"
+        ]
+    )
+    corners = geometry.box_corners(frame.centers, frame.sizes, frame.rotations)
+    for index, token in enumerate(frame.annotation_tokens):
+        name = next(n for n, t in scene.annotation_tokens.items() if t == token)
+        box = boxes[name]
+        np.testing.assert_allclose(frame.centers[index], box.center, atol=1e-9)
+        np.testing.assert_allclose(corners[index], box.corners().T, atol=1e-9)
+        front = box.corners()[:, box.corners()[2] > 0]
+        if front.shape[1] == 0:
+            continue
+        expected_uv = view_points(front, intrinsic, normalize=True)[:2].T
+        ours_uv = geometry.project_to_image(corners[index][corners[index][:, 2] > 0], intrinsic)
+        np.testing.assert_allclose(ours_uv, expected_uv, atol=1e-6)
+        expected = post_process_coords(expected_uv.tolist(), (1600, 900))
+        if expected is None:
+            assert np.isnan(frame.boxes[index]).all(), name
+        else:
+            x1, y1, x2, y2 = expected
+            np.testing.assert_allclose(frame.boxes[index], [x1, y1, x2 - x1, y2 - y1], atol=1e-6)
+
+
+def test_the_rule_for_each_kind_of_object(nusc, scene: SyntheticNuScenes) -> None:  # type: ignore[no-untyped-def]
+    frame = loader.camera_frame(nusc, scene.camera_token)
+    by_name = {n: frame.boxes[frame.annotation_tokens.index(t)] for n, t in scene.annotation_tokens.items()}
+    assert by_name["border_car"][0] == 0.0  # cut by the left border
+    truck = by_name["crossing_truck"]
+    assert truck[0] + truck[2] == pytest.approx(1600) and truck[1] + truck[3] == pytest.approx(900)
+    box = camera_boxes(nusc, scene)["crossing_truck"]
+    assert (box.corners()[2] < 0).sum() == 4  # really crosses the image plane
+    assert np.isnan(by_name["behind_car"]).all() and np.isnan(by_name["off_to_the_side"]).all()
+    for name in ("car_ahead", "pedestrian"):
+        x, y, w, h = by_name[name]
+        assert x > 0 and y > 0 and x + w < 1600 and y + h < 900
+
+
+def test_lidar_projection_selects_the_devkit_points(nusc, scene: SyntheticNuScenes) -> None:  # type: ignore[no-untyped-def]
+    points_cam, uv = loader.frame_lidar_points(nusc, scene.camera_token)
+    ours = (points_cam[:, 2] > 1.0) & geometry.in_image_mask(uv, 1600, 900, margin=1.0)
+    explorer = devkit.NuScenesExplorer(nusc)
+    devkit_points, depths, _ = explorer.map_pointcloud_to_image(scene.lidar_token, scene.camera_token)
+    assert ours.sum() == devkit_points.shape[1] > 50
+    # The devkit keeps the sweep's order; it computes in float32, so pixels agree to ~0.05 px.
+    np.testing.assert_allclose(uv[ours], devkit_points[:2].T, atol=0.05)
+    np.testing.assert_allclose(points_cam[ours, 2], depths, atol=1e-3)
+    # The float64 reference chain (pyquaternion matrices, one point at a time) agrees to 1e-6 px.
+    lidar_sd = nusc.get("sample_data", scene.lidar_token)
+    camera_sd = nusc.get("sample_data", scene.camera_token)
+    chain = np.eye(4)
+    for record, inverse in (
+        (nusc.get("calibrated_sensor", lidar_sd["calibrated_sensor_token"]), False),
+        (nusc.get("ego_pose", lidar_sd["ego_pose_token"]), False),
+        (nusc.get("ego_pose", camera_sd["ego_pose_token"]), True),
+        (nusc.get("calibrated_sensor", camera_sd["calibrated_sensor_token"]), True),
+    ):
+        chain = transform_matrix(record["translation"], pyquaternion.Quaternion(record["rotation"]), inverse) @ chain
+    raw = np.fromfile(scene.lidar_file, dtype=np.float32).reshape(-1, 5)[:, :3].astype(np.float64)
+    reference = (chain[:3, :3] @ raw.T + chain[:3, 3:4]).T
+    intrinsic = np.array(nusc.get("calibrated_sensor", camera_sd["calibrated_sensor_token"])["camera_intrinsic"])
+    ref_uv = view_points(reference.T, intrinsic, normalize=True)[:2].T
+    np.testing.assert_allclose(uv[ours], ref_uv[ours], atol=1e-6)
+    np.testing.assert_allclose(points_cam, reference, atol=1e-9)
+
+
+def test_lidar_centroid_is_the_median_of_the_placed_points(nusc, scene: SyntheticNuScenes) -> None:  # type: ignore[no-untyped-def]
+    frame = loader.camera_frame(nusc, scene.camera_token)
+    names = ["car_ahead", "pedestrian", "border_car", "crossing_truck"]
+    boxes = np.array([frame.boxes[frame.annotation_tokens.index(scene.annotation_tokens[n])] for n in names])
+    centroids, counts = loader.lidar_cues_for_boxes(nusc, scene.camera_token, boxes)
+    intrinsic = frame.intrinsic
+    for name, centroid, count in zip(names, centroids, counts):
+        placed = scene.placed_points[name]
+        if name == "border_car":  # some of its points project left of the image, outside its (clipped) box
+            u = geometry.project_to_image(placed, intrinsic)[:, 0]
+            placed = placed[u >= 0]
+            assert 0 < len(placed) < len(scene.placed_points[name])
+        assert count == len(placed), name
+        if count:
+            # placed points were stored as float32 in the lidar frame: agreement to 0.1 mm
+            np.testing.assert_allclose(centroid, np.median(placed, axis=0), atol=1e-4)
+        else:
+            assert np.isnan(centroid).all()
+
+
+def test_prepare_nuscenes_writes_gt_candidates_and_lidar_cues(tmp_path: Path, nusc, scene: SyntheticNuScenes) -> None:  # type: ignore[no-untyped-def]
+    commands = write_commands(tmp_path / "commands", scene, nusc)
+    out = tmp_path / "out"
+    result = runner.invoke(
+        app,
+        [
+            "prepare",
+            "nuscenes",
+            "--root",
+            str(scene.root),
+            "--version",
+            scene.version,
+            "--commands",
+            str(commands),
+            "--out",
+            str(out),
+            "--lidar",
+        ],
+    )
+    assert result.exit_code == 0, result.output
+    table, meta = read_table(out / "talk2car-nuscenes" / "val.parquet")
+    rows = table.to_pylist()
+    assert [r["sample_id"] for r in rows] == ["a" * 32, "b" * 32]
+    first, second = rows
+    assert first["dataset"] == "talk2car-nuscenes" and first["frame_id"] == scene.camera_token
+    assert first["image_path"].startswith("samples/CAM_FRONT/") and first["image_width"] == 1600
+    assert first["camera_intrinsic"][0][0] == pytest.approx(1266.417)
+    assert first["camera_extrinsic"]["rotation"] == pytest.approx([0.4998, -0.5030, 0.4997, -0.4974])
+    assert first["ego_pose"]["translation"] == pytest.approx([411.4199, 1181.1975, 0.0])
+    assert first["timestamp"] == nusc.get("sample_data", scene.camera_token)["timestamp"]
+    categories = sorted(c["category"] for c in first["candidates"])
+    assert categories == ["human.pedestrian.adult", "vehicle.car", "vehicle.car", "vehicle.truck"]
+    target = [c for c in first["candidates"] if c["is_target"]]
+    assert [c["id"] for c in target] == [scene.annotation_tokens["car_ahead"]]
+    assert target[0]["center_3d"] == pytest.approx([2.0, 0.9, 15.0])
+    assert target[0]["distance"] == pytest.approx(np.linalg.norm([2.0, 0.9, 15.0]))
+    assert target[0]["visibility"] == "v80-100" and target[0]["lidar_points"] == 41
+    assert target[0]["lidar_centroid"] == pytest.approx(np.median(scene.placed_points["car_ahead"], axis=0), abs=1e-4)
+    truck = next(c for c in first["candidates"] if c["category"] == "vehicle.truck")
+    assert truck["lidar_points"] == 0 and truck["lidar_centroid"] is None
+    assert first["target_box_3d"]["frame"] == "camera"
+    assert first["target_box_3d"]["center"] == pytest.approx([2.0, 0.9, 15.0])
+    # a command without 2d_box gets the projection of its box_token
+    assert second["target_box"] == pytest.approx(truck["box"])
+    names = [s["name"] for s in meta["sources"]]
+    assert "val_commands.json" in names and f"{scene.version}/sample_annotation.json" in names
+    assert meta["options"]["lidar"] is True and "hull" in meta["options"]["box_rule"]
+    assert "disagree" not in result.output
+
+
+def test_disagreeing_2d_box_is_reported(tmp_path: Path, nusc, scene: SyntheticNuScenes) -> None:  # type: ignore[no-untyped-def]
+    commands = write_commands(tmp_path / "commands", scene, nusc, **{"2d_box": [10, 10, 50, 50]})
+    result = loader.prepare_nuscenes(scene.root, tmp_path / "out", commands, version=scene.version)
+    summary = result.summaries["val"]
+    assert summary.disagreements == 1 and summary.disagreement_examples[0].startswith("a" * 32)
+    rows = read_table(result.paths["val"])[0].to_pylist()
+    assert rows[0]["target_box"] == [10.0, 10.0, 50.0, 50.0]  # the command's ground truth is kept
+
+
+def run_cli(args: list[str], monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]) -> tuple[int, str]:
+    """Run the real entry point (error handling included); return the exit status and stderr."""
+    monkeypatch.setattr(sys, "argv", ["llmrg-data", *args])
+    with pytest.raises(SystemExit) as info:
+        main()
+    return int(info.value.code or 0), capsys.readouterr().err
+
+
+def expect_error(args: list[str], message: str, out: Path, monkeypatch, capsys) -> None:  # type: ignore[no-untyped-def]
+    code, err = run_cli(args, monkeypatch, capsys)
+    assert code == 2, err
+    lines = err.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("error: ") and message in lines[0], err
+    assert "Traceback" not in err
+    assert not list(out.rglob("*.parquet")) and not list(out.rglob("*.tmp"))
+
+
+def test_missing_table_is_one_clear_error(tmp_path: Path, nusc, scene, monkeypatch, capsys) -> None:  # type: ignore[no-untyped-def]
+    root = tmp_path / "nusc"
+    shutil.copytree(scene.root, root)
+    (root / scene.version / "sample_annotation.json").unlink()
+    commands = write_commands(tmp_path / "commands", scene, nusc)
+    with pytest.raises(InputError, match="missing nuScenes tables: sample_annotation.json"):
+        loader.prepare_nuscenes(root, tmp_path / "out", commands, version=scene.version)
+    args = ["prepare", "nuscenes", "--root", str(root), "--version", scene.version, "--commands", str(commands)]
+    expect_error(
+        [*args, "--out", str(tmp_path / "out")], "sample_annotation.json", tmp_path / "out", monkeypatch, capsys
+    )
+    with pytest.raises(InputError, match="tables folder for version 'v1.0-trainval' not found"):
+        loader.check_tables(root, "v1.0-trainval")
+
+
+def test_empty_map_table_is_one_clear_error(tmp_path: Path, scene: SyntheticNuScenes) -> None:
+    root = tmp_path / "nusc"
+    shutil.copytree(scene.root, root)
+    (root / scene.version / "map.json").write_text("[]")
+    with pytest.raises(InputError, match="map.json: is empty"):
+        loader.load_nuscenes(root, scene.version)
+    (root / scene.version / "sample.json").write_text("{not json")
+    with pytest.raises(InputError, match="sample.json: not a readable JSON table"):
+        loader.load_nuscenes(root, scene.version)
+
+
+def test_command_frame_not_in_tables(tmp_path: Path, nusc, scene: SyntheticNuScenes) -> None:  # type: ignore[no-untyped-def]
+    commands = write_commands(tmp_path / "commands", scene, nusc, sample_token="f" * 32)
+    with pytest.raises(InputError) as info:
+        loader.prepare_nuscenes(scene.root, tmp_path / "out", commands, version=scene.version)
+    assert info.value.line() == (
+        f"{commands / 'val_commands.json'}: commands[0] (command_token {'a' * 32}): "
+        f"sample_token {'f' * 32} is not a sample_data token of {scene.version}"
+    )
+    commands = write_commands(tmp_path / "commands2", scene, nusc, sample_token=scene.lidar_token)
+    with pytest.raises(InputError, match="is a LIDAR_TOP record, expected a camera image"):
+        loader.prepare_nuscenes(scene.root, tmp_path / "out", commands, version=scene.version)
+    commands = write_commands(tmp_path / "commands3", scene, nusc, box_token="e" * 32)
+    with pytest.raises(InputError, match=f"box_token {'e' * 32} is not an annotation of sample"):
+        loader.prepare_nuscenes(scene.root, tmp_path / "out", commands, version=scene.version)
+    assert not (tmp_path / "out").exists()
+
+
+def test_unreadable_point_cloud(tmp_path: Path, nusc, scene, monkeypatch, capsys) -> None:  # type: ignore[no-untyped-def]
+    root = tmp_path / "nusc"
+    shutil.copytree(scene.root, root)
+    lidar = root / scene.lidar_file.relative_to(scene.root)
+    lidar.write_bytes(b"\x00" * 27)
+    commands = write_commands(tmp_path / "commands", scene, nusc)
+    args = ["prepare", "nuscenes", "--root", str(root), "--version", scene.version, "--commands", str(commands)]
+    expect_error(
+        [*args, "--out", str(tmp_path / "out"), "--lidar"],
+        "is not a whole number of 5-float rows",
+        tmp_path / "out",
+        monkeypatch,
+        capsys,
+    )
+    lidar.unlink()
+    expect_error(
+        [*args, "--out", str(tmp_path / "out"), "--lidar"],
+        "point cloud not found",
+        tmp_path / "out",
+        monkeypatch,
+        capsys,
+    )
+    # without --lidar the sweep is never read
+    assert run_cli([*args, "--out", str(tmp_path / "out")], monkeypatch, capsys)[0] == 0
+
+
+def test_missing_devkit_names_the_extra(monkeypatch: pytest.MonkeyPatch, tmp_path: Path) -> None:
+    monkeypatch.setitem(sys.modules, "nuscenes.nuscenes", None)
+    with pytest.raises(InputError, match=r"nuscenes-devkit is not installed: pip install 'llmrg-data\[nuscenes\]'"):
+        loader.load_nuscenes(tmp_path, "v1.0-mini")
