@@ -1,0 +1,376 @@
+"""The board: a folder of plain-text files that diff well in git.
+
+    board = load_board("boards/talk2car")        # validates every file; InputError names the bad one
+    board.config.rule                            # "official" or "paper": how re-scored entries are scored
+    for entry in board.entries: entry.name, entry.kind, entry.results   # results: (dataset, split) -> dict
+    board.comparisons[("talk2car", "test")]      # the scorer's paired comparisons of that split
+
+Layout (every file JSON, indented, keys in a fixed order)::
+
+    BOARD/board.json                               title, description, rule, n_boot, seed, split order
+    BOARD/entries/<id>/entry.json                  metadata: name, kind, authors, links, date, models, ...
+    BOARD/entries/<id>/predictions.<ext>           re-scored entries: the predictions, copied (sha256 in entry.json)
+    BOARD/entries/<id>/predictions.meta.json       their run metadata, when the submission had a sidecar
+    BOARD/entries/<id>/results/<dataset>.<split>.json   the scorer's report.to_dict() for that split
+    BOARD/comparisons/<dataset>.<split>.json       compare_predictions(...).to_dict() over the split's entries
+
+Entries of kind ``reported`` hold published numbers in ``entry.json`` (``reported``: a list of
+``{dataset, split, metric, value, rule, source}``, ``value`` in percent as published) and have no
+predictions, results or comparisons: they never get confidence intervals or significance.
+"""
+
+from __future__ import annotations
+
+import json
+import re
+import unicodedata
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from llmrg_data.errors import InputError
+from llmrg_data.fileio import write_json_atomic
+from llmrg_data.loaders.jsonfile import read_json
+
+BOARD_FORMAT = "llmrg-leaderboard/1"
+BOARD_FILE = "board.json"
+ENTRIES_DIR = "entries"
+COMPARISONS_DIR = "comparisons"
+ENTRY_FILE = "entry.json"
+RESULTS_DIR = "results"
+KINDS = ("rescored", "reported")
+RULES = {"official": "official: IoU > {t}", "paper": "paper: IoU >= {t}"}
+REPORTED_METRICS = ("acc@0.5", "acc@0.25", "acc@0.75", "acc@[0.5:0.95]", "mean_iou")
+DEFAULT_SPLIT_ORDER = ("train", "val", "test")
+_ID_RE = re.compile(r"^[a-z0-9][a-z0-9-]{0,79}$")
+_NAME_RE = re.compile(r"^[a-z0-9][a-z0-9_.-]{0,79}$")
+
+
+@dataclass
+class BoardConfig:
+    """``board.json``: how the board scores, compares and orders its entries."""
+
+    title: str = "Leaderboard"
+    description: str = ""
+    rule: str = "paper"
+    n_boot: int = 1000
+    seed: int = 0
+    split_order: list[str] = field(default_factory=lambda: list(DEFAULT_SPLIT_ORDER))
+
+    def to_dict(self) -> dict[str, Any]:
+        """The JSON form written to ``board.json``."""
+        return {
+            "format": BOARD_FORMAT,
+            "title": self.title,
+            "description": self.description,
+            "rule": self.rule,
+            "n_boot": self.n_boot,
+            "seed": self.seed,
+            "split_order": list(self.split_order),
+        }
+
+
+@dataclass
+class ReportedResult:
+    """A published number: ``value`` is in percent, as the paper or leaderboard printed it."""
+
+    dataset: str
+    split: str
+    value: float
+    rule: str
+    metric: str = "acc@0.5"
+    source: str = ""
+    note: str = ""
+
+    def to_dict(self) -> dict[str, Any]:
+        """The JSON form stored in ``entry.json``."""
+        out: dict[str, Any] = {
+            "dataset": self.dataset,
+            "split": self.split,
+            "metric": self.metric,
+            "value": self.value,
+            "rule": self.rule,
+            "source": self.source,
+        }
+        if self.note:
+            out["note"] = self.note
+        return out
+
+
+@dataclass
+class Entry:
+    """One submission: its metadata and, for re-scored entries, the scorer's results per split."""
+
+    id: str
+    name: str
+    kind: str
+    path: Path
+    meta: dict[str, Any]
+    results: dict[tuple[str, str], dict[str, Any]] = field(default_factory=dict)
+    reported: list[ReportedResult] = field(default_factory=list)
+
+    @property
+    def is_reported(self) -> bool:
+        """True for published numbers without predictions."""
+        return self.kind == "reported"
+
+    @property
+    def predictions_path(self) -> Path | None:
+        """The copied predictions file (re-scored entries only)."""
+        info = self.meta.get("predictions")
+        return None if not info else self.path / info["file"]
+
+    @property
+    def predictions_sha256(self) -> str | None:
+        """The sha256 recorded when the predictions were copied."""
+        info = self.meta.get("predictions")
+        return None if not info else info["sha256"]
+
+    def splits(self) -> list[tuple[str, str]]:
+        """The (dataset, split) pairs this entry has numbers for."""
+        if self.is_reported:
+            return list(dict.fromkeys((r.dataset, r.split) for r in self.reported))
+        return list(self.results)
+
+    def reported_for(self, dataset: str, split: str, metric: str = "acc@0.5") -> ReportedResult | None:
+        """The reported number for this split and metric, if any."""
+        for result in self.reported:
+            if (result.dataset, result.split, result.metric) == (dataset, split, metric):
+                return result
+        return None
+
+
+@dataclass
+class Board:
+    """A loaded board: its folder, its configuration, its entries and stored comparisons."""
+
+    path: Path
+    config: BoardConfig
+    entries: list[Entry]
+    comparisons: dict[tuple[str, str], dict[str, Any]]
+
+    def entry(self, entry_id: str) -> Entry | None:
+        """The entry with this id, or ``None``."""
+        return next((e for e in self.entries if e.id == entry_id), None)
+
+    def splits(self) -> list[tuple[str, str]]:
+        """Every (dataset, split) with at least one entry, datasets alphabetical, splits in board order."""
+        found = {pair for entry in self.entries for pair in entry.splits()}
+        order = {name: index for index, name in enumerate(self.config.split_order)}
+        return sorted(found, key=lambda pair: (pair[0], order.get(pair[1], len(order)), pair[1]))
+
+    def datasets(self) -> list[str]:
+        """The datasets of the board, alphabetical."""
+        return list(dict.fromkeys(dataset for dataset, _ in self.splits()))
+
+
+def slugify(name: str) -> str:
+    """An entry id from a method name: lowercase ASCII letters, digits and hyphens (at most 60 chars)."""
+    text = unicodedata.normalize("NFKD", name).encode("ascii", "ignore").decode().lower()
+    slug = re.sub(r"[^a-z0-9]+", "-", text).strip("-")[:60].strip("-")
+    return slug or "entry"
+
+
+def check_entry_id(entry_id: str, where: str | Path | None = None) -> str:
+    """``entry_id`` if it is a valid id (lowercase letters, digits, hyphens), else :class:`InputError`."""
+    if not isinstance(entry_id, str) or not _ID_RE.match(entry_id):
+        raise InputError(
+            where, f"entry id {entry_id!r} must be 1-80 lowercase letters, digits or hyphens, starting with one"
+        )
+    return entry_id
+
+
+def check_name(value: str, what: str, where: str | Path | None = None) -> str:
+    """A dataset or split name usable in a file name (lowercase letters, digits, ``_ . -``)."""
+    if not isinstance(value, str) or not _NAME_RE.match(value):
+        raise InputError(where, f"{what} {value!r} must be lowercase letters, digits, '_', '.' or '-'")
+    return value
+
+
+def rule_text(rule: str, threshold: float = 0.5) -> str:
+    """The scorer's rule string for ``rule`` ("official"/"paper") at ``threshold``, e.g. ``official: IoU > 0.5``."""
+    if rule not in RULES:
+        raise InputError(None, f"unknown rule {rule!r} (expected official or paper)")
+    return RULES[rule].format(t=f"{threshold:g}")
+
+
+def results_file(dataset: str, split: str) -> str:
+    """The file name of a split's results and comparison: ``<dataset>.<split>.json``."""
+    return f"{dataset}.{split}.json"
+
+
+def _require(mapping: dict[str, Any], key: str, kind: type | tuple[type, ...], path: Path, record: str) -> Any:
+    if key not in mapping:
+        raise InputError(path, f"missing key {key!r}", record)
+    value = mapping[key]
+    if not isinstance(value, kind) or isinstance(value, bool) and kind is not bool:
+        expected = kind.__name__ if isinstance(kind, type) else " or ".join(k.__name__ for k in kind)
+        raise InputError(path, f"{key!r} must be {expected}, got {type(value).__name__}", record)
+    return value
+
+
+def read_config(path: Path) -> BoardConfig:
+    """Read and check ``board.json``."""
+    payload = read_json(path)
+    if not isinstance(payload, dict):
+        raise InputError(path, f"expected an object, got {type(payload).__name__}")
+    if payload.get("format") != BOARD_FORMAT:
+        raise InputError(path, f"format is {payload.get('format')!r}, expected {BOARD_FORMAT!r}")
+    rule = payload.get("rule", "paper")
+    if rule not in RULES:
+        raise InputError(path, f"rule {rule!r} must be 'official' or 'paper'", "rule")
+    n_boot = payload.get("n_boot", 1000)
+    if not isinstance(n_boot, int) or isinstance(n_boot, bool) or n_boot < 1:
+        raise InputError(path, f"n_boot must be a positive integer, got {n_boot!r}", "n_boot")
+    seed = payload.get("seed", 0)
+    if not isinstance(seed, int) or isinstance(seed, bool):
+        raise InputError(path, f"seed must be an integer, got {seed!r}", "seed")
+    order = payload.get("split_order", list(DEFAULT_SPLIT_ORDER))
+    if not isinstance(order, list) or not all(isinstance(s, str) for s in order):
+        raise InputError(path, "split_order must be a list of split names", "split_order")
+    for key in ("title", "description"):
+        if not isinstance(payload.get(key, ""), str):
+            raise InputError(path, f"{key} must be a string", key)
+    return BoardConfig(
+        title=payload.get("title", "Leaderboard"),
+        description=payload.get("description", ""),
+        rule=rule,
+        n_boot=n_boot,
+        seed=seed,
+        split_order=order,
+    )
+
+
+def _read_reported(path: Path, items: Any) -> list[ReportedResult]:
+    if not isinstance(items, list) or not items:
+        raise InputError(path, "a reported entry needs a non-empty 'reported' list", "reported")
+    out: list[ReportedResult] = []
+    seen: set[tuple[str, str, str]] = set()
+    for index, item in enumerate(items):
+        record = f"reported[{index}]"
+        if not isinstance(item, dict):
+            raise InputError(path, "must be an object", record)
+        dataset = check_name(_require(item, "dataset", str, path, record), "dataset", path)
+        split = check_name(_require(item, "split", str, path, record), "split", path)
+        metric = item.get("metric", "acc@0.5")
+        if metric not in REPORTED_METRICS:
+            raise InputError(path, f"metric {metric!r} must be one of {', '.join(REPORTED_METRICS)}", record)
+        value = _require(item, "value", (int, float), path, record)
+        if not 0 <= value <= 100:
+            raise InputError(path, f"value {value!r} must be a percentage in [0, 100]", record)
+        rule = _require(item, "rule", str, path, record).strip()
+        if not rule:
+            raise InputError(path, "rule must say how a hit was counted (e.g. 'official: IoU > 0.5')", record)
+        key = (dataset, split, metric)
+        if key in seen:
+            raise InputError(path, f"two values for {dataset} {split} {metric}", record)
+        seen.add(key)
+        source = item.get("source", "")
+        note = item.get("note", "")
+        if not isinstance(source, str) or not isinstance(note, str):
+            raise InputError(path, "source and note must be strings", record)
+        out.append(ReportedResult(dataset, split, float(value), rule, metric, source, note))
+    return out
+
+
+def read_entry(entry_dir: Path, expected_id: str | None = None) -> Entry:
+    """Read and check one entry folder (``entry.json`` and its results); its id must be the folder name."""
+    path = entry_dir / ENTRY_FILE
+    meta = read_json(path)
+    if not isinstance(meta, dict):
+        raise InputError(path, f"expected an object, got {type(meta).__name__}")
+    entry_id = check_entry_id(_require(meta, "id", str, path, "id"), path)
+    expected = expected_id or entry_dir.name
+    if entry_id != expected:
+        raise InputError(path, f"id {entry_id!r} differs from the folder name {expected!r}", "id")
+    name = _require(meta, "name", str, path, "name")
+    if not name.strip():
+        raise InputError(path, "name is empty", "name")
+    kind = _require(meta, "kind", str, path, "kind")
+    if kind not in KINDS:
+        raise InputError(path, f"kind {kind!r} must be 'rescored' or 'reported'", "kind")
+    for key in ("authors", "team", "paper_url", "code_url", "date", "description", "added"):
+        if meta.get(key) is not None and not isinstance(meta[key], str):
+            raise InputError(path, f"{key} must be a string", key)
+    if not isinstance(meta.get("baseline", False), bool):
+        raise InputError(path, "baseline must be true or false", "baseline")
+    models = meta.get("models", {})
+    if not isinstance(models, dict) or not all(isinstance(v, str) for v in models.values()):
+        raise InputError(path, "models must map a role to a model name", "models")
+    entry = Entry(id=entry_id, name=name, kind=kind, path=entry_dir, meta=meta)
+    if kind == "reported":
+        if "predictions" in meta:
+            raise InputError(path, "a reported entry has no predictions (make it kind 'rescored')", "predictions")
+        entry.reported = _read_reported(path, meta.get("reported"))
+        return entry
+    info = _require(meta, "predictions", dict, path, "predictions")
+    file_name = _require(info, "file", str, path, "predictions.file")
+    if "/" in file_name or "\\" in file_name or file_name.startswith("."):
+        raise InputError(path, f"predictions.file {file_name!r} must be a file name inside the entry folder")
+    sha = _require(info, "sha256", str, path, "predictions.sha256")
+    if not re.fullmatch(r"[0-9a-f]{64}", sha):
+        raise InputError(path, "predictions.sha256 must be 64 hex digits", "predictions.sha256")
+    if not (entry_dir / file_name).is_file():
+        raise InputError(entry_dir / file_name, "predictions file of the entry is missing")
+    results_dir = entry_dir / RESULTS_DIR
+    for result_path in sorted(results_dir.glob("*.json")) if results_dir.is_dir() else []:
+        result = read_json(result_path)
+        if not isinstance(result, dict):
+            raise InputError(result_path, "expected the scorer's JSON report (an object)")
+        prov = result.get("provenance")
+        if (
+            not isinstance(prov, dict)
+            or not isinstance(prov.get("dataset"), str)
+            or not isinstance(prov.get("split"), str)
+        ):
+            raise InputError(result_path, "report has no provenance with dataset and split", "provenance")
+        pair = (prov["dataset"], prov["split"])
+        if result_path.name != results_file(*pair):
+            raise InputError(result_path, f"holds {pair[0]} {pair[1]}, expected file {results_file(*pair)}")
+        for key in ("n", "acc@0.5"):
+            if not isinstance(result.get(key), (int, float)):
+                raise InputError(result_path, f"report has no numeric {key!r}", key)
+        entry.results[pair] = result
+    if not entry.results:
+        raise InputError(entry_dir, "re-scored entry has no results/*.json (run leaderboard rescore)")
+    return entry
+
+
+def load_board(board_dir: str | Path) -> Board:
+    """Read a board folder, checking every file; a problem raises :class:`InputError` naming the file."""
+    root = Path(board_dir)
+    if not root.is_dir():
+        raise InputError(root, "board folder not found" if not root.exists() else "is not a folder")
+    config_path = root / BOARD_FILE
+    if not config_path.is_file():
+        raise InputError(root, f"has no {BOARD_FILE} (create one with: llmrg-data leaderboard init --board {root})")
+    config = read_config(config_path)
+    entries: list[Entry] = []
+    entries_dir = root / ENTRIES_DIR
+    if entries_dir.is_dir():
+        for entry_dir in sorted(p for p in entries_dir.iterdir() if p.is_dir() and not p.name.startswith(".")):
+            entries.append(read_entry(entry_dir))
+    comparisons: dict[tuple[str, str], dict[str, Any]] = {}
+    comparisons_dir = root / COMPARISONS_DIR
+    if comparisons_dir.is_dir():
+        for path in sorted(comparisons_dir.glob("*.json")):
+            payload = read_json(path)
+            if not isinstance(payload, dict) or not isinstance(payload.get("comparison"), dict):
+                raise InputError(path, "expected an object with a 'comparison' from the scorer")
+            dataset, split = payload.get("dataset"), payload.get("split")
+            if not isinstance(dataset, str) or not isinstance(split, str) or path.name != results_file(dataset, split):
+                raise InputError(path, "dataset/split missing or not matching the file name")
+            comparisons[(dataset, split)] = payload
+    return Board(path=root, config=config, entries=entries, comparisons=comparisons)
+
+
+def write_config(board_dir: str | Path, config: BoardConfig) -> Path:
+    """Write ``board.json`` (atomically)."""
+    path = Path(board_dir) / BOARD_FILE
+    write_json_atomic(path, config.to_dict())
+    return path
+
+
+def dumps(payload: Any) -> str:
+    """The JSON text every board file uses (indented, UTF-8, trailing newline)."""
+    return json.dumps(payload, indent=2, ensure_ascii=False) + "\n"

@@ -1,0 +1,495 @@
+"""The static leaderboard page: one self-contained HTML file (inline CSS, JS and SVG).
+
+    text = render_html(view, versions)   # versions: {"toolkit_version", "scorer_version", "taxonomy_version"}
+
+The page makes no network request and works from ``file://``: a Content-Security-Policy meta tag
+allows only its own inline style and the one inline script (by hash), and every piece of entry
+text is escaped with :func:`leaderboard.escape.html_text`; links are emitted only for http(s) URLs.
+"""
+
+from __future__ import annotations
+
+import base64
+import hashlib
+from collections.abc import Iterable
+
+from leaderboard.board import Entry
+from leaderboard.escape import html_text as h
+from leaderboard.escape import safe_url
+from leaderboard.tables import (
+    DIMENSION_LABELS,
+    METRIC_LABELS,
+    METRICS,
+    BoardView,
+    Breakdown,
+    Row,
+    SplitTable,
+    format_value,
+    short_rule,
+)
+
+PALETTE = ("#1f77b4", "#d62728", "#2ca02c", "#9467bd", "#ff7f0e", "#17becf", "#8c564b", "#e377c2", "#7f7f7f", "#bcbd22")
+
+CSS = """
+:root { --fg: #1b1f24; --muted: #59636e; --line: #d0d7de; --bg: #ffffff; --soft: #f6f8fa; --accent: #0550ae;
+  --rep: #fff8e6; --rep-line: #d4a72c; --stale: #cf222e; }
+* { box-sizing: border-box; }
+body { margin: 0; font: 15px/1.45 system-ui, -apple-system, "Segoe UI", Roboto, "Helvetica Neue", Arial, sans-serif;
+  color: var(--fg); background: var(--bg); }
+main { max-width: 1180px; margin: 0 auto; padding: 24px 20px 64px; }
+h1 { font-size: 1.7em; margin: 0 0 6px; } h2 { margin-top: 40px; border-bottom: 1px solid var(--line); }
+h3 { margin-top: 28px; } h4 { margin: 22px 0 6px; }
+p.lead { color: var(--muted); margin-top: 0; } .meta { color: var(--muted); font-size: 0.86em; }
+nav a { margin-right: 14px; } a { color: var(--accent); }
+.scroll { overflow-x: auto; }
+table { border-collapse: collapse; margin: 8px 0 4px; font-variant-numeric: tabular-nums; }
+th, td { padding: 5px 10px; border-bottom: 1px solid var(--line); text-align: right; white-space: nowrap; }
+th { background: var(--soft); font-weight: 600; cursor: pointer; user-select: none; position: relative; }
+th:focus { outline: 2px solid var(--accent); outline-offset: -2px; }
+th[aria-sort="ascending"]::after { content: " \\25B2"; font-size: 0.7em; }
+th[aria-sort="descending"]::after { content: " \\25BC"; font-size: 0.7em; }
+td.text, th.text { text-align: left; white-space: normal; max-width: 420px; overflow-wrap: anywhere; }
+tbody.reported tr { background: var(--rep); }
+tbody.reported tr:first-child td { border-top: 2px solid var(--rep-line); }
+td.rule { white-space: nowrap; } td.kind { min-width: 12em; font-size: 0.9em; }
+.best { font-weight: 700; } .tied { text-decoration: underline; text-underline-offset: 3px; }
+.ci { color: var(--muted); font-size: 0.86em; }
+.badge { display: inline-block; font-size: 0.72em; padding: 1px 6px; border-radius: 9px; margin-left: 6px;
+  border: 1px solid var(--line); color: var(--muted); vertical-align: 1px; white-space: nowrap; }
+.badge.reported { border-color: var(--rep-line); color: #7d4e00; background: var(--rep); }
+.badge.baseline { border-color: #8c959f; } .badge.stale { border-color: var(--stale); color: var(--stale); }
+.small { color: var(--muted); font-style: italic; }
+.warnings { border: 1px solid var(--stale); border-radius: 6px; padding: 8px 14px; background: #fff5f5; }
+.warnings li { overflow-wrap: anywhere; }
+.legend { color: var(--muted); font-size: 0.86em; max-width: 900px; }
+.entries { display: grid; grid-template-columns: repeat(auto-fill, minmax(340px, 1fr)); gap: 12px; }
+.card { border: 1px solid var(--line); border-radius: 6px; padding: 10px 14px; overflow-wrap: anywhere; }
+.card.reported { background: var(--rep); border-color: var(--rep-line); }
+.card h4 { margin: 0 0 6px; } .card dl { margin: 0; display: grid; grid-template-columns: max-content 1fr; gap: 2px 10px; }
+.card dt { color: var(--muted); } .card dd { margin: 0; } code { font-size: 0.85em; }
+svg { max-width: 100%; height: auto; } svg text { font: 12px system-ui, sans-serif; fill: var(--fg); }
+svg .axis { stroke: var(--line); } svg .tick { fill: var(--muted); font-size: 11px; }
+"""
+
+SCRIPT = """(function () {
+  "use strict";
+  function key(cell, type) {
+    if (!cell) { return null; }
+    var raw = cell.getAttribute("data-sort");
+    if (raw === null) { raw = cell.textContent; }
+    if (type === "num") { var x = parseFloat(raw); return isNaN(x) ? null : x; }
+    return raw.toLowerCase();
+  }
+  function sortBy(table, column, th) {
+    var type = th.getAttribute("data-type") || "text";
+    var current = th.getAttribute("aria-sort");
+    var dir = current ? (current === "ascending" ? "descending" : "ascending")
+                      : (type === "num" && th.getAttribute("data-first") !== "asc" ? "descending" : "ascending");
+    var heads = table.tHead.rows[0].cells;
+    for (var i = 0; i < heads.length; i++) { heads[i].removeAttribute("aria-sort"); }
+    th.setAttribute("aria-sort", dir);
+    for (var b = 0; b < table.tBodies.length; b++) {
+      var body = table.tBodies[b];
+      var rows = Array.prototype.slice.call(body.rows).map(function (row, index) { return [row, index]; });
+      rows.sort(function (p, q) {
+        var a = key(p[0].cells[column], type), c = key(q[0].cells[column], type);
+        if (a === null && c === null) { return p[1] - q[1]; }
+        if (a === null) { return 1; }
+        if (c === null) { return -1; }
+        var order = a < c ? -1 : (a > c ? 1 : 0);
+        if (dir === "descending") { order = -order; }
+        return order || p[1] - q[1];
+      });
+      rows.forEach(function (pair) { body.appendChild(pair[0]); });
+    }
+  }
+  var tables = document.querySelectorAll("table.sortable");
+  Array.prototype.forEach.call(tables, function (table) {
+    Array.prototype.forEach.call(table.tHead.rows[0].cells, function (th, column) {
+      th.tabIndex = 0;
+      th.addEventListener("click", function () { sortBy(table, column, th); });
+      th.addEventListener("keydown", function (event) {
+        if (event.key === "Enter" || event.key === " ") { event.preventDefault(); sortBy(table, column, th); }
+      });
+    });
+  });
+})();
+"""
+
+
+def _script_hash(script: str) -> str:
+    return base64.b64encode(hashlib.sha256(script.encode()).digest()).decode()
+
+
+def anchor(*parts: str) -> str:
+    """An HTML id from dataset/split names (already restricted to ``[a-z0-9_.-]``)."""
+    return "-".join(part.replace(".", "_") for part in parts)
+
+
+def _num(value: float | None) -> str:
+    return "" if value is None else f"{value:.6g}"
+
+
+def _colors(view: BoardView) -> dict[str, str]:
+    return {entry.id: PALETTE[index % len(PALETTE)] for index, entry in enumerate(view.board.entries)}
+
+
+def _badges(entry: Entry, stale: list[str] | None = None) -> str:
+    out = []
+    if entry.is_reported:
+        out.append('<span class="badge reported" title="published number, not re-scored">reported</span>')
+    if entry.meta.get("baseline"):
+        out.append('<span class="badge baseline">baseline</span>')
+    if stale:
+        out.append(f'<span class="badge stale" title="{h("; ".join(stale))}">stale</span>')
+    return "".join(out)
+
+
+def _value_cell(
+    value: float | None, reported: bool, bold: bool, underline: bool, ci: tuple[float, float] | None
+) -> str:
+    classes = [c for c, on in (("best", bold), ("tied", underline)) if on]
+    attr = f' class="{" ".join(classes)}"' if classes else ""
+    text = f"<span{attr}>{format_value(value, reported)}</span>"
+    return f'<td data-sort="{_num(value)}">{text}</td>'
+
+
+def _ci_cell(ci: tuple[float, float] | None, reported: bool) -> str:
+    if reported or ci is None:
+        title = "reported numbers get no confidence interval" if reported else ""
+        return f'<td class="ci" data-sort="" title="{title}">—</td>'
+    return f'<td class="ci" data-sort="{ci[1] - ci[0]:.6g}">[{ci[0]:.2f}, {ci[1]:.2f}]</td>'
+
+
+def _split_table(table: SplitTable) -> str:
+    heads = [
+        ('<th data-type="num" data-first="asc" title="statistically tied methods share a rank">Rank</th>'),
+        '<th data-type="text" class="text">Method</th>',
+        '<th data-type="num">Acc@0.5</th>',
+        '<th data-type="num" data-first="asc" title="width of the 95 % bootstrap CI">95 % CI</th>',
+        *(f'<th data-type="num">{h(METRIC_LABELS[m])}</th>' for m in METRICS[1:]),
+        '<th data-type="num">n</th>',
+        '<th data-type="num" data-first="asc" title="null boxes and other failures counted by the scorer">Failures</th>',
+        '<th data-type="text" class="text">Rule</th>',
+        '<th data-type="text" class="text">Kind</th>',
+    ]
+    out = [
+        f'<div class="scroll"><table class="board sortable" id="{anchor("t", table.dataset, table.split)}">',
+        f"<thead><tr>{''.join(heads)}</tr></thead>",
+    ]
+    for block, rows in (("rescored", table.rescored), ("reported", table.reported)):
+        if not rows:
+            continue
+        out.append(f'<tbody class="{block}">')
+        for row in rows:
+            out.append(_split_row(row))
+        out.append("</tbody>")
+    out.append("</table></div>")
+    return "\n".join(out)
+
+
+def _split_row(row: Row) -> str:
+    entry = row.entry
+    rank = "" if row.rank is None else str(row.rank)
+    kind = "reported" if row.reported else "re-scored"
+    if row.reported and row.source:
+        kind += f" ({row.source})"
+    if row.note:
+        kind += f"; {row.note}"
+    cells = [
+        f'<td data-sort="{rank}">{rank or "—"}</td>',
+        f'<td class="text" data-sort="{h(entry.name.lower())}"><a href="#{anchor("e", entry.id)}">{h(entry.name)}</a>'
+        f"{_badges(entry, row.stale)}</td>",
+        _value_cell(row.value, row.reported, row.bold, row.underline, row.ci),
+        _ci_cell(row.ci, row.reported),
+    ]
+    for metric in METRICS[1:]:
+        value = row.metrics.get(metric)
+        cells.append(f'<td data-sort="{_num(value)}">{format_value(value, row.reported)}</td>')
+    cells.append(f'<td data-sort="{row.n if row.n is not None else ""}">{row.n if row.n is not None else "—"}</td>')
+    failures = "" if row.failures is None else str(row.failures)
+    cells.append(f'<td data-sort="{failures}">{failures or "—"}</td>')
+    cells.append(f'<td class="text rule">{h(short_rule(row.rule))}</td>')
+    cells.append(f'<td class="text kind">{h(kind)}</td>')
+    return f'<tr data-entry="{h(entry.id)}">{"".join(cells)}</tr>'
+
+
+def _axis(x0: float, x1: float, y0: float, y1: float, lo: float, hi: float) -> list[str]:
+    out = [f'<line class="axis" x1="{x0}" y1="{y1}" x2="{x1}" y2="{y1}"/>']
+    step = 10 if hi - lo <= 60 else 20
+    tick = int(lo // step * step)
+    while tick <= hi + 1e-9:
+        x = x0 + (tick - lo) / (hi - lo) * (x1 - x0)
+        out.append(f'<line class="axis" x1="{x:.1f}" y1="{y0}" x2="{x:.1f}" y2="{y1}" stroke-dasharray="2,3"/>')
+        out.append(f'<text class="tick" x="{x:.1f}" y="{y1 + 14}" text-anchor="middle">{tick}</text>')
+        tick += step
+    return out
+
+
+def _point(x: float, y: float, color: str, reported: bool) -> str:
+    if reported:  # hollow diamond: a published number, no interval
+        return (
+            f'<path d="M{x:.1f},{y - 5:.1f} L{x + 5:.1f},{y:.1f} L{x:.1f},{y + 5:.1f} L{x - 5:.1f},{y:.1f} Z" '
+            f'fill="#fff" stroke="{color}" stroke-width="1.6"/>'
+        )
+    return f'<circle cx="{x:.1f}" cy="{y:.1f}" r="4.5" fill="{color}"/>'
+
+
+def _ci_line(x0: float, scale: float, lo_v: float, ci: tuple[float, float], y: float, color: str) -> str:
+    a, b = x0 + (ci[0] - lo_v) * scale, x0 + (ci[1] - lo_v) * scale
+    return (
+        f'<line x1="{a:.1f}" y1="{y:.1f}" x2="{b:.1f}" y2="{y:.1f}" stroke="{color}" stroke-width="2"/>'
+        f'<line x1="{a:.1f}" y1="{y - 4:.1f}" x2="{a:.1f}" y2="{y + 4:.1f}" stroke="{color}" stroke-width="1.5"/>'
+        f'<line x1="{b:.1f}" y1="{y - 4:.1f}" x2="{b:.1f}" y2="{y + 4:.1f}" stroke="{color}" stroke-width="1.5"/>'
+    )
+
+
+def _split_chart(table: SplitTable, colors: dict[str, str]) -> str:
+    rows = [r for r in table.rows if r.value is not None]
+    if not rows:
+        return ""
+    label_w, plot_w, row_h, top = 260, 560, 24, 10
+    x0, x1 = label_w + 10, label_w + 10 + plot_w
+    height = top + row_h * len(rows) + 30
+    scale = plot_w / 100.0
+    title = f"Acc@0.5 with 95 % CI, {table.dataset} {table.split}"
+    out = [
+        f'<svg role="img" aria-label="{h(title)}" viewBox="0 0 {x1 + 20} {height}" width="{x1 + 20}" height="{height}">',
+        f"<title>{h(title)}</title>",
+    ]
+    out += _axis(x0, x1, top, top + row_h * len(rows), 0, 100)
+    for index, row in enumerate(rows):
+        y = top + row_h * index + row_h / 2
+        color = colors.get(row.entry.id, PALETTE[0])
+        label = row.entry.name + (" (reported)" if row.reported else "")
+        if len(label) > 40:
+            label = label[:39] + "…"
+        value_text = format_value(row.value, row.reported)
+        detail = value_text if row.ci is None else f"{value_text} [{row.ci[0]:.2f}, {row.ci[1]:.2f}]"
+        out.append(f"<g><title>{h(row.entry.name)}: {h(detail)}</title>")
+        out.append(f'<text x="{label_w}" y="{y + 4:.1f}" text-anchor="end">{h(label)}</text>')
+        if row.ci is not None:
+            out.append(_ci_line(x0, scale, 0, row.ci, y, color))
+        out.append(_point(x0 + (row.value or 0) * scale, y, color, row.reported))
+        out.append("</g>")
+    out.append("</svg>")
+    return "\n".join(out)
+
+
+def _breakdown_table(item: Breakdown) -> str:
+    heads = ['<th data-type="text" class="text">Method</th>']
+    for bucket in item.buckets:
+        heads.append(
+            f'<th data-type="num" title="n = {item.bucket_n[bucket]}">{h(bucket)}<br>'
+            f'<span class="ci">n={item.bucket_n[bucket]}</span></th>'
+        )
+    out = [
+        f'<div class="scroll"><table class="breakdown sortable" id="{anchor("b", item.dataset, item.split, item.dimension)}">',
+        f"<thead><tr>{''.join(heads)}</tr></thead><tbody>",
+    ]
+    for entry, cells in item.rows:
+        parts = [f'<td class="text" data-sort="{h(entry.name.lower())}">{h(entry.name)}</td>']
+        for bucket in item.buckets:
+            cell = cells[bucket]
+            classes = [c for c, on in (("best", cell.bold), ("tied", cell.underline)) if on]
+            attr = f' class="{" ".join(classes)}"' if classes else ""
+            text = format_value(cell.value)
+            if cell.small_n and cell.value is not None:
+                text += '<span class="small" title="few samples: read with care">*</span>'
+            title = "" if cell.ci is None else f' title="95 % CI [{cell.ci[0]:.2f}, {cell.ci[1]:.2f}], n={cell.n}"'
+            parts.append(f'<td data-sort="{_num(cell.value)}"{title}><span{attr}>{text}</span></td>')
+        out.append(f"<tr>{''.join(parts)}</tr>")
+    out.append("</tbody></table></div>")
+    return "\n".join(out)
+
+
+def _breakdown_chart(item: Breakdown, colors: dict[str, str]) -> str:
+    if not item.rows:
+        return ""
+    label_w, plot_w, row_h, group_gap, top = 260, 560, 14, 12, 10
+    x0, x1 = label_w + 10, label_w + 10 + plot_w
+    methods = len(item.rows)
+    group_h = methods * row_h + group_gap
+    height = top + group_h * len(item.buckets) + 30 + 18 * methods
+    scale = plot_w / 100.0
+    title = (
+        f"Acc@0.5 with 95 % CI per {DIMENSION_LABELS.get(item.dimension, item.dimension)}, {item.dataset} {item.split}"
+    )
+    out = [
+        f'<svg role="img" aria-label="{h(title)}" viewBox="0 0 {x1 + 20} {height}" width="{x1 + 20}" height="{height}">',
+        f"<title>{h(title)}</title>",
+    ]
+    plot_bottom = top + group_h * len(item.buckets)
+    out += _axis(x0, x1, top, plot_bottom, 0, 100)
+    for g, bucket in enumerate(item.buckets):
+        y_group = top + g * group_h
+        centre = y_group + methods * row_h / 2
+        out.append(
+            f'<text x="{label_w}" y="{centre + 4:.1f}" text-anchor="end">{h(bucket)} (n={item.bucket_n[bucket]})</text>'
+        )
+        for m, (entry, cells) in enumerate(item.rows):
+            cell = cells[bucket]
+            if cell.value is None:
+                continue
+            y = y_group + m * row_h + row_h / 2
+            color = colors.get(entry.id, PALETTE[0])
+            ci = "" if cell.ci is None else f" [{cell.ci[0]:.2f}, {cell.ci[1]:.2f}]"
+            out.append(f"<g><title>{h(entry.name)}, {h(bucket)}: {format_value(cell.value)}{ci}</title>")
+            if cell.ci is not None:
+                out.append(_ci_line(x0, scale, 0, cell.ci, y, color))
+            out.append(_point(x0 + cell.value * scale, y, color, False))
+            out.append("</g>")
+    for m, (entry, _) in enumerate(item.rows):  # legend
+        y = plot_bottom + 34 + 18 * m
+        color = colors.get(entry.id, PALETTE[0])
+        out.append(f'<circle cx="{x0 + 6}" cy="{y - 4}" r="4.5" fill="{color}"/>')
+        out.append(f'<text x="{x0 + 16}" y="{y}">{h(entry.name)}</text>')
+    out.append("</svg>")
+    return "\n".join(out)
+
+
+def _link(label: str, url: object) -> str:
+    if not url:
+        return ""
+    safe = safe_url(url)
+    if safe is None:
+        return f"<dt>{label}</dt><dd>{h(url)}</dd>"
+    return f'<dt>{label}</dt><dd><a href="{h(safe)}" rel="noopener noreferrer">{h(safe)}</a></dd>'
+
+
+def _entry_card(entry: Entry, stale: list[str]) -> str:
+    meta = entry.meta
+    classes = "card reported" if entry.is_reported else "card"
+    out = [
+        f'<article class="{classes}" id="{anchor("e", entry.id)}">',
+        f"<h4>{h(entry.name)}{_badges(entry, stale)}</h4>",
+    ]
+    if meta.get("description"):
+        out.append(f"<p>{h(meta['description'])}</p>")
+    out.append("<dl>")
+    for key, label in (("authors", "Authors"), ("team", "Team"), ("date", "Date")):
+        if meta.get(key):
+            out.append(f"<dt>{label}</dt><dd>{h(meta[key])}</dd>")
+    out.append(_link("Paper", meta.get("paper_url")))
+    out.append(_link("Code", meta.get("code_url")))
+    for role, model in sorted((meta.get("models") or {}).items()):
+        out.append(f"<dt>Model ({h(role)})</dt><dd>{h(model)}</dd>")
+    if meta.get("method_version"):
+        out.append(f"<dt>Version</dt><dd>{h(meta['method_version'])}</dd>")
+    if entry.is_reported:
+        for item in entry.reported:
+            source = f" — {item.source}" if item.source else ""
+            note = f" ({item.note})" if item.note else ""
+            out.append(
+                f"<dt>{h(item.dataset)} {h(item.split)}</dt><dd>{h(METRIC_LABELS.get(item.metric, item.metric))} "
+                f"{format_value(item.value, True)} ({h(short_rule(item.rule))}){h(source)}{h(note)}</dd>"
+            )
+    else:
+        info = meta.get("predictions") or {}
+        out.append(
+            f"<dt>Predictions</dt><dd><code>{h(info.get('file', ''))}</code> sha256 "
+            f"<code>{h(str(info.get('sha256', ''))[:16])}…</code></dd>"
+        )
+        for (dataset, split), result in sorted(entry.results.items()):
+            prov = result.get("provenance") or {}
+            out.append(
+                f"<dt>{h(dataset)} {h(split)}</dt><dd>scorer {h(prov.get('scorer_version', '?'))}, taxonomy "
+                f"{h(result.get('taxonomy_version', '?'))}, data <code>{h(str(prov.get('data_sha256', ''))[:16])}…</code></dd>"
+            )
+    if stale:
+        out.append(f'<dt>Stale</dt><dd class="small">{h("; ".join(stale))}</dd>')
+    out.append("</dl></article>")
+    return "\n".join(out)
+
+
+def _legend(view: BoardView) -> str:
+    return (
+        '<p class="legend"><b>Bold</b>: best re-scored value; <span class="tied">underlined</span>: not significantly '
+        "worse than it (paired bootstrap over the same samples, Holm-corrected, 95 %). Methods with the same rank are "
+        "statistically tied with each other. Rows on a yellow ground are <b>reported</b>: numbers as published, not "
+        "re-scored from predictions, so they have no confidence interval, rank or significance test, and they may use "
+        "another rule than the re-scored rows (see the Rule column); "
+        "bold in their block marks the best reported value. * marks buckets with few samples.</p>"
+    )
+
+
+def render_html(view: BoardView, versions: dict[str, str]) -> str:
+    """The whole page as a string."""
+    board = view.board
+    config = board.config
+    colors = _colors(view)
+    stale_by_entry: dict[str, list[str]] = {}
+    for table in view.splits.values():
+        for row in table.rows:
+            if row.stale:
+                stale_by_entry[row.entry.id] = row.stale
+    csp = (
+        "default-src 'none'; style-src 'unsafe-inline'; img-src data:; "
+        f"script-src 'sha256-{_script_hash(SCRIPT)}'; base-uri 'none'; form-action 'none'"
+    )
+    body: list[str] = [
+        "<!DOCTYPE html>",
+        '<html lang="en"><head><meta charset="utf-8">',
+        f'<meta http-equiv="Content-Security-Policy" content="{csp}">',
+        '<meta name="viewport" content="width=device-width, initial-scale=1">',
+        '<link rel="icon" href="data:,">',
+        f"<title>{h(config.title)}</title>",
+        f"<style>{CSS}</style></head><body><main>",
+        f"<header><h1>{h(config.title)}</h1>",
+    ]
+    if config.description:
+        body.append(f'<p class="lead">{h(config.description)}</p>')
+    rescore_rule = "official: IoU > 0.5" if config.rule == "official" else "paper: IoU >= 0.5"
+    body.append(
+        f'<p class="meta">Re-scored entries: llmrg-data {h(versions.get("toolkit_version", "?"))}, scorer '
+        f"{h(versions.get('scorer_version', '?'))}, taxonomy {h(versions.get('taxonomy_version', '?'))}, rule "
+        f"{h(rescore_rule)}, {config.n_boot} bootstrap resamples (seed {config.seed}). "
+        f"{sum(1 for e in board.entries if not e.is_reported)} re-scored and "
+        f"{sum(1 for e in board.entries if e.is_reported)} reported entries.</p></header>"
+    )
+    if view.stale:
+        body.append(
+            '<section class="warnings" id="stale"><b>Stale results</b> (run <code>llmrg-data leaderboard '
+            "rescore</code>):<ul>"
+        )
+        body.extend(f"<li>{h(line)}</li>" for line in view.stale)
+        body.append("</ul></section>")
+    links = [f'<a href="#{anchor("s", d, s)}">{h(d)} {h(s)}</a>' for d, s in view.splits]
+    links.append('<a href="#entries">entries</a>')
+    body.append(f"<nav>{' '.join(links)}</nav>")
+    if not view.splits:
+        body.append("<p>This board has no entries yet.</p>")
+    body.append(_legend(view))
+    for dataset in board.datasets():
+        body.append(f"<h2>{h(dataset)}</h2>")
+        for (ds, split), table in view.splits.items():
+            if ds != dataset:
+                continue
+            body.append(f'<section id="{anchor("s", ds, split)}"><h3>{h(ds)} · {h(split)}</h3>')
+            body.extend(f'<p class="small">{h(note)}</p>' for note in table.notes)
+            body.append(_split_table(table))
+            body.append(_split_chart(table, colors))
+            for dimension in ("expression_type", "category"):
+                item = view.breakdowns.get((ds, split, dimension))
+                if item is None:
+                    continue
+                label = DIMENSION_LABELS.get(dimension, dimension)
+                note = "" if item.significance else " (underline needs per-bucket paired comparisons: none stored)"
+                body.append(f"<h4>Acc@0.5 by {h(label)}</h4>")
+                if table.reported:
+                    body.append(
+                        f'<p class="small">Re-scored entries only: reported rows have no breakdown.{h(note)}</p>'
+                    )
+                body.append(_breakdown_table(item))
+                if dimension == "expression_type":
+                    body.append(_breakdown_chart(item, colors))
+            body.append("</section>")
+    body.append('<h2 id="entries">Entries</h2><div class="entries">')
+    body.extend(_entry_card(entry, stale_by_entry.get(entry.id, [])) for entry in _entry_order(view))
+    body.append("</div>")
+    body.append(f"</main><script>{SCRIPT}</script></body></html>")
+    return "\n".join(body) + "\n"
+
+
+def _entry_order(view: BoardView) -> Iterable[Entry]:
+    return sorted(view.board.entries, key=lambda e: (e.is_reported, e.name.lower(), e.id))

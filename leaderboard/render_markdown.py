@@ -1,0 +1,107 @@
+"""GitHub-flavoured Markdown tables for READMEs.
+
+    text = render_markdown(view, versions)
+
+Per dataset a method x split table, then per split the full table (rank, Acc@0.5 with its 95 % CI,
+n, rule) and the breakdown by expression type. **Bold** is the best re-scored value, <ins>underlined</ins>
+values are not significantly worse; reported rows follow in their own block, marked "reported" and
+with their rule, never with a CI or a rank. Every entry text goes through :func:`markdown_text`.
+"""
+
+from __future__ import annotations
+
+from leaderboard.escape import markdown_text as md
+from leaderboard.tables import DIMENSION_LABELS, BoardView, Cell, format_value, short_rule
+
+
+def _cell(cell: Cell | None, with_ci: bool = False) -> str:
+    if cell is None or cell.value is None:
+        return "–"
+    text = format_value(cell.value, cell.reported)
+    if cell.underline:
+        text = f"<ins>{text}</ins>"
+    if cell.bold:
+        text = f"**{text}**"
+    if with_ci and cell.ci is not None:
+        text += f" [{cell.ci[0]:.2f}, {cell.ci[1]:.2f}]"
+    return text
+
+
+def _table(header: list[str], rows: list[list[str]], align: list[str]) -> list[str]:
+    marks = {"l": ":---", "r": "---:", "c": ":---:"}
+    out = ["| " + " | ".join(header) + " |", "| " + " | ".join(marks[a] for a in align) + " |"]
+    out.extend("| " + " | ".join(row) + " |" for row in rows)
+    return out
+
+
+def render_markdown(view: BoardView, versions: dict[str, str]) -> str:
+    """Every table of the board as one Markdown document."""
+    board = view.board
+    lines = [f"# {md(board.config.title)}", ""]
+    if board.config.description:
+        lines += [md(board.config.description), ""]
+    lines += [
+        f"Re-scored with llmrg-data {md(versions.get('toolkit_version', '?'))} (scorer "
+        f"{md(versions.get('scorer_version', '?'))}, taxonomy {md(versions.get('taxonomy_version', '?'))}). "
+        "Acc@0.5 in %. **Bold**: best re-scored value; <ins>underlined</ins>: not significantly worse "
+        "(paired bootstrap, Holm-corrected, 95 %); equal ranks are statistically tied. "
+        "*Reported* rows are published numbers, not re-scored: no CI, rank or test, and their rule may differ.",
+        "",
+    ]
+    if view.stale:
+        lines += ["> **Stale results** (run `llmrg-data leaderboard rescore`):", ">"]
+        lines += [f"> - {md(line)}" for line in view.stale]
+        lines.append("")
+    for dataset in board.datasets():
+        table = view.method_tables[dataset]
+        lines += [f"## {md(dataset)}", ""]
+        rows = []
+        for row in table.rows:
+            name = md(row.entry.name) + (" *(reported)*" if row.reported else "")
+            rule = "; ".join(md(short_rule(r)) for r in row.rules)
+            rows.append([name, *(_cell(row.cells.get(s)) for s in table.splits), rule])
+        lines += _table(["Method", *(md(s) for s in table.splits), "Rule"], rows, ["l", *"r" * len(table.splits), "l"])
+        lines.append("")
+        for (ds, split), split_table in view.splits.items():
+            if ds != dataset:
+                continue
+            lines += [f"### {md(ds)} {md(split)}", ""]
+            rows = []
+            for row in split_table.rows:
+                cell = Cell(row.value, row.ci, row.n, bold=row.bold, underline=row.underline, reported=row.reported)
+                kind = "reported" + (f" ({md(row.source)})" if row.source else "") if row.reported else "re-scored"
+                if row.stale:
+                    kind += " (stale)"
+                rank = str(row.rank) if row.rank is not None else "–"
+                rows.append(
+                    [
+                        rank,
+                        md(row.entry.name),
+                        _cell(cell),
+                        "–" if row.ci is None else f"[{row.ci[0]:.2f}, {row.ci[1]:.2f}]",
+                        "–" if row.n is None else str(row.n),
+                        md(short_rule(row.rule)),
+                        kind,
+                    ]
+                )
+            lines += _table(
+                ["Rank", "Method", "Acc@0.5", "95 % CI", "n", "Rule", "Kind"], rows, ["r", "l", "r", "r", "r", "l", "l"]
+            )
+            lines.append("")
+            item = view.breakdowns.get((ds, split, "expression_type"))
+            if item is not None and item.rows:
+                label = DIMENSION_LABELS["expression_type"]
+                lines += [f"Acc@0.5 by {label} ({md(ds)} {md(split)}, re-scored entries):", ""]
+                rows = []
+                for entry, cells in item.rows:
+                    rows.append(
+                        [md(entry.name)]
+                        + [
+                            _cell(cells[b]) + ("\\*" if cells[b].small_n and cells[b].value is not None else "")
+                            for b in item.buckets
+                        ]
+                    )
+                header = ["Method", *(f"{md(b)} (n={item.bucket_n[b]})" for b in item.buckets)]
+                lines += _table(header, rows, ["l", *"r" * len(item.buckets)])
+                lines.append("")
+    return "\n".join(lines).rstrip() + "\n"

@@ -1,0 +1,117 @@
+"""Build every output of a board: the HTML page, the LaTeX tables, the Markdown tables.
+
+    index = build_site("board", "site")          # site/index.html (the page, self-contained)
+    result = build("board", "site")              # BuildResult: paths of every file and the stale lines
+
+Files written (atomically) into the output folder::
+
+    index.html              the leaderboard page (inline CSS/JS/SVG, no network, works from file://)
+    tables.tex              booktabs tables to \\input into a paper (needs \\usepackage{booktabs})
+    tables-standalone.tex   the same tables in a document that pdflatex compiles as is
+    leaderboard.md          Markdown tables for a README
+    leaderboard.json        the numbers of every table, for scripts
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from leaderboard.board import Board, load_board
+from leaderboard.render_html import render_html
+from leaderboard.render_latex import latex_document, render_latex
+from leaderboard.render_markdown import render_markdown
+from leaderboard.tables import BoardView, board_view
+from llmrg_data.errors import InputError
+from llmrg_data.fileio import write_json_atomic, write_text_atomic
+
+
+@dataclass
+class BuildResult:
+    """What :func:`build` wrote and what it found stale."""
+
+    index: Path
+    files: dict[str, Path]
+    stale: list[str] = field(default_factory=list)
+    entries: int = 0
+    reported: int = 0
+
+
+def view_of(board: Board) -> tuple[BoardView, dict[str, str]]:
+    """The board's tables and the installed versions (stale results flagged)."""
+    from leaderboard.registry import find_stale
+    from leaderboard.scorer import current_versions
+
+    by_entry, lines = find_stale(board)
+    return board_view(board, by_entry, lines), current_versions()
+
+
+def summary_json(view: BoardView, versions: dict[str, str]) -> dict[str, Any]:
+    """The numbers behind every table, JSON-ready."""
+    splits = []
+    for (dataset, split), table in view.splits.items():
+        rows = []
+        for row in table.rows:
+            rows.append(
+                {
+                    "id": row.entry.id,
+                    "name": row.entry.name,
+                    "kind": row.entry.kind,
+                    "rank": row.rank,
+                    "acc@0.5": row.value,
+                    "ci95": None if row.ci is None else list(row.ci),
+                    "n": row.n,
+                    "rule": row.rule,
+                    "best": row.bold,
+                    "tied_with_best": row.underline,
+                    "stale": row.stale,
+                }
+            )
+        splits.append({"dataset": dataset, "split": split, "compared": table.compared, "rows": rows})
+    return {
+        "title": view.board.config.title,
+        "versions": versions,
+        "rule": view.board.config.rule,
+        "stale": view.stale,
+        "splits": splits,
+        "note": "acc@0.5 and ci95 in percent; reported rows are published numbers (no CI, rank or test)",
+    }
+
+
+def build(board_dir: str | Path, out_dir: str | Path, fail_on_stale: bool = False) -> BuildResult:
+    """Render the board into ``out_dir``; with ``fail_on_stale`` a stale result is an :class:`InputError`."""
+    board = load_board(board_dir)
+    view, versions = view_of(board)
+    if fail_on_stale and view.stale:
+        raise InputError(board.path, f"{len(view.stale)} stale result(s), first: {view.stale[0]} (run rescore)")
+    out = Path(out_dir)
+    if out.exists() and not out.is_dir():
+        raise InputError(out, "is not a folder")
+    html = render_html(view, versions)
+    latex = render_latex(view, versions)
+    markdown = render_markdown(view, versions)
+    files = {
+        "index.html": out / "index.html",
+        "tables.tex": out / "tables.tex",
+        "tables-standalone.tex": out / "tables-standalone.tex",
+        "leaderboard.md": out / "leaderboard.md",
+        "leaderboard.json": out / "leaderboard.json",
+    }
+    write_text_atomic(files["tables.tex"], latex)
+    write_text_atomic(files["tables-standalone.tex"], latex_document(latex))
+    write_text_atomic(files["leaderboard.md"], markdown)
+    write_json_atomic(files["leaderboard.json"], summary_json(view, versions))
+    write_text_atomic(files["index.html"], html)
+    return BuildResult(
+        index=files["index.html"],
+        files=files,
+        stale=view.stale,
+        entries=sum(1 for e in board.entries if not e.is_reported),
+        reported=sum(1 for e in board.entries if e.is_reported),
+    )
+
+
+def build_site(board_dir: str | Path, out_dir: str | Path) -> Path:
+    """Build every output of the board into ``out_dir`` and return the path of ``index.html``."""
+    return build(board_dir, out_dir).index

@@ -1,0 +1,384 @@
+"""The numbers every renderer shows, computed once from a loaded board.
+
+    view = board_view(board, stale)           # BoardView: split tables, method x split tables, breakdowns
+    view.splits[("talk2car", "test")].rows    # re-scored rows (ranked, with CIs) then reported rows
+    view.method_tables["talk2car"]            # one row per method name, one column per split (for papers)
+    view.breakdowns[("talk2car", "test", "expression_type")]
+
+Values are percentages (the scorer's fractions x 100). Re-scored rows carry the 95 % CI, a rank
+from the scorer's paired comparisons (statistically tied rows share a rank), and the ``bold``
+(best re-scored value) and ``underline`` (not significantly worse than it) flags. Reported rows
+carry only the published value and its rule; they are never ranked, tested or given a CI, and
+they are marked apart in every output (bold marks the best reported value within their own block).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+from leaderboard.board import Board, Entry
+from leaderboard.ranking import rank_groups, tied_with
+
+METRICS = ("acc@0.5", "acc@0.25", "acc@0.75", "acc@[0.5:0.95]", "mean_iou")
+METRIC_LABELS = {
+    "acc@0.5": "Acc@0.5",
+    "acc@0.25": "Acc@0.25",
+    "acc@0.75": "Acc@0.75",
+    "acc@[0.5:0.95]": "Acc@[.5:.95]",
+    "mean_iou": "mIoU",
+}
+BREAKDOWN_DIMENSIONS = ("expression_type", "category")
+DIMENSION_LABELS = {
+    "expression_type": "expression type",
+    "category": "category",
+    "distance": "distance",
+    "size": "box size",
+    "length": "expression length",
+    "same_category_candidates": "same-category candidates",
+}
+
+
+def percent(value: Any) -> float | None:
+    """A scorer fraction as a percentage, ``None`` for missing values."""
+    return None if value is None else 100.0 * float(value)
+
+
+def format_value(value: float | None, reported: bool = False) -> str:
+    """Two decimals for re-scored values; reported values as published (71.0, 38.7, 33.71: no invented digits)."""
+    if value is None:
+        return "—"
+    if reported:
+        text = repr(round(float(value), 4))
+        return text if "." in text or "e" in text else text + ".0"
+    return f"{value:.2f}"
+
+
+def short_rule(rule: str) -> str:
+    """``official: IoU > 0.5`` -> ``IoU > 0.5``; any other text unchanged."""
+    return rule.split(":", 1)[1].strip() if ":" in rule else rule
+
+
+@dataclass
+class Row:
+    """One method in one split's table."""
+
+    entry: Entry
+    reported: bool
+    value: float | None  # Acc@0.5 in percent
+    ci: tuple[float, float] | None = None
+    metrics: dict[str, float | None] = field(default_factory=dict)
+    n: int | None = None
+    rule: str = ""
+    rank: int | None = None
+    bold: bool = False
+    underline: bool = False
+    failures: int | None = None
+    source: str = ""
+    note: str = ""
+    stale: list[str] = field(default_factory=list)
+
+
+@dataclass
+class SplitTable:
+    """The table of one dataset and split: re-scored rows by rank, then reported rows."""
+
+    dataset: str
+    split: str
+    rows: list[Row]
+    compared: bool  # whether paired comparisons exist for the re-scored rows
+    notes: list[str] = field(default_factory=list)
+
+    @property
+    def rescored(self) -> list[Row]:
+        """The re-scored rows."""
+        return [r for r in self.rows if not r.reported]
+
+    @property
+    def reported(self) -> list[Row]:
+        """The reported rows."""
+        return [r for r in self.rows if r.reported]
+
+
+@dataclass
+class Cell:
+    """One value of a breakdown or method table."""
+
+    value: float | None
+    ci: tuple[float, float] | None = None
+    n: int | None = None
+    small_n: bool = False
+    bold: bool = False
+    underline: bool = False
+    reported: bool = False
+    rule: str = ""
+
+
+@dataclass
+class MethodRow:
+    """One method across the splits of a dataset (the papers' "Method | val | test" table)."""
+
+    entry: Entry
+    reported: bool
+    cells: dict[str, Cell]
+
+    @property
+    def rules(self) -> list[str]:
+        """The distinct rules of this row's values."""
+        return list(dict.fromkeys(c.rule for c in self.cells.values() if c.rule))
+
+
+@dataclass
+class MethodTable:
+    """Methods x splits for one dataset."""
+
+    dataset: str
+    splits: list[str]
+    rows: list[MethodRow]
+
+
+@dataclass
+class Breakdown:
+    """Acc@0.5 of each re-scored method per bucket of one dimension (e.g. expression type)."""
+
+    dataset: str
+    split: str
+    dimension: str
+    buckets: list[str]
+    bucket_n: dict[str, int]
+    rows: list[tuple[Entry, dict[str, Cell]]]
+    significance: bool  # whether underline comes from per-bucket paired comparisons
+
+
+@dataclass
+class BoardView:
+    """Everything a renderer needs."""
+
+    board: Board
+    splits: dict[tuple[str, str], SplitTable]
+    method_tables: dict[str, MethodTable]
+    breakdowns: dict[tuple[str, str, str], Breakdown]
+    stale: list[str]
+
+
+def _ci(result: dict[str, Any], metric: str = "acc@0.5") -> tuple[float, float] | None:
+    interval = (result.get("ci95") or {}).get(metric)
+    if not interval or len(interval) != 2 or interval[0] is None:
+        return None
+    return (100.0 * float(interval[0]), 100.0 * float(interval[1]))
+
+
+def _failures(result: dict[str, Any]) -> int | None:
+    failures = result.get("failures")
+    if not isinstance(failures, dict):
+        return None
+    counts = [v for v in failures.values() if isinstance(v, int) and not isinstance(v, bool)]
+    return sum(counts) if counts else 0
+
+
+def _mark_best(cells: list[Cell]) -> Cell | None:
+    present = [c for c in cells if c.value is not None]
+    if not present:
+        return None
+    best_value = max(c.value for c in present if c.value is not None)
+    best = None
+    for cell in present:
+        if cell.value == best_value:
+            cell.bold = True
+            best = best or cell
+    return best
+
+
+def split_table(board: Board, dataset: str, split: str, stale: dict[str, list[str]]) -> SplitTable:
+    """The rows of one dataset/split: ranks and flags from the stored paired comparison."""
+    rescored: list[Row] = []
+    reported: list[Row] = []
+    for entry in board.entries:
+        if entry.is_reported:
+            result = entry.reported_for(dataset, split)
+            if result is None:
+                continue
+            metrics: dict[str, float | None] = {}
+            for item in entry.reported:
+                if (item.dataset, item.split) == (dataset, split):
+                    metrics[item.metric] = item.value
+            reported.append(
+                Row(
+                    entry=entry,
+                    reported=True,
+                    value=result.value,
+                    metrics=metrics,
+                    rule=result.rule,
+                    source=result.source,
+                    note=result.note,
+                )
+            )
+            continue
+        result = entry.results.get((dataset, split))
+        if result is None:
+            continue
+        rescored.append(
+            Row(
+                entry=entry,
+                reported=False,
+                value=percent(result.get("acc@0.5")),
+                ci=_ci(result),
+                metrics={m: percent(result.get(m)) if m != "mean_iou" else percent(result.get(m)) for m in METRICS},
+                n=result.get("n"),
+                rule=str(result.get("rule", "")),
+                failures=_failures(result),
+                stale=stale.get(entry.id, []),
+            )
+        )
+    rescored.sort(key=lambda r: (-(r.value or 0.0), r.entry.name.lower(), r.entry.id))
+    reported.sort(key=lambda r: (-(r.value or 0.0), r.entry.name.lower(), r.entry.id))
+    notes: list[str] = []
+    comparison = board.comparisons.get((dataset, split))
+    pairs = (comparison or {}).get("comparison", {}).get("pairs", []) if comparison else []
+    compared = False
+    if len(rescored) == 1:
+        rescored[0].rank = 1
+    elif len(rescored) > 1:
+        accuracy = {r.entry.id: r.value or 0.0 for r in rescored}
+        ids = set(accuracy)
+        known = {p.get("a") for p in pairs} | {p.get("b") for p in pairs}
+        if comparison and ids <= known:
+            ranks = rank_groups(accuracy, pairs)
+            for row in rescored:
+                row.rank = ranks[row.entry.id]
+            compared = True
+        else:
+            notes.append("no paired comparison stored for these entries: ranks by accuracy only (run rescore)")
+            for index, row in enumerate(rescored):
+                row.rank = index + 1
+    # Re-scored block: best in bold, the rows tied with it (paired test) underlined.
+    best = _mark_best_rows(rescored)
+    if best is not None and compared:
+        tied = tied_with(best.entry.id, pairs)
+        for row in rescored:
+            if not row.bold and row.entry.id in tied:
+                row.underline = True
+    _mark_best_rows(reported)
+    return SplitTable(dataset, split, rescored + reported, compared, notes)
+
+
+def _mark_best_rows(rows: list[Row]) -> Row | None:
+    present = [r for r in rows if r.value is not None]
+    if not present:
+        return None
+    best_value = max(r.value for r in present if r.value is not None)
+    best = None
+    for row in present:
+        if row.value == best_value:
+            row.bold = True
+            best = best or row
+    return best
+
+
+def method_table(board: Board, dataset: str, tables: dict[tuple[str, str], SplitTable]) -> MethodTable:
+    """Methods x splits: each entry once, its Acc@0.5 per split, flags taken from the split tables."""
+    splits = [split for ds, split in board.splits() if ds == dataset]
+    rows: dict[str, MethodRow] = {}
+    order: list[str] = []
+    for split in splits:
+        for row in tables[(dataset, split)].rows:
+            if row.entry.id not in rows:
+                rows[row.entry.id] = MethodRow(row.entry, row.reported, {})
+                order.append(row.entry.id)
+            rows[row.entry.id].cells[split] = Cell(
+                value=row.value,
+                ci=row.ci,
+                n=row.n,
+                bold=row.bold,
+                underline=row.underline,
+                reported=row.reported,
+                rule=row.rule,
+            )
+    last = splits[-1] if splits else ""
+
+    def key(entry_id: str) -> tuple[int, float, str]:
+        row = rows[entry_id]
+        cell = row.cells.get(last)
+        # Re-scored block first, each block by the last split (test), rows without it after.
+        value = cell.value if cell is not None and cell.value is not None else -1.0
+        return (1 if row.reported else 0, -value, row.entry.name.lower())
+
+    return MethodTable(dataset, splits, [rows[i] for i in sorted(order, key=key)])
+
+
+def breakdown(board: Board, dataset: str, split: str, dimension: str) -> Breakdown | None:
+    """Acc@0.5 per bucket of ``dimension`` for the re-scored entries of a split (``None`` if none has it)."""
+    entries = [e for e in board.entries if not e.is_reported and (dataset, split) in e.results]
+    buckets: list[str] = []
+    bucket_n: dict[str, int] = {}
+    found = False
+    for entry in entries:
+        table = (entry.results[(dataset, split)].get("breakdowns") or {}).get(dimension)
+        if not isinstance(table, dict):
+            continue
+        found = True
+        for bucket, stats in table.items():
+            if bucket not in bucket_n:
+                buckets.append(bucket)
+                bucket_n[bucket] = int(stats.get("n") or 0)
+    if not found:
+        return None
+    buckets.sort(key=lambda b: (-bucket_n[b], b))
+    comparison = board.comparisons.get((dataset, split)) or {}
+    per_bucket = (comparison.get("breakdowns") or {}).get(dimension) or {}
+    rows: list[tuple[Entry, dict[str, Cell]]] = []
+    for entry in entries:
+        table = (entry.results[(dataset, split)].get("breakdowns") or {}).get(dimension) or {}
+        cells = {}
+        for bucket in buckets:
+            stats = table.get(bucket)
+            if not isinstance(stats, dict):
+                cells[bucket] = Cell(None)
+                continue
+            interval = stats.get("ci95")
+            ci = None
+            if interval and len(interval) == 2 and interval[0] is not None:
+                ci = (100.0 * interval[0], 100.0 * interval[1])
+            cells[bucket] = Cell(
+                value=percent(stats.get("acc@0.5")), ci=ci, n=stats.get("n"), small_n=bool(stats.get("small_n"))
+            )
+        rows.append((entry, cells))
+    significance = bool(per_bucket)
+    for bucket in buckets:
+        column = [cells[bucket] for _, cells in rows]
+        best = _mark_best(column)
+        pairs = (per_bucket.get(bucket) or {}).get("pairs") if significance else None
+        if best is None or not pairs:
+            continue
+        best_id = next(entry.id for entry, cells in rows if cells[bucket] is best)
+        tied = tied_with(best_id, pairs)
+        for entry, cells in rows:
+            if not cells[bucket].bold and entry.id in tied:
+                cells[bucket].underline = True
+    rows.sort(key=lambda item: (-(entry_value(item[0], dataset, split) or 0.0), item[0].name.lower()))
+    return Breakdown(dataset, split, dimension, buckets, bucket_n, rows, significance)
+
+
+def entry_value(entry: Entry, dataset: str, split: str) -> float | None:
+    """An entry's Acc@0.5 (percent) on a split, re-scored or reported."""
+    if entry.is_reported:
+        result = entry.reported_for(dataset, split)
+        return None if result is None else result.value
+    result = entry.results.get((dataset, split))
+    return None if result is None else percent(result.get("acc@0.5"))
+
+
+def board_view(
+    board: Board, stale: dict[str, list[str]] | None = None, stale_lines: list[str] | None = None
+) -> BoardView:
+    """Compute every table of ``board`` (``stale``: entry id -> reasons its results are out of date)."""
+    stale = stale or {}
+    tables = {pair: split_table(board, *pair, stale) for pair in board.splits()}
+    methods = {dataset: method_table(board, dataset, tables) for dataset in board.datasets()}
+    breakdowns: dict[tuple[str, str, str], Breakdown] = {}
+    for dataset, split in board.splits():
+        for dimension in BREAKDOWN_DIMENSIONS:
+            table = breakdown(board, dataset, split, dimension)
+            if table is not None:
+                breakdowns[(dataset, split, dimension)] = table
+    return BoardView(board, tables, methods, breakdowns, list(stale_lines or []))

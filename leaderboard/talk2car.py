@@ -1,0 +1,85 @@
+"""The real Talk2Car board: the shipped reported rows plus the C4AV baseline re-scored on val and test.
+
+    result = build_talk2car("site/talk2car", shared_data="../shared/data")
+    result.index            # site/talk2car/index.html; the board itself is copied to site/talk2car/board/
+
+The shipped board (``leaderboard/boards/talk2car/``) holds the published numbers as reported
+entries: the Talk2Car leaderboard (AP50 on test, counted with IoU > 0.5, the official rule) and the
+LLM-RG paper (Acc@0.5 on val and test, IoU >= 0.5). This recipe copies it, prepares Talk2Car val and
+test from ``SHARED/talk2car/{val,test}_commands.json`` (with Talk2Car-Expr attributes when present),
+scores ``SHARED/talk2car/predictions/c4av_baseline.json`` on both splits under the board's official
+rule (43.51 % val, 44.05 % test) and builds every output. Nothing from the shared data is written
+into the repository.
+"""
+
+from __future__ import annotations
+
+import shutil
+import tempfile
+from pathlib import Path
+
+from llmrg_data.errors import InputError
+
+BOARD_DIR = Path(__file__).resolve().parent / "boards" / "talk2car"
+C4AV_ID = "c4av-baseline"
+
+
+def _require(path: Path, what: str) -> Path:
+    if not path.is_file():
+        raise InputError(path, f"{what} not found (expected the shared Talk2Car data here)")
+    return path
+
+
+def build_talk2car(
+    out_dir: str | Path,
+    shared_data: str | Path = "../shared/data",
+    n_boot: int | None = None,
+    progress=None,  # type: ignore[no-untyped-def]
+):  # type: ignore[no-untyped-def]
+    """Build the Talk2Car board into ``out_dir`` (board copy under ``out_dir/board``); returns the BuildResult."""
+    from leaderboard.board import load_board, write_config
+    from leaderboard.registry import add
+    from leaderboard.site import build
+    from llmrg_data.loaders.talk2car import prepare_talk2car
+
+    shared = Path(shared_data)
+    talk2car = shared / "talk2car"
+    commands = {split: _require(talk2car / f"{split}_commands.json", f"{split} commands") for split in ("val", "test")}
+    predictions = _require(talk2car / "predictions" / "c4av_baseline.json", "C4AV baseline predictions")
+    expr = shared / "talk2car-expr"
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    with tempfile.TemporaryDirectory(prefix="talk2car-board-") as tmp:
+        work = Path(tmp)
+        root = work / "talk2car_root" / "commands"
+        root.mkdir(parents=True)
+        for path in commands.values():
+            (root / path.name).symlink_to(path.resolve())
+        if progress:
+            progress("preparing Talk2Car val and test")
+        prepared = prepare_talk2car(
+            root.parent, work / "prepared", splits=["val", "test"], expr_dir=expr if expr.is_dir() else None
+        )
+        board_dir = work / "board"
+        shutil.copytree(BOARD_DIR, board_dir)
+        if n_boot is not None:
+            board = load_board(board_dir)
+            board.config.n_boot = n_boot
+            write_config(board_dir, board.config)
+        add(
+            board_dir,
+            predictions,
+            [prepared.paths["val"], prepared.paths["test"]],
+            name="C4AV baseline",
+            entry_id=C4AV_ID,
+            baseline=True,
+            code_url="https://github.com/talk2car/Talk2Car",
+            description="The official Commands for Autonomous Vehicles (C4AV) challenge baseline's predictions "
+            "(baseline/predictions.json of the Talk2Car repository), re-scored from its file.",
+            progress=progress,
+        )
+        final_board = out / "board"
+        if final_board.exists():
+            shutil.rmtree(final_board)
+        shutil.copytree(board_dir, final_board)
+    return build(final_board, out)

@@ -1,0 +1,237 @@
+"""``llmrg-data leaderboard ...``: a board of submissions -> an HTML page, LaTeX and Markdown tables.
+
+llmrg-data leaderboard init --board board/ --title "Talk2Car" --rule official
+llmrg-data leaderboard add runs/llm-rg.jsonl --board board/ --data val.parquet --data test.parquet --name LLM-RG
+llmrg-data leaderboard add-reported --board board/ --name MAC --dataset talk2car --result test=50.51 --rule official
+llmrg-data leaderboard rescore --board board/ --data val.parquet --data test.parquet
+llmrg-data leaderboard build --board board/ --out site/
+llmrg-data leaderboard talk2car --out site/talk2car --shared-data ../shared/data
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Optional
+
+import typer
+
+leaderboard_app = typer.Typer(
+    help="Record submissions on a board; build its HTML page and LaTeX/Markdown tables.", no_args_is_help=True
+)
+
+BOARD = typer.Option(..., "--board", help="The board folder (board.json, entries/, comparisons/).")
+
+
+def register(app: typer.Typer) -> None:
+    """Add the ``leaderboard`` group to the main app."""
+    app.add_typer(leaderboard_app, name="leaderboard")
+
+
+def _models(values: Optional[list[str]]) -> dict[str, str]:
+    from llmrg_data.errors import InputError
+
+    models: dict[str, str] = {}
+    for value in values or []:
+        role, sep, model = value.partition("=")
+        if not sep or not role.strip() or not model.strip():
+            raise InputError(None, f"--model {value!r} must be ROLE=MODEL (e.g. vlm=Qwen2-VL-7B)")
+        models[role.strip()] = model.strip()
+    return models
+
+
+def _say(message: str) -> None:
+    from llmrg_data.cli.common import err_console
+
+    err_console().print(f"[dim]{message}[/dim]", highlight=False, markup=False)
+
+
+@leaderboard_app.command("init")
+def init_command(
+    board: Path = BOARD,
+    title: str = typer.Option("Leaderboard", "--title", help="Title of the page."),
+    description: str = typer.Option("", "--description", help="One paragraph under the title."),
+    rule: str = typer.Option(
+        "paper", "--rule", help="How re-scored entries count a hit: paper (IoU >= t) or official (IoU > t)."
+    ),
+    n_boot: int = typer.Option(1000, "--n-boot", help="Bootstrap resamples for CIs and paired tests."),
+    seed: int = typer.Option(0, "--seed", help="Bootstrap seed."),
+) -> None:
+    """Create an empty board."""
+    from leaderboard.registry import init_board
+    from llmrg_data.cli.common import console
+
+    path = init_board(board, title=title, description=description, rule=rule, n_boot=n_boot, seed=seed)
+    console().print(f"created {path}", highlight=False, markup=False)
+
+
+@leaderboard_app.command("add")
+def add_command(
+    predictions: Path = typer.Argument(..., help="Predictions file (JSON Lines, Talk2Car JSON dict, CSV or Parquet)."),
+    board: Path = BOARD,
+    data: list[Path] = typer.Option(..., "--data", help="Prepared split to score on (repeatable: val and test)."),
+    name: str = typer.Option(..., "--name", help="Method name as shown on the board."),
+    entry_id: Optional[str] = typer.Option(None, "--id", help="Entry id (folder name); default: from the name."),
+    authors: Optional[str] = typer.Option(None, "--authors", help="Authors."),
+    team: Optional[str] = typer.Option(None, "--team", help="Team or lab."),
+    paper_url: Optional[str] = typer.Option(None, "--paper-url", help="Link to the paper (http/https)."),
+    code_url: Optional[str] = typer.Option(None, "--code-url", help="Link to the code (http/https)."),
+    date: Optional[str] = typer.Option(None, "--date", help="Date of the submission (default: from the run metadata)."),
+    description: Optional[str] = typer.Option(None, "--description", help="One or two sentences."),
+    baseline: bool = typer.Option(False, "--baseline", help="Mark the entry as a baseline."),
+    model: Optional[list[str]] = typer.Option(None, "--model", help="ROLE=MODEL (repeatable; default: run metadata)."),
+    replace: bool = typer.Option(False, "--replace", help="Replace an entry with the same id."),
+) -> None:
+    """Score a predictions file on each --data split and record it as an entry (the board is created if absent)."""
+    from leaderboard.registry import add
+    from llmrg_data.cli.common import console
+
+    entry = add(
+        board,
+        predictions,
+        data,
+        name,
+        entry_id=entry_id,
+        authors=authors,
+        team=team,
+        paper_url=paper_url,
+        code_url=code_url,
+        date=date,
+        description=description,
+        baseline=baseline,
+        models=_models(model),
+        replace=replace,
+        progress=_say,
+    )
+    for (dataset, split), result in entry.results.items():
+        ci = (result.get("ci95") or {}).get("acc@0.5") or [None, None]
+        interval = "" if ci[0] is None else f" [{100 * ci[0]:.2f}, {100 * ci[1]:.2f}]"
+        console().print(
+            f"{entry.id}: {dataset} {split}: Acc@0.5 {100 * result['acc@0.5']:.2f}{interval} (n={result['n']})",
+            highlight=False,
+            markup=False,
+        )
+
+
+@leaderboard_app.command("add-reported")
+def add_reported_command(
+    board: Path = BOARD,
+    name: str = typer.Option(..., "--name", help="Method name as published."),
+    dataset: str = typer.Option(..., "--dataset", help="Dataset the numbers are on (e.g. talk2car)."),
+    result: list[str] = typer.Option(..., "--result", help="SPLIT=PERCENT as published, e.g. test=63.1 (repeatable)."),
+    rule: str = typer.Option(
+        ..., "--rule", help="How the source counted a hit: official (IoU > t), paper (IoU >= t), or your own words."
+    ),
+    metric: str = typer.Option("acc@0.5", "--metric", help="Metric of the numbers (acc@0.5, acc@0.25, ...)."),
+    source: str = typer.Option("", "--source", help="Where the numbers come from (paper table, leaderboard)."),
+    note: str = typer.Option("", "--note", help="A remark shown with the numbers, e.g. 'published as AP50'."),
+    entry_id: Optional[str] = typer.Option(None, "--id", help="Entry id (folder name); default: from the name."),
+    authors: Optional[str] = typer.Option(None, "--authors", help="Authors."),
+    team: Optional[str] = typer.Option(None, "--team", help="Team or lab."),
+    paper_url: Optional[str] = typer.Option(None, "--paper-url", help="Link to the paper (http/https)."),
+    code_url: Optional[str] = typer.Option(None, "--code-url", help="Link to the code (http/https)."),
+    date: Optional[str] = typer.Option(None, "--date", help="Publication date."),
+    description: Optional[str] = typer.Option(None, "--description", help="One or two sentences."),
+    baseline: bool = typer.Option(False, "--baseline", help="Mark the entry as a baseline."),
+    model: Optional[list[str]] = typer.Option(None, "--model", help="ROLE=MODEL (repeatable)."),
+    replace: bool = typer.Option(False, "--replace", help="Replace an entry with the same id."),
+) -> None:
+    """Record a paper's published numbers (no predictions: shown apart, no CI, no significance)."""
+    from leaderboard.registry import add_reported, parse_reported
+    from llmrg_data.cli.common import console
+
+    results = parse_reported(dataset, result, rule, metric=metric, source=source, note=note)
+    entry = add_reported(
+        board,
+        name,
+        results,
+        entry_id=entry_id,
+        authors=authors,
+        team=team,
+        paper_url=paper_url,
+        code_url=code_url,
+        date=date,
+        description=description,
+        baseline=baseline,
+        models=_models(model),
+        replace=replace,
+    )
+    values = ", ".join(f"{r.split} {r.value:g}" for r in entry.reported)
+    console().print(f"{entry.id}: reported {values} ({results[0].rule})", highlight=False, markup=False)
+
+
+@leaderboard_app.command("rescore")
+def rescore_command(
+    board: Path = BOARD,
+    data: Optional[list[Path]] = typer.Option(
+        None, "--data", help="Prepared split files (repeatable); default: the files recorded in the results."
+    ),
+) -> None:
+    """Re-score every entry from its predictions with the installed scorer and taxonomy."""
+    from leaderboard.registry import rescore
+    from llmrg_data.cli.common import console
+
+    summary = rescore(board, data=data, progress=_say)
+    for line in summary.changed:
+        console().print(f"changed: {line}", highlight=False, markup=False)
+    console().print(
+        f"re-scored {len(summary.scored)} result(s), {len(summary.comparisons)} paired comparison(s); "
+        f"{len(summary.changed)} changed",
+        highlight=False,
+        markup=False,
+    )
+
+
+@leaderboard_app.command("build")
+def build_command(
+    board: Path = BOARD,
+    out: Path = typer.Option(..., "--out", help="Output folder: index.html, tables.tex, leaderboard.md, ..."),
+    fail_on_stale: bool = typer.Option(False, "--fail-on-stale", help="Exit 2 when a stored result is stale."),
+) -> None:
+    """Build the HTML page, LaTeX and Markdown tables; say which stored results are stale."""
+    from leaderboard.site import build
+    from llmrg_data.cli.common import console, warn
+
+    result = build(board, out, fail_on_stale=fail_on_stale)
+    for line in result.stale:
+        warn(f"stale: {line}")
+    if result.stale:
+        warn(f"{len(result.stale)} stale result(s): run `llmrg-data leaderboard rescore --board {board}`")
+    console().print(
+        f"built {result.index} ({result.entries} re-scored, {result.reported} reported); "
+        f"also {', '.join(p.name for k, p in result.files.items() if k != 'index.html')}",
+        highlight=False,
+        markup=False,
+    )
+
+
+@leaderboard_app.command("remove")
+def remove_command(
+    entry_id: str = typer.Argument(..., help="Id of the entry to delete."),
+    board: Path = BOARD,
+) -> None:
+    """Delete an entry (and recompute the paired comparisons of its splits)."""
+    from leaderboard.registry import remove
+    from llmrg_data.cli.common import console
+
+    remove(board, entry_id)
+    console().print(f"removed {entry_id}", highlight=False, markup=False)
+
+
+@leaderboard_app.command("talk2car")
+def talk2car_command(
+    out: Path = typer.Option(..., "--out", help="Output folder for the site (the board is copied to OUT/board)."),
+    shared_data: Path = typer.Option(
+        Path("../shared/data"), "--shared-data", help="Folder with talk2car/{val,test}_commands.json and predictions/."
+    ),
+    n_boot: Optional[int] = typer.Option(None, "--n-boot", help="Bootstrap resamples (default: the board's 1000)."),
+) -> None:
+    """Build the real Talk2Car board: C4AV baseline re-scored on val and test, plus the published rows."""
+    from leaderboard.talk2car import build_talk2car
+    from llmrg_data.cli.common import console, warn
+
+    result = build_talk2car(out, shared_data=shared_data, n_boot=n_boot, progress=_say)
+    for line in result.stale:
+        warn(f"stale: {line}")
+    console().print(
+        f"built {result.index} ({result.entries} re-scored, {result.reported} reported)", highlight=False, markup=False
+    )
