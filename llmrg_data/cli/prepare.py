@@ -111,3 +111,33 @@ def prepare_nuscenes_command(
                 f"{summary.boxes_without_points:,} boxes without points"
             )
     print_prepare_summary(console(), "talk2car-nuscenes", result)
+
+
+@prepare_app.command("robot")
+def prepare_robot_command(
+    root: Path = typer.Option(
+        ..., "--root", help="Capture folder: annotations.json (COCO), expressions.jsonl, images/, optional depth/."
+    ),
+    out: Path = typer.Option(..., "--out", help="Output folder; files go to OUT/robot/{split}.parquet."),
+) -> None:
+    """Prepare a robot capture folder (COCO boxes + JSONL expressions, optional depth) into the shared schema."""
+    from llmrg_data.cli.common import console, progress
+    from llmrg_data.cli.summary import print_prepare_summary
+    from llmrg_data.loaders.robot import prepare_robot
+
+    with progress() as bar:
+        tasks: dict[str, int] = {}
+
+        def on_progress(name: str, done: int, total: int) -> None:
+            if name not in tasks:
+                tasks[name] = bar.add_task(f"robot {name}", total=total)
+            bar.update(tasks[name], completed=done)
+
+        result = prepare_robot(root, out, on_progress=on_progress)
+    for summary in result.summaries.values():
+        if summary.with_depth or summary.without_depth_reading:
+            console().print(
+                f"{summary.split}: {summary.with_depth:,} candidates with a 3D centre from depth, "
+                f"{summary.without_depth_reading:,} without a depth reading in their box"
+            )
+    print_prepare_summary(console(), "robot", result)

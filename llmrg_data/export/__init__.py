@@ -1,0 +1,1 @@
+"""Exporters from the shared schema to the formats other tools read (COCO/RefCOCO, ...)."""

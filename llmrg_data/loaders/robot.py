@@ -1,0 +1,469 @@
+"""Robot capture folders -> the shared schema (dataset ``robot``).
+
+    result = prepare_robot(capture_dir, out)      # OUT/robot/{split}.parquet for every split present
+    result.paths["test"], result.summaries["test"].with_depth
+
+A capture folder is what a lab produces with common tools (docs/robot.md has the full layout)::
+
+    CAPTURE/
+      annotations.json     COCO: images, annotations (bbox xywh px), categories (CVAT / Label Studio export)
+      expressions.jsonl    {"expression": ..., "image": FILE_NAME or IMAGE_ID, "target_annotation_id": ID}
+      images/              the RGB frames named by the COCO file_name
+      depth/               optional 16-bit PNGs, same relative name with .png: depth in mm (0 = no reading)
+      cameras.json         optional {"NAME": {"intrinsic": 3x3, "extrinsic": {"translation", "rotation"}}}
+      poses.jsonl          optional {"image", "timestamp" (us), "translation", "rotation"}: robot -> world
+      capture.json         optional {"name", "split", "depth_scale" (m per unit, default 0.001)}
+
+Rows: one per expression; candidates are the image's COCO annotations (``source="gt"``, id = the
+annotation id), the target is ``target_annotation_id``. Where an image has depth and intrinsics,
+each candidate's ``center_3d`` is the box centre's ray at the median valid depth inside the box
+(pixels whose centres lie in the box), in the camera frame, with its ``distance``.
+
+Every reference is checked before anything is written; each broken one is one InputError
+naming the file and the record.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import io
+import json
+import math
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import numpy.typing as npt
+
+from llmrg_data import geometry
+from llmrg_data.errors import InputError
+from llmrg_data.fileio import sha256_file
+from llmrg_data.loaders.images import image_size
+from llmrg_data.loaders.jsonfile import read_json
+from llmrg_data.loaders.talk2car import PrepareResult, SplitSummary
+from llmrg_data.schema import box_problem, provenance, rows_to_table, validate_table, write_table
+
+DATASET = "robot"
+DEFAULT_SPLIT = "test"
+DEFAULT_DEPTH_SCALE = 0.001  # metres per depth unit: uint16 millimetres
+BOX_TOLERANCE = 0.01  # px: float round-off allowed past the image border
+ANNOTATIONS = "annotations.json"
+EXPRESSIONS = "expressions.jsonl"
+CAMERAS = "cameras.json"
+POSES = "poses.jsonl"
+CAPTURE = "capture.json"
+
+ProgressCallback = Callable[[str, int, int], None]
+
+
+@dataclass
+class RobotSplitSummary(SplitSummary):
+    """The usual counts plus how many candidates got a 3D centre from depth."""
+
+    with_depth: int = 0
+    without_depth_reading: int = 0
+
+
+def box_pixel_ranges(box: npt.ArrayLike) -> tuple[int, int, int, int]:
+    """Row and column ranges ``(r0, r1, c0, c1)`` of the pixels whose centres lie in an xywh box."""
+    x, y, w, h = (float(v) for v in np.asarray(box, dtype=np.float64).reshape(4))
+    c0, c1 = math.ceil(x - 0.5), math.floor(x + w - 0.5) + 1
+    r0, r1 = math.ceil(y - 0.5), math.floor(y + h - 0.5) + 1
+    return max(r0, 0), max(r1, 0), max(c0, 0), max(c1, 0)
+
+
+def depth_center(
+    depth: npt.NDArray[np.float64], box: npt.ArrayLike, intrinsic: npt.ArrayLike
+) -> npt.NDArray[np.float64] | None:
+    """Camera-frame centre of a box: its centre pixel's ray at the median valid depth (m) inside it."""
+    r0, r1, c0, c1 = box_pixel_ranges(box)
+    values = depth[r0:r1, c0:c1]
+    values = values[values > 0]
+    if values.size == 0:
+        return None
+    x, y, w, h = (float(v) for v in np.asarray(box, dtype=np.float64).reshape(4))
+    return geometry.backproject([[x + w / 2.0, y + h / 2.0]], [float(np.median(values))], intrinsic)[0]
+
+
+def read_depth(path: Path, width: int, height: int, scale: float) -> npt.NDArray[np.float64]:
+    """A 16-bit depth PNG as metres (float64, 0 where no reading); checks its size against the image."""
+    from PIL import Image, UnidentifiedImageError
+
+    try:
+        with Image.open(path) as image:
+            mode, size = image.mode, image.size
+            array = np.asarray(image)
+    except (UnidentifiedImageError, OSError) as error:
+        raise InputError(path, f"not a readable depth image ({error.__class__.__name__})") from None
+    if mode not in ("I;16", "I;16B", "I;16L", "I"):
+        raise InputError(path, f"depth image has mode {mode}, expected 16-bit single-channel (uint16 depth units)")
+    if size != (width, height):
+        raise InputError(path, f"depth map is {size[0]}x{size[1]}, its image is {width}x{height}")
+    if array.min() < 0 or array.max() > 65535:
+        raise InputError(path, "depth values outside the uint16 range")
+    return array.astype(np.float64) * scale
+
+
+def _read_jsonl(path: Path) -> list[tuple[int, dict[str, Any]]]:
+    """``(line number, object)`` for every non-blank line of a JSON Lines file."""
+    try:
+        text = path.read_text(encoding="utf-8")
+    except OSError as error:
+        raise InputError(path, f"cannot read ({error.strerror})") from None
+    except UnicodeDecodeError:
+        raise InputError(path, "not UTF-8 text") from None
+    records = []
+    for number, line in enumerate(text.splitlines(), start=1):
+        if not line.strip():
+            continue
+        try:
+            record = json.loads(line)
+        except json.JSONDecodeError as error:
+            raise InputError(path, f"not valid JSON (column {error.colno})", f"line {number}") from None
+        if not isinstance(record, dict):
+            raise InputError(path, f"expected an object, got {type(record).__name__}", f"line {number}")
+        records.append((number, record))
+    return records
+
+
+def _matrix(value: Any, path: Path, record: str) -> list[list[float]]:
+    array = np.asarray(value, dtype=object)
+    if array.shape != (3, 3):
+        raise InputError(path, f"intrinsic must be a 3x3 matrix, got {value!r}", record)
+    try:
+        numbers = np.asarray(value, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise InputError(path, "intrinsic has non-numeric values", record) from None
+    if not np.all(np.isfinite(numbers)) or numbers[0, 0] <= 0 or numbers[1, 1] <= 0:
+        raise InputError(path, "intrinsic must be finite with positive focal lengths", record)
+    return numbers.tolist()
+
+
+def _pose(value: Any, path: Path, record: str, name: str) -> dict[str, list[float]]:
+    if not isinstance(value, Mapping):
+        raise InputError(path, f"{name} must be an object with translation and rotation", record)
+    out = {}
+    for key, length in (("translation", 3), ("rotation", 4)):
+        numbers = value.get(key)
+        if (
+            not isinstance(numbers, list)
+            or len(numbers) != length
+            or not all(isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) for v in numbers)
+        ):
+            raise InputError(path, f"{name}.{key} must be {length} finite numbers, got {numbers!r}", record)
+        out[key] = [float(v) for v in numbers]
+    if math.isclose(float(np.linalg.norm(out["rotation"])), 0.0):
+        raise InputError(path, f"{name}.rotation is a zero quaternion", record)
+    return out
+
+
+def read_coco(path: Path) -> Any:
+    """The COCO file checked for broken references, as a pycocotools ``COCO`` object."""
+    from pycocotools.coco import COCO
+
+    payload = read_json(path)
+    if not isinstance(payload, dict):
+        raise InputError(path, f"expected a COCO object, got {type(payload).__name__}")
+    for key in ("images", "annotations", "categories"):
+        if not isinstance(payload.get(key), list):
+            raise InputError(path, f"has no {key!r} list (not a COCO detection file)")
+    images: dict[int, dict[str, Any]] = {}
+    names: set[str] = set()
+    for index, image in enumerate(payload["images"]):
+        where = f"images[{index}]"
+        if not isinstance(image, dict) or not isinstance(image.get("id"), int):
+            raise InputError(path, "image has no integer id", where)
+        where = f"images[{index}] (id {image['id']})"
+        if image["id"] in images:
+            raise InputError(path, f"duplicate image id {image['id']}", where)
+        if not isinstance(image.get("file_name"), str) or not image["file_name"]:
+            raise InputError(path, "image has no file_name", where)
+        if image["file_name"] in names:
+            raise InputError(path, f"duplicate file_name {image['file_name']!r}", where)
+        for key in ("width", "height"):
+            if not isinstance(image.get(key), int) or image[key] <= 0:
+                raise InputError(path, f"image {key} must be a positive integer, got {image.get(key)!r}", where)
+        images[image["id"]] = image
+        names.add(image["file_name"])
+    categories: set[int] = set()
+    for index, category in enumerate(payload["categories"]):
+        if not isinstance(category, dict) or not isinstance(category.get("id"), int) or not category.get("name"):
+            raise InputError(path, "category needs an integer id and a name", f"categories[{index}]")
+        categories.add(category["id"])
+    seen: set[int] = set()
+    for index, annotation in enumerate(payload["annotations"]):
+        where = f"annotations[{index}]"
+        if not isinstance(annotation, dict) or not isinstance(annotation.get("id"), int):
+            raise InputError(path, "annotation has no integer id", where)
+        where = f"annotations[{index}] (id {annotation['id']})"
+        if annotation["id"] in seen:
+            raise InputError(path, f"duplicate annotation id {annotation['id']}", where)
+        seen.add(annotation["id"])
+        image = images.get(annotation.get("image_id"))  # type: ignore[arg-type]
+        if image is None:
+            raise InputError(path, f"annotation is on image_id {annotation.get('image_id')!r}, not in images", where)
+        if annotation.get("category_id") not in categories:
+            raise InputError(path, f"category_id {annotation.get('category_id')!r} is not in categories", where)
+        box = annotation.get("bbox")
+        problem = box_problem(box)
+        if problem:
+            raise InputError(path, f"bbox {problem}", where)
+        x, y, w, h = (float(v) for v in box)
+        width, height = image["width"], image["height"]
+        tol = BOX_TOLERANCE
+        if x < -tol or y < -tol or x + w > width + tol or y + h > height + tol:
+            raise InputError(
+                path, f"bbox {list(box)} lies outside its {width}x{height} image {image['file_name']}", where
+            )
+    coco = COCO()
+    coco.dataset = payload
+    with contextlib.redirect_stdout(io.StringIO()):  # pycocotools prints "creating index..."
+        coco.createIndex()
+    return coco
+
+
+def _read_cameras(path: Path) -> dict[str, dict[str, Any]]:
+    payload = read_json(path)
+    if not isinstance(payload, dict) or not payload:
+        raise InputError(path, "expected an object {camera name: {intrinsic: 3x3, ...}}")
+    cameras = {}
+    for name, entry in payload.items():
+        if not isinstance(entry, dict):
+            raise InputError(path, "camera entry must be an object", name)
+        camera = {"intrinsic": _matrix(entry.get("intrinsic"), path, name), "extrinsic": None}
+        if entry.get("extrinsic") is not None:
+            camera["extrinsic"] = _pose(entry["extrinsic"], path, name, "extrinsic")
+        cameras[name] = camera
+    return cameras
+
+
+def _read_capture(path: Path) -> dict[str, Any]:
+    if not path.is_file():
+        return {}
+    payload = read_json(path)
+    if not isinstance(payload, dict):
+        raise InputError(path, f"expected an object, got {type(payload).__name__}")
+    scale = payload.get("depth_scale", DEFAULT_DEPTH_SCALE)
+    if not isinstance(scale, (int, float)) or isinstance(scale, bool) or not scale > 0:
+        raise InputError(path, f"depth_scale must be a positive number (metres per unit), got {scale!r}")
+    for key in ("name", "split"):
+        if key in payload and (not isinstance(payload[key], str) or not payload[key]):
+            raise InputError(path, f"{key} must be a non-empty string")
+    return payload
+
+
+def prepare_robot(root: str | Path, out: str | Path, on_progress: ProgressCallback | None = None) -> PrepareResult:
+    """Prepare a robot capture folder into ``OUT/robot/{split}.parquet`` (atomic, all checked first)."""
+    root = Path(root)
+    if not root.is_dir():
+        raise InputError(root, "capture folder not found" if not root.exists() else "is not a folder")
+    for name in (ANNOTATIONS, EXPRESSIONS):
+        if not (root / name).is_file():
+            raise InputError(
+                root / name, "file not found (a capture folder needs annotations.json and expressions.jsonl)"
+            )
+    capture = _read_capture(root / CAPTURE)
+    capture_name = capture.get("name") or root.resolve().name
+    default_split = capture.get("split", DEFAULT_SPLIT)
+    depth_scale = float(capture.get("depth_scale", DEFAULT_DEPTH_SCALE))
+    coco_path = root / ANNOTATIONS
+    coco = read_coco(coco_path)
+    categories = {c["id"]: str(c["name"]) for c in coco.dataset["categories"]}
+    by_name = {image["file_name"]: image_id for image_id, image in coco.imgs.items()}
+    cameras = _read_cameras(root / CAMERAS) if (root / CAMERAS).is_file() else {}
+    sources = [{"name": ANNOTATIONS, "sha256": sha256_file(coco_path)}]
+    for name in (EXPRESSIONS, CAMERAS, POSES, CAPTURE):
+        if (root / name).is_file():
+            sources.append({"name": name, "sha256": sha256_file(root / name)})
+
+    poses: dict[int, dict[str, Any]] = {}
+    if (root / POSES).is_file():
+        for number, record in _read_jsonl(root / POSES):
+            where = f"line {number}"
+            image_id = _image_ref(record.get("image"), by_name, coco.imgs, root / POSES, where)
+            timestamp = record.get("timestamp")
+            if timestamp is not None and (not isinstance(timestamp, int) or isinstance(timestamp, bool)):
+                raise InputError(root / POSES, f"timestamp must be integer microseconds, got {timestamp!r}", where)
+            pose = None
+            if "translation" in record or "rotation" in record:
+                pose = _pose(record, root / POSES, where, "pose")
+            poses[image_id] = {"timestamp": timestamp, "pose": pose}
+
+    expressions = _read_jsonl(root / EXPRESSIONS)
+    if not expressions:
+        raise InputError(root / EXPRESSIONS, "has no expressions")
+    expr_path = root / EXPRESSIONS
+    frames: dict[int, dict[str, Any]] = {}
+    rows_by_split: dict[str, list[dict[str, Any]]] = {}
+    summaries: dict[str, RobotSplitSummary] = {}
+    seen_ids: dict[str, int] = {}
+    for position, (number, record) in enumerate(expressions):
+        where = f"line {number}"
+        text = record.get("expression")
+        if not isinstance(text, str) or not text.strip():
+            raise InputError(expr_path, "record has no expression text", where)
+        image_id = _image_ref(record.get("image"), by_name, coco.imgs, expr_path, where)
+        target = record.get("target_annotation_id")
+        if not isinstance(target, int) or isinstance(target, bool):
+            raise InputError(expr_path, f"target_annotation_id must be an integer, got {target!r}", where)
+        if target not in coco.anns:
+            raise InputError(expr_path, f"target_annotation_id {target} is not in {ANNOTATIONS}", where)
+        if coco.anns[target]["image_id"] != image_id:
+            other = coco.imgs[coco.anns[target]["image_id"]]["file_name"]
+            raise InputError(
+                expr_path, f"annotation {target} is on image {other}, not on {record.get('image')!r}", where
+            )
+        sample_id = record.get("id", f"{capture_name}-{number:06d}")
+        if not isinstance(sample_id, (str, int)) or isinstance(sample_id, bool):
+            raise InputError(expr_path, f"id must be a string, got {sample_id!r}", where)
+        sample_id = str(sample_id)
+        if sample_id in seen_ids:
+            raise InputError(expr_path, f"duplicate id {sample_id!r} (first on line {seen_ids[sample_id]})", where)
+        seen_ids[sample_id] = number
+        split = record.get("split", default_split)
+        if not isinstance(split, str) or not split:
+            raise InputError(expr_path, f"split must be a non-empty string, got {split!r}", where)
+        tags = record.get("tags")
+        if tags is not None and (not isinstance(tags, list) or not all(isinstance(t, str) for t in tags)):
+            raise InputError(expr_path, "tags must be a list of strings", where)
+        summary = summaries.setdefault(split, RobotSplitSummary(split=split, variant="robot capture"))
+        if image_id not in frames:
+            frames[image_id] = _frame(root, coco, image_id, categories, cameras, depth_scale, summary)
+        frame = frames[image_id]
+        candidates = [dict(c, is_target=c["id"] == str(target)) for c in frame["candidates"]]
+        target_candidate = next(c for c in candidates if c["is_target"])
+        pose = poses.get(image_id, {})
+        summary.rows += 1
+        summary.candidates += len(candidates)
+        summary.rows_with_candidates += 1
+        summary.images_found += 1
+        rows_by_split.setdefault(split, []).append(
+            {
+                "sample_id": sample_id,
+                "dataset": DATASET,
+                "split": split,
+                "expression": text.strip(),
+                "frame_id": frame["file_name"],
+                "scene_id": frame["scene"] or capture_name,
+                "image_path": f"images/{frame['file_name']}",
+                "image_width": frame["width"],
+                "image_height": frame["height"],
+                "target_box": list(target_candidate["box"]),
+                "target_category": target_candidate["category"],
+                "target_id": str(target),
+                "camera_intrinsic": frame["intrinsic"],
+                "camera_extrinsic": frame["extrinsic"],
+                "ego_pose": pose.get("pose"),
+                "timestamp": pose.get("timestamp", frame["timestamp"]),
+                "depth_path": frame["depth_path"],
+                "candidates": candidates,
+                "expression_tags": tags,
+            }
+        )
+        if on_progress is not None and (position % 200 == 0 or position == len(expressions) - 1):
+            on_progress(DATASET, position + 1, len(expressions))
+
+    tables = {}
+    for split, rows in rows_by_split.items():
+        table = rows_to_table(rows)
+        validate_table(table, source=expr_path)
+        options = {"capture": capture_name, "depth_scale": depth_scale, "depth_rule": "median valid depth in box"}
+        tables[split] = (table, provenance(DATASET, split, sources, options))
+    out_dir = Path(out) / DATASET
+    paths = {split: write_table(table, out_dir / f"{split}.parquet", meta) for split, (table, meta) in tables.items()}
+    return PrepareResult(paths=paths, summaries=dict(summaries))
+
+
+def _image_ref(value: Any, by_name: Mapping[str, int], images: Mapping[int, Any], path: Path, where: str) -> int:
+    """The COCO image id an ``image`` field names (a file_name or an image id)."""
+    if isinstance(value, bool) or not isinstance(value, (str, int)):
+        raise InputError(path, f"image must be a COCO file_name or image id, got {value!r}", where)
+    if isinstance(value, int):
+        if value not in images:
+            raise InputError(path, f"image id {value} is not in {ANNOTATIONS}", where)
+        return value
+    name = value[len("images/") :] if value.startswith("images/") and value not in by_name else value
+    if name not in by_name:
+        raise InputError(path, f"image {value!r} is not in {ANNOTATIONS}", where)
+    return by_name[name]
+
+
+def _frame(
+    root: Path,
+    coco: Any,
+    image_id: int,
+    categories: Mapping[int, str],
+    cameras: Mapping[str, Mapping[str, Any]],
+    depth_scale: float,
+    summary: RobotSplitSummary,
+) -> dict[str, Any]:
+    """One image's checked files, camera, depth and candidates."""
+    image = coco.imgs[image_id]
+    coco_path = root / ANNOTATIONS
+    where = f"image {image['file_name']} (id {image_id})"
+    file = root / "images" / image["file_name"]
+    if not file.is_file():
+        raise InputError(file, f"image file not found (listed in {ANNOTATIONS} as id {image_id})")
+    actual = image_size(file)
+    if actual != (image["width"], image["height"]):
+        raise InputError(
+            file, f"image is {actual[0]}x{actual[1]}, {ANNOTATIONS} says {image['width']}x{image['height']}"
+        )
+    camera = None
+    if cameras:
+        name = image.get("camera")
+        if name is None:
+            if len(cameras) > 1:
+                raise InputError(coco_path, f"image has no 'camera' field and {CAMERAS} lists several cameras", where)
+            name = next(iter(cameras))
+        if name not in cameras:
+            raise InputError(coco_path, f"camera {name!r} is not in {CAMERAS}", where)
+        camera = cameras[name]
+    depth_name = image.get("depth_file") or str(Path(image["file_name"]).with_suffix(".png"))
+    depth_file = root / "depth" / depth_name
+    depth = None
+    if image.get("depth_file") and not depth_file.is_file():
+        raise InputError(depth_file, f"depth file not found (named by {where} in {ANNOTATIONS})")
+    if depth_file.is_file():
+        depth = read_depth(depth_file, image["width"], image["height"], depth_scale)
+    timestamp = image.get("timestamp")
+    if timestamp is not None and (not isinstance(timestamp, int) or isinstance(timestamp, bool)):
+        raise InputError(coco_path, f"timestamp must be integer microseconds, got {timestamp!r}", where)
+    candidates = []
+    for annotation in coco.loadAnns(coco.getAnnIds(imgIds=[image_id])):
+        box = [float(v) for v in annotation["bbox"]]
+        x, y, w, h = box
+        box = [max(x, 0.0), max(y, 0.0), min(w, image["width"] - max(x, 0.0)), min(h, image["height"] - max(y, 0.0))]
+        center = None
+        if depth is not None and camera is not None:
+            point = depth_center(depth, box, camera["intrinsic"])
+            if point is None:
+                summary.without_depth_reading += 1
+            else:
+                center = point.tolist()
+                summary.with_depth += 1
+        score = annotation.get("score")
+        candidates.append(
+            {
+                "id": str(annotation["id"]),
+                "category": categories[annotation["category_id"]],
+                "box": box,
+                "score": float(score) if isinstance(score, (int, float)) and not isinstance(score, bool) else None,
+                "source": "gt",
+                "center_3d": center,
+                "distance": None if center is None else float(np.linalg.norm(center)),
+            }
+        )
+    return {
+        "file_name": image["file_name"],
+        "width": image["width"],
+        "height": image["height"],
+        "scene": image.get("sequence") if isinstance(image.get("sequence"), str) else None,
+        "intrinsic": None if camera is None else camera["intrinsic"],
+        "extrinsic": None if camera is None else camera["extrinsic"],
+        "depth_path": f"depth/{depth_name}" if depth is not None else None,
+        "timestamp": timestamp,
+        "candidates": candidates,
+    }
