@@ -33,3 +33,49 @@ def export_coco_command(
         f"wrote {out}: {stats.images:,} images, {stats.annotations:,} annotations, "
         f"{stats.categories:,} categories, {stats.refs:,} refs"
     )
+
+
+@export_app.command("model-index")
+def export_model_index_command(
+    board: Path = typer.Option(..., "--board", help="The board folder (board.json, entries/, comparisons/)."),
+    out: Path = typer.Option(..., "--out", help="Folder for model-index/<entry>.yaml and papers-with-code.json."),
+    metric: list[str] | None = typer.Option(
+        None, "--metric", help="Metric to export (repeatable): acc@0.5, acc@0.25, acc@0.75, acc@[0.5:0.95], mean_iou."
+    ),
+    dataset_id: list[str] | None = typer.Option(
+        None, "--dataset-id", help="Hugging Face dataset id of a board dataset, DATASET=ORG/NAME (repeatable)."
+    ),
+    task_type: str = typer.Option("referring-expression-comprehension", "--task-type", help="model-index task type."),
+    task_name: str = typer.Option("Referring Expression Comprehension", "--task-name", help="Task name."),
+    source_url: str | None = typer.Option(None, "--source-url", help="URL of the published leaderboard page."),
+) -> None:
+    """Write the board's re-scored results as Hugging Face model-index YAML and Papers-with-Code-style JSON rows."""
+    from llmrg_data.cli.common import console, warn
+    from llmrg_data.errors import InputError
+    from llmrg_data.export.model_index import METRICS, export_model_index
+
+    ids: dict[str, str] = {}
+    for value in dataset_id or []:
+        dataset, sep, repo = value.partition("=")
+        if not sep or not dataset.strip() or not repo.strip():
+            raise InputError(None, f"--dataset-id {value!r} must be DATASET=ORG/NAME (e.g. talk2car=me/talk2car)")
+        ids[dataset.strip()] = repo.strip()
+    result = export_model_index(
+        board,
+        out,
+        metrics=metric or list(METRICS),
+        dataset_ids=ids,
+        task_type=task_type,
+        task_name=task_name,
+        source_url=source_url,
+    )
+    if result.skipped_reported:
+        shown = ", ".join(result.skipped_reported[:3])
+        warn(f"{len(result.skipped_reported)} reported entries skipped (published numbers, not re-scored): {shown}")
+    console().print(
+        f"wrote {result.entries} model-index block(s) and {result.rows} Papers-with-Code row(s):",
+        highlight=False,
+        markup=False,
+    )
+    for path in result.files:
+        console().print(f"  {path}", highlight=False, markup=False)
