@@ -325,3 +325,26 @@ def test_missing_devkit_names_the_extra(monkeypatch: pytest.MonkeyPatch, tmp_pat
     monkeypatch.setitem(sys.modules, "nuscenes.nuscenes", None)
     with pytest.raises(InputError, match=r"nuscenes-devkit is not installed: pip install 'llmrg-data\[nuscenes\]'"):
         loader.load_nuscenes(tmp_path, "v1.0-mini")
+
+
+def test_proposals_replace_gt_candidates_and_get_lidar_cues(tmp_path: Path, nusc, scene: SyntheticNuScenes) -> None:  # type: ignore[no-untyped-def]
+    commands = write_commands(tmp_path / "commands", scene, nusc)
+    frame = loader.camera_frame(nusc, scene.camera_token)
+    car_box = frame.boxes[frame.annotation_tokens.index(scene.annotation_tokens["car_ahead"])].tolist()
+    detections = [
+        {"bbox": car_box, "class": 0, "score": 0.9},
+        {"bbox": [700.0, 20.0, 300.0, 100.0], "class": 1, "score": 0.4},  # the far clutter above the boxes
+    ]
+    proposals = {"val": {"0": {"command_token": "a" * 32, "centernet": detections}}}
+    (tmp_path / "rpn.json").write_text(json.dumps(proposals))
+    result = loader.prepare_nuscenes(
+        scene.root, tmp_path / "out", commands, version=scene.version, lidar=True, proposals=tmp_path / "rpn.json"
+    )
+    rows = read_table(result.paths["val"])[0].to_pylist()
+    first = rows[0]["candidates"]
+    assert [c["source"] for c in first] == ["proposal", "proposal"] and first[0]["score"] == 0.9
+    assert first[0]["lidar_points"] == 41
+    assert first[0]["lidar_centroid"] == pytest.approx(np.median(scene.placed_points["car_ahead"], axis=0), abs=1e-4)
+    expected = loader.lidar_cues_for_boxes(nusc, scene.camera_token, [detections[1]["bbox"]])[1][0]
+    assert first[1]["lidar_points"] == expected > 0
+    assert rows[1]["candidates"] is None  # no proposals for the second command
