@@ -248,3 +248,15 @@ def test_broken_references_are_one_clear_error(  # type: ignore[no-untyped-def]
     lines = err.strip().splitlines()
     assert code == 2 and len(lines) == 1 and lines[0].startswith("error: ") and message in lines[0]
     assert not out.exists()
+
+
+def test_label_studio_file_names_and_boxes_touching_the_border(broken: Path, tmp_path: Path) -> None:
+    def change(coco):  # type: ignore[no-untyped-def]
+        coco["images"][0]["file_name"] = "images/" + coco["images"][0]["file_name"]  # Label Studio style
+        coco["annotations"][0]["bbox"] = [-0.004, 10.0, 640.008, 20.0]  # float round-off past both borders
+
+    rewrite_coco(broken, change)
+    rewrite_expressions(broken, lambda lines: lines[0].update(image="images/frame_0000.jpg"))
+    rows = read_table(robot.prepare_robot(broken, tmp_path / "out").paths["test"])[0].to_pylist()
+    assert rows[0]["image_path"] == "images/frame_0000.jpg" and rows[0]["depth_path"] == "depth/frame_0000.png"
+    assert rows[0]["candidates"][0]["box"] == pytest.approx([0.0, 10.0, 640.0, 20.0])

@@ -347,7 +347,7 @@ def prepare_robot(root: str | Path, out: str | Path, on_progress: ProgressCallba
                 "expression": text.strip(),
                 "frame_id": frame["file_name"],
                 "scene_id": frame["scene"] or capture_name,
-                "image_path": f"images/{frame['file_name']}",
+                "image_path": frame["image_path"],
                 "image_width": frame["width"],
                 "image_height": frame["height"],
                 "target_box": list(target_candidate["box"]),
@@ -384,10 +384,11 @@ def _image_ref(value: Any, by_name: Mapping[str, int], images: Mapping[int, Any]
         if value not in images:
             raise InputError(path, f"image id {value} is not in {ANNOTATIONS}", where)
         return value
-    name = value[len("images/") :] if value.startswith("images/") and value not in by_name else value
-    if name not in by_name:
-        raise InputError(path, f"image {value!r} is not in {ANNOTATIONS}", where)
-    return by_name[name]
+    # Accept the name with or without the images/ prefix (Label Studio writes file_name with it).
+    for name in (value, value.removeprefix("images/"), f"images/{value}"):
+        if name in by_name:
+            return by_name[name]
+    raise InputError(path, f"image {value!r} is not in {ANNOTATIONS}", where)
 
 
 def _frame(
@@ -403,7 +404,10 @@ def _frame(
     image = coco.imgs[image_id]
     coco_path = root / ANNOTATIONS
     where = f"image {image['file_name']} (id {image_id})"
-    file = root / "images" / image["file_name"]
+    relative = image["file_name"]
+    if relative.startswith("images/") and not (root / "images" / relative).is_file():
+        relative = relative[len("images/") :]  # Label Studio writes file_name as images/NAME
+    file = root / "images" / relative
     if not file.is_file():
         raise InputError(file, f"image file not found (listed in {ANNOTATIONS} as id {image_id})")
     actual = image_size(file)
@@ -421,7 +425,7 @@ def _frame(
         if name not in cameras:
             raise InputError(coco_path, f"camera {name!r} is not in {CAMERAS}", where)
         camera = cameras[name]
-    depth_name = image.get("depth_file") or str(Path(image["file_name"]).with_suffix(".png"))
+    depth_name = image.get("depth_file") or str(Path(relative).with_suffix(".png"))
     depth_file = root / "depth" / depth_name
     depth = None
     if image.get("depth_file") and not depth_file.is_file():
@@ -433,9 +437,12 @@ def _frame(
         raise InputError(coco_path, f"timestamp must be integer microseconds, got {timestamp!r}", where)
     candidates = []
     for annotation in coco.loadAnns(coco.getAnnIds(imgIds=[image_id])):
-        box = [float(v) for v in annotation["bbox"]]
-        x, y, w, h = box
-        box = [max(x, 0.0), max(y, 0.0), min(w, image["width"] - max(x, 0.0)), min(h, image["height"] - max(y, 0.0))]
+        x, y, w, h = (float(v) for v in annotation["bbox"])
+        x1, y1 = max(x, 0.0), max(y, 0.0)  # within BOX_TOLERANCE of the border: clip
+        x2, y2 = min(x + w, float(image["width"])), min(y + h, float(image["height"]))
+        if x2 <= x1 or y2 <= y1:
+            raise InputError(coco_path, f"bbox of annotation {annotation['id']} has no area inside the image", where)
+        box = [x1, y1, x2 - x1, y2 - y1] if (x1, y1, x2, y2) != (x, y, x + w, y + h) else [x, y, w, h]
         center = None
         if depth is not None and camera is not None:
             point = depth_center(depth, box, camera["intrinsic"])
@@ -458,6 +465,7 @@ def _frame(
         )
     return {
         "file_name": image["file_name"],
+        "image_path": f"images/{relative}",
         "width": image["width"],
         "height": image["height"],
         "scene": image.get("sequence") if isinstance(image.get("sequence"), str) else None,
