@@ -8,10 +8,15 @@ model wants (a base64 data URL for HTTP, pixel tensors for transformers).
     reply = llm.chat([{"role": "user", "content": "Which id? ..."}])
     replies = llm.chat_many([messages_a, messages_b])      # batched / concurrent
     found = detector.detect(image, ["car", "tree"])       # list[Detection], xywh pixels
+
+Failures: a backend raises :class:`BackendError` for a call that failed after its retries (the
+row gets ``error="backend_error"``) and :class:`BackendFatalError` for a problem no retry can
+fix (wrong URL, bad API key, unknown model): the run stops with one line and can be resumed.
 """
 
 from __future__ import annotations
 
+import threading
 from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any, Protocol, runtime_checkable
@@ -26,6 +31,14 @@ class Detection:
     box: tuple[float, float, float, float]
     label: str
     score: float
+
+
+class BackendError(Exception):
+    """One model call failed (after the backend's own retries); the run goes on."""
+
+
+class BackendFatalError(BackendError):
+    """A backend problem no retry fixes (connection refused, 401, unknown model): the run stops."""
 
 
 @runtime_checkable
@@ -60,3 +73,56 @@ class DetectorBackend(Protocol):
     def detect(self, image: Any, labels: Sequence[str]) -> list[Detection]:
         """Boxes for ``labels`` in ``image`` (a PIL image), best first."""
         ...
+
+
+def chat_many_results(
+    backend: ChatBackend,
+    conversations: Sequence[Sequence[Message]],
+    *,
+    max_tokens: int = 512,
+    json_schema: dict[str, Any] | None = None,
+) -> list[str | BackendError]:
+    """Replies in order, with a :class:`BackendError` in place of each failed conversation.
+
+    Uses the backend's own ``chat_many_results`` when it has one (the HTTP backend does), else
+    ``chat_many``; when that fails as a whole, each conversation is retried alone with ``chat`` so
+    one bad call costs one row. :class:`BackendFatalError` always propagates.
+    """
+    if not conversations:
+        return []
+    own = getattr(backend, "chat_many_results", None)
+    if callable(own):
+        return list(own(conversations, max_tokens=max_tokens, json_schema=json_schema))
+    try:
+        return list(backend.chat_many(conversations, max_tokens=max_tokens, json_schema=json_schema))
+    except BackendFatalError:
+        raise
+    except Exception:  # noqa: BLE001 - any failure of the batch: try one by one
+        pass
+    results: list[str | BackendError] = []
+    for conversation in conversations:
+        try:
+            results.append(backend.chat(conversation, max_tokens=max_tokens, json_schema=json_schema))
+        except BackendFatalError:
+            raise
+        except Exception as error:  # noqa: BLE001 - recorded on the row
+            results.append(
+                error if isinstance(error, BackendError) else BackendError(f"{type(error).__name__}: {error}")
+            )
+    return results
+
+
+class CallCounter:
+    """Thread-safe counts of model calls per role, for the run summary."""
+
+    def __init__(self) -> None:
+        self._lock = threading.Lock()
+        self.calls: dict[str, int] = {}
+        self.failures: dict[str, int] = {}
+
+    def add(self, role: str, calls: int, failures: int = 0) -> None:
+        """Count ``calls`` calls (``failures`` of them failed) for ``role``."""
+        with self._lock:
+            self.calls[role] = self.calls.get(role, 0) + calls
+            if failures:
+                self.failures[role] = self.failures.get(role, 0) + failures

@@ -1,0 +1,224 @@
+"""``llmrg-data methods`` and ``llmrg-data run``: list the registered methods, run one over a split.
+
+llmrg-data methods [--verbose]
+llmrg-data run largest --data prepared/talk2car/val.parquet --out runs/largest.jsonl
+llmrg-data run llm-wrapper --data val.parquet --out runs/wrapper.jsonl \\
+    --llm-url http://127.0.0.1:8080/v1 --llm-model gemma-3-270m --concurrency 16
+llmrg-data run llm-rg --data val.parquet --out runs/llm-rg.jsonl --config llm-rg.toml --3d \\
+    --images /data/talk2car --set options.max_candidates=16
+
+Re-running the same command after a crash or kill -9 resumes; ``--overwrite`` starts over.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any, Optional
+
+import typer
+
+
+def register(app: typer.Typer) -> None:
+    """Add ``methods`` and ``run`` to the main app."""
+    app.command("methods")(methods_command)
+    app.command("run", no_args_is_help=True)(run_command)
+
+
+def methods_command(
+    verbose: bool = typer.Option(False, "--verbose", "-v", help="Also list each method's options."),
+) -> None:
+    """List the registered methods (entry-point group llmrg_data.methods), one line each."""
+    from rich.table import Table
+
+    from llmrg_data.cli.common import console
+    from methods.registry import method_infos
+
+    infos = method_infos()
+    table = Table(title=f"{len(infos)} methods", title_justify="left")
+    for column in ("method", "version", "models", "description"):
+        table.add_column(column)
+    for info in infos:
+        table.add_row(info.name, info.version, ", ".join(info.roles) or "none", info.description)
+    console().print(table)
+    if verbose:
+        for info in infos:
+            if not info.options:
+                continue
+            options = Table(title=f"{info.name} options ([options] in the run config)", title_justify="left")
+            for column in ("option", "default", "choices", "help"):
+                options.add_column(column)
+            for name, option in info.options.items():
+                default = "required" if option.required else repr(option.default)
+                choices = ", ".join(map(str, option.choices)) if option.choices else ""
+                options.add_row(name, default, choices, option.help)
+            console().print(options)
+
+
+def _backend_flags(
+    role: str, url: Optional[str], model: Optional[str], path: Optional[str], source: str
+) -> dict[str, Any] | None:
+    from llmrg_data.errors import InputError
+
+    if url and path:
+        raise InputError(None, f"--{role}-url and --{role}-path are exclusive: an HTTP server or a local folder")
+    if url:
+        if not model:
+            raise InputError(None, f"--{role}-url needs --{role}-model (the model name the server serves)")
+        return {"backend": "openai", "base_url": url, "model": model}
+    if path:
+        section: dict[str, Any] = {"backend": "hf", "path": path}
+        if model:
+            section["model"] = model
+        return section
+    if model:
+        return {"model": model}
+    return None
+
+
+def run_command(
+    method: str = typer.Argument(..., help="Method name (see `llmrg-data methods`)."),
+    data: Path = typer.Option(..., "--data", help="Prepared split (.parquet) to run on."),
+    out: Path = typer.Option(..., "--out", help="Predictions file (.jsonl); OUT.meta.json is written beside it."),
+    config: Optional[Path] = typer.Option(None, "--config", help="Run config (TOML); flags override it."),
+    images: Optional[Path] = typer.Option(
+        None, "--images", help="Folder image_path is relative to (default: recorded root, else beside the data)."
+    ),
+    set_: Optional[list[str]] = typer.Option(
+        None, "--set", help="Config override KEY=VALUE, dotted, TOML values (e.g. options.max_candidates=16)."
+    ),
+    use_3d: bool = typer.Option(False, "--3d", help="llm-rg: add each object's 3D position/distance."),
+    candidates: Optional[str] = typer.Option(
+        None, "--candidates", help="llm-rg: candidates from 'data' or 'detector'."
+    ),
+    captions: Optional[str] = typer.Option(None, "--captions", help="llm-rg/boxes-captions-vlm: 'vlm' or 'none'."),
+    box_format: Optional[str] = typer.Option(
+        None, "--box-format", help="naive-vlm: qwen2-vl, qwen2.5-vl, gemini, xyxy-pixels, xyxy-normalized."
+    ),
+    fallback: Optional[str] = typer.Option(
+        None, "--fallback", help="Box for failed answers: none, highest_score, largest."
+    ),
+    llm_url: Optional[str] = typer.Option(None, "--llm-url", help="LLM: OpenAI-compatible base URL (…/v1)."),
+    llm_model: Optional[str] = typer.Option(None, "--llm-model", help="LLM: model name (server's, or a label)."),
+    llm_path: Optional[str] = typer.Option(None, "--llm-path", help="LLM: local Hugging Face folder."),
+    vlm_url: Optional[str] = typer.Option(None, "--vlm-url", help="VLM: OpenAI-compatible base URL (…/v1)."),
+    vlm_model: Optional[str] = typer.Option(None, "--vlm-model", help="VLM: model name."),
+    vlm_path: Optional[str] = typer.Option(None, "--vlm-path", help="VLM: local Hugging Face folder."),
+    detector_path: Optional[str] = typer.Option(None, "--detector-path", help="Grounding DINO: local folder."),
+    api_key_env: Optional[str] = typer.Option(
+        None, "--api-key-env", help="Name of the environment variable holding the API key (HTTP backends)."
+    ),
+    concurrency: Optional[int] = typer.Option(None, "--concurrency", help="HTTP requests in flight per backend."),
+    device: Optional[str] = typer.Option(None, "--device", help="Device for local models (cpu, cuda, cuda:1, mps)."),
+    batch_size: Optional[int] = typer.Option(None, "--batch-size", help="Rows per method call and per fsync."),
+    limit: Optional[int] = typer.Option(None, "--limit", help="Only the first N rows."),
+    cache_dir: Optional[Path] = typer.Option(None, "--cache-dir", help="Caption/detection cache folder."),
+    no_cache: bool = typer.Option(False, "--no-cache", help="Do not read or write the cache."),
+    overwrite: bool = typer.Option(False, "--overwrite", help="Start over instead of resuming."),
+    json_out: bool = typer.Option(False, "--json", help="Print the summary as JSON on stdout."),
+    quiet: bool = typer.Option(False, "--quiet", "-q", help="No progress bar."),
+) -> None:
+    """Run METHOD over a prepared split; resumes an interrupted run of the same command."""
+    import json
+
+    from llmrg_data.cli.common import console, err_console, warn
+    from llmrg_data.errors import InputError
+    from methods.config import load_config, merge, parse_overrides
+
+    source = str(config) if config is not None else "command line"
+    settings: dict[str, Any] = load_config(config) if config is not None else {}
+    flags: dict[str, Any] = {}
+    options: dict[str, Any] = {}
+    if use_3d:
+        options["use_3d"] = True
+    if candidates is not None:
+        options["candidates"] = candidates
+    if captions is not None:
+        options["captions"] = captions
+    if box_format is not None:
+        options["box_format"] = box_format
+    if options:
+        flags["options"] = options
+    for key, value in (
+        ("fallback", fallback),
+        ("batch_size", batch_size),
+        ("limit", limit),
+        ("images", None if images is None else str(images)),
+        ("cache_dir", None if cache_dir is None else str(cache_dir)),
+    ):
+        if value is not None:
+            flags[key] = value
+    if no_cache:
+        flags["cache_dir"] = ""
+    for role, url, model, path in (
+        ("llm", llm_url, llm_model, llm_path),
+        ("vlm", vlm_url, vlm_model, vlm_path),
+        ("detector", None, None, detector_path),
+    ):
+        section = _backend_flags(role, url, model, path, source)
+        if section is not None:
+            if "backend" in section and isinstance(settings.get(role), dict):
+                settings[role] = {}  # a flag-given backend replaces the file's table
+            flags[role] = section
+    settings = merge(merge(settings, flags), parse_overrides(set_ or []))
+    for role in ("llm", "vlm", "detector"):
+        section = settings.get(role)
+        if not isinstance(section, dict):
+            continue
+        backend = section.get("backend", "openai" if "base_url" in section else "hf")
+        if backend == "openai":
+            if api_key_env is not None:
+                section["api_key_env"] = api_key_env
+            if concurrency is not None:
+                section["concurrency"] = concurrency
+        elif device is not None:
+            section["device"] = device
+    if concurrency is not None and concurrency < 1:
+        raise InputError(None, f"--concurrency must be at least 1, got {concurrency}")
+
+    from methods.runner import run_method
+
+    summary = run_method(
+        method,
+        data,
+        out,
+        settings,
+        show_progress=not quiet and not json_out,
+        overwrite=overwrite,
+        warn=warn,
+        config_source=source,
+    )
+    if json_out:
+        typer.echo(json.dumps(summary.to_dict(), indent=2))
+    else:
+        print_run_summary(console(), summary)
+    if summary.repaired_bytes:
+        err_console().print(f"resumed: cut off a partial last line ({summary.repaired_bytes} bytes)", highlight=False)
+
+
+def print_run_summary(console: Any, summary: Any) -> None:
+    """The closing table: rows, parse failures, fallbacks, cache hits, time, calls per backend."""
+    from rich.table import Table
+
+    table = Table(title=f"{summary.method} -> {summary.out}", title_justify="left", show_header=False)
+    table.add_column("what")
+    table.add_column("value", justify="right")
+    status = "complete" if summary.complete else f"incomplete ({summary.rows:,} of {summary.total:,})"
+    table.add_row("rows", f"{summary.rows:,} ({status})")
+    table.add_row("  new / resumed", f"{summary.new_rows:,} / {summary.resumed_rows:,}")
+    table.add_row("parse failures", f"{summary.parse_failures:,}")
+    for error, count in summary.errors.items():
+        if error != "parse_failure":
+            table.add_row(f"  error {error}", f"{count:,}")
+    table.add_row("fallbacks", f"{sum(summary.fallbacks.values()):,}")
+    for name, count in summary.fallbacks.items():
+        table.add_row(f"  {name}", f"{count:,}")
+    table.add_row("null boxes", f"{summary.null_boxes:,}")
+    for kind, counts in summary.cache.items():
+        table.add_row(f"cache {kind}", f"{counts['hits']:,} hits / {counts['misses']:,} misses")
+    for role, calls in summary.calls.items():
+        failed = summary.call_failures.get(role, 0)
+        model = summary.models.get(role, "")
+        table.add_row(f"calls {role} ({model})", f"{calls:,}" + (f" ({failed:,} failed)" if failed else ""))
+    rate = summary.new_rows / summary.seconds if summary.seconds > 0 else 0.0
+    table.add_row("time", f"{summary.seconds:,.1f} s ({rate:,.1f} rows/s)")
+    console.print(table)

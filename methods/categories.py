@@ -1,0 +1,171 @@
+"""Plain object names for dataset categories, and the categories an expression names.
+
+    display_name("vehicle.car")                     # "car"
+    display_name("human.pedestrian.adult")          # "pedestrian"
+    category_group("vehicle.bus.rigid")             # "bus" (groups compare detector labels and nuScenes names)
+    mentioned_groups("park behind the silver van")  # ["car"]  (nuScenes files vans under car)
+
+The word lists follow the nuScenes category definitions (vans, SUVs and jeeps are cars; pick-ups
+and lorries are trucks; scooters are motorcycles), used by ``category-match`` and by prompts.
+"""
+
+from __future__ import annotations
+
+import re
+
+# group -> words (singular; a trailing "s"/"es" is accepted) that name it in an expression.
+GROUP_WORDS: dict[str, tuple[str, ...]] = {
+    "car": (
+        "car",
+        "sedan",
+        "suv",
+        "jeep",
+        "van",
+        "minivan",
+        "hatchback",
+        "wagon",
+        "taxi",
+        "cab",
+        "vehicle",
+        "coupe",
+        "convertible",
+        "automobile",
+    ),
+    "truck": ("truck", "lorry", "pickup", "pick-up", "semi", "tractor"),
+    "bus": ("bus", "buses", "coach", "shuttle"),
+    "trailer": ("trailer",),
+    "construction_vehicle": ("excavator", "bulldozer", "crane", "digger", "forklift", "roller"),
+    "emergency_vehicle": ("ambulance", "firetruck", "fire truck", "police car"),
+    "motorcycle": ("motorcycle", "motorbike", "scooter", "moped", "motorcyclist"),
+    "bicycle": ("bicycle", "bike", "cyclist", "biker"),
+    "pedestrian": (
+        "pedestrian",
+        "person",
+        "man",
+        "men",
+        "woman",
+        "women",
+        "people",
+        "guy",
+        "lady",
+        "kid",
+        "child",
+        "children",
+        "boy",
+        "girl",
+        "walker",
+        "jogger",
+        "officer",
+        "worker",
+        "policeman",
+        "cop",
+        "human",
+    ),
+    "traffic_cone": ("cone", "traffic cone", "pylon"),
+    "barrier": ("barrier", "barricade", "fence"),
+    "pushable_pullable": (
+        "cart",
+        "trolley",
+        "dolly",
+        "wheelbarrow",
+        "stroller",
+        "pram",
+        "wheelchair",
+        "bin",
+        "trash can",
+        "dumpster",
+    ),
+    "bicycle_rack": ("bicycle rack", "bike rack"),
+    "debris": ("debris",),
+    "animal": ("animal", "dog", "cat", "horse", "bird"),
+}
+
+# nuScenes / detector category -> group (longest matching prefix or exact label wins).
+_CATEGORY_GROUPS: dict[str, str] = {
+    "vehicle.car": "car",
+    "vehicle.truck": "truck",
+    "vehicle.bus": "bus",
+    "vehicle.trailer": "trailer",
+    "vehicle.construction": "construction_vehicle",
+    "vehicle.emergency": "emergency_vehicle",
+    "vehicle.motorcycle": "motorcycle",
+    "vehicle.bicycle": "bicycle",
+    "human.pedestrian": "pedestrian",
+    "movable_object.trafficcone": "traffic_cone",
+    "movable_object.barrier": "barrier",
+    "movable_object.pushable_pullable": "pushable_pullable",
+    "movable_object.debris": "debris",
+    "static_object.bicycle_rack": "bicycle_rack",
+    "animal": "animal",
+}
+
+_DISPLAY: dict[str, str] = {
+    "construction_vehicle": "construction vehicle",
+    "emergency_vehicle": "emergency vehicle",
+    "traffic_cone": "traffic cone",
+    "pushable_pullable": "cart",
+    "bicycle_rack": "bicycle rack",
+}
+
+
+def category_group(category: str | None) -> str | None:
+    """The group of a dataset category or a detector label (``None`` when unknown)."""
+    if not category:
+        return None
+    name = str(category).strip().lower()
+    best = None
+    for prefix, group in _CATEGORY_GROUPS.items():
+        if (name == prefix or name.startswith(prefix + ".")) and (best is None or len(prefix) > len(best[0])):
+            best = (prefix, group)
+    if best is not None:
+        return best[1]
+    plain = name.replace("_", " ").replace(".", " ")
+    if plain.replace(" ", "_") in GROUP_WORDS:
+        return plain.replace(" ", "_")
+    groups = mentioned_groups(plain)
+    return groups[0] if groups else None
+
+
+def display_name(category: str | None) -> str:
+    """A short plain name for prompts: ``vehicle.car`` -> ``car``; unknown labels pass through."""
+    if not category:
+        return "object"
+    name = str(category).strip()
+    group = None
+    lowered = name.lower()
+    for prefix, candidate_group in _CATEGORY_GROUPS.items():
+        if lowered == prefix or lowered.startswith(prefix + "."):
+            group = candidate_group
+    if group is not None:
+        if group == "pedestrian" and lowered.endswith(("police_officer", "construction_worker")):
+            return lowered.rsplit(".", 1)[-1].replace("_", " ")
+        return _DISPLAY.get(group, group)
+    if lowered.isdigit():
+        return "object"
+    return name.replace("_", " ")
+
+
+def _word_pattern(word: str) -> re.Pattern[str]:
+    return re.compile(r"\b" + re.escape(word).replace(r"\ ", r"\s+") + r"(?:s|es)?\b", re.IGNORECASE)
+
+
+_PATTERNS = [(group, _word_pattern(word)) for group, words in GROUP_WORDS.items() for word in words]
+
+
+def mentioned_groups(expression: str) -> list[str]:
+    """The groups an expression names, in order of first mention (multi-word names first)."""
+    hits: list[tuple[int, int, str]] = []
+    for group, pattern in _PATTERNS:
+        for match in pattern.finditer(expression):
+            hits.append((match.start(), -(match.end() - match.start()), group))
+    hits.sort()
+    taken: list[tuple[int, int]] = []
+    groups: list[str] = []
+    for start, negative_length, group in hits:
+        end = start - negative_length
+        if any(start < e and end > s for s, e in taken):
+            continue
+        taken.append((start, end))
+        if group not in groups:
+            groups.append(group)
+    return groups

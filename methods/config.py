@@ -1,0 +1,168 @@
+"""The run config: one TOML file plus command-line overrides, resolved and checked.
+
+    [run]-level keys (top level of the file):
+    fallback = "highest_score"        # none | highest_score | largest (for failed answers)
+    batch_size = 64                   # rows per method call (and per fsync of the output)
+    images = "/data/talk2car"         # the folder image_path is relative to
+    cache_dir = "auto"                # captions and detections; auto: OUT's folder/.llmrg-cache; "": off
+    limit = 100                       # only the first N rows of the data
+
+    [options]                         # the method's own options (llmrg-data methods --verbose)
+    use_3d = true
+
+    [prompts]                         # optional: your own template files, by template name
+    llm_rg_select = "my_select.txt"
+
+    [llm] / [vlm] / [detector]        # backends, see methods.backends.factory
+
+    config = load_config("run.toml")                       # dict, InputError on bad TOML
+    config = merge(config, parse_overrides(["options.use_3d=true", "llm.concurrency=4"]))
+    resolved = resolve_config(method_cls, config, source="run.toml")
+
+The resolved config (every default filled in) is written into the run metadata.
+"""
+
+from __future__ import annotations
+
+import copy
+import sys
+from collections.abc import Iterable, Mapping
+from pathlib import Path
+from typing import Any
+
+from llmrg_data.errors import InputError
+from methods.backends.factory import OPERATIONAL_KEYS, resolve_section
+from methods.base import FALLBACKS, Method
+
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # pragma: no cover - Python 3.10
+    import tomli as tomllib
+
+RUN_DEFAULTS: dict[str, Any] = {
+    "method": None,
+    "fallback": "highest_score",
+    "batch_size": 64,
+    "images": None,
+    "cache_dir": "auto",
+    "limit": None,
+}
+SECTIONS = ("options", "prompts", "llm", "vlm", "detector")
+ROLES = ("llm", "vlm", "detector")
+RUN_OPERATIONAL = frozenset({"batch_size", "images", "cache_dir", "limit"})
+
+
+def load_config(path: str | Path) -> dict[str, Any]:
+    """Read a TOML run config."""
+    path = Path(path)
+    if not path.is_file():
+        raise InputError(path, "config file not found")
+    try:
+        with open(path, "rb") as handle:
+            return tomllib.load(handle)
+    except tomllib.TOMLDecodeError as error:
+        raise InputError(path, f"not valid TOML ({error})") from None
+
+
+def _value(text: str) -> Any:
+    """A command-line value: a TOML literal (number, bool, string, array), else the raw string."""
+    try:
+        return tomllib.loads(f"v = {text}")["v"]
+    except tomllib.TOMLDecodeError:
+        return text
+
+
+def parse_overrides(items: Iterable[str]) -> dict[str, Any]:
+    """``["options.use_3d=true", "batch_size=8"]`` -> a nested dict (values parsed as TOML literals)."""
+    result: dict[str, Any] = {}
+    for item in items:
+        key, sep, value = item.partition("=")
+        key = key.strip()
+        if not sep or not key:
+            raise InputError(None, f"--set {item!r}: expected KEY=VALUE (e.g. options.use_3d=true)")
+        parts = key.split(".")
+        node = result
+        for part in parts[:-1]:
+            node = node.setdefault(part, {})
+            if not isinstance(node, dict):
+                raise InputError(None, f"--set {item!r}: {part} is not a table")
+        node[parts[-1]] = _value(value.strip())
+    return result
+
+
+def merge(base: Mapping[str, Any], override: Mapping[str, Any]) -> dict[str, Any]:
+    """``override`` laid over ``base``, tables merged key by key."""
+    result = copy.deepcopy(dict(base))
+    for key, value in override.items():
+        if isinstance(value, Mapping) and isinstance(result.get(key), Mapping):
+            result[key] = merge(result[key], value)
+        else:
+            result[key] = copy.deepcopy(value)
+    return result
+
+
+def resolve_config(method: type[Method], config: Mapping[str, Any] | None, source: str = "config") -> dict[str, Any]:
+    """Every key checked and defaulted: run keys, ``options``, ``prompts`` and the backends the method needs."""
+    config = dict(config or {})
+    unknown = sorted(set(config) - set(RUN_DEFAULTS) - set(SECTIONS))
+    if unknown:
+        known = sorted([*RUN_DEFAULTS, *SECTIONS])
+        raise InputError(source, f"unknown keys {unknown} (known: {known})")
+    for section in SECTIONS:
+        if section in config and not isinstance(config[section], Mapping):
+            raise InputError(source, f"{section} must be a table, got {config[section]!r}")
+    if config.get("method") not in (None, method.name):
+        raise InputError(source, f"config is for method {config['method']!r}, not {method.name!r}")
+    resolved: dict[str, Any] = {key: config.get(key, default) for key, default in RUN_DEFAULTS.items()}
+    resolved["method"] = method.name
+    if resolved["fallback"] not in FALLBACKS:
+        raise InputError(source, f"fallback must be one of {', '.join(FALLBACKS)}, got {resolved['fallback']!r}")
+    batch_size = resolved["batch_size"]
+    if not isinstance(batch_size, int) or isinstance(batch_size, bool) or batch_size < 1:
+        raise InputError(source, f"batch_size must be a positive integer, got {batch_size!r}")
+    limit = resolved["limit"]
+    if limit is not None and (not isinstance(limit, int) or isinstance(limit, bool) or limit < 1):
+        raise InputError(source, f"limit must be a positive integer, got {limit!r}")
+    if resolved["cache_dir"] == "":
+        resolved["cache_dir"] = None
+
+    given = dict(config.get("options") or {})
+    unknown = sorted(set(given) - set(method.options))
+    if unknown:
+        known = sorted(method.options) or "none"
+        raise InputError(source, f"unknown options {unknown} for method {method.name!r} (its options: {known})")
+    options = {name: given.get(name, option.default) for name, option in method.options.items()}
+    for name, option in method.options.items():
+        if option.required and options[name] is None:
+            choices = f" (one of {', '.join(map(str, option.choices))})" if option.choices else ""
+            raise InputError(source, f"method {method.name!r} needs options.{name}{choices}: {option.help}")
+        problem = option.check(f"options.{name}", options[name])
+        if problem:
+            raise InputError(source, problem)
+    resolved["options"] = options
+    prompts = dict(config.get("prompts") or {})
+    for name, value in prompts.items():
+        if not isinstance(value, (str, Path)):
+            raise InputError(source, f"prompts.{name} must be a file path, got {value!r}")
+    resolved["prompts"] = {name: str(value) for name, value in prompts.items()}
+
+    roles = method.roles(options)
+    for role in ROLES:
+        section = config.get(role)
+        if role in roles:
+            if not section:
+                flag = "--detector-path" if role == "detector" else f"--{role}-url/--{role}-model or --{role}-path"
+                raise InputError(
+                    source, f"method {method.name!r} needs a {role} backend: give {flag} or a [{role}] table"
+                )
+            resolved[role] = resolve_section(role, section, source)
+    return resolved
+
+
+def comparable(config: Mapping[str, Any]) -> dict[str, Any]:
+    """The part of a resolved config that decides the answers (operational keys dropped)."""
+    result = {k: v for k, v in config.items() if k not in RUN_OPERATIONAL}
+    for role in ROLES:
+        if isinstance(result.get(role), Mapping):
+            result[role] = {k: v for k, v in result[role].items() if k not in OPERATIONAL_KEYS}
+    return result

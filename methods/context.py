@@ -1,0 +1,111 @@
+"""What the runner hands a method: options, model backends by role, images, cache, prompts.
+
+ctx.chat("llm", conversations, json_schema=ANSWER_SCHEMA)   # list[str | BackendError], counted
+ctx.detect(row, ["car", "tree"])                            # list[Detection], cached on disk
+ctx.images.load(row)                                        # PIL image
+ctx.prompts.get("llm_rg_select").render(...)
+ctx.apply_fallback(prediction, candidates)                  # the declared fallback
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+from methods.backends.base import BackendError, CallCounter, Detection, chat_many_results
+from methods.base import FALLBACKS, Prediction
+from methods.cache import DiskCache
+from methods.images import ImageStore
+from methods.prompting import PromptStore
+
+
+def _area(candidate: Mapping[str, Any]) -> float:
+    box = candidate["box"]
+    return float(box[2]) * float(box[3])
+
+
+def fallback_candidate(candidates: Sequence[Mapping[str, Any]], fallback: str) -> Mapping[str, Any] | None:
+    """The candidate a fallback picks: ``highest_score`` (ties and missing scores: larger box first), ``largest``."""
+    if fallback == "none" or not candidates:
+        return None
+    if fallback == "largest":
+        return max(candidates, key=_area)
+    if fallback == "highest_score":
+        return max(candidates, key=lambda c: (float("-inf") if c.get("score") is None else float(c["score"]), _area(c)))
+    raise ValueError(f"unknown fallback {fallback!r} (choose from {', '.join(FALLBACKS)})")
+
+
+@dataclass
+class MethodContext:
+    """Everything a method may use during a run."""
+
+    options: dict[str, Any]
+    fallback: str = "highest_score"
+    backends: dict[str, Any] = field(default_factory=dict)
+    images: ImageStore | None = None
+    cache: DiskCache = field(default_factory=lambda: DiskCache(None))
+    prompts: PromptStore = field(default_factory=PromptStore)
+    counter: CallCounter = field(default_factory=CallCounter)
+    max_tokens: dict[str, int] = field(default_factory=dict)
+    warn: Callable[[str], None] = lambda message: None
+
+    def backend(self, role: str) -> Any:
+        """The backend for ``role`` (``llm``, ``vlm``, ``detector``)."""
+        if role not in self.backends:
+            raise KeyError(f"no {role} backend configured")
+        return self.backends[role]
+
+    def model_name(self, role: str) -> str:
+        """The model identifier of ``role``'s backend."""
+        return str(getattr(self.backend(role), "name", type(self.backend(role)).__name__))
+
+    def chat(
+        self,
+        role: str,
+        conversations: Sequence[Sequence[Mapping[str, Any]]],
+        *,
+        json_schema: dict[str, Any] | None = None,
+        max_tokens: int | None = None,
+    ) -> list[str | BackendError]:
+        """Replies of ``role``'s chat backend in order, a :class:`BackendError` where a call failed."""
+        if not conversations:
+            return []
+        limit = max_tokens if max_tokens is not None else self.max_tokens.get(role, 512)
+        results = chat_many_results(self.backend(role), conversations, max_tokens=limit, json_schema=json_schema)
+        if len(results) != len(conversations):
+            raise RuntimeError(f"{role} backend returned {len(results)} replies for {len(conversations)} conversations")
+        failures = sum(isinstance(r, BackendError) for r in results)
+        self.counter.add(role, len(conversations), failures)
+        return results
+
+    def detect(self, row: Mapping[str, Any], labels: Sequence[str]) -> list[Detection]:
+        """The detector's boxes for ``labels`` in the row's image, from the disk cache when seen before."""
+        detector = self.backend("detector")
+        if self.images is None:
+            raise RuntimeError("detect() needs images: the method must declare needs_images")
+        settings = {k: getattr(detector, k) for k in ("box_threshold", "text_threshold") if hasattr(detector, k)}
+        key = self.cache.key(
+            "detect", self.images.sha256(row), sorted(set(labels)), self.model_name("detector"), settings
+        )
+        cached = self.cache.get("detections", key)
+        if cached is not None:
+            return [Detection(tuple(d["box"]), d["label"], float(d["score"])) for d in cached]
+        found = list(detector.detect(self.images.load(row), list(labels)))
+        self.counter.add("detector", 1)
+        self.cache.put(
+            "detections", key, [{"box": list(d.box), "label": d.label, "score": float(d.score)} for d in found]
+        )
+        return found
+
+    def apply_fallback(self, prediction: Prediction, candidates: Sequence[Mapping[str, Any]]) -> Prediction:
+        """Fill a failed prediction's box with the declared fallback's candidate (the error stays)."""
+        if prediction.box is not None:
+            return prediction
+        chosen = fallback_candidate(candidates, self.fallback)
+        if chosen is not None:
+            prediction.box = [float(v) for v in chosen["box"]]
+            prediction.object_id = None if chosen.get("id") is None else str(chosen["id"])
+            prediction.score = None if chosen.get("score") is None else float(chosen["score"])
+            prediction.fallback = self.fallback
+        return prediction

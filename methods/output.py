@@ -1,0 +1,95 @@
+"""The resumable predictions file: append-only JSON Lines, fsync'ed per batch, repaired on restart.
+
+    log = PredictionLog("runs/llm-rg.jsonl")
+    existing = log.open()          # rows already written (a truncated last line is cut off first)
+    log.append([prediction.to_dict(), ...])    # one write + flush + fsync per batch
+    log.close()
+
+A run killed at any moment (kill -9) leaves complete lines plus at most one partial last line;
+:meth:`PredictionLog.open` truncates the partial line, so no completed row is lost and none is
+written twice. A malformed line anywhere else, or a repeated ``sample_id``, is an InputError:
+that file was not written by this toolkit, or was edited.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from collections.abc import Iterable, Mapping
+from pathlib import Path
+from typing import Any, BinaryIO
+
+from llmrg_data.errors import InputError
+
+
+def meta_path_for(predictions: str | Path) -> Path:
+    """The sidecar metadata path: the last suffix replaced by ``.meta.json``."""
+    path = Path(predictions)
+    return path.with_suffix(".meta.json")
+
+
+class PredictionLog:
+    """An append-only JSONL predictions file."""
+
+    def __init__(self, path: str | Path) -> None:
+        self.path = Path(path)
+        self.repaired_bytes = 0
+        self._handle: BinaryIO | None = None
+
+    def read_existing(self) -> list[dict[str, Any]]:
+        """The complete rows on disk; cuts off a partial last line (``repaired_bytes`` counts it)."""
+        if not self.path.exists():
+            return []
+        data = self.path.read_bytes()
+        end = data.rfind(b"\n") + 1
+        if end < len(data):
+            self.repaired_bytes = len(data) - end
+            with open(self.path, "r+b") as handle:
+                handle.truncate(end)
+                handle.flush()
+                os.fsync(handle.fileno())
+            data = data[:end]
+        rows: list[dict[str, Any]] = []
+        seen: set[str] = set()
+        for number, line in enumerate(data.split(b"\n")[:-1], start=1):
+            if not line.strip():
+                continue
+            try:
+                record = json.loads(line)
+            except ValueError:
+                raise InputError(
+                    self.path,
+                    "not valid JSON: the file was not written by llmrg-data run or was edited",
+                    f"line {number}",
+                ) from None
+            if not isinstance(record, dict) or not isinstance(record.get("sample_id"), str):
+                raise InputError(self.path, "expected an object with a string sample_id", f"line {number}")
+            if record["sample_id"] in seen:
+                raise InputError(self.path, f"sample_id {record['sample_id']!r} appears twice", f"line {number}")
+            seen.add(record["sample_id"])
+            rows.append(record)
+        return rows
+
+    def open(self) -> list[dict[str, Any]]:
+        """Repair, read what is there, and open for appending."""
+        existing = self.read_existing()
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        self._handle = open(self.path, "ab")
+        return existing
+
+    def append(self, records: Iterable[Mapping[str, Any]]) -> None:
+        """Write the records as one block, then flush and fsync."""
+        if self._handle is None:
+            raise RuntimeError("PredictionLog.append before open")
+        block = "".join(json.dumps(dict(r), ensure_ascii=False, allow_nan=False) + "\n" for r in records)
+        if not block:
+            return
+        self._handle.write(block.encode("utf-8"))
+        self._handle.flush()
+        os.fsync(self._handle.fileno())
+
+    def close(self) -> None:
+        """Close the file."""
+        if self._handle is not None:
+            self._handle.close()
+            self._handle = None

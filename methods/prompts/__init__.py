@@ -1,0 +1,1 @@
+"""Versioned prompt templates (NAME.vN.txt), read by methods.prompting."""

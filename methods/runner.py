@@ -1,0 +1,346 @@
+"""Running a method over a prepared split: resumable predictions, run metadata, a summary.
+
+    from methods import run_method
+    summary = run_method("largest", "prepared/talk2car/val.parquet", "runs/largest.jsonl")
+    summary = run_method("llm-wrapper", data, "runs/wrapper.jsonl",
+                         config={"llm": {"backend": "openai", "base_url": url, "model": "gemma"}})
+    summary.rows, summary.errors, summary.fallbacks, summary.cache, summary.calls
+
+Writes ``OUT`` (JSON Lines, one object per row: ``sample_id``, ``box`` and the optional keys of
+the predictions contract) and ``OUT.meta.json`` beside it (method, version, models, the resolved
+config, prompt hashes, date, toolkit version, data sha256, summary). Started again with the same
+arguments after a crash or kill -9, it continues where it stopped; a different method, data file
+or config is refused unless ``overwrite=True``.
+"""
+
+from __future__ import annotations
+
+import datetime as _dt
+import time
+from collections import Counter, deque
+from collections.abc import Callable, Mapping
+from concurrent.futures import Future, ThreadPoolExecutor
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any
+
+from llmrg_data import __version__
+from llmrg_data.errors import InputError
+from llmrg_data.fileio import sha256_file, write_json_atomic
+from llmrg_data.schema import box_problem, read_table
+from methods.backends.base import BackendFatalError, CallCounter
+from methods.base import Method, Prediction
+from methods.cache import DiskCache
+from methods.config import ROLES, comparable, resolve_config
+from methods.context import MethodContext
+from methods.images import ImageStore, check_images, resolve_image_root
+from methods.output import PredictionLog, meta_path_for
+from methods.prompting import PromptStore
+from methods.registry import load_method
+
+ProgressCallback = Callable[[int, int], None]
+
+
+@dataclass
+class RunSummary:
+    """What a run did: counts over the whole predictions file, plus this session's costs."""
+
+    method: str
+    out: Path
+    meta: Path
+    rows: int = 0  # rows in the predictions file now
+    total: int = 0  # rows the run covers (the data, or its first ``limit`` rows)
+    new_rows: int = 0  # written in this session
+    resumed_rows: int = 0  # already there when this session started
+    errors: dict[str, int] = field(default_factory=dict)  # error type -> rows (whole file)
+    fallbacks: dict[str, int] = field(default_factory=dict)  # fallback -> rows (whole file)
+    null_boxes: int = 0
+    cache: dict[str, dict[str, int]] = field(default_factory=dict)  # kind -> hits/misses (this session)
+    calls: dict[str, int] = field(default_factory=dict)  # role -> model calls (this session)
+    call_failures: dict[str, int] = field(default_factory=dict)
+    models: dict[str, str] = field(default_factory=dict)
+    seconds: float = 0.0
+    repaired_bytes: int = 0  # partial last line cut off on resume
+    complete: bool = False
+
+    @property
+    def parse_failures(self) -> int:
+        """Rows whose answer could not be read (``parse_failure``)."""
+        return self.errors.get("parse_failure", 0)
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready counts (paths as strings)."""
+        record = asdict(self)
+        record["out"] = str(self.out)
+        record["meta"] = str(self.meta)
+        return record
+
+
+def _now() -> str:
+    return _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds")
+
+
+def _count(records: list[Mapping[str, Any]]) -> tuple[Counter[str], Counter[str], int]:
+    errors: Counter[str] = Counter()
+    fallbacks: Counter[str] = Counter()
+    nulls = 0
+    for record in records:
+        if record.get("error"):
+            errors[str(record["error"])] += 1
+        if record.get("fallback"):
+            fallbacks[str(record["fallback"])] += 1
+        if record.get("box") is None:
+            nulls += 1
+    return errors, fallbacks, nulls
+
+
+def _check_prediction(method: str, row: Mapping[str, Any], prediction: Prediction) -> None:
+    """A method's prediction must be for its row and follow the contract (a bug otherwise)."""
+    if prediction.sample_id != row["sample_id"]:
+        raise RuntimeError(f"method {method} returned sample_id {prediction.sample_id!r} for {row['sample_id']!r}")
+    if prediction.box is None:
+        if not prediction.error:
+            raise RuntimeError(f"method {method} returned a null box without an error for {row['sample_id']!r}")
+        return
+    problem = box_problem(prediction.box)
+    if problem:
+        raise RuntimeError(f"method {method} returned a box that {problem} for {row['sample_id']!r}")
+
+
+def _build_backends(
+    method: type[Method], resolved: Mapping[str, Any], given: Mapping[str, Any] | None, warn: Callable[[str], None]
+) -> dict[str, Any]:
+    from methods.backends.factory import make_chat_backend, make_detector
+
+    backends: dict[str, Any] = {}
+    for role in method.roles(resolved["options"]):
+        if given and role in given:
+            backends[role] = given[role]
+        elif role == "detector":
+            backends[role] = make_detector(resolved[role])
+        else:
+            backends[role] = make_chat_backend(role, resolved[role], warn)
+    return backends
+
+
+def run_method(
+    name: str,
+    data: str | Path,
+    out: str | Path,
+    config: Mapping[str, Any] | None = None,
+    show_progress: bool = False,
+    *,
+    backends: Mapping[str, Any] | None = None,
+    overwrite: bool = False,
+    on_progress: ProgressCallback | None = None,
+    warn: Callable[[str], None] | None = None,
+    config_source: str = "config",
+) -> RunSummary:
+    """Run method ``name`` on the prepared Parquet ``data``, writing predictions to ``out`` (.jsonl).
+
+    ``config`` is the run config as a dict (the TOML layout, see :mod:`methods.config`);
+    ``backends`` may hand in ready backend objects by role (``llm``, ``vlm``, ``detector``),
+    which then need no config table. Returns the :class:`RunSummary`.
+    """
+    started = time.perf_counter()
+    warn = warn or (lambda message: None)
+    method_cls = load_method(name)
+    config = dict(config or {})
+    if backends:  # roles handed in need no table in the config
+        for role, backend in backends.items():
+            if role in ROLES and role not in config:
+                config[role] = {"backend": "hf", "path": f"<in-process {getattr(backend, 'name', role)}>"}
+    resolved = resolve_config(method_cls, config, config_source)
+    for role in ROLES:
+        if backends and role in backends and role in resolved:
+            resolved[role] = {"backend": "in-process", "model": str(getattr(backends[role], "name", role))}
+    out = Path(out)
+    if out.suffix != ".jsonl":
+        raise InputError(out, "predictions are written as JSON Lines: the output file must end in .jsonl")
+    meta_path = meta_path_for(out)
+    data = Path(data)
+    table, provenance = read_table(data)
+    data_sha = sha256_file(data)
+    all_ids = table.column("sample_id").to_pylist()
+    total = len(all_ids) if resolved["limit"] is None else min(resolved["limit"], len(all_ids))
+
+    # -- resume or start over ----------------------------------------------------------------
+    previous: dict[str, Any] = {}
+    if overwrite:
+        out.unlink(missing_ok=True)
+    elif out.exists():
+        if not meta_path.is_file():
+            raise InputError(out, f"exists without its run metadata {meta_path.name}: pass --overwrite to start over")
+        import json
+
+        try:
+            previous = json.loads(meta_path.read_text(encoding="utf-8"))
+        except ValueError:
+            raise InputError(meta_path, "not valid JSON: pass --overwrite to start over") from None
+        if previous.get("method") != name:
+            raise InputError(
+                out, f"holds a run of {previous.get('method')!r}, not {name!r}: pass --overwrite to replace it"
+            )
+        if previous.get("data_sha256") != data_sha:
+            raise InputError(out, f"was written for other data than {data}: pass --overwrite to replace it")
+        if comparable(previous.get("config") or {}) != comparable(resolved):
+            raise InputError(
+                out, "was written with another config (method options, models, prompts or fallback): pass --overwrite"
+            )
+    log = PredictionLog(out)
+    existing = log.open()
+    done = {record["sample_id"] for record in existing}
+    known = set(all_ids)
+    stray = sorted(done - known)
+    if stray:
+        log.close()
+        raise InputError(out, f"has {len(stray)} rows not in {data} (e.g. {stray[0]!r}): pass --overwrite")
+
+    chosen_ids = all_ids[:total]
+    pending_index = [i for i, sample_id in enumerate(chosen_ids) if sample_id not in done]
+    resumed = len(chosen_ids) - len(pending_index)
+
+    # -- context ------------------------------------------------------------------------------
+    options = resolved["options"]
+    images = None
+    try:
+        if method_cls.needs_images(options) and pending_index:
+            image_rows = table.select(["sample_id", "image_path"]).to_pylist()
+            pending_rows = [image_rows[i] for i in pending_index]
+            root = resolve_image_root(data, pending_rows, resolved["images"], provenance)
+            check_images(root, pending_rows)
+            images = ImageStore(root)
+            resolved_images = str(root)
+        else:
+            resolved_images = resolved["images"]
+        prompts = PromptStore(resolved["prompts"])
+        for prompt_name in method_cls.prompt_names(options):
+            prompts.get(prompt_name)
+        if resolved["cache_dir"] == "auto":
+            resolved["cache_dir"] = str(out.parent / ".llmrg-cache")
+        cache = DiskCache(resolved["cache_dir"])
+        counter = CallCounter()
+        built = _build_backends(method_cls, resolved, backends, warn) if pending_index else {}
+    except BaseException:
+        log.close()
+        raise
+    resolved["images"] = resolved_images
+    max_tokens = {
+        role: int(resolved[role]["max_tokens"]) for role in ROLES if (resolved.get(role) or {}).get("max_tokens")
+    }
+    context = MethodContext(
+        options=options,
+        fallback=resolved["fallback"],
+        backends=built,
+        images=images,
+        cache=cache,
+        prompts=prompts,
+        counter=counter,
+        max_tokens=max_tokens,
+        warn=warn,
+    )
+    models = {role: context.model_name(role) for role in built} or dict(previous.get("models") or {})
+    for role in method_cls.roles(options):
+        models.setdefault(role, str((resolved.get(role) or {}).get("model") or (resolved.get(role) or {}).get("path")))
+
+    summary = RunSummary(method=name, out=out, meta=meta_path, total=total, resumed_rows=resumed, models=models)
+    summary.repaired_bytes = log.repaired_bytes
+    meta: dict[str, Any] = {
+        "method": name,
+        "method_version": method_cls.version,
+        "models": models,
+        "config": resolved,
+        "prompt_hashes": prompts.hashes(),
+        "prompt_files": prompts.sources(),
+        "date": _now(),
+        "started": previous.get("started") or _now(),
+        "sessions": int(previous.get("sessions") or 0) + 1,
+        "toolkit_version": __version__,
+        "data_sha256": data_sha,
+        "data_file": str(data),
+        "status": "running",
+        "summary": previous.get("summary"),
+    }
+    write_json_atomic(meta_path, meta)
+
+    # -- the loop -----------------------------------------------------------------------------
+    bar = None
+    task = None
+    if show_progress:
+        from llmrg_data.cli.common import progress
+
+        bar = progress(transient=False)
+        bar.start()
+        task = bar.add_task(name, total=total, completed=resumed)
+    records = list(existing)
+    pipeline = 2 if method_cls.thread_safe and all(getattr(b, "thread_safe", False) for b in built.values()) else 1
+    pool = ThreadPoolExecutor(max_workers=pipeline, thread_name_prefix="llmrg-batch") if pipeline > 1 else None
+    in_flight: deque[tuple[list[dict[str, Any]], Future[list[Prediction]]]] = deque()
+    try:
+        method = method_cls(context)
+        batch_size = resolved["batch_size"]
+
+        def finish(rows: list[dict[str, Any]], predictions: list[Prediction]) -> None:
+            if len(predictions) != len(rows):
+                raise RuntimeError(f"method {name} returned {len(predictions)} predictions for {len(rows)} rows")
+            for row, prediction in zip(rows, predictions):
+                _check_prediction(name, row, prediction)
+            batch_records = [prediction.to_dict() for prediction in predictions]
+            log.append(batch_records)
+            records.extend(batch_records)
+            summary.new_rows += len(batch_records)
+            if bar is not None and task is not None:
+                bar.update(task, advance=len(batch_records))
+            if on_progress is not None:
+                on_progress(resumed + summary.new_rows, total)
+
+        try:
+            for start in range(0, len(pending_index), batch_size):
+                rows = table.take(pending_index[start : start + batch_size]).to_pylist()
+                if pool is None:
+                    finish(rows, method.predict_batch(rows))
+                    continue
+                # Up to `pipeline` batches in flight (thread-safe method and backends), written in order.
+                in_flight.append((rows, pool.submit(method.predict_batch, rows)))
+                while len(in_flight) >= pipeline or (in_flight and in_flight[0][1].done()):
+                    done_rows, future = in_flight.popleft()
+                    finish(done_rows, future.result())
+            while in_flight:
+                done_rows, future = in_flight.popleft()
+                finish(done_rows, future.result())
+        except BackendFatalError as error:
+            raise InputError(
+                None,
+                f"{name}: the backend stopped the run after {resumed + summary.new_rows} rows "
+                f"(run the same command again to resume): {error}",
+            ) from None
+    finally:
+        if pool is not None:
+            for _, future in in_flight:
+                future.cancel()
+            pool.shutdown(wait=True)
+        log.close()
+        if bar is not None:
+            bar.stop()
+        for backend in built.values():
+            close = getattr(backend, "close", None)
+            if callable(close) and not (backends and backend in backends.values()):
+                close()
+        errors, fallbacks, nulls = _count(records)
+        summary.rows = len(records)
+        summary.errors = dict(sorted(errors.items()))
+        summary.fallbacks = dict(sorted(fallbacks.items()))
+        summary.null_boxes = nulls
+        summary.cache = cache.stats()
+        summary.calls = dict(sorted(counter.calls.items()))
+        summary.call_failures = dict(sorted(counter.failures.items()))
+        summary.seconds = time.perf_counter() - started
+        cache.close()
+        meta["prompt_hashes"] = prompts.hashes()
+        meta["prompt_files"] = prompts.sources()
+        meta["date"] = _now()
+        meta["status"] = "complete" if resumed + summary.new_rows >= total else "incomplete"
+        summary.complete = meta["status"] == "complete"
+        meta["summary"] = summary.to_dict()
+        write_json_atomic(meta_path, meta)
+    return summary

@@ -1,0 +1,135 @@
+"""A local OpenAI-compatible chat server for tests and benchmarks (no model behind it).
+
+    def answer(request: dict) -> str:                  # the parsed JSON body -> the reply text
+        return '{"reasoning": "closest", "id": 0}'
+
+    with OpenAITestServer(answer, delay=0.05) as server:   # 127.0.0.1, a free port, own thread
+        backend = OpenAIChatBackend(server.base_url, "test-model")
+        ...
+    server.requests                                     # every request body received, in order
+
+``answer`` may also return ``(status, payload_dict)`` to send an error or a custom body, which
+is how the tests script 429/500 retries and a server that refuses ``response_format``.
+Each request is answered after ``delay`` seconds on its own thread (keep-alive connections),
+so concurrency can be measured.
+"""
+
+from __future__ import annotations
+
+import json
+import threading
+import time
+from collections.abc import Callable
+from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
+from typing import Any
+
+Responder = Callable[[dict[str, Any]], "str | tuple[int, dict[str, Any]]"]
+
+
+def completion(text: str, model: str = "test-model") -> dict[str, Any]:
+    """A minimal chat-completion response body carrying ``text``."""
+    return {
+        "id": "chatcmpl-test",
+        "object": "chat.completion",
+        "model": model,
+        "choices": [{"index": 0, "message": {"role": "assistant", "content": text}, "finish_reason": "stop"}],
+        "usage": {"prompt_tokens": 1, "completion_tokens": 1, "total_tokens": 2},
+    }
+
+
+def request_text(request: dict[str, Any]) -> str:
+    """All text of a request's messages, joined (image parts skipped)."""
+    texts = []
+    for message in request.get("messages", []):
+        content = message.get("content")
+        if isinstance(content, str):
+            texts.append(content)
+        elif isinstance(content, list):
+            texts.extend(part.get("text", "") for part in content if part.get("type") == "text")
+    return "\n".join(texts)
+
+
+class OpenAITestServer:
+    """``POST /v1/chat/completions`` answered by a Python function after a fixed delay."""
+
+    def __init__(self, responder: Responder, delay: float = 0.0, host: str = "127.0.0.1", port: int = 0) -> None:
+        self.responder = responder
+        self.delay = float(delay)
+        self.requests: list[dict[str, Any]] = []
+        self._lock = threading.Lock()
+        self.active = 0
+        self.max_active = 0
+        server = self
+
+        class Handler(BaseHTTPRequestHandler):
+            protocol_version = "HTTP/1.1"
+            disable_nagle_algorithm = True  # headers and body leave at once (no 40 ms delayed-ACK stall)
+
+            def log_message(self, format: str, *args: Any) -> None:  # noqa: A002 - silence
+                return
+
+            def _send(self, status: int, payload: dict[str, Any]) -> None:
+                data = json.dumps(payload).encode()
+                self.send_response(status)
+                self.send_header("Content-Type", "application/json")
+                self.send_header("Content-Length", str(len(data)))
+                self.end_headers()
+                self.wfile.write(data)
+
+            def do_POST(self) -> None:  # noqa: N802 - http.server API
+                length = int(self.headers.get("Content-Length") or 0)
+                body = self.rfile.read(length)
+                if not self.path.rstrip("/").endswith("/chat/completions"):
+                    self._send(404, {"error": {"message": f"no route {self.path}"}})
+                    return
+                try:
+                    request = json.loads(body)
+                except ValueError:
+                    self._send(400, {"error": {"message": "body is not JSON"}})
+                    return
+                with server._lock:
+                    server.requests.append(request)
+                    server.active += 1
+                    server.max_active = max(server.max_active, server.active)
+                try:
+                    if server.delay:
+                        time.sleep(server.delay)
+                    result = server.responder(request)
+                except Exception as error:  # noqa: BLE001 - a broken responder is a 500
+                    result = (500, {"error": {"message": f"responder failed: {error}"}})
+                finally:
+                    with server._lock:
+                        server.active -= 1
+                if isinstance(result, tuple):
+                    self._send(result[0], result[1])
+                else:
+                    self._send(200, completion(str(result), request.get("model", "test-model")))
+
+        self._httpd = ThreadingHTTPServer((host, port), Handler)
+        self._httpd.daemon_threads = True
+        self._thread: threading.Thread | None = None
+
+    @property
+    def base_url(self) -> str:
+        """``http://127.0.0.1:PORT/v1``."""
+        host, port = self._httpd.server_address[:2]
+        return f"http://{host}:{port}/v1"
+
+    def start(self) -> OpenAITestServer:
+        """Serve on a background thread."""
+        self._thread = threading.Thread(target=self._httpd.serve_forever, kwargs={"poll_interval": 0.05}, daemon=True)
+        self._thread.start()
+        return self
+
+    def stop(self) -> None:
+        """Stop serving and close the socket."""
+        self._httpd.shutdown()
+        self._httpd.server_close()
+        if self._thread is not None:
+            self._thread.join()
+
+    def __enter__(self) -> OpenAITestServer:
+        return self.start()
+
+    def __exit__(self, *exc: object) -> None:
+        self.stop()

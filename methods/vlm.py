@@ -1,0 +1,232 @@
+"""VLM baselines: ``naive-vlm``, ``crops-vlm`` and ``boxes-captions-vlm``.
+
+- ``naive-vlm``: the image and the command; the VLM answers a box directly, read in the declared
+  ``box_format`` (``qwen2-vl``, ``qwen2.5-vl``, ``gemini``, ``xyxy-pixels``, ``xyxy-normalized``;
+  see :mod:`methods.parsing`). ``max_side`` downscales the image before sending; boxes are mapped
+  back to the original pixels. An unreadable box gets its error type and the declared fallback
+  over the row's candidates.
+- ``crops-vlm``: one message with each candidate crop after ``Object i:``; the VLM answers an id.
+- ``boxes-captions-vlm``: the whole image with numbered boxes drawn on it (Pillow) plus one line
+  per box (name and, with ``captions = "vlm"``, a VLM caption of its crop); the VLM answers the
+  number.
+
+    llmrg-data run naive-vlm --data val.parquet --out runs/qwen.jsonl \\
+        --vlm-url http://127.0.0.1:8000/v1 --vlm-model Qwen2.5-VL-7B-Instruct --set options.box_format='"qwen2.5-vl"'
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from typing import Any
+
+from methods.backends.base import BackendError
+from methods.base import BACKEND_ERROR, NO_CANDIDATES, Method, Option, Prediction
+from methods.categories import display_name
+from methods.common import (
+    CANDIDATE_OPTIONS,
+    CAPTION_OPTIONS,
+    caption_candidates,
+    crop_box,
+    draw_numbered_boxes,
+    select_candidates,
+)
+from methods.parsing import BOX_FORMATS, ID_SCHEMA, parse_box, parse_id
+
+NAIVE_PROMPTS = {
+    "qwen2-vl": "naive_vlm_qwen2vl",
+    "qwen2.5-vl": "naive_vlm_qwen25vl",
+    "gemini": "naive_vlm_gemini",
+    "xyxy-pixels": "naive_vlm_xyxy",
+    "xyxy-normalized": "naive_vlm_xyxy",
+}
+
+
+def _downscale(image: Any, max_side: int | None) -> Any:
+    if not max_side or max(image.size) <= max_side:
+        return image
+    scale = max_side / max(image.size)
+    return image.resize((max(1, round(image.width * scale)), max(1, round(image.height * scale))))
+
+
+class _VLMMethod(Method):
+    version = "1"
+    thread_safe = True
+
+    @classmethod
+    def needs_images(cls, options: Mapping[str, Any]) -> bool:
+        return True
+
+    def _answer(self, row, candidates, reply) -> Prediction:  # type: ignore[no-untyped-def]
+        if isinstance(reply, BackendError):
+            return self.choose(row, candidates, None, error=BACKEND_ERROR, raw_output=str(reply))
+        parsed = parse_id(reply, len(candidates))
+        pick = candidates[parsed.index] if parsed.index is not None else None
+        return self.choose(row, candidates, pick, error=parsed.error, raw_output=reply, reasoning=parsed.reasoning)
+
+
+class NaiveVLM(_VLMMethod):
+    """Image + command -> a box in the model family's declared convention."""
+
+    name = "naive-vlm"
+    description = "The VLM gets the image and the command and answers a box (declared box_format)."
+    options = {
+        "box_format": Option(None, "how the model writes boxes", str, BOX_FORMATS, required=True),
+        "max_side": Option(None, "downscale the image so its longer side is at most this (pixels)", int),
+        "min_pixels": Option(3136, "qwen2.5-vl: the processor's min_pixels (smart_resize)", int),
+        "max_pixels": Option(12845056, "qwen2.5-vl: the processor's max_pixels (smart_resize)", int),
+        "patch_factor": Option(28, "qwen2.5-vl: patch size x merge size (smart_resize factor)", int),
+        "max_tokens": Option(128, "token limit of the answer", int),
+        **CANDIDATE_OPTIONS,
+    }
+
+    @classmethod
+    def roles(cls, options: Mapping[str, Any]) -> tuple[str, ...]:
+        return ("vlm",)
+
+    @classmethod
+    def prompt_names(cls, options: Mapping[str, Any]) -> tuple[str, ...]:
+        return (NAIVE_PROMPTS.get(options.get("box_format") or "", "naive_vlm_xyxy"),)
+
+    def predict_batch(self, rows: Sequence[dict[str, Any]]) -> list[Prediction]:
+        opts = self.opts
+        fmt = opts["box_format"]
+        prompt = self.context.prompts.get(NAIVE_PROMPTS[fmt])
+        conversations = []
+        sent_sizes = []
+        for row in rows:
+            image = _downscale(self.context.images.load(row), opts["max_side"])  # type: ignore[union-attr]
+            sent_sizes.append(image.size)
+            units = (
+                f"pixels of this {image.width} x {image.height} image"
+                if fmt == "xyxy-pixels"
+                else "fractions of the image width and height (0 to 1)"
+            )
+            text = prompt.render(expression=row["expression"], units=units)
+            conversations.append(
+                [{"role": "user", "content": [{"type": "image", "image": image}, {"type": "text", "text": text}]}]
+            )
+        replies = self.context.chat("vlm", conversations, max_tokens=opts["max_tokens"])
+        predictions = []
+        for row, reply, sent in zip(rows, replies, sent_sizes):
+            candidates = select_candidates(row.get("candidates"), opts["max_candidates"], opts["min_score"])
+            if isinstance(reply, BackendError):
+                predictions.append(self.choose(row, candidates, None, error=BACKEND_ERROR, raw_output=str(reply)))
+                continue
+            box, error = parse_box(
+                reply,
+                fmt,
+                (row["image_width"], row["image_height"]),
+                sent_size=sent,
+                min_pixels=opts["min_pixels"],
+                max_pixels=opts["max_pixels"],
+                factor=opts["patch_factor"],
+            )
+            if box is None:
+                predictions.append(self.choose(row, candidates, None, error=error, raw_output=reply))
+            else:
+                predictions.append(Prediction(row["sample_id"], box, raw_output=reply))
+        return predictions
+
+
+class CropsVLM(_VLMMethod):
+    """Each candidate crop, labelled with its id, in one message; the VLM answers the id."""
+
+    name = "crops-vlm"
+    description = "Each candidate crop with its id goes to the VLM, which answers the best id."
+    options = {
+        **CANDIDATE_OPTIONS,
+        "crop_pad": Option(0.1, "crop margin as a fraction of the box size, each side", float),
+        "max_tokens": Option(256, "token limit of the answer", int),
+    }
+
+    @classmethod
+    def roles(cls, options: Mapping[str, Any]) -> tuple[str, ...]:
+        return ("vlm",)
+
+    @classmethod
+    def prompt_names(cls, options: Mapping[str, Any]) -> tuple[str, ...]:
+        return ("crops_vlm",)
+
+    def predict_batch(self, rows: Sequence[dict[str, Any]]) -> list[Prediction]:
+        opts = self.opts
+        prompt = self.context.prompts.get("crops_vlm")
+        chosen = [select_candidates(r.get("candidates"), opts["max_candidates"], opts["min_score"]) for r in rows]
+        asked = [i for i, cs in enumerate(chosen) if cs]
+        conversations = []
+        for i in asked:
+            row = rows[i]
+            image = self.context.images.load(row)  # type: ignore[union-attr]
+            parts: list[dict[str, Any]] = []
+            for k, candidate in enumerate(chosen[i]):
+                parts.append({"type": "text", "text": f"Object {k}:"})
+                parts.append({"type": "image", "image": crop_box(image, candidate["box"], opts["crop_pad"])})
+            parts.append({"type": "text", "text": prompt.render(n=len(chosen[i]), expression=row["expression"])})
+            conversations.append([{"role": "user", "content": parts}])
+        replies = dict(
+            zip(asked, self.context.chat("vlm", conversations, json_schema=ID_SCHEMA, max_tokens=opts["max_tokens"]))
+        )
+        return [
+            self._answer(row, chosen[i], replies[i])
+            if chosen[i]
+            else Prediction(row["sample_id"], None, error=NO_CANDIDATES)
+            for i, row in enumerate(rows)
+        ]
+
+
+class BoxesCaptionsVLM(_VLMMethod):
+    """The image with numbered boxes drawn on it, plus a caption per box; the VLM answers the number."""
+
+    name = "boxes-captions-vlm"
+    description = (
+        "The image with numbered candidate boxes drawn on it, plus their captions; the VLM answers the number."
+    )
+    options = {**CANDIDATE_OPTIONS, **CAPTION_OPTIONS, "max_tokens": Option(256, "token limit of the answer", int)}
+
+    @classmethod
+    def roles(cls, options: Mapping[str, Any]) -> tuple[str, ...]:
+        return ("vlm",)
+
+    @classmethod
+    def prompt_names(cls, options: Mapping[str, Any]) -> tuple[str, ...]:
+        return (
+            ("boxes_captions_vlm", "llm_rg_caption")
+            if options.get("captions", "vlm") == "vlm"
+            else ("boxes_captions_vlm",)
+        )
+
+    def predict_batch(self, rows: Sequence[dict[str, Any]]) -> list[Prediction]:
+        opts = self.opts
+        prompt = self.context.prompts.get("boxes_captions_vlm")
+        chosen = [select_candidates(r.get("candidates"), opts["max_candidates"], opts["min_score"]) for r in rows]
+        pairs = [(i, c) for i, cs in enumerate(chosen) for c in cs]
+        if opts["captions"] == "vlm":
+            captions = caption_candidates(
+                self.context, [(rows[i], c) for i, c in pairs], lambda c: display_name(c.get("category"))
+            )
+        else:
+            captions = [""] * len(pairs)
+        by_row: dict[int, list[str]] = {}
+        for (i, _), caption in zip(pairs, captions):
+            by_row.setdefault(i, []).append(caption)
+        asked = [i for i, cs in enumerate(chosen) if cs]
+        conversations = []
+        for i in asked:
+            row = rows[i]
+            drawn = draw_numbered_boxes(self.context.images.load(row), [c["box"] for c in chosen[i]])  # type: ignore[union-attr]
+            lines = "\n".join(
+                f"{k}: {display_name(c.get('category'))}" + (f" - {caption}" if caption else "")
+                for k, (c, caption) in enumerate(zip(chosen[i], by_row[i]))
+            )
+            text = prompt.render(n=len(chosen[i]), objects=lines, expression=row["expression"])
+            conversations.append(
+                [{"role": "user", "content": [{"type": "image", "image": drawn}, {"type": "text", "text": text}]}]
+            )
+        replies = dict(
+            zip(asked, self.context.chat("vlm", conversations, json_schema=ID_SCHEMA, max_tokens=opts["max_tokens"]))
+        )
+        return [
+            self._answer(row, chosen[i], replies[i])
+            if chosen[i]
+            else Prediction(row["sample_id"], None, error=NO_CANDIDATES)
+            for i, row in enumerate(rows)
+        ]
