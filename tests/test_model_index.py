@@ -13,7 +13,7 @@ from llmrg_data.export.model_index import dump_yaml, export_model_index, read_pw
 from llmrg_data.fileio import sha256_file, write_json_atomic
 
 
-def _report(dataset: str, split: str, acc: float, n: int, rule: str = "official: IoU > 0.5") -> dict:
+def _report(dataset: str, split: str, acc: float, n: int, rule: str = "official: IoU > t") -> dict:
     return {
         "n": n,
         "acc@0.5": acc,
@@ -90,7 +90,7 @@ def test_yaml_round_trips_through_pyyaml_and_huggingface_hub(board: Path, tmp_pa
     assert test_acc.metric_value == 59.1
     assert test_acc.metric_name == "Acc@0.5 (IoU > 0.5)"
     assert test_acc.metric_config == "official"
-    assert test_acc.metric_args["rule"] == "official: IoU > 0.5"
+    assert test_acc.metric_args["rule"] == "official: IoU > t"
     assert test_acc.metric_args["ci95"] == [56.1, 62.1]
     assert test_acc.metric_args["n"] == 2447
     assert test_acc.verified is False
@@ -122,7 +122,7 @@ def test_pwc_rows_have_links_rule_and_values(board: Path, tmp_path: Path) -> Non
     assert row["dataset"] == "Talk2Car" and row["metric"] == "Acc@0.5 (IoU > 0.5)"
     assert row["paper_url"] == "https://arxiv.org/abs/2501.00001"
     assert row["code_url"] == "https://github.com/example/llm-rg"
-    assert row["rule"] == "official: IoU > 0.5" and row["n"] == 2447 and row["ci95"] == [56.1, 62.1]
+    assert row["rule"] == "official: IoU > t" and row["n"] == 2447 and row["ci95"] == [56.1, 62.1]
     assert row["models"] == {"vlm": "Qwen2-VL-7B"}
     assert rows[0]["baseline"] is True and rows[0]["paper_url"] is None
     assert "MAC" not in {r["model"] for r in rows}
@@ -133,7 +133,7 @@ def test_dataset_ids_source_url_and_paper_rule(tmp_path: Path) -> None:
 
     root = tmp_path / "board"
     init_board(root, rule="paper")
-    _rescored(root, "m", "M", [_report("talk2car", "val", 0.5, 10, rule="paper: IoU >= 0.5")])
+    _rescored(root, "m", "M", [_report("talk2car", "val", 0.5, 10, rule="paper: IoU >= t")])
     export_model_index(
         root, tmp_path / "out", dataset_ids={"talk2car": "me/talk2car"}, source_url="https://example.org/board/"
     )

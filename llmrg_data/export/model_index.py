@@ -51,7 +51,7 @@ DATASET_NAMES = {
 }
 MODEL_INDEX_DIR = "model-index"
 PWC_FILE = "papers-with-code.json"
-_RULE_RE = re.compile(r"IoU\s*(>=|>)\s*[0-9.]+")
+_RULE_RE = re.compile(r"IoU\s*(>=|>)\s*([0-9.]+|t\b)")  # the scorer writes "official: IoU > t"
 _NON_PRINTABLE = re.compile("[^\x09\x0a\x0d\x20-\x7e\x85\xa0-\ud7ff\ue000-\ufffd\U00010000-\U0010ffff]")
 
 
@@ -76,7 +76,10 @@ def _metric_name(metric: str, rule: str) -> str:
     if metric == "mean_iou":
         return label
     match = _RULE_RE.search(rule or "")
-    op = match.group(1) if match else ">="
+    if match:
+        op = match.group(1)
+    else:
+        op = ">" if _rule_kind(rule) == "official" else ">="
     return f"{label} (IoU {op} {THRESHOLDS[metric]})"
 
 
