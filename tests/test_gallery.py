@@ -124,7 +124,7 @@ def test_gallery_thumbnail_has_red_truth_and_green_prediction(real_root: Path, t
     with Image.open(thumb) as image:
         pixels = np.asarray(image.convert("RGB")).astype(int)
         scale = image.width / (int(np.ceil(x1)) - int(x0))
-    x, y, w, h = 529.0, 458.0, 24.0, 41.0
+    x, y, h = 529.0, 458.0, 41.0
     assert near(pixels, (x - int(x0)) * scale, (y + h / 2 - int(y0)) * scale, is_red, radius=3)
     assert near(pixels, (560.0 + 40.0 - int(x0)) * scale, (470.0 - int(y0)) * scale, is_green, radius=3)
     whole = tmp_path / "frames" / thumb.name
