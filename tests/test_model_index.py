@@ -177,3 +177,37 @@ def test_cli_writes_files_and_rejects_bad_input(cli, board: Path, tmp_path: Path
     assert missing.code == 2 and "board folder not found" in missing.stderr
     assert "Traceback" not in bad.stderr + missing.stderr
     assert not (tmp_path / "x").exists()
+
+
+def test_export_of_a_board_built_by_the_leaderboard_and_the_scorer(tmp_path: Path) -> None:
+    from huggingface_hub.repocard_data import model_index_to_eval_results
+
+    import leaderboard
+    from llmrg_data.demo import generate_demo_talk2car
+    from llmrg_data.loaders.talk2car import prepare_talk2car
+
+    root = generate_demo_talk2car(tmp_path / "t2c", n_frames=6, seed=1)
+    data = prepare_talk2car(root, tmp_path / "prepared").paths["val"]
+    import pandas as pd
+
+    frame = pd.read_parquet(data)
+    preds = tmp_path / "half.jsonl"
+    lines = []
+    for index, row in enumerate(frame.itertuples()):
+        x, y, w, h = (float(v) for v in row.target_box)
+        box = [x, y, w, h] if index % 2 == 0 else [x + 3 * w, y, w, h]
+        lines.append(json.dumps({"sample_id": row.sample_id, "box": box}))
+    preds.write_text("\n".join(lines) + "\n")
+    board = tmp_path / "board"
+    leaderboard.init_board(board, rule="official")
+    leaderboard.add(board, preds, [data], name="Half right", code_url="https://example.org/code")
+    stored = json.loads((board / "entries" / "half-right" / "results" / "talk2car.val.json").read_text())
+    result = export_model_index(board, tmp_path / "out", metrics=["acc@0.5"])
+    assert result.entries == 1 and result.rows == 1
+    payload = yaml.safe_load((tmp_path / "out" / "model-index" / "half-right.yaml").read_text())
+    _, results = model_index_to_eval_results(payload["model-index"])
+    assert results[0].metric_value == round(100 * stored["acc@0.5"], 2)
+    assert results[0].metric_value == round(100 * ((len(frame) + 1) // 2) / len(frame), 2)
+    assert results[0].metric_args["rule"] == stored["rule"] and results[0].metric_config == "official"
+    row = read_pwc_rows(tmp_path / "out" / "papers-with-code.json")[0]
+    assert row["code_url"] == "https://example.org/code" and row["value"] == results[0].metric_value

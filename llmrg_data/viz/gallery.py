@@ -333,3 +333,40 @@ def _page(
 
     out.append(f'<p class="meta">Made by llmrg-data {_e(__version__)}.</p></body></html>')
     return "\n".join(out) + "\n"
+
+
+def build_board_galleries(
+    board_dir: str | Path,
+    data: list[str | Path],
+    images: str | Path,
+    site_dir: str | Path,
+    max_per_group: int = 60,
+    embed: bool = False,
+) -> dict[tuple[str, str, str], Path]:
+    """A gallery per re-scored board entry and split, under ``SITE/galleries/<entry-id>/<dataset>.<split>/``.
+
+    For linking from a leaderboard page built into ``SITE``: each page links back to
+    ``../../../index.html``; the returned ``{(entry_id, dataset, split): index.html}`` gives the
+    links (relative to ``SITE``: ``galleries/<entry-id>/<dataset>.<split>/index.html``). Entries are
+    scored with the board's rule; splits without a ``data`` file are skipped.
+    """
+    from leaderboard.board import load_board
+    from leaderboard.registry import data_by_split
+    from llmrg_data.viz.samples import load_samples
+
+    board = load_board(board_dir)
+    files = data_by_split(data)
+    out: dict[tuple[str, str, str], Path] = {}
+    for entry in board.entries:
+        if entry.is_reported or entry.predictions_path is None:
+            continue
+        for dataset, split in entry.splits():
+            if (dataset, split) not in files:
+                continue
+            samples = load_samples(
+                entry.predictions_path, files[(dataset, split)], rule=board.config.rule, name=entry.name
+            )
+            folder = Path(site_dir) / "galleries" / entry.id / f"{dataset}.{split}"
+            result = render_gallery(samples, images, folder, embed, max_per_group, home="../../../index.html")
+            out[(entry.id, dataset, split)] = result.index
+    return out
