@@ -239,9 +239,11 @@ def test_missing_images_are_counted_listed_and_skipped(demo: tuple[Path, Path], 
     gone = list(chosen["image_path"])[1:5]
     for path in gone:
         (tmp_path / path).unlink()
+    (tmp_path / gone[0]).write_bytes(b"not a jpeg")  # a broken file counts as missing too
     result = render_grid(chosen, tmp_path, tmp_path / "out", cols=3, dpi=50, formats=["png"])
     assert result.missing.count == 4
-    assert result.missing.examples == [str(tmp_path / p) for p in gone[:3]]
+    expected = [f"{tmp_path / gone[0]} (unreadable)"] + [str(tmp_path / p) for p in gone[1:3]]
+    assert result.missing.examples == expected
     assert result.missing.line().startswith(f"4 images missing under {tmp_path} (e.g. {tmp_path / gone[0]}")
     assert result.pages == [[chosen["sample_id"][0], chosen["sample_id"][5]]]
     manifest = json.loads((tmp_path / "out" / "figure.json").read_text())

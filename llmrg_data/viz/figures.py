@@ -22,7 +22,7 @@ from typing import TYPE_CHECKING, Any
 
 from llmrg_data.errors import InputError
 from llmrg_data.viz.drawing import FONT_FAMILY, PanelStyle, caption_lines, draw_boxes, panel_region
-from llmrg_data.viz.images import MissingImages, check_images_root, load_region, resolve_image
+from llmrg_data.viz.images import MissingImages, check_images_root, load_region, readable, resolve_image
 
 if TYPE_CHECKING:
     import pandas as pd
@@ -99,6 +99,8 @@ def render_grid(
         path = resolve_image(root, row.get("image_path"))
         if path is None:
             result.missing.add(str(row["sample_id"]), row.get("image_path"))
+        elif not readable(path):
+            result.missing.add(str(row["sample_id"]), row.get("image_path"), "unreadable")
         else:
             found.append((row, path))
     if not found:

@@ -90,6 +90,17 @@ class MissingImages:
         return {"count": self.count, "examples": list(self.examples)}
 
 
+def readable(path: Path) -> bool:
+    """True when Pillow recognises the file's header (cheap: no pixels are decoded)."""
+    from PIL import Image, UnidentifiedImageError
+
+    try:
+        with Image.open(path):
+            return True
+    except (UnidentifiedImageError, OSError):
+        return False
+
+
 def open_rgb(path: Path) -> PILImage.Image:
     """Open an image as RGB; an unreadable file is :class:`InputError`."""
     from PIL import Image, UnidentifiedImageError
