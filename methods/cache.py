@@ -56,6 +56,11 @@ class DiskCache:
         counts = self._counts.setdefault(kind, {"hits": 0, "misses": 0})
         counts["hits" if hit else "misses"] += 1
 
+    def count_hit(self, kind: str) -> None:
+        """Count a hit served from memory (the same key twice in one batch)."""
+        with self._lock:
+            self._count(kind, True)
+
     def get(self, kind: str, key: str) -> Any | None:
         """The stored value, or None (counted as a miss)."""
         with self._lock:

@@ -103,6 +103,7 @@ def caption_candidates(
     todo: dict[str, int] = {}
     for index, key in enumerate(keys):
         if key in captions or key in todo:
+            ctx.cache.count_hit("captions")
             continue
         cached = ctx.cache.get("captions", key)
         if cached is not None:

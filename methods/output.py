@@ -1,12 +1,13 @@
 """The resumable predictions file: append-only JSON Lines, fsync'ed per batch, repaired on restart.
 
     log = PredictionLog("runs/llm-rg.jsonl")
-    existing = log.open()          # rows already written (a truncated last line is cut off first)
+    existing = log.read_existing() # rows already written (a truncated last line is cut off first)
+    log.open()
     log.append([prediction.to_dict(), ...])    # one write + flush + fsync per batch
     log.close()
 
 A run killed at any moment (kill -9) leaves complete lines plus at most one partial last line;
-:meth:`PredictionLog.open` truncates the partial line, so no completed row is lost and none is
+:meth:`PredictionLog.read_existing` truncates the partial line, so no completed row is lost and none is
 written twice. A malformed line anywhere else, or a repeated ``sample_id``, is an InputError:
 that file was not written by this toolkit, or was edited.
 """
@@ -70,12 +71,10 @@ class PredictionLog:
             rows.append(record)
         return rows
 
-    def open(self) -> list[dict[str, Any]]:
-        """Repair, read what is there, and open for appending."""
-        existing = self.read_existing()
+    def open(self) -> None:
+        """Open for appending (creating the file); call :meth:`read_existing` first to repair it."""
         self.path.parent.mkdir(parents=True, exist_ok=True)
         self._handle = open(self.path, "ab")
-        return existing
 
     def append(self, records: Iterable[Mapping[str, Any]]) -> None:
         """Write the records as one block, then flush and fsync."""

@@ -51,6 +51,10 @@ CATEGORIES_SCHEMA: dict[str, Any] = {
     "additionalProperties": False,
 }
 
+# Words that mark a free-text reply as a refusal or a sentence, not a list of categories.
+_NOT_A_CATEGORY = frozenset(
+    "i you we it is are was nothing none no not cannot can't sorry unknown unsure answer there this that".split()
+)
 _FENCE = re.compile(r"```(?:json|JSON)?")
 _PATTERN = re.compile(
     r"(?:final\s+answer|answer|object\s+id|box\s+id|\bid|index)\s*(?:is|=|:|-)?\s*[\[\(#\"']*\s*(-?\d+)\b",
@@ -155,7 +159,15 @@ def parse_categories(text: str | None, limit: int = 8) -> list[str]:
         body = body.split(":", 1)[1] if ":" in body.splitlines()[0] else body
         pieces = re.split(r"[,\n;]", body)
         found = [re.sub(r"^[\s\-\*\d\.\)\"'\[]+|[\s\"'\]\.]+$", "", p) for p in pieces]
-        found = [p for p in found if p and len(p.split()) <= 3 and re.fullmatch(r"[A-Za-z][A-Za-z \-]*", p)]
+        found = [re.sub(r"^(?:the|a|an)\s+", "", p, flags=re.IGNORECASE) for p in found]
+        found = [
+            p
+            for p in found
+            if p
+            and len(p.split()) <= 3
+            and re.fullmatch(r"[A-Za-z][A-Za-z \-]*", p)
+            and not _NOT_A_CATEGORY & set(p.lower().split())
+        ]
     unique: list[str] = []
     for name in found:
         clean = " ".join(name.lower().split())

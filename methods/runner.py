@@ -166,9 +166,7 @@ def run_method(
 
     # -- resume or start over ----------------------------------------------------------------
     previous: dict[str, Any] = {}
-    if overwrite:
-        out.unlink(missing_ok=True)
-    elif out.exists():
+    if not overwrite and out.exists():
         if not meta_path.is_file():
             raise InputError(out, f"exists without its run metadata {meta_path.name}: pass --overwrite to start over")
         import json
@@ -188,12 +186,11 @@ def run_method(
                 out, "was written with another config (method options, models, prompts or fallback): pass --overwrite"
             )
     log = PredictionLog(out)
-    existing = log.open()
+    existing = [] if overwrite else log.read_existing()
     done = {record["sample_id"] for record in existing}
     known = set(all_ids)
     stray = sorted(done - known)
     if stray:
-        log.close()
         raise InputError(out, f"has {len(stray)} rows not in {data} (e.g. {stray[0]!r}): pass --overwrite")
 
     chosen_ids = all_ids[:total]
@@ -203,6 +200,7 @@ def run_method(
     # -- context ------------------------------------------------------------------------------
     options = resolved["options"]
     images = None
+    cache: DiskCache | None = None
     try:
         if method_cls.needs_images(options) and pending_index:
             image_rows = table.select(["sample_id", "image_path"]).to_pylist()
@@ -222,7 +220,8 @@ def run_method(
         counter = CallCounter()
         built = _build_backends(method_cls, resolved, backends, warn) if pending_index else {}
     except BaseException:
-        log.close()
+        if cache is not None:
+            cache.close()
         raise
     resolved["images"] = resolved_images
     max_tokens = {
@@ -261,7 +260,10 @@ def run_method(
         "status": "running",
         "summary": previous.get("summary"),
     }
+    if overwrite:  # only now that everything is set up: a bad config leaves the old run in place
+        out.unlink(missing_ok=True)
     write_json_atomic(meta_path, meta)
+    log.open()
 
     # -- the loop -----------------------------------------------------------------------------
     bar = None

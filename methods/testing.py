@@ -8,8 +8,9 @@
         ...
     server.requests                                     # every request body received, in order
 
-``answer`` may also return ``(status, payload_dict)`` to send an error or a custom body, which
-is how the tests script 429/500 retries and a server that refuses ``response_format``.
+``answer`` may also return ``(status, payload_dict)`` or ``(status, payload_dict, headers)`` to
+send an error or a custom body, which is how the tests script 429/500 retries (``Retry-After``)
+and a server that refuses ``response_format``. ``server.headers`` keeps each request's headers.
 Each request is answered after ``delay`` seconds on its own thread (keep-alive connections),
 so concurrency can be measured.
 """
@@ -21,9 +22,10 @@ import threading
 import time
 from collections.abc import Callable
 from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
+from pathlib import Path
 from typing import Any
 
-Responder = Callable[[dict[str, Any]], "str | tuple[int, dict[str, Any]]"]
+Responder = Callable[[dict[str, Any]], Any]  # -> str | (status, payload) | (status, payload, headers)
 
 
 def completion(text: str, model: str = "test-model") -> dict[str, Any]:
@@ -56,6 +58,7 @@ class OpenAITestServer:
         self.responder = responder
         self.delay = float(delay)
         self.requests: list[dict[str, Any]] = []
+        self.headers: list[dict[str, str]] = []
         self._lock = threading.Lock()
         self.active = 0
         self.max_active = 0
@@ -68,9 +71,11 @@ class OpenAITestServer:
             def log_message(self, format: str, *args: Any) -> None:  # noqa: A002 - silence
                 return
 
-            def _send(self, status: int, payload: dict[str, Any]) -> None:
+            def _send(self, status: int, payload: dict[str, Any], headers: dict[str, str] | None = None) -> None:
                 data = json.dumps(payload).encode()
                 self.send_response(status)
+                for name, value in (headers or {}).items():
+                    self.send_header(name, value)
                 self.send_header("Content-Type", "application/json")
                 self.send_header("Content-Length", str(len(data)))
                 self.end_headers()
@@ -89,6 +94,7 @@ class OpenAITestServer:
                     return
                 with server._lock:
                     server.requests.append(request)
+                    server.headers.append({k.lower(): v for k, v in self.headers.items()})
                     server.active += 1
                     server.max_active = max(server.max_active, server.active)
                 try:
@@ -101,7 +107,7 @@ class OpenAITestServer:
                     with server._lock:
                         server.active -= 1
                 if isinstance(result, tuple):
-                    self._send(result[0], result[1])
+                    self._send(result[0], result[1], result[2] if len(result) > 2 else None)
                 else:
                     self._send(200, completion(str(result), request.get("model", "test-model")))
 
@@ -133,3 +139,76 @@ class OpenAITestServer:
 
     def __exit__(self, *exc: object) -> None:
         self.stop()
+
+
+def write_test_data(
+    folder: str | Path,
+    n_rows: int = 6,
+    images: bool = True,
+    frames: int | None = None,
+    expressions: list[str] | None = None,
+) -> Path:
+    """A small prepared split for tests: ``folder/data/val.parquet`` (+ ``folder/images/*.png``).
+
+    Row ``i`` is on frame ``i % frames`` (default: two rows per frame) and has four candidates:
+    ``c0`` a large car, ``c1`` a pedestrian, ``c2`` a truck (the target), ``c3`` a small car
+    near the image centre, with scores 0.9, 0.8, 0.7, 0.6 and 3D centres. Expressions cycle
+    through ``expressions`` (default: truck, car, person commands). Returns the Parquet path.
+    """
+    from PIL import Image, ImageDraw
+
+    from llmrg_data.schema import provenance, rows_to_table, write_table
+
+    folder = Path(folder)
+    texts = expressions or ["park behind the truck", "follow that car", "stop near the person"]
+    frames = frames or max(1, (n_rows + 1) // 2)
+    width, height = 320, 180
+    boxes = {
+        "c0": ([10.0, 60.0, 120.0, 90.0], "vehicle.car", 0.9, [-6.0, 1.0, 12.0]),
+        "c1": ([140.0, 70.0, 20.0, 50.0], "human.pedestrian.adult", 0.8, [-1.0, 1.0, 15.0]),
+        "c2": ([200.0, 50.0, 90.0, 70.0], "vehicle.truck", 0.7, [5.0, 1.0, 18.0]),
+        "c3": ([150.0, 80.0, 24.0, 16.0], "vehicle.car", 0.6, [0.2, 1.0, 30.0]),
+    }
+    if images:
+        (folder / "images").mkdir(parents=True, exist_ok=True)
+    rows = []
+    for i in range(n_rows):
+        frame = i % frames
+        image_path = f"images/frame_{frame}.png"
+        if images and not (folder / image_path).exists():
+            image = Image.new("RGB", (width, height), (90 + 10 * frame, 120, 140))
+            draw = ImageDraw.Draw(image)
+            for k, (box, _, _, _) in enumerate(boxes.values()):
+                x, y, w, h = box
+                draw.rectangle([x, y, x + w, y + h], fill=(40 * k + 60, 30 * frame % 255, 200 - 40 * k))
+            image.save(folder / image_path)
+        candidates = [
+            {
+                "id": cid,
+                "category": category,
+                "box": box,
+                "score": score,
+                "source": "gt",
+                "center_3d": center,
+                "distance": sum(v * v for v in center) ** 0.5,
+                "is_target": cid == "c2",
+            }
+            for cid, (box, category, score, center) in boxes.items()
+        ]
+        rows.append(
+            {
+                "sample_id": f"s{i:03d}",
+                "dataset": "test",
+                "split": "val",
+                "expression": texts[i % len(texts)],
+                "frame_id": f"f{frame}",
+                "image_path": image_path,
+                "image_width": width,
+                "image_height": height,
+                "target_box": list(boxes["c2"][0]),
+                "target_category": "vehicle.truck",
+                "target_id": "c2",
+                "candidates": candidates,
+            }
+        )
+    return write_table(rows_to_table(rows), folder / "data" / "val.parquet", provenance("test", "val", []))
