@@ -29,26 +29,11 @@ def test_oracle_and_largest_run_and_score(tmp_path: Path, robot_split: Path) -> 
     predictions = [json.loads(line) for line in (tmp_path / "oracle.jsonl").read_text().splitlines()]
     assert {p["sample_id"]: p["box"] for p in predictions} == {r["sample_id"]: r["target_box"] for r in rows}
 
-    score_predictions = getattr(evaluators, "score_predictions", None)
-    if score_predictions is None:
-        pytest.skip("evaluators.score_predictions is not available in this checkout")
-    perfect = score_predictions(tmp_path / "oracle.jsonl", robot_split)
-    baseline = score_predictions(tmp_path / "largest.jsonl", robot_split)
-    accuracy = _accuracy(perfect)
-    assert accuracy == pytest.approx(1.0)
-    # "largest" picks the biggest box: right only where the target is the biggest object of its image
-    biggest = sum(
-        max(r["candidates"], key=lambda c: c["box"][2] * c["box"][3])["id"] == r["target_id"] for r in rows
-    ) / len(rows)
-    assert _accuracy(baseline) == pytest.approx(biggest)
-    assert 0 < biggest < 1
-
-
-def _accuracy(result: object) -> float:
-    """Acc@0.5 from the scorer's result, whichever shape it has (object attribute or mapping)."""
-    for name in ("accuracy", "acc50", "acc@0.5"):
-        if isinstance(result, dict) and name in result:
-            return float(result[name])
-        if hasattr(result, name):
-            return float(getattr(result, name))
-    raise AssertionError(f"cannot find Acc@0.5 in the scorer's result {result!r}")
+    perfect = evaluators.score_predictions(tmp_path / "oracle.jsonl", robot_split, n_boot=0).to_dict()
+    baseline = evaluators.score_predictions(tmp_path / "largest.jsonl", robot_split, n_boot=0).to_dict()
+    assert perfect["n"] == len(rows) and perfect["acc@0.5"] == pytest.approx(1.0)
+    assert perfect["mean_iou"] == pytest.approx(1.0)
+    # "largest" picks the biggest box: right exactly where the target is the biggest object of its image
+    biggest = sum(max(r["candidates"], key=lambda c: c["box"][2] * c["box"][3])["id"] == r["target_id"] for r in rows)
+    assert 0 < biggest < len(rows)
+    assert baseline["hits"] == biggest and baseline["acc@0.5"] == pytest.approx(biggest / len(rows))
