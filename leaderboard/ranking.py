@@ -1,12 +1,13 @@
 """Rank groups from the scorer's paired comparisons.
 
-    ranks = rank_groups({"a": 64.7, "b": 63.8, "c": 44.1}, cmp.to_dict()["pairs"])   # {"a": 1, "b": 1, "c": 3}
+    ranks = ranks_from_groups(cmp.to_dict()["tied_groups"], ids)   # {"a": 1, "b": 1, "c": 3}
+    ranks = rank_groups({"a": 64.7, "b": 63.8, "c": 44.1}, cmp.to_dict()["pairs"])   # the same, from pairs
 
-A method's rank is one plus the number of methods that are *significantly* better than it
-(higher accuracy and not ``tied`` in the scorer's Holm-corrected paired test). Methods that
-are statistically tied with every method above them share rank 1; in general two methods share
-a rank exactly when the same methods beat them significantly, and a rank never improves by
-being worse: the ranks are monotone in accuracy whenever the tests are.
+The scorer's ``tied_groups`` (methods joined by statistically tied pairs, best group first) give
+the ranks: every method of a group shares the rank 1 + the number of methods in the groups
+before it (competition ranking: 1, 1, 3). Where a stored comparison has no groups, the ranks come
+from its pairs: one plus the number of methods *significantly* better (higher accuracy and not
+``tied`` in the scorer's Holm-corrected paired test), kept monotone in accuracy.
 """
 
 from __future__ import annotations
@@ -48,6 +49,21 @@ def rank_groups(accuracy: Mapping[str, float], pairs: Iterable[Mapping[str, Any]
     for name in ordered:
         floor = max(floor, ranks[name])
         ranks[name] = floor
+    return ranks
+
+
+def ranks_from_groups(groups: Iterable[Iterable[str]], names: Iterable[str]) -> dict[str, int] | None:
+    """Competition ranks from the scorer's ordered ``tied_groups``; ``None`` unless they cover ``names`` exactly."""
+    wanted = set(names)
+    ranks: dict[str, int] = {}
+    seen = 0
+    for group in groups:
+        members = [name for name in group if isinstance(name, str)]
+        for name in members:
+            ranks[name] = seen + 1
+        seen += len(members)
+    if set(ranks) != wanted or seen != len(wanted):
+        return None
     return ranks
 
 

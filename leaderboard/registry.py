@@ -191,7 +191,7 @@ def _write_entry(board: Board, entry_id: str, meta: dict[str, Any], files: Mappi
 
 
 def _comparison_payload(
-    dataset: str, split: str, board: Board, members: Mapping[str, Path], data: Path, comparison: dict[str, Any]
+    dataset: str, split: str, board: Board, members: Mapping[str, Path], data: Path, result: dict[str, Any]
 ) -> dict[str, Any]:
     from leaderboard.scorer import current_versions
 
@@ -205,7 +205,8 @@ def _comparison_payload(
         "seed": board.config.seed,
         "data_sha256": sha256_file(data),
         "entries": {entry_id: sha256_file(path) for entry_id, path in sorted(members.items())},
-        "comparison": comparison,
+        "comparison": result["comparison"],
+        "breakdowns": result.get("breakdowns", {}),
     }
 
 
@@ -217,8 +218,8 @@ def _compare_split(
         return None
     from leaderboard.scorer import compare
 
-    comparison = compare(members, data, board.config)
-    return _comparison_payload(dataset, split, board, members, data, comparison)
+    result = compare(members, data, board.config)
+    return _comparison_payload(dataset, split, board, members, data, result)
 
 
 def _split_members(board: Board, dataset: str, split: str, exclude: str | None = None) -> dict[str, Path]:
@@ -297,8 +298,6 @@ def add(
             progress(f"comparing {len(members)} entries on {dataset} {split}")
         data_path = data_paths[list(reports).index((dataset, split))]
         payload = _compare_split(board, dataset, split, members, data_path)
-        if payload is not None:
-            payload["entries"][chosen] = sha256_file(predictions)
         comparisons[(dataset, split)] = payload
     meta: dict[str, Any] = {"id": chosen, "name": name.strip(), "kind": "rescored"}
     meta.update(

@@ -36,7 +36,7 @@ CSS = """
 * { box-sizing: border-box; }
 body { margin: 0; font: 15px/1.45 system-ui, -apple-system, "Segoe UI", Roboto, "Helvetica Neue", Arial, sans-serif;
   color: var(--fg); background: var(--bg); }
-main { max-width: 1180px; margin: 0 auto; padding: 24px 20px 64px; }
+main { max-width: 1360px; margin: 0 auto; padding: 24px 20px 64px; }
 h1 { font-size: 1.7em; margin: 0 0 6px; } h2 { margin-top: 40px; border-bottom: 1px solid var(--line); }
 h3 { margin-top: 28px; } h4 { margin: 22px 0 6px; }
 p.lead { color: var(--muted); margin-top: 0; } .meta { color: var(--muted); font-size: 0.86em; }
@@ -51,7 +51,8 @@ th[aria-sort="descending"]::after { content: " \\25BC"; font-size: 0.7em; }
 td.text, th.text { text-align: left; white-space: normal; max-width: 420px; overflow-wrap: anywhere; }
 tbody.reported tr { background: var(--rep); }
 tbody.reported tr:first-child td { border-top: 2px solid var(--rep-line); }
-td.rule { white-space: nowrap; } td.kind { min-width: 12em; font-size: 0.9em; }
+td.rule { white-space: nowrap; } td.kind { min-width: 11em; max-width: 16em; overflow-wrap: normal; font-size: 0.88em; color: var(--muted); }
+td.method { min-width: 14em; max-width: 24em; } th, td { padding: 5px 8px; }
 .best { font-weight: 700; } .tied { text-decoration: underline; text-underline-offset: 3px; }
 .ci { color: var(--muted); font-size: 0.86em; }
 .badge { display: inline-block; font-size: 0.72em; padding: 1px 6px; border-radius: 9px; margin-left: 6px;
@@ -169,9 +170,11 @@ def _split_table(table: SplitTable) -> str:
         '<th data-type="num" data-first="asc" title="width of the 95 % bootstrap CI">95 % CI</th>',
         *(f'<th data-type="num">{h(METRIC_LABELS[m])}</th>' for m in METRICS[1:]),
         '<th data-type="num">n</th>',
-        '<th data-type="num" data-first="asc" title="null boxes and other failures counted by the scorer">Failures</th>',
+        '<th data-type="num" data-first="asc" title="samples without a box (null with an error, or missing), '
+        'scored as misses">No box</th>',
         '<th data-type="text" class="text">Rule</th>',
-        '<th data-type="text" class="text">Kind</th>',
+        '<th data-type="text" class="text" title="re-scored from predictions, or where a reported number was '
+        'published">Source</th>',
     ]
     out = [
         f'<div class="scroll"><table class="board sortable" id="{anchor("t", table.dataset, table.split)}">',
@@ -191,14 +194,13 @@ def _split_table(table: SplitTable) -> str:
 def _split_row(row: Row) -> str:
     entry = row.entry
     rank = "" if row.rank is None else str(row.rank)
-    kind = "reported" if row.reported else "re-scored"
-    if row.reported and row.source:
-        kind += f" ({row.source})"
-    if row.note:
-        kind += f"; {row.note}"
+    if row.reported:
+        kind = "; ".join(part for part in (row.source or "reported", row.note) if part)
+    else:
+        kind = "re-scored"
     cells = [
         f'<td data-sort="{rank}">{rank or "—"}</td>',
-        f'<td class="text" data-sort="{h(entry.name.lower())}"><a href="#{anchor("e", entry.id)}">{h(entry.name)}</a>'
+        f'<td class="text method" data-sort="{h(entry.name.lower())}"><a href="#{anchor("e", entry.id)}">{h(entry.name)}</a>'
         f"{_badges(entry, row.stale)}</td>",
         _value_cell(row.value, row.reported, row.bold, row.underline, row.ci),
         _ci_cell(row.ci, row.reported),
@@ -248,7 +250,7 @@ def _split_chart(table: SplitTable, colors: dict[str, str]) -> str:
     rows = [r for r in table.rows if r.value is not None]
     if not rows:
         return ""
-    label_w, plot_w, row_h, top = 260, 560, 24, 10
+    label_w, plot_w, row_h, top = 340, 560, 24, 10
     x0, x1 = label_w + 10, label_w + 10 + plot_w
     height = top + row_h * len(rows) + 30
     scale = plot_w / 100.0
@@ -262,8 +264,8 @@ def _split_chart(table: SplitTable, colors: dict[str, str]) -> str:
         y = top + row_h * index + row_h / 2
         color = colors.get(row.entry.id, PALETTE[0])
         label = row.entry.name + (" (reported)" if row.reported else "")
-        if len(label) > 40:
-            label = label[:39] + "…"
+        if len(label) > 52:
+            label = label[:51] + "…"
         value_text = format_value(row.value, row.reported)
         detail = value_text if row.ci is None else f"{value_text} [{row.ci[0]:.2f}, {row.ci[1]:.2f}]"
         out.append(f"<g><title>{h(row.entry.name)}: {h(detail)}</title>")
@@ -288,7 +290,7 @@ def _breakdown_table(item: Breakdown) -> str:
         f"<thead><tr>{''.join(heads)}</tr></thead><tbody>",
     ]
     for entry, cells in item.rows:
-        parts = [f'<td class="text" data-sort="{h(entry.name.lower())}">{h(entry.name)}</td>']
+        parts = [f'<td class="text method" data-sort="{h(entry.name.lower())}">{h(entry.name)}</td>']
         for bucket in item.buckets:
             cell = cells[bucket]
             classes = [c for c, on in (("best", cell.bold), ("tied", cell.underline)) if on]
@@ -306,7 +308,7 @@ def _breakdown_table(item: Breakdown) -> str:
 def _breakdown_chart(item: Breakdown, colors: dict[str, str]) -> str:
     if not item.rows:
         return ""
-    label_w, plot_w, row_h, group_gap, top = 260, 560, 14, 12, 10
+    label_w, plot_w, row_h, group_gap, top = 340, 560, 14, 12, 10
     x0, x1 = label_w + 10, label_w + 10 + plot_w
     methods = len(item.rows)
     group_h = methods * row_h + group_gap
@@ -474,7 +476,9 @@ def render_html(view: BoardView, versions: dict[str, str]) -> str:
                 if item is None:
                     continue
                 label = DIMENSION_LABELS.get(dimension, dimension)
-                note = "" if item.significance else " (underline needs per-bucket paired comparisons: none stored)"
+                note = ""
+                if not item.significance and len(item.rows) > 1:
+                    note = " Underline needs per-bucket paired comparisons: none stored (run rescore)."
                 body.append(f"<h4>Acc@0.5 by {h(label)}</h4>")
                 if table.reported:
                     body.append(

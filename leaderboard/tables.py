@@ -14,11 +14,12 @@ they are marked apart in every output (bold marks the best reported value within
 
 from __future__ import annotations
 
+import re
 from dataclasses import dataclass, field
 from typing import Any
 
 from leaderboard.board import Board, Entry
-from leaderboard.ranking import rank_groups, tied_with
+from leaderboard.ranking import rank_groups, ranks_from_groups, tied_with
 
 METRICS = ("acc@0.5", "acc@0.25", "acc@0.75", "acc@[0.5:0.95]", "mean_iou")
 METRIC_LABELS = {
@@ -54,9 +55,10 @@ def format_value(value: float | None, reported: bool = False) -> str:
     return f"{value:.2f}"
 
 
-def short_rule(rule: str) -> str:
-    """``official: IoU > 0.5`` -> ``IoU > 0.5``; any other text unchanged."""
-    return rule.split(":", 1)[1].strip() if ":" in rule else rule
+def short_rule(rule: str, threshold: float = 0.5) -> str:
+    """``official: IoU > t`` -> ``IoU > 0.5`` (the scorer's ``t`` at ``threshold``); other text unchanged."""
+    text = rule.split(":", 1)[1].strip() if ":" in rule else rule
+    return re.sub(r"\bt\b", f"{threshold:g}", text) if re.fullmatch(r"IoU [<>]=? t", text) else text
 
 
 @dataclass
@@ -168,17 +170,21 @@ def _ci(result: dict[str, Any], metric: str = "acc@0.5") -> tuple[float, float] 
     return (100.0 * float(interval[0]), 100.0 * float(interval[1]))
 
 
+NO_BOX_KEYS = ("null_box_with_error", "missing_scored_as_wrong")
+
+
 def _failures(result: dict[str, Any]) -> int | None:
+    """Samples scored as misses because no box was given: null boxes (with an error) and missing ids."""
     failures = result.get("failures")
     if not isinstance(failures, dict):
         return None
-    counts = [v for v in failures.values() if isinstance(v, int) and not isinstance(v, bool)]
-    return sum(counts) if counts else 0
+    counts = [failures[k] for k in NO_BOX_KEYS if isinstance(failures.get(k), int)]
+    return sum(counts) if counts else None
 
 
 def _mark_best(cells: list[Cell]) -> Cell | None:
     present = [c for c in cells if c.value is not None]
-    if not present:
+    if len(present) < 2:  # a lone value is not "best" of anything
         return None
     best_value = max(c.value for c in present if c.value is not None)
     best = None
@@ -223,7 +229,7 @@ def split_table(board: Board, dataset: str, split: str, stale: dict[str, list[st
                 reported=False,
                 value=percent(result.get("acc@0.5")),
                 ci=_ci(result),
-                metrics={m: percent(result.get(m)) if m != "mean_iou" else percent(result.get(m)) for m in METRICS},
+                metrics={m: percent(result.get(m)) for m in METRICS},
                 n=result.get("n"),
                 rule=str(result.get("rule", "")),
                 failures=_failures(result),
@@ -243,7 +249,8 @@ def split_table(board: Board, dataset: str, split: str, stale: dict[str, list[st
         ids = set(accuracy)
         known = {p.get("a") for p in pairs} | {p.get("b") for p in pairs}
         if comparison and ids <= known:
-            ranks = rank_groups(accuracy, pairs)
+            groups = comparison.get("comparison", {}).get("tied_groups") or []
+            ranks = ranks_from_groups(groups, ids) or rank_groups(accuracy, pairs)
             for row in rescored:
                 row.rank = ranks[row.entry.id]
             compared = True
@@ -264,7 +271,7 @@ def split_table(board: Board, dataset: str, split: str, stale: dict[str, list[st
 
 def _mark_best_rows(rows: list[Row]) -> Row | None:
     present = [r for r in rows if r.value is not None]
-    if not present:
+    if len(present) < 2:  # a lone value is not "best" of anything
         return None
     best_value = max(r.value for r in present if r.value is not None)
     best = None

@@ -42,7 +42,7 @@ def _models(values: Optional[list[str]]) -> dict[str, str]:
 def _say(message: str) -> None:
     from llmrg_data.cli.common import err_console
 
-    err_console().print(f"[dim]{message}[/dim]", highlight=False, markup=False)
+    err_console().print(message, style="dim", highlight=False, markup=False, soft_wrap=True)
 
 
 @leaderboard_app.command("init")
@@ -83,7 +83,7 @@ def add_command(
 ) -> None:
     """Score a predictions file on each --data split and record it as an entry (the board is created if absent)."""
     from leaderboard.registry import add
-    from llmrg_data.cli.common import console
+    from llmrg_data.cli.common import console, warn
 
     entry = add(
         board,
@@ -103,6 +103,8 @@ def add_command(
         progress=_say,
     )
     for (dataset, split), result in entry.results.items():
+        for line in result.get("warnings") or []:
+            warn(f"{dataset} {split}: {line}")
         ci = (result.get("ci95") or {}).get("acc@0.5") or [None, None]
         interval = "" if ci[0] is None else f" [{100 * ci[0]:.2f}, {100 * ci[1]:.2f}]"
         console().print(
