@@ -28,6 +28,7 @@ def methods_command(
     verbose: bool = typer.Option(False, "--verbose", "-v", help="Also list each method's options."),
 ) -> None:
     """List the registered methods (entry-point group llmrg_data.methods), one line each."""
+    from rich.markup import escape
     from rich.table import Table
 
     from llmrg_data.cli.common import console
@@ -44,7 +45,7 @@ def methods_command(
         for info in infos:
             if not info.options:
                 continue
-            options = Table(title=f"{info.name} options ([options] in the run config)", title_justify="left")
+            options = Table(title=escape(f"{info.name} options ([options] in the run config)"), title_justify="left")
             for column in ("option", "default", "choices", "help"):
                 options.add_column(column)
             for name, option in info.options.items():
