@@ -1,0 +1,220 @@
+"""Paired comparison of several predictions files on the same samples.
+
+    cmp = compare_predictions({"llm-rg": "runs/a.jsonl", "c4av": "c4av.json"}, "prepared/", split="test")
+    cmp.to_dict()["pairs"][0]    # {"a", "b", "acc_a", "acc_b", "diff", "ci95", "p_value", "p_holm", "tied",
+                                 #  "n", "a_only", "b_only"}
+    cmp.to_dict()["tied_groups"] # [["llm-rg", "c4av"], ...] connected groups of tied methods
+    mcnemar_exact(b=12, c=3)     # two-sided exact p-value on the discordant counts
+    holm([0.01, 0.04, 0.03])     # Holm-adjusted p-values, same order
+
+Every file is scored against the same data rows (the same strict validation as ``score``), so
+each pair is paired sample by sample. For each pair (A, B):
+
+- ``diff`` = Acc@0.5(A) - Acc@0.5(B), with a 95 % frame-cluster bootstrap interval of the
+  difference (resampling frames once for both methods: per-row ``hit_A - hit_B``);
+- ``p_value``: the exact McNemar test on the discordant samples (``a_only`` = A right and B
+  wrong, ``b_only`` the reverse): ``min(1, 2 * P[X <= min(a_only, b_only)])``,
+  ``X ~ Binomial(a_only + b_only, 1/2)``; 1.0 when there are no discordant samples;
+- ``p_holm``: Holm's step-down adjustment over all pairs;
+- ``tied``: ``p_holm >= alpha`` (default 0.05): the data cannot tell the two apart.
+
+``tied_groups`` are the connected components of the "tied" graph, best accuracy first, each
+listed best first (a method tied with nobody is a group of one); ``methods[i]["group"]`` is
+the 1-based index of its group. These are the leaderboard's rank groups.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from itertools import combinations
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from llmrg_data.errors import InputError
+
+_EXACT_LIMIT = 20_000
+
+
+def mcnemar_exact(b: int, c: int) -> float:
+    """Two-sided exact McNemar p-value for discordant counts ``b`` and ``c``."""
+    n = b + c
+    if n == 0:
+        return 1.0
+    k = min(b, c)
+    if n <= _EXACT_LIMIT:
+        tail = sum(math.comb(n, i) for i in range(k + 1))
+        return min(1.0, 2 * tail / 2**n)
+    # large n: log-space sum of the binomial pmf via the ratio recurrence
+    i = np.arange(k, dtype=np.float64)
+    log_ratio = np.log(n - i) - np.log(i + 1)  # log pmf(i+1) - log pmf(i)
+    log_pmf0 = -n * math.log(2.0)
+    log_pmf = np.concatenate([[log_pmf0], log_pmf0 + np.cumsum(log_ratio)])
+    top = log_pmf.max()
+    log_tail = top + math.log(float(np.exp(log_pmf - top).sum()))
+    return float(min(1.0, 2 * math.exp(log_tail)))
+
+
+def holm(p_values: Sequence[float]) -> list[float]:
+    """Holm step-down adjusted p-values, in the input order."""
+    m = len(p_values)
+    order = sorted(range(m), key=lambda i: p_values[i])
+    adjusted = [0.0] * m
+    running = 0.0
+    for rank, index in enumerate(order):
+        running = max(running, min(1.0, (m - rank) * p_values[index]))
+        adjusted[index] = running
+    return adjusted
+
+
+@dataclass
+class Comparison:
+    """The result of :func:`compare_predictions`."""
+
+    summary: dict[str, Any]
+    reports: dict[str, Any] = field(default_factory=dict)
+    warnings: list[str] = field(default_factory=list)
+
+    def to_dict(self) -> dict[str, Any]:
+        """The JSON-ready comparison."""
+        import copy
+
+        return copy.deepcopy(self.summary)
+
+
+def _names(preds: Mapping[str, str | Path] | Sequence[str | Path]) -> dict[str, Path]:
+    if isinstance(preds, Mapping):
+        items = [(str(k), Path(v)) for k, v in preds.items()]
+    else:
+        paths = [Path(p) for p in preds]
+        stems = [p.stem for p in paths]
+        names = stems if len(set(stems)) == len(stems) else [str(p) for p in paths]
+        items = list(zip(names, paths))
+    if len(items) < 2:
+        raise InputError(None, "compare needs at least two predictions files")
+    out: dict[str, Path] = {}
+    for name, path in items:
+        if name in out:
+            raise InputError(path, f"the name {name!r} is used twice")
+        out[name] = path
+    return out
+
+
+def _components(names: list[str], tied: set[tuple[str, str]], acc: dict[str, float]) -> list[list[str]]:
+    parent = {n: n for n in names}
+
+    def find(x: str) -> str:
+        while parent[x] != x:
+            parent[x] = parent[parent[x]]
+            x = parent[x]
+        return x
+
+    for a, b in tied:
+        parent[find(a)] = find(b)
+    groups: dict[str, list[str]] = {}
+    for n in names:
+        groups.setdefault(find(n), []).append(n)
+    ordered = [sorted(g, key=lambda n: (-acc[n], n)) for g in groups.values()]
+    return sorted(ordered, key=lambda g: (-acc[g[0]], g[0]))
+
+
+def compare_predictions(
+    preds: Mapping[str, str | Path] | Sequence[str | Path],
+    data_path: str | Path,
+    n_boot: int = 1000,
+    seed: int = 0,
+    rule: str = "paper",
+    box_format: str = "xywh",
+    missing_as_wrong: bool = False,
+    split: str | None = None,
+    dataset: str | None = None,
+    alpha: float = 0.05,
+    tags_column: str | None = None,
+) -> Comparison:
+    """Score every file on the same data rows and compare every pair (see the module docstring)."""
+    from evaluators.bootstrap import cluster_ci
+    from evaluators.data import load_ground_truth
+    from evaluators.predictions import load_predictions
+    from evaluators.report import score_loaded
+
+    if not 0 < alpha < 1:
+        raise InputError(None, f"alpha must be between 0 and 1, got {alpha}")
+    named = _names(preds)
+    gt = load_ground_truth(data_path, split=split, dataset=dataset, tags_column=tags_column)
+    reports = {}
+    for name, path in named.items():
+        loaded = load_predictions(path, box_format=box_format)
+        reports[name] = score_loaded(loaded, gt, rule=rule, missing_as_wrong=missing_as_wrong, n_boot=n_boot, seed=seed)
+    names = list(named)
+    hits = {name: reports[name].table.hit for name in names}
+    acc = {name: float(hits[name].mean()) for name in names}
+    n = len(gt)
+    pairs = []
+    for a, b in combinations(names, 2):
+        ha, hb = hits[a], hits[b]
+        a_only = int((ha & ~hb).sum())
+        b_only = int((hb & ~ha).sum())
+        diff = ha.astype(np.float64) - hb.astype(np.float64)
+        ci = cluster_ci(gt.frame_codes, diff, gt.n_frames, n_boot, seed, key=f"compare/{a}/{b}", integer=True)
+        pairs.append(
+            {
+                "a": a,
+                "b": b,
+                "acc_a": acc[a],
+                "acc_b": acc[b],
+                "diff": acc[a] - acc[b],
+                "ci95": ci.pair(),
+                "p_value": mcnemar_exact(a_only, b_only),
+                "n": n,
+                "a_only": a_only,
+                "b_only": b_only,
+            }
+        )
+    adjusted = holm([p["p_value"] for p in pairs])
+    tied_pairs: set[tuple[str, str]] = set()
+    for pair, p_holm in zip(pairs, adjusted):
+        pair["p_holm"] = p_holm
+        pair["tied"] = bool(p_holm >= alpha)
+        if pair["tied"]:
+            tied_pairs.add((pair["a"], pair["b"]))
+    groups = _components(names, tied_pairs, acc)
+    group_of = {name: index + 1 for index, group in enumerate(groups) for name in group}
+    methods = [
+        {
+            "name": name,
+            "file": str(named[name]),
+            "acc@0.5": acc[name],
+            "ci95": reports[name].summary["ci95"]["acc@0.5"],
+            "mean_iou": reports[name].summary["mean_iou"],
+            "hits": int(hits[name].sum()),
+            "group": group_of[name],
+            "predictions_sha256": reports[name].summary["provenance"]["predictions_sha256"],
+        }
+        for name in sorted(names, key=lambda x: (-acc[x], x))
+    ]
+    warnings = [f"{name}: {w}" for name in names for w in reports[name].warnings]
+    from evaluators.compute import rule_text
+
+    summary = {
+        "n": n,
+        "rule": rule_text(rule),
+        "alpha": alpha,
+        "n_boot": n_boot,
+        "seed": seed,
+        "methods": methods,
+        "pairs": pairs,
+        "tied_groups": groups,
+        "warnings": warnings,
+        "provenance": {
+            "data_file": str(gt.path),
+            "data_sha256": gt.sha256,
+            "dataset": gt.dataset,
+            "split": gt.split,
+            "scorer_version": reports[names[0]].summary["provenance"]["scorer_version"],
+            "toolkit_version": reports[names[0]].summary["provenance"]["toolkit_version"],
+        },
+    }
+    return Comparison(summary=summary, reports=reports, warnings=warnings)

@@ -1,0 +1,385 @@
+"""Step 1 of 3: the per-sample table (one row per scored expression).
+
+    matched = match_predictions(preds, gt, missing_as_wrong=False)   # ids joined, warnings
+    table = per_sample(preds, gt, matched, rule="paper")             # SampleTable of numpy arrays
+    ious = iou_official(pred_boxes, target_boxes)                     # Talk2Car eval.py arithmetic
+
+IoU uses Talk2Car ``eval.py``'s arithmetic exactly (corners ``x + w``, areas from the corners,
+union clipped at 1e-7), vectorised; it equals ``pycocotools.mask.iou`` on boxes to rounding.
+A missing prediction (with ``missing_as_wrong``) or a null box (with an ``error``) has IoU 0.
+
+Rules: ``paper`` counts a hit when IoU >= t (the default); ``official`` reproduces ``eval.py``:
+IoU > t, the ground truth truncated to integers (``int()``), thresholds ``np.arange(0.5, 1.0,
+0.05)`` (as floats, exactly as eval.py builds them).
+
+Buckets per row: ``category_group`` (:mod:`evaluators.categories`), ``distance_bucket``
+(``<15m``, ``15-30m``, ``>=30m``, ``unknown``), ``size_bucket`` (COCO on the target box area:
+``small`` < 32², ``medium`` < 96², ``large``), ``length_bucket`` (words: ``1-5``, ``6-10``,
+``11-15``, ``16-20``, ``21+``), ``same_category_bucket`` (candidates of the target's group:
+``0``, ``1``, ``2``, ``3-4``, ``5+``, ``unknown``) and the expression-type ``tags``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+import pyarrow as pa
+
+from evaluators.data import GroundTruth
+from evaluators.predictions import Predictions
+from llmrg_data.errors import InputError
+
+RULES = ("paper", "official")
+THRESHOLDS = tuple(round(0.5 + 0.05 * i, 2) for i in range(10))  # 0.50 .. 0.95, exact decimals
+OFFICIAL_THRESHOLDS = tuple(np.arange(0.5, 1.0, 0.05).tolist())  # as Talk2Car's eval.py builds them
+DISTANCE_BUCKETS = ("<15m", "15-30m", ">=30m", "unknown")
+SIZE_BUCKETS = ("small", "medium", "large")
+LENGTH_BUCKETS = ("1-5", "6-10", "11-15", "16-20", "21+")
+SAME_CATEGORY_BUCKETS = ("0", "1", "2", "3-4", "5+", "unknown")
+
+
+def rule_text(rule: str) -> str:
+    """The rule as shown in every result."""
+    return "paper: IoU >= t" if rule == "paper" else "official: IoU > t"
+
+
+def iou_official(pred: np.ndarray, target: np.ndarray) -> np.ndarray:
+    """Row-wise IoU of (N, 4) xywh boxes with eval.py's arithmetic (``jaccard`` on corners)."""
+    px0, py0 = pred[:, 0], pred[:, 1]
+    px1 = px0 + pred[:, 2]
+    py1 = py0 + pred[:, 3]
+    tx0, ty0 = target[:, 0], target[:, 1]
+    tx1 = tx0 + target[:, 2]
+    ty1 = ty0 + target[:, 3]
+    iw = np.minimum(px1, tx1)
+    iw -= np.maximum(px0, tx0)
+    np.clip(iw, 0.0, None, out=iw)
+    ih = np.minimum(py1, ty1)
+    ih -= np.maximum(py0, ty0)
+    np.clip(ih, 0.0, None, out=ih)
+    inter = iw
+    inter *= ih
+    union = (px1 - px0) * (py1 - py0)
+    union += (tx1 - tx0) * (ty1 - ty0)
+    union -= inter
+    np.clip(union, 1e-7, None, out=union)
+    inter /= union
+    return inter
+
+
+def hits_at(iou: np.ndarray, threshold: float, rule: str) -> np.ndarray:
+    """Hit mask at one threshold under ``rule``."""
+    return iou > threshold if rule == "official" else iou >= threshold
+
+
+@dataclass
+class Matched:
+    """How predictions line up with the data rows."""
+
+    pred_index: np.ndarray  # per data row: index into the predictions, -1 where missing
+    missing: int
+    extra: int
+    warnings: list[str] = field(default_factory=list)
+
+
+def _examples(values: list[str], total: int) -> str:
+    shown = ", ".join(values[:3])
+    return f"{shown}, ..." if total > 3 else shown
+
+
+def match_predictions(preds: Predictions, gt: GroundTruth, missing_as_wrong: bool = False) -> Matched:
+    """Join predictions to data rows by sample_id; raise InputError when ids are missing (by default)."""
+    import pyarrow.compute as pc
+
+    from evaluators.arrow import bool_array, bools, integers
+
+    index = pc.index_in(gt.sample_ids, value_set=preds.sample_ids)
+    pred_index = integers(index, fill=-1)
+    present = pred_index >= 0
+    missing = int((~present).sum())
+    in_data = bools(pc.is_in(preds.sample_ids, value_set=gt.sample_ids))
+    extra = int((~in_data).sum())
+    where = _where(gt)
+    warnings: list[str] = []
+    if missing and not missing_as_wrong:
+        ids = gt.sample_ids.filter(bool_array(~present)).slice(0, 3).to_pylist()
+        hint = _split_hint(preds, gt, int(in_data.sum()))
+        raise InputError(
+            preds.path,
+            f"{missing:,} of the {len(gt):,} sample ids in {where} have no prediction "
+            f"(e.g. {_examples(ids, missing)}){hint}; pass --missing-as-wrong to score them as misses",
+        )
+    if missing:
+        warnings.append(f"{missing:,} of {len(gt):,} sample ids in {where} have no prediction: scored as misses")
+    if extra:
+        ids = preds.sample_ids.filter(bool_array(~in_data)).slice(0, 3).to_pylist()
+        warnings.append(
+            f"{extra:,} of {len(preds):,} predictions have sample ids not in {where} and are ignored "
+            f"(e.g. {_examples(ids, extra)})"
+        )
+    return Matched(pred_index=pred_index, missing=missing, extra=extra, warnings=warnings)
+
+
+def _where(gt: GroundTruth) -> str:
+    parts = [p for p in (gt.dataset, gt.split) if p]
+    label = " ".join(parts) if parts else gt.path.name
+    return f"the data ({label}, {gt.path.name})"
+
+
+def _split_hint(preds: Predictions, gt: GroundTruth, overlap: int) -> str:
+    """Say which sibling split the predictions belong to when they do not fit this one."""
+    import pyarrow.compute as pc
+
+    from evaluators.arrow import read_parquet
+
+    best: tuple[int, str] | None = None
+    for name, path in gt.other_splits.items():
+        try:
+            ids = read_parquet(path, columns=["sample_id"]).column("sample_id")
+        except (pa.ArrowException, OSError, KeyError):
+            continue
+        count = int(pc.sum(pc.is_in(preds.sample_ids, value_set=ids.combine_chunks())).as_py() or 0)
+        if count > overlap and (best is None or count > best[0]):
+            best = (count, name)
+    if best is not None:
+        return (
+            f"; {best[0]:,} of the {len(preds):,} predictions are sample ids of split {best[1]!r} "
+            f"({best[1]}.parquet beside it) and only {overlap:,} of this one: wrong split?"
+        )
+    if overlap == 0:
+        return f"; none of the {len(preds):,} prediction ids is in this data: predictions for another split or dataset?"
+    return ""
+
+
+@dataclass
+class SampleTable:
+    """Step 1's output: per-sample arrays, all of length n (data order)."""
+
+    rule: str
+    sample_id: pa.Array
+    frame_codes: np.ndarray
+    n_frames: int
+    iou: np.ndarray
+    hit: np.ndarray
+    threshold_hits: np.ndarray  # (n, 10): hit at each of THRESHOLDS (official: OFFICIAL_THRESHOLDS)
+    hit_025: np.ndarray
+    has_prediction: np.ndarray
+    has_box: np.ndarray
+    pred_box: np.ndarray
+    target_box: np.ndarray
+    outside_image: np.ndarray
+    fully_outside: np.ndarray
+    tag_codes: np.ndarray  # per row: index into tag_sets
+    tag_sets: list[tuple[str, ...]]
+    category_group: np.ndarray
+    distance: np.ndarray
+    distance_bucket: np.ndarray
+    area: np.ndarray
+    size_bucket: np.ndarray
+    n_words: np.ndarray
+    length_bucket: np.ndarray
+    same_category: np.ndarray
+    same_category_bucket: np.ndarray
+    frame_id: pa.Array | None = None
+    expression: pa.Array | None = None
+    target_category: pa.Array | None = None
+    fields: dict[str, pa.Array] = field(default_factory=dict)
+
+    def __len__(self) -> int:
+        return len(self.iou)
+
+    @property
+    def tags(self) -> list[list[str]]:
+        """The expression-type tags of each row."""
+        lists = [list(t) for t in self.tag_sets]
+        return [lists[c] for c in self.tag_codes]
+
+    def tag_mask(self, tag: str) -> np.ndarray:
+        """Rows carrying ``tag`` (``(none)``: rows without any tag)."""
+        wanted = [i for i, tags in enumerate(self.tag_sets) if (tag in tags) or (tag == "(none)" and not tags)]
+        return np.isin(self.tag_codes, wanted)
+
+    def to_arrow(self) -> pa.Table:
+        """The per-sample table as pyarrow (what ``--per-sample`` writes)."""
+        from evaluators.arrow import bool_array, box_array, float_array, int_array, string_array
+
+        n = len(self)
+        flat_tags = [tag for tags in self.tag_sets for tag in tags]
+        set_offsets = np.zeros(len(self.tag_sets) + 1, dtype=np.int32)
+        np.cumsum([len(t) for t in self.tag_sets], out=set_offsets[1:])
+        starts, stops = set_offsets[:-1][self.tag_codes], set_offsets[1:][self.tag_codes]
+        row_offsets = np.zeros(n + 1, dtype=np.int32)
+        np.cumsum(stops - starts, out=row_offsets[1:])
+        gather = np.concatenate([np.arange(a, b) for a, b in zip(starts, stops)]) if n else np.zeros(0, np.int64)
+        tag_values = string_array([flat_tags[i] for i in gather.astype(np.int64)])
+        tags = pa.ListArray.from_arrays(int_array(row_offsets).cast(pa.int32()), tag_values)
+
+        def strings(values: np.ndarray) -> pa.Array:
+            return string_array(values.tolist())
+
+        nulls = pa.nulls(n, pa.string())
+        columns: dict[str, Any] = {
+            "sample_id": self.sample_id,
+            "frame_id": self.frame_id if self.frame_id is not None else nulls,
+            "expression": self.expression if self.expression is not None else nulls,
+            "iou": float_array(self.iou),
+            "hit": bool_array(self.hit),
+            "pred_box": box_array(np.nan_to_num(self.pred_box), self.has_box),
+            "target_box": box_array(self.target_box),
+            "has_prediction": bool_array(self.has_prediction),
+            "outside_image": bool_array(self.outside_image),
+            "tags": tags,
+            "target_category": self.target_category if self.target_category is not None else nulls,
+            "category_group": strings(self.category_group),
+            "distance": float_array(np.nan_to_num(self.distance), ~np.isnan(self.distance)),
+            "distance_bucket": strings(self.distance_bucket),
+            "area": float_array(self.area),
+            "size_bucket": strings(self.size_bucket),
+            "n_words": int_array(self.n_words),
+            "length_bucket": strings(self.length_bucket),
+            "same_category_candidates": int_array(np.maximum(self.same_category, 0), self.same_category >= 0),
+            "same_category_bucket": strings(self.same_category_bucket),
+        }
+        for name in ("error", "fallback", "object_id", "score", "raw_output", "reasoning"):
+            kind = pa.float64() if name == "score" else pa.string()
+            columns[name] = self.fields.get(name, pa.nulls(n, kind))
+        return pa.table(columns)
+
+
+def _take_field(array: pa.Array, index: np.ndarray) -> pa.Array:
+    """``array[index]`` with null where ``index`` is -1."""
+    import pyarrow.compute as pc
+
+    from evaluators.arrow import int_array
+
+    return pc.take(array, int_array(np.maximum(index, 0), valid=index >= 0))
+
+
+def distance_buckets(distance: np.ndarray) -> np.ndarray:
+    """``<15m`` / ``15-30m`` / ``>=30m`` / ``unknown`` per distance in metres."""
+    codes = np.full(len(distance), 3, dtype=np.int64)
+    known = ~np.isnan(distance)
+    codes[known] = np.digitize(distance[known], [15.0, 30.0])
+    return np.array(DISTANCE_BUCKETS, dtype=object)[codes]
+
+
+def size_buckets(area: np.ndarray) -> np.ndarray:
+    """COCO sizes: ``small`` < 32², ``medium`` < 96², else ``large``."""
+    return np.array(SIZE_BUCKETS, dtype=object)[np.digitize(area, [32.0**2, 96.0**2])]
+
+
+def length_buckets(words: np.ndarray) -> np.ndarray:
+    """Expression length in words: ``1-5``, ``6-10``, ``11-15``, ``16-20``, ``21+``."""
+    return np.array(LENGTH_BUCKETS, dtype=object)[np.digitize(words, [5.5, 10.5, 15.5, 20.5])]
+
+
+def same_category_buckets(counts: np.ndarray) -> np.ndarray:
+    """``0``, ``1``, ``2``, ``3-4``, ``5+`` or ``unknown`` (-1) per count."""
+    codes = np.where(counts < 0, 5, np.digitize(counts, [0.5, 1.5, 2.5, 4.5]))
+    return np.array(SAME_CATEGORY_BUCKETS, dtype=object)[codes]
+
+
+def word_counts(expressions: pa.Array) -> np.ndarray:
+    """Whitespace-separated words per expression."""
+    import pyarrow.compute as pc
+
+    from evaluators.arrow import numbers
+
+    split = pc.utf8_split_whitespace(pc.utf8_trim_whitespace(expressions))
+    return numbers(pc.list_value_length(split), fill=0.0).astype(np.int64)
+
+
+def expression_tag_codes(gt: GroundTruth) -> tuple[np.ndarray, list[tuple[str, ...]]]:
+    """Tags per row as (code per row, distinct tag sets): the data's tags column when asked,
+    else the taxonomy, run once per distinct expression text."""
+    import pyarrow.compute as pc
+
+    from evaluators.taxonomy import expression_tags
+
+    if gt.tags is not None:
+        sets: dict[tuple[str, ...], int] = {}
+        codes = np.array([sets.setdefault(tuple(t), len(sets)) for t in gt.tags], dtype=np.int64)
+        return codes, list(sets)
+    encoded = pc.dictionary_encode(gt.expressions)
+    per_text = [tuple(expression_tags(text)) for text in encoded.dictionary.to_pylist()]
+    distinct: dict[tuple[str, ...], int] = {}
+    text_codes = np.array([distinct.setdefault(t, len(distinct)) for t in per_text], dtype=np.int64)
+    from evaluators.arrow import integers
+
+    indices = integers(encoded.indices)
+    return text_codes[indices] if len(text_codes) else np.zeros(len(indices), dtype=np.int64), list(distinct)
+
+
+def per_sample(preds: Predictions, gt: GroundTruth, matched: Matched, rule: str = "paper") -> SampleTable:
+    """Compute IoU, hits and buckets for every data row (see the module docstring)."""
+    from evaluators.categories import group_array
+    from llmrg_data.boxes import outside_image_xywh
+
+    if rule not in RULES:
+        raise InputError(None, f"unknown rule {rule!r} (expected paper or official)")
+    n = len(gt)
+    index = matched.pred_index
+    has_prediction = index >= 0
+    safe = np.where(has_prediction, index, 0)
+    has_box = has_prediction & preds.has_box[safe]
+    pred_box = np.where(has_box[:, None], preds.boxes[safe], np.nan)
+    target = np.trunc(gt.boxes) if rule == "official" else gt.boxes
+    scored = pred_box.copy()
+    scored[~has_box] = (-2.0, -2.0, 1.0, 1.0)  # any finite box; its IoU is set to 0 below
+    iou = iou_official(scored, target)
+    iou[~has_box] = 0.0
+    thresholds = OFFICIAL_THRESHOLDS if rule == "official" else THRESHOLDS
+    threshold_hits = np.empty((n, len(thresholds)), dtype=bool)
+    for k, t in enumerate(thresholds):
+        threshold_hits[:, k] = hits_at(iou, t, rule)
+    hit = threshold_hits[:, 0]
+    hit_025 = hits_at(iou, 0.25, rule)
+    outside = np.zeros(n, dtype=bool)
+    fully = np.zeros(n, dtype=bool)
+    if has_box.any():
+        boxes = pred_box[has_box]
+        w, h = gt.width[has_box], gt.height[has_box]
+        outside[has_box] = outside_image_xywh(boxes, w, h)
+        fully[has_box] = (
+            (boxes[:, 0] >= w)
+            | (boxes[:, 1] >= h)
+            | (boxes[:, 0] + boxes[:, 2] <= 0)
+            | (boxes[:, 1] + boxes[:, 3] <= 0)
+        )
+    area = gt.boxes[:, 2] * gt.boxes[:, 3]
+    words = word_counts(gt.expressions)
+    fields = {name: _take_field(array, index) for name, array in preds.fields.items()}
+    tag_codes, tag_sets = expression_tag_codes(gt)
+    return SampleTable(
+        rule=rule,
+        sample_id=gt.sample_ids,
+        frame_codes=gt.frame_codes,
+        n_frames=gt.n_frames,
+        iou=iou,
+        hit=hit,
+        threshold_hits=threshold_hits,
+        hit_025=hit_025,
+        has_prediction=has_prediction,
+        has_box=has_box,
+        pred_box=pred_box,
+        target_box=gt.boxes,
+        outside_image=outside,
+        fully_outside=fully,
+        tag_codes=tag_codes,
+        tag_sets=tag_sets,
+        category_group=group_array(gt.categories),
+        distance=gt.distance,
+        distance_bucket=distance_buckets(gt.distance),
+        area=area,
+        size_bucket=size_buckets(area),
+        n_words=words,
+        length_bucket=length_buckets(words),
+        same_category=gt.same_category,
+        same_category_bucket=same_category_buckets(gt.same_category),
+        frame_id=gt.frame_ids,
+        expression=gt.expressions,
+        target_category=gt.categories,
+        fields=fields,
+    )

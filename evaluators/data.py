@@ -1,0 +1,360 @@
+"""The ground truth the scorer needs, read from a prepared split.
+
+    gt = load_ground_truth("prepared/", split="test")        # a prepare output folder + split
+    gt = load_ground_truth("prepared/talk2car/test.parquet")  # or the file itself
+    gt.sample_ids, gt.frame_codes, gt.boxes, gt.expressions, gt.categories, gt.distance, ...
+
+Only the columns the scorer uses are read and checked (vectorised): unique non-null
+``sample_id``, non-null ``frame_id``, positive image sizes, target boxes of 4 finite numbers
+with positive size. Rows without a target box (a hidden test split) cannot be scored: they are
+left out with a warning, and a split with none at all is an error.
+
+Derived per row: the target's distance ``‖center‖`` in the camera frame (from
+``target_box_3d``; ``ego`` and ``global`` frames are moved into the camera frame with
+``camera_extrinsic`` and ``ego_pose``), and the number of candidates whose category group
+equals the target's (see :mod:`evaluators.categories`).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pyarrow as pa
+
+from llmrg_data.errors import InputError
+
+USED_COLUMNS = (
+    "sample_id",
+    "dataset",
+    "split",
+    "expression",
+    "frame_id",
+    "image_width",
+    "image_height",
+    "target_box",
+    "target_category",
+    "target_id",
+    "target_box_3d",
+    "camera_extrinsic",
+    "ego_pose",
+    "candidates",
+)
+
+
+@dataclass
+class GroundTruth:
+    """The scored rows of a prepared split (rows without a target box already left out)."""
+
+    path: Path
+    sha256: str
+    meta: dict[str, Any]
+    split: str | None
+    dataset: str | None
+    sample_ids: pa.Array
+    frame_ids: pa.Array
+    frame_codes: np.ndarray  # int64 cluster index per row (frames)
+    n_frames: int
+    expressions: pa.Array
+    boxes: np.ndarray  # (n, 4) xywh float64
+    width: np.ndarray
+    height: np.ndarray
+    categories: pa.Array
+    distance: np.ndarray  # metres, NaN where unknown
+    same_category: np.ndarray  # int64, -1 where candidates are unknown
+    tags: list[list[str]] | None = None  # from tags_column, when asked
+    tags_column: str | None = None
+    dropped_null_targets: int = 0
+    warnings: list[str] = field(default_factory=list)
+    other_splits: dict[str, Path] = field(default_factory=dict)
+
+    def __len__(self) -> int:
+        return len(self.sample_ids)
+
+
+def resolve_data_path(data: str | Path, split: str | None = None, dataset: str | None = None) -> Path:
+    """The Parquet file of ``split`` in a prepare output folder, or ``data`` itself when it is a file."""
+    from llmrg_data.api import resolve_split_path
+
+    path = Path(data)
+    if path.is_dir() and split is None:
+        found = sorted(
+            str(p.relative_to(path).with_suffix("")) for p in [*path.glob("*.parquet"), *path.glob("*/*.parquet")]
+        )
+        listing = f" (found: {', '.join(found)})" if found else " (it holds no prepared .parquet files)"
+        raise InputError(path, f"is a folder: pass --split to choose the split{listing}")
+    return resolve_split_path(path, split, dataset)
+
+
+def _sibling_splits(path: Path) -> dict[str, Path]:
+    return {p.stem: p for p in sorted(path.parent.glob("*.parquet")) if p != path}
+
+
+def _list_column_to_boxes(column: pa.ChunkedArray | pa.Array, path: Path, ids: pa.Array, name: str) -> np.ndarray:
+    """A list<float64> column of 4-boxes as (n, 4), NaN rows where null; InputError on a malformed box."""
+    import pyarrow.compute as pc
+
+    from evaluators.arrow import numbers, valid_mask
+
+    array = column.combine_chunks() if isinstance(column, pa.ChunkedArray) else column
+    n = len(array)
+    valid = valid_mask(array)
+    lengths = numbers(pc.list_value_length(array), fill=4.0)
+    bad = valid & (lengths != 4)
+    if bad.any():
+        i = int(np.flatnonzero(bad)[0])
+        raise InputError(path, f"{name} must have 4 numbers", f"row {i} (sample_id {ids[i].as_py()})")
+    values = np.full((n, 4), np.nan)
+    flat = pc.list_flatten(array)
+    values[valid] = numbers(flat).reshape(-1, 4)
+    broken = valid & ~np.isfinite(values).all(axis=1)
+    if broken.any():
+        i = int(np.flatnonzero(broken)[0])
+        raise InputError(path, f"{name} must be 4 finite numbers", f"row {i} (sample_id {ids[i].as_py()})")
+    return values
+
+
+def _quat_matrix(q: list[float]) -> np.ndarray:
+    w, x, y, z = q
+    norm = np.sqrt(w * w + x * x + y * y + z * z) or 1.0
+    w, x, y, z = w / norm, x / norm, y / norm, z / norm
+    return np.array(
+        [
+            [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+            [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+            [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
+        ]
+    )
+
+
+def _to_camera(center: list[float], frame: str, extrinsic: Any, ego_pose: Any) -> np.ndarray | None:
+    """A 3D point in ``frame`` moved into the camera frame, or None when the poses are missing."""
+    point = np.asarray(center, dtype=np.float64)
+    if frame == "global":
+        if not ego_pose or not ego_pose.get("translation") or not ego_pose.get("rotation"):
+            return None
+        rotation = _quat_matrix(ego_pose["rotation"])
+        point = rotation.T @ (point - np.asarray(ego_pose["translation"], dtype=np.float64))
+        frame = "ego"
+    if frame == "ego":
+        if not extrinsic or not extrinsic.get("translation") or not extrinsic.get("rotation"):
+            return None
+        rotation = _quat_matrix(extrinsic["rotation"])
+        return rotation.T @ (point - np.asarray(extrinsic["translation"], dtype=np.float64))
+    return None
+
+
+def target_distance(table: pa.Table) -> np.ndarray:
+    """‖target centre‖ in the camera frame per row (NaN where the 3D box or the poses are unknown)."""
+    import pyarrow.compute as pc
+
+    from evaluators.arrow import numbers, valid_mask
+
+    n = table.num_rows
+    out = np.full(n, np.nan)
+    if "target_box_3d" not in table.column_names:
+        return out
+    box3d = table.column("target_box_3d").combine_chunks()
+    if box3d.null_count == n:
+        return out
+    centers = pc.struct_field(box3d, "center")
+    lengths = numbers(pc.list_value_length(centers), fill=0.0)
+    has = valid_mask(box3d) & valid_mask(centers) & (lengths == 3)
+    encoded = pc.dictionary_encode(pc.struct_field(box3d, "frame"))
+    names = encoded.dictionary.to_pylist()
+    codes = numbers(encoded.indices, fill=-1.0).astype(np.int64) if len(names) else np.full(n, -1, dtype=np.int64)
+    camera_codes = [i for i, name in enumerate(names) if name == "camera"] + [-1]  # a null frame is the camera
+    camera = has & np.isin(codes, camera_codes)
+    if camera.any():
+        valid_centers = valid_mask(centers)
+        if np.all(lengths[valid_centers] == 3):
+            xyz = np.full((n, 3), np.nan)
+            xyz[valid_centers] = numbers(pc.list_flatten(centers)).reshape(-1, 3)
+            out[camera] = np.sqrt((xyz[camera] ** 2).sum(axis=1))
+        else:  # some centres are not 3 numbers: compute the good ones one by one
+            center_list = centers.to_pylist()
+            for i in np.flatnonzero(camera):
+                values = np.asarray([np.nan if v is None else v for v in center_list[i]], dtype=np.float64)
+                out[i] = float(np.sqrt((values**2).sum()))
+    others = np.flatnonzero(has & ~camera)
+    if len(others):
+        ext = table.column("camera_extrinsic").to_pylist() if "camera_extrinsic" in table.column_names else None
+        ego = table.column("ego_pose").to_pylist() if "ego_pose" in table.column_names else None
+        center_list = centers.to_pylist()
+        for i in others:
+            frame = names[codes[i]]
+            point = _to_camera(center_list[i], frame, ext[i] if ext else None, ego[i] if ego else None)
+            if point is not None:
+                out[i] = float(np.sqrt((point**2).sum()))
+    return out
+
+
+def same_category_counts(table: pa.Table, target_groups: np.ndarray) -> np.ndarray:
+    """Per row: candidates whose category group equals the target's (-1 where candidates are unknown)."""
+    import pyarrow.compute as pc
+
+    from evaluators.categories import group_array
+
+    n = table.num_rows
+    out = np.full(n, -1, dtype=np.int64)
+    if "candidates" not in table.column_names:
+        return out
+    candidates = table.column("candidates").combine_chunks()
+    if candidates.null_count == n:
+        return out
+    from evaluators.arrow import integers, valid_mask
+
+    known = valid_mask(candidates)
+    flat = pc.list_flatten(candidates)
+    parents = integers(pc.list_parent_indices(candidates))
+    groups = group_array(pc.struct_field(flat, "category"))
+    match = groups == target_groups[parents]
+    counts = np.bincount(parents[match], minlength=n)
+    out[known] = counts[known]
+    return out
+
+
+def _column_tags(table: pa.Table, name: str, path: Path) -> list[list[str]]:
+    if name not in table.column_names:
+        raise InputError(path, f"has no column {name!r} for the expression tags (--tags-column)")
+    column = table.column(name)
+    kind = column.type
+    values = column.to_pylist()
+    if pa.types.is_list(kind) or pa.types.is_large_list(kind):
+        if not (pa.types.is_string(kind.value_type) or pa.types.is_large_string(kind.value_type)):
+            raise InputError(path, f"column {name!r} must hold strings, got {kind}")
+        return [sorted({t.strip() for t in v if t and t.strip()}) if v else [] for v in values]
+    if pa.types.is_string(kind) or pa.types.is_large_string(kind):
+        import re
+
+        return [sorted({t.strip() for t in re.split(r"[,;|]", v) if t.strip()}) if v else [] for v in values]
+    raise InputError(path, f"column {name!r} must be list<string> or a comma-separated string, got {kind}")
+
+
+def read_prepared(path: Path) -> tuple[pa.Table, dict[str, Any]]:
+    """:func:`llmrg_data.schema.read_table`'s checks (file, Parquet, schema version) without its
+    full row validation, and through ``pq.ParquetFile`` (``pq.read_table`` imports pandas)."""
+    from evaluators.arrow import read_parquet
+    from llmrg_data.schema import SCHEMA_VERSION, read_metadata
+
+    if not path.exists():
+        raise InputError(path, "file not found")
+    if path.is_dir():
+        raise InputError(path, "is a directory, expected a .parquet file")
+    try:
+        meta = read_metadata(path)
+        table = read_parquet(path)
+    except (pa.ArrowException, OSError) as error:
+        raise InputError(path, f"not a readable Parquet file ({error})") from None
+    except ValueError:
+        raise InputError(path, "has unreadable llmrg_data metadata") from None
+    version = meta.get("schema_version")
+    if version is None:
+        raise InputError(path, "has no llmrg_data metadata: not a file written by llmrg-data prepare")
+    if str(version).split(".")[0] != SCHEMA_VERSION.split(".")[0]:
+        raise InputError(path, f"schema version {version} is not compatible with {SCHEMA_VERSION}")
+    return table, meta
+
+
+def load_ground_truth(
+    data: str | Path, split: str | None = None, dataset: str | None = None, tags_column: str | None = None
+) -> GroundTruth:
+    """Read a prepared split for scoring (see the module docstring)."""
+    import pyarrow.compute as pc
+
+    from evaluators.arrow import bool_array, integers, numbers
+    from evaluators.categories import group_array
+    from llmrg_data.fileio import sha256_file
+    from llmrg_data.schema import SCHEMA
+
+    path = resolve_data_path(data, split, dataset)
+    table, meta = read_prepared(path)
+    missing = [
+        c
+        for c in ("sample_id", "frame_id", "expression", "image_width", "image_height", "target_box")
+        if c not in table.column_names
+    ]
+    if missing:
+        raise InputError(path, f"missing columns {missing}: not a prepared split")
+    for name in USED_COLUMNS:
+        if name in table.column_names:
+            expected = SCHEMA.field(name).type
+            actual = table.schema.field(name).type
+            if not actual.equals(expected):
+                raise InputError(path, f"column {name!r} has type {actual}, expected {expected}")
+    n_all = table.num_rows
+    if n_all == 0:
+        raise InputError(path, "has no rows")
+    ids_all = table.column("sample_id").combine_chunks()
+    if ids_all.null_count:
+        raise InputError(path, "column 'sample_id' has nulls")
+    if len(pc.unique(ids_all)) != n_all:
+        counts = pc.value_counts(ids_all)
+        dup = [v["values"] for v in counts.to_pylist() if v["counts"] > 1][0]
+        raise InputError(path, f"duplicate sample_id {dup!r}")
+    if table.column("frame_id").null_count:
+        raise InputError(path, "column 'frame_id' has nulls")
+    boxes_all = _list_column_to_boxes(table.column("target_box"), path, ids_all, "target_box")
+    has_target = ~np.isnan(boxes_all[:, 0])
+    dropped = int((~has_target).sum())
+    warnings: list[str] = []
+    if not has_target.any():
+        raise InputError(
+            path, f"has no target boxes in any of its {n_all:,} rows (a hidden test split?): nothing to score"
+        )
+    if dropped:
+        warnings.append(f"{dropped:,} of {n_all:,} data rows have no target box and are not scored")
+        table = table.filter(bool_array(has_target))
+        boxes_all = boxes_all[has_target]
+    n = table.num_rows
+    ids = table.column("sample_id").combine_chunks()
+    sizes = boxes_all[:, 2:]
+    bad = ~((sizes > 0).all(axis=1))
+    if bad.any():
+        i = int(np.flatnonzero(bad)[0])
+        raise InputError(path, "target_box has a non-positive size", f"row {i} (sample_id {ids[i].as_py()})")
+    width = numbers(table.column("image_width"))
+    height = numbers(table.column("image_height"))
+    if (width <= 0).any() or (height <= 0).any():
+        i = int(np.flatnonzero((width <= 0) | (height <= 0))[0])
+        raise InputError(path, "image size is not positive", f"row {i} (sample_id {ids[i].as_py()})")
+    frames = table.column("frame_id").combine_chunks()
+    encoded = pc.dictionary_encode(frames)
+    frame_codes = integers(encoded.indices)
+    categories = (
+        table.column("target_category").combine_chunks()
+        if "target_category" in table.column_names
+        else pa.nulls(n, pa.string())
+    )
+    groups = group_array(categories)
+    split_value = meta.get("split")
+    dataset_value = meta.get("dataset")
+    if split_value is None and "split" in table.column_names:
+        values = pc.unique(table.column("split")).to_pylist()
+        split_value = values[0] if len(values) == 1 else None
+    tags = _column_tags(table, tags_column, path) if tags_column else None
+    return GroundTruth(
+        path=path,
+        sha256=sha256_file(path),
+        meta=meta,
+        split=split_value,
+        dataset=dataset_value,
+        sample_ids=ids,
+        frame_ids=frames,
+        frame_codes=frame_codes,
+        n_frames=len(encoded.dictionary),
+        expressions=table.column("expression").combine_chunks(),
+        boxes=boxes_all,
+        width=width,
+        height=height,
+        categories=categories,
+        distance=target_distance(table),
+        same_category=same_category_counts(table, groups),
+        tags=tags,
+        tags_column=tags_column,
+        dropped_null_targets=dropped,
+        warnings=warnings,
+        other_splits=_sibling_splits(path),
+    )

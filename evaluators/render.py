@@ -1,0 +1,145 @@
+"""Step 3 of 3: renderers. They format a result dict and never recompute anything.
+
+print_report(console, report.to_dict())          # rich tables: headline, breakdowns, failures
+print_comparison(console, comparison.to_dict())  # pairs with differences, CIs, p-values, ties
+percent(0.43508)                                  # "43.51"
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+from rich.console import Console
+from rich.table import Table
+
+_DIMENSION_TITLES = {
+    "expression_type": "expression type",
+    "category": "target category",
+    "distance": "target distance",
+    "size": "target size (COCO)",
+    "length": "expression length (words)",
+    "same_category_candidates": "same-category candidates",
+}
+
+
+def percent(value: float | None, digits: int = 2) -> str:
+    """A fraction as a percentage string ("-" for None)."""
+    return "-" if value is None else f"{100 * value:.{digits}f}"
+
+
+def interval(pair: list[float | None] | None, scale: float = 100.0, digits: int = 1) -> str:
+    """``[lo, hi]`` as "lo-hi" in percent ("-" when unknown)."""
+    if not pair or pair[0] is None or pair[1] is None:
+        return "-"
+    return f"{scale * pair[0]:.{digits}f}–{scale * pair[1]:.{digits}f}"
+
+
+def print_report(console: Console, result: dict[str, Any]) -> None:
+    """The headline table, one table per breakdown, failures and provenance."""
+    prov = result.get("provenance", {})
+    where = " ".join(str(v) for v in (prov.get("dataset"), prov.get("split")) if v)
+    title = f"{prov.get('predictions_file', 'predictions')} on {where or prov.get('data_file', 'data')}"
+    head = Table(title=title, title_justify="left", caption=f"rule {result['rule']}; 95 % CI: frame bootstrap")
+    head.add_column("metric")
+    head.add_column("value", justify="right")
+    head.add_column("95 % CI", justify="right")
+    head.add_row("n", f"{result['n']:,}", "")
+    for key in ("acc@0.5", "acc@0.25", "acc@0.75", "acc@[0.5:0.95]"):
+        extra = f" ({result['hits']:,}/{result['n']:,})" if key == "acc@0.5" else ""
+        head.add_row(key, percent(result[key]) + " %" + extra, interval(result["ci95"].get(key)))
+    mean_iou = result["mean_iou"]
+    head.add_row(
+        "mean IoU", "-" if mean_iou is None else f"{mean_iou:.4f}", interval(result["ci95"].get("mean_iou"), 1.0, 4)
+    )
+    console.print(head)
+    official = result.get("official")
+    if official:
+        table = Table(title="official Talk2Car eval.py (IoU > t)", title_justify="left")
+        for key in official:
+            table.add_column(key, justify="right")
+        table.add_row(*(f"{v:.4f}" for v in official.values()))
+        console.print(table)
+    for dimension, buckets in result.get("breakdowns", {}).items():
+        if not buckets:
+            continue
+        table = Table(title=_DIMENSION_TITLES.get(dimension, dimension), title_justify="left")
+        table.add_column("bucket")
+        table.add_column("n", justify="right")
+        table.add_column("acc@0.5 %", justify="right")
+        table.add_column("95 % CI", justify="right")
+        table.add_column("mean IoU", justify="right")
+        for bucket, row in buckets.items():
+            flag = " [yellow](n<30)[/yellow]" if row.get("small_n") else ""
+            table.add_row(
+                f"{bucket}{flag}",
+                f"{row['n']:,}",
+                percent(row["acc@0.5"], 1),
+                interval(row.get("ci95")),
+                "-" if row.get("mean_iou") is None else f"{row['mean_iou']:.3f}",
+            )
+        console.print(table)
+    failures = result.get("failures", {})
+    lines = [
+        f"{label}: {failures[key]:,}"
+        for key, label in (
+            ("null_box_with_error", "null boxes (error, scored as misses)"),
+            ("missing_scored_as_wrong", "missing predictions (scored as misses)"),
+            ("outside_image", "boxes partly outside the image (scored as given)"),
+            ("fully_outside_image", "boxes wholly outside the image"),
+            ("ignored_not_in_data", "predictions for ids not in the data (ignored)"),
+            ("data_rows_without_target", "data rows without a target box (not scored)"),
+        )
+        if failures.get(key)
+    ]
+    for key, label in (("errors", "errors"), ("fallbacks", "fallbacks")):
+        if failures.get(key):
+            lines.append(f"{label}: " + ", ".join(f"{k} {v:,}" for k, v in failures[key].items()))
+    if lines:
+        console.print("[bold]failures[/bold]  " + "; ".join(lines), highlight=False)
+    run = result.get("run") or {}
+    if run:
+        models = run.get("models")
+        model_text = ", ".join(f"{k}={v}" for k, v in models.items()) if isinstance(models, dict) else ""
+        parts = [str(run.get(k)) for k in ("method", "method_version") if run.get(k)]
+        console.print(f"[bold]run[/bold]  {' '.join(parts)} {model_text}".rstrip(), highlight=False)
+    console.print(
+        f"[dim]taxonomy {result.get('taxonomy_version')}; predictions sha256 "
+        f"{str(prov.get('predictions_sha256', ''))[:12]}; data sha256 {str(prov.get('data_sha256', ''))[:12]}; "
+        f"scorer {prov.get('scorer_version')}[/dim]",
+        highlight=False,
+    )
+
+
+def print_comparison(console: Console, result: dict[str, Any]) -> None:
+    """Methods with their accuracy, then every pair with its paired test."""
+    methods = Table(title=f"methods on the same {result['n']:,} samples ({result['rule']})", title_justify="left")
+    methods.add_column("method")
+    methods.add_column("acc@0.5 %", justify="right")
+    methods.add_column("95 % CI", justify="right")
+    methods.add_column("group", justify="right")
+    for row in result["methods"]:
+        methods.add_row(row["name"], percent(row["acc@0.5"]), interval(row["ci95"]), str(row["group"]))
+    console.print(methods)
+    pairs = Table(
+        title="paired differences (A - B)",
+        title_justify="left",
+        caption=f"McNemar exact, Holm over {len(result['pairs'])} pairs, alpha {result['alpha']}",
+    )
+    for column in ("A", "B", "diff pp", "95 % CI", "A only", "B only", "p", "p Holm", ""):
+        pairs.add_column(column, justify="left" if column in ("A", "B", "") else "right")
+    for row in result["pairs"]:
+        pairs.add_row(
+            row["a"],
+            row["b"],
+            f"{100 * row['diff']:+.2f}",
+            interval(row["ci95"], digits=2),
+            f"{row['a_only']:,}",
+            f"{row['b_only']:,}",
+            f"{row['p_value']:.3g}",
+            f"{row['p_holm']:.3g}",
+            "tied" if row["tied"] else "[bold]differ[/bold]",
+        )
+    console.print(pairs)
+    groups = [g for g in result.get("tied_groups", []) if len(g) > 1]
+    if groups:
+        console.print("[bold]statistically tied:[/bold] " + "; ".join(" ~ ".join(g) for g in groups), highlight=False)

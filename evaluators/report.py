@@ -1,0 +1,189 @@
+"""Scoring one predictions file: load -> per-sample table -> aggregate -> :class:`Report`.
+
+report = score_predictions("runs/llm-rg.jsonl", "prepared/", split="test")
+report.to_dict()["acc@0.5"]          # 0.4405...
+report.per_sample                    # pandas DataFrame, one row per scored expression
+report.per_sample_table()            # the same as a pyarrow Table
+report.write(json_path=..., per_sample_path=...)   # both written atomically, or neither
+report.warnings                      # ids not in the data, normalised-looking boxes, ...
+"""
+
+from __future__ import annotations
+
+import copy
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from evaluators.compute import SampleTable
+from llmrg_data.errors import InputError
+
+if TYPE_CHECKING:
+    import pandas as pd
+    import pyarrow as pa
+
+SCORER_VERSION = "1.0"
+
+
+@dataclass
+class Report:
+    """A scored predictions file: the summary dict, the per-sample table and the warnings."""
+
+    summary: dict[str, Any]
+    table: SampleTable
+    warnings: list[str] = field(default_factory=list)
+
+    def to_dict(self) -> dict[str, Any]:
+        """The JSON-ready result (what ``--json`` writes)."""
+        return copy.deepcopy(self.summary)
+
+    def per_sample_table(self) -> pa.Table:
+        """Per-sample rows as a pyarrow Table (sample_id, iou, hit, tags, buckets, ...)."""
+        return self.table.to_arrow()
+
+    @property
+    def per_sample(self) -> pd.DataFrame:
+        """Per-sample rows as a pandas DataFrame."""
+        return self.per_sample_table().to_pandas()
+
+    def write(self, json_path: str | Path | None = None, per_sample_path: str | Path | None = None) -> None:
+        """Write the JSON result and/or the per-sample Parquet, each atomically."""
+        write_outputs(self.summary, self.per_sample_table if per_sample_path else None, json_path, per_sample_path)
+
+
+def check_output_path(path: str | Path | None, what: str) -> None:
+    """Fail early (before scoring) when an output path cannot be written."""
+    if path is None:
+        return
+    target = Path(path)
+    if target.is_dir():
+        raise InputError(target, f"is a directory; {what} needs a file path")
+    parent = target.parent if str(target.parent) else Path(".")
+    if parent.exists() and not parent.is_dir():
+        raise InputError(parent, f"is not a folder (for {what})")
+
+
+def write_outputs(
+    summary: dict[str, Any], table_fn: Any, json_path: str | Path | None, per_sample_path: str | Path | None
+) -> None:
+    """Write outputs so that either all of them appear or none (temporary files, then renames)."""
+    import contextlib
+
+    import pyarrow.parquet as pq
+
+    from llmrg_data.fileio import atomic_path
+
+    with contextlib.ExitStack() as stack:
+        if per_sample_path is not None and table_fn is not None:
+            tmp = stack.enter_context(atomic_path(per_sample_path))
+            pq.write_table(table_fn(), tmp, compression="zstd")
+        if json_path is not None:
+            import json
+
+            tmp_json = stack.enter_context(atomic_path(json_path))
+            tmp_json.write_text(json.dumps(summary, indent=2, ensure_ascii=False, allow_nan=False) + "\n", "utf-8")
+
+
+def _looks_normalised(preds: Any) -> bool:
+    boxes = preds.boxes[preds.has_box]
+    return bool(len(boxes) >= 5 and np.nanmax(np.abs(boxes)) <= 1.5)
+
+
+def score_predictions(
+    pred_path: str | Path,
+    data_path: str | Path,
+    rule: str = "paper",
+    box_format: str = "xywh",
+    missing_as_wrong: bool = False,
+    n_boot: int = 1000,
+    seed: int = 0,
+    tags_column: str | None = None,
+    split: str | None = None,
+    dataset: str | None = None,
+) -> Report:
+    """Score a predictions file against a prepared split (a file, or a prepare folder + ``split``).
+
+    ``rule="paper"``: hit when IoU >= 0.5; ``rule="official"``: Talk2Car eval.py (IoU > t).
+    Raises :class:`~llmrg_data.errors.InputError` for any problem in either file.
+    """
+    from evaluators.data import load_ground_truth
+    from evaluators.predictions import load_predictions
+
+    preds = load_predictions(pred_path, box_format=box_format)
+    gt = load_ground_truth(data_path, split=split, dataset=dataset, tags_column=tags_column)
+    return score_loaded(preds, gt, rule=rule, missing_as_wrong=missing_as_wrong, n_boot=n_boot, seed=seed)
+
+
+def score_loaded(
+    preds: Any, gt: Any, rule: str = "paper", missing_as_wrong: bool = False, n_boot: int = 1000, seed: int = 0
+) -> Report:
+    """Score already loaded :class:`Predictions` against a :class:`GroundTruth`."""
+    from evaluators.aggregate import aggregate
+    from evaluators.compute import match_predictions, per_sample, rule_text
+    from evaluators.taxonomy import TAXONOMY_VERSION
+    from llmrg_data import __version__
+    from llmrg_data.fileio import sha256_file
+    from llmrg_data.schema import SCHEMA_VERSION
+
+    if n_boot < 0:
+        raise InputError(None, f"n_boot must be >= 0, got {n_boot}")
+    matched = match_predictions(preds, gt, missing_as_wrong=missing_as_wrong)
+    table = per_sample(preds, gt, matched, rule=rule)
+    warnings = [*gt.warnings, *matched.warnings]
+    if _looks_normalised(preds):
+        warnings.append(
+            "every predicted box lies within [0, 1.5]: normalised coordinates? The scorer never rescales; "
+            "boxes must be pixels [x, y, w, h]"
+        )
+    run = preds.meta or {}
+    data_sha = gt.sha256
+    if isinstance(run, dict) and run.get("data_sha256") and run["data_sha256"] != data_sha:
+        warnings.append(
+            f"the run metadata says the predictions were made on data sha256 {str(run['data_sha256'])[:12]}..., "
+            f"but {gt.path.name} has sha256 {data_sha[:12]}..."
+        )
+    summary = aggregate(table, n_boot=n_boot, seed=seed)
+    ordered: dict[str, Any] = {
+        key: summary[key] for key in ("n", "hits", "acc@0.5", "acc@0.25", "acc@0.75", "acc@[0.5:0.95]", "mean_iou")
+    }
+    ordered["ci95"] = summary["ci95"]
+    ordered["rule"] = rule_text(rule)
+    if "official" in summary:
+        ordered["official"] = summary["official"]
+    ordered["taxonomy_version"] = f"column:{gt.tags_column}" if getattr(gt, "tags_column", None) else TAXONOMY_VERSION
+    ordered["breakdowns"] = summary["breakdowns"]
+    ordered["failures"] = {**summary["failures"], "ignored_not_in_data": matched.extra}
+    ordered["failures"]["data_rows_without_target"] = gt.dropped_null_targets
+    ordered["warnings"] = warnings
+    ordered["bootstrap"] = summary["bootstrap"]
+    ordered["provenance"] = {
+        "predictions_file": str(preds.path),
+        "predictions_format": preds.format,
+        "predictions_sha256": sha256_file(preds.path),
+        "box_format": preds.box_format,
+        "data_file": str(gt.path),
+        "data_sha256": data_sha,
+        "dataset": gt.dataset,
+        "split": gt.split,
+        "schema_version": gt.meta.get("schema_version", SCHEMA_VERSION),
+        "toolkit_version": __version__,
+        "scorer_version": SCORER_VERSION,
+        "run_metadata": preds.meta_source,
+    }
+    ordered["run"] = run
+    return Report(summary=_json_clean(ordered), table=table, warnings=warnings)
+
+
+def _json_clean(value: Any) -> Any:
+    """NaN/inf -> None, numpy scalars -> Python (so the dict is strict JSON)."""
+    if isinstance(value, dict):
+        return {k: _json_clean(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_json_clean(v) for v in value]
+    if isinstance(value, np.generic):
+        value = value.item()
+    if isinstance(value, float) and not np.isfinite(value):
+        return None
+    return value

@@ -1,0 +1,123 @@
+"""``llmrg-data score`` and ``llmrg-data compare``: thin wrappers over :mod:`evaluators`."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Optional
+
+import typer
+
+
+def register(app: typer.Typer) -> None:
+    """Add the ``score`` and ``compare`` commands to the main app."""
+    app.command("score")(score_command)
+    app.command("compare")(compare_command)
+
+
+_DATA_HELP = "Prepared split: a .parquet file, or a prepare output folder with --split."
+
+
+def score_command(
+    predictions: Path = typer.Argument(..., help="Predictions: .jsonl, .json (Talk2Car dict), .csv or .parquet."),
+    data: Path = typer.Option(..., "--data", help=_DATA_HELP),
+    split: Optional[str] = typer.Option(None, "--split", help="Split to score when --data is a folder."),
+    dataset: Optional[str] = typer.Option(None, "--dataset", help="Dataset folder when --data holds several."),
+    json_out: Optional[Path] = typer.Option(None, "--json", help="Write the full result as JSON here."),
+    per_sample_out: Optional[Path] = typer.Option(
+        None, "--per-sample", help="Write per-sample rows (iou, hit, tags, buckets) as Parquet here."
+    ),
+    official: bool = typer.Option(False, "--official", help="Talk2Car eval.py exactly: IoU > t, AP50..AP95."),
+    box_format: str = typer.Option("xywh", "--box-format", help="Box format of the predictions: xywh or xyxy."),
+    missing_as_wrong: bool = typer.Option(
+        False, "--missing-as-wrong", help="Score data ids without a prediction as misses instead of failing."
+    ),
+    tags_column: Optional[str] = typer.Option(
+        None, "--tags-column", help="Take expression-type tags from this data column instead of the taxonomy."
+    ),
+    n_boot: int = typer.Option(1000, "--n-boot", help="Bootstrap resamples for the 95 % intervals (0: none)."),
+    seed: int = typer.Option(0, "--seed", help="Bootstrap seed."),
+    quiet: bool = typer.Option(False, "--quiet", "-q", help="Print only the headline line."),
+) -> None:
+    """Score a predictions file: Acc@0.5 with 95 % CIs and breakdowns by expression type, category, distance, ..."""
+    from evaluators.render import print_report
+    from evaluators.report import check_output_path, score_predictions
+    from llmrg_data.cli.common import console, warn
+
+    check_output_path(json_out, "--json")
+    check_output_path(per_sample_out, "--per-sample")
+    report = score_predictions(
+        predictions,
+        data,
+        rule="official" if official else "paper",
+        box_format=box_format,
+        missing_as_wrong=missing_as_wrong,
+        n_boot=n_boot,
+        seed=seed,
+        tags_column=tags_column,
+        split=split,
+        dataset=dataset,
+    )
+    report.write(json_path=json_out, per_sample_path=per_sample_out)
+    for message in report.warnings:
+        warn(message)
+    result = report.to_dict()
+    if quiet:
+        console().print(
+            f"acc@0.5 {100 * result['acc@0.5']:.2f} % ({result['hits']}/{result['n']}), "
+            f"mean IoU {result['mean_iou']:.4f} [{result['rule']}]",
+            highlight=False,
+        )
+    else:
+        print_report(console(), result)
+
+
+def compare_command(
+    predictions: list[Path] = typer.Argument(..., help="Two or more predictions files."),
+    data: Path = typer.Option(..., "--data", help=_DATA_HELP),
+    split: Optional[str] = typer.Option(None, "--split", help="Split to score when --data is a folder."),
+    dataset: Optional[str] = typer.Option(None, "--dataset", help="Dataset folder when --data holds several."),
+    label: Optional[list[str]] = typer.Option(
+        None, "--label", help="Name of each file, in order (repeat). Default: the file names."
+    ),
+    json_out: Optional[Path] = typer.Option(None, "--json", help="Write the comparison as JSON here."),
+    official: bool = typer.Option(False, "--official", help="Hits by Talk2Car eval.py's rule (IoU > 0.5)."),
+    box_format: str = typer.Option("xywh", "--box-format", help="Box format of the predictions: xywh or xyxy."),
+    missing_as_wrong: bool = typer.Option(False, "--missing-as-wrong", help="Score missing ids as misses."),
+    alpha: float = typer.Option(0.05, "--alpha", help="Level for the Holm-corrected McNemar tests."),
+    n_boot: int = typer.Option(1000, "--n-boot", help="Bootstrap resamples for the paired 95 % intervals."),
+    seed: int = typer.Option(0, "--seed", help="Bootstrap seed."),
+) -> None:
+    """Compare predictions files pairwise: paired differences, exact McNemar with Holm, tied groups."""
+    from evaluators.compare import compare_predictions
+    from evaluators.render import print_comparison
+    from evaluators.report import check_output_path
+    from llmrg_data.cli.common import console, warn
+    from llmrg_data.errors import InputError
+    from llmrg_data.fileio import write_json_atomic
+
+    check_output_path(json_out, "--json")
+    if label:
+        if len(label) != len(predictions):
+            raise InputError(None, f"--label was given {len(label)} times for {len(predictions)} files")
+        named: dict[str, Path] | list[Path] = dict(zip(label, predictions))
+        if len(named) != len(label):
+            raise InputError(None, "--label names must be distinct")
+    else:
+        named = list(predictions)
+    comparison = compare_predictions(
+        named,
+        data,
+        n_boot=n_boot,
+        seed=seed,
+        rule="official" if official else "paper",
+        box_format=box_format,
+        missing_as_wrong=missing_as_wrong,
+        split=split,
+        dataset=dataset,
+        alpha=alpha,
+    )
+    if json_out is not None:
+        write_json_atomic(json_out, comparison.to_dict())
+    for message in comparison.warnings:
+        warn(message)
+    print_comparison(console(), comparison.to_dict())
