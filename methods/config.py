@@ -19,6 +19,8 @@
     config = merge(config, parse_overrides(["options.use_3d=true", "llm.concurrency=4"]))
     resolved = resolve_config(method_cls, config, source="run.toml")
 
+Relative paths in a config file (``images``, ``cache_dir``, ``[prompts]``, a local model's
+``path``) are relative to the file's folder; on the command line, to the working directory.
 The resolved config (every default filled in) is written into the run metadata.
 """
 
@@ -59,9 +61,30 @@ def load_config(path: str | Path) -> dict[str, Any]:
         raise InputError(path, "config file not found")
     try:
         with open(path, "rb") as handle:
-            return tomllib.load(handle)
+            config = tomllib.load(handle)
     except tomllib.TOMLDecodeError as error:
         raise InputError(path, f"not valid TOML ({error})") from None
+    return _relative_to(config, path.resolve().parent)
+
+
+def _relative_to(config: dict[str, Any], folder: Path) -> dict[str, Any]:
+    """Relative paths in a config file (images, cache_dir, prompts, local model folders) mean its folder."""
+
+    def fix(value: Any) -> Any:
+        if isinstance(value, str) and value and value != "auto" and not Path(value).expanduser().is_absolute():
+            return str(folder / value)
+        return value
+
+    for key in ("images", "cache_dir"):
+        if key in config:
+            config[key] = fix(config[key])
+    if isinstance(config.get("prompts"), dict):
+        config["prompts"] = {name: fix(value) for name, value in config["prompts"].items()}
+    for role in ROLES:
+        section = config.get(role)
+        if isinstance(section, dict) and "path" in section and section.get("backend", "hf") == "hf":
+            section["path"] = fix(section["path"])
+    return config
 
 
 def _value(text: str) -> Any:

@@ -362,3 +362,46 @@ def test_set_overrides_parse_toml_values():
 
 def test_prediction_to_dict_drops_unset_keys():
     assert Prediction("a", [1.0, 2.0, 3.0, 4.0]).to_dict() == {"sample_id": "a", "box": [1.0, 2.0, 3.0, 4.0]}
+
+
+def test_config_file_paths_are_relative_to_the_file(tmp_path):
+    from methods.config import load_config
+
+    folder = tmp_path / "configs"
+    folder.mkdir()
+    (folder / "run.toml").write_text(
+        'images = "imgs"\ncache_dir = "auto"\n[prompts]\nllm_wrapper = "p.txt"\n'
+        '[llm]\nbackend = "hf"\npath = "models/gemma"\n[vlm]\nbase_url = "http://x/v1"\nmodel = "m"\n'
+    )
+    config = load_config(folder / "run.toml")
+    assert config["images"] == str(folder / "imgs") and config["cache_dir"] == "auto"
+    assert config["prompts"] == {"llm_wrapper": str(folder / "p.txt")}
+    assert config["llm"]["path"] == str(folder / "models/gemma") and "path" not in config["vlm"]
+
+
+def test_custom_prompt_file_is_used_and_hashed(data, tmp_path):
+    from llmrg_data.fileio import sha256_file
+
+    template = tmp_path / "mine.txt"
+    template.write_text("Command: $expression\n$objects\nImage $width x $height. Index?")
+    seen = []
+
+    class Echo:
+        name = "echo"
+
+        def chat(self, messages, *, max_tokens=512, json_schema=None):
+            seen.append(messages[0]["content"])
+            return "1"
+
+        def chat_many(self, conversations, *, max_tokens=512, json_schema=None):
+            return [self.chat(c) for c in conversations]
+
+    out = tmp_path / "w.jsonl"
+    run_method("llm-wrapper", data, out, {"prompts": {"llm_wrapper": str(template)}}, backends={"llm": Echo()})
+    assert seen[0].startswith("Command: park behind the truck\nBox 0: car, [10, 60, 130, 150]")
+    meta = json.loads(out.with_suffix(".meta.json").read_text())
+    assert meta["prompt_hashes"] == {"llm_wrapper.custom": sha256_file(template)}
+    with pytest.raises(InputError, match="prompt override for unknown template 'nope'"):
+        run_method(
+            "llm-wrapper", data, tmp_path / "x.jsonl", {"prompts": {"nope": str(template)}}, backends={"llm": Echo()}
+        )
