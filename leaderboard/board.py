@@ -22,6 +22,7 @@ predictions, results or comparisons: they never get confidence intervals or sign
 from __future__ import annotations
 
 import json
+import os
 import re
 import unicodedata
 from dataclasses import dataclass, field
@@ -368,9 +369,19 @@ def write_config(board_dir: str | Path, config: BoardConfig) -> Path:
     """Write ``board.json`` (atomically)."""
     path = Path(board_dir) / BOARD_FILE
     write_json_atomic(path, config.to_dict())
+    make_readable(path)
     return path
 
 
 def dumps(payload: Any) -> str:
     """The JSON text every board file uses (indented, UTF-8, trailing newline)."""
     return json.dumps(payload, indent=2, ensure_ascii=False) + "\n"
+
+
+def make_readable(path: Path) -> None:
+    """Give ``path`` (and, for a folder, everything in it) the modes the umask allows, not mkstemp's 0600/0700."""
+    umask = os.umask(0)
+    os.umask(umask)
+    paths = [path, *path.rglob("*")] if path.is_dir() else [path]
+    for item in paths:
+        item.chmod((0o777 if item.is_dir() else 0o666) & ~umask)

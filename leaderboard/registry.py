@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import datetime as _dt
 import json
+import re
 import shutil
 import tempfile
 from collections.abc import Callable, Mapping, Sequence
@@ -39,14 +40,17 @@ from leaderboard.board import (
     check_name,
     dumps,
     load_board,
+    make_readable,
     read_entry,
     results_file,
     slugify,
     write_config,
 )
+from leaderboard.escape import safe_url
 from llmrg_data.errors import InputError
 from llmrg_data.fileio import sha256_file, write_json_atomic, write_text_atomic
 
+_DATE_RE = re.compile(r"^\d{4}(-\d{2}(-\d{2})?)?$")
 META_KEYS = ("authors", "team", "paper_url", "code_url", "date", "description")
 Progress = Callable[[str], None]
 
@@ -81,18 +85,28 @@ def init_board(
     if split_order:
         config.split_order = list(split_order)
     root.mkdir(parents=True, exist_ok=True)
-    return write_config(root, config)
+    path = write_config(root, config)
+    make_readable(path)
+    return path
 
 
-def _open_or_create(board_dir: str | Path, create: bool) -> Board:
+def _open_or_new(board_dir: str | Path) -> Board:
+    """The board at ``board_dir``, or a new empty one (default settings) that is written only with its first entry."""
     root = Path(board_dir)
-    if create and not (root / BOARD_FILE).exists():
-        if root.exists() and not root.is_dir():
-            raise InputError(root, "is not a folder")
-        if root.exists() and any(root.iterdir()):
-            raise InputError(root, f"folder is not empty and has no {BOARD_FILE}: not a board")
-        init_board(root)
-    return load_board(root)
+    if (root / BOARD_FILE).exists():
+        return load_board(root)
+    if root.exists() and not root.is_dir():
+        raise InputError(root, "is not a folder")
+    if root.exists() and any(root.iterdir()):
+        raise InputError(root, f"folder is not empty and has no {BOARD_FILE}: not a board")
+    return Board(path=root, config=BoardConfig(), entries=[], comparisons={})
+
+
+def _ensure_config(board: Board) -> None:
+    if not (board.path / BOARD_FILE).exists():
+        board.path.mkdir(parents=True, exist_ok=True)
+        write_config(board.path, board.config)
+        make_readable(board.path)
 
 
 def _today() -> str:
@@ -107,8 +121,14 @@ def _clean_meta(values: Mapping[str, Any]) -> dict[str, Any]:
             continue
         if not isinstance(value, str):
             raise InputError(None, f"{key} must be text, got {type(value).__name__}")
-        if value.strip():
-            out[key] = value.strip()
+        value = value.strip()
+        if not value:
+            continue
+        if key.endswith("_url") and safe_url(value) is None:
+            raise InputError(None, f"--{key.replace('_', '-')} {value!r} must be an absolute http(s) URL")
+        if key == "date" and not _DATE_RE.match(value):
+            raise InputError(None, f"--date {value!r} must be YYYY, YYYY-MM or YYYY-MM-DD")
+        out[key] = value
     return out
 
 
@@ -183,6 +203,7 @@ def _write_entry(board: Board, entry_id: str, meta: dict[str, Any], files: Mappi
                 target.write_text(content, encoding="utf-8")
         final = entries_dir / entry_id
         read_entry(staging, expected_id=entry_id)  # the staged folder must read back before it is published
+        make_readable(staging)
         _publish_dir(staging, final)
     except BaseException:
         shutil.rmtree(staging, ignore_errors=True)
@@ -239,6 +260,7 @@ def _write_comparison(board_dir: Path, dataset: str, split: str, payload: dict[s
         path.unlink(missing_ok=True)
     else:
         write_json_atomic(path, payload)
+        make_readable(path)
 
 
 def add(
@@ -266,7 +288,7 @@ def add(
     """
     from leaderboard.scorer import score
 
-    board = _open_or_create(board_dir, create=True)
+    board = _open_or_new(board_dir)
     predictions = Path(predictions)
     if not predictions.is_file():
         raise InputError(predictions, "predictions file not found" if not predictions.exists() else "is not a file")
@@ -275,6 +297,16 @@ def add(
         raise InputError(None, "pass at least one --data file (a prepared split) to score the predictions on")
     chosen = _choose_id(board, name, entry_id, replace)
     run = _read_run_meta(predictions)
+    described = _clean_meta(
+        {
+            "authors": authors,
+            "team": team,
+            "paper_url": paper_url,
+            "code_url": code_url,
+            "date": date or _run_date(run),
+            "description": description,
+        }
+    )
     reports: dict[tuple[str, str], dict[str, Any]] = {}
     for data_path in data_paths:
         if not data_path.is_file():
@@ -299,19 +331,7 @@ def add(
         data_path = data_paths[list(reports).index((dataset, split))]
         payload = _compare_split(board, dataset, split, members, data_path)
         comparisons[(dataset, split)] = payload
-    meta: dict[str, Any] = {"id": chosen, "name": name.strip(), "kind": "rescored"}
-    meta.update(
-        _clean_meta(
-            {
-                "authors": authors,
-                "team": team,
-                "paper_url": paper_url,
-                "code_url": code_url,
-                "date": date or _run_date(run),
-                "description": description,
-            }
-        )
-    )
+    meta: dict[str, Any] = {"id": chosen, "name": name.strip(), "kind": "rescored", **described}
     meta["baseline"] = bool(baseline)
     meta["models"] = dict(models) if models else dict(run.get("models") or {})
     if run.get("method_version"):
@@ -327,6 +347,7 @@ def add(
     for (dataset, split), report in reports.items():
         files[f"{RESULTS_DIR}/{results_file(dataset, split)}"] = dumps(_stored_report(report))
     old = board.entry(chosen)
+    _ensure_config(board)
     entry = _write_entry(board, chosen, meta, files)
     for (dataset, split), payload in comparisons.items():
         _write_comparison(board.path, dataset, split, payload)
@@ -409,7 +430,7 @@ def add_reported(
     replace: bool = False,
 ) -> Entry:
     """Record published numbers (no predictions): shown apart, never with a CI or a significance test."""
-    board = _open_or_create(board_dir, create=True)
+    board = _open_or_new(board_dir)
     chosen = _choose_id(board, name, entry_id, replace)
     if not results:
         raise InputError(None, "a reported entry needs at least one --result SPLIT=VALUE")
@@ -430,6 +451,7 @@ def add_reported(
     meta["models"] = dict(models or {})
     meta["added"] = _today()
     meta["reported"] = [r.to_dict() for r in results]
+    _ensure_config(board)
     return _write_entry(board, chosen, meta, {})
 
 
@@ -577,6 +599,7 @@ def rescore(
         for pair, report in results.items():
             path = board.path / ENTRIES_DIR / entry_id / RESULTS_DIR / results_file(*pair)
             write_text_atomic(path, dumps(_stored_report(report)))
+            make_readable(path)
     for pair, payload in comparisons.items():
         _write_comparison(board.path, *pair, payload)
     return summary

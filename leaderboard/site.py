@@ -18,7 +18,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from leaderboard.board import Board, load_board
+from leaderboard.board import Board, load_board, make_readable
 from leaderboard.render_html import render_html
 from leaderboard.render_latex import latex_document, render_latex
 from leaderboard.render_markdown import render_markdown
@@ -103,6 +103,8 @@ def build(board_dir: str | Path, out_dir: str | Path, fail_on_stale: bool = Fals
     write_text_atomic(files["leaderboard.md"], markdown)
     write_json_atomic(files["leaderboard.json"], summary_json(view, versions))
     write_text_atomic(files["index.html"], html)
+    for path in files.values():
+        make_readable(path)
     return BuildResult(
         index=files["index.html"],
         files=files,

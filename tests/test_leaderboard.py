@@ -105,6 +105,23 @@ def test_add_scores_copies_and_compares(tmp_path: Path, data: dict[str, Path], b
     assert set(loaded.comparisons) == {("toy", "val"), ("toy", "test")}
     assert set(loaded.comparisons[("toy", "test")]["entries"]) == {"strong", "twin", "weak"}
 
+    # Per-bucket comparisons, from the scorer on each bucket's rows, give the breakdown's underline.
+    buckets = loaded.comparisons[("toy", "val")]["breakdowns"]["expression_type"]
+    assert buckets and all(len(b["pairs"]) == 3 for b in buckets.values())
+    from leaderboard.tables import board_view
+
+    view = board_view(loaded)
+    breakdown = view.breakdowns[("toy", "val", "expression_type")]
+    assert breakdown.significance
+    cells = {entry.id: cells for entry, cells in breakdown.rows}
+    # twin misses one sample strong hits (val-063): in that sample's buckets twin is tied, not best.
+    from evaluators import expression_tags
+
+    underlined = {b for b in breakdown.buckets if cells["twin"][b].underline}
+    assert underlined == set(expression_tags(EXPRESSIONS[63 % len(EXPRESSIONS)])) == {"spatial", "ordinal"}
+    assert all(cells["strong"][b].bold for b in underlined)
+    assert not any(cells["weak"][b].underline or cells["weak"][b].bold for b in breakdown.buckets)
+
     result = leaderboard.build(board, tmp_path / "site")
     assert result.stale == []
     summary = json.loads(result.files["leaderboard.json"].read_text())
@@ -135,6 +152,24 @@ def test_bad_predictions_are_refused_and_board_unchanged(
         '(a null box must say why, e.g. "error": "parse_failure")'
     )
     assert snapshot(board) == before
+    fresh = tmp_path / "fresh-board"
+    assert cli("leaderboard", "add", bad, "--board", fresh, "--data", data["val"], "--name", "Bad").code == 2
+    assert not fresh.exists()  # a refused first entry does not even create the board
+    unsafe = cli(
+        "leaderboard",
+        "add",
+        good,
+        "--board",
+        fresh,
+        "--data",
+        data["val"],
+        "--name",
+        "G",
+        "--paper-url",
+        "javascript:alert(1)",
+    )
+    assert unsafe.code == 2 and "--paper-url 'javascript:alert(1)' must be an absolute http(s) URL" in unsafe.stderr
+    assert not fresh.exists()
 
 
 def test_duplicate_id_refused_and_replace(tmp_path: Path, data: dict[str, Path], board: Path) -> None:
@@ -205,6 +240,19 @@ def test_add_refuses_other_data_for_the_same_split(tmp_path: Path, data: dict[st
     other = write_data(tmp_path / "other", "val", nudge_first=True)
     with pytest.raises(InputError, match="differs from the toy val data the board's entries were scored on"):
         leaderboard.add(board, write_predictions(tmp_path, "b", {"val": 30}), [other], name="B")
+
+
+def test_remove_recompares_the_split(tmp_path: Path, data: dict[str, Path], board: Path, cli) -> None:
+    for name, hits in (("one", 30), ("two", 50), ("three", 70)):
+        leaderboard.add(board, write_predictions(tmp_path, name, {"val": hits}), [data["val"]], name=name)
+    assert set(load_board(board).comparisons[("toy", "val")]["entries"]) == {"one", "two", "three"}
+    assert cli("leaderboard", "remove", "two", "--board", board).code == 0
+    loaded = load_board(board)
+    assert [e.id for e in loaded.entries] == ["one", "three"]
+    assert set(loaded.comparisons[("toy", "val")]["entries"]) == {"one", "three"}
+    assert leaderboard.build(board, tmp_path / "site").stale == []
+    missing = cli("leaderboard", "remove", "two", "--board", board)
+    assert missing.code == 2 and "no entry with id 'two'" in missing.stderr
 
 
 def test_cli_help_lists_leaderboard(cli) -> None:

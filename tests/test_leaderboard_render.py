@@ -17,7 +17,7 @@ import pytest
 from leaderboard import ReportedResult, add_reported, build, init_board, load_board
 from leaderboard.board import dumps
 from leaderboard.escape import html_text, latex_text, markdown_text, safe_url
-from leaderboard.ranking import rank_groups
+from leaderboard.ranking import rank_groups, ranks_from_groups
 from leaderboard.scorer import current_versions
 from llmrg_data.errors import InputError
 
@@ -197,6 +197,11 @@ def test_rank_groups_share_ranks_when_tied() -> None:
         {"a": "a", "b": "c", "tied": False},
     ]
     assert rank_groups({"a": 0.7, "b": 0.65, "c": 0.6}, chain) == {"a": 1, "b": 1, "c": 2}
+
+
+def test_ranks_from_the_scorers_tied_groups() -> None:
+    assert ranks_from_groups([["a", "b"], ["c"], ["d", "e"]], "abcde") == {"a": 1, "b": 1, "c": 3, "d": 4, "e": 4}
+    assert ranks_from_groups([["a"], ["b"]], "abc") is None  # groups that do not cover the entries are not used
 
 
 def test_html_escapes_every_entry_text(fake_board: Path, tmp_path: Path) -> None:

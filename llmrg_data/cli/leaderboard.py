@@ -61,7 +61,7 @@ def init_command(
     from llmrg_data.cli.common import console
 
     path = init_board(board, title=title, description=description, rule=rule, n_boot=n_boot, seed=seed)
-    console().print(f"created {path}", highlight=False, markup=False)
+    console().print(f"created {path}", highlight=False, markup=False, soft_wrap=True)
 
 
 @leaderboard_app.command("add")
@@ -111,6 +111,7 @@ def add_command(
             f"{entry.id}: {dataset} {split}: Acc@0.5 {100 * result['acc@0.5']:.2f}{interval} (n={result['n']})",
             highlight=False,
             markup=False,
+            soft_wrap=True,
         )
 
 
@@ -158,7 +159,7 @@ def add_reported_command(
         replace=replace,
     )
     values = ", ".join(f"{r.split} {r.value:g}" for r in entry.reported)
-    console().print(f"{entry.id}: reported {values} ({results[0].rule})", highlight=False, markup=False)
+    console().print(f"{entry.id}: reported {values} ({results[0].rule})", highlight=False, markup=False, soft_wrap=True)
 
 
 @leaderboard_app.command("rescore")
@@ -174,12 +175,13 @@ def rescore_command(
 
     summary = rescore(board, data=data, progress=_say)
     for line in summary.changed:
-        console().print(f"changed: {line}", highlight=False, markup=False)
+        console().print(f"changed: {line}", highlight=False, markup=False, soft_wrap=True)
     console().print(
         f"re-scored {len(summary.scored)} result(s), {len(summary.comparisons)} paired comparison(s); "
         f"{len(summary.changed)} changed",
         highlight=False,
         markup=False,
+        soft_wrap=True,
     )
 
 
@@ -203,6 +205,7 @@ def build_command(
         f"also {', '.join(p.name for k, p in result.files.items() if k != 'index.html')}",
         highlight=False,
         markup=False,
+        soft_wrap=True,
     )
 
 
@@ -216,7 +219,7 @@ def remove_command(
     from llmrg_data.cli.common import console
 
     remove(board, entry_id)
-    console().print(f"removed {entry_id}", highlight=False, markup=False)
+    console().print(f"removed {entry_id}", highlight=False, markup=False, soft_wrap=True)
 
 
 @leaderboard_app.command("talk2car")
