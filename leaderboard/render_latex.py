@@ -118,13 +118,18 @@ def _breakdown_table(item: Breakdown) -> str:
         lines.append(" & ".join([latex_text(entry.name), *values]) + r" \\")
     lines.append(r"\bottomrule")
     lines.append(r"\end{tabular}")
-    if item.significance:
-        marks = r"\underline{underlined} values are not significantly worse (paired bootstrap, Holm-corrected, 95\%)"
+    if len(item.rows) < 2:
+        marks = ""
+    elif item.significance:
+        marks = (
+            r" \textbf{Bold}: best per column; \underline{underlined}: not significantly worse "
+            r"(paired bootstrap, Holm-corrected, 95\%)."
+        )
     else:
-        marks = "no per-bucket significance test was stored"
+        marks = r" \textbf{Bold}: best per column (no per-bucket significance test was stored)."
     caption = (
         rf"Acc@0.5 (\%) by {latex_text(label)} on {latex_text(item.dataset)} {latex_text(item.split)} "
-        rf"(re-scored entries). \textbf{{Bold}}: best per column; {marks}; * few samples."
+        rf"(re-scored entries).{marks} * marks buckets with few samples."
     )
     lines.append(rf"\caption{{{caption}}}")
     lines.append(rf"\label{{{_label(item.dataset, item.split, item.dimension)}}}")

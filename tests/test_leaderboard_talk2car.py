@@ -5,8 +5,6 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-import pytest
-
 from leaderboard import build, build_talk2car, load_board
 from leaderboard.talk2car import BOARD_DIR
 
@@ -66,7 +64,6 @@ def test_shipped_board_holds_the_published_numbers_with_their_rules(tmp_path: Pa
     assert result.entries == 0 and result.reported == 20
 
 
-@pytest.mark.slow
 def test_real_board_rescores_c4av(shared_data: Path, tmp_path: Path) -> None:
     shipped = _files(BOARD_DIR)
     result = build_talk2car(tmp_path / "site", shared_data=shared_data, n_boot=200)
