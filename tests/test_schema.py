@@ -156,3 +156,23 @@ def test_load_resolves_folders(tmp_path: Path) -> None:
         llmrg_data.load(tmp_path)
     with pytest.raises(InputError, match="no test.parquet"):
         llmrg_data.load(tmp_path, split="test")
+
+
+def test_atomic_writes_get_umask_modes(tmp_path: Path) -> None:
+    import os
+
+    from llmrg_data.fileio import write_text_atomic
+
+    write_text_atomic(tmp_path / "a.txt", "x")
+    mask = os.umask(0)
+    os.umask(mask)
+    assert (tmp_path / "a.txt").stat().st_mode & 0o777 == 0o666 & ~mask
+
+
+def test_atomic_write_leaves_nothing_on_failure(tmp_path: Path) -> None:
+    from llmrg_data.fileio import atomic_path
+
+    with pytest.raises(RuntimeError), atomic_path(tmp_path / "out.bin") as tmp:
+        tmp.write_text("half")
+        raise RuntimeError("boom")
+    assert list(tmp_path.iterdir()) == []
