@@ -46,7 +46,10 @@ def mcnemar_exact(b: int, c: int) -> float:
         return 1.0
     k = min(b, c)
     if n <= _EXACT_LIMIT:
-        tail = sum(math.comb(n, i) for i in range(k + 1))
+        term = tail = 1  # C(n, 0); each next term C(n, i) = C(n, i - 1) * (n - i + 1) / i, exactly
+        for i in range(1, k + 1):
+            term = term * (n - i + 1) // i
+            tail += term
         return min(1.0, 2 * tail / 2**n)
     # large n: log-space sum of the binomial pmf via the ratio recurrence
     i = np.arange(k, dtype=np.float64)

@@ -605,7 +605,9 @@ class _Parse:
                 ):
                     i += 1
                 # the action's object ("crossing the street", "walking his dog") is not a modifier
-                if self.at(i) in DETERMINERS or self.at(i) in OBJECT_NOUNS or self.at(i) in LAYOUT_WORDS:
+                if self.at(i) not in SPATIAL_PREPS and (
+                    self.at(i) in DETERMINERS or self.at(i) in OBJECT_NOUNS or self.at(i) in LAYOUT_WORDS
+                ):
                     _, i = self.anchor(i)
                 continue
             if token in ("wearing", "dressed"):

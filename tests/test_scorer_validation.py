@@ -1,0 +1,234 @@
+"""Strict validation of predictions files: every error is one line naming file, record, id and problem."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pyarrow as pa
+import pyarrow.parquet as pq
+import pytest
+
+from evaluators import load_predictions
+from llmrg_data.errors import InputError
+
+GOOD = '{"sample_id": "a", "box": [1, 2, 3, 4]}'
+
+
+def _error(path: Path, **kwargs: str) -> str:
+    with pytest.raises(InputError) as info:
+        load_predictions(path, **kwargs)
+    line = info.value.line()
+    assert "\n" not in line
+    assert line.startswith(str(path)) or line.startswith(str(path.with_suffix(".meta.json")))
+    return line
+
+
+JSONL_CASES = [
+    ('{"sample_id": "b", "box": null}', "line 2 (sample_id b): box is null without an 'error'"),
+    ('{"sample_id": "b", "box": [1, 2, "3", 4]}', "line 2 (sample_id b): box[2] must be a number, got a string ('3')"),
+    ('{"sample_id": "b", "box": [1, 2, NaN, 4]}', "line 2 (sample_id b): box[2] is nan (must be finite)"),
+    ('{"sample_id": "b", "box": [Infinity, 2, 3, 4]}', "line 2 (sample_id b): box[0] is inf (must be finite)"),
+    ('{"sample_id": "b", "box": [1e400, 2, 3, 4]}', "line 2 (sample_id b): box[0] is inf (must be finite)"),
+    (
+        '{"sample_id": "b", "box": {"x": 1}}',
+        "line 2 (sample_id b): box must be a list of 4 numbers [x, y, w, h], got an object",
+    ),
+    (
+        '{"sample_id": "b", "box": "1,2,3,4"}',
+        "line 2 (sample_id b): box must be a list of 4 numbers [x, y, w, h], got a string",
+    ),
+    (
+        '{"sample_id": "b", "box": [1, 2, 3]}',
+        "line 2 (sample_id b): box must be exactly 4 numbers [x, y, w, h], got 3 values [1, 2, 3]",
+    ),
+    ('{"sample_id": "b", "box": [1, 2, 3, 4, 5]}', "got 5 values [1, 2, 3, 4, 5]"),
+    (
+        '{"sample_id": "b", "box": [1, true, 3, 4]}',
+        "line 2 (sample_id b): box[1] must be a number, got a boolean (true)",
+    ),
+    ('{"sample_id": "b", "box": [1, null, 3, 4]}', "line 2 (sample_id b): box[1] must be a number, got null"),
+    (
+        '{"sample_id": "b", "box": [1, 2, 0, 4]}',
+        "line 2 (sample_id b): box [1, 2, 0, 4] has w=0, h=4: width and height must be > 0",
+    ),
+    ('{"sample_id": "b", "box": [1, 2, 3, -4]}', "has w=3, h=-4: width and height must be > 0"),
+    ('{"sample_id": "b", "box": [1, 2, 3e7, 4]}', "line 2 (sample_id b): box[2] = 3e+07 is absurd"),
+    ('{"sample_id": "a", "box": [1, 2, 3, 4]}', "line 2 (sample_id a): duplicate sample_id (first at line 1)"),
+    ('{"sample_id": 7, "box": [1, 2, 3, 4]}', "line 2: sample_id must be a string, got 7"),
+    ('{"sample_id": "", "box": [1, 2, 3, 4]}', "line 2: sample_id is empty"),
+    ('{"box": [1, 2, 3, 4]}', "line 2: has no sample_id"),
+    ('{"sample_id": "b"}', "line 2 (sample_id b): has no 'box' key"),
+    ('{"sample_id": "b", "box": [1, 2, 3, 4]', "line 2: not valid JSON"),
+    ("[1, 2, 3, 4]", 'line 2: expected an object {"sample_id": ..., "box": [x, y, w, h]}, got an array'),
+    (
+        '{"sample_id": "b", "box": [1, 2, 3, 4]} {"sample_id": "c", "box": [1, 2, 3, 4]}',
+        "line 2: not valid JSON (Extra data",
+    ),
+    ('{"sample_id": "b", "box": [1, 2, 3, 4], "box": [5, 6, 7, 8]}', "line 2: key 'box' appears twice in one object"),
+    (
+        '{"sample_id": "b", "box": [1, 2, 3, 4], "score": "high"}',
+        "line 2 (sample_id b): score must be a number or null, got a string ('high')",
+    ),
+    ('{"sample_id": "b", "box": [1, 2, 3, 4], "score": NaN}', "line 2 (sample_id b): score is nan (must be finite)"),
+    (
+        '{"sample_id": "b", "box": [1, 2, 3, 4], "object_id": 3}',
+        "line 2 (sample_id b): object_id must be a string or null, got 3",
+    ),
+    ('{"sample_id": "b", "box": null, "error": ""}', "box is null without an 'error'"),
+]
+
+
+@pytest.mark.parametrize(("line", "message"), JSONL_CASES, ids=[c[1][:40] for c in JSONL_CASES])
+def test_jsonl_errors(tmp_path: Path, line: str, message: str) -> None:
+    path = tmp_path / "p.jsonl"
+    path.write_text(GOOD + "\n" + line + "\n")
+    assert message in _error(path)
+
+
+def test_null_box_with_error_is_valid(tmp_path: Path) -> None:
+    path = tmp_path / "p.jsonl"
+    path.write_text(GOOD + '\n{"sample_id": "b", "box": null, "error": "parse_failure"}\n')
+    preds = load_predictions(path)
+    assert preds.has_box.tolist() == [True, False]
+
+
+def test_every_later_problem_is_counted(tmp_path: Path) -> None:
+    path = tmp_path / "p.jsonl"
+    path.write_text(
+        GOOD
+        + '\n{"sample_id": "b", "box": [1]}\n{"sample_id": "c", "box": []}\n{"sample_id": "a", "box": [1, 1, 1, 1]}\n'
+    )
+    line = _error(path)
+    assert "line 2 (sample_id b): box must be exactly 4 numbers" in line
+    assert line.endswith("(and 2 more problems in this file)")
+
+
+def test_a_problem_deep_in_a_large_file_is_found_by_line(tmp_path: Path) -> None:
+    lines = [json.dumps({"sample_id": f"id{i}", "box": [i % 500, 10.5, 20, 30]}) for i in range(20000)]
+    lines[14321] = json.dumps({"sample_id": "id14321", "box": [1, 2, 3, 0]})
+    path = tmp_path / "big.jsonl"
+    path.write_text("\n".join(lines) + "\n")
+    assert "line 14322 (sample_id id14321): box [1, 2, 3, 0] has w=3, h=0" in _error(path)
+    lines[14321] = json.dumps({"sample_id": "id14321", "box": [1, 2, 3, 4]})
+    path.write_text("\n".join(lines) + "\n\n")  # a trailing blank line is fine
+    assert len(load_predictions(path)) == 20000
+
+
+def test_xyxy_boxes_must_not_be_empty(tmp_path: Path) -> None:
+    path = tmp_path / "p.jsonl"
+    path.write_text('{"sample_id": "a", "box": [10, 10, 5, 20]}\n')
+    assert "box [10, 10, 5, 20] is empty: x2 must exceed x1 and y2 must exceed y1 (xyxy)" in _error(
+        path, box_format="xyxy"
+    )
+    path.write_text('{"sample_id": "a", "box": [10, 10, 15, 20]}\n')
+    assert load_predictions(path, box_format="xyxy").boxes.tolist() == [[10.0, 10.0, 5.0, 10.0]]
+
+
+@pytest.mark.parametrize(
+    ("content", "message"),
+    [
+        (b"", "is empty"),
+        (b"  \n\n ", "is empty"),
+        (b'\xff\xfe{"sample_id": 1}\n', "not valid"),
+    ],
+)
+def test_empty_and_unreadable_files(tmp_path: Path, content: bytes, message: str) -> None:
+    path = tmp_path / "p.jsonl"
+    path.write_bytes(content)
+    assert message in _error(path)
+
+
+def test_missing_file_and_directory(tmp_path: Path) -> None:
+    assert _error(tmp_path / "nope.jsonl").endswith("nope.jsonl: file not found")
+    folder = tmp_path / "dir.jsonl"
+    folder.mkdir()
+    assert "is a directory, expected a predictions file" in _error(folder)
+
+
+def test_unknown_format(tmp_path: Path) -> None:
+    path = tmp_path / "p.txt"
+    path.write_text("hello world\n")
+    assert "unknown predictions format" in _error(path)
+
+
+@pytest.mark.parametrize(
+    ("payload", "message"),
+    [
+        ("[[1, 2, 3, 4]]", "expected the Talk2Car object {command_token: [x, y, w, h]}, got an array"),
+        ("42", "expected the Talk2Car object"),
+        ("{}", "has no predictions (empty object)"),
+        ('{"tok": null}', "key 'tok' (sample_id tok): box is null (the Talk2Car dict format has no 'error')"),
+        ('{"tok": [1, 2, 3]}', "key 'tok' (sample_id tok): box must be exactly 4 numbers"),
+        ('{"tok": [1, 2, 3, 4], "tok": [1, 2, 3, 4]}', "duplicate sample_id (key 'tok' appears twice)"),
+        ('{"tok": [1, 2, 3, 4],', "not valid JSON"),
+    ],
+)
+def test_talk2car_dict_errors(tmp_path: Path, payload: str, message: str) -> None:
+    path = tmp_path / "p.json"
+    path.write_text(payload)
+    assert message in _error(path)
+
+
+@pytest.mark.parametrize(
+    ("body", "message"),
+    [
+        ("sample_id,x,y\na,1,2\n", "line 1: CSV header must have sample_id,x,y,w,h; missing w, h"),
+        ("sample_id,x,y,w,h\na,1,2,abc,4\n", "line 2 (sample_id a): w must be a number, got 'abc'"),
+        (
+            "sample_id,x,y,w,h\na,1,2,,4\n",
+            "line 2 (sample_id a): w is empty (a box needs all 4 of x, y, w, h, or none)",
+        ),
+        ("sample_id,x,y,w,h\na,1,2,3,4\nb,1,2,3\n", "line 3: has 4 fields, the header has 5"),
+        ("sample_id,x,y,w,h\n", "has no predictions (only a header)"),
+        ("sample_id,x,y,w,h\na,nan,2,3,4\n", "line 2 (sample_id a): box[0] is nan (must be finite)"),
+        ("sample_id,x,y,w,h\na,1,2,3,4\na,1,2,3,4\n", "line 3 (sample_id a): duplicate sample_id (first at line 2)"),
+        ("sample_id,x,y,w,h\na,,,,\n", "line 2 (sample_id a): box is null without an 'error'"),
+    ],
+)
+def test_csv_errors(tmp_path: Path, body: str, message: str) -> None:
+    path = tmp_path / "p.csv"
+    path.write_text(body)
+    assert message in _error(path)
+
+
+def test_csv_null_box_with_error(tmp_path: Path) -> None:
+    path = tmp_path / "p.csv"
+    path.write_text("sample_id,x,y,w,h,error\na,1,2,3,4,\nb,,,,,parse_failure\n")
+    preds = load_predictions(path)
+    assert preds.has_box.tolist() == [True, False]
+    assert preds.fields["error"].to_pylist() == [None, "parse_failure"]
+
+
+def test_parquet_errors(tmp_path: Path) -> None:
+    path = tmp_path / "p.parquet"
+    path.write_bytes(b"not parquet at all")
+    assert "not a readable Parquet file" in _error(path)
+    pq.write_table(pa.table({"sample_id": ["a"], "x": [1.0]}), path)
+    assert "has no 'box' column" in _error(path)
+    pq.write_table(pa.table({"sample_id": ["a"], "box": ["1,2,3,4"]}), path)
+    assert "column 'box' has type string, expected a list of 4 numbers" in _error(path)
+    pq.write_table(pa.table({"sample_id": [1], "box": [[1.0, 2.0, 3.0, 4.0]]}), path)
+    assert "column 'sample_id' has type int64, expected string" in _error(path)
+    pq.write_table(pa.table({"sample_id": ["a", "b"], "box": [[1.0, 2.0, 3.0, 4.0], [1.0, 2.0, 3.0]]}), path)
+    assert "row 1 (sample_id b): box must be exactly 4 numbers" in _error(path)
+    pq.write_table(
+        pa.table({"sample_id": ["a", "b"], "box": [[1.0, 2.0, 3.0, 4.0], [1.0, 2.0, float("nan"), 4.0]]}), path
+    )
+    assert "row 1 (sample_id b): box[2] is nan (must be finite)" in _error(path)
+    pq.write_table(pa.table({"sample_id": ["a", "a"], "box": [[1, 2, 3, 4], [1, 2, 3, 4]]}), path)
+    assert "row 1 (sample_id a): duplicate sample_id (first at row 0)" in _error(path)
+
+
+def test_bad_sidecar_is_an_error(tmp_path: Path) -> None:
+    path = tmp_path / "run.jsonl"
+    path.write_text(GOOD + "\n")
+    (tmp_path / "run.meta.json").write_text("{not json")
+    assert "run.meta.json: run metadata is not valid JSON" in _error(path)
+    (tmp_path / "run.meta.json").write_text("[1]")
+    assert "run metadata must be a JSON object" in _error(path)
+
+
+def test_unknown_box_format() -> None:
+    with pytest.raises(InputError, match="unknown box format 'cxcywh'"):
+        load_predictions("x.jsonl", box_format="cxcywh")
