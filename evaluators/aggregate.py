@@ -21,16 +21,8 @@ from typing import Any
 
 import numpy as np
 
-from evaluators.bootstrap import cluster_ci
-from evaluators.categories import GROUPS
-from evaluators.compute import (
-    DISTANCE_BUCKETS,
-    LENGTH_BUCKETS,
-    OFFICIAL_THRESHOLDS,
-    SAME_CATEGORY_BUCKETS,
-    SIZE_BUCKETS,
-    SampleTable,
-)
+from evaluators.bootstrap import bootstrap_totals, cluster_ci, rng_for
+from evaluators.compute import OFFICIAL_THRESHOLDS, SampleTable
 from evaluators.taxonomy import TAGS
 
 SMALL_N = 30
@@ -89,29 +81,43 @@ def official_metrics(table: SampleTable) -> dict[str, float]:
     return result
 
 
-def _bucket(table: SampleTable, mask: np.ndarray, n_boot: int, seed: int, key: str) -> dict[str, Any]:
-    n = int(mask.sum())
-    hits = int(table.hit[mask].sum())
-    ci = cluster_ci(table.frame_codes, table.hit.astype(np.float64), table.n_frames, n_boot, seed, key=key, mask=mask)
+def _entry(n: int, hits: int, iou_sum: float, ci: Any) -> dict[str, Any]:
     return {
         "n": n,
         "hits": hits,
         "acc@0.5": hits / n if n else None,
-        "mean_iou": float(table.iou[mask].mean()) if n else None,
+        "mean_iou": iou_sum / n if n else None,
         "ci95": ci.pair(),
         "small_n": n < SMALL_N,
     }
 
 
-def _categorical(
-    table: SampleTable, labels: np.ndarray, order: tuple[str, ...], dimension: str, n_boot: int, seed: int
-) -> dict[str, Any]:
+def _bucket(table: SampleTable, rows: np.ndarray, n_boot: int, seed: int, key: str) -> dict[str, Any]:
+    """One bucket given its row indices."""
+    frames = table.frame_codes[rows]
+    hits = table.hit[rows]
+    weights = np.bincount(frames, minlength=table.n_frames)
+    sums = np.bincount(frames, weights=hits, minlength=table.n_frames)
+    ci = bootstrap_totals(weights, sums, n_boot, rng_for(seed, key), integer=True)
+    return _entry(len(rows), int(hits.sum()), float(table.iou[rows].sum()), ci)
+
+
+def _categorical(table: SampleTable, dimension: str, n_boot: int, seed: int) -> dict[str, Any]:
+    codes, labels = table.dimension(dimension)
+    k = table.n_frames
+    counts = np.bincount(codes, minlength=len(labels))
+    hit_counts = np.bincount(codes, weights=table.hit, minlength=len(labels))
+    iou_sums = np.bincount(codes, weights=table.iou, minlength=len(labels))
+    # per (bucket, frame) totals in one pass: row b of the matrices is bucket b's cluster totals
+    key = codes * k + table.frame_codes
+    weights = np.bincount(key, minlength=len(labels) * k).reshape(len(labels), k)
+    sums = np.bincount(key, weights=table.hit, minlength=len(labels) * k).reshape(len(labels), k)
     out: dict[str, Any] = {}
-    present = set(labels.tolist())
-    for bucket in [*order, *sorted(present - set(order))]:
-        if bucket not in present:
-            continue
-        out[bucket] = _bucket(table, labels == bucket, n_boot, seed, f"{dimension}/{bucket}")
+    for code, label in enumerate(labels):
+        if counts[code]:
+            rng = rng_for(seed, f"{dimension}/{label}")
+            ci = bootstrap_totals(weights[code], sums[code], n_boot, rng, integer=True)
+            out[label] = _entry(int(counts[code]), int(hit_counts[code]), float(iou_sums[code]), ci)
     return out
 
 
@@ -122,24 +128,18 @@ def _tag_breakdown(table: SampleTable, n_boot: int, seed: int) -> dict[str, Any]
     order = [t for t in TAGS if t in present] + sorted(t for t in present if t not in TAGS)
     out: dict[str, Any] = {}
     for tag in order:
-        mask = table.tag_mask(tag)
-        if mask.any():
-            out[tag] = _bucket(table, mask, n_boot, seed, f"expression_type/{tag}")
+        rows = np.flatnonzero(table.tag_mask(tag))
+        if len(rows):
+            out[tag] = _bucket(table, rows, n_boot, seed, f"expression_type/{tag}")
     return out
 
 
 def breakdowns(table: SampleTable, n_boot: int, seed: int) -> dict[str, Any]:
     """Every breakdown dimension -> bucket -> counts, accuracy, interval."""
-    return {
-        "expression_type": _tag_breakdown(table, n_boot, seed),
-        "category": _categorical(table, table.category_group, GROUPS, "category", n_boot, seed),
-        "distance": _categorical(table, table.distance_bucket, DISTANCE_BUCKETS, "distance", n_boot, seed),
-        "size": _categorical(table, table.size_bucket, SIZE_BUCKETS, "size", n_boot, seed),
-        "length": _categorical(table, table.length_bucket, LENGTH_BUCKETS, "length", n_boot, seed),
-        "same_category_candidates": _categorical(
-            table, table.same_category_bucket, SAME_CATEGORY_BUCKETS, "same_category_candidates", n_boot, seed
-        ),
-    }
+    out = {"expression_type": _tag_breakdown(table, n_boot, seed)}
+    for dimension in DIMENSIONS[1:]:
+        out[dimension] = _categorical(table, dimension, n_boot, seed)
+    return out
 
 
 def failures(table: SampleTable) -> dict[str, Any]:

@@ -14,7 +14,7 @@ each distinct *profile* of totals: ``Multinomial(K, count_g / K)``. For accuraci
 are few (integer totals), so 1,000 resamples of a million rows cost microseconds and are
 exact. For a continuous value (mean IoU) on at most ``INDEX_MAX_CLUSTERS`` clusters the
 clusters are resampled directly; above that, cluster IoU sums are rounded to a grid fine enough
-to leave at most ``MAX_PROFILES`` profiles, and the interval is shifted by the rounding's
+to leave at most ``MAX_PROFILES`` (1,024) profiles, and the interval is shifted by the rounding's
 effect on the point estimate (the grid is reported).
 
 Every (seed, key) pair has its own random stream (``SeedSequence([seed, crc32(key)])``), so
@@ -28,7 +28,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-MAX_PROFILES = 4096
+MAX_PROFILES = 1024
 INDEX_MAX_CLUSTERS = 20_000
 _CHUNK = 250
 
@@ -59,14 +59,12 @@ def rng_for(seed: int, key: str) -> np.random.Generator:
 def cluster_totals(
     codes: np.ndarray, values: np.ndarray, n_clusters: int, mask: np.ndarray | None = None
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Per-cluster (sum of weights, sum of values); the weight is ``mask`` (1 where None)."""
-    if mask is None:
-        weights = np.bincount(codes, minlength=n_clusters).astype(np.float64)
-        sums = np.bincount(codes, weights=values, minlength=n_clusters)
-    else:
-        m = mask.astype(np.float64)
-        weights = np.bincount(codes, weights=m, minlength=n_clusters)
-        sums = np.bincount(codes, weights=values * m, minlength=n_clusters)
+    """Per-cluster (number of rows, sum of values), over the rows where ``mask`` is True (all if None)."""
+    if mask is not None:
+        rows = np.flatnonzero(mask)
+        codes, values = codes[rows], values[rows]
+    weights = np.bincount(codes, minlength=n_clusters).astype(np.float64)
+    sums = np.bincount(codes, weights=values, minlength=n_clusters)
     return weights, sums
 
 
@@ -91,17 +89,29 @@ def _profiles(weights: np.ndarray, sums: np.ndarray) -> tuple[np.ndarray, np.nda
 
 
 def _integer_profiles(weights: np.ndarray, sums: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    w = weights.astype(np.int64)
-    s = sums.astype(np.int64)
-    s_min = int(s.min()) if s.size else 0
-    span = int(s.max()) - s_min + 1 if s.size else 1
-    key = w * span + (s - s_min)
-    if key.size and int(key.max()) < 4 * key.size + 1_000_000:
-        counts = np.bincount(key)
-        present = np.flatnonzero(counts)
-        return (present // span).astype(np.float64), (present % span + s_min).astype(np.float64), counts[present]
-    unique, counts = np.unique(key, return_counts=True)
-    return (unique // span).astype(np.float64), (unique % span + s_min).astype(np.float64), counts
+    """Distinct integer (weight, sum) pairs and their cluster counts; empty clusters are one profile."""
+    occupied = np.flatnonzero(weights)
+    empty = len(weights) - len(occupied)
+    w = weights[occupied].astype(np.int64)
+    s = sums[occupied].astype(np.int64)
+    if len(occupied):
+        s_min = int(s.min())
+        span = int(s.max()) - s_min + 1
+        key = w * span + (s - s_min)
+        if int(key.max()) < 4 * len(key) + 1_000_000:
+            counts = np.bincount(key)
+            present = np.flatnonzero(counts)
+            counts = counts[present]
+        else:
+            present, counts = np.unique(key, return_counts=True)
+        pw = (present // span).astype(np.float64)
+        ps = (present % span + s_min).astype(np.float64)
+    else:
+        pw = ps = counts = np.zeros(0)
+    if empty:
+        pw, ps = np.append(pw, 0.0), np.append(ps, 0.0)
+        counts = np.append(counts, empty)
+    return pw, ps, counts.astype(np.int64)
 
 
 def _multinomial_stats(
@@ -122,29 +132,25 @@ def bootstrap_totals(
     if integer:
         pw, ps, counts = _integer_profiles(weights, sums)
         return BootstrapResult(*_percentiles(_multinomial_stats(pw, ps, counts, n_boot, rng)), "profiles")
-    pw, ps, counts = _profiles(weights, sums)
-    if len(counts) <= 256 or (len(counts) <= MAX_PROFILES and k > INDEX_MAX_CLUSTERS):
-        return BootstrapResult(*_percentiles(_multinomial_stats(pw, ps, counts, n_boot, rng)), "profiles")
     if k <= INDEX_MAX_CLUSTERS:
+        pw, ps, counts = _profiles(weights, sums)
+        if len(counts) <= 256:
+            return BootstrapResult(*_percentiles(_multinomial_stats(pw, ps, counts, n_boot, rng)), "profiles")
         stats = np.empty(n_boot)
         for start in range(0, n_boot, _CHUNK):
             stop = min(n_boot, start + _CHUNK)
             index = rng.integers(0, k, size=(stop - start, k))
             stats[start:stop] = _ratio(sums[index].sum(axis=1), weights[index].sum(axis=1))
         return BootstrapResult(*_percentiles(stats), "clusters")
-    # many clusters with continuous totals: round the sums to a grid with <= MAX_PROFILES profiles
-    sizes, size_counts = np.unique(weights, return_counts=True)
+    # many clusters with continuous totals: round the sums to a grid leaving <= MAX_PROFILES profiles
+    sizes = np.unique(weights)
     span = float(np.sum(sizes[sizes > 0])) if np.any(sizes > 0) else 1.0
-    grid = max(span / max(MAX_PROFILES - len(sizes), 1), 1e-9)
-    rounded = np.round(sums / grid) * grid
-    pw, ps, counts = _profiles(weights, rounded)
-    while len(counts) > MAX_PROFILES:
-        grid *= 2
-        rounded = np.round(sums / grid) * grid
-        pw, ps, counts = _profiles(weights, rounded)
-    stats = _multinomial_stats(pw, ps, counts, n_boot, rng)
+    grid = max(span / max(MAX_PROFILES - len(sizes), 1), 1e-12)
+    steps = np.round(sums / grid)
+    pw, ps, counts = _integer_profiles(weights, steps)
+    stats = _multinomial_stats(pw, ps * grid, counts, n_boot, rng)
     total_w = weights.sum()
-    shift = (sums.sum() - rounded.sum()) / total_w if total_w > 0 else 0.0
+    shift = (sums.sum() - (steps * grid).sum()) / total_w if total_w > 0 else 0.0
     lo, hi = _percentiles(stats)
     return BootstrapResult(lo + shift, hi + shift, "binned-profiles", grid)
 

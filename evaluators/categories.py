@@ -160,18 +160,22 @@ def category_group(name: str | None) -> str:
     return "other"
 
 
-def group_array(values: pa.Array | pa.ChunkedArray) -> np.ndarray:
-    """Category groups for an arrow string array, one lookup per distinct value."""
+def group_codes(values: pa.Array | pa.ChunkedArray) -> np.ndarray:
+    """Category groups as int codes into :data:`GROUPS`, one lookup per distinct value."""
     import pyarrow.compute as pc
+
+    from evaluators.arrow import numbers
 
     if isinstance(values, pa.ChunkedArray):
         values = values.combine_chunks()
     if len(values) == 0:
-        return np.array([], dtype=object)
-    encoded = pc.dictionary_encode(values)
+        return np.zeros(0, dtype=np.int64)
+    encoded = values if pa.types.is_dictionary(values.type) else pc.dictionary_encode(values)
     names = encoded.dictionary.to_pylist()
-    lookup = np.array([category_group(n) for n in names] + ["unknown"], dtype=object)
-    from evaluators.arrow import numbers
+    lookup = np.array([GROUPS.index(category_group(n)) for n in names] + [GROUPS.index("unknown")], dtype=np.int64)
+    return lookup[numbers(encoded.indices, fill=float(len(names))).astype(np.int64)]
 
-    indices = numbers(encoded.indices, fill=float(len(names))).astype(np.int64)
-    return lookup[indices]
+
+def group_array(values: pa.Array | pa.ChunkedArray) -> np.ndarray:
+    """Category group names for an arrow string array (an object array), vectorised."""
+    return np.array(GROUPS, dtype=object)[group_codes(values)]

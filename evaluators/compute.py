@@ -93,13 +93,14 @@ def match_predictions(preds: Predictions, gt: GroundTruth, missing_as_wrong: boo
     """Join predictions to data rows by sample_id; raise InputError when ids are missing (by default)."""
     import pyarrow.compute as pc
 
-    from evaluators.arrow import bool_array, bools, integers
+    from evaluators.arrow import bool_array, integers
 
     index = pc.index_in(gt.sample_ids, value_set=preds.sample_ids)
     pred_index = integers(index, fill=-1)
     present = pred_index >= 0
     missing = int((~present).sum())
-    in_data = bools(pc.is_in(preds.sample_ids, value_set=gt.sample_ids))
+    in_data = np.zeros(len(preds), dtype=bool)  # ids are unique on both sides
+    in_data[pred_index[present]] = True
     extra = int((~in_data).sum())
     where = _where(gt)
     warnings: list[str] = []
@@ -173,15 +174,15 @@ class SampleTable:
     fully_outside: np.ndarray
     tag_codes: np.ndarray  # per row: index into tag_sets
     tag_sets: list[tuple[str, ...]]
-    category_group: np.ndarray
+    category_code: np.ndarray  # codes into evaluators.categories.GROUPS
     distance: np.ndarray
-    distance_bucket: np.ndarray
+    distance_code: np.ndarray  # codes into DISTANCE_BUCKETS
     area: np.ndarray
-    size_bucket: np.ndarray
+    size_code: np.ndarray  # codes into SIZE_BUCKETS
     n_words: np.ndarray
-    length_bucket: np.ndarray
+    length_code: np.ndarray  # codes into LENGTH_BUCKETS
     same_category: np.ndarray
-    same_category_bucket: np.ndarray
+    same_category_code: np.ndarray  # codes into SAME_CATEGORY_BUCKETS
     frame_id: pa.Array | None = None
     expression: pa.Array | None = None
     target_category: pa.Array | None = None
@@ -189,6 +190,23 @@ class SampleTable:
 
     def __len__(self) -> int:
         return len(self.iou)
+
+    def dimension(self, name: str) -> tuple[np.ndarray, tuple[str, ...]]:
+        """(codes, labels) of a bucket dimension: category, distance, size, length, same_category_candidates."""
+        from evaluators.categories import GROUPS
+
+        return {
+            "category": (self.category_code, GROUPS),
+            "distance": (self.distance_code, DISTANCE_BUCKETS),
+            "size": (self.size_code, SIZE_BUCKETS),
+            "length": (self.length_code, LENGTH_BUCKETS),
+            "same_category_candidates": (self.same_category_code, SAME_CATEGORY_BUCKETS),
+        }[name]
+
+    def labels(self, name: str) -> np.ndarray:
+        """The bucket label of every row for a dimension (object array)."""
+        codes, labels = self.dimension(name)
+        return np.array(labels, dtype=object)[codes]
 
     @property
     def tags(self) -> list[list[str]]:
@@ -198,8 +216,8 @@ class SampleTable:
 
     def tag_mask(self, tag: str) -> np.ndarray:
         """Rows carrying ``tag`` (``(none)``: rows without any tag)."""
-        wanted = [i for i, tags in enumerate(self.tag_sets) if (tag in tags) or (tag == "(none)" and not tags)]
-        return np.isin(self.tag_codes, wanted)
+        lookup = np.array([(tag in tags) or (tag == "(none)" and not tags) for tags in self.tag_sets] or [False])
+        return lookup[self.tag_codes]
 
     def to_arrow(self) -> pa.Table:
         """The per-sample table as pyarrow (what ``--per-sample`` writes)."""
@@ -223,7 +241,7 @@ class SampleTable:
         columns: dict[str, Any] = {
             "sample_id": self.sample_id,
             "frame_id": self.frame_id if self.frame_id is not None else nulls,
-            "expression": self.expression if self.expression is not None else nulls,
+            "expression": _plain(self.expression) if self.expression is not None else nulls,
             "iou": float_array(self.iou),
             "hit": bool_array(self.hit),
             "pred_box": box_array(np.nan_to_num(self.pred_box), self.has_box),
@@ -231,21 +249,26 @@ class SampleTable:
             "has_prediction": bool_array(self.has_prediction),
             "outside_image": bool_array(self.outside_image),
             "tags": tags,
-            "target_category": self.target_category if self.target_category is not None else nulls,
-            "category_group": strings(self.category_group),
+            "target_category": _plain(self.target_category) if self.target_category is not None else nulls,
+            "category_group": strings(self.labels("category")),
             "distance": float_array(np.nan_to_num(self.distance), ~np.isnan(self.distance)),
-            "distance_bucket": strings(self.distance_bucket),
+            "distance_bucket": strings(self.labels("distance")),
             "area": float_array(self.area),
-            "size_bucket": strings(self.size_bucket),
+            "size_bucket": strings(self.labels("size")),
             "n_words": int_array(self.n_words),
-            "length_bucket": strings(self.length_bucket),
+            "length_bucket": strings(self.labels("length")),
             "same_category_candidates": int_array(np.maximum(self.same_category, 0), self.same_category >= 0),
-            "same_category_bucket": strings(self.same_category_bucket),
+            "same_category_bucket": strings(self.labels("same_category_candidates")),
         }
         for name in ("error", "fallback", "object_id", "score", "raw_output", "reasoning"):
             kind = pa.float64() if name == "score" else pa.string()
             columns[name] = self.fields.get(name, pa.nulls(n, kind))
         return pa.table(columns)
+
+
+def _plain(array: pa.Array) -> pa.Array:
+    """A dictionary-encoded string array decoded to plain strings."""
+    return array.dictionary_decode() if pa.types.is_dictionary(array.type) else array
 
 
 def _take_field(array: pa.Array, index: np.ndarray) -> pa.Array:
@@ -258,63 +281,59 @@ def _take_field(array: pa.Array, index: np.ndarray) -> pa.Array:
 
 
 def distance_buckets(distance: np.ndarray) -> np.ndarray:
-    """``<15m`` / ``15-30m`` / ``>=30m`` / ``unknown`` per distance in metres."""
+    """Codes into ``DISTANCE_BUCKETS``: ``<15m`` / ``15-30m`` / ``>=30m`` / ``unknown``."""
     codes = np.full(len(distance), 3, dtype=np.int64)
     known = ~np.isnan(distance)
     codes[known] = np.digitize(distance[known], [15.0, 30.0])
-    return np.array(DISTANCE_BUCKETS, dtype=object)[codes]
+    return codes
 
 
 def size_buckets(area: np.ndarray) -> np.ndarray:
-    """COCO sizes: ``small`` < 32², ``medium`` < 96², else ``large``."""
-    return np.array(SIZE_BUCKETS, dtype=object)[np.digitize(area, [32.0**2, 96.0**2])]
+    """Codes into ``SIZE_BUCKETS`` (COCO): ``small`` < 32², ``medium`` < 96², else ``large``."""
+    return np.digitize(area, [32.0**2, 96.0**2]).astype(np.int64)
 
 
 def length_buckets(words: np.ndarray) -> np.ndarray:
-    """Expression length in words: ``1-5``, ``6-10``, ``11-15``, ``16-20``, ``21+``."""
-    return np.array(LENGTH_BUCKETS, dtype=object)[np.digitize(words, [5.5, 10.5, 15.5, 20.5])]
+    """Codes into ``LENGTH_BUCKETS``: ``1-5``, ``6-10``, ``11-15``, ``16-20``, ``21+`` words."""
+    return np.digitize(words, [5.5, 10.5, 15.5, 20.5]).astype(np.int64)
 
 
 def same_category_buckets(counts: np.ndarray) -> np.ndarray:
-    """``0``, ``1``, ``2``, ``3-4``, ``5+`` or ``unknown`` (-1) per count."""
-    codes = np.where(counts < 0, 5, np.digitize(counts, [0.5, 1.5, 2.5, 4.5]))
-    return np.array(SAME_CATEGORY_BUCKETS, dtype=object)[codes]
+    """Codes into ``SAME_CATEGORY_BUCKETS``: ``0``, ``1``, ``2``, ``3-4``, ``5+``, ``unknown`` (-1)."""
+    return np.where(counts < 0, 5, np.digitize(counts, [0.5, 1.5, 2.5, 4.5])).astype(np.int64)
 
 
-def word_counts(expressions: pa.Array) -> np.ndarray:
-    """Whitespace-separated words per expression."""
+def expression_features(gt: GroundTruth) -> tuple[np.ndarray, list[tuple[str, ...]], np.ndarray]:
+    """Per row: a tag-set code, the distinct tag sets, and the word count.
+
+    Tags come from the data's tags column when asked, else from the taxonomy; both the
+    taxonomy and the word count run once per distinct expression text.
+    """
     import pyarrow.compute as pc
 
-    from evaluators.arrow import numbers
-
-    split = pc.utf8_split_whitespace(pc.utf8_trim_whitespace(expressions))
-    return numbers(pc.list_value_length(split), fill=0.0).astype(np.int64)
-
-
-def expression_tag_codes(gt: GroundTruth) -> tuple[np.ndarray, list[tuple[str, ...]]]:
-    """Tags per row as (code per row, distinct tag sets): the data's tags column when asked,
-    else the taxonomy, run once per distinct expression text."""
-    import pyarrow.compute as pc
-
+    from evaluators.arrow import integers
     from evaluators.taxonomy import expression_tags
 
+    expressions = gt.expressions
+    encoded = expressions if pa.types.is_dictionary(expressions.type) else pc.dictionary_encode(expressions)
+    texts = encoded.dictionary.to_pylist()
+    indices = integers(encoded.indices, fill=0)
+    words = np.array([len(t.split()) for t in texts] or [0], dtype=np.int64)[indices]
     if gt.tags is not None:
         sets: dict[tuple[str, ...], int] = {}
         codes = np.array([sets.setdefault(tuple(t), len(sets)) for t in gt.tags], dtype=np.int64)
-        return codes, list(sets)
-    encoded = pc.dictionary_encode(gt.expressions)
-    per_text = [tuple(expression_tags(text)) for text in encoded.dictionary.to_pylist()]
+        return codes, list(sets), words
     distinct: dict[tuple[str, ...], int] = {}
-    text_codes = np.array([distinct.setdefault(t, len(distinct)) for t in per_text], dtype=np.int64)
-    from evaluators.arrow import integers
-
-    indices = integers(encoded.indices)
-    return text_codes[indices] if len(text_codes) else np.zeros(len(indices), dtype=np.int64), list(distinct)
+    text_codes = np.array(
+        [distinct.setdefault(tuple(expression_tags(t)), len(distinct)) for t in texts], dtype=np.int64
+    )
+    codes = text_codes[indices] if len(text_codes) else np.zeros(len(indices), dtype=np.int64)
+    return codes, list(distinct), words
 
 
 def per_sample(preds: Predictions, gt: GroundTruth, matched: Matched, rule: str = "paper") -> SampleTable:
     """Compute IoU, hits and buckets for every data row (see the module docstring)."""
-    from evaluators.categories import group_array
+    from evaluators.categories import group_codes
     from llmrg_data.boxes import outside_image_xywh
 
     if rule not in RULES:
@@ -349,9 +368,8 @@ def per_sample(preds: Predictions, gt: GroundTruth, matched: Matched, rule: str 
             | (boxes[:, 1] + boxes[:, 3] <= 0)
         )
     area = gt.boxes[:, 2] * gt.boxes[:, 3]
-    words = word_counts(gt.expressions)
     fields = {name: _take_field(array, index) for name, array in preds.fields.items()}
-    tag_codes, tag_sets = expression_tag_codes(gt)
+    tag_codes, tag_sets, words = expression_features(gt)
     return SampleTable(
         rule=rule,
         sample_id=gt.sample_ids,
@@ -369,15 +387,15 @@ def per_sample(preds: Predictions, gt: GroundTruth, matched: Matched, rule: str 
         fully_outside=fully,
         tag_codes=tag_codes,
         tag_sets=tag_sets,
-        category_group=group_array(gt.categories),
+        category_code=group_codes(gt.categories),
         distance=gt.distance,
-        distance_bucket=distance_buckets(gt.distance),
+        distance_code=distance_buckets(gt.distance),
         area=area,
-        size_bucket=size_buckets(area),
+        size_code=size_buckets(area),
         n_words=words,
-        length_bucket=length_buckets(words),
+        length_code=length_buckets(words),
         same_category=gt.same_category,
-        same_category_bucket=same_category_buckets(gt.same_category),
+        same_category_code=same_category_buckets(gt.same_category),
         frame_id=gt.frame_ids,
         expression=gt.expressions,
         target_category=gt.categories,

@@ -195,7 +195,7 @@ def same_category_counts(table: pa.Table, target_groups: np.ndarray) -> np.ndarr
     """Per row: candidates whose category group equals the target's (-1 where candidates are unknown)."""
     import pyarrow.compute as pc
 
-    from evaluators.categories import group_array
+    from evaluators.categories import group_codes
 
     n = table.num_rows
     out = np.full(n, -1, dtype=np.int64)
@@ -209,7 +209,7 @@ def same_category_counts(table: pa.Table, target_groups: np.ndarray) -> np.ndarr
     known = valid_mask(candidates)
     flat = pc.list_flatten(candidates)
     parents = integers(pc.list_parent_indices(candidates))
-    groups = group_array(pc.struct_field(flat, "category"))
+    groups = group_codes(pc.struct_field(flat, "category"))
     match = groups == target_groups[parents]
     counts = np.bincount(parents[match], minlength=n)
     out[known] = counts[known]
@@ -233,11 +233,19 @@ def _column_tags(table: pa.Table, name: str, path: Path) -> list[list[str]]:
     raise InputError(path, f"column {name!r} must be list<string> or a comma-separated string, got {kind}")
 
 
-def read_prepared(path: Path) -> tuple[pa.Table, dict[str, Any]]:
-    """:func:`llmrg_data.schema.read_table`'s checks (file, Parquet, schema version) without its
-    full row validation, and through ``pq.ParquetFile`` (``pq.read_table`` imports pandas)."""
-    from evaluators.arrow import read_parquet
-    from llmrg_data.schema import SCHEMA_VERSION, read_metadata
+DICTIONARY_COLUMNS = ("dataset", "split", "expression", "target_category")
+
+
+def read_prepared(path: Path, columns: tuple[str, ...] | None = None) -> tuple[pa.Table, dict[str, Any]]:
+    """:func:`llmrg_data.schema.read_table`'s checks (file, Parquet, schema version) and the column
+    types, reading only what the scorer uses (``pq.read_table`` imports pandas; this does not).
+
+    Low-cardinality text columns come back dictionary-encoded; of ``target_box_3d`` only the
+    centre and frame, of ``candidates`` only the category are read.
+    """
+    import pyarrow.parquet as pq
+
+    from llmrg_data.schema import SCHEMA, SCHEMA_VERSION, read_metadata
 
     if not path.exists():
         raise InputError(path, "file not found")
@@ -245,7 +253,7 @@ def read_prepared(path: Path) -> tuple[pa.Table, dict[str, Any]]:
         raise InputError(path, "is a directory, expected a .parquet file")
     try:
         meta = read_metadata(path)
-        table = read_parquet(path)
+        handle = pq.ParquetFile(path, read_dictionary=list(DICTIONARY_COLUMNS))
     except (pa.ArrowException, OSError) as error:
         raise InputError(path, f"not a readable Parquet file ({error})") from None
     except ValueError:
@@ -255,22 +263,50 @@ def read_prepared(path: Path) -> tuple[pa.Table, dict[str, Any]]:
         raise InputError(path, "has no llmrg_data metadata: not a file written by llmrg-data prepare")
     if str(version).split(".")[0] != SCHEMA_VERSION.split(".")[0]:
         raise InputError(path, f"schema version {version} is not compatible with {SCHEMA_VERSION}")
+    schema = handle.schema_arrow
+    wanted = [c for c in (columns or schema.names) if c in schema.names]
+    for name in wanted:
+        stored = schema.field(name).type
+        stored = stored.value_type if pa.types.is_dictionary(stored) else stored  # read_dictionary columns
+        if name in SCHEMA.names and not stored.equals(SCHEMA.field(name).type):
+            raise InputError(path, f"column {name!r} has type {stored}, expected {SCHEMA.field(name).type}")
+    leaves = [handle.schema.column(i).path for i in range(len(handle.schema))]
+    selected: list[str] = []
+    for name in wanted:
+        if name == "target_box_3d":
+            selected += ["target_box_3d.center", "target_box_3d.frame"]
+        elif name == "candidates":
+            category = [p for p in leaves if p.startswith("candidates.") and p.endswith(".category")]
+            selected += category[:1] or ["candidates"]
+        else:
+            selected.append(name)
+    try:
+        with handle:
+            table = handle.read(columns=selected)
+    except (pa.ArrowException, OSError) as error:
+        raise InputError(path, f"not a readable Parquet file ({error})") from None
     return table, meta
 
 
 def load_ground_truth(
-    data: str | Path, split: str | None = None, dataset: str | None = None, tags_column: str | None = None
+    data: str | Path,
+    split: str | None = None,
+    dataset: str | None = None,
+    tags_column: str | None = None,
+    sha256: Any = None,
 ) -> GroundTruth:
-    """Read a prepared split for scoring (see the module docstring)."""
+    """Read a prepared split for scoring (see the module docstring).
+
+    ``sha256`` may be the file's hash, or a future computing it (hashing runs beside parsing).
+    """
     import pyarrow.compute as pc
 
     from evaluators.arrow import bool_array, integers, numbers
-    from evaluators.categories import group_array
+    from evaluators.categories import group_codes
     from llmrg_data.fileio import sha256_file
-    from llmrg_data.schema import SCHEMA
 
     path = resolve_data_path(data, split, dataset)
-    table, meta = read_prepared(path)
+    table, meta = read_prepared(path, columns=USED_COLUMNS + ((tags_column,) if tags_column else ()))
     missing = [
         c
         for c in ("sample_id", "frame_id", "expression", "image_width", "image_height", "target_box")
@@ -278,12 +314,6 @@ def load_ground_truth(
     ]
     if missing:
         raise InputError(path, f"missing columns {missing}: not a prepared split")
-    for name in USED_COLUMNS:
-        if name in table.column_names:
-            expected = SCHEMA.field(name).type
-            actual = table.schema.field(name).type
-            if not actual.equals(expected):
-                raise InputError(path, f"column {name!r} has type {actual}, expected {expected}")
     n_all = table.num_rows
     if n_all == 0:
         raise InputError(path, "has no rows")
@@ -328,7 +358,7 @@ def load_ground_truth(
         if "target_category" in table.column_names
         else pa.nulls(n, pa.string())
     )
-    groups = group_array(categories)
+    groups = group_codes(categories)
     split_value = meta.get("split")
     dataset_value = meta.get("dataset")
     if split_value is None and "split" in table.column_names:
@@ -337,7 +367,7 @@ def load_ground_truth(
     tags = _column_tags(table, tags_column, path) if tags_column else None
     return GroundTruth(
         path=path,
-        sha256=sha256_file(path),
+        sha256=sha256_file(path) if sha256 is None else (sha256 if isinstance(sha256, str) else sha256.result()),
         meta=meta,
         split=split_value,
         dataset=dataset_value,

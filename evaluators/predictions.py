@@ -76,6 +76,7 @@ class Predictions:
     meta_source: str | None = None
     box_format: str = "xywh"
     labels: Callable[[int], str] | None = None
+    sha256: str | None = None  # of the file's bytes, when they were read whole
 
     def __len__(self) -> int:
         return len(self.sample_ids)
@@ -681,7 +682,12 @@ def load_predictions(path: str | Path, box_format: str = "xywh") -> Predictions:
     if side is not None:
         meta = side
         meta_source = sidecar_path(path).name
-    return _build(path, fmt, table, labels, meta, meta_source, box_format)
+    preds = _build(path, fmt, table, labels, meta, meta_source, box_format)
+    if kind != "parquet":
+        import hashlib
+
+        preds.sha256 = hashlib.sha256(data).hexdigest()
+    return preds
 
 
 def _default_label(fmt: str) -> Callable[[int], str]:

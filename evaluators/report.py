@@ -108,11 +108,17 @@ def score_predictions(
     ``rule="paper"``: hit when IoU >= 0.5; ``rule="official"``: Talk2Car eval.py (IoU > t).
     Raises :class:`~llmrg_data.errors.InputError` for any problem in either file.
     """
-    from evaluators.data import load_ground_truth
-    from evaluators.predictions import load_predictions
+    from concurrent.futures import ThreadPoolExecutor
 
-    preds = load_predictions(pred_path, box_format=box_format)
-    gt = load_ground_truth(data_path, split=split, dataset=dataset, tags_column=tags_column)
+    from evaluators.data import load_ground_truth, resolve_data_path
+    from evaluators.predictions import load_predictions
+    from llmrg_data.fileio import sha256_file
+
+    data_file = resolve_data_path(data_path, split, dataset)
+    with ThreadPoolExecutor(max_workers=1) as pool:  # hash the data file while the predictions parse
+        data_sha = pool.submit(sha256_file, data_file) if data_file.is_file() else None
+        preds = load_predictions(pred_path, box_format=box_format)
+        gt = load_ground_truth(data_file, tags_column=tags_column, sha256=data_sha)
     return score_loaded(preds, gt, rule=rule, missing_as_wrong=missing_as_wrong, n_boot=n_boot, seed=seed)
 
 
@@ -161,7 +167,7 @@ def score_loaded(
     ordered["provenance"] = {
         "predictions_file": str(preds.path),
         "predictions_format": preds.format,
-        "predictions_sha256": sha256_file(preds.path),
+        "predictions_sha256": preds.sha256 or sha256_file(preds.path),
         "box_format": preds.box_format,
         "data_file": str(gt.path),
         "data_sha256": data_sha,

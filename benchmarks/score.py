@@ -1,0 +1,267 @@
+"""Benchmark: ``llmrg-data score`` on 1,000,000 predictions against Talk2Car eval.py's per-sample loop.
+
+    python benchmarks/score.py [--rows 1000000] [--skip-loop]
+
+Measured in the same run, on the same arrays:
+- the official ``eval.py`` loop, re-implemented from its description: per sample two 1x4
+  numpy arrays and a ``jaccard``, then Acc@t for t = 0.50..0.95 and mean IoU over Python lists;
+- a bare vectorised numpy IoU over the (N, 4) arrays (the practical floor);
+- the scorer's metric core (:func:`evaluators.compute.iou_official`, hits at 10 thresholds and
+  Acc@0.25, mean IoU) on the same arrays;
+- ``llmrg-data score`` end to end as a subprocess, on JSON Lines and on Parquet predictions:
+  start-up, parsing, validation, join, every breakdown, 1,000 frame-bootstrap resamples;
+- ``llmrg-data score`` on the real Talk2Car test split (2,447 rows) when ``../shared/data`` is
+  present (target: under 1 s wall).
+
+The data has one row per prediction, ~1.3 expressions per frame as in Talk2Car, nuScenes
+categories and camera-frame 3D centres. Expressions are drawn from the real Talk2Car commands
+when present (so about 3,600 distinct texts; the taxonomy runs once per distinct text, and its
+own throughput on distinct texts is printed), else from a small template set.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import shutil
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+REPO = Path(__file__).resolve().parents[1]
+SHARED = REPO.parent / "shared" / "data" / "talk2car"
+CATEGORIES = (
+    ["vehicle.car"] * 42
+    + ["human.pedestrian.adult"] * 24
+    + ["vehicle.truck"] * 13
+    + [
+        "vehicle.bus.rigid",
+        "vehicle.bus.rigid",
+        "movable_object.trafficcone",
+        "vehicle.bicycle",
+        "vehicle.motorcycle",
+        "vehicle.trailer",
+    ]
+)
+TEMPLATES = [
+    "follow the {c} car",
+    "park behind the {c} truck on the left",
+    "stop next to the man walking on the sidewalk",
+    "pull over behind the second van",
+    "turn left after the bus in front of us",
+    "pick up my friend standing near the bus stop",
+]
+
+
+def _expressions() -> list[str]:
+    if (SHARED / "val_commands.json").is_file():
+        texts: list[str] = []
+        for split in ("val", "test"):
+            texts += [c["command"] for c in json.loads((SHARED / f"{split}_commands.json").read_text())["commands"]]
+        return texts
+    return [t.format(c=c) for t in TEMPLATES for c in ("red", "white", "black", "silver")]
+
+
+def _best(fn, repeat: int = 3) -> float:  # type: ignore[no-untyped-def]
+    times = []
+    for _ in range(repeat):
+        start = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - start)
+    return min(times)
+
+
+def generate(folder: Path, n: int, seed: int = 0) -> tuple[Path, Path, Path, np.ndarray, np.ndarray]:
+    """Write data.parquet, preds.jsonl and preds.parquet with ``n`` rows; return paths and boxes."""
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    from evaluators.arrow import box_array, float_list_array, int_array, string_array
+    from llmrg_data.schema import SCHEMA, provenance, with_metadata
+
+    rng = np.random.default_rng(seed)
+    sizes = rng.choice([1, 2, 3, 4], size=n, p=[0.8, 0.12, 0.05, 0.03])
+    frame_of = np.repeat(np.arange(n), sizes)[:n]
+    ids = [f"{i:032x}" for i in range(n)]
+    xy = rng.uniform(0, 1200, (n, 2)) * [1.0, 0.6]
+    wh = rng.uniform(8, 400, (n, 2))
+    target = np.round(np.column_stack([xy, wh]))
+    good = rng.random(n) < 0.45
+    pred = np.where(
+        good[:, None],
+        target + rng.normal(0, 4, (n, 4)) * [1, 1, 1, 1],
+        np.column_stack([rng.uniform(0, 1400, n), rng.uniform(0, 800, n), rng.uniform(8, 300, (n, 2))]),
+    )
+    pred[:, 2:] = np.maximum(pred[:, 2:], 1.0)
+    pred = np.round(pred, 2)
+    texts = _expressions()
+    expressions = [texts[i] for i in rng.integers(0, len(texts), n)]
+    categories = [CATEGORIES[i] for i in rng.integers(0, len(CATEGORIES), n)]
+    centers = np.column_stack([rng.normal(0, 5, n), rng.normal(1, 0.5, n), rng.uniform(4, 80, n)])
+    box3d = pa.StructArray.from_arrays(
+        [
+            float_list_array(centers.tolist()),
+            float_list_array(np.tile([2.0, 4.5, 1.6], (n, 1)).tolist()),
+            float_list_array(np.tile([1.0, 0.0, 0.0, 0.0], (n, 1)).tolist()),
+            string_array(["camera"] * n),
+        ],
+        fields=list(SCHEMA.field("target_box_3d").type),
+    )
+    columns = {
+        "sample_id": string_array(ids),
+        "dataset": string_array(["bench"] * n),
+        "split": string_array(["test"] * n),
+        "expression": string_array(expressions),
+        "frame_id": string_array([f"frame{f:09d}" for f in frame_of]),
+        "image_width": int_array(np.full(n, 1600)).cast(pa.int32()),
+        "image_height": int_array(np.full(n, 900)).cast(pa.int32()),
+        "target_box": box_array(target),
+        "target_category": string_array(categories),
+        "target_box_3d": box3d,
+    }
+    arrays = [columns[f.name] if f.name in columns else pa.nulls(n, f.type) for f in SCHEMA]
+    table = with_metadata(pa.Table.from_arrays(arrays, schema=SCHEMA), provenance("bench", "test", []))
+    data = folder / "data.parquet"
+    pq.write_table(table, data, compression="zstd")
+    jsonl = folder / "preds.jsonl"
+    with open(jsonl, "w", encoding="utf-8") as handle:
+        for sid, (x, y, w, h) in zip(ids, pred.tolist()):
+            handle.write(f'{{"sample_id": "{sid}", "box": [{x}, {y}, {w}, {h}]}}\n')
+    parquet = folder / "preds.parquet"
+    pq.write_table(pa.table({"sample_id": columns["sample_id"], "box": box_array(pred)}), parquet)
+    return data, jsonl, parquet, pred, target
+
+
+def eval_py_loop(pred: np.ndarray, target: np.ndarray) -> dict[str, float]:
+    """Talk2Car eval.py's evaluate(), per sample, on lists (re-implemented from its description)."""
+
+    def jaccard(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+        lt = np.maximum(a[:, np.newaxis, :2], b[:, :2])
+        rb = np.minimum(a[:, np.newaxis, 2:], b[:, 2:])
+        inter = np.clip(rb - lt, 0, None)
+        area_i = np.prod(inter, axis=2)
+        area_a = np.prod(a[:, 2:] - a[:, :2], axis=1)
+        area_b = np.prod(b[:, 2:] - b[:, :2], axis=1)
+        area_u = area_a[:, np.newaxis] + area_b - area_i
+        return area_i / np.clip(area_u, 1e-7, None)
+
+    gts, preds = target.tolist(), pred.tolist()
+    iou_list = []
+    for gt, p in zip(gts, preds):
+        g = np.array([gt[0], gt[1], gt[0] + gt[2], gt[1] + gt[3]]).reshape(1, -1)
+        q = np.array([p[0], p[1], p[0] + p[2], p[1] + p[3]]).reshape(1, -1)
+        iou_list.append(jaccard(g, q).squeeze().item())
+    result = {"Mean IoU": float(np.mean(iou_list))}
+    aps = []
+    for thresh in np.arange(0.5, 1.0, 0.05).tolist():
+        value = float(np.mean([int(iou > thresh) for iou in iou_list]))
+        result["AP%d" % int(100 * thresh)] = value  # noqa: UP031 (eval.py's own key format)
+        aps.append(value)
+    result["AP50..95"] = float(np.mean(aps))
+    return result
+
+
+def bare_iou(pred: np.ndarray, target: np.ndarray) -> np.ndarray:
+    """The simplest vectorised IoU: the floor for any scorer."""
+    ix = np.clip(
+        np.minimum(pred[:, 0] + pred[:, 2], target[:, 0] + target[:, 2]) - np.maximum(pred[:, 0], target[:, 0]), 0, None
+    )
+    iy = np.clip(
+        np.minimum(pred[:, 1] + pred[:, 3], target[:, 1] + target[:, 3]) - np.maximum(pred[:, 1], target[:, 1]), 0, None
+    )
+    inter = ix * iy
+    return inter / (pred[:, 2] * pred[:, 3] + target[:, 2] * target[:, 3] - inter)
+
+
+def metric_core(pred: np.ndarray, target: np.ndarray) -> tuple[float, float]:
+    """The scorer's core: IoU (eval.py arithmetic), hits at 10 thresholds and 0.25, mean IoU."""
+    from evaluators.compute import THRESHOLDS, hits_at, iou_official
+
+    iou = iou_official(pred, target)
+    hits = [hits_at(iou, t, "paper").mean() for t in THRESHOLDS]
+    hits.append(hits_at(iou, 0.25, "paper").mean())
+    return float(hits[0]), float(iou.mean())
+
+
+def _cli(*args: str) -> None:
+    subprocess.run([sys.executable, "-m", "llmrg_data.cli.main", "score", *args], check=True, capture_output=True)
+
+
+def main() -> None:
+    """Generate the files, time every path, print the figures and the ratios."""
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--rows", type=int, default=1_000_000)
+    parser.add_argument("--skip-loop", action="store_true", help="Time the eval.py loop on 100,000 rows and scale.")
+    args = parser.parse_args()
+    n = args.rows
+    tmp = Path(tempfile.mkdtemp(prefix="bench_score_"))
+    try:
+        start = time.perf_counter()
+        data, jsonl, parquet, pred, target = generate(tmp, n)
+        print(f"rows: {n:,}; generated in {time.perf_counter() - start:.1f} s "
+              f"(JSONL {jsonl.stat().st_size / 1e6:.0f} MB, data {data.stat().st_size / 1e6:.0f} MB)")  # fmt: skip
+
+        if args.skip_loop:
+            m = min(n, 100_000)
+            loop = _best(lambda: eval_py_loop(pred[:m], target[:m]), repeat=1) * n / m
+            loop_note = f"(timed on {m:,} rows, scaled)"
+        else:
+            loop = _best(lambda: eval_py_loop(pred, target), repeat=1)
+            loop_note = ""
+        bare = _best(lambda: bare_iou(pred, target), repeat=5)
+        core = _best(lambda: metric_core(pred, target), repeat=5)
+        e2e_jsonl = _best(lambda: _cli(str(jsonl), "--data", str(data), "-q"), repeat=2)
+        e2e_parquet = _best(lambda: _cli(str(parquet), "--data", str(data), "-q"), repeat=2)
+        check = subprocess.run(
+            [sys.executable, "-m", "llmrg_data.cli.main", "score", str(jsonl), "--data", str(data), "-q"],
+            capture_output=True,
+            text=True,
+            check=True,
+        ).stdout.strip()
+        expected = eval_py_loop(pred[:20000], target[:20000]) if args.skip_loop else None
+
+        from evaluators.taxonomy import _tags_cached, expression_tags
+
+        texts = sorted(set(_expressions()))
+        _tags_cached.cache_clear()
+        taxonomy = _best(lambda: ([expression_tags(t) for t in texts], _tags_cached.cache_clear()), repeat=3)
+
+        talk2car = None
+        if (SHARED / "test_commands.json").is_file():
+            from llmrg_data.loaders.talk2car import prepare_talk2car
+
+            root = tmp / "t2c"
+            (root / "commands").mkdir(parents=True)
+            shutil.copy(SHARED / "test_commands.json", root / "commands")
+            prepare_talk2car(root, tmp / "prepared")
+            c4av = SHARED / "predictions" / "c4av_baseline.json"
+            split = tmp / "prepared" / "talk2car" / "test.parquet"
+            talk2car = _best(lambda: _cli(str(c4av), "--data", str(split)), repeat=3)
+        empty = _best(lambda: subprocess.run([sys.executable, "-c", "pass"], check=True), repeat=5)
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+
+    print(f"eval.py per-sample loop        {loop:8.3f} s {loop_note}")
+    print(f"bare numpy IoU                 {bare:8.3f} s")
+    print(f"metric core (IoU + thresholds) {core:8.3f} s   {core / bare:6.2f}x bare numpy IoU   (target <= 2x)")
+    print(
+        f"llmrg-data score, JSONL        {e2e_jsonl:8.3f} s   {loop / e2e_jsonl:6.1f}x faster than the loop (target >= 30x)"
+    )
+    print(
+        f"llmrg-data score, Parquet      {e2e_parquet:8.3f} s   {loop / e2e_parquet:6.1f}x faster than the loop (target >= 30x)"
+    )
+    print(f"  result: {check}")
+    if expected is not None:
+        print(f"  eval.py loop on the first 20,000 rows: AP50 {expected['AP50']:.4f}, mIoU {expected['Mean IoU']:.4f}")
+    print(f"taxonomy on {len(texts):,} distinct texts   {taxonomy:8.3f} s   {len(texts) / taxonomy:,.0f} expressions/s")
+    print(f"python -c pass                 {empty:8.3f} s")
+    if talk2car is not None:
+        print(f"llmrg-data score, Talk2Car test (2,447 rows, full tables) {talk2car:6.3f} s wall   (target < 1 s)")
+
+
+if __name__ == "__main__":
+    main()
