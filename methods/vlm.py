@@ -11,7 +11,7 @@
   number.
 
     llmrg-data run naive-vlm --data val.parquet --out runs/qwen.jsonl \\
-        --vlm-url http://127.0.0.1:8000/v1 --vlm-model Qwen2.5-VL-7B-Instruct --set options.box_format='"qwen2.5-vl"'
+        --vlm-url http://127.0.0.1:8000/v1 --vlm-model Qwen2.5-VL-7B-Instruct --box-format qwen2.5-vl
 """
 
 from __future__ import annotations
