@@ -23,7 +23,9 @@ from collections.abc import Iterable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import pyarrow as pa
+import pyarrow.compute as pc
 import pyarrow.parquet as pq
 
 from llmrg_data import __version__
@@ -160,34 +162,77 @@ def validate_table(table: pa.Table, source: str | Path = "<table>") -> None:
         if not field.nullable and table.column(field.name).null_count:
             index = table.column(field.name).is_null().to_pylist().index(True)
             raise InputError(source, f"column {field.name!r} is null", _record(table, index))
-    sample_ids = table.column("sample_id").to_pylist()
+    _check_unique_ids(table, source)
+    widths = table.column("image_width").to_numpy(zero_copy_only=False)
+    heights = table.column("image_height").to_numpy(zero_copy_only=False)
+    bad_size = np.flatnonzero((widths <= 0) | (heights <= 0))
+    if bad_size.size:
+        index = int(bad_size[0])
+        raise InputError(source, f"image size {widths[index]}x{heights[index]} is not positive", _record(table, index))
+    boxes = table.column("target_box").combine_chunks()
+    bad_box = _first_bad_box(boxes)
+    if bad_box is not None:
+        problem = box_problem(boxes[bad_box].as_py())
+        raise InputError(source, f"target_box {problem}", _record(table, bad_box))
+    intrinsics = table.column("camera_intrinsic").combine_chunks()
+    outer = pc.fill_null(pc.list_value_length(intrinsics), 3).to_numpy(zero_copy_only=False)
+    inner_parents = pc.list_parent_indices(intrinsics).to_numpy(zero_copy_only=False)
+    inner_lengths = pc.fill_null(pc.list_value_length(intrinsics.flatten()), 0).to_numpy(zero_copy_only=False)
+    bad_rows = set(np.flatnonzero(outer != 3).tolist()) | set(inner_parents[inner_lengths != 3].tolist())
+    if bad_rows:
+        raise InputError(source, "camera_intrinsic is not 3x3", _record(table, min(bad_rows)))
+    _check_candidates(table, source)
+
+
+def _check_unique_ids(table: pa.Table, source: str | Path) -> None:
+    sample_ids = table.column("sample_id")
+    if pc.count_distinct(sample_ids).as_py() == len(sample_ids):
+        return
     seen: set[str] = set()
-    for index, sample_id in enumerate(sample_ids):
+    for index, sample_id in enumerate(sample_ids.to_pylist()):
         if sample_id in seen:
             raise InputError(source, f"duplicate sample_id {sample_id!r}", f"row {index}")
         seen.add(sample_id)
-    widths = table.column("image_width").to_pylist()
-    heights = table.column("image_height").to_pylist()
-    for index, (box, width, height) in enumerate(zip(table.column("target_box").to_pylist(), widths, heights)):
-        if width <= 0 or height <= 0:
-            raise InputError(source, f"image size {width}x{height} is not positive", _record(table, index))
-        if box is not None:
-            problem = box_problem(box)
-            if problem:
-                raise InputError(source, f"target_box {problem}", _record(table, index))
-    for index, matrix in enumerate(table.column("camera_intrinsic").to_pylist()):
-        if matrix is not None and (len(matrix) != 3 or any(len(r) != 3 for r in matrix)):
-            raise InputError(source, "camera_intrinsic is not 3x3", _record(table, index))
-    for index, candidates in enumerate(table.column("candidates").to_pylist()):
-        if not candidates:
-            continue
-        ids = [c["id"] for c in candidates]
-        if len(set(ids)) != len(ids):
-            raise InputError(source, "candidate ids are not unique", _record(table, index))
-        for candidate in candidates:
-            problem = box_problem(candidate["box"])
-            if problem:
-                raise InputError(source, f"candidate {candidate['id']!r} box {problem}", _record(table, index))
+
+
+def _first_bad_box(boxes: pa.ListArray) -> int | None:
+    """Index of the first non-null list that is not a valid xywh box (vectorised), or None."""
+    lengths = pc.list_value_length(boxes).to_numpy(zero_copy_only=False)  # NaN where the box is null
+    present = ~np.isnan(lengths) if lengths.dtype.kind == "f" else np.ones(len(lengths), bool)
+    wrong_length = np.flatnonzero(present & (np.nan_to_num(lengths, nan=4) != 4))
+    if wrong_length.size:
+        return int(wrong_length[0])
+    rows = np.flatnonzero(present)
+    if not rows.size:
+        return None
+    values = pc.fill_null(pc.list_flatten(boxes), float("nan")).to_numpy(zero_copy_only=False).reshape(-1, 4)
+    bad = ~np.isfinite(values).all(axis=1) | (values[:, 2] <= 0) | (values[:, 3] <= 0)
+    hits = np.flatnonzero(bad)
+    return int(rows[hits[0]]) if hits.size else None
+
+
+def _check_candidates(table: pa.Table, source: str | Path) -> None:
+    candidates = table.column("candidates").combine_chunks()
+    flat = pc.list_flatten(candidates)
+    if len(flat) == 0:
+        return
+    parents = pc.list_parent_indices(candidates).to_numpy(zero_copy_only=False)
+    keys = pc.binary_join_element_wise(pc.cast(pa.array(parents), pa.string()), flat.field("id"), "\x00")
+    if pc.count_distinct(keys).as_py() != len(keys) or flat.field("id").null_count:
+        for index, row in enumerate(candidates.to_pylist()):
+            ids = [c["id"] for c in row or []]
+            if len(set(ids)) != len(ids) or None in ids:
+                raise InputError(source, "candidate ids are not unique", _record(table, index))
+    boxes = flat.field("box")
+    if boxes.null_count:
+        bad = int(np.flatnonzero(boxes.is_null().to_numpy(zero_copy_only=False))[0])
+    else:
+        bad = _first_bad_box(boxes)
+    if bad is not None:
+        row = int(parents[bad])
+        candidate = flat[bad].as_py()
+        problem = box_problem(candidate["box"])
+        raise InputError(source, f"candidate {candidate['id']!r} box {problem}", _record(table, row))
 
 
 def box_problem(box: Any) -> str | None:

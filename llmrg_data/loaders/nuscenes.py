@@ -511,6 +511,7 @@ def prepare_nuscenes(
         if proposals_path is not None:
             sources.append({"name": proposals_path.name, "sha256": sha256_file(proposals_path)})
         options = {
+            "image_root": str(Path(root).resolve()),  # image_path is relative to it
             "version": version,
             "lidar": lidar,
             "proposals": proposals_path is not None,

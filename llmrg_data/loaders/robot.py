@@ -369,7 +369,12 @@ def prepare_robot(root: str | Path, out: str | Path, on_progress: ProgressCallba
     for split, rows in rows_by_split.items():
         table = rows_to_table(rows)
         validate_table(table, source=expr_path)
-        options = {"capture": capture_name, "depth_scale": depth_scale, "depth_rule": "median valid depth in box"}
+        options = {
+            "image_root": str(Path(root).resolve()),
+            "capture": capture_name,
+            "depth_scale": depth_scale,
+            "depth_rule": "median valid depth in box",
+        }
         tables[split] = (table, provenance(DATASET, split, sources, options))
     out_dir = Path(out) / DATASET
     paths = {split: write_table(table, out_dir / f"{split}.parquet", meta) for split, (table, meta) in tables.items()}

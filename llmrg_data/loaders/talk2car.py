@@ -349,6 +349,7 @@ def prepare_talk2car(
         table = rows_to_table(rows)
         validate_table(table, source=commands_path)
         options = {
+            "image_root": str(root.resolve()),  # image_path is relative to it
             "images": images_dir is not None,
             "proposals": proposals_path is not None,
             "expr": split_attributes is not None,
