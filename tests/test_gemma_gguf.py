@@ -198,7 +198,6 @@ def test_llm_wrapper_end_to_end_through_the_run_config(gguf_path, converted, dem
 
 def test_llm_rg_stages_a_and_d_with_gemma(gemma, demo, tmp_path_factory):
     """(A) Gemma extracts categories, (B) a tiny Grounding DINO detects them, (D) Gemma picks an id."""
-    pytest.importorskip("torchvision", reason="the tiny detector's processor loads with torchvision")
     from methods import run_method
     from methods.backends.hf_testing import build_tiny_grounding_dino
 

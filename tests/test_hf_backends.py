@@ -22,8 +22,23 @@ torch = pytest.importorskip("torch", reason="the [models] extra (torch) is not i
 transformers = pytest.importorskip("transformers", reason="the [models] extra (transformers) is not installed")
 
 
+def _torchvision_works() -> bool:
+    """Whether torchvision imports (a CUDA torchvision beside a CPU torch raises RuntimeError, not ImportError)."""
+    try:
+        import torchvision  # noqa: F401
+    except Exception:  # noqa: BLE001
+        return False
+    return True
+
+
+TORCHVISION = _torchvision_works()
+pytestmark = pytest.mark.models
+NO_TORCHVISION = "transformers 5's Qwen2-VL processor needs torchvision (not installed)"
+
+
 def _need_torchvision() -> None:
-    pytest.importorskip("torchvision", reason="transformers 5's Qwen2-VL processor needs torchvision")
+    if not TORCHVISION:
+        pytest.skip(NO_TORCHVISION)
 
 
 @pytest.fixture(scope="module")
@@ -306,3 +321,24 @@ def test_detector_refuses_more_labels_than_it_reads(tiny):
     detector = load_detector(str(tiny.dino))
     with pytest.raises(ValueError, match=r"labels take \d+ tokens; tiny-gdino reads at most 32"):
         detector.detect(_image(), [f"car {i}" for i in range(20)])
+
+
+@pytest.mark.skipif(TORCHVISION, reason="torchvision is installed: Qwen2-VL's processor loads")
+def test_vlm_without_torchvision_says_what_to_install(tmp_path):
+    from transformers import Qwen2VLConfig
+    from transformers.models.qwen2_vl.image_processing_pil_qwen2_vl import Qwen2VLImageProcessorPil
+
+    from methods.backends.hf import load_chat_model
+    from methods.backends.hf_testing import _qwen_tokenizer
+
+    folder = tmp_path / "qwen2-vl"
+    Qwen2VLConfig().save_pretrained(folder)
+    _qwen_tokenizer().save_pretrained(folder)
+    Qwen2VLImageProcessorPil().save_pretrained(folder)
+    (folder / "processor_config.json").write_text(json.dumps({"processor_class": "Qwen2VLProcessor"}))
+    with pytest.raises(InputError) as caught:
+        load_chat_model(str(folder), kind="vlm")
+    assert caught.value.line() == (
+        f"{folder}: cannot load the tokenizer/processor: its transformers processor needs torchvision; "
+        "install the torch and torchvision pair for your machine (docs/models.md)"
+    )

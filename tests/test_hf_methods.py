@@ -15,7 +15,17 @@ import pytest
 
 pytest.importorskip("torch", reason="the [models] extra (torch) is not installed")
 pytest.importorskip("transformers", reason="the [models] extra (transformers) is not installed")
-pytest.importorskip("torchvision", reason="transformers 5's Qwen2-VL and Grounding DINO processors need torchvision")
+
+
+def _torchvision_works() -> bool:
+    try:
+        import torchvision  # noqa: F401
+    except Exception:  # noqa: BLE001 - a CUDA torchvision beside a CPU torch raises RuntimeError
+        return False
+    return True
+
+
+TORCHVISION = _torchvision_works()
 
 from methods.base import BACKEND_ERROR  # noqa: E402
 
@@ -37,7 +47,7 @@ def setup(tmp_path_factory) -> dict[str, Path]:
         "source": source,
         "val": prepared.paths["val"],
         "llm": build_tiny_causal_lm(root / "models" / "tiny-llm"),
-        "vlm": build_tiny_qwen2_vl(root / "models" / "tiny-vlm"),
+        "vlm": build_tiny_qwen2_vl(root / "models" / "tiny-vlm") if TORCHVISION else None,
         "detector": build_tiny_grounding_dino(root / "models" / "tiny-gdino"),
     }
 
@@ -76,6 +86,8 @@ def test_model_method_runs_on_demo_data_and_scores(case, setup):
     from methods import load_method, run_method
 
     name, options, roles, called = CASES[case]
+    if "vlm" in roles and not TORCHVISION:
+        pytest.skip("transformers 5's Qwen2-VL processor needs torchvision (not installed)")
     options = {k: v for k, v in options.items() if k in load_method(name).options}
     config = {role: {"backend": "hf", "path": str(setup[role])} for role in roles}
     if "detector" in roles:

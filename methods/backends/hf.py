@@ -193,6 +193,12 @@ def _read_model_type(folder: Path) -> str | None:
 
 def _load_error(folder: Path, what: str, error: BaseException) -> InputError:
     first = str(error).strip().splitlines()[0] if str(error).strip() else type(error).__name__
+    if isinstance(error, ImportError) and "torchvision" in str(error).lower():
+        return InputError(
+            folder,
+            f"cannot load the {what}: its transformers processor needs torchvision; install the torch and "
+            "torchvision pair for your machine (docs/models.md)",
+        )
     return InputError(folder, f"cannot load the {what}: {first}")
 
 
