@@ -55,9 +55,10 @@ def print_report(console: Console, result: dict[str, Any]) -> None:
     official = result.get("official")
     if official:
         table = Table(title="official Talk2Car eval.py (IoU > t)", title_justify="left")
-        for key in official:
-            table.add_column(key, justify="right")
-        table.add_row(*(f"{v:.4f}" for v in official.values()))
+        table.add_column("key")
+        table.add_column("value", justify="right")
+        for key, value in official.items():
+            table.add_row(key, f"{value:.4f}")
         console.print(table)
     for dimension, buckets in result.get("breakdowns", {}).items():
         if not buckets:

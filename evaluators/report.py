@@ -115,10 +115,17 @@ def score_predictions(
     from llmrg_data.fileio import sha256_file
 
     data_file = resolve_data_path(data_path, split, dataset)
-    with ThreadPoolExecutor(max_workers=1) as pool:  # hash the data file while the predictions parse
+    # pyarrow and hashlib release the GIL: hash and read the data while the predictions parse.
+    # A problem in the predictions is reported first, then one in the data.
+    with ThreadPoolExecutor(max_workers=2) as pool:
         data_sha = pool.submit(sha256_file, data_file) if data_file.is_file() else None
-        preds = load_predictions(pred_path, box_format=box_format)
-        gt = load_ground_truth(data_file, tags_column=tags_column, sha256=data_sha)
+        future_gt = pool.submit(load_ground_truth, data_file, None, None, tags_column, data_sha)
+        try:
+            preds = load_predictions(pred_path, box_format=box_format)
+        except BaseException:
+            future_gt.cancel()
+            raise
+        gt = future_gt.result()
     return score_loaded(preds, gt, rule=rule, missing_as_wrong=missing_as_wrong, n_boot=n_boot, seed=seed)
 
 
