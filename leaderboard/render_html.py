@@ -11,7 +11,8 @@ from __future__ import annotations
 
 import base64
 import hashlib
-from collections.abc import Iterable
+import re
+from collections.abc import Iterable, Sequence
 
 from leaderboard.board import Entry
 from leaderboard.escape import html_text as h
@@ -415,8 +416,15 @@ def _legend(view: BoardView) -> str:
     )
 
 
-def render_html(view: BoardView, versions: dict[str, str]) -> str:
-    """The whole page as a string."""
+def relative_href(href: str) -> str:
+    """``href`` if it is a relative path inside the site (no scheme, not absolute), else a ValueError."""
+    if re.match(r"^[a-zA-Z][a-zA-Z0-9+.-]*:", href) or href.startswith(("/", "\\\\")) or ".." in href.split("/"):
+        raise ValueError(f"link {href!r} must be a relative path inside the site")
+    return href
+
+
+def render_html(view: BoardView, versions: dict[str, str], extra_links: Sequence[tuple[str, str]] = ()) -> str:
+    """The whole page as a string; ``extra_links`` are (label, relative href) pairs for the nav bar."""
     board = view.board
     config = board.config
     colors = _colors(view)
@@ -458,6 +466,7 @@ def render_html(view: BoardView, versions: dict[str, str]) -> str:
         body.append("</ul></section>")
     links = [f'<a href="#{anchor("s", d, s)}">{h(d)} {h(s)}</a>' for d, s in view.splits]
     links.append('<a href="#entries">entries</a>')
+    links.extend(f'<a href="{h(relative_href(href))}">{h(label)}</a>' for label, href in extra_links)
     body.append(f"<nav>{' '.join(links)}</nav>")
     if not view.splits:
         body.append("<p>This board has no entries yet.</p>")

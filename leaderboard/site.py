@@ -14,6 +14,7 @@ Files written (atomically) into the output folder::
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -79,8 +80,17 @@ def summary_json(view: BoardView, versions: dict[str, str]) -> dict[str, Any]:
     }
 
 
-def build(board_dir: str | Path, out_dir: str | Path, fail_on_stale: bool = False) -> BuildResult:
-    """Render the board into ``out_dir``; with ``fail_on_stale`` a stale result is an :class:`InputError`."""
+def build(
+    board_dir: str | Path,
+    out_dir: str | Path,
+    fail_on_stale: bool = False,
+    extra_links: Sequence[tuple[str, str]] = (),
+) -> BuildResult:
+    """Render the board into ``out_dir``; with ``fail_on_stale`` a stale result is an :class:`InputError`.
+
+    ``extra_links`` are (label, href relative to ``out_dir``) pairs shown in the page's nav bar,
+    for example an error gallery built beside the page.
+    """
     board = load_board(board_dir)
     view, versions = view_of(board)
     if fail_on_stale and view.stale:
@@ -88,7 +98,7 @@ def build(board_dir: str | Path, out_dir: str | Path, fail_on_stale: bool = Fals
     out = Path(out_dir)
     if out.exists() and not out.is_dir():
         raise InputError(out, "is not a folder")
-    html = render_html(view, versions)
+    html = render_html(view, versions, extra_links)
     latex = render_latex(view, versions)
     markdown = render_markdown(view, versions)
     files = {
@@ -114,6 +124,6 @@ def build(board_dir: str | Path, out_dir: str | Path, fail_on_stale: bool = Fals
     )
 
 
-def build_site(board_dir: str | Path, out_dir: str | Path) -> Path:
+def build_site(board_dir: str | Path, out_dir: str | Path, extra_links: Sequence[tuple[str, str]] = ()) -> Path:
     """Build every output of the board into ``out_dir`` and return the path of ``index.html``."""
-    return build(board_dir, out_dir).index
+    return build(board_dir, out_dir, extra_links=extra_links).index

@@ -13,6 +13,7 @@ plus a ``.meta.json`` sidecar (see :mod:`methods.runner`); ``llmrg-data run`` is
 from __future__ import annotations
 
 from methods.base import Method, MethodInfo, Option, Prediction
+from methods.output import merge_predictions
 from methods.registry import ENTRY_POINT_GROUP, available, load_method, method_infos
 from methods.runner import RunSummary, run_method
 
@@ -25,6 +26,7 @@ __all__ = [
     "RunSummary",
     "available",
     "load_method",
+    "merge_predictions",
     "method_infos",
     "run_method",
 ]

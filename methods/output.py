@@ -92,3 +92,62 @@ class PredictionLog:
         if self._handle is not None:
             self._handle.close()
             self._handle = None
+
+
+def _run_identity(meta: Mapping[str, Any], key: str) -> Any:
+    """What must agree between merged runs; operational config keys (cache dir, batch size) may differ."""
+    from methods.config import comparable
+
+    return comparable(meta.get("config") or {}) if key == "config" else meta.get(key)
+
+
+def merge_predictions(parts: Iterable[str | Path], out: str | Path) -> Path:
+    """Merge the predictions of several runs (one per split) into one submission file.
+
+    Rows are concatenated in order (a repeated ``sample_id`` is an error); each part must be a
+    complete run with its sidecar. The merged sidecar keeps the first run's method, models,
+    config and prompt hashes (all parts must agree on them) and lists every part with its sha256,
+    data sha256 and summary under ``parts``. Both files are written atomically.
+    """
+    from llmrg_data.fileio import atomic_path, sha256_file, write_json_atomic
+
+    paths = [Path(part) for part in parts]
+    if not paths:
+        raise InputError(None, "nothing to merge: give at least one predictions file")
+    rows: list[dict[str, Any]] = []
+    seen: dict[str, Path] = {}
+    metas: list[dict[str, Any]] = []
+    for path in paths:
+        if not path.is_file():
+            raise InputError(path, "predictions file not found")
+        meta_path = meta_path_for(path)
+        if not meta_path.is_file():
+            raise InputError(path, f"has no run metadata {meta_path.name}: merge only files written by llmrg-data run")
+        meta = json.loads(meta_path.read_text(encoding="utf-8"))
+        if meta.get("status") != "complete":
+            raise InputError(path, "the run is incomplete: finish it (rerun the same command) before merging")
+        for key in ("method", "config", "prompt_hashes", "models"):
+            if metas and _run_identity(meta, key) != _run_identity(metas[0], key):
+                raise InputError(path, f"its run differs from {paths[0].name} in {key!r}: these are different runs")
+        metas.append(meta)
+        for row in PredictionLog(path).read_existing():
+            if row["sample_id"] in seen:
+                raise InputError(path, f"sample_id {row['sample_id']!r} is also in {seen[row['sample_id']]}")
+            seen[row["sample_id"]] = path
+            rows.append(row)
+    out = Path(out)
+    with atomic_path(out) as tmp:
+        tmp.write_text("".join(json.dumps(row, ensure_ascii=False) + "\n" for row in rows), encoding="utf-8")
+    merged = {key: value for key, value in metas[0].items() if key not in ("summary", "data_sha256", "data_file")}
+    merged["data_sha256"] = [meta.get("data_sha256") for meta in metas]
+    merged["parts"] = [
+        {
+            "file": path.name,
+            "sha256": sha256_file(path),
+            "data_sha256": meta.get("data_sha256"),
+            "summary": meta.get("summary"),
+        }
+        for path, meta in zip(paths, metas)
+    ]
+    write_json_atomic(meta_path_for(out), merged)
+    return out

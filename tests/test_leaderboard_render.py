@@ -334,3 +334,14 @@ def test_reported_values_keep_published_precision(tmp_path: Path) -> None:
     assert "| – | Whole | 66.0 | – | – | IoU &gt; 0.5 | reported |" in text and "66.00" not in text
     page = html.unescape((tmp_path / "site" / "index.html").read_text())
     assert "reported numbers get no confidence interval" in page
+
+
+def test_extra_links_are_relative_and_escaped(tmp_path) -> None:
+    import pytest as _pytest
+
+    from leaderboard.render_html import relative_href
+
+    assert relative_href("gallery/index.html") == "gallery/index.html"
+    for bad in ("javascript:alert(1)", "https://example.org/x", "/etc/passwd", "../outside.html"):
+        with _pytest.raises(ValueError, match="relative path inside the site"):
+            relative_href(bad)

@@ -405,3 +405,31 @@ def test_custom_prompt_file_is_used_and_hashed(data, tmp_path):
         run_method(
             "llm-wrapper", data, tmp_path / "x.jsonl", {"prompts": {"nope": str(template)}}, backends={"llm": Echo()}
         )
+
+
+def test_merge_predictions_of_two_splits(tmp_path) -> None:
+    import json
+
+    from llmrg_data.demo import generate_demo_talk2car
+    from llmrg_data.errors import InputError
+    from llmrg_data.loaders.talk2car import prepare_talk2car
+    from methods import merge_predictions, run_method
+
+    root = generate_demo_talk2car(tmp_path / "t2c", n_frames=6)
+    prepared = prepare_talk2car(root, tmp_path / "prepared", proposals=root / "talk2car_w_rpn_no_duplicates.json")
+    parts = []
+    for split, data in prepared.paths.items():
+        parts.append(tmp_path / split / "largest.jsonl")
+        run_method("largest", data, parts[-1])
+    merged = merge_predictions(parts, tmp_path / "largest.jsonl")
+    lines = merged.read_text().splitlines()
+    assert len(lines) == sum(s.rows for s in prepared.summaries.values())
+    meta = json.loads((tmp_path / "largest.meta.json").read_text())
+    assert meta["method"] == "largest" and [p["file"] for p in meta["parts"]] == ["largest.jsonl", "largest.jsonl"]
+    assert len(meta["data_sha256"]) == 2
+    with pytest.raises(InputError, match="is also in"):
+        merge_predictions([parts[0], parts[0]], tmp_path / "twice.jsonl")
+    run_method("center", prepared.paths["val"], tmp_path / "center.jsonl")
+    with pytest.raises(InputError, match="differs from largest.jsonl in 'method'"):
+        merge_predictions([parts[0], tmp_path / "center.jsonl"], tmp_path / "mixed.jsonl")
+    assert not (tmp_path / "twice.jsonl").exists() and not (tmp_path / "mixed.jsonl").exists()

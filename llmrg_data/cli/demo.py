@@ -41,4 +41,4 @@ def demo_command(
                 f"{result['mean_iou']:.3f}",
             )
         console().print(table)
-    console().print(f"Open {outputs.steps[-1][1]} in a browser to see the leaderboard.", highlight=False)
+    console().print(f"Open {outputs.site} in a browser to see the leaderboard.", highlight=False)

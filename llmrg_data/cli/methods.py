@@ -22,6 +22,21 @@ def register(app: typer.Typer) -> None:
     """Add ``methods`` and ``run`` to the main app."""
     app.command("methods")(methods_command)
     app.command("run", no_args_is_help=True)(run_command)
+    app.command("merge", no_args_is_help=True)(merge_command)
+
+
+def merge_command(
+    parts: list[Path] = typer.Argument(
+        ..., help="Predictions files of complete runs of one method (e.g. val and test)."
+    ),
+    out: Path = typer.Option(..., "--out", help="The merged predictions file (JSONL); its .meta.json lists the parts."),
+) -> None:
+    """Merge one method's runs on several splits into one submission file (e.g. for the leaderboard)."""
+    from llmrg_data.cli.common import console
+    from methods.output import merge_predictions
+
+    path = merge_predictions(parts, out)
+    console().print(f"merged {len(parts)} runs into {path}", highlight=False)
 
 
 def methods_command(

@@ -4,37 +4,53 @@
     outputs.steps      # [(step name, path written), ...] in order
 
 Steps: generate a synthetic Talk2Car (official layout) -> ``prepare talk2car`` with its
-proposals -> run the model-free ``category-match`` and ``oracle`` methods -> score both on val
--> build a leaderboard site. Later steps call the other rooms (methods, evaluators,
-leaderboard) through their public functions, imported here lazily.
+proposals -> run the model-free methods on val and test and merge each method's two runs into
+one submission -> score them -> add them to a leaderboard and build its site -> an error
+gallery for the first method. Later steps call the other rooms (methods, evaluators,
+leaderboard) through their public functions, imported here lazily; none needs a model, a GPU
+or an optional extra.
 """
 
 from __future__ import annotations
 
+import shutil
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 from llmrg_data.demo.synthetic import generate_demo_talk2car
+from llmrg_data.errors import InputError
 from llmrg_data.loaders.talk2car import PrepareResult, prepare_talk2car
 
-DEMO_METHODS = ("category-match", "oracle")
+# (method, leaderboard name, baseline?) — all model-free, so the demo runs anywhere.
+DEMO_METHODS = (
+    ("category-match", "Category match (model-free)", False),
+    ("largest", "Largest box", True),
+    ("center", "Most central box", True),
+    ("oracle", "Oracle (best candidate)", True),
+)
 StepCallback = Callable[[str, Path], None]
 
 
 @dataclass
 class DemoOutputs:
-    """What the demo wrote, step by step."""
+    """What the demo wrote, step by step, and the scores on each split."""
 
     root: Path
     prepared: PrepareResult | None = None
     steps: list[tuple[str, Path]] = field(default_factory=list)
-    scores: dict[str, dict[str, object]] = field(default_factory=dict)
+    scores: dict[str, dict[str, Any]] = field(default_factory=dict)
+    site: Path | None = None
 
 
 def run_demo(out: str | Path, n_frames: int = 30, seed: int = 0, on_step: StepCallback | None = None) -> DemoOutputs:
-    """Run generate -> prepare -> methods -> score -> leaderboard under ``out``."""
+    """Run generate -> prepare -> methods -> score -> leaderboard -> gallery under ``out``.
+
+    ``out`` must be empty or absent, or hold an earlier demo (which is replaced).
+    """
     out = Path(out)
+    _clear(out)
     outputs = DemoOutputs(root=out)
 
     def record(name: str, path: Path) -> None:
@@ -43,28 +59,70 @@ def run_demo(out: str | Path, n_frames: int = 30, seed: int = 0, on_step: StepCa
             on_step(name, path)
 
     source = generate_demo_talk2car(out / "source" / "talk2car", n_frames=n_frames, seed=seed)
-    record("synthetic Talk2Car (official layout)", source)
+    record("synthetic Talk2Car in the official layout", source)
     outputs.prepared = prepare_talk2car(
         source, out / "prepared", proposals=source / "talk2car_w_rpn_no_duplicates.json"
     )
-    for split, path in outputs.prepared.paths.items():
-        record(f"prepared {split}", path)
+    splits = outputs.prepared.paths
+    for split, path in splits.items():
+        record(f"prepared {split} ({outputs.prepared.summaries[split].rows} expressions)", path)
 
+    import leaderboard
     from evaluators import score_predictions
-    from leaderboard import add_entry, build_site
-    from methods import run_method
+    from methods import merge_predictions, run_method
 
     board = out / "board"
-    for split in ("val", "test"):
-        data = outputs.prepared.paths[split]
-        for method in DEMO_METHODS:
-            predictions = out / "runs" / f"{method}-{split}.jsonl"
-            run_method(method, data, predictions)
-            record(f"{method} predictions ({split})", predictions)
-            report = score_predictions(predictions, data)
-            outputs.scores[f"{method}/{split}"] = report.to_dict()
-            add_entry(board, predictions, data, name=method, baseline=method == "oracle")
-        record(f"leaderboard entries ({split})", board)
-    site = build_site(board, out / "site")
+    leaderboard.init_board(board, title="llmrg-data demo", description="Model-free methods on the synthetic demo data.")
+    submissions: dict[str, Path] = {}
+    for method, name, baseline in DEMO_METHODS:
+        parts = []
+        for split, data in splits.items():
+            part = out / "runs" / split / f"{method}.jsonl"
+            run_method(method, data, part)
+            report = score_predictions(part, data)
+            outputs.scores[f"{method} / {split}"] = report.to_dict()
+            parts.append(part)
+        submission = merge_predictions(parts, out / "runs" / f"{method}.jsonl")
+        submissions[method] = submission
+        record(f"{method} predictions (val + test)", submission)
+        leaderboard.add(
+            board,
+            submission,
+            list(splits.values()),
+            name=name,
+            baseline=baseline,
+            description=f"llmrg-data run {method}",
+        )
+    record("leaderboard board (plain files)", board)
+    from llmrg_data.viz import build_gallery
+
+    first = DEMO_METHODS[0][0]
+    gallery = build_gallery(submissions[first], splits["val"], source, out / "site" / "gallery", home="../index.html")
+    record(f"error gallery of {first} on val", gallery)
+    site = leaderboard.build_site(
+        board, out / "site", extra_links=[(f"error gallery ({first}, val)", "gallery/index.html")]
+    )
+    outputs.site = site
     record("leaderboard page", site)
     return outputs
+
+
+def _clear(out: Path) -> None:
+    """Refuse a non-empty folder that is not an earlier demo; remove an earlier demo."""
+    if not out.exists():
+        return
+    if not out.is_dir():
+        raise InputError(out, "exists and is not a folder")
+    entries = {p.name for p in out.iterdir()}
+    if not entries:
+        return
+    if not (out / "source" / "talk2car" / "commands").is_dir() or not entries <= {
+        "source",
+        "prepared",
+        "runs",
+        "board",
+        "site",
+    }:
+        raise InputError(out, "is not empty and does not hold an earlier demo: choose another --out")
+    for name in entries:
+        shutil.rmtree(out / name)
