@@ -272,7 +272,8 @@ def _page(
         )
     if samples.data_path is not None:
         facts.append(f"data <code>{_e(samples.data_path.name)}</code>")
-    facts.append(f"rule <b>{_e(samples.rule)}</b>")
+    rule_at_half = re.sub(r"\bt$", "0.5", samples.rule)  # the hits counted here are Acc@0.5 hits
+    facts.append(f"rule <b>{_e(rule_at_half)}</b>")
     facts.append(f"{n} samples, {hits} hits ({_pct(hits, n)} %), {len(misses)} misses")
     out.append(f'<p class="meta">{" · ".join(facts)}</p>')
     out.append(
