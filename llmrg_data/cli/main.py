@@ -25,7 +25,7 @@ app = typer.Typer(
 )
 
 # Command modules, in the order their commands appear in --help.
-COMMAND_MODULES = ["prepare", "methods", "score", "leaderboard", "figures", "demo", "export"]
+COMMAND_MODULES = ["prepare", "demo", "methods", "score", "leaderboard", "figures", "export"]
 
 
 def _version_callback(value: bool) -> None:
