@@ -368,6 +368,8 @@ def _with_images(messages: Sequence[Message]) -> tuple[list[dict[str, Any]], lis
 class HFChatModel:
     """A causal LLM or an image-text-to-text VLM answering chat messages greedily, in batches."""
 
+    thread_safe = False  # one model in one process: the runner keeps one batch in flight
+
     def __init__(
         self,
         *,
@@ -391,7 +393,6 @@ class HFChatModel:
         self.batch_size = batch_size
         self.source = source
         self.calls = 0
-        self.generated_tokens = 0
         tokenizer.padding_side = "left"
         self.pad_token_id = tokenizer.pad_token_id if tokenizer.pad_token_id is not None else tokenizer.eos_token_id
         self.stop_token_ids = self._stop_tokens()
@@ -474,7 +475,6 @@ class HFChatModel:
             )
         new_tokens = output[:, inputs["input_ids"].shape[1] :]
         self.calls += len(texts)
-        self.generated_tokens += int((new_tokens != self.pad_token_id).sum())
         decoded = self.tokenizer.batch_decode(new_tokens, skip_special_tokens=True)
         return [text.strip() for text in decoded]
 
@@ -573,6 +573,8 @@ def _label_prompt(labels: Sequence[str]) -> tuple[list[str], list[str], str, lis
 
 class HFDetector:
     """Grounding DINO (AutoModelForZeroShotObjectDetection) detecting named labels in one image."""
+
+    thread_safe = False
 
     def __init__(
         self, *, name: str, model: Any, processor: Any, device: str, box_threshold: float, text_threshold: float
