@@ -152,9 +152,12 @@ def score_loaded(
         )
     run = preds.meta or {}
     data_sha = gt.sha256
-    if isinstance(run, dict) and run.get("data_sha256") and run["data_sha256"] != data_sha:
+    recorded = run.get("data_sha256") if isinstance(run, dict) else None
+    recorded_list = recorded if isinstance(recorded, list) else [recorded]  # merged runs list every part's data
+    if recorded and data_sha not in recorded_list:
+        shown = ", ".join(f"{str(sha)[:12]}..." for sha in recorded_list)
         warnings.append(
-            f"the run metadata says the predictions were made on data sha256 {str(run['data_sha256'])[:12]}..., "
+            f"the run metadata says the predictions were made on data sha256 {shown} "
             f"but {gt.path.name} has sha256 {data_sha[:12]}..."
         )
     summary = aggregate(table, n_boot=n_boot, seed=seed)

@@ -427,6 +427,12 @@ def test_merge_predictions_of_two_splits(tmp_path) -> None:
     meta = json.loads((tmp_path / "largest.meta.json").read_text())
     assert meta["method"] == "largest" and [p["file"] for p in meta["parts"]] == ["largest.jsonl", "largest.jsonl"]
     assert len(meta["data_sha256"]) == 2
+    from evaluators import score_predictions
+
+    for data in prepared.paths.values():  # the merged file knows both data files: no data-mismatch warning
+        report = score_predictions(merged, data, n_boot=10)
+        assert not [w for w in report.warnings if "run metadata" in w]
+        assert any("not in the data" in w for w in report.warnings)
     with pytest.raises(InputError, match="is also in"):
         merge_predictions([parts[0], parts[0]], tmp_path / "twice.jsonl")
     run_method("center", prepared.paths["val"], tmp_path / "center.jsonl")
