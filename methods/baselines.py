@@ -17,7 +17,7 @@ from typing import Any
 
 from llmrg_data.boxes import iou_matrix_xywh
 from methods.base import NO_CANDIDATES, NO_CATEGORY_MATCH, NO_TARGET, Method, Prediction
-from methods.categories import category_group, mentioned_groups
+from methods.categories import category_group, mentioned_groups, mentioned_labels
 
 
 def _area(candidate: Mapping[str, Any]) -> float:
@@ -88,6 +88,11 @@ class Center(_ModelFree):
         return min(candidates, key=key), None
 
 
+def _best_scored(candidates):  # type: ignore[no-untyped-def]
+    """The highest-scoring candidate (missing scores last), ties to the larger box."""
+    return max(candidates, key=lambda c: (float("-inf") if c.get("score") is None else float(c["score"]), _area(c)))
+
+
 class CategoryMatch(_ModelFree):
     """The highest-scoring candidate of the first category the expression names that is present."""
 
@@ -98,10 +103,11 @@ class CategoryMatch(_ModelFree):
         groups = {category_group(c.get("category")) for c in candidates}
         for group in mentioned_groups(row["expression"]):
             if group in groups:
-                matching = [c for c in candidates if category_group(c.get("category")) == group]
-                best = max(
-                    matching,
-                    key=lambda c: (float("-inf") if c.get("score") is None else float(c["score"]), _area(c)),
-                )
-                return best, None
+                return _best_scored([c for c in candidates if category_group(c.get("category")) == group]), None
+        # labels outside the driving vocabulary (a robot capture's own COCO categories): the label as a word
+        unknown = [
+            str(c["category"]) for c in candidates if c.get("category") and category_group(c["category"]) is None
+        ]
+        for label in mentioned_labels(row["expression"], unknown):
+            return _best_scored([c for c in candidates if c.get("category") == label]), None
         return None, NO_CATEGORY_MATCH

@@ -169,3 +169,14 @@ def mentioned_groups(expression: str) -> list[str]:
         if group not in groups:
             groups.append(group)
     return groups
+
+
+def mentioned_labels(expression: str, labels: list[str]) -> list[str]:
+    """The ``labels`` (a dataset's own category names, e.g. a lab's COCO categories) that the
+    expression names as words, in order of first mention; for labels outside :data:`GROUP_WORDS`."""
+    found = []
+    for label in dict.fromkeys(label for label in labels if label):
+        match = _word_pattern(label.replace("_", " ")).search(expression)
+        if match is not None:
+            found.append((match.start(), label))
+    return [label for _, label in sorted(found)]

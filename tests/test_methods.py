@@ -439,3 +439,10 @@ def test_merge_predictions_of_two_splits(tmp_path) -> None:
     with pytest.raises(InputError, match="differs from largest.jsonl in 'method'"):
         merge_predictions([parts[0], tmp_path / "center.jsonl"], tmp_path / "mixed.jsonl")
     assert not (tmp_path / "twice.jsonl").exists() and not (tmp_path / "mixed.jsonl").exists()
+
+
+def test_category_match_reads_a_capture_own_labels() -> None:
+    from methods.categories import mentioned_labels
+
+    assert mentioned_labels("hand me the red cup next to the bottles", ["bottle", "cup", "ball"]) == ["cup", "bottle"]
+    assert mentioned_labels("the ball", ["box"]) == []

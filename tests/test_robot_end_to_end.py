@@ -7,12 +7,11 @@ from pathlib import Path
 
 import pytest
 
+import evaluators
+import methods
 from llmrg_data.loaders.robot import prepare_robot
 from llmrg_data.loaders.robot_synthetic import generate_robot_capture
 from llmrg_data.schema import read_table
-
-methods = pytest.importorskip("methods")
-evaluators = pytest.importorskip("evaluators")
 
 
 @pytest.fixture(scope="module")
@@ -37,3 +36,13 @@ def test_oracle_and_largest_run_and_score(tmp_path: Path, robot_split: Path) -> 
     biggest = sum(max(r["candidates"], key=lambda c: c["box"][2] * c["box"][3])["id"] == r["target_id"] for r in rows)
     assert 0 < biggest < len(rows)
     assert baseline["hits"] == biggest and baseline["acc@0.5"] == pytest.approx(biggest / len(rows))
+
+
+def test_category_match_uses_the_capture_own_categories(tmp_path: Path, robot_split: Path) -> None:
+    rows = read_table(robot_split)[0].to_pylist()
+    summary = methods.run_method("category-match", robot_split, tmp_path / "cm.jsonl")
+    predictions = [json.loads(line) for line in (tmp_path / "cm.jsonl").read_text().splitlines()]
+    matched = [p for p in predictions if p.get("error") != "no_category_match"]
+    assert summary.rows == len(rows) and len(matched) > len(rows) // 2
+    report = evaluators.score_predictions(tmp_path / "cm.jsonl", robot_split, n_boot=0).to_dict()
+    assert report["n"] == len(rows)
