@@ -224,9 +224,7 @@ def test_outputs_load_in_the_scorer(data, tmp_path):
 
 
 def test_outputs_score_on_demo_data(tmp_path):
-    evaluators = pytest.importorskip("evaluators")
-    if not hasattr(evaluators, "score_predictions"):
-        pytest.skip("evaluators.score_predictions has not landed yet")
+    import evaluators
     from llmrg_data.demo.synthetic import generate_demo_talk2car
     from llmrg_data.loaders.talk2car import prepare_talk2car
 
