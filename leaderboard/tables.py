@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import re
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, TypeVar
 
 from leaderboard.board import Board, Entry
 from leaderboard.ranking import rank_groups, ranks_from_groups, tied_with
@@ -182,7 +182,11 @@ def _failures(result: dict[str, Any]) -> int | None:
     return sum(counts) if counts else None
 
 
-def _mark_best(cells: list[Cell]) -> Cell | None:
+_Marked = TypeVar("_Marked", Row, Cell)
+
+
+def _mark_best(cells: list[_Marked]) -> _Marked | None:
+    """Set ``bold`` on the cells (or rows) with the highest value; return the first of them."""
     present = [c for c in cells if c.value is not None]
     if len(present) < 2:  # a lone value is not "best" of anything
         return None
@@ -259,27 +263,14 @@ def split_table(board: Board, dataset: str, split: str, stale: dict[str, list[st
             for index, row in enumerate(rescored):
                 row.rank = index + 1
     # Re-scored block: best in bold, the rows tied with it (paired test) underlined.
-    best = _mark_best_rows(rescored)
+    best = _mark_best(rescored)
     if best is not None and compared:
         tied = tied_with(best.entry.id, pairs)
         for row in rescored:
             if not row.bold and row.entry.id in tied:
                 row.underline = True
-    _mark_best_rows(reported)
+    _mark_best(reported)
     return SplitTable(dataset, split, rescored + reported, compared, notes)
-
-
-def _mark_best_rows(rows: list[Row]) -> Row | None:
-    present = [r for r in rows if r.value is not None]
-    if len(present) < 2:  # a lone value is not "best" of anything
-        return None
-    best_value = max(r.value for r in present if r.value is not None)
-    best = None
-    for row in present:
-        if row.value == best_value:
-            row.bold = True
-            best = best or row
-    return best
 
 
 def method_table(board: Board, dataset: str, tables: dict[tuple[str, str], SplitTable]) -> MethodTable:
