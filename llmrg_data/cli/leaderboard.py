@@ -45,6 +45,13 @@ def _say(message: str) -> None:
     err_console().print(message, style="dim", highlight=False, markup=False, soft_wrap=True)
 
 
+def _print(message: str) -> None:
+    """One plain line on stdout (no markup, no highlighting, never wrapped)."""
+    from llmrg_data.cli.common import console
+
+    console().print(message, highlight=False, markup=False, soft_wrap=True)
+
+
 @leaderboard_app.command("init")
 def init_command(
     board: Path = BOARD,
@@ -58,10 +65,9 @@ def init_command(
 ) -> None:
     """Create an empty board."""
     from leaderboard.registry import init_board
-    from llmrg_data.cli.common import console
 
     path = init_board(board, title=title, description=description, rule=rule, n_boot=n_boot, seed=seed)
-    console().print(f"created {path}", highlight=False, markup=False, soft_wrap=True)
+    _print(f"created {path}")
 
 
 @leaderboard_app.command("add")
@@ -83,7 +89,7 @@ def add_command(
 ) -> None:
     """Score a predictions file on each --data split and record it as an entry (the board is created if absent)."""
     from leaderboard.registry import add
-    from llmrg_data.cli.common import console, warn
+    from llmrg_data.cli.common import warn
 
     entry = add(
         board,
@@ -107,12 +113,7 @@ def add_command(
             warn(f"{dataset} {split}: {line}")
         ci = (result.get("ci95") or {}).get("acc@0.5") or [None, None]
         interval = "" if ci[0] is None else f" [{100 * ci[0]:.2f}, {100 * ci[1]:.2f}]"
-        console().print(
-            f"{entry.id}: {dataset} {split}: Acc@0.5 {100 * result['acc@0.5']:.2f}{interval} (n={result['n']})",
-            highlight=False,
-            markup=False,
-            soft_wrap=True,
-        )
+        _print(f"{entry.id}: {dataset} {split}: Acc@0.5 {100 * result['acc@0.5']:.2f}{interval} (n={result['n']})")
 
 
 @leaderboard_app.command("add-reported")
@@ -140,7 +141,6 @@ def add_reported_command(
 ) -> None:
     """Record a paper's published numbers (no predictions: shown apart, no CI, no significance)."""
     from leaderboard.registry import add_reported, parse_reported
-    from llmrg_data.cli.common import console
 
     results = parse_reported(dataset, result, rule, metric=metric, source=source, note=note)
     entry = add_reported(
@@ -159,7 +159,7 @@ def add_reported_command(
         replace=replace,
     )
     values = ", ".join(f"{r.split} {r.value:g}" for r in entry.reported)
-    console().print(f"{entry.id}: reported {values} ({results[0].rule})", highlight=False, markup=False, soft_wrap=True)
+    _print(f"{entry.id}: reported {values} ({results[0].rule})")
 
 
 @leaderboard_app.command("rescore")
@@ -171,17 +171,13 @@ def rescore_command(
 ) -> None:
     """Re-score every entry from its predictions with the installed scorer and taxonomy."""
     from leaderboard.registry import rescore
-    from llmrg_data.cli.common import console
 
     summary = rescore(board, data=data, progress=_say)
     for line in summary.changed:
-        console().print(f"changed: {line}", highlight=False, markup=False, soft_wrap=True)
-    console().print(
+        _print(f"changed: {line}")
+    _print(
         f"re-scored {len(summary.scored)} result(s), {len(summary.comparisons)} paired comparison(s); "
-        f"{len(summary.changed)} changed",
-        highlight=False,
-        markup=False,
-        soft_wrap=True,
+        f"{len(summary.changed)} changed"
     )
 
 
@@ -193,19 +189,16 @@ def build_command(
 ) -> None:
     """Build the HTML page, LaTeX and Markdown tables; say which stored results are stale."""
     from leaderboard.site import build
-    from llmrg_data.cli.common import console, warn
+    from llmrg_data.cli.common import warn
 
     result = build(board, out, fail_on_stale=fail_on_stale)
     for line in result.stale:
         warn(f"stale: {line}")
     if result.stale:
         warn(f"{len(result.stale)} stale result(s): run `llmrg-data leaderboard rescore --board {board}`")
-    console().print(
+    _print(
         f"built {result.index} ({result.entries} re-scored, {result.reported} reported); "
-        f"also {', '.join(p.name for k, p in result.files.items() if k != 'index.html')}",
-        highlight=False,
-        markup=False,
-        soft_wrap=True,
+        f"also {', '.join(p.name for k, p in result.files.items() if k != 'index.html')}"
     )
 
 
@@ -216,10 +209,9 @@ def remove_command(
 ) -> None:
     """Delete an entry (and recompute the paired comparisons of its splits)."""
     from leaderboard.registry import remove
-    from llmrg_data.cli.common import console
 
     remove(board, entry_id)
-    console().print(f"removed {entry_id}", highlight=False, markup=False, soft_wrap=True)
+    _print(f"removed {entry_id}")
 
 
 @leaderboard_app.command("talk2car")
