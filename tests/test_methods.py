@@ -301,46 +301,27 @@ def test_cli_bad_input_exits_2_with_one_line(data, tmp_path):
 
     config = tmp_path / "run.toml"
     config.write_text("fallback = 'sometimes'\n")
-    result = subprocess.run(
-        [
-            sys.executable,
-            "-m",
-            "llmrg_data.cli.main",
-            "run",
-            "largest",
-            "--data",
-            str(data),
-            "--out",
-            str(tmp_path / "p.jsonl"),
-            "--config",
-            str(config),
-        ],
-        capture_output=True,
-        text=True,
-    )
+    command = [
+        sys.executable,
+        "-m",
+        "llmrg_data.cli.main",
+        "run",
+        "largest",
+        "--data",
+        str(data),
+        "--out",
+        str(tmp_path / "p.jsonl"),
+        "--config",
+        str(config),
+    ]
+    result = subprocess.run(command, capture_output=True, text=True)
     assert result.returncode == 2
     assert (
         result.stderr.strip()
         == f"error: {config}: fallback must be one of none, highest_score, largest, got 'sometimes'"
     )
     config.write_text("fallback = \n")
-    result = subprocess.run(
-        [
-            sys.executable,
-            "-m",
-            "llmrg_data.cli.main",
-            "run",
-            "largest",
-            "--data",
-            str(data),
-            "--out",
-            str(tmp_path / "p.jsonl"),
-            "--config",
-            str(config),
-        ],
-        capture_output=True,
-        text=True,
-    )
+    result = subprocess.run(command, capture_output=True, text=True)
     assert result.returncode == 2 and result.stderr.startswith(f"error: {config}: not valid TOML")
     assert "Traceback" not in result.stderr
 
