@@ -23,6 +23,8 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any, ClassVar
 
+from methods.backends.base import BackendError
+
 if TYPE_CHECKING:
     from methods.context import MethodContext
 
@@ -159,6 +161,19 @@ class Method:
             sample_id=row["sample_id"], box=None, raw_output=raw_output, reasoning=reasoning, error=error
         )
         return self.context.apply_fallback(prediction, candidates)
+
+    def choose_from_reply(
+        self, row: Mapping[str, Any], candidates: Sequence[Mapping[str, Any]], reply: str | BackendError
+    ) -> Prediction:
+        """The prediction for a model's id answer over ``candidates`` (a backend error or an unreadable
+        id gets its error type and the declared fallback)."""
+        from methods.parsing import parse_id  # methods.parsing imports this module
+
+        if isinstance(reply, BackendError):
+            return self.choose(row, candidates, None, error=BACKEND_ERROR, raw_output=str(reply))
+        parsed = parse_id(reply, len(candidates))
+        pick = candidates[parsed.index] if parsed.index is not None else None
+        return self.choose(row, candidates, pick, error=parsed.error, raw_output=reply, reasoning=parsed.reasoning)
 
 
 def _float_or_none(value: Any) -> float | None:

@@ -33,7 +33,7 @@ from methods.common import (
     quote,
     select_candidates,
 )
-from methods.parsing import CATEGORIES_SCHEMA, ID_SCHEMA, parse_categories, parse_id
+from methods.parsing import CATEGORIES_SCHEMA, ID_SCHEMA, parse_categories
 
 
 def object_line(index: int, candidate: Mapping[str, Any], caption: str, use_3d: bool) -> str:
@@ -196,13 +196,5 @@ class LLMRG(Method):
             if not candidates:
                 predictions.append(self.choose(row, fallback_pool, None, error=NO_CANDIDATES))
                 continue
-            reply = replies[i]
-            if isinstance(reply, BackendError):
-                predictions.append(self.choose(row, candidates, None, error=BACKEND_ERROR, raw_output=str(reply)))
-                continue
-            parsed = parse_id(reply, len(candidates))
-            pick = candidates[parsed.index] if parsed.index is not None else None
-            predictions.append(
-                self.choose(row, candidates, pick, error=parsed.error, raw_output=reply, reasoning=parsed.reasoning)
-            )
+            predictions.append(self.choose_from_reply(row, candidates, replies[i]))
         return predictions

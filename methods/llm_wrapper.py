@@ -13,11 +13,10 @@ from __future__ import annotations
 from collections.abc import Mapping, Sequence
 from typing import Any
 
-from methods.backends.base import BackendError
-from methods.base import BACKEND_ERROR, NO_CANDIDATES, Method, Option, Prediction
+from methods.base import NO_CANDIDATES, Method, Option, Prediction
 from methods.categories import display_name
 from methods.common import CANDIDATE_OPTIONS, select_candidates
-from methods.parsing import ID_SCHEMA, parse_id
+from methods.parsing import ID_SCHEMA
 
 
 def box_lines(candidates: Sequence[Mapping[str, Any]]) -> str:
@@ -79,13 +78,5 @@ class LLMWrapper(Method):
             if not candidates:
                 predictions.append(Prediction(row["sample_id"], None, error=NO_CANDIDATES))
                 continue
-            reply = answer[i]
-            if isinstance(reply, BackendError):
-                predictions.append(self.choose(row, candidates, None, error=BACKEND_ERROR, raw_output=str(reply)))
-                continue
-            parsed = parse_id(reply, len(candidates))
-            pick = candidates[parsed.index] if parsed.index is not None else None
-            predictions.append(
-                self.choose(row, candidates, pick, error=parsed.error, raw_output=reply, reasoning=parsed.reasoning)
-            )
+            predictions.append(self.choose_from_reply(row, candidates, answer[i]))
         return predictions

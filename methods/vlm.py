@@ -30,7 +30,7 @@ from methods.common import (
     draw_numbered_boxes,
     select_candidates,
 )
-from methods.parsing import BOX_FORMATS, ID_SCHEMA, parse_box, parse_id
+from methods.parsing import BOX_FORMATS, ID_SCHEMA, parse_box
 
 NAIVE_PROMPTS = {
     "qwen2-vl": "naive_vlm_qwen2vl",
@@ -55,13 +55,6 @@ class _VLMMethod(Method):
     @classmethod
     def needs_images(cls, options: Mapping[str, Any]) -> bool:
         return True
-
-    def _answer(self, row, candidates, reply) -> Prediction:  # type: ignore[no-untyped-def]
-        if isinstance(reply, BackendError):
-            return self.choose(row, candidates, None, error=BACKEND_ERROR, raw_output=str(reply))
-        parsed = parse_id(reply, len(candidates))
-        pick = candidates[parsed.index] if parsed.index is not None else None
-        return self.choose(row, candidates, pick, error=parsed.error, raw_output=reply, reasoning=parsed.reasoning)
 
 
 class NaiveVLM(_VLMMethod):
@@ -166,7 +159,7 @@ class CropsVLM(_VLMMethod):
             zip(asked, self.context.chat("vlm", conversations, json_schema=ID_SCHEMA, max_tokens=opts["max_tokens"]))
         )
         return [
-            self._answer(row, chosen[i], replies[i])
+            self.choose_from_reply(row, chosen[i], replies[i])
             if chosen[i]
             else Prediction(row["sample_id"], None, error=NO_CANDIDATES)
             for i, row in enumerate(rows)
@@ -225,7 +218,7 @@ class BoxesCaptionsVLM(_VLMMethod):
             zip(asked, self.context.chat("vlm", conversations, json_schema=ID_SCHEMA, max_tokens=opts["max_tokens"]))
         )
         return [
-            self._answer(row, chosen[i], replies[i])
+            self.choose_from_reply(row, chosen[i], replies[i])
             if chosen[i]
             else Prediction(row["sample_id"], None, error=NO_CANDIDATES)
             for i, row in enumerate(rows)
