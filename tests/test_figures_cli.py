@@ -162,7 +162,7 @@ def test_gallery_on_real_talk2car_val_counts_with_the_official_rule(  # type: ig
     page = (tmp_path / "g" / "index.html").read_text()
     # C4AV scores 43.51 % on val with IoU > 0.5 (506 of 1,163): the gallery counts the scorer's hits.
     assert "1163 samples, 506 hits (43.5 %), 657 misses" in page
-    assert "rule <b>official: IoU &gt; t</b>" in page
+    assert "rule <b>official: IoU &gt; 0.5</b>" in page
     assert re.search(r"warning: \d+ images missing under .*no-images \(e\.g\. .*images/img_val_\d+\.jpg", result.stderr)
     assert "<figure" not in page
     kinds = re.findall(r'<a href="#kind-[a-z-]+">[^<]+</a></td><td>(\d+)</td>', page)
