@@ -9,11 +9,12 @@ drawn = draw_numbered_boxes(image, [c["box"] for c in chosen])
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping, Sequence
+from collections.abc import Container, Mapping, Sequence
 from typing import Any
 
 from methods.backends.base import BackendError
 from methods.base import Option
+from methods.categories import display_name
 from methods.context import MethodContext
 
 CANDIDATE_OPTIONS: dict[str, Option] = {
@@ -127,6 +128,28 @@ def caption_candidates(
             captions[key] = clean_caption(reply)
             ctx.cache.put("captions", key, captions[key])
     return [captions[key] for key in keys]
+
+
+def captions_by_row(
+    ctx: MethodContext,
+    rows: Sequence[Mapping[str, Any]],
+    candidate_sets: Sequence[Sequence[Mapping[str, Any]]],
+    skip: Container[int] = (),
+) -> dict[int, list[str]]:
+    """Each row's candidate captions in candidate order, by row index (rows in ``skip`` left out).
+
+    VLM captions of the candidate crops (:func:`caption_candidates`) with ``captions = "vlm"``,
+    else an empty caption per candidate.
+    """
+    pairs = [(i, c) for i, cs in enumerate(candidate_sets) if i not in skip for c in cs]
+    if ctx.options["captions"] == "vlm":
+        captions = caption_candidates(ctx, [(rows[i], c) for i, c in pairs], lambda c: display_name(c.get("category")))
+    else:
+        captions = [""] * len(pairs)
+    by_row: dict[int, list[str]] = {}
+    for (i, _), caption in zip(pairs, captions):
+        by_row.setdefault(i, []).append(caption)
+    return by_row
 
 
 def quote(text: str) -> str:

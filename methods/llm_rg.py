@@ -27,7 +27,7 @@ from methods.categories import display_name
 from methods.common import (
     CANDIDATE_OPTIONS,
     CAPTION_OPTIONS,
-    caption_candidates,
+    captions_by_row,
     number,
     position_3d,
     quote,
@@ -155,16 +155,7 @@ class LLMRG(Method):
                 select_candidates(r.get("candidates"), opts["max_candidates"], opts["min_score"]) for r in rows
             ]
 
-        pairs = [(i, c) for i, cs in enumerate(candidate_sets) if i not in failed for c in cs]
-        if opts["captions"] == "vlm":
-            captions = caption_candidates(
-                self.context, [(rows[i], c) for i, c in pairs], lambda c: display_name(c.get("category"))
-            )
-        else:
-            captions = [""] * len(pairs)
-        by_row: dict[int, list[str]] = {}
-        for (i, _), caption in zip(pairs, captions):
-            by_row.setdefault(i, []).append(caption)
+        by_row = captions_by_row(self.context, rows, candidate_sets, skip=failed)
 
         prompt = self.context.prompts.get("llm_rg_select_3d" if opts["use_3d"] else "llm_rg_select")
         asked = [i for i, cs in enumerate(candidate_sets) if cs and i not in failed]

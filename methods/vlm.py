@@ -25,7 +25,7 @@ from methods.categories import display_name
 from methods.common import (
     CANDIDATE_OPTIONS,
     CAPTION_OPTIONS,
-    caption_candidates,
+    captions_by_row,
     crop_box,
     draw_numbered_boxes,
     select_candidates,
@@ -191,16 +191,7 @@ class BoxesCaptionsVLM(_VLMMethod):
         opts = self.opts
         prompt = self.context.prompts.get("boxes_captions_vlm")
         chosen = [select_candidates(r.get("candidates"), opts["max_candidates"], opts["min_score"]) for r in rows]
-        pairs = [(i, c) for i, cs in enumerate(chosen) for c in cs]
-        if opts["captions"] == "vlm":
-            captions = caption_candidates(
-                self.context, [(rows[i], c) for i, c in pairs], lambda c: display_name(c.get("category"))
-            )
-        else:
-            captions = [""] * len(pairs)
-        by_row: dict[int, list[str]] = {}
-        for (i, _), caption in zip(pairs, captions):
-            by_row.setdefault(i, []).append(caption)
+        by_row = captions_by_row(self.context, rows, chosen)
         asked = [i for i, cs in enumerate(chosen) if cs]
         conversations = []
         for i in asked:
