@@ -175,6 +175,28 @@ class Method:
         pick = candidates[parsed.index] if parsed.index is not None else None
         return self.choose(row, candidates, pick, error=parsed.error, raw_output=reply, reasoning=parsed.reasoning)
 
+    def ask_ids(
+        self,
+        role: str,
+        rows: Sequence[Mapping[str, Any]],
+        chosen: Sequence[Sequence[Mapping[str, Any]]],
+        asked: Sequence[int],
+        conversations: Sequence[Any],
+    ) -> list[Prediction]:
+        """Send ``role`` the id question of each row in ``asked`` (``conversations``, in that order;
+        ``max_tokens`` option) and read each answer over the row's ``chosen`` candidates: one
+        prediction per row, ``no_candidates`` where a row has none."""
+        from methods.parsing import ID_SCHEMA
+
+        replies = self.context.chat(role, conversations, json_schema=ID_SCHEMA, max_tokens=self.opts["max_tokens"])
+        answers = dict(zip(asked, replies))
+        return [
+            self.choose_from_reply(row, chosen[i], answers[i])
+            if chosen[i]
+            else Prediction(row["sample_id"], None, error=NO_CANDIDATES)
+            for i, row in enumerate(rows)
+        ]
+
 
 def _float_or_none(value: Any) -> float | None:
     return None if value is None else float(value)

@@ -13,10 +13,9 @@ from __future__ import annotations
 from collections.abc import Mapping, Sequence
 from typing import Any
 
-from methods.base import NO_CANDIDATES, Method, Option, Prediction
+from methods.base import Method, Option, Prediction
 from methods.categories import display_name
 from methods.common import CANDIDATE_OPTIONS, select_candidates
-from methods.parsing import ID_SCHEMA
 
 
 def box_lines(candidates: Sequence[Mapping[str, Any]]) -> str:
@@ -70,13 +69,4 @@ class LLMWrapper(Method):
                 expression=row["expression"],
             )
             conversations.append([{"role": "user", "content": text}])
-        replies = self.context.chat("llm", conversations, json_schema=ID_SCHEMA, max_tokens=self.opts["max_tokens"])
-        answer = dict(zip(asked, replies))
-        predictions = []
-        for i, row in enumerate(rows):
-            candidates = chosen[i]
-            if not candidates:
-                predictions.append(Prediction(row["sample_id"], None, error=NO_CANDIDATES))
-                continue
-            predictions.append(self.choose_from_reply(row, candidates, answer[i]))
-        return predictions
+        return self.ask_ids("llm", rows, chosen, asked, conversations)

@@ -20,7 +20,7 @@ from collections.abc import Mapping, Sequence
 from typing import Any
 
 from methods.backends.base import BackendError
-from methods.base import BACKEND_ERROR, NO_CANDIDATES, Method, Option, Prediction
+from methods.base import BACKEND_ERROR, Method, Option, Prediction
 from methods.categories import display_name
 from methods.common import (
     CANDIDATE_OPTIONS,
@@ -30,7 +30,7 @@ from methods.common import (
     draw_numbered_boxes,
     select_candidates,
 )
-from methods.parsing import BOX_FORMATS, ID_SCHEMA, parse_box
+from methods.parsing import BOX_FORMATS, parse_box
 
 NAIVE_PROMPTS = {
     "qwen2-vl": "naive_vlm_qwen2vl",
@@ -53,6 +53,10 @@ class _VLMMethod(Method):
     thread_safe = True
 
     @classmethod
+    def roles(cls, options: Mapping[str, Any]) -> tuple[str, ...]:
+        return ("vlm",)
+
+    @classmethod
     def needs_images(cls, options: Mapping[str, Any]) -> bool:
         return True
 
@@ -71,10 +75,6 @@ class NaiveVLM(_VLMMethod):
         "max_tokens": Option(128, "token limit of the answer", int),
         **CANDIDATE_OPTIONS,
     }
-
-    @classmethod
-    def roles(cls, options: Mapping[str, Any]) -> tuple[str, ...]:
-        return ("vlm",)
 
     @classmethod
     def prompt_names(cls, options: Mapping[str, Any]) -> tuple[str, ...]:
@@ -133,10 +133,6 @@ class CropsVLM(_VLMMethod):
     }
 
     @classmethod
-    def roles(cls, options: Mapping[str, Any]) -> tuple[str, ...]:
-        return ("vlm",)
-
-    @classmethod
     def prompt_names(cls, options: Mapping[str, Any]) -> tuple[str, ...]:
         return ("crops_vlm",)
 
@@ -155,15 +151,7 @@ class CropsVLM(_VLMMethod):
                 parts.append({"type": "image", "image": crop_box(image, candidate["box"], opts["crop_pad"])})
             parts.append({"type": "text", "text": prompt.render(n=len(chosen[i]), expression=row["expression"])})
             conversations.append([{"role": "user", "content": parts}])
-        replies = dict(
-            zip(asked, self.context.chat("vlm", conversations, json_schema=ID_SCHEMA, max_tokens=opts["max_tokens"]))
-        )
-        return [
-            self.choose_from_reply(row, chosen[i], replies[i])
-            if chosen[i]
-            else Prediction(row["sample_id"], None, error=NO_CANDIDATES)
-            for i, row in enumerate(rows)
-        ]
+        return self.ask_ids("vlm", rows, chosen, asked, conversations)
 
 
 class BoxesCaptionsVLM(_VLMMethod):
@@ -174,10 +162,6 @@ class BoxesCaptionsVLM(_VLMMethod):
         "The image with numbered candidate boxes drawn on it, plus their captions; the VLM answers the number."
     )
     options = {**CANDIDATE_OPTIONS, **CAPTION_OPTIONS, "max_tokens": Option(256, "token limit of the answer", int)}
-
-    @classmethod
-    def roles(cls, options: Mapping[str, Any]) -> tuple[str, ...]:
-        return ("vlm",)
 
     @classmethod
     def prompt_names(cls, options: Mapping[str, Any]) -> tuple[str, ...]:
@@ -205,12 +189,4 @@ class BoxesCaptionsVLM(_VLMMethod):
             conversations.append(
                 [{"role": "user", "content": [{"type": "image", "image": drawn}, {"type": "text", "text": text}]}]
             )
-        replies = dict(
-            zip(asked, self.context.chat("vlm", conversations, json_schema=ID_SCHEMA, max_tokens=opts["max_tokens"]))
-        )
-        return [
-            self.choose_from_reply(row, chosen[i], replies[i])
-            if chosen[i]
-            else Prediction(row["sample_id"], None, error=NO_CANDIDATES)
-            for i, row in enumerate(rows)
-        ]
+        return self.ask_ids("vlm", rows, chosen, asked, conversations)
