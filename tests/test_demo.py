@@ -72,6 +72,9 @@ def test_demo_end_to_end_in_an_empty_folder(cli, tmp_path: Path) -> None:
     assert oracle["val"]["acc@0.5"] == oracle["test"]["acc@0.5"] == 1.0
     assert oracle["val"]["n"] == val_rows and oracle["test"]["n"] == test_rows
     assert "100.00" in result.stdout.split("│ oracle / val")[1].splitlines()[0]
+    # the robot path: generator -> prepare robot -> model-free methods -> score
+    assert (out / "prepared" / "robot" / "test.parquet").is_file()
+    assert "100.00" in result.stdout.split("│ robot: oracle / test")[1].splitlines()[0]
     # running again replaces the earlier demo
     assert cli("demo", "--out", out, "--frames", "6").code == 0
 

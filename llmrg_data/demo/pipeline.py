@@ -6,7 +6,8 @@
 Steps: generate a synthetic Talk2Car (official layout) -> ``prepare talk2car`` with its
 proposals -> run the model-free methods on val and test and merge each method's two runs into
 one submission -> score them -> add them to a leaderboard and build its site -> an error
-gallery for the first method. Later steps call the other rooms (methods, evaluators,
+gallery for the first method; then a synthetic robot capture folder -> ``prepare robot`` ->
+model-free methods -> score. Later steps call the other rooms (methods, evaluators,
 leaderboard) through their public functions, imported here lazily; none needs a model, a GPU
 or an optional extra.
 """
@@ -104,7 +105,27 @@ def run_demo(out: str | Path, n_frames: int = 30, seed: int = 0, on_step: StepCa
     )
     outputs.site = site
     record("leaderboard page", site)
+    _robot_demo(out, seed, outputs, record)
     return outputs
+
+
+def _robot_demo(out: Path, seed: int, outputs: DemoOutputs, record: StepCallback) -> None:
+    """A synthetic robot capture folder -> ``prepare robot`` -> model-free methods -> score."""
+    from evaluators import score_predictions
+    from llmrg_data.loaders.robot import prepare_robot
+    from llmrg_data.loaders.robot_synthetic import generate_robot_capture
+    from methods import run_method
+
+    capture = generate_robot_capture(out / "source" / "robot", n_images=6, seed=seed)
+    record("synthetic robot capture folder (COCO + JSONL)", capture)
+    prepared = prepare_robot(capture, out / "prepared")
+    for split, data in prepared.paths.items():
+        record(f"prepared robot {split} ({prepared.summaries[split].rows} expressions)", data)
+        for method in ("category-match", "oracle"):
+            predictions = out / "runs" / "robot" / f"{method}-{split}.jsonl"
+            run_method(method, data, predictions)
+            outputs.scores[f"robot: {method} / {split}"] = score_predictions(predictions, data).to_dict()
+            record(f"robot {method} predictions ({split})", predictions)
 
 
 def _clear(out: Path) -> None:
