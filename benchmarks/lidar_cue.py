@@ -17,19 +17,10 @@ import argparse
 import contextlib
 import io
 import tempfile
-import time
 from pathlib import Path
 
 import numpy as np
-
-
-def _best(fn, repeat: int) -> float:  # type: ignore[no-untyped-def]
-    times = []
-    for _ in range(repeat):
-        start = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - start)
-    return min(times)
+from _timing import best
 
 
 def main() -> None:
@@ -78,8 +69,8 @@ def main() -> None:
     same = np.array_equal(our_counts, dev_counts)
     finite = ~np.isnan(our_centroids[:, 0])
     gap = float(np.abs(our_centroids[finite] - dev_centroids[finite]).max()) if finite.any() else 0.0
-    ours_s = _best(ours, args.repeat)
-    devkit_s = _best(devkit_per_box, args.repeat)
+    ours_s = best(ours, args.repeat)
+    devkit_s = best(devkit_per_box, args.repeat)
     print(f"frame: {args.points:,} LiDAR points, {args.boxes} boxes, {int(our_counts.sum()):,} point-box hits")
     print(f"same counts as the devkit path: {same}; largest centroid difference {gap * 1000:.2f} mm (float32 devkit)")
     print(f"ours (one projection, one mask):   {ours_s * 1000:8.2f} ms")

@@ -16,8 +16,9 @@ import json
 import subprocess
 import sys
 import tempfile
-import time
 from pathlib import Path
+
+from _timing import best
 
 REPO = Path(__file__).resolve().parents[1]
 SHARED = REPO.parent / "shared" / "data" / "talk2car"
@@ -54,15 +55,6 @@ def _write_root(root: Path, total: int) -> None:
         )
 
 
-def _best(fn, repeat: int = 3) -> float:  # type: ignore[no-untyped-def]
-    times = []
-    for _ in range(repeat):
-        start = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - start)
-    return min(times)
-
-
 def main() -> None:
     """Time prepare against json.load, and --help against an empty interpreter."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -75,10 +67,10 @@ def main() -> None:
         root = Path(tmp) / "root"
         _write_root(root, args.commands)
         files = sorted((root / "commands").glob("*.json"))
-        floor = _best(lambda: [json.loads(f.read_text()) for f in files])
-        prepare = _best(lambda: prepare_talk2car(root, Path(tmp) / "out"))
+        floor = best(lambda: [json.loads(f.read_text()) for f in files])
+        prepare = best(lambda: prepare_talk2car(root, Path(tmp) / "out"))
         cli = [sys.executable, "-m", "llmrg_data.cli.main"]
-        cli_prepare = _best(
+        cli_prepare = best(
             lambda: subprocess.run(
                 [*cli, "prepare", "talk2car", "--root", str(root), "--out", str(Path(tmp) / "o2")],
                 check=True,
@@ -86,8 +78,8 @@ def main() -> None:
             ),
             repeat=2,
         )
-        help_time = _best(lambda: subprocess.run([*cli, "--help"], check=True, capture_output=True), repeat=5)
-        empty = _best(lambda: subprocess.run([sys.executable, "-c", "pass"], check=True), repeat=5)
+        help_time = best(lambda: subprocess.run([*cli, "--help"], check=True, capture_output=True), repeat=5)
+        empty = best(lambda: subprocess.run([sys.executable, "-c", "pass"], check=True), repeat=5)
 
     print(f"commands: {args.commands:,} (train/val/test 70/10/20)")
     print(f"json.load baseline           {floor:8.3f} s")

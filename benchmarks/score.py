@@ -31,6 +31,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+from _timing import best
 
 REPO = Path(__file__).resolve().parents[1]
 SHARED = REPO.parent / "shared" / "data" / "talk2car"
@@ -64,15 +65,6 @@ def _expressions() -> list[str]:
             texts += [c["command"] for c in json.loads((SHARED / f"{split}_commands.json").read_text())["commands"]]
         return texts
     return [t.format(c=c) for t in TEMPLATES for c in ("red", "white", "black", "silver")]
-
-
-def _best(fn, repeat: int = 3) -> float:  # type: ignore[no-untyped-def]
-    times = []
-    for _ in range(repeat):
-        start = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - start)
-    return min(times)
 
 
 def generate(folder: Path, n: int, seed: int = 0) -> tuple[Path, Path, Path, np.ndarray, np.ndarray]:
@@ -207,15 +199,15 @@ def main() -> None:
 
         if args.skip_loop:
             m = min(n, 100_000)
-            loop = _best(lambda: eval_py_loop(pred[:m], target[:m]), repeat=1) * n / m
+            loop = best(lambda: eval_py_loop(pred[:m], target[:m]), repeat=1) * n / m
             loop_note = f"(timed on {m:,} rows, scaled)"
         else:
-            loop = _best(lambda: eval_py_loop(pred, target), repeat=1)
+            loop = best(lambda: eval_py_loop(pred, target), repeat=1)
             loop_note = ""
-        bare = _best(lambda: bare_iou(pred, target), repeat=5)
-        core = _best(lambda: metric_core(pred, target), repeat=5)
-        e2e_jsonl = _best(lambda: _cli(str(jsonl), "--data", str(data), "-q"), repeat=2)
-        e2e_parquet = _best(lambda: _cli(str(parquet), "--data", str(data), "-q"), repeat=2)
+        bare = best(lambda: bare_iou(pred, target), repeat=5)
+        core = best(lambda: metric_core(pred, target), repeat=5)
+        e2e_jsonl = best(lambda: _cli(str(jsonl), "--data", str(data), "-q"), repeat=2)
+        e2e_parquet = best(lambda: _cli(str(parquet), "--data", str(data), "-q"), repeat=2)
         check = subprocess.run(
             [sys.executable, "-m", "llmrg_data.cli.main", "score", str(jsonl), "--data", str(data), "-q"],
             capture_output=True,
@@ -228,7 +220,7 @@ def main() -> None:
 
         texts = sorted(set(_expressions()))
         _tags_cached.cache_clear()
-        taxonomy = _best(lambda: ([expression_tags(t) for t in texts], _tags_cached.cache_clear()), repeat=3)
+        taxonomy = best(lambda: ([expression_tags(t) for t in texts], _tags_cached.cache_clear()), repeat=3)
 
         talk2car = None
         if (SHARED / "test_commands.json").is_file():
@@ -240,8 +232,8 @@ def main() -> None:
             prepare_talk2car(root, tmp / "prepared")
             c4av = SHARED / "predictions" / "c4av_baseline.json"
             split = tmp / "prepared" / "talk2car" / "test.parquet"
-            talk2car = _best(lambda: _cli(str(c4av), "--data", str(split)), repeat=3)
-        empty = _best(lambda: subprocess.run([sys.executable, "-c", "pass"], check=True), repeat=5)
+            talk2car = best(lambda: _cli(str(c4av), "--data", str(split)), repeat=3)
+        empty = best(lambda: subprocess.run([sys.executable, "-c", "pass"], check=True), repeat=5)
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
 
