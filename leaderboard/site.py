@@ -85,11 +85,14 @@ def build(
     out_dir: str | Path,
     fail_on_stale: bool = False,
     extra_links: Sequence[tuple[str, str]] = (),
+    gallery_images: str | Path | None = None,
+    gallery_data: Sequence[str | Path] = (),
 ) -> BuildResult:
     """Render the board into ``out_dir``; with ``fail_on_stale`` a stale result is an :class:`InputError`.
 
-    ``extra_links`` are (label, href relative to ``out_dir``) pairs shown in the page's nav bar,
-    for example an error gallery built beside the page.
+    ``extra_links`` are (label, href relative to ``out_dir``) pairs shown in the page's nav bar.
+    With ``gallery_images`` (an image root) and ``gallery_data`` (the prepared splits), an error
+    gallery is built for every re-scored entry and split under ``out_dir/galleries/`` and linked.
     """
     board = load_board(board_dir)
     view, versions = view_of(board)
@@ -98,7 +101,22 @@ def build(
     out = Path(out_dir)
     if out.exists() and not out.is_dir():
         raise InputError(out, "is not a folder")
-    html = render_html(view, versions, extra_links)
+    links = list(extra_links)
+    if gallery_images is not None:
+        if not gallery_data:
+            raise InputError(None, "galleries need the prepared splits: pass --data for each split")
+        from llmrg_data.viz.gallery import build_board_galleries
+
+        names = {entry.id: entry.name for entry in board.entries}
+        galleries = build_board_galleries(board_dir, list(gallery_data), gallery_images, out)
+        for entry_id, dataset, split in galleries:
+            links.append(
+                (
+                    f"gallery: {names[entry_id]} ({dataset} {split})",
+                    f"galleries/{entry_id}/{dataset}.{split}/index.html",
+                )
+            )
+    html = render_html(view, versions, links)
     latex = render_latex(view, versions)
     markdown = render_markdown(view, versions)
     files = {

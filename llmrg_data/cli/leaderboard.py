@@ -186,12 +186,18 @@ def build_command(
     board: Path = BOARD,
     out: Path = typer.Option(..., "--out", help="Output folder: index.html, tables.tex, leaderboard.md, ..."),
     fail_on_stale: bool = typer.Option(False, "--fail-on-stale", help="Exit 2 when a stored result is stale."),
+    gallery_images: Optional[Path] = typer.Option(
+        None,
+        "--gallery-images",
+        help="Image root: also build an error gallery per entry and split, linked from the page.",
+    ),
+    data: Optional[list[Path]] = typer.Option(None, "--data", help="Prepared split for the galleries (repeatable)."),
 ) -> None:
     """Build the HTML page, LaTeX and Markdown tables; say which stored results are stale."""
     from leaderboard.site import build
     from llmrg_data.cli.common import warn
 
-    result = build(board, out, fail_on_stale=fail_on_stale)
+    result = build(board, out, fail_on_stale=fail_on_stale, gallery_images=gallery_images, gallery_data=data or [])
     for line in result.stale:
         warn(f"stale: {line}")
     if result.stale:
