@@ -70,9 +70,7 @@ def methods_command(
             console().print(options)
 
 
-def _backend_flags(
-    role: str, url: Optional[str], model: Optional[str], path: Optional[str], source: str
-) -> dict[str, Any] | None:
+def _backend_flags(role: str, url: Optional[str], model: Optional[str], path: Optional[str]) -> dict[str, Any] | None:
     from llmrg_data.errors import InputError
 
     if url and path:
@@ -170,7 +168,7 @@ def run_command(
         ("vlm", vlm_url, vlm_model, vlm_path),
         ("detector", None, None, detector_path),
     ):
-        section = _backend_flags(role, url, model, path, source)
+        section = _backend_flags(role, url, model, path)
         if section is not None:
             if "backend" in section and isinstance(settings.get(role), dict):
                 settings[role] = {}  # a flag-given backend replaces the file's table
