@@ -18,10 +18,7 @@ from typing import Any
 from llmrg_data.boxes import iou_matrix_xywh
 from methods.base import NO_CANDIDATES, NO_CATEGORY_MATCH, NO_TARGET, Method, Prediction
 from methods.categories import category_group, mentioned_groups, mentioned_labels
-
-
-def _area(candidate: Mapping[str, Any]) -> float:
-    return float(candidate["box"][2]) * float(candidate["box"][3])
+from methods.context import candidate_area, fallback_candidate
 
 
 class _ModelFree(Method):
@@ -58,7 +55,7 @@ class Oracle(_ModelFree):
         if target is None:
             return None, NO_TARGET
         ious = iou_matrix_xywh([c["box"] for c in candidates], [target])[:, 0]
-        best = max(range(len(candidates)), key=lambda i: (ious[i], _area(candidates[i])))
+        best = max(range(len(candidates)), key=lambda i: (ious[i], candidate_area(candidates[i])))
         return candidates[best], None
 
 
@@ -69,7 +66,7 @@ class Largest(_ModelFree):
     description = "The candidate with the largest box area."
 
     def pick(self, row, candidates):  # type: ignore[no-untyped-def]
-        return max(candidates, key=_area), None
+        return fallback_candidate(candidates, "largest"), None
 
 
 class Center(_ModelFree):
@@ -83,14 +80,9 @@ class Center(_ModelFree):
 
         def key(candidate: Mapping[str, Any]) -> tuple[float, float]:
             x, y, w, h = candidate["box"]
-            return ((x + w / 2 - cx) ** 2 + (y + h / 2 - cy) ** 2, -_area(candidate))
+            return ((x + w / 2 - cx) ** 2 + (y + h / 2 - cy) ** 2, -candidate_area(candidate))
 
         return min(candidates, key=key), None
-
-
-def _best_scored(candidates):  # type: ignore[no-untyped-def]
-    """The highest-scoring candidate (missing scores last), ties to the larger box."""
-    return max(candidates, key=lambda c: (float("-inf") if c.get("score") is None else float(c["score"]), _area(c)))
 
 
 class CategoryMatch(_ModelFree):
@@ -103,11 +95,13 @@ class CategoryMatch(_ModelFree):
         groups = {category_group(c.get("category")) for c in candidates}
         for group in mentioned_groups(row["expression"]):
             if group in groups:
-                return _best_scored([c for c in candidates if category_group(c.get("category")) == group]), None
+                return fallback_candidate(
+                    [c for c in candidates if category_group(c.get("category")) == group], "highest_score"
+                ), None
         # labels outside the driving vocabulary (a robot capture's own COCO categories): the label as a word
         unknown = [
             str(c["category"]) for c in candidates if c.get("category") and category_group(c["category"]) is None
         ]
         for label in mentioned_labels(row["expression"], unknown):
-            return _best_scored([c for c in candidates if c.get("category") == label]), None
+            return fallback_candidate([c for c in candidates if c.get("category") == label], "highest_score"), None
         return None, NO_CATEGORY_MATCH

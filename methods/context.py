@@ -20,7 +20,8 @@ from methods.images import ImageStore
 from methods.prompting import PromptStore
 
 
-def _area(candidate: Mapping[str, Any]) -> float:
+def candidate_area(candidate: Mapping[str, Any]) -> float:
+    """The area of a candidate's xywh box (w x h)."""
     box = candidate["box"]
     return float(box[2]) * float(box[3])
 
@@ -30,9 +31,12 @@ def fallback_candidate(candidates: Sequence[Mapping[str, Any]], fallback: str) -
     if fallback == "none" or not candidates:
         return None
     if fallback == "largest":
-        return max(candidates, key=_area)
+        return max(candidates, key=candidate_area)
     if fallback == "highest_score":
-        return max(candidates, key=lambda c: (float("-inf") if c.get("score") is None else float(c["score"]), _area(c)))
+        return max(
+            candidates,
+            key=lambda c: (float("-inf") if c.get("score") is None else float(c["score"]), candidate_area(c)),
+        )
     raise ValueError(f"unknown fallback {fallback!r} (choose from {', '.join(FALLBACKS)})")
 
 
