@@ -110,6 +110,7 @@ def merge_predictions(parts: Iterable[str | Path], out: str | Path) -> Path:
     data sha256 and summary under ``parts``. Both files are written atomically.
     """
     from llmrg_data.fileio import atomic_path, sha256_file, write_json_atomic
+    from llmrg_data.loaders.jsonfile import read_json
 
     paths = [Path(part) for part in parts]
     if not paths:
@@ -123,7 +124,9 @@ def merge_predictions(parts: Iterable[str | Path], out: str | Path) -> Path:
         meta_path = meta_path_for(path)
         if not meta_path.is_file():
             raise InputError(path, f"has no run metadata {meta_path.name}: merge only files written by llmrg-data run")
-        meta = json.loads(meta_path.read_text(encoding="utf-8"))
+        meta = read_json(meta_path)
+        if not isinstance(meta, dict):
+            raise InputError(meta_path, f"run metadata must be a JSON object, got {type(meta).__name__}")
         if meta.get("status") != "complete":
             raise InputError(path, "the run is incomplete: finish it (rerun the same command) before merging")
         for key in ("method", "config", "prompt_hashes", "models"):

@@ -418,6 +418,16 @@ def test_merge_predictions_of_two_splits(tmp_path) -> None:
     with pytest.raises(InputError, match="differs from largest.jsonl in 'method'"):
         merge_predictions([parts[0], tmp_path / "center.jsonl"], tmp_path / "mixed.jsonl")
     assert not (tmp_path / "twice.jsonl").exists() and not (tmp_path / "mixed.jsonl").exists()
+    meta_path = tmp_path / "center.meta.json"
+    meta_path.write_text("{oops")
+    with pytest.raises(InputError) as info:
+        merge_predictions([tmp_path / "center.jsonl"], tmp_path / "broken.jsonl")
+    assert info.value.line() == f"{meta_path}: not valid JSON (line 1 column 2)"
+    meta_path.write_text("[]")
+    with pytest.raises(InputError) as info:
+        merge_predictions([tmp_path / "center.jsonl"], tmp_path / "broken.jsonl")
+    assert info.value.line() == f"{meta_path}: run metadata must be a JSON object, got list"
+    assert not (tmp_path / "broken.jsonl").exists()
 
 
 def test_category_match_reads_a_capture_own_labels() -> None:
