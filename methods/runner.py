@@ -175,6 +175,8 @@ def run_method(
             previous = json.loads(meta_path.read_text(encoding="utf-8"))
         except ValueError:
             raise InputError(meta_path, "not valid JSON: pass --overwrite to start over") from None
+        if not isinstance(previous, dict):
+            raise InputError(meta_path, "is not a JSON object: pass --overwrite to start over")
         if previous.get("method") != name:
             raise InputError(
                 out, f"holds a run of {previous.get('method')!r}, not {name!r}: pass --overwrite to replace it"

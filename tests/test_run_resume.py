@@ -134,6 +134,12 @@ def test_resume_refuses_another_run_and_overwrite_starts_over(tmp_path: Path):
     out.with_suffix(".meta.json").unlink()
     with pytest.raises(InputError, match="exists without its run metadata r.meta.json: pass --overwrite"):
         run_method("center", data, out)
+    out.with_suffix(".meta.json").write_text("{oops")
+    with pytest.raises(InputError, match="r.meta.json: not valid JSON: pass --overwrite to start over"):
+        run_method("center", data, out)
+    out.with_suffix(".meta.json").write_text("[]")
+    with pytest.raises(InputError, match="r.meta.json: is not a JSON object: pass --overwrite to start over"):
+        run_method("center", data, out)
 
 
 def test_rows_from_other_data_are_refused(tmp_path: Path):
