@@ -71,11 +71,11 @@ def join_samples(
 
     The scored samples (``per_sample``) define the rows, in their order; ``extras`` adds the
     predictions' ``reasoning``, ``raw_output``, ``fallback`` and ``score`` when the per-sample
-    table lacks them. Adds ``error_kind`` (see :mod:`llmrg_data.viz.kinds`).
+    table lacks them. Adds ``error_kind`` (see :mod:`leaderboard.viz.kinds`).
     """
     import pandas as pd
 
-    from llmrg_data.viz.kinds import classify_errors
+    from leaderboard.viz.kinds import classify_errors
 
     for name, table, needed in (
         ("per-sample table", per_sample, ("sample_id", "iou", "hit", "pred_box")),

@@ -20,9 +20,9 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+from leaderboard.viz.drawing import FONT_FAMILY, PanelStyle, caption_lines, draw_boxes, panel_region
+from leaderboard.viz.images import MissingImages, check_images_root, load_region, readable, resolve_image
 from llmrg_data.errors import InputError
-from llmrg_data.viz.drawing import FONT_FAMILY, PanelStyle, caption_lines, draw_boxes, panel_region
-from llmrg_data.viz.images import MissingImages, check_images_root, load_region, readable, resolve_image
 
 if TYPE_CHECKING:
     import pandas as pd
@@ -168,7 +168,7 @@ def render_grid(
 
 
 def _panel_record(row: dict[str, Any], path: Path, letter: str) -> dict[str, Any]:
-    from llmrg_data.viz.kinds import as_box
+    from leaderboard.viz.kinds import as_box
 
     iou = row.get("iou")
     record = {

@@ -7,11 +7,11 @@
     index = build_gallery(..., embed=True)   # thumbnails inlined as data: URIs, one self-contained file
 
 The page counts the misses by error kind (parse failure, wrong object chosen, no candidate matched
-the target, right object with a loose box; see :mod:`llmrg_data.viz.kinds`) and by expression type
+the target, right object with a loose box; see :mod:`leaderboard.viz.kinds`) and by expression type
 (the scorer's tags), with a table of kind x type, then shows the misses of each group (at most
 ``max_per_group`` per group, a seeded random choice; the counts are always of all of them).
 Samples whose image is missing are counted, listed (the first few) and get no card.
-:func:`render_gallery` does the same from a :class:`~llmrg_data.viz.samples.SampleSet` in memory.
+:func:`render_gallery` does the same from a :class:`~leaderboard.viz.samples.SampleSet` in memory.
 """
 
 from __future__ import annotations
@@ -26,15 +26,15 @@ from collections import Counter
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from llmrg_data.viz.drawing import GT_COLOR, PRED_COLOR, draw_thumbnail, panel_region
-from llmrg_data.viz.images import MissingImages, check_images_root, open_rgb, resolve_image
-from llmrg_data.viz.kinds import ERROR_KINDS, is_missing
-from llmrg_data.viz.selection import UNTAGGED
+from leaderboard.viz.drawing import GT_COLOR, PRED_COLOR, draw_thumbnail, panel_region
+from leaderboard.viz.images import MissingImages, check_images_root, open_rgb, resolve_image
+from leaderboard.viz.kinds import ERROR_KINDS, is_missing
+from leaderboard.viz.selection import UNTAGGED
 
 if TYPE_CHECKING:
     import pandas as pd
 
-    from llmrg_data.viz.samples import SampleSet
+    from leaderboard.viz.samples import SampleSet
 
 INDEX = "index.html"
 FRAME_WIDTH = 960
@@ -94,7 +94,7 @@ def build_gallery(
     ``images`` is the Talk2Car-Slim root (or its ``images/``) or a nuScenes root; ``home`` is an
     optional relative link shown at the top (e.g. ``"../index.html"`` back to a leaderboard page).
     """
-    from llmrg_data.viz.samples import load_samples
+    from leaderboard.viz.samples import load_samples
 
     samples = load_samples(pred, data, rule=rule, tags_column=tags_column, name=name)
     return render_gallery(samples, images, out_dir, embed, max_per_group, thumb_width, seed, home).index
@@ -353,7 +353,7 @@ def build_board_galleries(
     """
     from leaderboard.board import load_board
     from leaderboard.registry import data_by_split
-    from llmrg_data.viz.samples import load_samples
+    from leaderboard.viz.samples import load_samples
 
     board = load_board(board_dir)
     files = data_by_split(data)

@@ -18,7 +18,7 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
-from llmrg_data.viz.kinds import as_box, candidate_list, chosen_candidate, is_missing
+from leaderboard.viz.kinds import as_box, candidate_list, chosen_candidate, is_missing
 
 if TYPE_CHECKING:
     from matplotlib.axes import Axes

@@ -1,6 +1,6 @@
 """Qualitative figures and error galleries from the scorer's per-sample table.
 
-    from llmrg_data.viz import load_samples, select_samples, render_grid, build_gallery
+    from leaderboard.viz import load_samples, select_samples, render_grid, build_gallery
 
     samples = load_samples("runs/llm-rg.jsonl", "prepared/talk2car/val.parquet")   # one row per sample
     chosen = select_samples(samples.frame, "worst", n=8)                            # ids, random, best, ...
@@ -28,12 +28,12 @@ __all__ = [
 ]
 
 if TYPE_CHECKING:
-    from llmrg_data.viz.figures import render_grid
-    from llmrg_data.viz.gallery import build_gallery
-    from llmrg_data.viz.images import resolve_image
-    from llmrg_data.viz.kinds import ERROR_KINDS, classify_errors
-    from llmrg_data.viz.samples import SampleSet, join_samples, load_samples
-    from llmrg_data.viz.selection import select_samples
+    from leaderboard.viz.figures import render_grid
+    from leaderboard.viz.gallery import build_gallery
+    from leaderboard.viz.images import resolve_image
+    from leaderboard.viz.kinds import ERROR_KINDS, classify_errors
+    from leaderboard.viz.samples import SampleSet, join_samples, load_samples
+    from leaderboard.viz.selection import select_samples
 
 _HOMES = {
     "render_grid": "figures",
@@ -52,5 +52,5 @@ def __getattr__(name: str) -> Any:
     if name in _HOMES:
         import importlib
 
-        return getattr(importlib.import_module(f"llmrg_data.viz.{_HOMES[name]}"), name)
-    raise AttributeError(f"module 'llmrg_data.viz' has no attribute {name!r}")
+        return getattr(importlib.import_module(f"leaderboard.viz.{_HOMES[name]}"), name)
+    raise AttributeError(f"module 'leaderboard.viz' has no attribute {name!r}")
