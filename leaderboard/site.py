@@ -105,7 +105,7 @@ def build(
     if gallery_images is not None:
         if not gallery_data:
             raise InputError(None, "galleries need the prepared splits: pass --data for each split")
-        from llmrg_data.viz.gallery import build_board_galleries
+        from leaderboard.viz.gallery import build_board_galleries
 
         names = {entry.id: entry.name for entry in board.entries}
         galleries = build_board_galleries(board_dir, list(gallery_data), gallery_images, out)

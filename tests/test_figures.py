@@ -10,12 +10,12 @@ import numpy as np
 import pandas as pd
 import pytest
 
+from leaderboard.viz.drawing import PanelStyle, panel_region
+from leaderboard.viz.figures import MARGIN_IN, render_grid
+from leaderboard.viz.images import resolve_image
+from leaderboard.viz.samples import join_samples
+from leaderboard.viz.selection import select_samples
 from llmrg_data.errors import InputError
-from llmrg_data.viz.drawing import PanelStyle, panel_region
-from llmrg_data.viz.figures import MARGIN_IN, render_grid
-from llmrg_data.viz.images import resolve_image
-from llmrg_data.viz.samples import join_samples
-from llmrg_data.viz.selection import select_samples
 
 PAPER = "paper: IoU >= 0.5"
 REAL_TOKEN = "4175173f5f60d19ecfc3712e960a1103"

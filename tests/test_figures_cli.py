@@ -171,7 +171,7 @@ def test_gallery_on_real_talk2car_val_counts_with_the_official_rule(  # type: ig
 
 def test_board_galleries_for_a_leaderboard_site(runs, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
     import leaderboard
-    from llmrg_data.viz.gallery import build_board_galleries
+    from leaderboard.viz.gallery import build_board_galleries
 
     root, data, a, b = runs
     board = tmp_path / "board"

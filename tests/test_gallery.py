@@ -13,10 +13,10 @@ import pandas as pd
 import pytest
 from test_figures import PAPER, demo, demo_frame, demo_samples, is_green, is_red, near, real_frame, real_root  # noqa: F401
 
+from leaderboard.viz.gallery import render_gallery
+from leaderboard.viz.kinds import classify_row, parse_rule
+from leaderboard.viz.samples import SampleSet, join_samples
 from llmrg_data.errors import InputError
-from llmrg_data.viz.gallery import render_gallery
-from llmrg_data.viz.kinds import classify_row, parse_rule
-from llmrg_data.viz.samples import SampleSet, join_samples
 
 TARGET = [100.0, 100.0, 50.0, 100.0]
 CANDIDATES = [
@@ -76,7 +76,7 @@ def gallery_set(demo_frame: pd.DataFrame) -> SampleSet:  # noqa: F811
     frame.loc[miss[0], "raw_output"] = "I think <b>the car</b>"
     frame.loc[miss[1], "expression"] = "<script>alert(1)</script> & follow"
     frame["error_kind"] = [None] * len(frame)
-    from llmrg_data.viz.kinds import classify_errors
+    from leaderboard.viz.kinds import classify_errors
 
     frame["error_kind"] = classify_errors(frame, PAPER)
     return SampleSet(frame=frame, rule=PAPER, name="demo <method>")
@@ -118,7 +118,7 @@ def test_gallery_thumbnail_has_red_truth_and_green_prediction(real_root: Path, t
     thumb = tmp_path / "thumbs" / f"{frame.loc[0, 'sample_id']}.jpg"
     from PIL import Image
 
-    from llmrg_data.viz.drawing import panel_region
+    from leaderboard.viz.drawing import panel_region
 
     x0, y0, x1, _ = panel_region(frame.iloc[0].to_dict(), 1.0, 900 / 1600)
     with Image.open(thumb) as image:

@@ -8,8 +8,8 @@ from pathlib import Path
 import pytest
 import yaml
 
+from leaderboard.model_index import dump_yaml, export_model_index, read_pwc_rows
 from llmrg_data.errors import InputError
-from llmrg_data.export.model_index import dump_yaml, export_model_index, read_pwc_rows
 from llmrg_data.fileio import sha256_file, write_json_atomic
 
 

@@ -50,9 +50,9 @@ def export_model_index_command(
     source_url: str | None = typer.Option(None, "--source-url", help="URL of the published leaderboard page."),
 ) -> None:
     """Write the board's re-scored results as Hugging Face model-index YAML and Papers-with-Code-style JSON rows."""
+    from leaderboard.model_index import METRICS, export_model_index
     from llmrg_data.cli.common import console, warn
     from llmrg_data.errors import InputError
-    from llmrg_data.export.model_index import METRICS, export_model_index
 
     ids: dict[str, str] = {}
     for value in dataset_id or []:

@@ -73,14 +73,14 @@ def figures_command(
     tags_column: Optional[str] = typer.Option(None, "--tags-column", help="Data column with expression-type tags."),
 ) -> None:
     """Draw chosen samples (ground truth red, prediction green, the expression as caption) as N x M grids."""
+    from leaderboard.viz.drawing import PanelStyle
+    from leaderboard.viz.figures import render_grid
+    from leaderboard.viz.images import check_images_root
+    from leaderboard.viz.samples import load_samples
+    from leaderboard.viz.selection import SELECT_MODES, select_samples
     from llmrg_data.cli.common import console, warn
     from llmrg_data.errors import InputError
     from llmrg_data.fileio import sha256_file
-    from llmrg_data.viz.drawing import PanelStyle
-    from llmrg_data.viz.figures import render_grid
-    from llmrg_data.viz.images import check_images_root
-    from llmrg_data.viz.samples import load_samples
-    from llmrg_data.viz.selection import SELECT_MODES, select_samples
 
     if select not in SELECT_MODES:
         raise InputError(None, f"--select {select!r} must be one of {', '.join(SELECT_MODES)}")
@@ -163,11 +163,11 @@ def gallery_command(
     tags_column: Optional[str] = typer.Option(None, "--tags-column", help="Data column with expression-type tags."),
 ) -> None:
     """Write the error gallery: misses grouped by error kind and by expression type, with counts."""
+    from leaderboard.viz.gallery import render_gallery
+    from leaderboard.viz.images import check_images_root
+    from leaderboard.viz.kinds import ERROR_KINDS
+    from leaderboard.viz.samples import load_samples
     from llmrg_data.cli.common import console, warn
-    from llmrg_data.viz.gallery import render_gallery
-    from llmrg_data.viz.images import check_images_root
-    from llmrg_data.viz.kinds import ERROR_KINDS
-    from llmrg_data.viz.samples import load_samples
 
     check_images_root(images)
     samples = load_samples(predictions, data, rule=rule, tags_column=tags_column, name=name)

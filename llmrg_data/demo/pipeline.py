@@ -95,7 +95,7 @@ def run_demo(out: str | Path, n_frames: int = 30, seed: int = 0, on_step: StepCa
             description=f"llmrg-data run {method}",
         )
     record("leaderboard board (plain files)", board)
-    from llmrg_data.viz import build_gallery
+    from leaderboard.viz import build_gallery
 
     first = DEMO_METHODS[0][0]
     gallery = build_gallery(submissions[first], splits["val"], source, out / "site" / "gallery", home="../index.html")
