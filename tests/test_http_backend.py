@@ -200,3 +200,20 @@ def test_a_fatal_backend_error_stops_the_run_and_it_resumes(tmp_path: Path):
     assert summary.resumed_rows == 2 and summary.new_rows == 4 and summary.complete
     ids = [json.loads(line)["sample_id"] for line in out.read_text().splitlines()]
     assert ids == [f"s{i:03d}" for i in range(6)]
+
+
+def test_proxy_settings_route_requests_through_the_full_client(monkeypatch):
+    for name in ("http_proxy", "https_proxy", "all_proxy"):
+        monkeypatch.delenv(name, raising=False)
+        monkeypatch.delenv(name.upper(), raising=False)
+    with OpenAITestServer(lambda request: "ok") as server:
+        direct = _backend(server)
+        assert direct._transport is not None and direct._client is None
+        assert direct.chat([{"role": "user", "content": "hi"}]) == "ok"
+        direct.close()
+        monkeypatch.setenv("HTTPS_PROXY", "http://proxy.invalid:3128")
+        monkeypatch.setenv("NO_PROXY", "127.0.0.1,localhost")
+        proxied = _backend(server)
+        assert proxied._client is not None and proxied._transport is None
+        assert proxied.chat([{"role": "user", "content": "hi"}]) == "ok"  # NO_PROXY honoured by httpx
+        proxied.close()
