@@ -9,7 +9,7 @@ import typer
 
 def register(app: typer.Typer) -> None:
     """Add the ``demo`` command to the main app."""
-    app.command("demo")(demo_command)
+    app.command("demo", rich_help_panel="Data")(demo_command)
 
 
 def demo_command(

@@ -11,7 +11,7 @@ export_app = typer.Typer(help="Export prepared data and results to other tools' 
 
 def register(app: typer.Typer) -> None:
     """Add the ``export`` group to the main app."""
-    app.add_typer(export_app, name="export")
+    app.add_typer(export_app, name="export", rich_help_panel="Publishing")
 
 
 @export_app.command("coco")

@@ -24,8 +24,8 @@ RULE = typer.Option("paper", "--rule", help="Hit rule: paper (IoU >= 0.5) or off
 
 def register(app: typer.Typer) -> None:
     """Add the ``figures`` and ``gallery`` commands to the main app."""
-    app.command("figures")(figures_command)
-    app.command("gallery")(gallery_command)
+    app.command("figures", rich_help_panel="Publishing")(figures_command)
+    app.command("gallery", rich_help_panel="Publishing")(gallery_command)
 
 
 def _split_ids(values: Optional[list[str]]) -> list[str]:

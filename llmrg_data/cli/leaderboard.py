@@ -24,7 +24,7 @@ BOARD = typer.Option(..., "--board", help="The board folder (board.json, entries
 
 def register(app: typer.Typer) -> None:
     """Add the ``leaderboard`` group to the main app."""
-    app.add_typer(leaderboard_app, name="leaderboard")
+    app.add_typer(leaderboard_app, name="leaderboard", rich_help_panel="Publishing")
 
 
 def _models(values: Optional[list[str]]) -> dict[str, str]:

@@ -20,9 +20,9 @@ import typer
 
 def register(app: typer.Typer) -> None:
     """Add ``methods`` and ``run`` to the main app."""
-    app.command("methods")(methods_command)
-    app.command("run", no_args_is_help=True)(run_command)
-    app.command("merge", no_args_is_help=True)(merge_command)
+    app.command("methods", rich_help_panel="Methods")(methods_command)
+    app.command("run", no_args_is_help=True, rich_help_panel="Methods")(run_command)
+    app.command("merge", no_args_is_help=True, rich_help_panel="Methods")(merge_command)
 
 
 def merge_command(

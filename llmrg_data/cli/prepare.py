@@ -12,7 +12,7 @@ prepare_app = typer.Typer(help="Normalise a dataset into the shared Parquet sche
 
 def register(app: typer.Typer) -> None:
     """Add the ``prepare`` group to the main app."""
-    app.add_typer(prepare_app, name="prepare")
+    app.add_typer(prepare_app, name="prepare", rich_help_panel="Data")
 
 
 @prepare_app.command("talk2car")

@@ -10,8 +10,8 @@ import typer
 
 def register(app: typer.Typer) -> None:
     """Add the ``score`` and ``compare`` commands to the main app."""
-    app.command("score")(score_command)
-    app.command("compare")(compare_command)
+    app.command("score", rich_help_panel="Scoring")(score_command)
+    app.command("compare", rich_help_panel="Scoring")(compare_command)
 
 
 _DATA_HELP = "Prepared split: a .parquet file, or a prepare output folder with --split."
