@@ -100,6 +100,17 @@ def resolve_section(role: str, section: Mapping[str, Any], source: str = "config
     return resolved
 
 
+def _hf_module(role: str) -> Any:
+    """``methods.backends.hf``, or one line naming the missing [models] extra."""
+    try:
+        from methods.backends import hf
+    except ImportError as error:
+        raise InputError(
+            None, f"[{role}] backend 'hf' needs the [models] extra (torch, transformers): {error}"
+        ) from None
+    return hf
+
+
 def make_chat_backend(role: str, section: Mapping[str, Any], warn: Callable[[str], None] | None = None) -> Any:
     """A :class:`~methods.backends.base.ChatBackend` for a resolved section."""
     if section["backend"] == "openai":
@@ -121,13 +132,7 @@ def make_chat_backend(role: str, section: Mapping[str, Any], warn: Callable[[str
             )
         except (ValueError, BackendFatalError) as error:
             raise InputError(None, f"[{role}] {error}") from None
-    try:
-        from methods.backends.hf import load_chat_model
-    except ImportError as error:
-        raise InputError(
-            None, f"[{role}] backend 'hf' needs the [models] extra (torch, transformers): {error}"
-        ) from None
-    backend = load_chat_model(
+    backend = _hf_module(role).load_chat_model(
         section["path"],
         kind=section["kind"],
         device=section["device"],
@@ -143,13 +148,7 @@ def make_chat_backend(role: str, section: Mapping[str, Any], warn: Callable[[str
 
 def make_detector(section: Mapping[str, Any]) -> Any:
     """A :class:`~methods.backends.base.DetectorBackend` for a resolved ``[detector]`` section."""
-    try:
-        from methods.backends.hf import load_detector
-    except ImportError as error:
-        raise InputError(
-            None, f"[detector] backend 'hf' needs the [models] extra (torch, transformers): {error}"
-        ) from None
-    detector = load_detector(
+    detector = _hf_module("detector").load_detector(
         section["path"],
         device=section["device"],
         box_threshold=float(section["box_threshold"]),
