@@ -17,11 +17,12 @@ multi-label, so an expression counts in each of its tags' buckets. Every interva
 from __future__ import annotations
 
 from collections import Counter
+from concurrent.futures import Future
 from typing import Any
 
 import numpy as np
 
-from evaluators.bootstrap import bootstrap_totals, cluster_ci, rng_for
+from evaluators.bootstrap import BootstrapResult, Clusters, bootstrap_totals, rng_for
 from evaluators.compute import OFFICIAL_THRESHOLDS, SampleTable
 from evaluators.taxonomy import TAGS
 
@@ -34,29 +35,51 @@ def _mean(values: np.ndarray) -> float:
     return float(np.mean(values)) if len(values) else float("nan")
 
 
-def headline(table: SampleTable, n_boot: int, seed: int) -> dict[str, Any]:
-    """The headline metrics and their intervals."""
+def mean_iou_ci(table: SampleTable, n_boot: int, seed: int) -> BootstrapResult:
+    """The mean-IoU interval (continuous totals: up to 1,024 binned profiles, the slowest draw)."""
+    k = table.n_frames
+    frame_rows = np.bincount(table.frame_codes, minlength=k).astype(np.float64)
+    iou_sums = np.bincount(table.frame_codes, weights=table.iou, minlength=k)
+    return bootstrap_totals(frame_rows, iou_sums, n_boot, rng_for(seed, "mean_iou"), integer=False)
+
+
+def headline(
+    table: SampleTable,
+    n_boot: int,
+    seed: int,
+    clusters: Clusters | None = None,
+    mean_iou: Future[BootstrapResult] | None = None,
+) -> dict[str, Any]:
+    """The headline metrics and their intervals.
+
+    ``mean_iou``: the mean-IoU interval already being drawn on another thread (see
+    :func:`aggregate`); each interval has its own random stream, so threads change nothing.
+    """
     n = len(table)
-    counts = table.threshold_hits.sum(axis=1).astype(np.float64)  # thresholds hit per row, 0..10
+    clusters = clusters or Clusters.of(table.frame_codes, table.n_frames)
+    counts = table.thresholds_hit
     values = {
-        "acc@0.5": table.hit.astype(np.float64),
-        "acc@0.25": table.hit_025.astype(np.float64),
-        "acc@0.75": table.threshold_hits[:, 5].astype(np.float64),
+        "acc@0.5": table.hit,
+        "acc@0.25": table.hit_025,
+        "acc@0.75": counts > 5,
         "acc@[0.5:0.95]": counts,
-        "mean_iou": table.iou,
     }
-    out: dict[str, Any] = {"n": n, "hits": int(table.hit.sum())}
+    out: dict[str, Any] = {"n": n, "hits": int(np.count_nonzero(table.hit))}
+    results = {}
+    for name, value in values.items():
+        scale = 10.0 if name == "acc@[0.5:0.95]" else 1.0
+        out[name] = (float(np.sum(value, dtype=np.int64)) / n if n else float("nan")) / scale
+        results[name] = clusters.all_ci(value, n_boot, rng_for(seed, name))
+    out["mean_iou"] = _mean(table.iou)
+    results["mean_iou"] = mean_iou.result() if mean_iou is not None else mean_iou_ci(table, n_boot, seed)
     ci: dict[str, list[float | None]] = {}
     methods: dict[str, Any] = {}
     for name in METRICS:
         scale = 10.0 if name == "acc@[0.5:0.95]" else 1.0
-        out[name] = _mean(values[name]) / scale
-        result = cluster_ci(
-            table.frame_codes, values[name], table.n_frames, n_boot, seed, key=name, integer=name != "mean_iou"
-        )
-        pair = result.pair()
-        ci[name] = [None if v is None else v / scale for v in pair]
+        result = results[name]
+        ci[name] = [None if v is None else v / scale for v in result.pair()]
         methods[name] = {"method": result.method, **({"grid": result.grid} if result.grid else {})}
+    out = {key: out[key] for key in ("n", "hits", *METRICS)}
     out["ci95"] = ci
     out["bootstrap"] = {
         "n_boot": n_boot,
@@ -71,9 +94,12 @@ def headline(table: SampleTable, n_boot: int, seed: int) -> dict[str, Any]:
 def official_metrics(table: SampleTable) -> dict[str, float]:
     """Talk2Car eval.py's result dict (the table must be scored with rule="official")."""
     result: dict[str, float] = {}
+    n = len(table)
+    reached = np.bincount(table.thresholds_hit, minlength=len(OFFICIAL_THRESHOLDS) + 1)
+    at_least = np.cumsum(reached[::-1])[::-1]  # at_least[k]: rows hitting k or more thresholds
     aps = []
     for k, t in enumerate(OFFICIAL_THRESHOLDS):
-        value = float(np.mean(table.threshold_hits[:, k].astype(np.int64)))
+        value = float(at_least[k + 1] / n) if n else float("nan")  # eval.py: np.mean of 0/1 ints
         result[f"AP{int(100 * t)}"] = value  # eval.py: "AP%d" % int(100 * thresh)
         aps.append(value)
     result["AP50..95"] = float(np.mean(aps))
@@ -92,53 +118,49 @@ def _entry(n: int, hits: int, iou_sum: float, ci: Any) -> dict[str, Any]:
     }
 
 
-def _bucket(table: SampleTable, rows: np.ndarray, n_boot: int, seed: int, key: str) -> dict[str, Any]:
-    """One bucket given its row indices."""
-    frames = table.frame_codes[rows]
-    hits = table.hit[rows]
-    weights = np.bincount(frames, minlength=table.n_frames)
-    sums = np.bincount(frames, weights=hits, minlength=table.n_frames)
-    ci = bootstrap_totals(weights, sums, n_boot, rng_for(seed, key), integer=True)
-    return _entry(len(rows), int(hits.sum()), float(table.iou[rows].sum()), ci)
-
-
-def _categorical(table: SampleTable, dimension: str, n_boot: int, seed: int) -> dict[str, Any]:
+def _categorical(
+    table: SampleTable,
+    clusters: Clusters,
+    hits: tuple[np.ndarray, np.ndarray],
+    dimension: str,
+    n_boot: int,
+    seed: int,
+) -> dict[str, Any]:
     codes, labels = table.dimension(dimension)
-    k = table.n_frames
-    counts = np.bincount(codes, minlength=len(labels))
-    hit_counts = np.bincount(codes, weights=table.hit, minlength=len(labels))
     iou_sums = np.bincount(codes, weights=table.iou, minlength=len(labels))
-    # per (bucket, frame) totals in one pass: row b of the matrices is bucket b's cluster totals
-    key = codes * k + table.frame_codes
-    weights = np.bincount(key, minlength=len(labels) * k).reshape(len(labels), k)
-    sums = np.bincount(key, weights=table.hit, minlength=len(labels) * k).reshape(len(labels), k)
-    out: dict[str, Any] = {}
-    for code, label in enumerate(labels):
-        if counts[code]:
-            rng = rng_for(seed, f"{dimension}/{label}")
-            ci = bootstrap_totals(weights[code], sums[code], n_boot, rng, integer=True)
-            out[label] = _entry(int(counts[code]), int(hit_counts[code]), float(iou_sums[code]), ci)
-    return out
+    present = np.flatnonzero(np.bincount(codes, minlength=len(labels)))
+    groups = {labels[c]: ([int(c)], rng_for(seed, f"{dimension}/{labels[c]}")) for c in present}
+    cis = clusters.bucket_cis(codes, len(labels), hits, n_boot, groups)
+    return {label: _entry(n, n_hit, float(iou_sums[labels.index(label)]), ci) for label, (n, n_hit, ci) in cis.items()}
 
 
-def _tag_breakdown(table: SampleTable, n_boot: int, seed: int) -> dict[str, Any]:
+def _tag_breakdown(
+    table: SampleTable, clusters: Clusters, hits: tuple[np.ndarray, np.ndarray], n_boot: int, seed: int
+) -> dict[str, Any]:
+    """Expression types (multi-label): each tag's rows are those whose tag set carries it."""
     present = {tag for tags in table.tag_sets for tag in tags}
     if any(not tags for tags in table.tag_sets):
         present.add("(none)")
     order = [t for t in TAGS if t in present] + sorted(t for t in present if t not in TAGS)
+    set_iou = np.bincount(table.tag_codes, weights=table.iou, minlength=len(table.tag_sets))
+    set_single, set_multi = clusters.split(table.tag_codes)
     out: dict[str, Any] = {}
     for tag in order:
-        rows = np.flatnonzero(table.tag_mask(tag))
-        if len(rows):
-            out[tag] = _bucket(table, rows, n_boot, seed, f"expression_type/{tag}")
+        carries = np.array([(tag in tags) or (tag == "(none)" and not tags) for tags in table.tag_sets])
+        rng = rng_for(seed, f"expression_type/{tag}")
+        n, n_hit, ci = clusters.subset_ci(carries[set_single], carries[set_multi], hits, n_boot, rng)
+        if n:
+            out[tag] = _entry(n, n_hit, float(set_iou[carries].sum()), ci)
     return out
 
 
-def breakdowns(table: SampleTable, n_boot: int, seed: int) -> dict[str, Any]:
+def breakdowns(table: SampleTable, n_boot: int, seed: int, clusters: Clusters | None = None) -> dict[str, Any]:
     """Every breakdown dimension -> bucket -> counts, accuracy, interval."""
-    out = {"expression_type": _tag_breakdown(table, n_boot, seed)}
+    clusters = clusters or Clusters.of(table.frame_codes, table.n_frames)
+    hits = clusters.split(table.hit)
+    out = {"expression_type": _tag_breakdown(table, clusters, hits, n_boot, seed)}
     for dimension in DIMENSIONS[1:]:
-        out[dimension] = _categorical(table, dimension, n_boot, seed)
+        out[dimension] = _categorical(table, clusters, hits, dimension, n_boot, seed)
     return out
 
 
@@ -161,9 +183,15 @@ def failures(table: SampleTable) -> dict[str, Any]:
 
 def aggregate(table: SampleTable, n_boot: int = 1000, seed: int = 0) -> dict[str, Any]:
     """Metrics, intervals, breakdowns and failure counts of a scored per-sample table."""
-    out = headline(table, n_boot, seed)
+    from concurrent.futures import ThreadPoolExecutor
+
+    clusters = Clusters.of(table.frame_codes, table.n_frames)
+    with ThreadPoolExecutor(max_workers=1) as pool:  # numpy's multinomial draws release the GIL
+        mean_iou = pool.submit(mean_iou_ci, table, n_boot, seed)
+        parts = breakdowns(table, n_boot, seed, clusters)
+        out = headline(table, n_boot, seed, clusters, mean_iou)
     if table.rule == "official":
         out["official"] = official_metrics(table)
-    out["breakdowns"] = breakdowns(table, n_boot, seed)
+    out["breakdowns"] = parts
     out["failures"] = failures(table)
     return out

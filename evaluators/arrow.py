@@ -6,6 +6,7 @@ its arrays from buffers instead, so ``llmrg-data score`` never imports pandas; o
 ``Report.per_sample`` (a DataFrame) does.
 
     bool_array(mask)                      # numpy bool -> pa.BooleanArray
+    float_view(array)                     # float64 arrow without nulls -> read-only numpy, no copy
     float_array(values, valid=None)       # numpy float -> pa.DoubleArray (nulls where ~valid)
     int_array(values, valid=None)         # numpy int -> pa.Int64Array
     string_array(["a", None, "b"])        # Python strings -> pa.StringArray
@@ -164,6 +165,14 @@ def numbers(array: pa.Array | pa.ChunkedArray, fill: float = np.nan) -> np.ndarr
     return values
 
 
+def float_view(array: pa.Array | pa.ChunkedArray) -> np.ndarray:
+    """A float64 arrow array without nulls as a read-only numpy view (no copy); else :func:`numbers`."""
+    array = _one(array)
+    if array.type == pa.float64() and array.null_count == 0:
+        return np.frombuffer(array.buffers()[1], dtype=np.float64, count=array.offset + len(array))[array.offset :]
+    return numbers(array)
+
+
 def integers(array: pa.Array | pa.ChunkedArray, fill: int = -1) -> np.ndarray:
     """An integer arrow array as int64 numpy, ``fill`` where null (buffers, no pandas)."""
     array = _one(array)
@@ -188,3 +197,95 @@ def read_parquet(path: str | Path, columns: Sequence[str] | None = None) -> pa.T
 
     with pq.ParquetFile(path) as handle:
         return handle.read(columns=list(columns) if columns is not None else None)
+
+
+# --------------------------------------------------------------------------------------------
+# fixed-width string ids (Talk2Car command tokens, nuScenes tokens: 32 hex characters)
+
+_MIX = np.uint64(0x9E3779B97F4A7C15)
+
+
+def fixed_width_words(array: pa.Array | pa.ChunkedArray) -> np.ndarray | None:
+    """The bytes of a null-free string array whose values all have one byte length, as an
+    ``(n, words)`` uint64 array (zero-padded to 8 bytes); None for any other array."""
+    array = _one(array)
+    n = len(array)
+    if n == 0 or array.null_count or not (pa.types.is_string(array.type) or pa.types.is_large_string(array.type)):
+        return None
+    kind = np.int32 if pa.types.is_string(array.type) else np.int64
+    offsets = np.frombuffer(array.buffers()[1], dtype=kind, count=array.offset + n + 1)[array.offset :]
+    width = int(offsets[1] - offsets[0])
+    if width == 0 or int(offsets[-1] - offsets[0]) != n * width or not np.all(np.diff(offsets) == width):
+        return None
+    start = int(offsets[0])
+    raw = np.frombuffer(array.buffers()[2], dtype=np.uint8, count=start + n * width)[start:].reshape(n, width)
+    padded = -(-width // 8) * 8
+    if padded != width or start % 8:
+        out = np.zeros((n, padded), dtype=np.uint8)
+        out[:, :width] = raw
+        raw = out
+    return raw.view(np.uint64)
+
+
+def hash_words(words: np.ndarray, chunk: int = 1 << 14) -> np.ndarray:
+    """A 64-bit hash per row of :func:`fixed_width_words` (equal rows, equal hashes).
+
+    ``sum_j (word_j + 1) * odd_j`` modulo 2**64 with one final mix, computed in blocks of rows
+    that stay in cache.
+    """
+    n, width = words.shape
+    hashed = np.empty(n, dtype=np.uint64)
+    odd = [np.uint64((0x9E3779B97F4A7C15 + 2 * 0x632BE59BD9B4E019 * j) % 2**64 | 1) for j in range(width)]
+    scratch = np.empty(min(chunk, n), dtype=np.uint64)
+    shift = np.uint64(31)
+    for start in range(0, n, chunk):
+        block = words[start : start + chunk]
+        out = hashed[start : start + len(block)]
+        tmp = scratch[: len(block)]
+        np.multiply(block[:, 0], odd[0], out=out)
+        for j in range(1, width):
+            np.multiply(block[:, j], odd[j], out=tmp)
+            out += tmp
+        np.right_shift(out, shift, out=tmp)
+        out ^= tmp
+        out *= _MIX
+    return hashed
+
+
+def all_distinct(array: pa.Array | pa.ChunkedArray) -> bool:
+    """True when a null-free string array holds no value twice.
+
+    Fixed-width ids are hashed with numpy and the hashes sorted (about 6x faster than
+    arrow's hash table); only when two hashes are equal does arrow decide exactly.
+    """
+    import pyarrow.compute as pc
+
+    array = _one(array)
+    words = fixed_width_words(array)
+    if words is not None:
+        hashed = np.sort(hash_words(words))
+        if not np.any(hashed[1:] == hashed[:-1]):
+            return True  # distinct hashes: distinct values
+    return len(pc.unique(array)) == len(array)
+
+
+def cluster_codes(array: pa.Array | pa.ChunkedArray) -> tuple[np.ndarray, int]:
+    """(code per row, number of distinct values) of a null-free string array, codes numbered by
+    first appearance: what ``pc.dictionary_encode`` gives.
+
+    When the rows of each value are contiguous (a prepared split lists a frame's expressions
+    together) the codes are the runs: one comparison of neighbours, and a check that no value
+    starts two runs.
+    """
+    import pyarrow.compute as pc
+
+    array = _one(array)
+    n = len(array)
+    if n > 1 and not array.null_count:
+        same = bools(pc.equal(array.slice(1), array.slice(0, n - 1)))
+        starts = np.concatenate([[True], ~same])
+        heads = np.flatnonzero(starts)
+        if all_distinct(array if len(heads) == n else array.take(int_array(heads))):
+            return np.cumsum(starts, dtype=np.int64) - 1, len(heads)
+    encoded = pc.dictionary_encode(array)
+    return integers(encoded.indices), len(encoded.dictionary)

@@ -164,16 +164,16 @@ def group_codes(values: pa.Array | pa.ChunkedArray) -> np.ndarray:
     """Category groups as int codes into :data:`GROUPS`, one lookup per distinct value."""
     import pyarrow.compute as pc
 
-    from evaluators.arrow import numbers
+    from evaluators.arrow import integers
 
     if isinstance(values, pa.ChunkedArray):
         values = values.combine_chunks()
     if len(values) == 0:
-        return np.zeros(0, dtype=np.int64)
+        return np.zeros(0, dtype=np.int8)
     encoded = values if pa.types.is_dictionary(values.type) else pc.dictionary_encode(values)
     names = encoded.dictionary.to_pylist()
-    lookup = np.array([GROUPS.index(category_group(n)) for n in names] + [GROUPS.index("unknown")], dtype=np.int64)
-    return lookup[numbers(encoded.indices, fill=float(len(names))).astype(np.int64)]
+    lookup = np.array([GROUPS.index(category_group(n)) for n in names] + [GROUPS.index("unknown")], dtype=np.int8)
+    return lookup[integers(encoded.indices, fill=len(names))]
 
 
 def group_array(values: pa.Array | pa.ChunkedArray) -> np.ndarray:

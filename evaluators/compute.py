@@ -82,6 +82,7 @@ class Matched:
     missing: int
     extra: int
     warnings: list[str] = field(default_factory=list)
+    identity: bool = False  # prediction i is data row i, for every row (no gather needed)
 
 
 def _examples(values: list[str], total: int) -> str:
@@ -89,12 +90,34 @@ def _examples(values: list[str], total: int) -> str:
     return f"{shown}, ..." if total > 3 else shown
 
 
+def _same_ids(a: pa.Array, b: pa.Array) -> bool:
+    """True when two id arrays are equal element by element (same length, same order)."""
+    import pyarrow.compute as pc
+
+    if len(a) != len(b) or a.null_count or b.null_count:
+        return False
+    if a.type != b.type:
+        b = b.cast(a.type)
+    return bool(pc.all(pc.equal(a, b)).as_py() is not False)
+
+
 def match_predictions(preds: Predictions, gt: GroundTruth, missing_as_wrong: bool = False) -> Matched:
-    """Join predictions to data rows by sample_id; raise InputError when ids are missing (by default)."""
+    """Join predictions to data rows by sample_id; raise InputError when ids are missing (by default).
+
+    When the predictions list exactly the data's ids in the data's order (what the method
+    runner writes) the join is one comparison; otherwise it is a hash join. Predictions loaded
+    with ``check_unique=False`` get their duplicate check here.
+    """
     import pyarrow.compute as pc
 
     from evaluators.arrow import bool_array, integers
+    from evaluators.predictions import ensure_unique_ids
 
+    n = len(gt)
+    if _same_ids(gt.sample_ids, preds.sample_ids):  # data ids are unique, so these are too
+        return Matched(pred_index=np.arange(n, dtype=np.int64), missing=0, extra=0, identity=True)
+    if not preds.unique_checked:
+        ensure_unique_ids(preds)
     index = pc.index_in(gt.sample_ids, value_set=preds.sample_ids)
     pred_index = integers(index, fill=-1)
     present = pred_index >= 0
@@ -109,11 +132,11 @@ def match_predictions(preds: Predictions, gt: GroundTruth, missing_as_wrong: boo
         hint = _split_hint(preds, gt, int(in_data.sum()))
         raise InputError(
             preds.path,
-            f"{missing:,} of the {len(gt):,} sample ids in {where} have no prediction "
+            f"{missing:,} of the {n:,} sample ids in {where} have no prediction "
             f"(e.g. {_examples(ids, missing)}){hint}; pass --missing-as-wrong to score them as misses",
         )
     if missing:
-        warnings.append(f"{missing:,} of {len(gt):,} sample ids in {where} have no prediction: scored as misses")
+        warnings.append(f"{missing:,} of {n:,} sample ids in {where} have no prediction: scored as misses")
     if extra:
         ids = preds.sample_ids.filter(bool_array(~in_data)).slice(0, 3).to_pylist()
         warnings.append(
@@ -164,7 +187,7 @@ class SampleTable:
     n_frames: int
     iou: np.ndarray
     hit: np.ndarray
-    threshold_hits: np.ndarray  # (n, 10): hit at each of THRESHOLDS (official: OFFICIAL_THRESHOLDS)
+    thresholds_hit: np.ndarray  # int8 per row: how many of THRESHOLDS (official: OFFICIAL_THRESHOLDS) it hits
     hit_025: np.ndarray
     has_prediction: np.ndarray
     has_box: np.ndarray
@@ -190,6 +213,11 @@ class SampleTable:
 
     def __len__(self) -> int:
         return len(self.iou)
+
+    @property
+    def threshold_hits(self) -> np.ndarray:
+        """(n, 10) bool: hit at each threshold (thresholds rise, so hit k means thresholds_hit > k)."""
+        return self.thresholds_hit[:, None] > np.arange(len(THRESHOLDS))[None, :]
 
     def dimension(self, name: str) -> tuple[np.ndarray, tuple[str, ...]]:
         """(codes, labels) of a bucket dimension: category, distance, size, length, same_category_candidates."""
@@ -282,29 +310,33 @@ def _take_field(array: pa.Array, index: np.ndarray) -> pa.Array:
 
 def distance_buckets(distance: np.ndarray) -> np.ndarray:
     """Codes into ``DISTANCE_BUCKETS``: ``<15m`` / ``15-30m`` / ``>=30m`` / ``unknown``."""
-    codes = np.full(len(distance), 3, dtype=np.int64)
-    known = ~np.isnan(distance)
-    codes[known] = np.digitize(distance[known], [15.0, 30.0])
+    codes = (distance >= 15.0).astype(np.int8)
+    codes += distance >= 30.0
+    codes[np.isnan(distance)] = 3
     return codes
 
 
 def size_buckets(area: np.ndarray) -> np.ndarray:
     """Codes into ``SIZE_BUCKETS`` (COCO): ``small`` < 32², ``medium`` < 96², else ``large``."""
-    return np.digitize(area, [32.0**2, 96.0**2]).astype(np.int64)
+    codes = (area >= 32.0**2).astype(np.int8)
+    codes += area >= 96.0**2
+    return codes
 
 
 def length_buckets(words: np.ndarray) -> np.ndarray:
     """Codes into ``LENGTH_BUCKETS``: ``1-5``, ``6-10``, ``11-15``, ``16-20``, ``21+`` words."""
-    return np.digitize(words, [5.5, 10.5, 15.5, 20.5]).astype(np.int64)
+    return np.digitize(words, [5.5, 10.5, 15.5, 20.5]).astype(np.int8)
 
 
 def same_category_buckets(counts: np.ndarray) -> np.ndarray:
     """Codes into ``SAME_CATEGORY_BUCKETS``: ``0``, ``1``, ``2``, ``3-4``, ``5+``, ``unknown`` (-1)."""
-    return np.where(counts < 0, 5, np.digitize(counts, [0.5, 1.5, 2.5, 4.5])).astype(np.int64)
+    codes = np.digitize(counts, [0.5, 1.5, 2.5, 4.5]).astype(np.int8)
+    codes[counts < 0] = 5
+    return codes
 
 
-def expression_features(gt: GroundTruth) -> tuple[np.ndarray, list[tuple[str, ...]], np.ndarray]:
-    """Per row: a tag-set code, the distinct tag sets, and the word count.
+def expression_features(gt: GroundTruth) -> tuple[np.ndarray, list[tuple[str, ...]], np.ndarray, np.ndarray]:
+    """Per row: a tag-set code, the distinct tag sets, the word count and its length-bucket code.
 
     Tags come from the data's tags column when asked, else from the taxonomy; both the
     taxonomy and the word count run once per distinct expression text.
@@ -318,17 +350,27 @@ def expression_features(gt: GroundTruth) -> tuple[np.ndarray, list[tuple[str, ..
     encoded = expressions if pa.types.is_dictionary(expressions.type) else pc.dictionary_encode(expressions)
     texts = encoded.dictionary.to_pylist()
     indices = integers(encoded.indices, fill=0)
-    words = np.array([len(t.split()) for t in texts] or [0], dtype=np.int64)[indices]
+    text_words = np.array([len(t.split()) for t in texts] or [0], dtype=np.int32)
+    words = text_words[indices]
+    lengths = length_buckets(text_words)[indices]
     if gt.tags is not None:
         sets: dict[tuple[str, ...], int] = {}
         codes = np.array([sets.setdefault(tuple(t), len(sets)) for t in gt.tags], dtype=np.int64)
-        return codes, list(sets), words
+        return codes, list(sets), words, lengths
     distinct: dict[tuple[str, ...], int] = {}
     text_codes = np.array(
-        [distinct.setdefault(tuple(expression_tags(t)), len(distinct)) for t in texts], dtype=np.int64
+        [distinct.setdefault(tuple(expression_tags(t)), len(distinct)) for t in texts], dtype=np.int32
     )
-    codes = text_codes[indices] if len(text_codes) else np.zeros(len(indices), dtype=np.int64)
-    return codes, list(distinct), words
+    codes = text_codes[indices] if len(text_codes) else np.zeros(len(indices), dtype=np.int32)
+    return codes, list(distinct), words, lengths
+
+
+def _count_thresholds(iou: np.ndarray, thresholds: tuple[float, ...], rule: str) -> np.ndarray:
+    """int8 per row: how many of the rising ``thresholds`` the IoU reaches under ``rule``."""
+    count = np.zeros(len(iou), dtype=np.int8)
+    for t in thresholds:
+        count += hits_at(iou, t, rule)
+    return count
 
 
 def per_sample(preds: Predictions, gt: GroundTruth, matched: Matched, rule: str = "paper") -> SampleTable:
@@ -340,45 +382,53 @@ def per_sample(preds: Predictions, gt: GroundTruth, matched: Matched, rule: str 
         raise InputError(None, f"unknown rule {rule!r} (expected paper or official)")
     n = len(gt)
     index = matched.pred_index
-    has_prediction = index >= 0
-    safe = np.where(has_prediction, index, 0)
-    has_box = has_prediction & preds.has_box[safe]
-    pred_box = np.where(has_box[:, None], preds.boxes[safe], np.nan)
+    if matched.identity:
+        has_prediction = np.ones(n, dtype=bool)
+        has_box = preds.has_box
+        pred_box = preds.boxes  # NaN rows where the box is null
+    else:
+        has_prediction = index >= 0
+        safe = np.where(has_prediction, index, 0)
+        has_box = has_prediction & preds.has_box[safe]
+        pred_box = np.where(has_box[:, None], preds.boxes[safe], np.nan)
+    every_box = bool(has_box.all())
     target = np.trunc(gt.boxes) if rule == "official" else gt.boxes
-    scored = pred_box.copy()
-    scored[~has_box] = (-2.0, -2.0, 1.0, 1.0)  # any finite box; its IoU is set to 0 below
-    iou = iou_official(scored, target)
-    iou[~has_box] = 0.0
+    if every_box:
+        iou = iou_official(pred_box, target)
+    else:
+        scored = pred_box.copy()
+        scored[~has_box] = (-2.0, -2.0, 1.0, 1.0)  # any finite box; its IoU is set to 0 below
+        iou = iou_official(scored, target)
+        iou[~has_box] = 0.0
     thresholds = OFFICIAL_THRESHOLDS if rule == "official" else THRESHOLDS
-    threshold_hits = np.empty((n, len(thresholds)), dtype=bool)
-    for k, t in enumerate(thresholds):
-        threshold_hits[:, k] = hits_at(iou, t, rule)
-    hit = threshold_hits[:, 0]
-    hit_025 = hits_at(iou, 0.25, rule)
+    thresholds_hit = _count_thresholds(iou, thresholds, rule)
     outside = np.zeros(n, dtype=bool)
     fully = np.zeros(n, dtype=bool)
     if has_box.any():
-        boxes = pred_box[has_box]
-        w, h = gt.width[has_box], gt.height[has_box]
-        outside[has_box] = outside_image_xywh(boxes, w, h)
-        fully[has_box] = (
-            (boxes[:, 0] >= w)
-            | (boxes[:, 1] >= h)
-            | (boxes[:, 0] + boxes[:, 2] <= 0)
-            | (boxes[:, 1] + boxes[:, 3] <= 0)
-        )
+        boxes = pred_box if every_box else pred_box[has_box]
+        w, h = (gt.width, gt.height) if every_box else (gt.width[has_box], gt.height[has_box])
+        x0, y0 = boxes[:, 0], boxes[:, 1]
+        far = (x0 >= w) | (y0 >= h) | (x0 + boxes[:, 2] <= 0) | (y0 + boxes[:, 3] <= 0)
+        if every_box:
+            outside, fully = outside_image_xywh(boxes, w, h), far
+        else:
+            outside[has_box] = outside_image_xywh(boxes, w, h)
+            fully[has_box] = far
     area = gt.boxes[:, 2] * gt.boxes[:, 3]
-    fields = {name: _take_field(array, index) for name, array in preds.fields.items()}
-    tag_codes, tag_sets, words = expression_features(gt)
+    if matched.identity:
+        fields = dict(preds.fields)
+    else:
+        fields = {name: _take_field(array, index) for name, array in preds.fields.items()}
+    tag_codes, tag_sets, words, length_code = expression_features(gt)
     return SampleTable(
         rule=rule,
         sample_id=gt.sample_ids,
         frame_codes=gt.frame_codes,
         n_frames=gt.n_frames,
         iou=iou,
-        hit=hit,
-        threshold_hits=threshold_hits,
-        hit_025=hit_025,
+        hit=thresholds_hit > 0,
+        thresholds_hit=thresholds_hit,
+        hit_025=hits_at(iou, 0.25, rule),
         has_prediction=has_prediction,
         has_box=has_box,
         pred_box=pred_box,
@@ -393,7 +443,7 @@ def per_sample(preds: Predictions, gt: GroundTruth, matched: Matched, rule: str 
         area=area,
         size_code=size_buckets(area),
         n_words=words,
-        length_code=length_buckets(words),
+        length_code=length_code,
         same_category=gt.same_category,
         same_category_code=same_category_buckets(gt.same_category),
         frame_id=gt.frame_ids,

@@ -38,10 +38,9 @@ USED_COLUMNS = (
     "target_category",
     "target_id",
     "target_box_3d",
-    "camera_extrinsic",
-    "ego_pose",
     "candidates",
 )
+POSE_COLUMNS = ("camera_extrinsic", "ego_pose")  # read only when a 3D box is not in the camera frame
 
 
 @dataclass
@@ -93,24 +92,35 @@ def _sibling_splits(path: Path) -> dict[str, Path]:
 
 
 def _list_column_to_boxes(column: pa.ChunkedArray | pa.Array, path: Path, ids: pa.Array, name: str) -> np.ndarray:
-    """A list<float64> column of 4-boxes as (n, 4), NaN rows where null; InputError on a malformed box."""
+    """A list<float64> column of 4-boxes as (n, 4), NaN rows where null; InputError on a malformed box.
+
+    Without nulls the result is a read-only view of the arrow buffer (no copy).
+    """
     import pyarrow.compute as pc
 
-    from evaluators.arrow import numbers, valid_mask
+    from evaluators.arrow import float_view, numbers, valid_mask
 
     array = column.combine_chunks() if isinstance(column, pa.ChunkedArray) else column
     n = len(array)
     valid = valid_mask(array)
-    lengths = numbers(pc.list_value_length(array), fill=4.0)
-    bad = valid & (lengths != 4)
+    lengths = pc.list_value_length(array)
+    low_high = pc.min_max(lengths).as_py()
+    if array.null_count or low_high["min"] != 4 or low_high["max"] != 4:
+        bad = valid & (numbers(lengths, fill=4.0) != 4)
+    else:
+        bad = np.zeros(0, dtype=bool)
     if bad.any():
         i = int(np.flatnonzero(bad)[0])
         raise InputError(path, f"{name} must have 4 numbers", f"row {i} (sample_id {ids[i].as_py()})")
-    values = np.full((n, 4), np.nan)
-    flat = pc.list_flatten(array)
-    values[valid] = numbers(flat).reshape(-1, 4)
-    broken = valid & ~np.isfinite(values).all(axis=1)
-    if broken.any():
+    flat = float_view(pc.list_flatten(array)).reshape(-1, 4)
+    if array.null_count:
+        values = np.full((n, 4), np.nan)
+        values[valid] = flat
+    else:
+        values = flat
+    finite = bool(np.isfinite(flat.min()) and np.isfinite(flat.max())) if len(flat) else True
+    if not finite:
+        broken = valid & ~np.isfinite(values).all(axis=1)
         i = int(np.flatnonzero(broken)[0])
         raise InputError(path, f"{name} must be 4 finite numbers", f"row {i} (sample_id {ids[i].as_py()})")
     return values
@@ -146,11 +156,15 @@ def _to_camera(center: list[float], frame: str, extrinsic: Any, ego_pose: Any) -
     return None
 
 
-def target_distance(table: pa.Table) -> np.ndarray:
-    """‖target centre‖ in the camera frame per row (NaN where the 3D box or the poses are unknown)."""
+def target_distance(table: pa.Table, read_poses: Any = None) -> np.ndarray:
+    """‖target centre‖ in the camera frame per row (NaN where the 3D box or the poses are unknown).
+
+    ``read_poses``: a function returning the ``camera_extrinsic`` and ``ego_pose`` columns
+    (row-aligned with ``table``) when ``table`` lacks them and a box is not in the camera frame.
+    """
     import pyarrow.compute as pc
 
-    from evaluators.arrow import numbers, valid_mask
+    from evaluators.arrow import float_view, integers, numbers, valid_mask
 
     n = table.num_rows
     out = np.full(n, np.nan)
@@ -161,17 +175,24 @@ def target_distance(table: pa.Table) -> np.ndarray:
         return out
     centers = pc.struct_field(box3d, "center")
     lengths = numbers(pc.list_value_length(centers), fill=0.0)
-    has = valid_mask(box3d) & valid_mask(centers) & (lengths == 3)
-    encoded = pc.dictionary_encode(pc.struct_field(box3d, "frame"))
+    has = (lengths == 3) if box3d.null_count == 0 and centers.null_count == 0 else valid_mask(box3d) & valid_mask(centers) & (lengths == 3)
+    frame_names = pc.struct_field(box3d, "frame")  # read dictionary-encoded by read_prepared
+    encoded = frame_names if pa.types.is_dictionary(frame_names.type) else pc.dictionary_encode(frame_names)
     names = encoded.dictionary.to_pylist()
-    codes = numbers(encoded.indices, fill=-1.0).astype(np.int64) if len(names) else np.full(n, -1, dtype=np.int64)
+    codes = integers(encoded.indices, fill=-1) if len(names) else np.full(n, -1, dtype=np.int64)
     camera_codes = [i for i, name in enumerate(names) if name == "camera"] + [-1]  # a null frame is the camera
     camera = has & np.isin(codes, camera_codes)
     if camera.any():
         valid_centers = valid_mask(centers)
         if np.all(lengths[valid_centers] == 3):
+            flat = float_view(pc.list_flatten(centers)).reshape(-1, 3)
+            if camera.all():  # every row: no gather, and x² + y² + z² summed as .sum(axis=1) does
+                norm = flat[:, 0] * flat[:, 0]
+                norm += flat[:, 1] * flat[:, 1]
+                norm += flat[:, 2] * flat[:, 2]
+                return np.sqrt(norm, out=norm)
             xyz = np.full((n, 3), np.nan)
-            xyz[valid_centers] = numbers(pc.list_flatten(centers)).reshape(-1, 3)
+            xyz[valid_centers] = flat
             out[camera] = np.sqrt((xyz[camera] ** 2).sum(axis=1))
         else:  # some centres are not 3 numbers: compute the good ones one by one
             center_list = centers.to_pylist()
@@ -180,6 +201,10 @@ def target_distance(table: pa.Table) -> np.ndarray:
                 out[i] = float(np.sqrt((values**2).sum()))
     others = np.flatnonzero(has & ~camera)
     if len(others):
+        if read_poses is not None and not any(c in table.column_names for c in POSE_COLUMNS):
+            poses = read_poses()
+            for name in poses.column_names:
+                table = table.append_column(name, poses.column(name))
         ext = table.column("camera_extrinsic").to_pylist() if "camera_extrinsic" in table.column_names else None
         ego = table.column("ego_pose").to_pylist() if "ego_pose" in table.column_names else None
         center_list = centers.to_pylist()
@@ -234,6 +259,16 @@ def _column_tags(table: pa.Table, name: str, path: Path) -> list[list[str]]:
 
 
 DICTIONARY_COLUMNS = ("dataset", "split", "expression", "target_category")
+NESTED_DICTIONARY_COLUMNS = ("target_box_3d.frame",)
+
+
+def _plain_type(kind: pa.DataType) -> pa.DataType:
+    """``kind`` with every dictionary type (from ``read_dictionary``) replaced by its value type."""
+    if pa.types.is_dictionary(kind):
+        return kind.value_type
+    if pa.types.is_struct(kind):
+        return pa.struct([field.with_type(_plain_type(field.type)) for field in kind])
+    return kind
 
 
 def read_prepared(path: Path, columns: tuple[str, ...] | None = None) -> tuple[pa.Table, dict[str, Any]]:
@@ -253,7 +288,7 @@ def read_prepared(path: Path, columns: tuple[str, ...] | None = None) -> tuple[p
         raise InputError(path, "is a directory, expected a .parquet file")
     try:
         meta = read_metadata(path)
-        handle = pq.ParquetFile(path, read_dictionary=list(DICTIONARY_COLUMNS))
+        handle = pq.ParquetFile(path, read_dictionary=[*DICTIONARY_COLUMNS, *NESTED_DICTIONARY_COLUMNS])
     except (pa.ArrowException, OSError) as error:
         raise InputError(path, f"not a readable Parquet file ({error})") from None
     except ValueError:
@@ -266,8 +301,7 @@ def read_prepared(path: Path, columns: tuple[str, ...] | None = None) -> tuple[p
     schema = handle.schema_arrow
     wanted = [c for c in (columns or schema.names) if c in schema.names]
     for name in wanted:
-        stored = schema.field(name).type
-        stored = stored.value_type if pa.types.is_dictionary(stored) else stored  # read_dictionary columns
+        stored = _plain_type(schema.field(name).type)  # read_dictionary columns as stored
         if name in SCHEMA.names and not stored.equals(SCHEMA.field(name).type):
             raise InputError(path, f"column {name!r} has type {stored}, expected {SCHEMA.field(name).type}")
     leaves = [handle.schema.column(i).path for i in range(len(handle.schema))]
@@ -288,6 +322,26 @@ def read_prepared(path: Path, columns: tuple[str, ...] | None = None) -> tuple[p
     return table, meta
 
 
+def warm_expression_tags(path: Path) -> None:
+    """Tag the distinct expressions of a prepared split, filling the taxonomy's cache.
+
+    The scorer runs this on a thread beside the reading; any problem with the file is left to
+    :func:`load_ground_truth` to report.
+    """
+    import pyarrow.parquet as pq
+
+    from evaluators.taxonomy import expression_tags
+
+    try:
+        with pq.ParquetFile(path, read_dictionary=["expression"]) as handle:
+            column = handle.read(columns=["expression"]).column("expression").combine_chunks()
+    except (pa.ArrowException, OSError, KeyError, ValueError):
+        return
+    texts = column.dictionary if pa.types.is_dictionary(column.type) else column
+    for text in texts.to_pylist():
+        expression_tags(text)
+
+
 def load_ground_truth(
     data: str | Path,
     split: str | None = None,
@@ -301,7 +355,7 @@ def load_ground_truth(
     """
     import pyarrow.compute as pc
 
-    from evaluators.arrow import bool_array, integers, numbers
+    from evaluators.arrow import all_distinct, bool_array, cluster_codes, numbers
     from evaluators.categories import group_codes
     from llmrg_data.fileio import sha256_file
 
@@ -320,17 +374,17 @@ def load_ground_truth(
     ids_all = table.column("sample_id").combine_chunks()
     if ids_all.null_count:
         raise InputError(path, "column 'sample_id' has nulls")
-    if len(pc.unique(ids_all)) != n_all:
+    if not all_distinct(ids_all):
         counts = pc.value_counts(ids_all)
         dup = [v["values"] for v in counts.to_pylist() if v["counts"] > 1][0]
         raise InputError(path, f"duplicate sample_id {dup!r}")
     if table.column("frame_id").null_count:
         raise InputError(path, "column 'frame_id' has nulls")
     boxes_all = _list_column_to_boxes(table.column("target_box"), path, ids_all, "target_box")
-    has_target = ~np.isnan(boxes_all[:, 0])
-    dropped = int((~has_target).sum())
+    has_target = ~np.isnan(boxes_all[:, 0]) if table.column("target_box").null_count else None
+    dropped = 0 if has_target is None else int((~has_target).sum())
     warnings: list[str] = []
-    if not has_target.any():
+    if dropped == n_all:
         raise InputError(
             path, f"has no target boxes in any of its {n_all:,} rows (a hidden test split?): nothing to score"
         )
@@ -340,19 +394,21 @@ def load_ground_truth(
         boxes_all = boxes_all[has_target]
     n = table.num_rows
     ids = table.column("sample_id").combine_chunks()
-    sizes = boxes_all[:, 2:]
-    bad = ~((sizes > 0).all(axis=1))
-    if bad.any():
-        i = int(np.flatnonzero(bad)[0])
+
+    def read_poses() -> pa.Table:
+        poses, _ = read_prepared(path, columns=POSE_COLUMNS)
+        return poses.filter(bool_array(has_target)) if has_target is not None else poses
+
+    if not (boxes_all[:, 2].min() > 0 and boxes_all[:, 3].min() > 0):
+        i = int(np.flatnonzero(~((boxes_all[:, 2:] > 0).all(axis=1)))[0])
         raise InputError(path, "target_box has a non-positive size", f"row {i} (sample_id {ids[i].as_py()})")
     width = numbers(table.column("image_width"))
     height = numbers(table.column("image_height"))
-    if (width <= 0).any() or (height <= 0).any():
+    if not (width.min() > 0 and height.min() > 0):
         i = int(np.flatnonzero((width <= 0) | (height <= 0))[0])
         raise InputError(path, "image size is not positive", f"row {i} (sample_id {ids[i].as_py()})")
     frames = table.column("frame_id").combine_chunks()
-    encoded = pc.dictionary_encode(frames)
-    frame_codes = integers(encoded.indices)
+    frame_codes, n_frames = cluster_codes(frames)
     categories = (
         table.column("target_category").combine_chunks()
         if "target_category" in table.column_names
@@ -374,13 +430,13 @@ def load_ground_truth(
         sample_ids=ids,
         frame_ids=frames,
         frame_codes=frame_codes,
-        n_frames=len(encoded.dictionary),
+        n_frames=n_frames,
         expressions=table.column("expression").combine_chunks(),
         boxes=boxes_all,
         width=width,
         height=height,
         categories=categories,
-        distance=target_distance(table),
+        distance=target_distance(table, read_poses),
         same_category=same_category_counts(table, groups),
         tags=tags,
         tags_column=tags_column,

@@ -77,6 +77,7 @@ class Predictions:
     box_format: str = "xywh"
     labels: Callable[[int], str] | None = None
     sha256: str | None = None  # of the file's bytes, when they were read whole
+    unique_checked: bool = True  # False: loaded with check_unique=False and not checked since
 
     def __len__(self) -> int:
         return len(self.sample_ids)
@@ -354,43 +355,51 @@ def _parquet_records(table: pa.Table) -> Iterator[_Record]:
 # the vectorised checks
 
 
-def _fast_ok(table: pa.Table, box_format: str) -> bool:
-    """True when every check of :class:`_Collector` passes, computed with arrow/numpy."""
+def _fast_ok(table: pa.Table, box_format: str, unique: bool = True) -> bool:
+    """True when every check of :class:`_Collector` passes, computed with arrow/numpy.
+
+    ``unique=False`` leaves the duplicate-id check to the caller (see :func:`ensure_unique_ids`).
+    Bounds are checked with two reductions (a NaN or an infinity fails them too), so no
+    temporary array as large as the boxes is made.
+    """
     import pyarrow.compute as pc
 
-    from evaluators.arrow import numbers, valid_mask
+    from evaluators.arrow import all_distinct, float_view, numbers, valid_mask
 
     n = table.num_rows
-    ids = table.column("sample_id")
+    ids = table.column("sample_id").combine_chunks()
     if ids.null_count or n == 0:
         return False
-    if (numbers(pc.utf8_length(ids)) == 0).any():
+    if int(pc.min(pc.binary_length(ids)).as_py()) == 0:
         return False
-    if len(pc.unique(ids)) != n:
+    if unique and not all_distinct(ids):
         return False
     for name in NUMBER_FIELDS:
         if name in table.column_names and not np.isfinite(numbers(table.column(name), fill=0.0)).all():
             return False
     box = table.column("box").combine_chunks()
-    valid = valid_mask(box)
-    if not valid.all():
+    if box.null_count:
+        valid = valid_mask(box)
         if "error" not in table.column_names:
             return False
         has_error = numbers(pc.utf8_length(table.column("error")), fill=0.0) > 0
         if not has_error[~valid].all():
             return False
-    lengths = numbers(pc.list_value_length(box), fill=4.0)
-    if not np.all(lengths[valid] == 4):
+        lengths = numbers(pc.list_value_length(box), fill=4.0)
+        if not np.all(lengths[valid] == 4):
+            return False
+    elif int(pc.min(pc.list_value_length(box)).as_py()) != 4 or int(pc.max(pc.list_value_length(box)).as_py()) != 4:
         return False
     flat = pc.list_flatten(box)
     if flat.null_count:
         return False
-    values = numbers(flat).reshape(-1, 4)
-    if not np.isfinite(values).all() or (np.abs(values) > ABSURD_PX).any():
-        return False
+    values = float_view(flat)
+    if len(values) and not (values.min() >= -ABSURD_PX and values.max() <= ABSURD_PX):
+        return False  # also False for NaN and infinities
+    boxes = values.reshape(-1, 4)
     if box_format == "xyxy":
-        return bool(((values[:, 2] > values[:, 0]) & (values[:, 3] > values[:, 1])).all())
-    return bool(((values[:, 2] > 0) & (values[:, 3] > 0)).all())
+        return bool(((boxes[:, 2] > boxes[:, 0]) & (boxes[:, 3] > boxes[:, 1])).all())
+    return bool(len(boxes) == 0 or (boxes[:, 2].min() > 0 and boxes[:, 3].min() > 0))
 
 
 # --------------------------------------------------------------------------------------------
@@ -430,7 +439,7 @@ def detect_format(path: Path, head: bytes) -> str:
     )
 
 
-def _read_jsonl(path: Path, data: bytes, box_format: str) -> tuple[pa.Table, list[str] | None]:
+def _read_jsonl(path: Path, data: bytes, box_format: str, unique: bool = True) -> tuple[pa.Table, list[str] | None]:
     import io
 
     import pyarrow.json as pj
@@ -446,7 +455,7 @@ def _read_jsonl(path: Path, data: bytes, box_format: str) -> tuple[pa.Table, lis
         table = None
     if table is not None:
         lines = data.count(b"\n") + (0 if data.endswith(b"\n") else 1)
-        if table.num_rows == lines and "box" in table.column_names and _fast_ok(table, box_format):
+        if table.num_rows == lines and "box" in table.column_names and _fast_ok(table, box_format, unique):
             return table, None  # line i+1 is row i
     collector = _Collector(path, box_format)
     for record in _jsonl_records(data):
@@ -457,19 +466,21 @@ def _read_jsonl(path: Path, data: bytes, box_format: str) -> tuple[pa.Table, lis
     return collector.table()
 
 
-def _read_talk2car_json(path: Path, data: bytes, box_format: str) -> tuple[pa.Table, list[str] | None, str]:
+def _read_talk2car_json(
+    path: Path, data: bytes, box_format: str, unique: bool = True
+) -> tuple[pa.Table, list[str] | None, str]:
     try:
         payload = json.loads(data.decode("utf-8"), object_pairs_hook=_pairs_no_duplicates)
     except json.JSONDecodeError as error:
         if error.msg == "Extra data":  # several JSON values: JSON Lines in a .json file
-            return (*_read_jsonl(path, data, box_format), "jsonl")
+            return (*_read_jsonl(path, data, box_format, unique), "jsonl")
         raise InputError(path, f"not valid JSON ({error.msg} at line {error.lineno} column {error.colno})") from None
     except _DuplicateKey as error:
         raise InputError(path, f"duplicate sample_id (key {error.key!r} appears twice)") from None
     except UnicodeDecodeError:
         raise InputError(path, "not valid UTF-8 text") from None
     if isinstance(payload, dict) and "sample_id" in payload and "box" in payload:
-        return (*_read_jsonl(path, data, box_format), "jsonl")  # a JSON Lines file with one record
+        return (*_read_jsonl(path, data, box_format, unique), "jsonl")  # a JSON Lines file with one record
     if not isinstance(payload, dict):
         kind = "an array" if isinstance(payload, list) else _describe(payload)
         raise InputError(
@@ -490,7 +501,7 @@ def _read_talk2car_json(path: Path, data: bytes, box_format: str) -> tuple[pa.Ta
     return (*collector.table(), "talk2car-json")
 
 
-def _read_csv(path: Path, data: bytes, box_format: str) -> tuple[pa.Table, list[str] | None]:
+def _read_csv(path: Path, data: bytes, box_format: str, unique: bool = True) -> tuple[pa.Table, list[str] | None]:
     import io
 
     import pyarrow.csv as pcsv
@@ -542,7 +553,7 @@ def _read_csv(path: Path, data: bytes, box_format: str) -> tuple[pa.Table, list[
                     columns[name] = raw.column(name)
             table = pa.table(columns)
             body_lines = text.count("\n") + (0 if text.endswith("\n") else 1) - 1
-            if table.num_rows == body_lines and _fast_ok(table, box_format):
+            if table.num_rows == body_lines and _fast_ok(table, box_format, unique):
                 return table, None
     collector = _Collector(path, box_format)
     for record in _csv_records(text, path):
@@ -559,7 +570,9 @@ def _csv_nulls(column: pa.ChunkedArray) -> np.ndarray:
     return ~valid_mask(column)
 
 
-def _read_parquet(path: Path, box_format: str) -> tuple[pa.Table, list[str] | None, dict[str, Any], str | None]:
+def _read_parquet(
+    path: Path, box_format: str, unique: bool = True
+) -> tuple[pa.Table, list[str] | None, dict[str, Any], str | None]:
     import pyarrow.parquet as pq
 
     try:
@@ -612,7 +625,7 @@ def _read_parquet(path: Path, box_format: str) -> tuple[pa.Table, list[str] | No
     casts.update({n: pa.float64() for n in NUMBER_FIELDS})
     casts.update({n: pa.string() for n in STRING_FIELDS})
     table = pa.table({n: table.column(n).cast(casts[n]) for n in table.column_names})
-    if _fast_ok(table, box_format):
+    if _fast_ok(table, box_format, unique):
         return table, None, meta, source
     collector = _Collector(path, box_format)
     for record in _parquet_records(table):
@@ -641,8 +654,15 @@ def _read_sidecar(path: Path) -> dict[str, Any] | None:
     return payload
 
 
-def load_predictions(path: str | Path, box_format: str = "xywh") -> Predictions:
-    """Read and validate a predictions file (see the module docstring); raise InputError on any problem."""
+def load_predictions(
+    path: str | Path, box_format: str = "xywh", check_unique: bool = True, hash_bytes: bool = True
+) -> Predictions:
+    """Read and validate a predictions file (see the module docstring); raise InputError on any problem.
+
+    ``check_unique=False`` skips the duplicate-id check of large files (``preds.unique_checked``
+    is then False); the scorer's join does it, for free when the ids are the data's own.
+    ``hash_bytes=False`` leaves ``preds.sha256`` unset (the scorer hashes on another thread).
+    """
     path = Path(path)
     if box_format not in BOX_FORMATS:
         raise InputError(None, f"unknown box format {box_format!r} (expected xywh or xyxy)")
@@ -664,30 +684,47 @@ def load_predictions(path: str | Path, box_format: str = "xywh") -> Predictions:
             raise InputError(path, "is empty")
         kind = detect_format(path, head)
     if kind == "parquet":
-        table, labels, meta, meta_source = _read_parquet(path, box_format)
+        table, labels, meta, meta_source = _read_parquet(path, box_format, check_unique)
         fmt = "parquet"
     else:
         data = _read_bytes(path)
         if not data.strip():
             raise InputError(path, "is empty")
         if kind == "jsonl":
-            table, labels = _read_jsonl(path, data, box_format)
+            table, labels = _read_jsonl(path, data, box_format, check_unique)
             fmt = "jsonl"
         elif kind == "json":
-            table, labels, fmt = _read_talk2car_json(path, data, box_format)
+            table, labels, fmt = _read_talk2car_json(path, data, box_format, check_unique)
         else:
-            table, labels = _read_csv(path, data, box_format)
+            table, labels = _read_csv(path, data, box_format, check_unique)
             fmt = "csv"
     side = _read_sidecar(path)
     if side is not None:
         meta = side
         meta_source = sidecar_path(path).name
     preds = _build(path, fmt, table, labels, meta, meta_source, box_format)
-    if kind != "parquet":
+    preds.unique_checked = check_unique or labels is not None  # the record-by-record path always checks
+    if kind != "parquet" and hash_bytes:
         import hashlib
 
         preds.sha256 = hashlib.sha256(data).hexdigest()
     return preds
+
+
+def ensure_unique_ids(preds: Predictions) -> None:
+    """The duplicate-id check skipped by ``load_predictions(check_unique=False)``.
+
+    On a duplicate the file is read again strictly, so the message names the record exactly
+    as the loader would have.
+    """
+    import pyarrow.compute as pc
+
+    if preds.unique_checked:
+        return
+    if len(pc.unique(preds.sample_ids)) != len(preds):
+        load_predictions(preds.path, box_format=preds.box_format)
+        raise InputError(preds.path, "has duplicate sample ids")  # the strict reader names them first
+    preds.unique_checked = True
 
 
 def _default_label(fmt: str) -> Callable[[int], str]:
@@ -709,12 +746,16 @@ def _build(
 ) -> Predictions:
     import pyarrow.compute as pc
 
-    from evaluators.arrow import numbers, valid_mask
+    from evaluators.arrow import float_view, valid_mask
 
     box = table.column("box").combine_chunks()
     valid = valid_mask(box)
-    boxes = np.full((table.num_rows, 4), np.nan)
-    boxes[valid] = numbers(pc.list_flatten(box)).reshape(-1, 4)
+    flat = float_view(pc.list_flatten(box)).reshape(-1, 4)
+    if box.null_count or box_format == "xyxy":
+        boxes = np.full((table.num_rows, 4), np.nan)
+        boxes[valid] = flat
+    else:
+        boxes = flat  # read-only view of the arrow buffer
     if box_format == "xyxy":
         boxes[:, 2] -= boxes[:, 0]
         boxes[:, 3] -= boxes[:, 1]

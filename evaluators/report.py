@@ -110,22 +110,31 @@ def score_predictions(
     """
     from concurrent.futures import ThreadPoolExecutor
 
-    from evaluators.data import load_ground_truth, resolve_data_path
+    from evaluators.data import load_ground_truth, resolve_data_path, warm_expression_tags
     from evaluators.predictions import load_predictions
     from llmrg_data.fileio import sha256_file
 
     data_file = resolve_data_path(data_path, split, dataset)
-    # pyarrow and hashlib release the GIL: hash and read the data while the predictions parse.
-    # A problem in the predictions is reported first, then one in the data.
-    with ThreadPoolExecutor(max_workers=2) as pool:
+    pred_file = Path(pred_path)
+    # pyarrow and hashlib release the GIL: read and check the data, hash both files and tag the
+    # distinct expressions while the predictions parse here. A problem in the predictions is
+    # reported first, then one in the data.
+    with ThreadPoolExecutor(max_workers=4) as pool:
         data_sha = pool.submit(sha256_file, data_file) if data_file.is_file() else None
+        pred_sha = pool.submit(sha256_file, pred_file) if pred_file.is_file() else None
+        if tags_column is None and data_file.is_file():
+            pool.submit(warm_expression_tags, data_file)
         future_gt = pool.submit(load_ground_truth, data_file, None, None, tags_column, data_sha)
         try:
-            preds = load_predictions(pred_path, box_format=box_format)
+            preds = load_predictions(pred_file, box_format=box_format, check_unique=False, hash_bytes=False)
         except BaseException:
-            future_gt.cancel()
+            for future in (future_gt, data_sha, pred_sha):
+                if future is not None:
+                    future.cancel()
             raise
         gt = future_gt.result()
+        if pred_sha is not None:
+            preds.sha256 = pred_sha.result()
     return score_loaded(preds, gt, rule=rule, missing_as_wrong=missing_as_wrong, n_boot=n_boot, seed=seed)
 
 
