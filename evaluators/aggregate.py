@@ -22,8 +22,8 @@ from typing import Any
 
 import numpy as np
 
-from evaluators.bootstrap import BootstrapResult, Clusters, bootstrap_totals, rng_for
-from evaluators.compute import OFFICIAL_THRESHOLDS, SampleTable
+from evaluators.bootstrap import BootstrapResult, Clusters, CodesLayout, MaskLayout, rng_for
+from evaluators.compute import OFFICIAL_THRESHOLDS, BreakdownLayout, SampleTable, breakdown_layout, tag_carriers
 from evaluators.taxonomy import TAGS
 
 SMALL_N = 30
@@ -35,12 +35,10 @@ def _mean(values: np.ndarray) -> float:
     return float(np.mean(values)) if len(values) else float("nan")
 
 
-def mean_iou_ci(table: SampleTable, n_boot: int, seed: int) -> BootstrapResult:
+def mean_iou_ci(table: SampleTable, n_boot: int, seed: int, clusters: Clusters | None = None) -> BootstrapResult:
     """The mean-IoU interval (continuous totals: up to 1,024 binned profiles, the slowest draw)."""
-    k = table.n_frames
-    frame_rows = np.bincount(table.frame_codes, minlength=k).astype(np.float64)
-    iou_sums = np.bincount(table.frame_codes, weights=table.iou, minlength=k)
-    return bootstrap_totals(frame_rows, iou_sums, n_boot, rng_for(seed, "mean_iou"), integer=False)
+    clusters = clusters or Clusters.of(table.frame_codes, table.n_frames)
+    return clusters.mean_ci(table.iou, n_boot, rng_for(seed, "mean_iou"))
 
 
 def headline(
@@ -71,7 +69,7 @@ def headline(
         out[name] = (float(np.sum(value, dtype=np.int64)) / n if n else float("nan")) / scale
         results[name] = clusters.all_ci(value, n_boot, rng_for(seed, name))
     out["mean_iou"] = _mean(table.iou)
-    results["mean_iou"] = mean_iou.result() if mean_iou is not None else mean_iou_ci(table, n_boot, seed)
+    results["mean_iou"] = mean_iou.result() if mean_iou is not None else mean_iou_ci(table, n_boot, seed, clusters)
     ci: dict[str, list[float | None]] = {}
     methods: dict[str, Any] = {}
     for name in METRICS:
@@ -118,9 +116,19 @@ def _entry(n: int, hits: int, iou_sum: float, ci: Any) -> dict[str, Any]:
     }
 
 
+def _layout(table: SampleTable) -> tuple[Clusters, BreakdownLayout]:
+    """The table's clusters and breakdown layout (built here when the table has none)."""
+    if table.features is not None:
+        return table.features.clusters, table.features.layouts
+    clusters = Clusters.of(table.frame_codes, table.n_frames)
+    codes = {name: (table.dimension(name)[0], len(table.dimension(name)[1])) for name in DIMENSIONS[1:]}
+    return clusters, breakdown_layout(clusters, codes, table.tag_codes, table.tag_sets)
+
+
 def _categorical(
     table: SampleTable,
     clusters: Clusters,
+    layout: CodesLayout,
     hits: tuple[np.ndarray, np.ndarray],
     dimension: str,
     n_boot: int,
@@ -128,39 +136,42 @@ def _categorical(
 ) -> dict[str, Any]:
     codes, labels = table.dimension(dimension)
     iou_sums = np.bincount(codes, weights=table.iou, minlength=len(labels))
-    present = np.flatnonzero(np.bincount(codes, minlength=len(labels)))
-    groups = {labels[c]: ([int(c)], rng_for(seed, f"{dimension}/{labels[c]}")) for c in present}
-    cis = clusters.bucket_cis(codes, len(labels), hits, n_boot, groups)
-    return {label: _entry(n, n_hit, float(iou_sums[labels.index(label)]), ci) for label, (n, n_hit, ci) in cis.items()}
+    rngs = {code: rng_for(seed, f"{dimension}/{labels[code]}") for code in sorted(layout.groups)}
+    cis = clusters.codes_cis(layout, hits, n_boot, rngs)
+    return {
+        labels[code]: _entry(layout.groups[code].n, n_hit, float(iou_sums[code]), ci)
+        for code, (n_hit, ci) in cis.items()
+    }
 
 
 def _tag_breakdown(
-    table: SampleTable, clusters: Clusters, hits: tuple[np.ndarray, np.ndarray], n_boot: int, seed: int
+    table: SampleTable,
+    clusters: Clusters,
+    layouts: dict[str, MaskLayout],
+    hits: tuple[np.ndarray, np.ndarray],
+    n_boot: int,
+    seed: int,
 ) -> dict[str, Any]:
     """Expression types (multi-label): each tag's rows are those whose tag set carries it."""
-    present = {tag for tags in table.tag_sets for tag in tags}
-    if any(not tags for tags in table.tag_sets):
-        present.add("(none)")
-    order = [t for t in TAGS if t in present] + sorted(t for t in present if t not in TAGS)
+    order = [t for t in TAGS if t in layouts] + sorted(t for t in layouts if t not in TAGS)
     set_iou = np.bincount(table.tag_codes, weights=table.iou, minlength=len(table.tag_sets))
-    set_single, set_multi = clusters.split(table.tag_codes)
+    carriers = tag_carriers(table.tag_sets)
     out: dict[str, Any] = {}
     for tag in order:
-        carries = np.array([(tag in tags) or (tag == "(none)" and not tags) for tags in table.tag_sets])
-        rng = rng_for(seed, f"expression_type/{tag}")
-        n, n_hit, ci = clusters.subset_ci(carries[set_single], carries[set_multi], hits, n_boot, rng)
-        if n:
-            out[tag] = _entry(n, n_hit, float(set_iou[carries].sum()), ci)
+        layout = layouts[tag]
+        if layout.group.n:
+            n_hit, ci = clusters.mask_ci(layout, hits, n_boot, rng_for(seed, f"expression_type/{tag}"))
+            out[tag] = _entry(layout.group.n, n_hit, float(set_iou[carriers[tag]].sum()), ci)
     return out
 
 
 def breakdowns(table: SampleTable, n_boot: int, seed: int, clusters: Clusters | None = None) -> dict[str, Any]:
     """Every breakdown dimension -> bucket -> counts, accuracy, interval."""
-    clusters = clusters or Clusters.of(table.frame_codes, table.n_frames)
+    clusters, layout = _layout(table)
     hits = clusters.split(table.hit)
-    out = {"expression_type": _tag_breakdown(table, clusters, hits, n_boot, seed)}
+    out = {"expression_type": _tag_breakdown(table, clusters, layout.tags, hits, n_boot, seed)}
     for dimension in DIMENSIONS[1:]:
-        out[dimension] = _categorical(table, clusters, hits, dimension, n_boot, seed)
+        out[dimension] = _categorical(table, clusters, layout.dimensions[dimension], hits, dimension, n_boot, seed)
     return out
 
 
@@ -185,9 +196,9 @@ def aggregate(table: SampleTable, n_boot: int = 1000, seed: int = 0) -> dict[str
     """Metrics, intervals, breakdowns and failure counts of a scored per-sample table."""
     from concurrent.futures import ThreadPoolExecutor
 
-    clusters = Clusters.of(table.frame_codes, table.n_frames)
+    clusters, _ = _layout(table)
     with ThreadPoolExecutor(max_workers=1) as pool:  # numpy's multinomial draws release the GIL
-        mean_iou = pool.submit(mean_iou_ci, table, n_boot, seed)
+        mean_iou = pool.submit(mean_iou_ci, table, n_boot, seed, clusters)
         parts = breakdowns(table, n_boot, seed, clusters)
         out = headline(table, n_boot, seed, clusters, mean_iou)
     if table.rule == "official":

@@ -145,6 +145,36 @@ def bootstrap_totals(
 
 
 @dataclass
+class GroupLayout:
+    """A group of rows as the bootstrap sees it: the multi-row clusters it occupies, its rows in
+    each, and how many one-row clusters it holds."""
+
+    occupied: np.ndarray  # indices of the multi-row clusters it occupies
+    rows: np.ndarray  # its rows in each of them
+    n_single: int  # one-row clusters in the group
+    n: int  # rows in the group
+
+
+@dataclass
+class CodesLayout:
+    """The buckets of one code per row: what is known before any hit (see :meth:`Clusters.codes_layout`)."""
+
+    n_labels: int
+    single_codes: np.ndarray  # the code of each one-row cluster's row
+    cells: np.ndarray  # per row of a multi-row cluster: code * n_multi + cluster
+    groups: dict[int, GroupLayout]  # the codes that occur
+
+
+@dataclass
+class MaskLayout:
+    """One bucket given by a row mask (a multi-label tag), split like :meth:`Clusters.split`."""
+
+    in_single: np.ndarray
+    in_multi: np.ndarray
+    group: GroupLayout
+
+
+@dataclass
 class Clusters:
     """The cluster structure of the rows, computed once for the intervals of many buckets.
 
@@ -156,7 +186,8 @@ class Clusters:
     """
 
     n_clusters: int
-    single: np.ndarray  # bool per row: the only row of its cluster
+    codes: np.ndarray  # the cluster of each row
+    single_rows: np.ndarray  # rows that are the only row of their cluster
     multi_rows: np.ndarray  # rows of clusters with 2+ rows
     multi_codes: np.ndarray  # their clusters, renumbered 0..n_multi-1
     multi_sizes: np.ndarray  # rows per multi-row cluster
@@ -168,73 +199,81 @@ class Clusters:
         codes = np.asarray(codes)
         sizes = np.bincount(codes, minlength=n_clusters)
         single = sizes[codes] == 1
-        multi_rows = np.flatnonzero(~single)
+        single_rows, multi_rows = np.flatnonzero(single), np.flatnonzero(~single)
         is_multi = sizes > 1
         renumber = np.cumsum(is_multi) - 1
         multi_sizes = sizes[is_multi]
-        return cls(n_clusters, single, multi_rows, renumber[codes[multi_rows]], multi_sizes, len(multi_sizes))
+        multi_codes = renumber.take(codes.take(multi_rows))
+        return cls(n_clusters, codes, single_rows, multi_rows, multi_codes, multi_sizes, len(multi_sizes))
 
     def split(self, values: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """``values`` (one per row) of the one-row clusters and of the multi-row clusters' rows."""
-        return values[self.single], values[self.multi_rows]
+        """``values`` (one per row) of the one-row clusters and of the multi-row clusters' rows.
 
-    def bucket_cis(
+        (``take`` with row indices: several times faster than a boolean mask.)
+        """
+        values = np.asarray(values)
+        return values.take(self.single_rows), values.take(self.multi_rows)
+
+    def codes_layout(self, codes: np.ndarray, n_labels: int) -> CodesLayout:
+        """The data-only half of the intervals of the buckets ``codes == b`` (see :class:`CodesLayout`)."""
+        code_single, code_multi = self.split(codes)
+        single_codes = code_single.astype(np.int64)
+        cells = code_multi.astype(np.int64) * self.n_multi + self.multi_codes
+        single_counts = np.bincount(single_codes, minlength=n_labels)
+        rows = np.bincount(cells, minlength=n_labels * self.n_multi).reshape(n_labels, self.n_multi)
+        groups: dict[int, GroupLayout] = {}
+        for label in range(n_labels):
+            occupied = np.flatnonzero(rows[label])
+            w = rows[label].take(occupied)
+            n = int(w.sum()) + int(single_counts[label])
+            if n:
+                groups[label] = GroupLayout(occupied, w, int(single_counts[label]), n)
+        return CodesLayout(n_labels, single_codes, cells, groups)
+
+    def mask_layout(self, mask: np.ndarray) -> MaskLayout:
+        """The data-only half of the interval of the rows where ``mask`` (one per row) is True."""
+        in_single, in_multi = self.split(np.asarray(mask, dtype=bool))
+        rows = np.bincount(self.multi_codes, weights=in_multi, minlength=self.n_multi)
+        occupied = np.flatnonzero(rows)
+        w = rows.take(occupied)
+        n_single = int(np.count_nonzero(in_single))
+        return MaskLayout(in_single, in_multi, GroupLayout(occupied, w, n_single, n_single + int(round(w.sum()))))
+
+    def codes_cis(
         self,
-        codes: np.ndarray,
-        n_labels: int,
+        layout: CodesLayout,
         hits: tuple[np.ndarray, np.ndarray],
         n_boot: int,
-        groups: dict[str, tuple[list[int], np.random.Generator]],
-    ) -> dict[str, tuple[int, int, BootstrapResult]]:
-        """(rows, hits, interval of the accuracy) of each group of buckets.
+        rngs: dict[int, np.random.Generator],
+    ) -> dict[int, tuple[int, BootstrapResult]]:
+        """(hits, interval of the accuracy) of each bucket of ``layout`` named in ``rngs``.
 
-        ``codes`` give each row's bucket (0..n_labels-1); a group is the rows of any of its
-        buckets (a multi-label tag is the group of the tag sets carrying it). ``hits``: the
-        0/1 hits split by :meth:`split`. Each interval equals, bit for bit,
-        :func:`bootstrap_totals` (integer) on that group's per-cluster totals.
+        ``hits``: the 0/1 hits split by :meth:`split`. Each interval equals, bit for bit,
+        :func:`bootstrap_totals` (integer) on that bucket's per-cluster totals.
         """
         hit_single, hit_multi = hits
-        code_single, code_multi = self.split(codes)
-        singles = np.bincount(code_single.astype(np.int64) * 2 + hit_single, minlength=2 * n_labels)
-        singles = singles.reshape(n_labels, 2)
-        cells = code_multi.astype(np.int64) * self.n_multi + self.multi_codes
-        size = n_labels * self.n_multi
-        rows = np.bincount(cells, minlength=size).reshape(n_labels, self.n_multi)
-        sums = np.bincount(cells, weights=hit_multi, minlength=size).reshape(n_labels, self.n_multi)
-        out: dict[str, tuple[int, int, BootstrapResult]] = {}
-        for key, (labels, rng) in groups.items():
-            if len(labels) == 1:
-                group_rows, group_sums, group_singles = rows[labels[0]], sums[labels[0]], singles[labels[0]]
-            else:
-                group_rows, group_sums = rows[labels].sum(axis=0), sums[labels].sum(axis=0)
-                group_singles = singles[labels].sum(axis=0)
-            occupied = np.flatnonzero(group_rows)
-            w, s = group_rows[occupied], group_sums[occupied]
-            n = int(w.sum()) + int(group_singles.sum())
-            n_hit = int(round(s.sum())) + int(group_singles[1])
-            out[key] = (n, n_hit, _parts_ci(w, s, group_singles, self, n_boot, rng))
+        single_hits = np.bincount(layout.single_codes, weights=hit_single, minlength=layout.n_labels)
+        sums = np.bincount(layout.cells, weights=hit_multi, minlength=layout.n_labels * self.n_multi)
+        out: dict[int, tuple[int, BootstrapResult]] = {}
+        for label, rng in rngs.items():
+            group = layout.groups[label]
+            s = sums.take(group.occupied + label * self.n_multi)
+            single_hit = int(round(single_hits[label]))
+            singles = np.array([group.n_single - single_hit, single_hit])
+            out[label] = (single_hit + int(round(s.sum())), _parts_ci(group.rows, s, singles, self, n_boot, rng))
         return out
 
-    def subset_ci(
-        self,
-        in_single: np.ndarray,
-        in_multi: np.ndarray,
-        hits: tuple[np.ndarray, np.ndarray],
-        n_boot: int,
-        rng: np.random.Generator,
-    ) -> tuple[int, int, BootstrapResult]:
-        """(rows, hits, interval of the accuracy) of a subset of rows; the subset's masks and the
-        hits split by :meth:`split`."""
+    def mask_ci(
+        self, layout: MaskLayout, hits: tuple[np.ndarray, np.ndarray], n_boot: int, rng: np.random.Generator
+    ) -> tuple[int, BootstrapResult]:
+        """(hits, interval of the accuracy) of the rows of a :meth:`mask_layout`."""
         hit_single, hit_multi = hits
-        n_single = int(np.count_nonzero(in_single))
-        single_hits = int(np.count_nonzero(in_single & hit_single))
-        rows = np.bincount(self.multi_codes, weights=in_multi, minlength=self.n_multi)
-        sums = np.bincount(self.multi_codes, weights=in_multi & hit_multi, minlength=self.n_multi)
-        occupied = np.flatnonzero(rows)
-        w, s = rows[occupied], sums[occupied]
-        singles = np.array([n_single - single_hits, single_hits])
-        ci = _parts_ci(w, s, singles, self, n_boot, rng)
-        return n_single + int(round(w.sum())), single_hits + int(round(s.sum())), ci
+        group = layout.group
+        single_hit = int(np.count_nonzero(layout.in_single & hit_single))
+        sums = np.bincount(self.multi_codes, weights=layout.in_multi & hit_multi, minlength=self.n_multi)
+        s = sums.take(group.occupied)
+        singles = np.array([group.n_single - single_hit, single_hit])
+        return single_hit + int(round(s.sum())), _parts_ci(group.rows, s, singles, self, n_boot, rng)
 
     def all_ci(self, values: np.ndarray, n_boot: int, rng: np.random.Generator) -> BootstrapResult:
         """Interval of the mean of non-negative integer ``values`` (one per row) over all rows."""
@@ -242,6 +281,30 @@ class Clusters:
         singles = np.bincount(value_single)
         sums = np.bincount(self.multi_codes, weights=value_multi, minlength=self.n_multi)
         return _parts_ci(self.multi_sizes, sums, singles, self, n_boot, rng)
+
+    def mean_ci(self, values: np.ndarray, n_boot: int, rng: np.random.Generator) -> BootstrapResult:
+        """Interval of the mean of continuous ``values`` (mean IoU): :func:`bootstrap_totals`
+        (``integer=False``), with the binned profiles built from the clusters' parts."""
+        value_single, value_multi = self.split(np.asarray(values, dtype=np.float64))
+        multi_sums = np.bincount(self.multi_codes, weights=value_multi, minlength=self.n_multi)
+        n_empty = self.n_clusters - len(self.single_rows) - self.n_multi
+        if self.n_clusters <= INDEX_MAX_CLUSTERS or n_boot <= 0:  # few clusters: the general path
+            weights, sums = cluster_totals(self.codes, np.asarray(values, dtype=np.float64), self.n_clusters)
+            return bootstrap_totals(weights, sums, n_boot, rng, integer=False)
+        present = ([0] if n_empty else []) + ([1] if len(value_single) else [])
+        sizes = np.union1d(present, self.multi_sizes).astype(np.float64)
+        span = float(np.sum(sizes[sizes > 0])) if np.any(sizes > 0) else 1.0
+        grid = max(span / max(MAX_PROFILES - len(sizes), 1), 1e-12)
+        single_steps = np.round(value_single / grid)
+        multi_steps = np.round(multi_sums / grid)
+        single_hist = np.bincount(single_steps.astype(np.int64)) if len(single_steps) else np.zeros(0, np.int64)
+        pw, ps, counts = _parts_profiles(self.multi_sizes, multi_steps, single_hist, self.n_clusters)
+        stats = _multinomial_stats(pw, ps * grid, counts, n_boot, rng)
+        total = len(value_single) + float(self.multi_sizes.sum())
+        rounded = (single_steps.sum() + multi_steps.sum()) * grid
+        shift = (value_single.sum() + multi_sums.sum() - rounded) / total if total > 0 else 0.0
+        lo, hi = _percentiles(stats)
+        return BootstrapResult(lo + shift, hi + shift, "binned-profiles", grid)
 
 
 def _parts_ci(

@@ -27,6 +27,7 @@ from typing import Any
 import numpy as np
 import pyarrow as pa
 
+from evaluators.bootstrap import Clusters, CodesLayout, MaskLayout
 from evaluators.data import GroundTruth
 from evaluators.predictions import Predictions
 from llmrg_data.errors import InputError
@@ -45,28 +46,45 @@ def rule_text(rule: str) -> str:
     return "paper: IoU >= t" if rule == "paper" else "official: IoU > t"
 
 
-def iou_official(pred: np.ndarray, target: np.ndarray) -> np.ndarray:
-    """Row-wise IoU of (N, 4) xywh boxes with eval.py's arithmetic (``jaccard`` on corners)."""
-    px0, py0 = pred[:, 0], pred[:, 1]
-    px1 = px0 + pred[:, 2]
-    py1 = py0 + pred[:, 3]
-    tx0, ty0 = target[:, 0], target[:, 1]
-    tx1 = tx0 + target[:, 2]
-    ty1 = ty0 + target[:, 3]
-    iw = np.minimum(px1, tx1)
-    iw -= np.maximum(px0, tx0)
-    np.clip(iw, 0.0, None, out=iw)
-    ih = np.minimum(py1, ty1)
-    ih -= np.maximum(py0, ty0)
-    np.clip(ih, 0.0, None, out=ih)
-    inter = iw
-    inter *= ih
-    union = (px1 - px0) * (py1 - py0)
-    union += (tx1 - tx0) * (ty1 - ty0)
-    union -= inter
-    np.clip(union, 1e-7, None, out=union)
-    inter /= union
-    return inter
+def iou_official(pred: np.ndarray, target: np.ndarray, block: int = 1 << 15) -> np.ndarray:
+    """Row-wise IoU of (N, 4) xywh boxes with eval.py's arithmetic (``jaccard`` on corners).
+
+    Computed in blocks of rows whose temporaries stay in cache (elementwise, so the result does
+    not depend on the block size).
+    """
+    n = len(pred)
+    out = np.empty(n, dtype=np.float64)
+    size = min(block, n)
+    px1, py1, tx1, ty1, ih, scratch = (np.empty(size) for _ in range(6))
+    for start in range(0, n, block):
+        p, t = pred[start : start + block], target[start : start + block]
+        m = len(p)
+        a, b, c, d, e, f = px1[:m], py1[:m], tx1[:m], ty1[:m], ih[:m], scratch[:m]
+        px0, py0, tx0, ty0 = p[:, 0], p[:, 1], t[:, 0], t[:, 1]
+        np.add(px0, p[:, 2], out=a)
+        np.add(py0, p[:, 3], out=b)
+        np.add(tx0, t[:, 2], out=c)
+        np.add(ty0, t[:, 3], out=d)
+        iw = out[start : start + m]
+        np.minimum(a, c, out=iw)
+        iw -= np.maximum(px0, tx0, out=f)
+        np.clip(iw, 0.0, None, out=iw)
+        np.minimum(b, d, out=e)
+        e -= np.maximum(py0, ty0, out=f)
+        np.clip(e, 0.0, None, out=e)
+        iw *= e  # the intersection
+        # union: (px1 - px0) * (py1 - py0) + (tx1 - tx0) * (ty1 - ty0) - inter, clipped at 1e-7
+        np.subtract(a, px0, out=a)
+        np.subtract(b, py0, out=b)
+        a *= b
+        np.subtract(c, tx0, out=c)
+        np.subtract(d, ty0, out=d)
+        c *= d
+        a += c
+        a -= iw
+        np.clip(a, 1e-7, None, out=a)
+        iw /= a
+    return out
 
 
 def hits_at(iou: np.ndarray, threshold: float, rule: str) -> np.ndarray:
@@ -210,6 +228,7 @@ class SampleTable:
     expression: pa.Array | None = None
     target_category: pa.Array | None = None
     fields: dict[str, pa.Array] = field(default_factory=dict)
+    features: RowFeatures | None = None  # the data-only features, with the bootstrap's layouts
 
     def __len__(self) -> int:
         return len(self.iou)
@@ -330,7 +349,10 @@ def length_buckets(words: np.ndarray) -> np.ndarray:
 
 def same_category_buckets(counts: np.ndarray) -> np.ndarray:
     """Codes into ``SAME_CATEGORY_BUCKETS``: ``0``, ``1``, ``2``, ``3-4``, ``5+``, ``unknown`` (-1)."""
-    codes = np.digitize(counts, [0.5, 1.5, 2.5, 4.5]).astype(np.int8)
+    codes = (counts >= 1).astype(np.int8)  # counts are integers: the edges are 1, 2, 3 and 5
+    codes += counts >= 2
+    codes += counts >= 3
+    codes += counts >= 5
     codes[counts < 0] = 5
     return codes
 
@@ -373,9 +395,88 @@ def _count_thresholds(iou: np.ndarray, thresholds: tuple[float, ...], rule: str)
     return count
 
 
+@dataclass
+class RowFeatures:
+    """What the scorer derives from the data alone, before any prediction: bucket codes, tags and
+    the frame clusters (see :func:`row_features`)."""
+
+    tag_codes: np.ndarray
+    tag_sets: list[tuple[str, ...]]
+    n_words: np.ndarray
+    length_code: np.ndarray
+    category_code: np.ndarray
+    distance_code: np.ndarray
+    area: np.ndarray
+    size_code: np.ndarray
+    same_category_code: np.ndarray
+    clusters: Clusters
+    layouts: BreakdownLayout
+
+
+@dataclass
+class BreakdownLayout:
+    """The data-only half of every breakdown interval (see :meth:`Clusters.codes_layout`)."""
+
+    dimensions: dict[str, CodesLayout]  # category, distance, size, length, same_category_candidates
+    tags: dict[str, MaskLayout]  # expression type -> its rows ("(none)": rows without a tag)
+
+
+def tag_carriers(tag_sets: list[tuple[str, ...]]) -> dict[str, np.ndarray]:
+    """Every tag present (``(none)`` for rows without one) -> which tag sets carry it."""
+    present = {tag for tags in tag_sets for tag in tags}
+    if any(not tags for tags in tag_sets):
+        present.add("(none)")
+    return {
+        tag: np.array([(tag in tags) or (tag == "(none)" and not tags) for tags in tag_sets], dtype=bool)
+        for tag in sorted(present)
+    }
+
+
+def breakdown_layout(
+    clusters: Clusters, codes: dict[str, tuple[np.ndarray, int]], tag_codes: np.ndarray, tag_sets: list
+) -> BreakdownLayout:
+    """The :class:`BreakdownLayout` of bucket codes (name -> (codes, number of labels)) and tags."""
+    dimensions = {name: clusters.codes_layout(values, n_labels) for name, (values, n_labels) in codes.items()}
+    tags = {tag: clusters.mask_layout(carries[tag_codes]) for tag, carries in tag_carriers(tag_sets).items()}
+    return BreakdownLayout(dimensions, tags)
+
+
+def row_features(gt: GroundTruth) -> RowFeatures:
+    """The data-only features of every row, computed once per :class:`GroundTruth` (cached on it).
+
+    The scorer computes them on the thread that reads the data, while the predictions parse.
+    """
+    from evaluators.categories import GROUPS, group_codes
+
+    if gt.features is None:
+        tag_codes, tag_sets, words, length_code = expression_features(gt)
+        area = gt.boxes[:, 2] * gt.boxes[:, 3]
+        clusters = Clusters.of(gt.frame_codes, gt.n_frames)
+        codes = {
+            "category": (group_codes(gt.categories), len(GROUPS)),
+            "distance": (distance_buckets(gt.distance), len(DISTANCE_BUCKETS)),
+            "size": (size_buckets(area), len(SIZE_BUCKETS)),
+            "length": (length_code, len(LENGTH_BUCKETS)),
+            "same_category_candidates": (same_category_buckets(gt.same_category), len(SAME_CATEGORY_BUCKETS)),
+        }
+        gt.features = RowFeatures(
+            tag_codes=tag_codes,
+            tag_sets=tag_sets,
+            n_words=words,
+            length_code=length_code,
+            category_code=codes["category"][0],
+            distance_code=codes["distance"][0],
+            area=area,
+            size_code=codes["size"][0],
+            same_category_code=codes["same_category_candidates"][0],
+            clusters=clusters,
+            layouts=breakdown_layout(clusters, codes, tag_codes, tag_sets),
+        )
+    return gt.features
+
+
 def per_sample(preds: Predictions, gt: GroundTruth, matched: Matched, rule: str = "paper") -> SampleTable:
     """Compute IoU, hits and buckets for every data row (see the module docstring)."""
-    from evaluators.categories import group_codes
     from llmrg_data.boxes import outside_image_xywh
 
     if rule not in RULES:
@@ -414,12 +515,11 @@ def per_sample(preds: Predictions, gt: GroundTruth, matched: Matched, rule: str 
         else:
             outside[has_box] = outside_image_xywh(boxes, w, h)
             fully[has_box] = far
-    area = gt.boxes[:, 2] * gt.boxes[:, 3]
     if matched.identity:
         fields = dict(preds.fields)
     else:
         fields = {name: _take_field(array, index) for name, array in preds.fields.items()}
-    tag_codes, tag_sets, words, length_code = expression_features(gt)
+    features = row_features(gt)
     return SampleTable(
         rule=rule,
         sample_id=gt.sample_ids,
@@ -435,19 +535,20 @@ def per_sample(preds: Predictions, gt: GroundTruth, matched: Matched, rule: str 
         target_box=gt.boxes,
         outside_image=outside,
         fully_outside=fully,
-        tag_codes=tag_codes,
-        tag_sets=tag_sets,
-        category_code=group_codes(gt.categories),
+        tag_codes=features.tag_codes,
+        tag_sets=features.tag_sets,
+        category_code=features.category_code,
         distance=gt.distance,
-        distance_code=distance_buckets(gt.distance),
-        area=area,
-        size_code=size_buckets(area),
-        n_words=words,
-        length_code=length_code,
+        distance_code=features.distance_code,
+        area=features.area,
+        size_code=features.size_code,
+        n_words=features.n_words,
+        length_code=features.length_code,
         same_category=gt.same_category,
-        same_category_code=same_category_buckets(gt.same_category),
+        same_category_code=features.same_category_code,
         frame_id=gt.frame_ids,
         expression=gt.expressions,
         target_category=gt.categories,
         fields=fields,
+        features=features,
     )

@@ -68,6 +68,7 @@ class GroundTruth:
     dropped_null_targets: int = 0
     warnings: list[str] = field(default_factory=list)
     other_splits: dict[str, Path] = field(default_factory=dict)
+    features: Any = None  # evaluators.compute.RowFeatures, computed once by row_features()
 
     def __len__(self) -> int:
         return len(self.sample_ids)
@@ -175,7 +176,11 @@ def target_distance(table: pa.Table, read_poses: Any = None) -> np.ndarray:
         return out
     centers = pc.struct_field(box3d, "center")
     lengths = numbers(pc.list_value_length(centers), fill=0.0)
-    has = (lengths == 3) if box3d.null_count == 0 and centers.null_count == 0 else valid_mask(box3d) & valid_mask(centers) & (lengths == 3)
+    has = (
+        (lengths == 3)
+        if box3d.null_count == 0 and centers.null_count == 0
+        else valid_mask(box3d) & valid_mask(centers) & (lengths == 3)
+    )
     frame_names = pc.struct_field(box3d, "frame")  # read dictionary-encoded by read_prepared
     encoded = frame_names if pa.types.is_dictionary(frame_names.type) else pc.dictionary_encode(frame_names)
     names = encoded.dictionary.to_pylist()

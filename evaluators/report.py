@@ -87,8 +87,8 @@ def write_outputs(
 
 
 def _looks_normalised(preds: Any) -> bool:
-    boxes = preds.boxes[preds.has_box]
-    return bool(len(boxes) >= 5 and np.nanmax(np.abs(boxes)) <= 1.5)
+    boxes = preds.boxes if preds.has_box.all() else preds.boxes[preds.has_box]
+    return bool(len(boxes) >= 5 and np.nanmax(boxes) <= 1.5 and np.nanmin(boxes) >= -1.5)
 
 
 def score_predictions(
@@ -110,12 +110,19 @@ def score_predictions(
     """
     from concurrent.futures import ThreadPoolExecutor
 
-    from evaluators.data import load_ground_truth, resolve_data_path, warm_expression_tags
+    import pyarrow.compute  # noqa: F401  (imported once here, not raced for by the threads below)
+    import pyarrow.parquet  # noqa: F401
+
+    import evaluators.aggregate  # noqa: F401
+    import evaluators.compute  # noqa: F401
+    from evaluators.data import resolve_data_path, warm_expression_tags
     from evaluators.predictions import load_predictions
     from llmrg_data.fileio import sha256_file
 
     data_file = resolve_data_path(data_path, split, dataset)
     pred_file = Path(pred_path)
+    if not pred_file.is_file():  # fail before any thread starts reading the data
+        load_predictions(pred_file, box_format=box_format)
     # pyarrow and hashlib release the GIL: read and check the data, hash both files and tag the
     # distinct expressions while the predictions parse here. A problem in the predictions is
     # reported first, then one in the data.
@@ -124,7 +131,7 @@ def score_predictions(
         pred_sha = pool.submit(sha256_file, pred_file) if pred_file.is_file() else None
         if tags_column is None and data_file.is_file():
             pool.submit(warm_expression_tags, data_file)
-        future_gt = pool.submit(load_ground_truth, data_file, None, None, tags_column, data_sha)
+        future_gt = pool.submit(_load_data, data_file, tags_column, data_sha)
         try:
             preds = load_predictions(pred_file, box_format=box_format, check_unique=False, hash_bytes=False)
         except BaseException:
@@ -136,6 +143,16 @@ def score_predictions(
         if pred_sha is not None:
             preds.sha256 = pred_sha.result()
     return score_loaded(preds, gt, rule=rule, missing_as_wrong=missing_as_wrong, n_boot=n_boot, seed=seed)
+
+
+def _load_data(data_file: Path, tags_column: str | None, data_sha: Any) -> Any:
+    """The ground truth with its data-only row features (bucket codes, tags, frame clusters)."""
+    from evaluators.compute import row_features
+    from evaluators.data import load_ground_truth
+
+    gt = load_ground_truth(data_file, None, None, tags_column, data_sha)
+    row_features(gt)
+    return gt
 
 
 def score_loaded(

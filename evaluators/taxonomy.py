@@ -337,6 +337,12 @@ _NOUNS = OBJECT_NOUNS | LAYOUT_WORDS | LANDMARK_WORDS | CLOTHING_WORDS | ACCESSO
 _TOKEN = re.compile(r"[a-z0-9]+(?:['’-][a-z0-9]+)*|[.!?;:,]")
 _BOUNDARY = frozenset(".!?;:")
 _MAX_PHRASE = max(len(p.split()) for p in PHRASES)
+# first word of each multi-word phrase -> the longest phrase it starts (the only joins worth trying)
+_PHRASE_STARTS: dict[str, int] = {}
+for _phrase in PHRASES:
+    _first, *_rest = _phrase.split()
+    if _rest:
+        _PHRASE_STARTS[_first] = max(_PHRASE_STARTS.get(_first, 0), len(_rest) + 1)
 
 
 def tokenize(text: str) -> list[str]:
@@ -357,7 +363,7 @@ def tokenize(text: str) -> list[str]:
     out: list[str] = []
     i = 0
     while i < len(raw):
-        for size in range(min(_MAX_PHRASE, len(raw) - i), 1, -1):
+        for size in range(min(_PHRASE_STARTS.get(raw[i], 0), len(raw) - i), 1, -1):
             phrase = " ".join(raw[i : i + size])
             if phrase in PHRASES:
                 out.append(PHRASES[phrase])
