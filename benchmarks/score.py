@@ -2,14 +2,19 @@
 
     python benchmarks/score.py [--rows 1000000] [--skip-loop]
 
-Measured in the same run, on the same arrays:
-- the official ``eval.py`` loop, re-implemented from its description: per sample two 1x4
-  numpy arrays and a ``jaccard``, then Acc@t for t = 0.50..0.95 and mean IoU over Python lists;
+Measured in the same run, on the same boxes:
+- the official ``eval.py`` ``evaluate()``, re-implemented as it is written: the set assertion
+  over the command tokens, then per token two dict lookups, two 1x4 numpy arrays and a
+  ``jaccard``; Acc@t for t = 0.50..0.95 and mean IoU over Python lists (its inputs, dicts of
+  token -> box with integer ground truth as ``eval.py``'s ``main`` builds them, are made
+  beforehand and not timed);
 - a bare vectorised numpy IoU over the (N, 4) arrays (the practical floor);
 - the scorer's metric core (:func:`evaluators.compute.iou_official`, hits at 10 thresholds and
   Acc@0.25, mean IoU) on the same arrays;
 - ``llmrg-data score`` end to end as a subprocess, on JSON Lines and on Parquet predictions:
-  start-up, parsing, validation, join, every breakdown, 1,000 frame-bootstrap resamples;
+  start-up, parsing, validation, join, every breakdown, 1,000 frame-bootstrap resamples; and on
+  Parquet predictions in another order than the data (the hash join instead of the one
+  comparison that predictions written in the data's order need);
 - ``llmrg-data score`` on the real Talk2Car test split (2,447 rows) when ``../shared/data`` is
   present (target: under 1 s wall).
 
@@ -125,29 +130,35 @@ def generate(folder: Path, n: int, seed: int = 0) -> tuple[Path, Path, Path, np.
             handle.write(f'{{"sample_id": "{sid}", "box": [{x}, {y}, {w}, {h}]}}\n')
     parquet = folder / "preds.parquet"
     pq.write_table(pa.table({"sample_id": columns["sample_id"], "box": box_array(pred)}), parquet)
+    order = rng.permutation(n)
+    shuffled = folder / "preds_shuffled.parquet"
+    pq.write_table(pa.table({"sample_id": columns["sample_id"].take(order), "box": box_array(pred[order])}), shuffled)
     return data, jsonl, parquet, pred, target
 
 
-def eval_py_loop(pred: np.ndarray, target: np.ndarray) -> dict[str, float]:
-    """Talk2Car eval.py's evaluate(), per sample, on lists (re-implemented from its description)."""
+def _jaccard(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """eval.py's pairwise jaccard (IoU) between boxes a and boxes b, corners x0, y0, x1, y1."""
+    lt = np.maximum(a[:, np.newaxis, :2], b[:, :2])
+    rb = np.minimum(a[:, np.newaxis, 2:], b[:, 2:])
+    inter = np.clip(rb - lt, 0, None)
+    area_i = np.prod(inter, axis=2)
+    area_a = np.prod(a[:, 2:] - a[:, :2], axis=1)
+    area_b = np.prod(b[:, 2:] - b[:, :2], axis=1)
+    area_u = area_a[:, np.newaxis] + area_b - area_i
+    return area_i / np.clip(area_u, 1e-7, None)
 
-    def jaccard(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-        lt = np.maximum(a[:, np.newaxis, :2], b[:, :2])
-        rb = np.minimum(a[:, np.newaxis, 2:], b[:, 2:])
-        inter = np.clip(rb - lt, 0, None)
-        area_i = np.prod(inter, axis=2)
-        area_a = np.prod(a[:, 2:] - a[:, :2], axis=1)
-        area_b = np.prod(b[:, 2:] - b[:, :2], axis=1)
-        area_u = area_a[:, np.newaxis] + area_b - area_i
-        return area_i / np.clip(area_u, 1e-7, None)
 
-    gts, preds = target.tolist(), pred.tolist()
+def eval_py_evaluate(ground_truth: dict[str, list], predictions: dict[str, list]) -> dict[str, float]:
+    """Talk2Car eval.py's evaluate(ground_truth, predictions), as written, without its prints."""
+    assert set(ground_truth.keys()) == set(predictions.keys())
+    result: dict[str, float] = {}
     iou_list = []
-    for gt, p in zip(gts, preds):
-        g = np.array([gt[0], gt[1], gt[0] + gt[2], gt[1] + gt[3]]).reshape(1, -1)
-        q = np.array([p[0], p[1], p[0] + p[2], p[1] + p[3]]).reshape(1, -1)
-        iou_list.append(jaccard(g, q).squeeze().item())
-    result = {"Mean IoU": float(np.mean(iou_list))}
+    for cmd_token in set(ground_truth.keys()):
+        gt, pred = ground_truth[cmd_token], predictions[cmd_token]
+        gt_x0_y0_x1_y1 = np.array([gt[0], gt[1], gt[0] + gt[2], gt[1] + gt[3]]).reshape(1, -1)
+        pred_x0_y0_x1_y1 = np.array([pred[0], pred[1], pred[0] + pred[2], pred[1] + pred[3]]).reshape(1, -1)
+        iou_list.append(_jaccard(gt_x0_y0_x1_y1, pred_x0_y0_x1_y1).squeeze().item())
+    result["Mean IoU"] = float(np.mean(iou_list))
     aps = []
     for thresh in np.arange(0.5, 1.0, 0.05).tolist():
         value = float(np.mean([int(iou > thresh) for iou in iou_list]))
@@ -155,6 +166,18 @@ def eval_py_loop(pred: np.ndarray, target: np.ndarray) -> dict[str, float]:
         aps.append(value)
     result["AP50..95"] = float(np.mean(aps))
     return result
+
+
+def eval_py_inputs(pred: np.ndarray, target: np.ndarray) -> tuple[dict[str, list], dict[str, list]]:
+    """evaluate()'s inputs: token -> integer ground-truth box (as eval.py's main) and -> predicted box."""
+    tokens = [f"{i:032x}" for i in range(len(pred))]
+    ground_truth = {t: list(map(int, box)) for t, box in zip(tokens, target.tolist())}
+    return ground_truth, dict(zip(tokens, pred.tolist()))
+
+
+def _time_evaluate(pred: np.ndarray, target: np.ndarray) -> float:
+    ground_truth, predictions = eval_py_inputs(pred, target)
+    return best(lambda: eval_py_evaluate(ground_truth, predictions), repeat=1)
 
 
 def bare_iou(pred: np.ndarray, target: np.ndarray) -> np.ndarray:
@@ -197,24 +220,22 @@ def main() -> None:
         print(f"rows: {n:,}; generated in {time.perf_counter() - start:.1f} s "
               f"(JSONL {jsonl.stat().st_size / 1e6:.0f} MB, data {data.stat().st_size / 1e6:.0f} MB)")  # fmt: skip
 
-        if args.skip_loop:
-            m = min(n, 100_000)
-            loop = best(lambda: eval_py_loop(pred[:m], target[:m]), repeat=1) * n / m
-            loop_note = f"(timed on {m:,} rows, scaled)"
-        else:
-            loop = best(lambda: eval_py_loop(pred, target), repeat=1)
-            loop_note = ""
+        m = min(n, 100_000) if args.skip_loop else n
+        loop = _time_evaluate(pred[:m], target[:m]) * n / m  # its dicts are freed before the rest runs
+        loop_note = f"(timed on {m:,} rows, scaled)" if args.skip_loop else ""
         bare = best(lambda: bare_iou(pred, target), repeat=5)
         core = best(lambda: metric_core(pred, target), repeat=5)
         e2e_jsonl = best(lambda: _cli(str(jsonl), "--data", str(data), "-q"), repeat=2)
         e2e_parquet = best(lambda: _cli(str(parquet), "--data", str(data), "-q"), repeat=2)
+        shuffled = tmp / "preds_shuffled.parquet"
+        e2e_shuffled = best(lambda: _cli(str(shuffled), "--data", str(data), "-q"), repeat=2)
         check = subprocess.run(
             [sys.executable, "-m", "llmrg_data.cli.main", "score", str(jsonl), "--data", str(data), "-q"],
             capture_output=True,
             text=True,
             check=True,
         ).stdout.strip()
-        expected = eval_py_loop(pred[:20000], target[:20000]) if args.skip_loop else None
+        expected = eval_py_evaluate(*eval_py_inputs(pred[:20000], target[:20000])) if args.skip_loop else None
 
         from evaluators.taxonomy import _tags_cached, expression_tags
 
@@ -237,7 +258,7 @@ def main() -> None:
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
 
-    print(f"eval.py per-sample loop        {loop:8.3f} s {loop_note}")
+    print(f"eval.py evaluate() loop        {loop:8.3f} s {loop_note}")
     print(f"bare numpy IoU                 {bare:8.3f} s")
     print(f"metric core (IoU + thresholds) {core:8.3f} s   {core / bare:6.2f}x bare numpy IoU   (target <= 2x)")
     print(
@@ -246,6 +267,7 @@ def main() -> None:
     print(
         f"llmrg-data score, Parquet      {e2e_parquet:8.3f} s   {loop / e2e_parquet:6.1f}x faster than the loop (target >= 30x)"
     )
+    print(f"  predictions in another order {e2e_shuffled:8.3f} s   {loop / e2e_shuffled:6.1f}x faster than the loop")
     print(f"  result: {check}")
     if expected is not None:
         print(f"  eval.py loop on the first 20,000 rows: AP50 {expected['AP50']:.4f}, mIoU {expected['Mean IoU']:.4f}")

@@ -440,14 +440,12 @@ def detect_format(path: Path, head: bytes) -> str:
 
 
 def _read_jsonl(path: Path, data: bytes, box_format: str, unique: bool = True) -> tuple[pa.Table, list[str] | None]:
-    import io
-
     import pyarrow.json as pj
 
     table = None
     try:
         table = pj.read_json(
-            io.BytesIO(data),
+            pa.BufferReader(data),  # zero-copy, read natively (a Python file object takes the GIL per read)
             read_options=pj.ReadOptions(block_size=16 << 20),
             parse_options=pj.ParseOptions(explicit_schema=_FAST_SCHEMA, unexpected_field_behavior="ignore"),
         )
@@ -688,7 +686,7 @@ def load_predictions(
         fmt = "parquet"
     else:
         data = _read_bytes(path)
-        if not data.strip():
+        if not data or data.isspace():  # (no stripped copy of a large file)
             raise InputError(path, "is empty")
         if kind == "jsonl":
             table, labels = _read_jsonl(path, data, box_format, check_unique)

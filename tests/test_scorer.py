@@ -472,7 +472,8 @@ def test_score_path_imports_no_heavy_modules(tie: tuple[Path, Path]) -> None:
         "from typer.testing import CliRunner\n"
         f"r = CliRunner().invoke(app, ['score', {str(preds)!r}, '--data', {str(data)!r}])\n"
         "assert r.exit_code == 0, r.output\n"
-        "print(sorted(m for m in ('torch', 'transformers', 'datasets', 'matplotlib', 'pandas', 'methods') if m in sys.modules))"
+        "heavy = ('torch', 'transformers', 'datasets', 'matplotlib', 'pandas', 'methods', 'pydantic')\n"
+        "print(sorted(m for m in heavy if m in sys.modules))"
     )
     proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
     assert proc.returncode == 0, proc.stderr

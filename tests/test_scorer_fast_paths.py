@@ -1,0 +1,194 @@
+"""The scorer's fast paths give what the plain computation gives.
+
+Fixed-width id hashing and frame runs against arrow's hash tables, the cluster-parts bootstrap
+against :func:`bootstrap_totals` on per-cluster totals, the one-comparison join against the hash
+join, and the lazily read poses against a full read.
+"""
+
+from __future__ import annotations
+
+import json
+import random
+from pathlib import Path
+
+import numpy as np
+import pyarrow as pa
+import pyarrow.compute as pc
+import pytest
+from test_scorer_support import make_rows, perfect, write_jsonl, write_split
+
+from evaluators import arrow, score_predictions
+from evaluators.bootstrap import INDEX_MAX_CLUSTERS, Clusters, bootstrap_totals, cluster_totals, rng_for
+from llmrg_data.errors import InputError
+
+
+def _random_strings(rng: np.random.Generator, n: int) -> list[str]:
+    kind = rng.integers(0, 3)
+    if kind == 0:  # fixed width, 32 hex characters (Talk2Car command tokens)
+        return [f"{v:032x}" for v in rng.integers(0, max(2, n // 2), n)]
+    if kind == 1:  # fixed width, not a multiple of 8 bytes
+        return [f"frame{v:04d}" for v in rng.integers(0, max(2, n // 2), n)]
+    return [f"f{v}" for v in rng.integers(0, 15, n)]  # variable width
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_all_distinct_and_cluster_codes_match_arrow(seed: int) -> None:
+    rng = np.random.default_rng(seed)
+    for _ in range(300):
+        n = int(rng.integers(1, 60))
+        values = _random_strings(rng, n)
+        if rng.random() < 0.5:
+            values.sort()  # contiguous runs: the numpy path
+        if rng.random() < 0.3:
+            values = list(dict.fromkeys(values))  # all distinct
+        array = pa.array(values, pa.string())
+        if len(array) > 3 and rng.random() < 0.3:
+            array = array.slice(1, len(array) - 2)  # an offset into the buffers
+        values = array.to_pylist()
+        assert arrow.all_distinct(array) == (len(set(values)) == len(values))
+        codes, n_codes = arrow.cluster_codes(array)
+        encoded = pc.dictionary_encode(array)
+        assert n_codes == len(encoded.dictionary)
+        assert codes.tolist() == encoded.indices.to_pylist()
+
+
+def test_hash_collisions_fall_back_to_arrow(monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setattr(arrow, "hash_words", lambda words: np.zeros(len(words), dtype=np.uint64))
+    distinct = pa.array([f"{i:032x}" for i in range(50)], pa.string())
+    assert arrow.all_distinct(distinct)  # every hash collides, arrow decides
+    twice = pa.array(["a" * 8, "b" * 8, "a" * 8], pa.string())
+    assert not arrow.all_distinct(twice)
+    codes, n_codes = arrow.cluster_codes(twice)
+    assert (codes.tolist(), n_codes) == ([0, 1, 0], 2)
+
+
+def _frames(rng: np.random.Generator, n_clusters: int) -> np.ndarray:
+    sizes = rng.choice([1, 1, 1, 2, 3, 5], size=n_clusters)
+    codes = np.repeat(np.arange(n_clusters), sizes)
+    return codes if rng.random() < 0.5 else rng.permutation(codes)
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_cluster_parts_intervals_equal_bootstrap_totals(seed: int) -> None:
+    rng = np.random.default_rng(seed)
+    k = int(rng.integers(50, 3000))
+    codes = _frames(rng, k)
+    hits = rng.random(len(codes)) < 0.45
+    clusters = Clusters.of(codes, k)
+    split_hits = clusters.split(hits)
+
+    buckets = rng.integers(0, 4, len(codes)).astype(np.int8)
+    layout = clusters.codes_layout(buckets, 4)
+    rngs = {label: rng_for(seed, f"b{label}") for label in layout.groups}
+    for label, (n_hit, ci) in clusters.codes_cis(layout, split_hits, 300, rngs).items():
+        weights, sums = cluster_totals(codes, hits.astype(float), k, mask=buckets == label)
+        expected = bootstrap_totals(weights, sums, 300, rng_for(seed, f"b{label}"), integer=True)
+        assert (ci.lo, ci.hi, ci.method) == (expected.lo, expected.hi, expected.method)
+        assert n_hit == int(hits[buckets == label].sum())
+        assert layout.groups[label].n == int((buckets == label).sum())
+
+    mask = rng.random(len(codes)) < 0.3
+    n_hit, ci = clusters.mask_ci(clusters.mask_layout(mask), split_hits, 300, rng_for(seed, "m"))
+    weights, sums = cluster_totals(codes, hits.astype(float), k, mask=mask)
+    expected = bootstrap_totals(weights, sums, 300, rng_for(seed, "m"), integer=True)
+    assert (ci.lo, ci.hi) == (expected.lo, expected.hi) and n_hit == int(hits[mask].sum())
+
+    counts = rng.integers(0, 11, len(codes)).astype(np.int8)  # thresholds reached, 0..10
+    weights, sums = cluster_totals(codes, counts.astype(float), k)
+    expected = bootstrap_totals(weights, sums, 300, rng_for(seed, "c"), integer=True)
+    ci = clusters.all_ci(counts, 300, rng_for(seed, "c"))
+    assert (ci.lo, ci.hi) == (expected.lo, expected.hi)
+
+    iou = rng.random(len(codes))
+    weights, sums = cluster_totals(codes, iou, k)
+    expected = bootstrap_totals(weights, sums, 300, rng_for(seed, "i"), integer=False)
+    ci = clusters.mean_ci(iou, 300, rng_for(seed, "i"))
+    assert (ci.lo, ci.hi, ci.method) == (expected.lo, expected.hi, expected.method)
+
+
+def test_mean_interval_binned_from_parts_equals_the_binned_totals() -> None:
+    rng = np.random.default_rng(9)
+    k = INDEX_MAX_CLUSTERS + 5000
+    codes = _frames(rng, k)
+    iou = rng.random(len(codes))
+    weights, sums = cluster_totals(codes, iou, k)
+    expected = bootstrap_totals(weights, sums, 200, rng_for(0, "mean_iou"), integer=False)
+    ci = Clusters.of(codes, k).mean_ci(iou, 200, rng_for(0, "mean_iou"))
+    assert ci.method == expected.method == "binned-profiles" and ci.grid == expected.grid
+    assert ci.lo == pytest.approx(expected.lo, abs=1e-12) and ci.hi == pytest.approx(expected.hi, abs=1e-12)
+
+
+def _summary(report: object) -> dict:
+    result = report.to_dict()  # type: ignore[attr-defined]
+    result.pop("provenance")
+    return result
+
+
+def _same(a: object, b: object) -> bool:
+    """Equal, floats to 1e-12 (rows in another order are summed in another order)."""
+    if isinstance(a, dict) and isinstance(b, dict):
+        return a.keys() == b.keys() and all(_same(a[k], b[k]) for k in a)
+    if isinstance(a, list) and isinstance(b, list):
+        return len(a) == len(b) and all(_same(x, y) for x, y in zip(a, b))
+    if isinstance(a, float) and isinstance(b, float):
+        return abs(a - b) <= 1e-12
+    return a == b
+
+
+def test_prediction_order_and_frame_order_change_nothing(tmp_path: Path) -> None:
+    rng = np.random.default_rng(3)
+    expressions = ["follow the red car", "park behind the truck on the left", "stop next to the walking man"]
+    rows = make_rows(300, frames=120)
+    for i, row in enumerate(rows):
+        row["sample_id"] = f"{i * 7919 % 1000003:032x}"  # fixed width, not sorted
+        row["expression"] = expressions[i % 3]
+        row["target_box"] = [float(rng.integers(0, 900)), 50.0, float(rng.integers(10, 200)), 80.0]
+    grouped = sorted(rows, key=lambda r: r["frame_id"])  # each frame's rows together
+    predictions = perfect(rows)
+    for record in predictions[::3]:
+        record["box"] = [record["box"][0] + 30.0, 50.0, record["box"][2], 80.0]
+    in_order = write_jsonl(tmp_path / "in_order.jsonl", predictions)
+    shuffled = predictions[:]
+    random.Random(1).shuffle(shuffled)
+    other_order = write_jsonl(tmp_path / "shuffled.jsonl", shuffled)
+
+    interleaved = write_split(tmp_path / "a", rows)
+    contiguous = write_split(tmp_path / "b", grouped)
+    reference = _summary(score_predictions(in_order, interleaved, n_boot=300))
+    assert 0.0 < reference["acc@0.5"] < 1.0
+    assert _summary(score_predictions(other_order, interleaved, n_boot=300)) == reference
+    grouped_reference = _summary(score_predictions(in_order, contiguous, n_boot=300))
+    assert _same(grouped_reference, reference)
+    assert _summary(score_predictions(other_order, contiguous, n_boot=300)) == grouped_reference
+
+
+def test_duplicates_found_by_the_join_name_the_record(tmp_path: Path) -> None:
+    rows = make_rows(5)
+    data = write_split(tmp_path, rows)
+    records = perfect(rows)[::-1] + [perfect(rows)[0]]  # another order, and an id twice
+    preds = write_jsonl(tmp_path / "p.jsonl", records)
+    with pytest.raises(InputError) as error:
+        score_predictions(preds, data, n_boot=0)
+    message = str(error.value)
+    assert "p.jsonl" in message and "line 6" in message and "duplicate sample_id (first at line 5)" in message
+
+
+def test_distance_of_boxes_in_the_ego_frame(tmp_path: Path) -> None:
+    rows = make_rows(4)
+    for i, row in enumerate(rows):
+        row["target_box_3d"] = {
+            "center": [10.0 + 10 * i, 0.0, 0.0] if i % 2 else [0.0, 0.0, 12.0],
+            "size": [1.0, 1.0, 1.0],
+            "rotation": [1.0, 0.0, 0.0, 0.0],
+            "frame": "ego" if i % 2 else "camera",
+        }
+        # the camera 1.5 m up, looking forward along ego x (nuScenes' camera axes)
+        row["camera_extrinsic"] = {"translation": [0.0, 0.0, 1.5], "rotation": [0.5, -0.5, 0.5, -0.5]}
+    data = write_split(tmp_path, rows)
+    report = score_predictions(write_jsonl(tmp_path / "p.jsonl", perfect(rows)), data, n_boot=0)
+    distance = report.per_sample_table()["distance"].to_pylist()
+    assert distance[0] == pytest.approx(12.0) and distance[2] == pytest.approx(12.0)
+    assert distance[1] == pytest.approx(np.hypot(20.0, 1.5)) and distance[3] == pytest.approx(np.hypot(40.0, 1.5))
+    buckets = report.to_dict()["breakdowns"]["distance"]
+    assert {name: entry["n"] for name, entry in buckets.items()} == {"<15m": 2, "15-30m": 1, ">=30m": 1}
+    json.dumps(report.to_dict())
