@@ -111,10 +111,15 @@ def _bits(buffer: pa.Buffer, offset: int, length: int) -> np.ndarray:
     return np.unpackbits(raw, bitorder="little")[offset : offset + length].astype(bool)
 
 
-def _one(array: pa.Array | pa.ChunkedArray) -> pa.Array:
+def one_array(array: pa.Array | pa.ChunkedArray) -> pa.Array:
+    """One contiguous array: the only chunk itself (``combine_chunks`` would copy it), else the
+    chunks concatenated."""
     if isinstance(array, pa.ChunkedArray):
         return array.combine_chunks() if array.num_chunks != 1 else array.chunk(0)
     return array
+
+
+_one = one_array
 
 
 def valid_mask(array: pa.Array | pa.ChunkedArray) -> np.ndarray:

@@ -29,6 +29,8 @@ from functools import lru_cache
 import numpy as np
 import pyarrow as pa
 
+from evaluators.arrow import one_array
+
 GROUPS = ("car", "truck", "bus", "pedestrian", "cyclist/motorcycle", "other", "unknown")
 
 NUSCENES_GROUPS: dict[str, str] = {
@@ -167,7 +169,7 @@ def group_codes(values: pa.Array | pa.ChunkedArray) -> np.ndarray:
     from evaluators.arrow import integers
 
     if isinstance(values, pa.ChunkedArray):
-        values = values.combine_chunks()
+        values = one_array(values)
     if len(values) == 0:
         return np.zeros(0, dtype=np.int8)
     encoded = values if pa.types.is_dictionary(values.type) else pc.dictionary_encode(values)

@@ -24,6 +24,7 @@ from typing import Any
 import numpy as np
 import pyarrow as pa
 
+from evaluators.arrow import one_array
 from llmrg_data.errors import InputError
 
 USED_COLUMNS = (
@@ -101,7 +102,7 @@ def _list_column_to_boxes(column: pa.ChunkedArray | pa.Array, path: Path, ids: p
 
     from evaluators.arrow import float_view, numbers, valid_mask
 
-    array = column.combine_chunks() if isinstance(column, pa.ChunkedArray) else column
+    array = one_array(column)
     n = len(array)
     valid = valid_mask(array)
     lengths = pc.list_value_length(array)
@@ -171,7 +172,7 @@ def target_distance(table: pa.Table, read_poses: Any = None) -> np.ndarray:
     out = np.full(n, np.nan)
     if "target_box_3d" not in table.column_names:
         return out
-    box3d = table.column("target_box_3d").combine_chunks()
+    box3d = one_array(table.column("target_box_3d"))
     if box3d.null_count == n:
         return out
     centers = pc.struct_field(box3d, "center")
@@ -231,7 +232,7 @@ def same_category_counts(table: pa.Table, target_groups: np.ndarray) -> np.ndarr
     out = np.full(n, -1, dtype=np.int64)
     if "candidates" not in table.column_names:
         return out
-    candidates = table.column("candidates").combine_chunks()
+    candidates = one_array(table.column("candidates"))
     if candidates.null_count == n:
         return out
     from evaluators.arrow import integers, valid_mask
@@ -339,7 +340,7 @@ def warm_expression_tags(path: Path) -> None:
 
     try:
         with pq.ParquetFile(path, read_dictionary=["expression"]) as handle:
-            column = handle.read(columns=["expression"]).column("expression").combine_chunks()
+            column = one_array(handle.read(columns=["expression"]).column("expression"))
     except (pa.ArrowException, OSError, KeyError, ValueError):
         return
     texts = column.dictionary if pa.types.is_dictionary(column.type) else column
@@ -376,7 +377,7 @@ def load_ground_truth(
     n_all = table.num_rows
     if n_all == 0:
         raise InputError(path, "has no rows")
-    ids_all = table.column("sample_id").combine_chunks()
+    ids_all = one_array(table.column("sample_id"))
     if ids_all.null_count:
         raise InputError(path, "column 'sample_id' has nulls")
     if not all_distinct(ids_all):
@@ -398,7 +399,7 @@ def load_ground_truth(
         table = table.filter(bool_array(has_target))
         boxes_all = boxes_all[has_target]
     n = table.num_rows
-    ids = table.column("sample_id").combine_chunks()
+    ids = one_array(table.column("sample_id"))
 
     def read_poses() -> pa.Table:
         poses, _ = read_prepared(path, columns=POSE_COLUMNS)
@@ -412,10 +413,10 @@ def load_ground_truth(
     if not (width.min() > 0 and height.min() > 0):
         i = int(np.flatnonzero((width <= 0) | (height <= 0))[0])
         raise InputError(path, "image size is not positive", f"row {i} (sample_id {ids[i].as_py()})")
-    frames = table.column("frame_id").combine_chunks()
+    frames = one_array(table.column("frame_id"))
     frame_codes, n_frames = cluster_codes(frames)
     categories = (
-        table.column("target_category").combine_chunks()
+        one_array(table.column("target_category"))
         if "target_category" in table.column_names
         else pa.nulls(n, pa.string())
     )
@@ -436,7 +437,7 @@ def load_ground_truth(
         frame_ids=frames,
         frame_codes=frame_codes,
         n_frames=n_frames,
-        expressions=table.column("expression").combine_chunks(),
+        expressions=one_array(table.column("expression")),
         boxes=boxes_all,
         width=width,
         height=height,

@@ -44,6 +44,7 @@ from typing import Any
 import numpy as np
 import pyarrow as pa
 
+from evaluators.arrow import one_array
 from llmrg_data.errors import InputError
 
 ABSURD_PX = 1e5  # no camera image is 100,000 px wide: a larger coordinate is a unit or scale bug
@@ -367,7 +368,7 @@ def _fast_ok(table: pa.Table, box_format: str, unique: bool = True) -> bool:
     from evaluators.arrow import all_distinct, float_view, numbers, valid_mask
 
     n = table.num_rows
-    ids = table.column("sample_id").combine_chunks()
+    ids = one_array(table.column("sample_id"))
     if ids.null_count or n == 0:
         return False
     if int(pc.min(pc.binary_length(ids)).as_py()) == 0:
@@ -377,7 +378,7 @@ def _fast_ok(table: pa.Table, box_format: str, unique: bool = True) -> bool:
     for name in NUMBER_FIELDS:
         if name in table.column_names and not np.isfinite(numbers(table.column(name), fill=0.0)).all():
             return False
-    box = table.column("box").combine_chunks()
+    box = one_array(table.column("box"))
     if box.null_count:
         valid = valid_mask(box)
         if "error" not in table.column_names:
@@ -746,7 +747,7 @@ def _build(
 
     from evaluators.arrow import float_view, valid_mask
 
-    box = table.column("box").combine_chunks()
+    box = one_array(table.column("box"))
     valid = valid_mask(box)
     flat = float_view(pc.list_flatten(box)).reshape(-1, 4)
     if box.null_count or box_format == "xyxy":
@@ -757,13 +758,13 @@ def _build(
     if box_format == "xyxy":
         boxes[:, 2] -= boxes[:, 0]
         boxes[:, 3] -= boxes[:, 1]
-    fields = {n: table.column(n).combine_chunks() for n in OPTIONAL_FIELDS if n in table.column_names}
+    fields = {n: one_array(table.column(n)) for n in OPTIONAL_FIELDS if n in table.column_names}
     fields = {n: a for n, a in fields.items() if a.null_count < len(a)}
     label_fn = (lambda i: labels[i]) if labels is not None else _default_label(fmt)
     return Predictions(
         path=path,
         format=fmt,
-        sample_ids=table.column("sample_id").combine_chunks(),
+        sample_ids=one_array(table.column("sample_id")),
         boxes=boxes,
         has_box=valid,
         fields=fields,
