@@ -17,6 +17,7 @@ its arrays from buffers instead, so ``llmrg-data score`` never imports pandas; o
 from __future__ import annotations
 
 from collections.abc import Sequence
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -294,3 +295,64 @@ def cluster_codes(array: pa.Array | pa.ChunkedArray) -> tuple[np.ndarray, int]:
             return np.cumsum(starts, dtype=np.int64) - 1, len(heads)
     encoded = pc.dictionary_encode(array)
     return integers(encoded.indices), len(encoded.dictionary)
+
+
+@dataclass
+class IdIndex:
+    """The sorted 64-bit hashes of a fixed-width id array with no value twice (see :func:`id_index`)."""
+
+    words: np.ndarray
+    width: int
+    order: np.ndarray  # positions of the ids in hash order
+    sorted_hashes: np.ndarray
+
+
+def id_index(value_set: pa.Array | pa.ChunkedArray) -> IdIndex | None:
+    """An :class:`IdIndex` of null-free strings of one byte length with distinct hashes (so
+    distinct values), or None (another kind of array, a value twice, or a hash collision)."""
+    value_set = _one(value_set)
+    words = fixed_width_words(value_set)
+    if words is None:
+        return None
+    hashes = hash_words(words)
+    order = np.argsort(hashes)
+    sorted_hashes = hashes[order]
+    if np.any(sorted_hashes[1:] == sorted_hashes[:-1]):
+        return None
+    return IdIndex(words, pc_binary_width(value_set), order, sorted_hashes)
+
+
+def fixed_width_index(
+    values: pa.Array | pa.ChunkedArray, value_set: pa.Array | pa.ChunkedArray, index: IdIndex | None = None
+) -> np.ndarray | None:
+    """For each of ``values``, the position of the equal value in ``value_set`` (-1 where absent),
+    as ``pc.index_in`` gives, when both hold null-free strings of one and the same byte length and
+    ``value_set`` has no value twice; None otherwise (then nothing is decided here).
+
+    Hashes, sorts and a binary search; every match is confirmed byte for byte. ``index``: the
+    :func:`id_index` of ``value_set``, when already built.
+    """
+    values = _one(values)
+    index = index or id_index(value_set)
+    words = fixed_width_words(values)
+    if index is None or words is None or words.shape[1] != index.words.shape[1]:
+        return None
+    if pc_binary_width(values) != index.width:
+        return None
+    hashes = hash_words(words)
+    query_order = np.argsort(hashes)  # sorted queries: the binary searches walk memory in order
+    position = np.empty(len(hashes), dtype=np.int64)
+    position[query_order] = np.searchsorted(index.sorted_hashes, hashes[query_order])
+    np.minimum(position, len(index.sorted_hashes) - 1, out=position)
+    candidate = index.order[position]
+    found = index.sorted_hashes[position] == hashes
+    if not np.array_equal(found, found & np.all(words == index.words[candidate], axis=1)):
+        return None  # equal hashes of different values
+    return np.where(found, candidate, -1).astype(np.int64)
+
+
+def pc_binary_width(array: pa.Array) -> int:
+    """The byte length of the first value (all are equal when :func:`fixed_width_words` succeeded)."""
+    kind = np.int32 if pa.types.is_string(array.type) else np.int64
+    offsets = np.frombuffer(array.buffers()[1], dtype=kind, count=array.offset + 2)[array.offset :]
+    return int(offsets[1] - offsets[0])

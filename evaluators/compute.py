@@ -128,16 +128,18 @@ def match_predictions(preds: Predictions, gt: GroundTruth, missing_as_wrong: boo
     """
     import pyarrow.compute as pc
 
-    from evaluators.arrow import bool_array, integers
+    from evaluators.arrow import bool_array, fixed_width_index, integers
     from evaluators.predictions import ensure_unique_ids
 
     n = len(gt)
     if _same_ids(gt.sample_ids, preds.sample_ids):  # data ids are unique, so these are too
         return Matched(pred_index=np.arange(n, dtype=np.int64), missing=0, extra=0, identity=True)
-    if not preds.unique_checked:
-        ensure_unique_ids(preds)
-    index = pc.index_in(gt.sample_ids, value_set=preds.sample_ids)
-    pred_index = integers(index, fill=-1)
+    pred_index = fixed_width_index(gt.sample_ids, preds.sample_ids, preds.id_index)  # also proves them unique
+    if pred_index is None:
+        if not preds.unique_checked:
+            ensure_unique_ids(preds)
+        pred_index = integers(pc.index_in(gt.sample_ids, value_set=preds.sample_ids), fill=-1)
+    preds.unique_checked = True
     present = pred_index >= 0
     missing = int((~present).sum())
     in_data = np.zeros(len(preds), dtype=bool)  # ids are unique on both sides

@@ -79,6 +79,7 @@ class Predictions:
     labels: Callable[[int], str] | None = None
     sha256: str | None = None  # of the file's bytes, when they were read whole
     unique_checked: bool = True  # False: loaded with check_unique=False and not checked since
+    id_index: Any = None  # evaluators.arrow.IdIndex of sample_ids, when built ahead of the join
 
     def __len__(self) -> int:
         return len(self.sample_ids)
@@ -716,11 +717,11 @@ def ensure_unique_ids(preds: Predictions) -> None:
     On a duplicate the file is read again strictly, so the message names the record exactly
     as the loader would have.
     """
-    import pyarrow.compute as pc
+    from evaluators.arrow import all_distinct
 
     if preds.unique_checked:
         return
-    if len(pc.unique(preds.sample_ids)) != len(preds):
+    if not all_distinct(preds.sample_ids):
         load_predictions(preds.path, box_format=preds.box_format)
         raise InputError(preds.path, "has duplicate sample ids")  # the strict reader names them first
     preds.unique_checked = True

@@ -139,6 +139,10 @@ def score_predictions(
                 if future is not None:
                     future.cancel()
             raise
+        if not future_gt.done():  # the data thread is still busy: index the ids for a hash-free join
+            from evaluators.arrow import id_index
+
+            preds.id_index = id_index(preds.sample_ids)
         gt = future_gt.result()
         if pred_sha is not None:
             preds.sha256 = pred_sha.result()

@@ -52,6 +52,25 @@ def test_all_distinct_and_cluster_codes_match_arrow(seed: int) -> None:
         assert codes.tolist() == encoded.indices.to_pylist()
 
 
+@pytest.mark.parametrize("seed", range(3))
+def test_fixed_width_join_matches_index_in(seed: int) -> None:
+    rng = np.random.default_rng(seed)
+    pool = [f"{v:032x}" for v in range(80)]
+    for _ in range(300):
+        values = pa.array([pool[i] for i in rng.integers(0, 80, int(rng.integers(1, 50)))], pa.string())
+        chosen = list(dict.fromkeys(pool[i] for i in rng.integers(0, 80, int(rng.integers(1, 50)))))
+        twice = rng.random() < 0.2
+        value_set = pa.array(chosen + chosen[:1] if twice else chosen, pa.string())
+        index = arrow.fixed_width_index(values, value_set)
+        if twice:
+            assert index is None  # a duplicate: left to arrow and the strict reader
+            continue
+        expected = [-1 if i is None else i for i in pc.index_in(values, value_set=value_set).to_pylist()]
+        assert index is not None and index.tolist() == expected
+    assert arrow.fixed_width_index(pa.array(["abc"]), pa.array(["abcd"])) is None  # widths differ
+    assert arrow.fixed_width_index(pa.array(["abc", "de"]), pa.array(["abc"])) is None  # not fixed width
+
+
 def test_hash_collisions_fall_back_to_arrow(monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.setattr(arrow, "hash_words", lambda words: np.zeros(len(words), dtype=np.uint64))
     distinct = pa.array([f"{i:032x}" for i in range(50)], pa.string())
@@ -60,6 +79,7 @@ def test_hash_collisions_fall_back_to_arrow(monkeypatch: pytest.MonkeyPatch) -> 
     assert not arrow.all_distinct(twice)
     codes, n_codes = arrow.cluster_codes(twice)
     assert (codes.tolist(), n_codes) == ([0, 1, 0], 2)
+    assert arrow.fixed_width_index(distinct, distinct) is None  # colliding hashes: arrow joins
 
 
 def _frames(rng: np.random.Generator, n_clusters: int) -> np.ndarray:
