@@ -1,4 +1,4 @@
-"""Benchmark: ``llmrg-data score`` on 1,000,000 predictions against Talk2Car eval.py's per-sample loop.
+"""Benchmark: ``llmrg-data score`` on 1,000,000 predictions against Talk2Car eval.py's per-sample loop (evaluate()).
 
     python benchmarks/score.py [--rows 1000000] [--skip-loop]
 

@@ -19,6 +19,14 @@ effect on the point estimate (the grid is reported).
 
 Every (seed, key) pair has its own random stream (``SeedSequence([seed, crc32(key)])``), so
 adding a bucket or a metric never changes the others' intervals.
+
+The scorer builds the profiles from :class:`Clusters` (one-row frames as a histogram, multi-row
+frames in a small dense table), whose layouts are computed once before any hit is known; the
+intervals are those of :func:`bootstrap_totals` on the per-cluster totals, bit for bit.
+
+    clusters = Clusters.of(frame_codes, n_frames)
+    layout = clusters.codes_layout(bucket_codes, n_labels)          # data only
+    cis = clusters.codes_cis(layout, clusters.split(hits), 1000, {b: rng_for(0, key_b)})
 """
 
 from __future__ import annotations
