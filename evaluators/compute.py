@@ -133,6 +133,7 @@ def match_predictions(preds: Predictions, gt: GroundTruth, missing_as_wrong: boo
 
     n = len(gt)
     if _same_ids(gt.sample_ids, preds.sample_ids):  # data ids are unique, so these are too
+        preds.unique_checked = True
         return Matched(pred_index=np.arange(n, dtype=np.int64), missing=0, extra=0, identity=True)
     pred_index = fixed_width_index(gt.sample_ids, preds.sample_ids, preds.id_index)  # also proves them unique
     if pred_index is None:
