@@ -212,3 +212,18 @@ def test_distance_of_boxes_in_the_ego_frame(tmp_path: Path) -> None:
     buckets = report.to_dict()["breakdowns"]["distance"]
     assert {name: entry["n"] for name, entry in buckets.items()} == {"<15m": 2, "15-30m": 1, ">=30m": 1}
     json.dumps(report.to_dict())
+
+
+def test_variable_width_ids_join_through_arrow(tmp_path: Path) -> None:
+    rows = make_rows(30, frames=12)
+    for i, row in enumerate(rows):
+        row["sample_id"] = f"cmd-{i}"  # 5 or 6 characters: arrow's hash join, not the numpy one
+    data = write_split(tmp_path, rows)
+    records = perfect(rows)
+    records[4]["box"] = [500.0, 500.0, 50.0, 50.0]
+    in_order = score_predictions(write_jsonl(tmp_path / "a.jsonl", records), data, n_boot=200)
+    reversed_order = score_predictions(write_jsonl(tmp_path / "b.jsonl", records[::-1]), data, n_boot=200)
+    assert _summary(in_order) == _summary(reversed_order)
+    assert in_order.to_dict()["hits"] == 29
+    with pytest.raises(InputError, match=r"line 31 \(sample_id cmd-0\): duplicate sample_id \(first at line 30\)"):
+        score_predictions(write_jsonl(tmp_path / "c.jsonl", records[::-1] + records[:1]), data, n_boot=0)
