@@ -271,21 +271,25 @@ class SampleTable:
 
     def to_arrow(self) -> pa.Table:
         """The per-sample table as pyarrow (what ``--per-sample`` writes)."""
+        import pyarrow.compute as pc
+
         from evaluators.arrow import bool_array, box_array, float_array, int_array, string_array
 
         n = len(self)
         flat_tags = [tag for tags in self.tag_sets for tag in tags]
-        set_offsets = np.zeros(len(self.tag_sets) + 1, dtype=np.int32)
+        set_offsets = np.zeros(len(self.tag_sets) + 1, dtype=np.int64)
         np.cumsum([len(t) for t in self.tag_sets], out=set_offsets[1:])
         starts, stops = set_offsets[:-1][self.tag_codes], set_offsets[1:][self.tag_codes]
-        row_offsets = np.zeros(n + 1, dtype=np.int32)
+        row_offsets = np.zeros(n + 1, dtype=np.int64)
         np.cumsum(stops - starts, out=row_offsets[1:])
-        gather = np.concatenate([np.arange(a, b) for a, b in zip(starts, stops)]) if n else np.zeros(0, np.int64)
-        tag_values = string_array([flat_tags[i] for i in gather.astype(np.int64)])
+        # position k of row i's tags is flat tag starts[i] + k: one gather for every row
+        gather = np.repeat(starts - row_offsets[:-1], stops - starts) + np.arange(row_offsets[-1])
+        tag_values = pc.take(string_array(flat_tags), int_array(gather))
         tags = pa.ListArray.from_arrays(int_array(row_offsets).cast(pa.int32()), tag_values)
 
-        def strings(values: np.ndarray) -> pa.Array:
-            return string_array(values.tolist())
+        def strings(dimension: str) -> pa.Array:
+            codes, labels = self.dimension(dimension)
+            return pc.take(string_array(list(labels)), int_array(codes))
 
         nulls = pa.nulls(n, pa.string())
         columns: dict[str, Any] = {
@@ -300,15 +304,15 @@ class SampleTable:
             "outside_image": bool_array(self.outside_image),
             "tags": tags,
             "target_category": _plain(self.target_category) if self.target_category is not None else nulls,
-            "category_group": strings(self.labels("category")),
+            "category_group": strings("category"),
             "distance": float_array(np.nan_to_num(self.distance), ~np.isnan(self.distance)),
-            "distance_bucket": strings(self.labels("distance")),
+            "distance_bucket": strings("distance"),
             "area": float_array(self.area),
-            "size_bucket": strings(self.labels("size")),
+            "size_bucket": strings("size"),
             "n_words": int_array(self.n_words),
-            "length_bucket": strings(self.labels("length")),
+            "length_bucket": strings("length"),
             "same_category_candidates": int_array(np.maximum(self.same_category, 0), self.same_category >= 0),
-            "same_category_bucket": strings(self.labels("same_category_candidates")),
+            "same_category_bucket": strings("same_category_candidates"),
         }
         for name in ("error", "fallback", "object_id", "score", "raw_output", "reasoning"):
             kind = pa.float64() if name == "score" else pa.string()
