@@ -58,7 +58,7 @@ class GroundTruth:
     frame_codes: np.ndarray  # int64 cluster index per row (frames)
     n_frames: int
     expressions: pa.Array
-    boxes: np.ndarray  # (n, 4) xywh float64
+    boxes: np.ndarray  # (n, 4) xywh float64 (a read-only view of the arrow buffer when no row is null)
     width: np.ndarray
     height: np.ndarray
     categories: pa.Array

@@ -3,7 +3,7 @@
     preds = load_predictions("runs/llm-rg.jsonl")         # JSONL, .json (Talk2Car dict), .csv, .parquet
     preds = load_predictions("out.csv", box_format="xyxy")
     preds.sample_ids        # pyarrow string array, one per prediction, unique
-    preds.boxes             # (n, 4) float64 xywh pixels; NaN rows where the box is null
+    preds.boxes             # (n, 4) float64 xywh pixels; NaN rows where the box is null (may be a read-only view)
     preds.has_box           # (n,) bool
     preds.fields            # optional per-row fields present in the file: score, object_id, raw_output, ...
     preds.meta              # run metadata: sidecar PRED.meta.json or Parquet key ``llmrg_run`` ({} if none)
@@ -70,7 +70,7 @@ class Predictions:
     path: Path
     format: str
     sample_ids: pa.Array
-    boxes: np.ndarray
+    boxes: np.ndarray  # a read-only view of the arrow buffer when no box is null (copy before writing)
     has_box: np.ndarray
     fields: dict[str, pa.Array] = field(default_factory=dict)
     meta: dict[str, Any] = field(default_factory=dict)
