@@ -165,9 +165,11 @@ def _tag_breakdown(
     return out
 
 
-def breakdowns(table: SampleTable, n_boot: int, seed: int, clusters: Clusters | None = None) -> dict[str, Any]:
-    """Every breakdown dimension -> bucket -> counts, accuracy, interval."""
-    clusters, layout = _layout(table)
+def breakdowns(
+    table: SampleTable, n_boot: int, seed: int, layout: tuple[Clusters, BreakdownLayout] | None = None
+) -> dict[str, Any]:
+    """Every breakdown dimension -> bucket -> counts, accuracy, interval (``layout``: :func:`_layout`'s)."""
+    clusters, layout = layout or _layout(table)
     hits = clusters.split(table.hit)
     out = {"expression_type": _tag_breakdown(table, clusters, layout.tags, hits, n_boot, seed)}
     for dimension in DIMENSIONS[1:]:
@@ -196,10 +198,11 @@ def aggregate(table: SampleTable, n_boot: int = 1000, seed: int = 0) -> dict[str
     """Metrics, intervals, breakdowns and failure counts of a scored per-sample table."""
     from concurrent.futures import ThreadPoolExecutor
 
-    clusters, _ = _layout(table)
+    layout = _layout(table)  # built once here when the table has no features
+    clusters = layout[0]
     with ThreadPoolExecutor(max_workers=1) as pool:  # numpy's multinomial draws release the GIL
         mean_iou = pool.submit(mean_iou_ci, table, n_boot, seed, clusters)
-        parts = breakdowns(table, n_boot, seed, clusters)
+        parts = breakdowns(table, n_boot, seed, layout)
         out = headline(table, n_boot, seed, clusters, mean_iou)
     if table.rule == "official":
         out["official"] = official_metrics(table)

@@ -179,6 +179,17 @@ def float_view(array: pa.Array | pa.ChunkedArray) -> np.ndarray:
     return numbers(array)
 
 
+def every_list_has(array: pa.Array | pa.ChunkedArray, length: int) -> bool:
+    """True when a list array has no null and every list holds exactly ``length`` values."""
+    import pyarrow.compute as pc
+
+    array = _one(array)
+    if array.null_count:
+        return False
+    low_high = pc.min_max(pc.list_value_length(array)).as_py()
+    return len(array) == 0 or (low_high["min"] == length and low_high["max"] == length)
+
+
 def integers(array: pa.Array | pa.ChunkedArray, fill: int = -1) -> np.ndarray:
     """An integer arrow array as int64 numpy, ``fill`` where null (buffers, no pandas)."""
     array = _one(array)
@@ -319,7 +330,7 @@ def id_index(value_set: pa.Array | pa.ChunkedArray) -> IdIndex | None:
     sorted_hashes = hashes[order]
     if np.any(sorted_hashes[1:] == sorted_hashes[:-1]):
         return None
-    return IdIndex(words, pc_binary_width(value_set), order, sorted_hashes)
+    return IdIndex(words, _byte_width(value_set), order, sorted_hashes)
 
 
 def fixed_width_index(
@@ -337,7 +348,7 @@ def fixed_width_index(
     words = fixed_width_words(values)
     if index is None or words is None or words.shape[1] != index.words.shape[1]:
         return None
-    if pc_binary_width(values) != index.width:
+    if _byte_width(values) != index.width:
         return None
     hashes = hash_words(words)
     query_order = np.argsort(hashes)  # sorted queries: the binary searches walk memory in order
@@ -351,7 +362,7 @@ def fixed_width_index(
     return np.where(found, candidate, -1).astype(np.int64)
 
 
-def pc_binary_width(array: pa.Array) -> int:
+def _byte_width(array: pa.Array) -> int:
     """The byte length of the first value (all are equal when :func:`fixed_width_words` succeeded)."""
     kind = np.int32 if pa.types.is_string(array.type) else np.int64
     offsets = np.frombuffer(array.buffers()[1], dtype=kind, count=array.offset + 2)[array.offset :]

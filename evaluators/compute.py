@@ -236,11 +236,6 @@ class SampleTable:
     def __len__(self) -> int:
         return len(self.iou)
 
-    @property
-    def threshold_hits(self) -> np.ndarray:
-        """(n, 10) bool: hit at each threshold (thresholds rise, so hit k means thresholds_hit > k)."""
-        return self.thresholds_hit[:, None] > np.arange(len(THRESHOLDS))[None, :]
-
     def dimension(self, name: str) -> tuple[np.ndarray, tuple[str, ...]]:
         """(codes, labels) of a bucket dimension: category, distance, size, length, same_category_candidates."""
         from evaluators.categories import GROUPS
@@ -253,21 +248,11 @@ class SampleTable:
             "same_category_candidates": (self.same_category_code, SAME_CATEGORY_BUCKETS),
         }[name]
 
-    def labels(self, name: str) -> np.ndarray:
-        """The bucket label of every row for a dimension (object array)."""
-        codes, labels = self.dimension(name)
-        return np.array(labels, dtype=object)[codes]
-
     @property
     def tags(self) -> list[list[str]]:
         """The expression-type tags of each row."""
         lists = [list(t) for t in self.tag_sets]
         return [lists[c] for c in self.tag_codes]
-
-    def tag_mask(self, tag: str) -> np.ndarray:
-        """Rows carrying ``tag`` (``(none)``: rows without any tag)."""
-        lookup = np.array([(tag in tags) or (tag == "(none)" and not tags) for tags in self.tag_sets] or [False])
-        return lookup[self.tag_codes]
 
     def to_arrow(self) -> pa.Table:
         """The per-sample table as pyarrow (what ``--per-sample`` writes)."""

@@ -100,17 +100,15 @@ def _list_column_to_boxes(column: pa.ChunkedArray | pa.Array, path: Path, ids: p
     """
     import pyarrow.compute as pc
 
-    from evaluators.arrow import float_view, numbers, valid_mask
+    from evaluators.arrow import every_list_has, float_view, numbers, valid_mask
 
     array = one_array(column)
     n = len(array)
     valid = valid_mask(array)
-    lengths = pc.list_value_length(array)
-    low_high = pc.min_max(lengths).as_py()
-    if array.null_count or low_high["min"] != 4 or low_high["max"] != 4:
-        bad = valid & (numbers(lengths, fill=4.0) != 4)
-    else:
+    if every_list_has(array, 4):
         bad = np.zeros(0, dtype=bool)
+    else:
+        bad = valid & (numbers(pc.list_value_length(array), fill=4.0) != 4)
     if bad.any():
         i = int(np.flatnonzero(bad)[0])
         raise InputError(path, f"{name} must have 4 numbers", f"row {i} (sample_id {ids[i].as_py()})")

@@ -366,7 +366,7 @@ def _fast_ok(table: pa.Table, box_format: str, unique: bool = True) -> bool:
     """
     import pyarrow.compute as pc
 
-    from evaluators.arrow import all_distinct, float_view, numbers, valid_mask
+    from evaluators.arrow import all_distinct, every_list_has, float_view, numbers, valid_mask
 
     n = table.num_rows
     ids = one_array(table.column("sample_id"))
@@ -390,7 +390,7 @@ def _fast_ok(table: pa.Table, box_format: str, unique: bool = True) -> bool:
         lengths = numbers(pc.list_value_length(box), fill=4.0)
         if not np.all(lengths[valid] == 4):
             return False
-    elif int(pc.min(pc.list_value_length(box)).as_py()) != 4 or int(pc.max(pc.list_value_length(box)).as_py()) != 4:
+    elif not every_list_has(box, 4):
         return False
     flat = pc.list_flatten(box)
     if flat.null_count:
