@@ -212,7 +212,7 @@ def read_parquet(path: str | Path, columns: Sequence[str] | None = None) -> pa.T
     """Read a Parquet file (``pq.read_table`` imports pandas; ``ParquetFile.read`` does not)."""
     import pyarrow.parquet as pq
 
-    with pq.ParquetFile(path) as handle:
+    with pq.ParquetFile(path, memory_map=True) as handle:
         return handle.read(columns=list(columns) if columns is not None else None)
 
 

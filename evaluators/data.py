@@ -292,7 +292,12 @@ def read_prepared(path: Path, columns: tuple[str, ...] | None = None) -> tuple[p
         raise InputError(path, "is a directory, expected a .parquet file")
     try:
         meta = read_metadata(path)
-        handle = pq.ParquetFile(path, read_dictionary=[*DICTIONARY_COLUMNS, *NESTED_DICTIONARY_COLUMNS])
+        handle = pq.ParquetFile(path, read_dictionary=DICTIONARY_COLUMNS, memory_map=True)
+        if handle.metadata.num_row_groups == 1:  # arrow reads a dictionary inside a struct from one row group only
+            handle.close()
+            handle = pq.ParquetFile(
+                path, read_dictionary=[*DICTIONARY_COLUMNS, *NESTED_DICTIONARY_COLUMNS], memory_map=True
+            )
     except (pa.ArrowException, OSError) as error:
         raise InputError(path, f"not a readable Parquet file ({error})") from None
     except ValueError:

@@ -227,3 +227,38 @@ def test_variable_width_ids_join_through_arrow(tmp_path: Path) -> None:
     assert in_order.to_dict()["hits"] == 29
     with pytest.raises(InputError, match=r"line 31 \(sample_id cmd-0\): duplicate sample_id \(first at line 30\)"):
         score_predictions(write_jsonl(tmp_path / "c.jsonl", records[::-1] + records[:1]), data, n_boot=0)
+
+
+def test_data_and_predictions_in_many_row_groups_score_the_same(tmp_path: Path) -> None:
+    """Files rewritten with small row groups (``datasets`` writes them so) read in chunks: a
+    dictionary-encoded field inside a struct cannot be, so the scorer reads it plain there."""
+    import pyarrow.parquet as pq
+
+    rows = make_rows(200, frames=70)
+    for i, row in enumerate(rows):
+        row["target_box_3d"] = {
+            "center": [1.0, 0.0, 5.0 + i % 40],
+            "size": [1.0, 1.0, 1.0],
+            "rotation": [1.0, 0.0, 0.0, 0.0],
+            "frame": "camera",
+        }
+        row["expression"] = ["follow the red car", "park behind the truck"][i % 2]
+    data = write_split(tmp_path / "one", rows)
+    records = perfect(rows)
+    for record in records[::4]:
+        record["box"] = [record["box"][0] + 60.0, 100.0, 100.0, 100.0]
+    pred_table = pa.table({"sample_id": [r["sample_id"] for r in records], "box": [r["box"] for r in records]})
+    one_group = tmp_path / "p_one.parquet"
+    pq.write_table(pred_table, one_group)
+    reference = _summary(score_predictions(one_group, data, n_boot=200))
+    assert reference["hits"] == 150 and "distance" in reference["breakdowns"]
+
+    chunked_data = tmp_path / "many" / "demo" / "test.parquet"
+    chunked_data.parent.mkdir(parents=True)
+    table = pq.read_table(data)
+    pq.write_table(table, chunked_data, row_group_size=32)
+    assert pq.ParquetFile(chunked_data).metadata.num_row_groups == 7
+    chunked_preds = tmp_path / "p_many.parquet"
+    pq.write_table(pred_table, chunked_preds, row_group_size=16)
+    assert _same(_summary(score_predictions(chunked_preds, chunked_data, n_boot=200)), reference)
+    assert _same(_summary(score_predictions(one_group, chunked_data, n_boot=200)), reference)
