@@ -112,11 +112,29 @@ def _distinct(values: np.ndarray) -> np.ndarray:
 
 
 def _multinomial_stats(
-    pw: np.ndarray, ps: np.ndarray, counts: np.ndarray, n_boot: int, rng: np.random.Generator
+    pw: np.ndarray, ps: np.ndarray, counts: np.ndarray, n_boot: int, rng: np.random.Generator, scale: float = 1.0
 ) -> np.ndarray:
+    """Resampled ratios ``(draws @ ps) * scale / (draws @ pw)`` for multinomial profile draws.
+
+    Integer totals (row counts, hits, grid steps) are multiplied as integers, which is exact and
+    does not go through BLAS: a BLAS matrix-vector product wakes its spinning worker threads for
+    each of the scorer's ~40 intervals, which cost 0.2 s of CPU on two cores for nothing.
+    """
     k = int(counts.sum())
-    draws = rng.multinomial(k, counts / k, size=n_boot).astype(np.float64)
-    return _ratio(draws @ ps, draws @ pw)
+    draws = rng.multinomial(k, counts / k, size=n_boot)
+    den = _integer_dot(draws, pw)
+    num = _integer_dot(draws, ps)
+    return _ratio(num * scale if scale != 1.0 else num, den)
+
+
+def _integer_dot(draws: np.ndarray, totals: np.ndarray) -> np.ndarray:
+    """``draws @ totals`` as float64: integer arithmetic when ``totals`` are whole numbers (exact,
+    so equal to the floating product), ``einsum`` (no BLAS) otherwise."""
+    if totals.size and np.all(np.abs(totals) < 2**31):
+        as_int = totals.astype(np.int64)
+        if np.array_equal(as_int, totals):
+            return (draws @ as_int).astype(np.float64)
+    return np.einsum("ij,j->i", draws.astype(np.float64), totals)
 
 
 def bootstrap_totals(
@@ -145,7 +163,7 @@ def bootstrap_totals(
     grid = max(span / max(MAX_PROFILES - len(sizes), 1), 1e-12)
     steps = np.round(sums / grid)
     pw, ps, counts = _integer_profiles(weights, steps)
-    stats = _multinomial_stats(pw, ps * grid, counts, n_boot, rng)
+    stats = _multinomial_stats(pw, ps, counts, n_boot, rng, scale=grid)
     total_w = weights.sum()
     shift = (sums.sum() - (steps * grid).sum()) / total_w if total_w > 0 else 0.0
     lo, hi = _percentiles(stats)
@@ -307,7 +325,7 @@ class Clusters:
         multi_steps = np.round(multi_sums / grid)
         single_hist = np.bincount(single_steps.astype(np.int64)) if len(single_steps) else np.zeros(0, np.int64)
         pw, ps, counts = _parts_profiles(self.multi_sizes, multi_steps, single_hist, self.n_clusters)
-        stats = _multinomial_stats(pw, ps * grid, counts, n_boot, rng)
+        stats = _multinomial_stats(pw, ps, counts, n_boot, rng, scale=grid)
         total = len(value_single) + float(self.multi_sizes.sum())
         rounded = (single_steps.sum() + multi_steps.sum()) * grid
         shift = (value_single.sum() + multi_sums.sum() - rounded) / total if total > 0 else 0.0
