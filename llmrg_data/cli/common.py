@@ -36,23 +36,6 @@ def err_console() -> Console:
     return _err_console
 
 
-def short_lived_arrays() -> None:
-    """Tune numpy for a command that allocates large arrays once and exits.
-
-    numpy advises the kernel to back large arrays with transparent huge pages; where the kernel
-    then compacts memory on the first touch (``defrag=madvise``, this machine's setting), each
-    new array costs a stall. A one-shot scoring command never reuses its arrays long enough to
-    gain from huge pages, so it turns the advice off (measured: -0.05 to -0.1 s of 1.2 s on a
-    million rows). Nothing else changes.
-    """
-    import numpy as np
-
-    core = getattr(np, "_core", None) or getattr(np, "core", None)
-    setter = getattr(getattr(core, "multiarray", None), "_set_madvise_hugepage", None)
-    if setter is not None:
-        setter(False)
-
-
 def warn(message: str) -> None:
     """Print one warning line on stderr."""
     from rich.markup import escape

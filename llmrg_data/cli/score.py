@@ -41,9 +41,8 @@ def score_command(
     """Score a predictions file: Acc@0.5 with 95 % CIs and breakdowns by expression type, category, distance, ..."""
     from evaluators.render import print_report
     from evaluators.report import check_output_path, score_predictions
-    from llmrg_data.cli.common import console, short_lived_arrays, warn
+    from llmrg_data.cli.common import console, warn
 
-    short_lived_arrays()
     check_output_path(json_out, "--json")
     check_output_path(per_sample_out, "--per-sample")
     report = score_predictions(
@@ -92,11 +91,10 @@ def compare_command(
     from evaluators.compare import compare_predictions
     from evaluators.render import print_comparison
     from evaluators.report import check_output_path
-    from llmrg_data.cli.common import console, short_lived_arrays, warn
+    from llmrg_data.cli.common import console, warn
     from llmrg_data.errors import InputError
     from llmrg_data.fileio import write_json_atomic
 
-    short_lived_arrays()
     check_output_path(json_out, "--json")
     if label:
         if len(label) != len(predictions):
