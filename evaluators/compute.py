@@ -22,7 +22,7 @@ Buckets per row: ``category_group`` (:mod:`evaluators.categories`), ``distance_b
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import pyarrow as pa
@@ -31,6 +31,9 @@ from evaluators.bootstrap import Clusters, CodesLayout, MaskLayout
 from evaluators.data import GroundTruth
 from evaluators.predictions import Predictions
 from llmrg_data.errors import InputError
+
+if TYPE_CHECKING:
+    from concurrent.futures import Executor
 
 RULES = ("paper", "official")
 THRESHOLDS = tuple(round(0.5 + 0.05 * i, 2) for i in range(10))  # 0.50 .. 0.95, exact decimals
@@ -425,11 +428,24 @@ def tag_carriers(tag_sets: list[tuple[str, ...]]) -> dict[str, np.ndarray]:
 
 
 def breakdown_layout(
-    clusters: Clusters, codes: dict[str, tuple[np.ndarray, int]], tag_codes: np.ndarray, tag_sets: list
+    clusters: Clusters,
+    codes: dict[str, tuple[np.ndarray, int]],
+    tag_codes: np.ndarray,
+    tag_sets: list,
+    helper: Executor | None = None,
 ) -> BreakdownLayout:
-    """The :class:`BreakdownLayout` of bucket codes (name -> (codes, number of labels)) and tags."""
-    dimensions = {name: clusters.codes_layout(values, n_labels) for name, (values, n_labels) in codes.items()}
+    """The :class:`BreakdownLayout` of bucket codes (name -> (codes, number of labels)) and tags.
+
+    ``helper``: an executor that builds every other dimension's layout meanwhile (numpy releases
+    the GIL in most of the work: two threads take about half the time).
+    """
+    names = list(codes)
+    handed = {
+        name: helper.submit(clusters.codes_layout, *codes[name]) for name in names[::2] if helper is not None
+    }
+    own = {name: clusters.codes_layout(*codes[name]) for name in names if name not in handed}
     tags = {tag: clusters.mask_layout(carries[tag_codes]) for tag, carries in tag_carriers(tag_sets).items()}
+    dimensions = {name: handed[name].result() if name in handed else own[name] for name in names}
     return BreakdownLayout(dimensions, tags)
 
 
@@ -438,12 +454,16 @@ def row_features(gt: GroundTruth) -> RowFeatures:
 
     The scorer computes them on the thread that reads the data, while the predictions parse.
     """
+    from concurrent.futures import ThreadPoolExecutor
+
     from evaluators.categories import GROUPS, group_codes
 
-    if gt.features is None:
+    if gt.features is not None:
+        return gt.features
+    with ThreadPoolExecutor(max_workers=1) as helper:  # half of the work on a second thread
+        clusters_future = helper.submit(Clusters.of, gt.frame_codes, gt.n_frames)
         tag_codes, tag_sets, words, length_code = expression_features(gt)
         area = gt.boxes[:, 2] * gt.boxes[:, 3]
-        clusters = Clusters.of(gt.frame_codes, gt.n_frames)
         codes = {
             "category": (group_codes(gt.categories), len(GROUPS)),
             "distance": (distance_buckets(gt.distance), len(DISTANCE_BUCKETS)),
@@ -451,19 +471,21 @@ def row_features(gt: GroundTruth) -> RowFeatures:
             "length": (length_code, len(LENGTH_BUCKETS)),
             "same_category_candidates": (same_category_buckets(gt.same_category), len(SAME_CATEGORY_BUCKETS)),
         }
-        gt.features = RowFeatures(
-            tag_codes=tag_codes,
-            tag_sets=tag_sets,
-            n_words=words,
-            length_code=length_code,
-            category_code=codes["category"][0],
-            distance_code=codes["distance"][0],
-            area=area,
-            size_code=codes["size"][0],
-            same_category_code=codes["same_category_candidates"][0],
-            clusters=clusters,
-            layouts=breakdown_layout(clusters, codes, tag_codes, tag_sets),
-        )
+        clusters = clusters_future.result()
+        layouts = breakdown_layout(clusters, codes, tag_codes, tag_sets, helper)
+    gt.features = RowFeatures(
+        tag_codes=tag_codes,
+        tag_sets=tag_sets,
+        n_words=words,
+        length_code=length_code,
+        category_code=codes["category"][0],
+        distance_code=codes["distance"][0],
+        area=area,
+        size_code=codes["size"][0],
+        same_category_code=codes["same_category_candidates"][0],
+        clusters=clusters,
+        layouts=layouts,
+    )
     return gt.features
 
 

@@ -362,6 +362,8 @@ def load_ground_truth(
 
     ``sha256`` may be the file's hash, or a future computing it (hashing runs beside parsing).
     """
+    from concurrent.futures import ThreadPoolExecutor
+
     import pyarrow.compute as pc
 
     from evaluators.arrow import all_distinct, bool_array, cluster_codes, numbers
@@ -417,13 +419,16 @@ def load_ground_truth(
         i = int(np.flatnonzero((width <= 0) | (height <= 0))[0])
         raise InputError(path, "image size is not positive", f"row {i} (sample_id {ids[i].as_py()})")
     frames = one_array(table.column("frame_id"))
-    frame_codes, n_frames = cluster_codes(frames)
     categories = (
         one_array(table.column("target_category"))
         if "target_category" in table.column_names
         else pa.nulls(n, pa.string())
     )
-    groups = group_codes(categories)
+    with ThreadPoolExecutor(max_workers=1) as helper:  # the frames' clusters beside the 3D distances
+        frame_future = helper.submit(cluster_codes, frames)
+        distance = target_distance(table, read_poses)
+        same_category = same_category_counts(table, group_codes(categories))
+        frame_codes, n_frames = frame_future.result()
     split_value = meta.get("split")
     dataset_value = meta.get("dataset")
     if split_value is None and "split" in table.column_names:
@@ -445,8 +450,8 @@ def load_ground_truth(
         width=width,
         height=height,
         categories=categories,
-        distance=target_distance(table, read_poses),
-        same_category=same_category_counts(table, groups),
+        distance=distance,
+        same_category=same_category,
         tags=tags,
         tags_column=tags_column,
         dropped_null_targets=dropped,
