@@ -279,8 +279,10 @@ def read_prepared(path: Path, columns: tuple[str, ...] | None = None) -> tuple[p
     """:func:`llmrg_data.schema.read_table`'s checks (file, Parquet, schema version) and the column
     types, reading only what the scorer uses (``pq.read_table`` imports pandas; this does not).
 
-    Low-cardinality text columns come back dictionary-encoded; of ``target_box_3d`` only the
-    centre and frame, of ``candidates`` only the category are read.
+    Low-cardinality text columns come back dictionary-encoded (``target_box_3d.frame`` too when
+    the file has one row group: arrow cannot read a dictionary inside a struct across several);
+    of ``target_box_3d`` only the centre and frame, of ``candidates`` only the category are read.
+    The file is memory-mapped.
     """
     import pyarrow.parquet as pq
 
