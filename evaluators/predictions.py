@@ -15,7 +15,8 @@ Accepted formats (by extension, else by content):
   blank lines are skipped.
 - The official Talk2Car dict (``.json``): ``{command_token: [x, y, w, h]}``.
 - CSV (``.csv``): a header with ``sample_id,x,y,w,h`` and optional columns; empty x/y/w/h cells are a null box.
-- Parquet (``.parquet``/``.pq``): columns ``sample_id`` (string) and ``box`` (list of numbers).
+- Parquet (``.parquet``/``.pq``): columns ``sample_id`` (string, or dictionary-encoded strings as pandas
+  writes ``category`` columns) and ``box`` (a list, large list or fixed-size list of numbers).
 
 Optional per-row fields (kept and reported): ``score`` (finite number), ``object_id``, ``raw_output``,
 ``reasoning``, ``error``, ``fallback`` (strings). Other keys are ignored. A null box is allowed only
@@ -570,6 +571,13 @@ def _csv_nulls(column: pa.ChunkedArray) -> np.ndarray:
     return ~valid_mask(column)
 
 
+def _is_text(kind: pa.DataType) -> bool:
+    """Strings, large strings, or a dictionary of them (pandas writes ``category`` columns so)."""
+    if pa.types.is_dictionary(kind):
+        kind = kind.value_type
+    return pa.types.is_string(kind) or pa.types.is_large_string(kind)
+
+
 def _read_parquet(
     path: Path, box_format: str, unique: bool = True
 ) -> tuple[pa.Table, list[str] | None, dict[str, Any], str | None]:
@@ -602,7 +610,7 @@ def _read_parquet(
     if table.num_rows == 0:
         raise InputError(path, "has no predictions (0 rows)")
     ids_type = table.schema.field("sample_id").type
-    if not (pa.types.is_string(ids_type) or pa.types.is_large_string(ids_type)):
+    if not _is_text(ids_type):
         raise InputError(path, f"column 'sample_id' has type {ids_type}, expected string")
     box_type = table.schema.field("box").type
     if not (pa.types.is_list(box_type) or pa.types.is_large_list(box_type) or pa.types.is_fixed_size_list(box_type)):
@@ -616,7 +624,7 @@ def _read_parquet(
             ok = (
                 (pa.types.is_integer(kind) or pa.types.is_floating(kind) or pa.types.is_null(kind))
                 if name in NUMBER_FIELDS
-                else (pa.types.is_string(kind) or pa.types.is_large_string(kind) or pa.types.is_null(kind))
+                else (_is_text(kind) or pa.types.is_null(kind))
             )
             if not ok:
                 expected = "a number" if name in NUMBER_FIELDS else "a string"

@@ -343,10 +343,27 @@ def test_formats_give_the_same_result(tmp_path: Path) -> None:
         tmp_path / "xyxy.jsonl",
         [{"sample_id": i, "box": [b[0], b[1], b[0] + b[2], b[1] + b[3]]} for i, b in zip(ids, boxes)],
     )
-    results = [score_predictions(p, data, n_boot=200).to_dict() for p in (jsonl, official, csv, parquet)]
+    # what pandas and other writers produce: category (dictionary) ids and texts, float32 or
+    # fixed-size boxes, large strings
+    flat = pa.array([float(v) for b in boxes for v in b], pa.float32())
+    variants = [
+        pa.table(
+            {
+                "sample_id": pa.array(ids).dictionary_encode(),
+                "box": pa.FixedSizeListArray.from_arrays(flat, 4),
+                "raw_output": pa.array(["id 1"] * len(ids)).dictionary_encode(),
+            }
+        ),
+        pa.table({"sample_id": pa.array(ids, pa.large_string()), "box": pa.array(boxes, pa.large_list(pa.int64()))}),
+    ]
+    written = []
+    for k, table in enumerate(variants):
+        written.append(tmp_path / f"variant{k}.parquet")
+        pq.write_table(table, written[-1])
+    results = [score_predictions(p, data, n_boot=200).to_dict() for p in (jsonl, official, csv, parquet, *written)]
     results.append(score_predictions(xyxy, data, box_format="xyxy", n_boot=200).to_dict())
     formats = [r["provenance"]["predictions_format"] for r in results]
-    assert formats == ["jsonl", "talk2car-json", "csv", "parquet", "jsonl"]
+    assert formats == ["jsonl", "talk2car-json", "csv", "parquet", "parquet", "parquet", "jsonl"]
     for r in results[1:]:
         assert (r["acc@0.5"], r["mean_iou"], r["ci95"]) == (
             results[0]["acc@0.5"],
