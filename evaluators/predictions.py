@@ -471,7 +471,7 @@ def _read_talk2car_json(
     path: Path, data: bytes, box_format: str, unique: bool = True
 ) -> tuple[pa.Table, list[str] | None, str]:
     try:
-        payload = json.loads(data.decode("utf-8"), object_pairs_hook=_pairs_no_duplicates)
+        payload = json.loads(data.decode("utf-8-sig"), object_pairs_hook=_pairs_no_duplicates)
     except json.JSONDecodeError as error:
         if error.msg == "Extra data":  # several JSON values: JSON Lines in a .json file
             return (*_read_jsonl(path, data, box_format, unique), "jsonl")
@@ -654,7 +654,7 @@ def _read_sidecar(path: Path) -> dict[str, Any] | None:
     if not side.is_file():
         return None
     try:
-        payload = json.loads(side.read_text(encoding="utf-8"))
+        payload = json.loads(side.read_text(encoding="utf-8-sig"))
     except (OSError, ValueError, UnicodeDecodeError) as error:
         raise InputError(side, f"run metadata is not valid JSON ({error})") from None
     if not isinstance(payload, dict):

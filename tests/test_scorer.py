@@ -495,3 +495,23 @@ def test_score_path_imports_no_heavy_modules(tie: tuple[Path, Path]) -> None:
     proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
     assert proc.returncode == 0, proc.stderr
     assert proc.stdout.strip() == "[]"
+
+
+def test_text_formats_with_a_byte_order_mark_and_crlf_lines(tmp_path: Path) -> None:
+    """Windows editors write a UTF-8 byte order mark and CRLF line ends; every text format reads them."""
+    rows = make_rows(6, frames=3)
+    data = write_split(tmp_path, rows)
+    records = perfect(rows)
+    records[0]["box"] = [300.0, 300.0, 50.0, 50.0]
+    (tmp_path / "run.meta.json").write_bytes(b"\xef\xbb\xbf" + json.dumps({"method": "bom"}).encode())
+    texts = {
+        "run.jsonl": "".join(json.dumps(r) + "\r\n" for r in records),
+        "run.json": json.dumps({r["sample_id"]: r["box"] for r in records}),
+        "run.csv": "sample_id,x,y,w,h\r\n" + "".join(f"{r['sample_id']},{','.join(map(str, r['box']))}\r\n" for r in records),
+    }
+    for name, text in texts.items():
+        path = tmp_path / name
+        path.write_bytes(b"\xef\xbb\xbf" + text.encode("utf-8"))
+        result = score_predictions(path, data, n_boot=0).to_dict()
+        assert (result["n"], result["hits"]) == (6, 5), name
+    assert score_predictions(tmp_path / "run.jsonl", data, n_boot=0).to_dict()["run"] == {"method": "bom"}
