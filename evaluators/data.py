@@ -250,6 +250,12 @@ def _column_tags(table: pa.Table, name: str, path: Path) -> list[list[str]]:
         raise InputError(path, f"has no column {name!r} for the expression tags (--tags-column)")
     column = table.column(name)
     kind = column.type
+    if pa.types.is_dictionary(kind):  # dictionary-encoded strings (pandas' category) are strings
+        column = column.cast(kind.value_type)
+    elif (pa.types.is_list(kind) or pa.types.is_large_list(kind)) and pa.types.is_dictionary(kind.value_type):
+        list_of = pa.list_ if pa.types.is_list(kind) else pa.large_list
+        column = column.cast(list_of(kind.value_type.value_type))
+    kind = column.type
     values = column.to_pylist()
     if pa.types.is_list(kind) or pa.types.is_large_list(kind):
         if not (pa.types.is_string(kind.value_type) or pa.types.is_large_string(kind.value_type)):
@@ -294,12 +300,6 @@ def read_prepared(path: Path, columns: tuple[str, ...] | None = None) -> tuple[p
         raise InputError(path, "is a directory, expected a .parquet file")
     try:
         meta = read_metadata(path)
-        handle = pq.ParquetFile(path, read_dictionary=DICTIONARY_COLUMNS, memory_map=True)
-        if handle.metadata.num_row_groups == 1:  # arrow reads a dictionary inside a struct from one row group only
-            handle.close()
-            handle = pq.ParquetFile(
-                path, read_dictionary=[*DICTIONARY_COLUMNS, *NESTED_DICTIONARY_COLUMNS], memory_map=True
-            )
     except (pa.ArrowException, OSError) as error:
         raise InputError(path, f"not a readable Parquet file ({error})") from None
     except ValueError:
@@ -309,13 +309,22 @@ def read_prepared(path: Path, columns: tuple[str, ...] | None = None) -> tuple[p
         raise InputError(path, "has no llmrg_data metadata: not a file written by llmrg-data prepare")
     if str(version).split(".")[0] != SCHEMA_VERSION.split(".")[0]:
         raise InputError(path, f"schema version {version} is not compatible with {SCHEMA_VERSION}")
+    try:
+        handle = pq.ParquetFile(path, memory_map=True)
+        leaves = [handle.schema.column(i).path for i in range(len(handle.schema))]
+        as_dictionary = [c for c in DICTIONARY_COLUMNS if c in leaves]
+        if handle.metadata.num_row_groups == 1:  # arrow reads a dictionary inside a struct from one row group only
+            as_dictionary += [c for c in NESTED_DICTIONARY_COLUMNS if c in leaves]
+        handle.close()
+        handle = pq.ParquetFile(path, read_dictionary=as_dictionary, memory_map=True)
+    except (pa.ArrowException, OSError) as error:
+        raise InputError(path, f"not a readable Parquet file ({error})") from None
     schema = handle.schema_arrow
     wanted = [c for c in (columns or schema.names) if c in schema.names]
     for name in wanted:
         stored = _plain_type(schema.field(name).type)  # read_dictionary columns as stored
         if name in SCHEMA.names and not stored.equals(SCHEMA.field(name).type):
             raise InputError(path, f"column {name!r} has type {stored}, expected {SCHEMA.field(name).type}")
-    leaves = [handle.schema.column(i).path for i in range(len(handle.schema))]
     selected: list[str] = []
     for name in wanted:
         if name == "target_box_3d":

@@ -1,4 +1,4 @@
-"""Strict validation of predictions files: every error is one line naming file, record, id and problem."""
+"""Strict validation of predictions and data files: every error is one line naming file, record, id and problem."""
 
 from __future__ import annotations
 
@@ -8,9 +8,11 @@ from pathlib import Path
 import pyarrow as pa
 import pyarrow.parquet as pq
 import pytest
+from test_scorer_support import make_rows
 
-from evaluators import load_predictions
+from evaluators import load_predictions, score_predictions
 from llmrg_data.errors import InputError
+from llmrg_data.schema import provenance, rows_to_table, with_metadata
 
 GOOD = '{"sample_id": "a", "box": [1, 2, 3, 4]}'
 
@@ -232,3 +234,83 @@ def test_bad_sidecar_is_an_error(tmp_path: Path) -> None:
 def test_unknown_box_format() -> None:
     with pytest.raises(InputError, match="unknown box format 'cxcywh'"):
         load_predictions("x.jsonl", box_format="cxcywh")
+
+
+def _bad_split(path: Path, change: object) -> Path:
+    """A 3-row split written past the schema's own checks, with ``change(table) -> table`` applied."""
+    table = with_metadata(rows_to_table(make_rows(3)), provenance("demo", "test", []))
+    pq.write_table(change(table), path)  # type: ignore[operator]
+    return path
+
+
+def _replace(name: str, values: list, kind: pa.DataType | None = None) -> object:
+    def change(table: pa.Table) -> pa.Table:
+        index = table.schema.get_field_index(name)
+        return table.set_column(
+            index,
+            name if kind is None else pa.field(name, kind),
+            pa.array(values, kind or table.schema.field(name).type),
+        )
+
+    return change
+
+
+DATA_CASES = [
+    (lambda t: pa.table({"x": [1]}), "has no llmrg_data metadata: not a file written by llmrg-data prepare"),
+    (
+        lambda t: t.replace_schema_metadata({**t.schema.metadata, b"llmrg_data": b'{"schema_version": "9.0"}'}),
+        "schema version 9.0 is not compatible",
+    ),
+    (lambda t: t.drop_columns(["target_box", "expression"]), "missing columns ['expression', 'target_box']"),
+    (lambda t: t.slice(0, 0), "has no rows"),
+    (_replace("sample_id", ["s00000", "s00001", "s00001"]), "duplicate sample_id 's00001'"),
+    (_replace("frame_id", ["f0", None, "f1"]), "column 'frame_id' has nulls"),
+    (
+        _replace("target_box", [[1.0, 1.0, 5.0, 5.0], [1.0, 1.0, 0.0, 5.0], [1.0, 1.0, 5.0, 5.0]]),
+        "row 1 (sample_id s00001): target_box has a non-positive size",
+    ),
+    (_replace("image_width", [1600, 0, 1600]), "row 1 (sample_id s00001): image size is not positive"),
+    (
+        _replace("image_width", ["1600", "1600", "1600"], pa.string()),
+        "column 'image_width' has type string, expected int32",
+    ),
+]
+
+
+@pytest.mark.parametrize(("change", "message"), DATA_CASES)
+def test_data_file_errors(tmp_path: Path, change: object, message: str) -> None:
+    data = _bad_split(tmp_path / "test.parquet", change)
+    preds = tmp_path / "p.jsonl"
+    preds.write_text("".join(json.dumps({"sample_id": f"s{i:05d}", "box": [1, 1, 5, 5]}) + "\n" for i in range(3)))
+    with pytest.raises(InputError) as info:
+        score_predictions(preds, data, n_boot=0)
+    line = info.value.line()
+    assert "\n" not in line and line.startswith(str(data)) and message in line, line
+
+
+def test_a_parquet_file_that_is_not_a_prepared_split_is_one_line_at_the_terminal(tmp_path: Path) -> None:
+    import subprocess
+    import sys
+
+    data = _bad_split(tmp_path / "plain.parquet", lambda t: pa.table({"x": [1]}))
+    preds = tmp_path / "p.jsonl"
+    preds.write_text(GOOD + "\n")
+    command = [sys.executable, "-m", "llmrg_data.cli.main", "score", str(preds), "--data", str(data)]
+    proc = subprocess.run(command, capture_output=True, text=True)
+    assert proc.returncode == 2 and "Traceback" not in proc.stderr, proc.stderr
+    assert proc.stderr.strip() == f"error: {data}: has no llmrg_data metadata: not a file written by llmrg-data prepare"
+
+
+def test_tags_from_a_dictionary_encoded_column(tmp_path: Path) -> None:
+    tags = pa.array(["color,spatial", "color", ""]).dictionary_encode()
+    data = _bad_split(tmp_path / "test.parquet", lambda t: t.append_column("llm_tags", tags))
+    preds = tmp_path / "p.jsonl"
+    preds.write_text(
+        "".join(json.dumps({"sample_id": f"s{i:05d}", "box": [100, 100, 100, 100]}) + "\n" for i in range(3))
+    )
+    result = score_predictions(preds, data, tags_column="llm_tags", n_boot=0).to_dict()
+    assert {k: v["n"] for k, v in result["breakdowns"]["expression_type"].items()} == {
+        "color": 2,
+        "spatial": 1,
+        "(none)": 1,
+    }
