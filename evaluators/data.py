@@ -426,9 +426,10 @@ def load_ground_truth(
         raise InputError(path, "target_box has a non-positive size", f"row {i} (sample_id {ids[i].as_py()})")
     width = numbers(table.column("image_width"))
     height = numbers(table.column("image_height"))
-    if not (width.min() > 0 and height.min() > 0):
-        i = int(np.flatnonzero((width <= 0) | (height <= 0))[0])
-        raise InputError(path, "image size is not positive", f"row {i} (sample_id {ids[i].as_py()})")
+    if not (width.min() > 0 and height.min() > 0):  # NaN (a null size) fails too
+        i = int(np.flatnonzero(~((width > 0) & (height > 0)))[0])
+        problem = "image size is missing" if np.isnan(width[i]) or np.isnan(height[i]) else "image size is not positive"
+        raise InputError(path, problem, f"row {i} (sample_id {ids[i].as_py()})")
     frames = one_array(table.column("frame_id"))
     categories = (
         one_array(table.column("target_category"))

@@ -270,6 +270,16 @@ DATA_CASES = [
         "row 1 (sample_id s00001): target_box has a non-positive size",
     ),
     (_replace("image_width", [1600, 0, 1600]), "row 1 (sample_id s00001): image size is not positive"),
+    (_replace("image_height", [900, 900, None]), "row 2 (sample_id s00002): image size is missing"),
+    (_replace("sample_id", ["s00000", None, "s00002"]), "column 'sample_id' has nulls"),
+    (
+        _replace("target_box", [[1.0, 1.0, 5.0, 5.0], [1.0, None, 5.0, 5.0], [1.0, 1.0, 5.0, 5.0]]),
+        "row 1 (sample_id s00001): target_box must be 4 finite numbers",
+    ),
+    (
+        _replace("target_box", [[1.0, 1.0, 5.0, 5.0], [1.0, 1.0, 5.0], [1.0, 1.0, 5.0, 5.0]]),
+        "row 1 (sample_id s00001): target_box must have 4 numbers",
+    ),
     (
         _replace("image_width", ["1600", "1600", "1600"], pa.string()),
         "column 'image_width' has type string, expected int32",
