@@ -176,6 +176,10 @@ def test_talk2car_dict_errors(tmp_path: Path, payload: str, message: str) -> Non
     ("body", "message"),
     [
         ("sample_id,x,y\na,1,2\n", "line 1: CSV header must have sample_id,x,y,w,h; missing w, h"),
+        (
+            "sample_id;x;y;w;h\na;1;2;3;4\n",
+            "missing sample_id, x, y, w, h (the header is separated by ';': use commas)",
+        ),
         ("sample_id,x,y,w,h\na,1,2,abc,4\n", "line 2 (sample_id a): w must be a number, got 'abc'"),
         (
             "sample_id,x,y,w,h\na,1,2,,4\n",
