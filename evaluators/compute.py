@@ -440,9 +440,7 @@ def breakdown_layout(
     the GIL in most of the work: two threads take about half the time).
     """
     names = list(codes)
-    handed = {
-        name: helper.submit(clusters.codes_layout, *codes[name]) for name in names[::2] if helper is not None
-    }
+    handed = {name: helper.submit(clusters.codes_layout, *codes[name]) for name in names[::2] if helper is not None}
     own = {name: clusters.codes_layout(*codes[name]) for name in names if name not in handed}
     tags = {tag: clusters.mask_layout(carries[tag_codes]) for tag, carries in tag_carriers(tag_sets).items()}
     dimensions = {name: handed[name].result() if name in handed else own[name] for name in names}

@@ -119,6 +119,7 @@ def score_predictions(
     from evaluators.predictions import load_predictions
     from llmrg_data.fileio import sha256_file
 
+    _check_bootstrap(n_boot, seed)
     data_file = resolve_data_path(data_path, split, dataset)
     pred_file = Path(pred_path)
     if not pred_file.is_file():  # fail before any thread starts reading the data
@@ -159,6 +160,13 @@ def _load_data(data_file: Path, tags_column: str | None, data_sha: Any) -> Any:
     return gt
 
 
+def _check_bootstrap(n_boot: int, seed: int) -> None:
+    if n_boot < 0:
+        raise InputError(None, f"n_boot must be >= 0, got {n_boot}")
+    if seed < 0:
+        raise InputError(None, f"seed must be >= 0, got {seed}")
+
+
 def score_loaded(
     preds: Any, gt: Any, rule: str = "paper", missing_as_wrong: bool = False, n_boot: int = 1000, seed: int = 0
 ) -> Report:
@@ -170,8 +178,7 @@ def score_loaded(
     from llmrg_data.fileio import sha256_file
     from llmrg_data.schema import SCHEMA_VERSION
 
-    if n_boot < 0:
-        raise InputError(None, f"n_boot must be >= 0, got {n_boot}")
+    _check_bootstrap(n_boot, seed)
     matched = match_predictions(preds, gt, missing_as_wrong=missing_as_wrong)
     table = per_sample(preds, gt, matched, rule=rule)
     warnings = [*gt.warnings, *matched.warnings]

@@ -81,6 +81,8 @@ def init_board(
         raise InputError(None, f"unknown rule {rule!r} (expected official or paper)")
     if n_boot < 1:
         raise InputError(None, f"n_boot must be positive, got {n_boot}")
+    if seed < 0:
+        raise InputError(None, f"seed must be >= 0, got {seed}")
     config = BoardConfig(title=title, description=description, rule=rule, n_boot=n_boot, seed=seed)
     if split_order:
         config.split_order = list(split_order)

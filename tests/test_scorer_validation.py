@@ -328,3 +328,27 @@ def test_tags_from_a_dictionary_encoded_column(tmp_path: Path) -> None:
         "spatial": 1,
         "(none)": 1,
     }
+
+
+@pytest.mark.parametrize(
+    ("options", "message"), [({"n_boot": -1}, "n_boot must be >= 0, got -1"), ({"seed": -1}, "seed must be >= 0")]
+)
+def test_bootstrap_options_are_checked_before_reading(tmp_path: Path, options: dict, message: str) -> None:
+    from evaluators import compare_predictions
+
+    preds = tmp_path / "p.jsonl"
+    preds.write_text(GOOD + "\n")
+    missing_data = tmp_path / "absent.parquet"  # never read: the options fail first
+    with pytest.raises(InputError, match=message):
+        score_predictions(preds, missing_data, **options)
+    with pytest.raises(InputError, match=message):
+        compare_predictions({"a": preds, "b": preds}, missing_data, **options)
+
+
+def test_a_negative_seed_is_a_usage_error_at_the_terminal(tmp_path: Path) -> None:
+    import subprocess
+    import sys
+
+    command = [sys.executable, "-m", "llmrg_data.cli.main", "score", "p.jsonl", "--data", "d.parquet", "--seed", "-1"]
+    proc = subprocess.run(command, capture_output=True, text=True, cwd=tmp_path)
+    assert proc.returncode == 2 and "Traceback" not in proc.stderr and "--seed" in proc.stderr

@@ -15,7 +15,7 @@ def register(app: typer.Typer) -> None:
 def demo_command(
     out: Path = typer.Option(Path("llmrg-demo"), "--out", help="Folder for everything the demo writes."),
     frames: int = typer.Option(30, "--frames", min=3, help="Number of synthetic frames to generate."),
-    seed: int = typer.Option(0, "--seed", help="Seed of the generator."),
+    seed: int = typer.Option(0, "--seed", min=0, help="Seed of the generator."),
 ) -> None:
     """Generate a small synthetic Talk2Car and run prepare -> method -> score -> leaderboard on it."""
     from rich.table import Table

@@ -46,7 +46,7 @@ def figures_command(
     ),
     group: Optional[list[str]] = typer.Option(None, "--group", help="Only these groups for by-type/by-category."),
     only: str = typer.Option("all", "--only", help="Filter first: all, hits or misses."),
-    seed: int = typer.Option(0, "--seed", help="Seed of the random choices."),
+    seed: int = typer.Option(0, "--seed", min=0, help="Seed of the random choices."),
     compare: Optional[Path] = typer.Option(
         None, "--compare", help="Second predictions file (B): its box is drawn dashed blue; needed by a-right/b-right."
     ),
@@ -156,7 +156,7 @@ def gallery_command(
     embed: bool = typer.Option(False, "--embed", help="Inline the thumbnails: one self-contained index.html."),
     max_per_group: int = typer.Option(60, "--max-per-group", help="Most cards per error kind and per expression type."),
     thumb_width: int = typer.Option(320, "--thumb-width", help="Thumbnail width in pixels."),
-    seed: int = typer.Option(0, "--seed", help="Seed of the choice of cards in large groups."),
+    seed: int = typer.Option(0, "--seed", min=0, help="Seed of the choice of cards in large groups."),
     rule: str = RULE,
     name: Optional[str] = typer.Option(None, "--name", help="Method name in the title (default: file stem)."),
     home: Optional[str] = typer.Option(None, "--home", help="Relative link shown as 'back' (e.g. ../index.html)."),

@@ -61,7 +61,7 @@ def init_command(
         "paper", "--rule", help="How re-scored entries count a hit: paper (IoU >= t) or official (IoU > t)."
     ),
     n_boot: int = typer.Option(1000, "--n-boot", help="Bootstrap resamples for CIs and paired tests."),
-    seed: int = typer.Option(0, "--seed", help="Bootstrap seed."),
+    seed: int = typer.Option(0, "--seed", min=0, help="Bootstrap seed."),
 ) -> None:
     """Create an empty board."""
     from leaderboard.registry import init_board

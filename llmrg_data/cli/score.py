@@ -35,7 +35,7 @@ def score_command(
         None, "--tags-column", help="Take expression-type tags from this data column instead of the taxonomy."
     ),
     n_boot: int = typer.Option(1000, "--n-boot", help="Bootstrap resamples for the 95 % intervals (0: none)."),
-    seed: int = typer.Option(0, "--seed", help="Bootstrap seed."),
+    seed: int = typer.Option(0, "--seed", min=0, help="Bootstrap seed."),
     quiet: bool = typer.Option(False, "--quiet", "-q", help="Print only the headline line."),
 ) -> None:
     """Score a predictions file: Acc@0.5 with 95 % CIs and breakdowns by expression type, category, distance, ..."""
@@ -85,7 +85,7 @@ def compare_command(
     missing_as_wrong: bool = typer.Option(False, "--missing-as-wrong", help="Score missing ids as misses."),
     alpha: float = typer.Option(0.05, "--alpha", help="Level for the Holm-corrected McNemar tests."),
     n_boot: int = typer.Option(1000, "--n-boot", help="Bootstrap resamples for the paired 95 % intervals."),
-    seed: int = typer.Option(0, "--seed", help="Bootstrap seed."),
+    seed: int = typer.Option(0, "--seed", min=0, help="Bootstrap seed."),
 ) -> None:
     """Compare predictions files pairwise: paired differences, exact McNemar with Holm, tied groups."""
     from evaluators.compare import compare_predictions
@@ -98,7 +98,10 @@ def compare_command(
     check_output_path(json_out, "--json")
     if label:
         if len(label) != len(predictions):
-            raise InputError(None, f"--label was given {len(label)} times for {len(predictions)} files")
+            raise InputError(
+                None,
+                f"--label was given {len(label)} time{'s' if len(label) != 1 else ''} for {len(predictions)} files",
+            )
         named: dict[str, Path] | list[Path] = dict(zip(label, predictions))
         if len(named) != len(label):
             raise InputError(None, "--label names must be distinct")
