@@ -39,6 +39,7 @@ import numpy as np
 MAX_PROFILES = 1024
 INDEX_MAX_CLUSTERS = 20_000
 _CHUNK = 250
+_DRAW_BLOCK = 4096  # resamples drawn at a time: (block x profiles) int64, at most 32 MB
 
 
 @dataclass
@@ -121,9 +122,13 @@ def _multinomial_stats(
     each of the scorer's ~40 intervals, which cost 0.2 s of CPU on two cores for nothing.
     """
     k = int(counts.sum())
-    draws = rng.multinomial(k, counts / k, size=n_boot)
-    den = _integer_dot(draws, pw)
-    num = _integer_dot(draws, ps)
+    p = counts / k
+    num, den = np.empty(n_boot), np.empty(n_boot)
+    for start in range(0, n_boot, _DRAW_BLOCK):  # the same draws as one call, in bounded memory
+        stop = min(n_boot, start + _DRAW_BLOCK)
+        draws = rng.multinomial(k, p, size=stop - start)
+        den[start:stop] = _integer_dot(draws, pw)
+        num[start:stop] = _integer_dot(draws, ps)
     return _ratio(num * scale if scale != 1.0 else num, den)
 
 
