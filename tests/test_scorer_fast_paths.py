@@ -262,3 +262,17 @@ def test_data_and_predictions_in_many_row_groups_score_the_same(tmp_path: Path) 
     pq.write_table(pred_table, chunked_preds, row_group_size=16)
     assert _same(_summary(score_predictions(chunked_preds, chunked_data, n_boot=200)), reference)
     assert _same(_summary(score_predictions(one_group, chunked_data, n_boot=200)), reference)
+
+
+def test_resamples_drawn_in_blocks_equal_one_draw() -> None:
+    from evaluators import bootstrap
+
+    rng = np.random.default_rng(2)
+    counts = rng.integers(1, 50, size=40)
+    pw = rng.integers(1, 4, size=40).astype(np.float64)
+    ps = np.minimum(rng.integers(0, 4, size=40), pw)
+    n_boot = 2 * bootstrap._DRAW_BLOCK + 7
+    blocked = bootstrap._multinomial_stats(pw, ps, counts, n_boot, np.random.default_rng(9), scale=0.5)
+    draws = np.random.default_rng(9).multinomial(int(counts.sum()), counts / counts.sum(), size=n_boot)
+    expected = (draws @ ps.astype(np.int64)) * 0.5 / (draws @ pw.astype(np.int64))
+    assert np.array_equal(blocked, expected)
