@@ -11,6 +11,8 @@ from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
+from llmrg_data.errors import InputError
+
 
 def sha256_file(path: str | Path, chunk_size: int = 1 << 20) -> str:
     """Hex sha256 of a file's bytes."""
@@ -34,7 +36,12 @@ def atomic_path(final_path: str | Path) -> Iterator[Path]:
     On any exception the temporary file is removed, so a reader never sees a half-written file.
     """
     final_path = Path(final_path)
-    final_path.parent.mkdir(parents=True, exist_ok=True)
+    if final_path.is_dir():
+        raise InputError(final_path, "is a folder; expected the path of a file to write")
+    try:
+        final_path.parent.mkdir(parents=True, exist_ok=True)
+    except (FileExistsError, NotADirectoryError):
+        raise InputError(final_path.parent, "is a file, not a folder to write into") from None
     fd, tmp_name = tempfile.mkstemp(prefix=f".{final_path.name}.", suffix=".tmp", dir=final_path.parent)
     os.close(fd)
     tmp_path = Path(tmp_name)

@@ -121,6 +121,8 @@ def merge_predictions(parts: Iterable[str | Path], out: str | Path) -> Path:
     for path in paths:
         if not path.is_file():
             raise InputError(path, "predictions file not found")
+        if sum(p.resolve() == path.resolve() for p in paths) > 1:
+            raise InputError(path, "is given twice")
         meta_path = meta_path_for(path)
         if not meta_path.is_file():
             raise InputError(path, f"has no run metadata {meta_path.name}: merge only files written by llmrg-data run")

@@ -412,8 +412,14 @@ def test_merge_predictions_of_two_splits(tmp_path) -> None:
         report = score_predictions(merged, data, n_boot=10)
         assert not [w for w in report.warnings if "run metadata" in w]
         assert any("not in the data" in w for w in report.warnings)
-    with pytest.raises(InputError, match="is also in"):
+    with pytest.raises(InputError, match="is given twice"):
         merge_predictions([parts[0], parts[0]], tmp_path / "twice.jsonl")
+    again = tmp_path / "again" / "largest.jsonl"
+    run_method("largest", next(iter(prepared.paths.values())), again)  # the split of parts[0]
+    with pytest.raises(InputError, match=r"sample_id '\w+' is also in .*largest.jsonl"):
+        merge_predictions([parts[0], again], tmp_path / "twice.jsonl")
+    with pytest.raises(InputError, match="is a folder; expected the path of a file to write"):
+        merge_predictions(parts, tmp_path)
     run_method("center", prepared.paths["val"], tmp_path / "center.jsonl")
     with pytest.raises(InputError, match="differs from largest.jsonl in 'method'"):
         merge_predictions([parts[0], tmp_path / "center.jsonl"], tmp_path / "mixed.jsonl")

@@ -178,14 +178,35 @@ def test_atomic_write_leaves_nothing_on_failure(tmp_path: Path) -> None:
     assert list(tmp_path.iterdir()) == []
 
 
+def test_atomic_write_to_a_folder_or_under_a_file_is_an_input_error(tmp_path: Path) -> None:
+    from llmrg_data.errors import InputError
+    from llmrg_data.fileio import write_text_atomic
+
+    with pytest.raises(InputError, match="is a folder; expected the path of a file to write"):
+        write_text_atomic(tmp_path, "x")
+    (tmp_path / "plain").write_text("")
+    with pytest.raises(InputError, match="plain: is a file, not a folder to write into"):
+        write_text_atomic(tmp_path / "plain" / "out.txt", "x")
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["plain"]
+
+
 def test_validator_finds_the_first_bad_row_among_good_and_null_ones() -> None:
-    rows = [_row("a", target_box=None), _row("b"), _row("c", target_box=None), _row("d", target_box=[1.0, None, 3.0, 4.0])]
+    rows = [
+        _row("a", target_box=None),
+        _row("b"),
+        _row("c", target_box=None),
+        _row("d", target_box=[1.0, None, 3.0, 4.0]),
+    ]
     with pytest.raises(InputError, match=r"row 3 \(sample_id d\): target_box must be 4 finite numbers"):
         validate_table(rows_to_table(rows))
     bad_candidate = {"id": "7", "box": [0.0, 0.0, 5.0, -1.0]}
     rows = [_row("a", candidates=None), _row("b", candidates=[{"id": "0", "box": [0.0, 0.0, 1.0, 1.0]}, bad_candidate])]
     with pytest.raises(InputError, match=r"row 1 \(sample_id b\): candidate '7' box has non-positive size"):
         validate_table(rows_to_table(rows))
-    rows = [_row("a"), _row("b", camera_intrinsic=None), _row("c", camera_intrinsic=[[1.0, 0.0, 0.0], [0.0, 1.0], [0.0, 0.0, 1.0]])]
+    rows = [
+        _row("a"),
+        _row("b", camera_intrinsic=None),
+        _row("c", camera_intrinsic=[[1.0, 0.0, 0.0], [0.0, 1.0], [0.0, 0.0, 1.0]]),
+    ]
     with pytest.raises(InputError, match=r"row 2 \(sample_id c\): camera_intrinsic is not 3x3"):
         validate_table(rows_to_table(rows))

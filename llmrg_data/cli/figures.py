@@ -52,8 +52,8 @@ def figures_command(
     ),
     name_a: Optional[str] = typer.Option(None, "--name-a", help="Name of the first method (default: file stem)."),
     name_b: Optional[str] = typer.Option(None, "--name-b", help="Name of the second method (default: file stem)."),
-    rows: Optional[int] = typer.Option(None, "--rows", help="Rows per page (default: as many as needed)."),
-    cols: int = typer.Option(4, "--cols", help="Columns of the grid."),
+    rows: Optional[int] = typer.Option(None, "--rows", min=1, help="Rows per page (default: as many as needed)."),
+    cols: int = typer.Option(4, "--cols", min=1, help="Columns of the grid."),
     dpi: int = typer.Option(300, "--dpi", help="Resolution of the PNG and of the images in the PDF."),
     fmt: Optional[list[str]] = typer.Option(
         None, "--format", help="png, pdf or svg (repeatable; default png and pdf)."

@@ -36,7 +36,7 @@ def merge_command(
     from methods.output import merge_predictions
 
     path = merge_predictions(parts, out)
-    console().print(f"merged {len(parts)} runs into {path}", highlight=False)
+    console().print(f"merged {len(parts)} run{'s' if len(parts) != 1 else ''} into {path}", highlight=False)
 
 
 def methods_command(
