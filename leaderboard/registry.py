@@ -128,10 +128,24 @@ def _clean_meta(values: Mapping[str, Any]) -> dict[str, Any]:
             continue
         if key.endswith("_url") and safe_url(value) is None:
             raise InputError(None, f"--{key.replace('_', '-')} {value!r} must be an absolute http(s) URL")
-        if key == "date" and not _DATE_RE.match(value):
-            raise InputError(None, f"--date {value!r} must be YYYY, YYYY-MM or YYYY-MM-DD")
+        if key == "date" and not _is_date(value):
+            raise InputError(None, f"--date {value!r} must be a date: YYYY, YYYY-MM or YYYY-MM-DD")
         out[key] = value
     return out
+
+
+def _is_date(value: str) -> bool:
+    """YYYY, YYYY-MM or YYYY-MM-DD naming a real month and day (2026-02-30 is not one)."""
+    import datetime
+
+    if not _DATE_RE.match(value):
+        return False
+    parts = [int(p) for p in value.split("-")] + [1, 1]
+    try:
+        datetime.date(parts[0], parts[1], parts[2])
+    except ValueError:
+        return False
+    return True
 
 
 def _choose_id(board: Board, name: str, entry_id: str | None, replace: bool) -> str:

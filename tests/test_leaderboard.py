@@ -170,6 +170,10 @@ def test_bad_predictions_are_refused_and_board_unchanged(
     )
     assert unsafe.code == 2 and "--paper-url 'javascript:alert(1)' must be an absolute http(s) URL" in unsafe.stderr
     assert not fresh.exists()
+    for date in ("2026-13-01", "2026-02-30", "26-01-01"):
+        wrong = cli("leaderboard", "add", good, "--board", fresh, "--data", data["val"], "--name", "G", "--date", date)
+        assert wrong.code == 2 and f"--date {date!r} must be a date: YYYY, YYYY-MM or YYYY-MM-DD" in wrong.stderr
+    assert not fresh.exists()
 
 
 def test_duplicate_id_refused_and_replace(tmp_path: Path, data: dict[str, Path], board: Path) -> None:
