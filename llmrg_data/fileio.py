@@ -41,7 +41,8 @@ def atomic_path(final_path: str | Path) -> Iterator[Path]:
     try:
         final_path.parent.mkdir(parents=True, exist_ok=True)
     except (FileExistsError, NotADirectoryError):
-        raise InputError(final_path.parent, "is a file, not a folder to write into") from None
+        blocking = next((p for p in final_path.parents if p.exists() and not p.is_dir()), final_path.parent)
+        raise InputError(blocking, "is a file, not a folder to write into") from None
     fd, tmp_name = tempfile.mkstemp(prefix=f".{final_path.name}.", suffix=".tmp", dir=final_path.parent)
     os.close(fd)
     tmp_path = Path(tmp_name)

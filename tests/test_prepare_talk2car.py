@@ -245,6 +245,9 @@ def test_bad_optional_inputs(cli, tmp_path: Path) -> None:
     result = cli("prepare", "talk2car", "--root", root, "--out", tmp_path / "out", "--expr", tmp_path / "noexpr")
     assert result.code == 2 and "noexpr: folder not found" in result.stderr
     (tmp_path / "expr").mkdir()
+    (tmp_path / "expr" / "talk2car_expr_train.json").write_text("{}")  # not a chosen split
+    result = cli("prepare", "talk2car", "--root", root, "--out", tmp_path / "out", "--expr", tmp_path / "expr")
+    assert result.code == 2 and "expr: has none of talk2car_expr_val.json" in result.stderr
     (tmp_path / "expr" / "talk2car_expr_val.json").write_text(json.dumps({"tok": "oops"}))
     result = cli("prepare", "talk2car", "--root", root, "--out", tmp_path / "out", "--expr", tmp_path / "expr")
     assert result.code == 2 and "talk2car_expr_val.json: tok: entry is str, expected an object" in result.stderr

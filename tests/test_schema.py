@@ -187,6 +187,8 @@ def test_atomic_write_to_a_folder_or_under_a_file_is_an_input_error(tmp_path: Pa
     (tmp_path / "plain").write_text("")
     with pytest.raises(InputError, match="plain: is a file, not a folder to write into"):
         write_text_atomic(tmp_path / "plain" / "out.txt", "x")
+    with pytest.raises(InputError, match="plain: is a file, not a folder to write into"):
+        write_text_atomic(tmp_path / "plain" / "deeper" / "out.txt", "x")
     assert sorted(p.name for p in tmp_path.iterdir()) == ["plain"]
 
 

@@ -326,6 +326,9 @@ def prepare_talk2car(
     expr_root = Path(expr_dir) if expr_dir is not None else None
     if expr_root is not None and not expr_root.is_dir():
         raise InputError(expr_root, "folder not found (expected talk2car_expr_{split}.json files)")
+    if expr_root is not None and not any((expr_root / f"talk2car_expr_{split}.json").is_file() for split in chosen):
+        names = ", ".join(f"talk2car_expr_{split}.json" for split in chosen)
+        raise InputError(expr_root, f"has none of {names} (the Talk2Car-Expr files for the chosen splits)")
 
     tables = {}
     summaries: dict[str, SplitSummary] = {}
