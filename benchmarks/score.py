@@ -15,6 +15,9 @@ Measured in the same run, on the same boxes:
   start-up, parsing, validation, join, every breakdown, 1,000 frame-bootstrap resamples; and on
   Parquet predictions in another order than the data (the hash join instead of the one
   comparison that predictions written in the data's order need);
+- the scorer on inputs already loaded (:func:`evaluators.report.score_loaded`: join, IoU, every
+  breakdown, 1,000 resamples, the data-only row features included), which is what the loop is
+  timed on: its inputs are built before its clock starts; no target, printed for comparison;
 - ``llmrg-data score`` on the real Talk2Car test split (2,447 rows) when ``../shared/data`` is
   present (target: under 1 s wall).
 
@@ -202,6 +205,23 @@ def metric_core(pred: np.ndarray, target: np.ndarray) -> tuple[float, float]:
     return float(hits[0]), float(iou.mean())
 
 
+def scorer_on_loaded(data: Path, predictions: Path, repeat: int = 2) -> float:
+    """Best time of :func:`score_loaded` on freshly loaded inputs (loading not timed)."""
+    from evaluators.data import load_ground_truth
+    from evaluators.predictions import load_predictions
+    from evaluators.report import score_loaded
+    from evaluators.taxonomy import _tags_cached
+
+    times = []
+    for _ in range(repeat):
+        gt, preds = load_ground_truth(data), load_predictions(predictions)  # features not yet computed
+        _tags_cached.cache_clear()  # the expressions are tagged inside the timed call
+        start = time.perf_counter()
+        score_loaded(preds, gt, n_boot=1000)
+        times.append(time.perf_counter() - start)
+    return min(times)
+
+
 def _cli(*args: str) -> None:
     subprocess.run([sys.executable, "-m", "llmrg_data.cli.main", "score", *args], check=True, capture_output=True)
 
@@ -229,6 +249,7 @@ def main() -> None:
         e2e_parquet = best(lambda: _cli(str(parquet), "--data", str(data), "-q"), repeat=2)
         shuffled = tmp / "preds_shuffled.parquet"
         e2e_shuffled = best(lambda: _cli(str(shuffled), "--data", str(data), "-q"), repeat=2)
+        loaded = scorer_on_loaded(data, parquet)
         check = subprocess.run(
             [sys.executable, "-m", "llmrg_data.cli.main", "score", str(jsonl), "--data", str(data), "-q"],
             capture_output=True,
@@ -268,6 +289,9 @@ def main() -> None:
         f"llmrg-data score, Parquet      {e2e_parquet:8.3f} s   {loop / e2e_parquet:6.1f}x faster than the loop (target >= 30x)"
     )
     print(f"  predictions in another order {e2e_shuffled:8.3f} s   {loop / e2e_shuffled:6.1f}x faster than the loop")
+    print(
+        f"scorer on loaded inputs        {loaded:8.3f} s   {loop / loaded:6.1f}x faster than the loop (as it is timed)"
+    )
     print(f"  result: {check}")
     if expected is not None:
         print(f"  eval.py loop on the first 20,000 rows: AP50 {expected['AP50']:.4f}, mIoU {expected['Mean IoU']:.4f}")
