@@ -310,12 +310,11 @@ def read_prepared(path: Path, columns: tuple[str, ...] | None = None) -> tuple[p
     if str(version).split(".")[0] != SCHEMA_VERSION.split(".")[0]:
         raise InputError(path, f"schema version {version} is not compatible with {SCHEMA_VERSION}")
     try:
-        handle = pq.ParquetFile(path, memory_map=True)
-        leaves = [handle.schema.column(i).path for i in range(len(handle.schema))]
+        footer = pq.read_metadata(path, memory_map=True)
+        leaves = [footer.schema.column(i).path for i in range(len(footer.schema))]
         as_dictionary = [c for c in DICTIONARY_COLUMNS if c in leaves]
-        if handle.metadata.num_row_groups == 1:  # arrow reads a dictionary inside a struct from one row group only
+        if footer.num_row_groups == 1:  # arrow reads a dictionary inside a struct from one row group only
             as_dictionary += [c for c in NESTED_DICTIONARY_COLUMNS if c in leaves]
-        handle.close()
         handle = pq.ParquetFile(path, read_dictionary=as_dictionary, memory_map=True)
     except (pa.ArrowException, OSError) as error:
         raise InputError(path, f"not a readable Parquet file ({error})") from None
