@@ -119,7 +119,7 @@ def _multinomial_stats(
 
     Integer totals (row counts, hits, grid steps) are multiplied as integers, which is exact and
     does not go through BLAS: a BLAS matrix-vector product wakes its spinning worker threads for
-    each of the scorer's ~40 intervals, which cost 0.2 s of CPU on two cores for nothing.
+    each of the scorer's ~40 intervals (about 0.1 s of system time at a million rows, for nothing).
     """
     k = int(counts.sum())
     p = counts / k
@@ -134,7 +134,7 @@ def _multinomial_stats(
 
 def _integer_dot(draws: np.ndarray, totals: np.ndarray) -> np.ndarray:
     """``draws @ totals`` as float64: integer arithmetic when ``totals`` are whole numbers (exact,
-    so equal to the floating product), ``einsum`` (no BLAS) otherwise."""
+    so equal to the floating product while the sums stay below 2**53), ``einsum`` (no BLAS) otherwise."""
     if totals.size and np.all(np.abs(totals) < 2**31):
         as_int = totals.astype(np.int64)
         if np.array_equal(as_int, totals):
