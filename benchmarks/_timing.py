@@ -1,14 +1,19 @@
-"""What the benchmarks share: the best-of-N wall time of a call.
+"""What the benchmarks share: the best-of-N wall time of a call, and up-to-date bytecode.
 
 The benchmarks run as scripts (``python benchmarks/NAME.py``), so this folder is on ``sys.path``
 and they import ``from _timing import best``; ``best(lambda: work(), repeat=5)`` is in seconds.
+Benchmarks that time fresh processes call :func:`compile_packages` first.
 """
 
 from __future__ import annotations
 
+import compileall
 import time
 from collections.abc import Callable
+from pathlib import Path
 from typing import Any
+
+PACKAGES = ("llmrg_data", "methods", "evaluators", "leaderboard")
 
 
 def best(fn: Callable[[], Any], repeat: int = 3) -> float:
@@ -19,3 +24,12 @@ def best(fn: Callable[[], Any], repeat: int = 3) -> float:
         fn()
         times.append(time.perf_counter() - start)
     return min(times)
+
+
+def compile_packages() -> None:
+    """Byte-compile the project's packages, as ``pip install`` does, so that no timed process
+    recompiles an edited module (with ``PYTHONDONTWRITEBYTECODE`` set, Python never writes the
+    cache itself and every process compiled each stale module again: 20-30 ms per run)."""
+    root = Path(__file__).resolve().parents[1]
+    for package in PACKAGES:
+        compileall.compile_dir(root / package, quiet=1)

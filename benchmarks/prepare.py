@@ -18,7 +18,7 @@ import sys
 import tempfile
 from pathlib import Path
 
-from _timing import best
+from _timing import best, compile_packages
 
 REPO = Path(__file__).resolve().parents[1]
 SHARED = REPO.parent / "shared" / "data" / "talk2car"
@@ -60,6 +60,7 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--commands", type=int, default=12000)
     args = parser.parse_args()
+    compile_packages()
 
     from llmrg_data.loaders.talk2car import prepare_talk2car
 

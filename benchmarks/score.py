@@ -39,7 +39,7 @@ import time
 from pathlib import Path
 
 import numpy as np
-from _timing import best
+from _timing import best, compile_packages
 
 REPO = Path(__file__).resolve().parents[1]
 SHARED = REPO.parent / "shared" / "data" / "talk2car"
@@ -232,6 +232,7 @@ def main() -> None:
     parser.add_argument("--rows", type=int, default=1_000_000)
     parser.add_argument("--skip-loop", action="store_true", help="Time the eval.py loop on 100,000 rows and scale.")
     args = parser.parse_args()
+    compile_packages()
     n = args.rows
     tmp = Path(tempfile.mkdtemp(prefix="bench_score_"))
     try:
