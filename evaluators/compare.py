@@ -141,14 +141,11 @@ def compare_predictions(
     from evaluators.bootstrap import cluster_ci
     from evaluators.data import load_ground_truth
     from evaluators.predictions import load_predictions
-    from evaluators.report import score_loaded
+    from evaluators.report import check_bootstrap_options, score_loaded
 
     if not 0 < alpha < 1:
         raise InputError(None, f"alpha must be between 0 and 1, got {alpha}")
-    if n_boot < 0:
-        raise InputError(None, f"n_boot must be >= 0, got {n_boot}")
-    if seed < 0:
-        raise InputError(None, f"seed must be >= 0, got {seed}")
+    check_bootstrap_options(n_boot, seed)
     named = _names(preds)
     gt = load_ground_truth(data_path, split=split, dataset=dataset, tags_column=tags_column)
     reports = {}

@@ -517,7 +517,7 @@ def _read_csv(path: Path, data: bytes, box_format: str, unique: bool = True) -> 
     header = [h.strip() for h in next(csv.reader([header_line]))]
     missing = [name for name in ("sample_id", "x", "y", "w", "h") if name not in header]
     if missing:
-        separator = next((c for c in ";\t|" if len(header) == 1 and c in header_line), None)
+        separator = next((c for c in ";\t|" if c in header_line), None) if len(header) == 1 else None
         hint = f" (the header is separated by {separator!r}: use commas)" if separator else ""
         raise InputError(path, f"CSV header must have sample_id,x,y,w,h; missing {', '.join(missing)}{hint}", "line 1")
     if len(set(header)) != len(header):

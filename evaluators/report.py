@@ -119,7 +119,7 @@ def score_predictions(
     from evaluators.predictions import load_predictions
     from llmrg_data.fileio import sha256_file
 
-    _check_bootstrap(n_boot, seed)
+    check_bootstrap_options(n_boot, seed)
     data_file = resolve_data_path(data_path, split, dataset)
     pred_file = Path(pred_path)
     if not pred_file.is_file():  # fail before any thread starts reading the data
@@ -160,7 +160,8 @@ def _load_data(data_file: Path, tags_column: str | None, data_sha: Any) -> Any:
     return gt
 
 
-def _check_bootstrap(n_boot: int, seed: int) -> None:
+def check_bootstrap_options(n_boot: int, seed: int) -> None:
+    """Raise InputError unless ``n_boot`` and ``seed`` are non-negative (before any file is read)."""
     if n_boot < 0:
         raise InputError(None, f"n_boot must be >= 0, got {n_boot}")
     if seed < 0:
@@ -178,7 +179,7 @@ def score_loaded(
     from llmrg_data.fileio import sha256_file
     from llmrg_data.schema import SCHEMA_VERSION
 
-    _check_bootstrap(n_boot, seed)
+    check_bootstrap_options(n_boot, seed)
     matched = match_predictions(preds, gt, missing_as_wrong=missing_as_wrong)
     table = per_sample(preds, gt, matched, rule=rule)
     warnings = [*gt.warnings, *matched.warnings]
