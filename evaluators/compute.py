@@ -22,6 +22,7 @@ Buckets per row: ``category_group`` (:mod:`evaluators.categories`), ``distance_b
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -153,11 +154,13 @@ def match_predictions(preds: Predictions, gt: GroundTruth, missing_as_wrong: boo
     warnings: list[str] = []
     if missing and not missing_as_wrong:
         ids = gt.sample_ids.filter(bool_array(~present)).slice(0, 3).to_pylist()
-        hint = _split_hint(preds, gt, int(in_data.sum()))
+        overlap = int(in_data.sum())
+        hint = _split_hint(preds, gt, overlap)
+        advice = "; pass --missing-as-wrong to score them as misses" if overlap and not hint else ""
         raise InputError(
             preds.path,
             f"{missing:,} of the {n:,} sample ids in {where} have no prediction "
-            f"(e.g. {_examples(ids, missing)}){hint}; pass --missing-as-wrong to score them as misses",
+            f"(e.g. {_examples(ids, missing)}){hint}{advice}",
         )
     if missing:
         warnings.append(f"{missing:,} of {n:,} sample ids in {where} have no prediction: scored as misses")
@@ -182,7 +185,7 @@ def _split_hint(preds: Predictions, gt: GroundTruth, overlap: int) -> str:
 
     from evaluators.arrow import read_parquet
 
-    best: tuple[int, str] | None = None
+    best: tuple[int, str, Path] | None = None
     for name, path in gt.other_splits.items():
         try:
             ids = read_parquet(path, columns=["sample_id"]).column("sample_id")
@@ -190,11 +193,12 @@ def _split_hint(preds: Predictions, gt: GroundTruth, overlap: int) -> str:
             continue
         count = int(pc.sum(pc.is_in(preds.sample_ids, value_set=ids.combine_chunks())).as_py() or 0)
         if count > overlap and (best is None or count > best[0]):
-            best = (count, name)
+            best = (count, name, path)
     if best is not None:
         return (
             f"; {best[0]:,} of the {len(preds):,} predictions are sample ids of split {best[1]!r} "
-            f"({best[1]}.parquet beside it) and only {overlap:,} of this one: wrong split?"
+            f"({best[1]}.parquet beside it) and only {overlap:,} of this one: wrong split? "
+            f"Score them with --data {best[2]}"
         )
     if overlap == 0:
         return f"; none of the {len(preds):,} prediction ids is in this data: predictions for another split or dataset?"

@@ -300,6 +300,8 @@ def test_wrong_split_is_named(tmp_path: Path) -> None:
     message = str(error.value)
     assert "5 of the 5 sample ids in the data (demo test, test.parquet) have no prediction" in message
     assert "5 of the 5 predictions are sample ids of split 'val'" in message and "wrong split?" in message
+    assert f"Score them with --data {tmp_path / 'demo' / 'val.parquet'}" in message
+    assert "--missing-as-wrong" not in message  # scoring them all as misses is never what is wanted here
 
 
 def test_a_folder_needs_a_split(tmp_path: Path) -> None:
@@ -507,7 +509,8 @@ def test_text_formats_with_a_byte_order_mark_and_crlf_lines(tmp_path: Path) -> N
     texts = {
         "run.jsonl": "".join(json.dumps(r) + "\r\n" for r in records),
         "run.json": json.dumps({r["sample_id"]: r["box"] for r in records}),
-        "run.csv": "sample_id,x,y,w,h\r\n" + "".join(f"{r['sample_id']},{','.join(map(str, r['box']))}\r\n" for r in records),
+        "run.csv": "sample_id,x,y,w,h\r\n"
+        + "".join(f"{r['sample_id']},{','.join(map(str, r['box']))}\r\n" for r in records),
     }
     for name, text in texts.items():
         path = tmp_path / name
