@@ -503,11 +503,16 @@ def per_sample(preds: Predictions, gt: GroundTruth, matched: Matched, rule: str 
         has_prediction = np.ones(n, dtype=bool)
         has_box = preds.has_box
         pred_box = preds.boxes  # NaN rows where the box is null
-    else:
+    else:  # gathered with take (several times faster than fancy indexing and np.where here)
         has_prediction = index >= 0
-        safe = np.where(has_prediction, index, 0)
-        has_box = has_prediction & preds.has_box[safe]
-        pred_box = np.where(has_box[:, None], preds.boxes[safe], np.nan)
+        every_row = bool(has_prediction.all())
+        safe = index if every_row else np.where(has_prediction, index, 0)
+        has_box = preds.has_box.take(safe)
+        if not every_row:
+            has_box &= has_prediction
+        pred_box = preds.boxes.take(safe, axis=0)
+        if not has_box.all():
+            pred_box[~has_box] = np.nan
     every_box = bool(has_box.all())
     target = np.trunc(gt.boxes) if rule == "official" else gt.boxes
     if every_box:
