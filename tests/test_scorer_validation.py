@@ -352,3 +352,13 @@ def test_a_negative_seed_is_a_usage_error_at_the_terminal(tmp_path: Path) -> Non
     command = [sys.executable, "-m", "llmrg_data.cli.main", "score", "p.jsonl", "--data", "d.parquet", "--seed", "-1"]
     proc = subprocess.run(command, capture_output=True, text=True, cwd=tmp_path)
     assert proc.returncode == 2 and "Traceback" not in proc.stderr and "--seed" in proc.stderr
+
+
+def test_leading_blank_lines_longer_than_the_format_sniff(tmp_path: Path) -> None:
+    path = tmp_path / "p.jsonl"
+    path.write_text("\n" * 6000 + GOOD + "\n")  # 6,000 blank bytes: more than the 4,096 first read
+    assert load_predictions(path).sample_ids.to_pylist() == ["a"]
+    path.write_text("\n" * 6000 + '{"sample_id": "a", "box": [1, 2, 3]}\n')
+    assert "line 6001 (sample_id a): box must be exactly 4 numbers" in _error(path)
+    path.write_text("\n \t" * 3000)
+    assert _error(path) == f"{path}: is empty"
