@@ -417,8 +417,8 @@ def _read_bytes(path: Path) -> bytes:
 
 
 def _map_file(path: Path) -> pa.Buffer:
-    """The file's bytes, memory-mapped (no copy into the process: 90 MB of JSON Lines read in
-    ~5 ms instead of ~80 ms of copying and page faults)."""
+    """The file's bytes, memory-mapped: no copy into the process (``read_bytes`` of 90 MB of JSON
+    Lines took ~80 ms of copying and page faults)."""
     try:
         with pa.memory_map(str(path)) as mapped:
             return mapped.read_buffer()  # the buffer keeps the mapping alive
@@ -428,7 +428,7 @@ def _map_file(path: Path) -> pa.Buffer:
 
 def _line_count(data: bytes | pa.Buffer, block: int = 1 << 22) -> int:
     """Lines of ``data`` (a last line without its newline counts), counted by numpy in
-    cache-sized blocks: several times faster than ``bytes.count``, which also holds the GIL."""
+    cache-sized blocks: 2-3x faster than ``bytes.count``, which also holds the GIL."""
     view = np.frombuffer(data, dtype=np.uint8)
     if not len(view):
         return 0
