@@ -155,7 +155,7 @@ def match_predictions(preds: Predictions, gt: GroundTruth, missing_as_wrong: boo
     if missing and not missing_as_wrong:
         ids = gt.sample_ids.filter(bool_array(~present)).slice(0, 3).to_pylist()
         overlap = int(in_data.sum())
-        hint = _split_hint(preds, gt, overlap)
+        hint = _split_hint(preds, gt, overlap) or _id_format_hint(preds, gt, overlap)
         advice = "; pass --missing-as-wrong to score them as misses" if overlap and not hint else ""
         raise InputError(
             preds.path,
@@ -177,6 +177,22 @@ def _where(gt: GroundTruth) -> str:
     parts = [p for p in (gt.dataset, gt.split) if p]
     label = " ".join(parts) if parts else gt.path.name
     return f"the data ({label}, {gt.path.name})"
+
+
+def _id_format_hint(preds: Predictions, gt: GroundTruth, overlap: int) -> str:
+    """Say so when more ids would match with spaces trimmed and case ignored (a formatting slip)."""
+    import pyarrow.compute as pc
+
+    def normal(ids: pa.Array) -> pa.Array:
+        return pc.utf8_lower(pc.utf8_trim_whitespace(ids))
+
+    count = int(pc.sum(pc.is_in(normal(preds.sample_ids), value_set=normal(gt.sample_ids))).as_py() or 0)
+    if count <= overlap:
+        return ""
+    return (
+        f"; {count:,} of the {len(preds):,} prediction ids would match with spaces trimmed and case "
+        "ignored: sample ids must match the data's exactly"
+    )
 
 
 def _split_hint(preds: Predictions, gt: GroundTruth, overlap: int) -> str:

@@ -304,6 +304,20 @@ def test_wrong_split_is_named(tmp_path: Path) -> None:
     assert "--missing-as-wrong" not in message  # scoring them all as misses is never what is wanted here
 
 
+def test_ids_that_differ_only_in_case_or_spaces_are_pointed_out(tmp_path: Path) -> None:
+    rows = make_rows(4)
+    data = write_split(tmp_path, rows)
+    records = perfect(rows)
+    records[0]["sample_id"] = "S00000"
+    records[1]["sample_id"] = " s00001 "
+    with pytest.raises(InputError) as error:
+        score_predictions(write_jsonl(tmp_path / "p.jsonl", records), data)
+    message = str(error.value)
+    assert "2 of the 4 sample ids in the data (demo test, test.parquet) have no prediction" in message
+    assert "4 of the 4 prediction ids would match with spaces trimmed and case ignored" in message
+    assert "--missing-as-wrong" not in message
+
+
 def test_a_folder_needs_a_split(tmp_path: Path) -> None:
     rows = make_rows(3)
     write_split(tmp_path, rows)
