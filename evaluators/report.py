@@ -91,6 +91,29 @@ def _looks_normalised(preds: Any) -> bool:
     return bool(len(boxes) >= 5 and np.nanmax(boxes) <= 1.5 and np.nanmin(boxes) >= -1.5)
 
 
+def _xyxy_reading(preds: Any, table: SampleTable) -> tuple[float, float] | None:
+    """(mean IoU as given, mean IoU read as [x1, y1, x2, y2]) when xywh boxes look like corners:
+    every box has w > x and h > y and the corner reading fits the targets far better. Only a
+    warning: the score is always the box format the user gave."""
+    if preds.box_format != "xywh":
+        return None
+    every = bool(table.has_box.all())
+    rows = None if every else np.flatnonzero(table.has_box)
+    if (len(table.iou) if every else len(rows)) < 20:
+        return None
+    boxes = table.pred_box if every else table.pred_box.take(rows, axis=0)
+    if not (np.all(boxes[:, 2] > boxes[:, 0]) and np.all(boxes[:, 3] > boxes[:, 1])):
+        return None  # (a real xywh file fails here: some box lies right of or below its own size)
+    from evaluators.compute import iou_official
+
+    corners = boxes.copy()
+    corners[:, 2:] -= boxes[:, :2]
+    targets = table.target_box if every else table.target_box.take(rows, axis=0)
+    as_given = float((table.iou if every else table.iou.take(rows)).mean())
+    as_corners = float(iou_official(corners, targets).mean())
+    return (as_given, as_corners) if as_corners > 2 * as_given and as_corners - as_given > 0.1 else None
+
+
 def score_predictions(
     pred_path: str | Path,
     data_path: str | Path,
@@ -187,6 +210,13 @@ def score_loaded(
         warnings.append(
             "every predicted box lies within [0, 1.5]: normalised coordinates? The scorer never rescales; "
             "boxes must be pixels [x, y, w, h]"
+        )
+    corners = _xyxy_reading(preds, table)
+    if corners is not None:
+        warnings.append(
+            f"every predicted box has w > x and h > y, and read as [x1, y1, x2, y2] the boxes would have "
+            f"mean IoU {corners[1]:.3f} instead of {corners[0]:.3f}: were they written as xyxy? Pass "
+            "--box-format xyxy if so (this score reads them as [x, y, w, h], as given)"
         )
     run = preds.meta or {}
     data_sha = gt.sha256

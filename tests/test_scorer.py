@@ -532,3 +532,23 @@ def test_text_formats_with_a_byte_order_mark_and_crlf_lines(tmp_path: Path) -> N
         result = score_predictions(path, data, n_boot=0).to_dict()
         assert (result["n"], result["hits"]) == (6, 5), name
     assert score_predictions(tmp_path / "run.jsonl", data, n_boot=0).to_dict()["run"] == {"method": "bom"}
+
+
+def test_corner_boxes_given_as_xywh_get_a_warning_not_another_score(tmp_path: Path) -> None:
+    rng = np.random.default_rng(4)
+    rows = make_rows(40, frames=20)
+    for row in rows:
+        row["target_box"] = [float(rng.integers(0, 1400)), float(rng.integers(0, 800)), 120.0, 80.0]
+    data = write_split(tmp_path, rows)
+    corners = [
+        {"sample_id": r["sample_id"], "box": [x, y, x + w, y + h]} for r in rows for x, y, w, h in [r["target_box"]]
+    ]
+    path = write_jsonl(tmp_path / "corners.jsonl", corners)
+    as_given = score_predictions(path, data, n_boot=0)
+    warning = [w for w in as_given.warnings if "were they written as xyxy?" in w]
+    assert len(warning) == 1 and "mean IoU 1.000 instead of" in warning[0]
+    assert as_given.to_dict()["acc@0.5"] < 0.5  # scored as given, never re-read
+    as_corners = score_predictions(path, data, box_format="xyxy", n_boot=0)
+    assert as_corners.to_dict()["acc@0.5"] == 1.0 and not [w for w in as_corners.warnings if "xyxy?" in w]
+    plain = score_predictions(write_jsonl(tmp_path / "plain.jsonl", perfect(rows)), data, n_boot=0)
+    assert not [w for w in plain.warnings if "xyxy?" in w]
