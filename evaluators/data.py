@@ -292,14 +292,15 @@ def read_prepared(path: Path, columns: tuple[str, ...] | None = None) -> tuple[p
     """
     import pyarrow.parquet as pq
 
-    from llmrg_data.schema import SCHEMA, SCHEMA_VERSION, read_metadata
+    from llmrg_data.schema import SCHEMA, SCHEMA_VERSION, provenance_in
 
     if not path.exists():
         raise InputError(path, "file not found")
     if path.is_dir():
         raise InputError(path, "is a directory, expected a .parquet file")
     try:
-        meta = read_metadata(path)
+        footer = pq.read_metadata(path, memory_map=True)  # read once: metadata, leaves, row groups
+        meta = provenance_in(footer.metadata)
     except (pa.ArrowException, OSError) as error:
         raise InputError(path, f"not a readable Parquet file ({error})") from None
     except ValueError:
@@ -309,13 +310,12 @@ def read_prepared(path: Path, columns: tuple[str, ...] | None = None) -> tuple[p
         raise InputError(path, "has no llmrg_data metadata: not a file written by llmrg-data prepare")
     if str(version).split(".")[0] != SCHEMA_VERSION.split(".")[0]:
         raise InputError(path, f"schema version {version} is not compatible with {SCHEMA_VERSION}")
+    leaves = [footer.schema.column(i).path for i in range(len(footer.schema))]
+    as_dictionary = [c for c in DICTIONARY_COLUMNS if c in leaves]
+    if footer.num_row_groups == 1:  # arrow reads a dictionary inside a struct from one row group only
+        as_dictionary += [c for c in NESTED_DICTIONARY_COLUMNS if c in leaves]
     try:
-        footer = pq.read_metadata(path, memory_map=True)
-        leaves = [footer.schema.column(i).path for i in range(len(footer.schema))]
-        as_dictionary = [c for c in DICTIONARY_COLUMNS if c in leaves]
-        if footer.num_row_groups == 1:  # arrow reads a dictionary inside a struct from one row group only
-            as_dictionary += [c for c in NESTED_DICTIONARY_COLUMNS if c in leaves]
-        handle = pq.ParquetFile(path, read_dictionary=as_dictionary, memory_map=True)
+        handle = pq.ParquetFile(path, metadata=footer, read_dictionary=as_dictionary, memory_map=True)
     except (pa.ArrowException, OSError) as error:
         raise InputError(path, f"not a readable Parquet file ({error})") from None
     schema = handle.schema_arrow

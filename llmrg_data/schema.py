@@ -305,8 +305,13 @@ def write_table(table: pa.Table, path: str | Path, meta: Mapping[str, Any]) -> P
 
 def read_metadata(path: str | Path) -> dict[str, Any]:
     """The provenance record of a prepared Parquet file (empty dict if it has none)."""
-    metadata = pq.read_schema(path).metadata or {}
-    raw = metadata.get(METADATA_KEY)
+    return provenance_in(pq.read_schema(path).metadata)
+
+
+def provenance_in(metadata: Mapping[bytes, bytes] | None) -> dict[str, Any]:
+    """The provenance record in a Parquet file's key-value metadata (empty dict if none);
+    ValueError when it is not valid JSON."""
+    raw = (metadata or {}).get(METADATA_KEY)
     return json.loads(raw) if raw else {}
 
 
