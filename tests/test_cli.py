@@ -45,3 +45,44 @@ def test_prepare_imports_no_model_libraries(tmp_path) -> None:
     output = subprocess.run([sys.executable, "-c", code], check=True, capture_output=True, text=True).stdout
     assert json.loads(output.strip().splitlines()[-1]) == []
     assert (tmp_path / "out" / "talk2car" / "val.parquet").is_file()
+
+
+def _console_script(args: list[str], prologue: str = "") -> subprocess.CompletedProcess[str]:
+    """Run the console script's entry (``run``: main, then exit without teardown) in a subprocess."""
+    code = f"import sys\n{prologue}\nsys.argv = ['llmrg-data', *{args!r}]\nfrom llmrg_data.cli.main import run\nrun()\n"
+    return subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+
+
+def test_console_script_flushes_writes_and_exits_with_the_status(tmp_path) -> None:
+    from llmrg_data.demo import generate_demo_talk2car
+
+    root = generate_demo_talk2car(tmp_path / "t2c", n_frames=4)
+    done = _console_script(["prepare", "talk2car", "--root", str(root), "--out", str(tmp_path / "out")])
+    assert done.returncode == 0, done.stderr
+    data = tmp_path / "out" / "talk2car" / "val.parquet"
+    assert data.is_file() and "val" in done.stdout  # the summary table reached the pipe
+    bad = _console_script(["score", str(tmp_path / "missing.jsonl"), "--data", str(data)])
+    assert bad.returncode == 2 and bad.stderr.strip().splitlines() == [
+        f"error: {tmp_path / 'missing.jsonl'}: file not found"
+    ]
+    usage = _console_script(["score"])
+    assert usage.returncode == 2 and "Missing argument" in usage.stderr
+
+
+def test_console_script_runs_atexit_handlers_and_gives_numpy_one_blas_thread() -> None:
+    prologue = (
+        "import atexit, os\natexit.register(lambda: print('blas', os.environ.get('OPENBLAS_NUM_THREADS'), flush=True))"
+    )
+    scoring = _console_script(["score", "--help"], prologue)
+    assert scoring.returncode == 0 and scoring.stdout.strip().splitlines()[-1] == "blas 1"
+    # model inference keeps the library default, and a value already set always wins
+    running = _console_script(["run", "--help"], prologue)
+    assert running.returncode == 0 and running.stdout.strip().splitlines()[-1] == "blas None"
+    chosen = _console_script(["score", "--help"], "import os\nos.environ['OPENBLAS_NUM_THREADS'] = '2'\n" + prologue)
+    assert chosen.stdout.strip().splitlines()[-1] == "blas 2"
+
+
+def test_exit_status_of_system_exit_codes() -> None:
+    from llmrg_data.cli.main import exit_status
+
+    assert [exit_status(c) for c in (None, 0, 2, 130, "message")] == [0, 0, 2, 130, 1]

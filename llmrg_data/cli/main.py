@@ -8,6 +8,7 @@ command bodies, so ``llmrg-data --help`` stays fast and never imports torch or t
 from __future__ import annotations
 
 import importlib
+import os
 import sys
 
 import typer
@@ -63,5 +64,51 @@ def main() -> None:
         sys.exit(130)
 
 
+# Commands whose own numeric work is element-wise numpy and arrow: numpy's BLAS gets one thread
+# there. OpenBLAS otherwise starts a worker per core at ``import numpy`` that spins for about 0.1 s
+# of CPU, on a 2-core machine the other core's share of the work (``llmrg-data score``). ``run``
+# (model inference) keeps the library default; an OPENBLAS_NUM_THREADS already set always wins.
+_ONE_BLAS_THREAD = {"prepare", "score", "compare", "merge", "leaderboard", "export", "figures", "gallery"}
+
+
+def exit_status(code: object) -> int:
+    """The process exit status of ``SystemExit(code)``: None is 0, an int itself, anything else 1."""
+    if code is None:
+        return 0
+    return code if isinstance(code, int) else 1
+
+
+def run() -> None:
+    """The ``llmrg-data`` console script: :func:`main`, then exit without the interpreter's teardown.
+
+    Everything the command writes is complete when it returns (outputs are renamed into place,
+    consoles flushed here, ``atexit`` handlers run); what is skipped is the final garbage
+    collection and module teardown of a large heap (60-100 ms after scoring a million rows).
+    Tests and notebooks call :func:`main`, which exits normally.
+    """
+    if len(sys.argv) > 1 and sys.argv[1] in _ONE_BLAS_THREAD and "numpy" not in sys.modules:
+        os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+    status = 0
+    try:
+        main()
+    except SystemExit as exit_:
+        status = exit_status(exit_.code)
+        if exit_.code is not None and not isinstance(exit_.code, int):
+            sys.stderr.write(f"{exit_.code}\n")
+    _exit_now(status)
+
+
+def _exit_now(status: int) -> None:
+    import atexit
+
+    for stream in (sys.stdout, sys.stderr):
+        try:
+            stream.flush()
+        except (OSError, ValueError):  # a closed pipe (``llmrg-data score ... | head``)
+            status = status or 1
+    atexit._run_exitfuncs()
+    os._exit(status)
+
+
 if __name__ == "__main__":
-    main()
+    run()
