@@ -35,10 +35,15 @@ def _mean(values: np.ndarray) -> float:
     return float(np.mean(values)) if len(values) else float("nan")
 
 
-def mean_iou_ci(table: SampleTable, n_boot: int, seed: int, clusters: Clusters | None = None) -> BootstrapResult:
-    """The mean-IoU interval (continuous totals: up to 1,024 binned profiles, the slowest draw)."""
-    clusters = clusters or Clusters.of(table.frame_codes, table.n_frames)
-    return clusters.mean_ci(table.iou, n_boot, rng_for(seed, "mean_iou"))
+def mean_iou_ci(
+    table: SampleTable | np.ndarray, n_boot: int, seed: int, clusters: Clusters | None = None
+) -> BootstrapResult:
+    """The mean-IoU interval (continuous totals: up to 1,024 binned profiles, the slowest draw),
+    of a table or of its IoUs (then ``clusters`` is required)."""
+    iou = table if isinstance(table, np.ndarray) else table.iou
+    if clusters is None:
+        clusters = Clusters.of(table.frame_codes, table.n_frames)  # type: ignore[union-attr]
+    return clusters.mean_ci(iou, n_boot, rng_for(seed, "mean_iou"))
 
 
 def headline(
@@ -133,11 +138,16 @@ def _categorical(
     dimension: str,
     n_boot: int,
     seed: int,
+    sums: tuple[np.ndarray, np.ndarray] | None = None,
 ) -> dict[str, Any]:
+    """One dimension's buckets (``sums``: its one-row-cluster hits and IoU sums per label, from
+    the joint tables of :func:`breakdowns`; counted here when None)."""
     codes, labels = table.dimension(dimension)
-    iou_sums = np.bincount(codes, weights=table.iou, minlength=len(labels))
+    single_hits, iou_sums = sums if sums is not None else (None, None)
+    if iou_sums is None:
+        iou_sums = np.bincount(codes, weights=table.iou, minlength=len(labels))
     rngs = {code: rng_for(seed, f"{dimension}/{labels[code]}") for code in sorted(layout.groups)}
-    cis = clusters.codes_cis(layout, hits, n_boot, rngs)
+    cis = clusters.codes_cis(layout, hits, n_boot, rngs, single_hits)
     return {
         labels[code]: _entry(layout.groups[code].n, n_hit, float(iou_sums[code]), ci)
         for code, (n_hit, ci) in cis.items()
@@ -151,16 +161,22 @@ def _tag_breakdown(
     hits: tuple[np.ndarray, np.ndarray],
     n_boot: int,
     seed: int,
+    sums: tuple[np.ndarray, np.ndarray] | None = None,
 ) -> dict[str, Any]:
-    """Expression types (multi-label): each tag's rows are those whose tag set carries it."""
+    """Expression types (multi-label): each tag's rows are those whose tag set carries it
+    (``sums``: one-row-cluster hits and IoU sums per tag set, as for :func:`_categorical`)."""
     order = [t for t in TAGS if t in layouts] + sorted(t for t in layouts if t not in TAGS)
-    set_iou = np.bincount(table.tag_codes, weights=table.iou, minlength=len(table.tag_sets))
+    set_hits, set_iou = sums if sums is not None else (None, None)
+    if set_iou is None:
+        set_iou = np.bincount(table.tag_codes, weights=table.iou, minlength=len(table.tag_sets))
     carriers = tag_carriers(table.tag_sets)
     out: dict[str, Any] = {}
     for tag in order:
         layout = layouts[tag]
         if layout.group.n:
-            n_hit, ci = clusters.mask_ci(layout, hits, n_boot, rng_for(seed, f"expression_type/{tag}"))
+            single_hit = None if set_hits is None else int(round(set_hits[carriers[tag]].sum()))
+            rng = rng_for(seed, f"expression_type/{tag}")
+            n_hit, ci = clusters.mask_ci(layout, hits, n_boot, rng, single_hit)
             out[tag] = _entry(layout.group.n, n_hit, float(set_iou[carriers[tag]].sum()), ci)
     return out
 
@@ -171,9 +187,18 @@ def breakdowns(
     """Every breakdown dimension -> bucket -> counts, accuracy, interval (``layout``: :func:`_layout`'s)."""
     clusters, layout = layout or _layout(table)
     hits = clusters.split(table.hit)
-    out = {"expression_type": _tag_breakdown(table, clusters, layout.tags, hits, n_boot, seed)}
+    joint = layout.joint
+    marginals: dict[str, tuple[np.ndarray, np.ndarray]] = {}
+    if joint is not None:  # every dimension's one-row-cluster hits and IoU sums from two bincounts
+        hit_cells, iou_cells = joint.sums(hits[0], single=True), joint.sums(table.iou)
+        marginals = {name: (joint.marginal(hit_cells, name), joint.marginal(iou_cells, name)) for name in joint.names}
+    out = {
+        "expression_type": _tag_breakdown(table, clusters, layout.tags, hits, n_boot, seed, marginals.get("tag_set"))
+    }
     for dimension in DIMENSIONS[1:]:
-        out[dimension] = _categorical(table, clusters, layout.dimensions[dimension], hits, dimension, n_boot, seed)
+        out[dimension] = _categorical(
+            table, clusters, layout.dimensions[dimension], hits, dimension, n_boot, seed, marginals.get(dimension)
+        )
     return out
 
 
@@ -194,14 +219,21 @@ def failures(table: SampleTable) -> dict[str, Any]:
     return out
 
 
-def aggregate(table: SampleTable, n_boot: int = 1000, seed: int = 0) -> dict[str, Any]:
-    """Metrics, intervals, breakdowns and failure counts of a scored per-sample table."""
+def aggregate(
+    table: SampleTable, n_boot: int = 1000, seed: int = 0, mean_iou: Future[BootstrapResult] | None = None
+) -> dict[str, Any]:
+    """Metrics, intervals, breakdowns and failure counts of a scored per-sample table.
+
+    ``mean_iou``: :func:`mean_iou_ci` of this table already being computed (the scorer starts
+    it as soon as the IoUs are known); else it is drawn here on a second thread.
+    """
     from concurrent.futures import ThreadPoolExecutor
 
     layout = _layout(table)  # built once here when the table has no features
     clusters = layout[0]
     with ThreadPoolExecutor(max_workers=1) as pool:  # numpy's multinomial draws release the GIL
-        mean_iou = pool.submit(mean_iou_ci, table, n_boot, seed, clusters)
+        if mean_iou is None:
+            mean_iou = pool.submit(mean_iou_ci, table, n_boot, seed, clusters)
         parts = breakdowns(table, n_boot, seed, layout)
         out = headline(table, n_boot, seed, clusters, mean_iou)
     if table.rule == "official":

@@ -276,14 +276,17 @@ class Clusters:
         hits: tuple[np.ndarray, np.ndarray],
         n_boot: int,
         rngs: dict[int, np.random.Generator],
+        single_hits: np.ndarray | None = None,
     ) -> dict[int, tuple[int, BootstrapResult]]:
         """(hits, interval of the accuracy) of each bucket of ``layout`` named in ``rngs``.
 
         ``hits``: the 0/1 hits split by :meth:`split`. Each interval equals, bit for bit,
         :func:`bootstrap_totals` (integer) on that bucket's per-cluster totals.
+        ``single_hits``: the hits of the one-row clusters per label, when already counted.
         """
         hit_single, hit_multi = hits
-        single_hits = np.bincount(layout.single_codes, weights=hit_single, minlength=layout.n_labels)
+        if single_hits is None:
+            single_hits = np.bincount(layout.single_codes, weights=hit_single, minlength=layout.n_labels)
         sums = np.bincount(layout.cells, weights=hit_multi, minlength=layout.n_labels * self.n_multi)
         out: dict[int, tuple[int, BootstrapResult]] = {}
         for label, rng in rngs.items():
@@ -295,12 +298,19 @@ class Clusters:
         return out
 
     def mask_ci(
-        self, layout: MaskLayout, hits: tuple[np.ndarray, np.ndarray], n_boot: int, rng: np.random.Generator
+        self,
+        layout: MaskLayout,
+        hits: tuple[np.ndarray, np.ndarray],
+        n_boot: int,
+        rng: np.random.Generator,
+        single_hit: int | None = None,
     ) -> tuple[int, BootstrapResult]:
-        """(hits, interval of the accuracy) of the rows of a :meth:`mask_layout`."""
+        """(hits, interval of the accuracy) of the rows of a :meth:`mask_layout` (``single_hit``:
+        the hits among its one-row clusters, when already counted)."""
         hit_single, hit_multi = hits
         group = layout.group
-        single_hit = int(np.count_nonzero(layout.in_single & hit_single))
+        if single_hit is None:
+            single_hit = int(np.count_nonzero(layout.in_single & hit_single))
         sums = np.bincount(self.multi_codes, weights=layout.in_multi & hit_multi, minlength=self.n_multi)
         s = sums.take(group.occupied)
         singles = np.array([group.n_single - single_hit, single_hit])

@@ -34,6 +34,7 @@ from evaluators.predictions import Predictions
 from llmrg_data.errors import InputError
 
 if TYPE_CHECKING:
+    from collections.abc import Callable
     from concurrent.futures import Executor
 
 RULES = ("paper", "official")
@@ -428,12 +429,53 @@ class RowFeatures:
     layouts: BreakdownLayout
 
 
+JOINT_MAX_CELLS = 1 << 18  # above this many (bucket combination, tag set) cells, one bincount per dimension
+
+
+@dataclass
+class JointCodes:
+    """Every row's bucket in each dimension and its tag set as one code (mixed radix), so that
+    per-bucket sums of a value over all dimensions and tag sets take one bincount instead of one
+    per dimension: :meth:`sums`, then :meth:`marginal` per dimension."""
+
+    names: tuple[str, ...]  # the dimensions, then "tag_set"
+    shape: tuple[int, ...]  # labels per dimension, then the number of tag sets
+    codes: np.ndarray  # int64 per row
+    single: np.ndarray  # the codes of the rows alone in their cluster (Clusters.single_rows)
+
+    @classmethod
+    def of(
+        cls, clusters: Clusters, codes: dict[str, tuple[np.ndarray, int]], tag_codes: np.ndarray, n_sets: int
+    ) -> JointCodes | None:
+        """The joint codes, or None when the cells would be more than ``JOINT_MAX_CELLS``."""
+        parts = [*codes.values(), (tag_codes, n_sets)]
+        shape = tuple(int(n) for _, n in parts)
+        if not shape or int(np.prod(shape, dtype=np.float64)) > JOINT_MAX_CELLS:
+            return None
+        joint = np.zeros(len(tag_codes), dtype=np.int64)
+        for values, n in parts:
+            joint *= n
+            joint += values
+        return cls((*codes, "tag_set"), shape, joint, joint.take(clusters.single_rows))
+
+    def sums(self, values: np.ndarray, single: bool = False) -> np.ndarray:
+        """The sum of ``values`` (one per row; per one-row-cluster row when ``single``) in every cell."""
+        codes = self.single if single else self.codes
+        return np.bincount(codes, weights=values, minlength=int(np.prod(self.shape))).reshape(self.shape)
+
+    def marginal(self, table: np.ndarray, name: str) -> np.ndarray:
+        """A :meth:`sums` table summed over everything but ``name`` (a dimension, or "tag_set")."""
+        axis = self.names.index(name)
+        return table.sum(axis=tuple(i for i in range(len(self.shape)) if i != axis))
+
+
 @dataclass
 class BreakdownLayout:
     """The data-only half of every breakdown interval (see :meth:`Clusters.codes_layout`)."""
 
     dimensions: dict[str, CodesLayout]  # category, distance, size, length, same_category_candidates
     tags: dict[str, MaskLayout]  # expression type -> its rows ("(none)": rows without a tag)
+    joint: JointCodes | None = None
 
 
 def tag_carriers(tag_sets: list[tuple[str, ...]]) -> dict[str, np.ndarray]:
@@ -463,8 +505,9 @@ def breakdown_layout(
     handed = {name: helper.submit(clusters.codes_layout, *codes[name]) for name in names[::2] if helper is not None}
     own = {name: clusters.codes_layout(*codes[name]) for name in names if name not in handed}
     tags = {tag: clusters.mask_layout(carries[tag_codes]) for tag, carries in tag_carriers(tag_sets).items()}
+    joint = JointCodes.of(clusters, codes, tag_codes, len(tag_sets))
     dimensions = {name: handed[name].result() if name in handed else own[name] for name in names}
-    return BreakdownLayout(dimensions, tags)
+    return BreakdownLayout(dimensions, tags, joint)
 
 
 def row_features(gt: GroundTruth) -> RowFeatures:
@@ -507,8 +550,18 @@ def row_features(gt: GroundTruth) -> RowFeatures:
     return gt.features
 
 
-def per_sample(preds: Predictions, gt: GroundTruth, matched: Matched, rule: str = "paper") -> SampleTable:
-    """Compute IoU, hits and buckets for every data row (see the module docstring)."""
+def per_sample(
+    preds: Predictions,
+    gt: GroundTruth,
+    matched: Matched,
+    rule: str = "paper",
+    iou_ready: Callable[[np.ndarray], object] | None = None,
+) -> SampleTable:
+    """Compute IoU, hits and buckets for every data row (see the module docstring).
+
+    ``iou_ready(iou)`` is called as soon as the IoUs are final, before the rest of the table is
+    built (the scorer starts the mean-IoU interval, its slowest, on another thread there).
+    """
     from llmrg_data.boxes import outside_image_xywh
 
     if rule not in RULES:
@@ -538,6 +591,8 @@ def per_sample(preds: Predictions, gt: GroundTruth, matched: Matched, rule: str 
         scored[~has_box] = (-2.0, -2.0, 1.0, 1.0)  # any finite box; its IoU is set to 0 below
         iou = iou_official(scored, target)
         iou[~has_box] = 0.0
+    if iou_ready is not None:
+        iou_ready(iou)
     thresholds = OFFICIAL_THRESHOLDS if rule == "official" else THRESHOLDS
     thresholds_hit = _count_thresholds(iou, thresholds, rule)
     outside = np.zeros(n, dtype=bool)

@@ -195,16 +195,29 @@ def score_loaded(
     preds: Any, gt: Any, rule: str = "paper", missing_as_wrong: bool = False, n_boot: int = 1000, seed: int = 0
 ) -> Report:
     """Score already loaded :class:`Predictions` against a :class:`GroundTruth`."""
-    from evaluators.aggregate import aggregate
-    from evaluators.compute import match_predictions, per_sample, rule_text
-    from evaluators.taxonomy import TAXONOMY_VERSION
-    from llmrg_data import __version__
-    from llmrg_data.fileio import sha256_file
-    from llmrg_data.schema import SCHEMA_VERSION
+    from concurrent.futures import Future, ThreadPoolExecutor
+
+    from evaluators.aggregate import aggregate, mean_iou_ci
+    from evaluators.bootstrap import BootstrapResult
+    from evaluators.compute import match_predictions, per_sample, row_features
 
     check_bootstrap_options(n_boot, seed)
     matched = match_predictions(preds, gt, missing_as_wrong=missing_as_wrong)
-    table = per_sample(preds, gt, matched, rule=rule)
+    clusters = row_features(gt).clusters
+    with ThreadPoolExecutor(max_workers=1) as pool:  # the mean-IoU interval from the moment IoUs exist
+        started: list[Future[BootstrapResult]] = []
+
+        def start_mean_iou(iou: np.ndarray) -> None:
+            started.append(pool.submit(mean_iou_ci, iou, n_boot, seed, clusters))
+
+        table = per_sample(preds, gt, matched, rule=rule, iou_ready=start_mean_iou)
+        warnings, run = _run_warnings(preds, gt, table, matched)
+        summary = aggregate(table, n_boot=n_boot, seed=seed, mean_iou=started[0])
+    return _report(preds, gt, table, matched, summary, warnings, run, rule)
+
+
+def _run_warnings(preds: Any, gt: Any, table: SampleTable, matched: Any) -> tuple[list[str], dict[str, Any]]:
+    """The report's warnings (data, join, box formats, data hash) and the run metadata."""
     warnings = [*gt.warnings, *matched.warnings]
     if _looks_normalised(preds):
         warnings.append(
@@ -228,7 +241,27 @@ def score_loaded(
             f"the run metadata says the predictions were made on data sha256 {shown} "
             f"but {gt.path.name} has sha256 {data_sha[:12]}..."
         )
-    summary = aggregate(table, n_boot=n_boot, seed=seed)
+    return warnings, run
+
+
+def _report(
+    preds: Any,
+    gt: Any,
+    table: SampleTable,
+    matched: Any,
+    summary: dict[str, Any],
+    warnings: list[str],
+    run: dict[str, Any],
+    rule: str,
+) -> Report:
+    """The :class:`Report`: the summary's keys in their documented order, with provenance."""
+    from evaluators.compute import rule_text
+    from evaluators.taxonomy import TAXONOMY_VERSION
+    from llmrg_data import __version__
+    from llmrg_data.fileio import sha256_file
+    from llmrg_data.schema import SCHEMA_VERSION
+
+    data_sha = gt.sha256
     ordered: dict[str, Any] = {
         key: summary[key] for key in ("n", "hits", "acc@0.5", "acc@0.25", "acc@0.75", "acc@[0.5:0.95]", "mean_iou")
     }

@@ -276,3 +276,61 @@ def test_resamples_drawn_in_blocks_equal_one_draw() -> None:
     draws = np.random.default_rng(9).multinomial(int(counts.sum()), counts / counts.sum(), size=n_boot)
     expected = (draws @ ps.astype(np.int64)) * 0.5 / (draws @ pw.astype(np.int64))
     assert np.array_equal(blocked, expected)
+
+
+def test_joint_bucket_sums_equal_one_bincount_per_dimension() -> None:
+    from evaluators.compute import JointCodes
+
+    rng = np.random.default_rng(7)
+    n = 5000
+    clusters = Clusters.of(np.sort(rng.integers(0, 3000, n)), 3000)
+    sizes = {"a": 6, "b": 4, "c": 3}
+    codes = {name: (rng.integers(0, k, n).astype(np.int8), k) for name, k in sizes.items()}
+    tag_codes = rng.integers(0, 9, n).astype(np.int32)
+    joint = JointCodes.of(clusters, codes, tag_codes, 9)
+    assert joint is not None and joint.shape == (6, 4, 3, 9)
+    values = rng.random(n)
+    hits = rng.random(n) < 0.4
+    single_hits = hits.take(clusters.single_rows)
+    cells, hit_cells = joint.sums(values), joint.sums(single_hits, single=True)
+    for name, (column, k) in [*codes.items(), ("tag_set", (tag_codes, 9))]:
+        np.testing.assert_allclose(joint.marginal(cells, name), np.bincount(column, weights=values, minlength=k))
+        expected = np.bincount(column.take(clusters.single_rows), weights=single_hits, minlength=k)
+        assert joint.marginal(hit_cells, name).tolist() == expected.tolist()  # counts: exact
+    assert JointCodes.of(clusters, codes, tag_codes, 10**6) is None  # too many cells: one bincount per dimension
+
+
+def test_breakdowns_from_joint_sums_equal_the_per_dimension_counts(tmp_path: Path, monkeypatch) -> None:
+    import evaluators.compute as compute
+
+    rng = np.random.default_rng(11)
+    categories = [
+        "vehicle.car",
+        "vehicle.truck",
+        "human.pedestrian.adult",
+        "vehicle.bus.rigid",
+        "movable_object.barrier",
+    ]
+    texts = ["follow the red car", "park behind the truck on the left", "stop next to the walking man", "the bus"]
+    rows = make_rows(600, frames=250)
+    for i, row in enumerate(rows):
+        side = float(rng.integers(8, 300))
+        row["target_box"] = [float(rng.integers(0, 1200)), 40.0, side, side * 0.8]
+        row["target_category"] = categories[i % len(categories)]
+        row["expression"] = texts[i % len(texts)] + " please" * int(rng.integers(0, 6))
+    predictions = perfect(rows)
+    for record in predictions[::2]:
+        record["box"] = [record["box"][0] + float(rng.integers(0, 60)), 40.0, record["box"][2], record["box"][3]]
+    pred, data = write_jsonl(tmp_path / "p.jsonl", predictions), write_split(tmp_path / "d", rows)
+    joint = score_predictions(pred, data, n_boot=200).to_dict()
+    monkeypatch.setattr(compute, "JOINT_MAX_CELLS", 0)
+    plain = score_predictions(pred, data, n_boot=200).to_dict()
+    assert joint["breakdowns"].keys() == plain["breakdowns"].keys()
+    for dimension, buckets in plain["breakdowns"].items():
+        assert joint["breakdowns"][dimension].keys() == buckets.keys()
+        for label, entry in buckets.items():
+            other = joint["breakdowns"][dimension][label]
+            assert {k: v for k, v in other.items() if k != "mean_iou"} == {
+                k: v for k, v in entry.items() if k != "mean_iou"
+            }
+            assert other["mean_iou"] == pytest.approx(entry["mean_iou"], rel=1e-12, abs=1e-15)
