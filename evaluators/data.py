@@ -341,6 +341,18 @@ def read_prepared(path: Path, columns: tuple[str, ...] | None = None) -> tuple[p
     return table, meta
 
 
+def first_sample_ids(path: Path, n: int = 64) -> list[str] | None:
+    """The first ``n`` sample ids of a prepared split (one page read), or None when unreadable."""
+    import pyarrow.parquet as pq
+
+    try:
+        with pq.ParquetFile(path, memory_map=True) as handle:
+            batch = next(handle.iter_batches(batch_size=n, columns=["sample_id"]), None)
+    except (pa.ArrowException, OSError, KeyError, ValueError):
+        return None
+    return None if batch is None else batch.column(0).to_pylist()
+
+
 def warm_expression_tags(path: Path) -> None:
     """Tag the distinct expressions of a prepared split, filling the taxonomy's cache.
 

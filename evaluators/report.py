@@ -163,7 +163,9 @@ def score_predictions(
                 if future is not None:
                     future.cancel()
             raise
-        if not future_gt.done():  # the data thread is still busy: index the ids for a hash-free join
+        if not future_gt.done() and not _data_starts_with(data_file, preds):
+            # the data thread is still busy and the predictions are in another order: index their
+            # ids for a hash-free join (in the data's order the join is one comparison)
             from evaluators.arrow import id_index
 
             preds.id_index = id_index(preds.sample_ids)
@@ -171,6 +173,15 @@ def score_predictions(
         if pred_sha is not None:
             preds.sha256 = pred_sha.result()
     return score_loaded(preds, gt, rule=rule, missing_as_wrong=missing_as_wrong, n_boot=n_boot, seed=seed)
+
+
+def _data_starts_with(data_file: Path, preds: Any) -> bool:
+    """True when the data's first sample ids are the predictions' first ones, in order (a guess
+    that they are in the data's order: a wrong guess costs time, never a wrong join)."""
+    from evaluators.data import first_sample_ids
+
+    head = first_sample_ids(data_file)
+    return bool(head) and preds.sample_ids.slice(0, len(head)).to_pylist() == head
 
 
 def _load_data(data_file: Path, tags_column: str | None, data_sha: Any) -> Any:

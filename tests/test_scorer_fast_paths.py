@@ -334,3 +334,19 @@ def test_breakdowns_from_joint_sums_equal_the_per_dimension_counts(tmp_path: Pat
                 k: v for k, v in entry.items() if k != "mean_iou"
             }
             assert other["mean_iou"] == pytest.approx(entry["mean_iou"], rel=1e-12, abs=1e-15)
+
+
+def test_the_data_order_guess_reads_the_first_ids(tmp_path: Path) -> None:
+    from evaluators.data import first_sample_ids
+    from evaluators.predictions import load_predictions
+    from evaluators.report import _data_starts_with
+
+    rows = make_rows(200, frames=90)
+    data = write_split(tmp_path / "d", rows)
+    assert first_sample_ids(data, n=5) == [r["sample_id"] for r in rows[:5]]
+    in_order = load_predictions(write_jsonl(tmp_path / "a.jsonl", perfect(rows)))
+    reversed_ = load_predictions(write_jsonl(tmp_path / "b.jsonl", perfect(rows[::-1])))
+    assert _data_starts_with(data, in_order) and not _data_starts_with(data, reversed_)
+    broken = tmp_path / "broken.parquet"
+    broken.write_bytes(b"not parquet")
+    assert first_sample_ids(broken) is None and not _data_starts_with(broken, in_order)
