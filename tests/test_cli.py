@@ -86,3 +86,11 @@ def test_exit_status_of_system_exit_codes() -> None:
     from llmrg_data.cli.main import exit_status
 
     assert [exit_status(c) for c in (None, 0, 2, 130, "message")] == [0, 0, 2, 130, 1]
+
+
+def test_console_script_collects_garbage_less_often() -> None:
+    from llmrg_data.cli.main import GC_FIRST_GENERATION
+
+    prologue = "import atexit, gc\natexit.register(lambda: print('gc', gc.get_threshold()[0], flush=True))"
+    done = _console_script(["--version"], prologue)
+    assert done.returncode == 0 and done.stdout.strip().splitlines()[-1] == f"gc {GC_FIRST_GENERATION}"

@@ -71,6 +71,9 @@ def main() -> None:
 _ONE_BLAS_THREAD = {"prepare", "score", "compare", "merge", "leaderboard", "export", "figures", "gallery"}
 
 
+GC_FIRST_GENERATION = 50_000
+
+
 def exit_status(code: object) -> int:
     """The process exit status of ``SystemExit(code)``: None is 0, an int itself, anything else 1."""
     if code is None:
@@ -86,8 +89,14 @@ def run() -> None:
     collection and module teardown of a large heap (60-100 ms after scoring a million rows).
     Tests and notebooks call :func:`main`, which exits normally.
     """
+    import gc
+
     if len(sys.argv) > 1 and sys.argv[1] in _ONE_BLAS_THREAD and "numpy" not in sys.modules:
         os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+    # The first generation is collected every 700 new objects by default: importing numpy,
+    # pyarrow and rich alone triggers hundreds of collections and a full one or two (25-35 ms of a
+    # 1 s score). Cyclic garbage is still collected, 70x less often.
+    gc.set_threshold(GC_FIRST_GENERATION, 10, 10)
     status = 0
     try:
         main()
