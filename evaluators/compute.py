@@ -450,7 +450,7 @@ class JointCodes:
         """The joint codes, or None when the cells would be more than ``JOINT_MAX_CELLS``."""
         parts = [*codes.values(), (tag_codes, n_sets)]
         shape = tuple(int(n) for _, n in parts)
-        if not shape or int(np.prod(shape, dtype=np.float64)) > JOINT_MAX_CELLS:
+        if int(np.prod(shape, dtype=np.float64)) > JOINT_MAX_CELLS:
             return None
         joint = np.zeros(len(tag_codes), dtype=np.int64)
         for values, n in parts:
