@@ -21,6 +21,8 @@ from evaluators.compute import SampleTable
 from llmrg_data.errors import InputError
 
 if TYPE_CHECKING:
+    from collections.abc import Callable
+
     import pandas as pd
     import pyarrow as pa
 
@@ -125,10 +127,13 @@ def score_predictions(
     tags_column: str | None = None,
     split: str | None = None,
     dataset: str | None = None,
+    while_reading: Callable[[], object] | None = None,
 ) -> Report:
     """Score a predictions file against a prepared split (a file, or a prepare folder + ``split``).
 
     ``rule="paper"``: hit when IoU >= 0.5; ``rule="official"``: Talk2Car eval.py (IoU > t).
+    ``while_reading()`` runs on the calling thread once the predictions are loaded, while the data
+    is still being read (the CLI imports its table renderer there, off the critical path).
     Raises :class:`~llmrg_data.errors.InputError` for any problem in either file.
     """
     from concurrent.futures import ThreadPoolExecutor
@@ -169,6 +174,8 @@ def score_predictions(
             from evaluators.arrow import id_index
 
             preds.id_index = id_index(preds.sample_ids)
+        if while_reading is not None:
+            while_reading()
         gt = future_gt.result()
         if pred_sha is not None:
             preds.sha256 = pred_sha.result()

@@ -350,3 +350,18 @@ def test_the_data_order_guess_reads_the_first_ids(tmp_path: Path) -> None:
     broken = tmp_path / "broken.parquet"
     broken.write_bytes(b"not parquet")
     assert first_sample_ids(broken) is None and not _data_starts_with(broken, in_order)
+
+
+def test_while_reading_runs_once_after_the_predictions_load(tmp_path: Path) -> None:
+    rows = make_rows(50, frames=20)
+    data = write_split(tmp_path / "d", rows)
+    calls: list[str] = []
+    report = score_predictions(
+        write_jsonl(tmp_path / "p.jsonl", perfect(rows)), data, n_boot=50, while_reading=lambda: calls.append("x")
+    )
+    assert calls == ["x"] and report.to_dict()["acc@0.5"] == 1.0
+    bad = tmp_path / "bad.jsonl"
+    bad.write_text('{"sample_id": "a", "box": [1, 2, 3]}\n', encoding="utf-8")
+    with pytest.raises(InputError):
+        score_predictions(bad, data, n_boot=50, while_reading=lambda: calls.append("y"))
+    assert calls == ["x"]  # a predictions file that fails to load never gets there

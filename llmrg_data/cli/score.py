@@ -39,7 +39,8 @@ def score_command(
     quiet: bool = typer.Option(False, "--quiet", "-q", help="Print only the headline line."),
 ) -> None:
     """Score a predictions file: Acc@0.5 with 95 % CIs and breakdowns by expression type, category, distance, ..."""
-    from evaluators.render import print_report
+    import importlib
+
     from evaluators.report import check_output_path, score_predictions
     from llmrg_data.cli.common import console, warn
 
@@ -56,7 +57,10 @@ def score_command(
         tags_column=tags_column,
         split=split,
         dataset=dataset,
+        while_reading=lambda: importlib.import_module("evaluators.render"),  # rich, while the data is read
     )
+    from evaluators.render import print_report
+
     report.write(json_path=json_out, per_sample_path=per_sample_out)
     for message in report.warnings:
         warn(message)
