@@ -342,7 +342,8 @@ def read_prepared(path: Path, columns: tuple[str, ...] | None = None) -> tuple[p
 
 
 def first_sample_ids(path: Path, n: int = 64) -> list[str] | None:
-    """The first ``n`` sample ids of a prepared split (one page read), or None when unreadable."""
+    """The first ``n`` sample ids of a prepared split (one page read), or None when the file is
+    unreadable or has no string ``sample_id`` column (then the data thread reports the problem)."""
     import pyarrow.parquet as pq
 
     try:
@@ -350,7 +351,9 @@ def first_sample_ids(path: Path, n: int = 64) -> list[str] | None:
             batch = next(handle.iter_batches(batch_size=n, columns=["sample_id"]), None)
     except (pa.ArrowException, OSError, KeyError, ValueError):
         return None
-    return None if batch is None else batch.column(0).to_pylist()
+    if batch is None or batch.num_columns != 1 or not pa.types.is_string(batch.column(0).type):
+        return None  # (a missing column comes back as a batch without columns)
+    return batch.column(0).to_pylist()
 
 
 def warm_expression_tags(path: Path) -> None:

@@ -350,6 +350,11 @@ def test_the_data_order_guess_reads_the_first_ids(tmp_path: Path) -> None:
     broken = tmp_path / "broken.parquet"
     broken.write_bytes(b"not parquet")
     assert first_sample_ids(broken) is None and not _data_starts_with(broken, in_order)
+    import pyarrow.parquet as pq
+
+    for name, table in {"no_ids": pa.table({"x": [1]}), "int_ids": pa.table({"sample_id": [1, 2]})}.items():
+        pq.write_table(table, tmp_path / f"{name}.parquet")
+        assert first_sample_ids(tmp_path / f"{name}.parquet") is None  # the data thread names the problem
 
 
 def test_while_reading_runs_once_after_the_predictions_load(tmp_path: Path) -> None:
