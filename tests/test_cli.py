@@ -94,3 +94,9 @@ def test_console_script_collects_garbage_less_often() -> None:
     prologue = "import atexit, gc\natexit.register(lambda: print('gc', gc.get_threshold()[0], flush=True))"
     done = _console_script(["--version"], prologue)
     assert done.returncode == 0 and done.stdout.strip().splitlines()[-1] == f"gc {GC_FIRST_GENERATION}"
+
+
+def test_console_script_with_stdout_or_stderr_closed() -> None:
+    for closed in ("stdout", "stderr"):
+        done = _console_script(["--version"], f"sys.{closed} = None  # what Python sets when the descriptor is closed")
+        assert done.returncode == 0 and "Traceback" not in done.stderr, (closed, done.stderr)

@@ -111,6 +111,8 @@ def _exit_now(status: int) -> None:
     import atexit
 
     for stream in (sys.stdout, sys.stderr):
+        if stream is None:  # started with the descriptor closed (``llmrg-data ... >&-``)
+            continue
         try:
             stream.flush()
         except (OSError, ValueError):  # a closed pipe (``llmrg-data score ... | head``)
