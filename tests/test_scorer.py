@@ -552,3 +552,44 @@ def test_corner_boxes_given_as_xywh_get_a_warning_not_another_score(tmp_path: Pa
     assert as_corners.to_dict()["acc@0.5"] == 1.0 and not [w for w in as_corners.warnings if "xyxy?" in w]
     plain = score_predictions(write_jsonl(tmp_path / "plain.jsonl", perfect(rows)), data, n_boot=0)
     assert not [w for w in plain.warnings if "xyxy?" in w]
+
+
+@pytest.mark.parametrize(
+    ("outputs", "line"),
+    [
+        (["--json", "{pred}"], "{pred}: is the predictions file: --json would overwrite it; choose another path"),
+        (["--per-sample", "{data}"], "{data}: is the data file: --per-sample would overwrite it; choose another path"),
+        (
+            ["--json", "{tmp}/../{name}/r.x", "--per-sample", "{tmp}/r.x"],
+            "{tmp}/../{name}/r.x: is given as both --json and --per-sample; choose two paths",
+        ),
+    ],
+)
+def test_cli_score_never_writes_over_its_inputs_or_one_output_over_another(
+    tmp_path: Path, outputs: list[str], line: str, cli
+) -> None:
+    rows = make_rows(4)
+    data = write_split(tmp_path, rows)
+    pred = write_jsonl(tmp_path / "p.jsonl", perfect(rows))
+    names = {"pred": str(pred), "data": str(data), "tmp": str(tmp_path), "name": tmp_path.name}
+    before = {path: path.read_bytes() for path in (pred, data)}
+    result = cli("score", pred, "--data", data, *[o.format(**names) for o in outputs])
+    assert result.code == 2 and result.stderr.strip().splitlines() == [f"error: {line.format(**names)}"], result
+    assert {path: path.read_bytes() for path in (pred, data)} == before
+    assert not (tmp_path / "r.x").exists()
+
+
+def test_cli_compare_never_writes_over_a_predictions_file(tmp_path: Path, cli) -> None:
+    rows = make_rows(4)
+    data = write_split(tmp_path / "prepared", rows, split="val")
+    first = write_jsonl(tmp_path / "a.jsonl", perfect(rows))
+    second = write_jsonl(tmp_path / "b.jsonl", perfect(rows))
+    before = second.read_bytes()
+    folder = tmp_path / "prepared"
+    result = cli("compare", first, second, "--data", folder, "--split", "val", "--json", second)
+    assert result.code == 2 and result.stderr.strip() == (
+        f"error: {second}: is the predictions file: --json would overwrite it; choose another path"
+    )
+    assert second.read_bytes() == before
+    result = cli("compare", first, second, "--data", folder, "--split", "val", "--json", data)
+    assert result.code == 2 and "is the data file: --json would overwrite it" in result.stderr

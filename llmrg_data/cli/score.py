@@ -17,6 +17,17 @@ def register(app: typer.Typer) -> None:
 _DATA_HELP = "Prepared split: a .parquet file, or a prepare output folder with --split."
 
 
+def _data_file(data: Path, split: Optional[str], dataset: Optional[str]) -> Path:
+    """The data file a --data folder names (as given when it does not resolve: scoring reports that)."""
+    from evaluators.data import resolve_data_path
+    from llmrg_data.errors import InputError
+
+    try:
+        return resolve_data_path(data, split, dataset)
+    except InputError:
+        return data
+
+
 def score_command(
     predictions: Path = typer.Argument(..., help="Predictions: .jsonl, .json (Talk2Car dict), .csv or .parquet."),
     data: Path = typer.Option(..., "--data", help=_DATA_HELP),
@@ -41,11 +52,13 @@ def score_command(
     """Score a predictions file: Acc@0.5 with 95 % CIs and breakdowns by expression type, category, distance, ..."""
     import importlib
 
-    from evaluators.report import check_output_path, score_predictions
+    from evaluators.report import check_output_path, check_outputs_apart, score_predictions
     from llmrg_data.cli.common import console, warn
 
     check_output_path(json_out, "--json")
     check_output_path(per_sample_out, "--per-sample")
+    outputs = {"--json": json_out, "--per-sample": per_sample_out}
+    check_outputs_apart(outputs, [("predictions file", predictions), ("data file", _data_file(data, split, dataset))])
     report = score_predictions(
         predictions,
         data,
@@ -94,12 +107,14 @@ def compare_command(
     """Compare predictions files pairwise: paired differences, exact McNemar with Holm, tied groups."""
     from evaluators.compare import compare_predictions
     from evaluators.render import print_comparison
-    from evaluators.report import check_output_path
+    from evaluators.report import check_output_path, check_outputs_apart
     from llmrg_data.cli.common import console, warn
     from llmrg_data.errors import InputError
     from llmrg_data.fileio import write_json_atomic
 
     check_output_path(json_out, "--json")
+    inputs = [("predictions file", path) for path in predictions] + [("data file", _data_file(data, split, dataset))]
+    check_outputs_apart({"--json": json_out}, inputs)
     if label:
         if len(label) != len(predictions):
             raise InputError(
