@@ -11,7 +11,6 @@ report.warnings                      # ids not in the data, normalised-looking b
 from __future__ import annotations
 
 import copy
-import os
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -66,33 +65,6 @@ def check_output_path(path: str | Path | None, what: str) -> None:
     parent = target.parent if str(target.parent) else Path(".")
     if parent.exists() and not parent.is_dir():
         raise InputError(parent, f"is not a folder (for {what})")
-
-
-def _same_file(a: Path, b: Path) -> bool:
-    try:
-        if a.exists() and b.exists():
-            return os.path.samefile(a, b)
-        return a.resolve() == b.resolve()
-    except OSError:
-        return False
-
-
-def check_outputs_apart(outputs: dict[str, str | Path | None], inputs: list[tuple[str, str | Path]]) -> None:
-    """Fail early when an output path is one of the input files (``--json PRED.jsonl`` would
-    replace the predictions with the result) or two outputs are one file (one would be lost).
-
-    ``outputs``: option name -> path or None; ``inputs``: (what the file is, path) pairs.
-    """
-    given = {name: Path(path) for name, path in outputs.items() if path is not None}
-    for name, path in given.items():
-        for what, source in inputs:
-            if _same_file(path, Path(source)):
-                raise InputError(path, f"is the {what}: {name} would overwrite it; choose another path")
-    names = list(given)
-    for i, first in enumerate(names):
-        for second in names[i + 1 :]:
-            if _same_file(given[first], given[second]):
-                raise InputError(given[first], f"is given as both {first} and {second}; choose two paths")
 
 
 def write_outputs(

@@ -64,3 +64,30 @@ def write_text_atomic(path: str | Path, text: str) -> None:
 def write_json_atomic(path: str | Path, payload: Any, indent: int | None = 2) -> None:
     """Write ``payload`` as JSON to ``path`` atomically."""
     write_text_atomic(path, json.dumps(payload, indent=indent, sort_keys=False, ensure_ascii=False) + "\n")
+
+
+def _same_file(a: Path, b: Path) -> bool:
+    try:
+        if a.exists() and b.exists():
+            return os.path.samefile(a, b)
+        return a.resolve() == b.resolve()
+    except OSError:
+        return False
+
+
+def check_outputs_apart(outputs: dict[str, str | Path | None], inputs: list[tuple[str, str | Path]]) -> None:
+    """Fail early when an output path is one of the input files (``--json PRED.jsonl`` would
+    replace the predictions with the result) or two outputs are one file (one would be lost).
+
+    ``outputs``: option name -> path or None; ``inputs``: (what the file is, path) pairs.
+    """
+    given = {name: Path(path) for name, path in outputs.items() if path is not None}
+    for name, path in given.items():
+        for what, source in inputs:
+            if _same_file(path, Path(source)):
+                raise InputError(path, f"is the {what}: {name} would overwrite it; choose another path")
+    names = list(given)
+    for i, first in enumerate(names):
+        for second in names[i + 1 :]:
+            if _same_file(given[first], given[second]):
+                raise InputError(given[first], f"is given as both {first} and {second}; choose two paths")

@@ -139,3 +139,16 @@ def test_bad_input_is_one_line(tmp_path: Path, monkeypatch, capsys) -> None:  # 
 
 def test_tokenize() -> None:
     assert tokenize("Turn left at the car's door, NOW.") == ["turn", "left", "at", "the", "car's", "door", "now"]
+
+
+def test_out_that_is_the_data_file_is_refused(tmp_path: Path, robot_split: Path, monkeypatch, capsys) -> None:  # type: ignore[no-untyped-def]
+    data = tmp_path / "test.parquet"
+    data.write_bytes(robot_split.read_bytes())
+    before = data.read_bytes()
+    code, output = run_cli(
+        ["export", "coco", str(data), "--out", str(tmp_path / "." / "test.parquet")], monkeypatch, capsys
+    )
+    assert code == 2 and output.strip() == (
+        f"error: {tmp_path / 'test.parquet'}: is the data file: --out would overwrite it; choose another path"
+    )
+    assert data.read_bytes() == before

@@ -25,7 +25,9 @@ def export_coco_command(
     """Write a split as COCO/RefCOCO JSON: images, annotations (xywh), categories, refs with sentences."""
     from llmrg_data.cli.common import console, warn
     from llmrg_data.export.coco import export_coco
+    from llmrg_data.fileio import check_outputs_apart
 
+    check_outputs_apart({"--out": out}, [("data file", data)])
     stats = export_coco(data, out, keep_unlabelled=keep_unlabelled)
     if stats.skipped_unlabelled:
         warn(f"{stats.skipped_unlabelled:,} expressions without a target box skipped (--keep-unlabelled keeps them)")
