@@ -43,13 +43,21 @@ def atomic_path(final_path: str | Path) -> Iterator[Path]:
     except (FileExistsError, NotADirectoryError):
         blocking = next((p for p in final_path.parents if p.exists() and not p.is_dir()), final_path.parent)
         raise InputError(blocking, "is a file, not a folder to write into") from None
-    fd, tmp_name = tempfile.mkstemp(prefix=f".{final_path.name}.", suffix=".tmp", dir=final_path.parent)
+    except OSError as error:  # a read-only file system, no permission
+        raise InputError(final_path, f"cannot be written ({error.strerror or error})") from None
+    try:
+        fd, tmp_name = tempfile.mkstemp(prefix=f".{final_path.name}.", suffix=".tmp", dir=final_path.parent)
+    except OSError as error:  # /proc, a read-only file system, no permission
+        raise InputError(final_path, f"cannot be written ({error.strerror or error})") from None
     os.close(fd)
     tmp_path = Path(tmp_name)
     os.chmod(tmp_path, 0o666 & ~_umask())  # mkstemp makes 0600; a finished file gets the usual modes
     try:
         yield tmp_path
-        os.replace(tmp_path, final_path)
+        try:
+            os.replace(tmp_path, final_path)
+        except OSError as error:
+            raise InputError(final_path, f"cannot be written ({error.strerror or error})") from None
     except BaseException:
         tmp_path.unlink(missing_ok=True)
         raise

@@ -192,6 +192,31 @@ def test_atomic_write_to_a_folder_or_under_a_file_is_an_input_error(tmp_path: Pa
     assert sorted(p.name for p in tmp_path.iterdir()) == ["plain"]
 
 
+def test_atomic_write_where_the_system_refuses_is_an_input_error(tmp_path: Path, monkeypatch) -> None:
+    import os
+    import tempfile
+
+    from llmrg_data.errors import InputError
+    from llmrg_data.fileio import write_text_atomic
+
+    def refuse(*args: object, **kwargs: object) -> None:
+        raise PermissionError(13, "Permission denied")
+
+    with monkeypatch.context() as patch:  # no temporary file can be made there (a read-only disk, /proc)
+        patch.setattr(tempfile, "mkstemp", refuse)
+        with pytest.raises(InputError, match=r"out.txt: cannot be written \(Permission denied\)"):
+            write_text_atomic(tmp_path / "out.txt", "x")
+    with monkeypatch.context() as patch:  # the final rename fails
+        patch.setattr(os, "replace", refuse)
+        with pytest.raises(InputError, match=r"out.txt: cannot be written \(Permission denied\)"):
+            write_text_atomic(tmp_path / "out.txt", "x")
+    with monkeypatch.context() as patch:  # the folder cannot be made
+        patch.setattr(Path, "mkdir", refuse)
+        with pytest.raises(InputError, match=r"out.txt: cannot be written \(Permission denied\)"):
+            write_text_atomic(tmp_path / "new" / "out.txt", "x")
+    assert list(tmp_path.iterdir()) == []  # nothing left behind
+
+
 def test_validator_finds_the_first_bad_row_among_good_and_null_ones() -> None:
     rows = [
         _row("a", target_box=None),
