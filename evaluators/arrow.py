@@ -208,8 +208,8 @@ def bools(array: pa.Array | pa.ChunkedArray) -> np.ndarray:
     return numbers(array, fill=0.0) > 0
 
 
-def read_parquet(path: str | Path, columns: Sequence[str] | None = None) -> pa.Table:
-    """Read a Parquet file (``pq.read_table`` imports pandas; ``ParquetFile.read`` does not)."""
+def read_parquet(path: str | Path | pa.NativeFile, columns: Sequence[str] | None = None) -> pa.Table:
+    """Read a Parquet file, or a file object (``pq.read_table`` imports pandas; ``ParquetFile.read`` does not)."""
     import pyarrow.parquet as pq
 
     with pq.ParquetFile(path, memory_map=True) as handle:

@@ -608,16 +608,18 @@ def _is_text(kind: pa.DataType) -> bool:
 
 
 def _read_parquet(
-    path: Path, box_format: str, unique: bool = True
+    path: Path, box_format: str, unique: bool = True, stream: bytes | None = None
 ) -> tuple[pa.Table, list[str] | None, dict[str, Any], str | None]:
+    """``stream``: the bytes of a pipe, already read (else the file is memory-mapped)."""
     import pyarrow.parquet as pq
 
     try:
-        schema = pq.read_schema(path)
+        source = path if stream is None else pa.BufferReader(stream)
+        schema = pq.read_schema(source)
         present = [n for n in ("sample_id", "box", *OPTIONAL_FIELDS) if n in schema.names]
         from evaluators.arrow import read_parquet
 
-        table = read_parquet(path, columns=present)
+        table = read_parquet(path if stream is None else pa.BufferReader(stream), columns=present)
     except (pa.ArrowException, OSError) as error:
         raise InputError(path, f"not a readable Parquet file ({error})") from None
     meta: dict[str, Any] = {}
@@ -709,7 +711,12 @@ def load_predictions(
         raise InputError(path, "is a directory, expected a predictions file (.jsonl, .json, .csv or .parquet)")
     meta: dict[str, Any] = {}
     meta_source = None
-    if path.suffix.lower() in (".parquet", ".pq"):
+    stream = None if path.is_file() else _read_bytes(path)  # a pipe (/dev/stdin, <(...)) is read once
+    if stream is not None:
+        if not stream.strip():
+            raise InputError(path, "is empty")
+        kind = detect_format(path, stream if stream.startswith(b"PAR1") else stream.lstrip()[:4096])
+    elif path.suffix.lower() in (".parquet", ".pq"):
         kind = "parquet"
     else:
         try:
@@ -723,10 +730,13 @@ def load_predictions(
             raise InputError(path, "is empty")
         kind = detect_format(path, head)
     if kind == "parquet":
-        table, labels, meta, meta_source = _read_parquet(path, box_format, check_unique)
+        table, labels, meta, meta_source = _read_parquet(path, box_format, check_unique, stream)
         fmt = "parquet"
     else:
-        data = _map_file(path) if kind == "jsonl" else _read_bytes(path)
+        if stream is not None:
+            data: bytes | pa.Buffer = stream
+        else:
+            data = _map_file(path) if kind == "jsonl" else _read_bytes(path)
         if not len(data):  # emptied since its head was read
             raise InputError(path, "is empty")
         if kind == "jsonl":
@@ -743,10 +753,10 @@ def load_predictions(
         meta_source = sidecar_path(path).name
     preds = _build(path, fmt, table, labels, meta, meta_source, box_format)
     preds.unique_checked = check_unique or labels is not None  # the record-by-record path always checks
-    if kind != "parquet" and hash_bytes:
+    if stream is not None or (kind != "parquet" and hash_bytes):  # (a pipe cannot be read again to hash it)
         import hashlib
 
-        preds.sha256 = hashlib.sha256(data).hexdigest()
+        preds.sha256 = hashlib.sha256(stream if stream is not None else data).hexdigest()
     return preds
 
 

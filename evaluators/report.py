@@ -150,8 +150,9 @@ def score_predictions(
     check_bootstrap_options(n_boot, seed)
     data_file = resolve_data_path(data_path, split, dataset)
     pred_file = Path(pred_path)
-    if not pred_file.is_file():  # fail before any thread starts reading the data
-        load_predictions(pred_file, box_format=box_format)
+    preloaded = None
+    if not pred_file.is_file():  # missing: fail before any thread starts reading the data; a pipe: read it once, here
+        preloaded = load_predictions(pred_file, box_format=box_format)
     # pyarrow and hashlib release the GIL: read and check the data, hash both files and tag the
     # distinct expressions while the predictions parse here. A problem in the predictions is
     # reported first, then one in the data.
@@ -162,7 +163,11 @@ def score_predictions(
             pool.submit(warm_expression_tags, data_file)
         future_gt = pool.submit(_load_data, data_file, tags_column, data_sha)
         try:
-            preds = load_predictions(pred_file, box_format=box_format, check_unique=False, hash_bytes=False)
+            preds = (
+                preloaded
+                if preloaded is not None
+                else load_predictions(pred_file, box_format=box_format, check_unique=False, hash_bytes=False)
+            )
         except BaseException:
             for future in (future_gt, data_sha, pred_sha):
                 if future is not None:

@@ -19,6 +19,8 @@ def resolve_split_path(path_or_dir: str | Path, split: str | None = None, datase
         return path
     if not path.exists():
         raise InputError(path, "not found")
+    if not path.is_dir():
+        raise InputError(path, "is not a regular file or a folder: expected a prepared .parquet file")
     if split is None:
         raise InputError(path, "is a folder: say which split to load")
     direct = path / f"{split}.parquet"

@@ -8,7 +8,7 @@ from pathlib import Path
 import pyarrow as pa
 import pyarrow.parquet as pq
 import pytest
-from test_scorer_support import make_rows
+from test_scorer_support import make_rows, perfect, write_jsonl, write_split
 
 from evaluators import load_predictions, score_predictions
 from llmrg_data.errors import InputError
@@ -382,3 +382,50 @@ def test_leading_blank_lines_longer_than_the_format_sniff(tmp_path: Path) -> Non
     assert "line 6001 (sample_id a): box must be exactly 4 numbers" in _error(path)
     path.write_text("\n \t" * 3000)
     assert _error(path) == f"{path}: is empty"
+
+
+@pytest.mark.skipif(not Path("/dev/stdin").exists(), reason="needs /dev/stdin")
+@pytest.mark.parametrize("kind", ["jsonl", "parquet"])
+def test_predictions_from_a_pipe_are_read_once_and_hashed(tmp_path: Path, kind: str) -> None:
+    import hashlib
+    import subprocess
+    import sys
+
+    rows = make_rows(30, frames=12)
+    data = write_split(tmp_path / "d", rows)
+    file = write_jsonl(tmp_path / "p.jsonl", perfect(rows))
+    if kind == "parquet":
+        records = perfect(rows)
+        file = tmp_path / "p.parquet"
+        table = pa.table({"sample_id": [r["sample_id"] for r in records], "box": [r["box"] for r in records]})
+        pq.write_table(table, file)
+    payload = file.read_bytes()
+    outputs = {}
+    for name, source, stdin in (("piped", "/dev/stdin", payload), ("plain", str(file), None)):
+        out = tmp_path / f"{name}.json"
+        command = [
+            sys.executable,
+            "-m",
+            "llmrg_data.cli.main",
+            "score",
+            source,
+            "--data",
+            str(data),
+            "--json",
+            str(out),
+        ]
+        done = subprocess.run(command, input=stdin, capture_output=True, timeout=120)  # a second read would hang
+        assert done.returncode == 0, done.stderr
+        outputs[name] = json.loads(out.read_text())
+    piped, plain = outputs["piped"], outputs["plain"]
+    assert piped["provenance"]["predictions_sha256"] == hashlib.sha256(payload).hexdigest()
+    assert piped["provenance"]["predictions_format"] == kind
+    keys = ("n", "hits", "ci95", "breakdowns")
+    assert {k: piped[k] for k in keys} == {k: plain[k] for k in keys}
+
+
+def test_data_that_is_not_a_file_or_a_folder_is_named_so(tmp_path: Path) -> None:
+    rows = make_rows(3)
+    pred = write_jsonl(tmp_path / "p.jsonl", perfect(rows))
+    with pytest.raises(InputError, match="/dev/null: is not a regular file or a folder: expected a prepared .parquet"):
+        score_predictions(pred, "/dev/null", n_boot=0)
