@@ -16,6 +16,8 @@ def resolve_split_path(path_or_dir: str | Path, split: str | None = None, datase
     """Find the Parquet file for ``split``: a file itself, ``DIR/{split}.parquet`` or ``DIR/*/{split}.parquet``."""
     path = Path(path_or_dir)
     if path.is_file():
+        if split is not None or dataset is not None:
+            _check_named_split(path, split, dataset)
         return path
     if not path.exists():
         raise InputError(path, "not found")
@@ -34,6 +36,26 @@ def resolve_split_path(path_or_dir: str | Path, split: str | None = None, datase
         raise InputError(path, f"no {split}.parquet in this folder or its dataset folders")
     names = ", ".join(str(m.parent.name) for m in matches)
     raise InputError(path, f"{split}.parquet exists for several datasets ({names}): pass dataset=")
+
+
+def _check_named_split(path: Path, split: str | None, dataset: str | None) -> None:
+    """A file given with a split (or dataset) name must be that split: the name is never ignored."""
+    import pyarrow.parquet as pq
+
+    from llmrg_data.schema import provenance_in
+
+    try:
+        meta = provenance_in(pq.read_metadata(path).metadata)
+    except Exception:  # noqa: BLE001 (unreadable: reading the file itself reports it)
+        return
+    for what, asked, verb in (("split", split, "is"), ("dataset", dataset, "is from")):
+        held = meta.get(what)
+        if asked is not None and held is not None and str(held) != asked:
+            raise InputError(
+                path,
+                f"{verb} the {str(held)!r} {what}, not the {asked!r} {what} asked for: "
+                f"give that {what}'s file, or the prepare folder",
+            )
 
 
 def load_table(path_or_dir: str | Path, split: str | None = None, dataset: str | None = None) -> pa.Table:

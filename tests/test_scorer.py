@@ -593,3 +593,18 @@ def test_cli_compare_never_writes_over_a_predictions_file(tmp_path: Path, cli) -
     assert second.read_bytes() == before
     result = cli("compare", first, second, "--data", folder, "--split", "val", "--json", data)
     assert result.code == 2 and "is the data file: --json would overwrite it" in result.stderr
+
+
+def test_a_file_given_with_another_split_or_dataset_name_is_an_error(tmp_path: Path) -> None:
+    from llmrg_data import load_table
+
+    rows = make_rows(6, split="val")
+    data = write_split(tmp_path, rows, split="val")  # tmp_path/demo/val.parquet
+    pred = write_jsonl(tmp_path / "p.jsonl", perfect(rows))
+    with pytest.raises(InputError, match="is the 'val' split, not the 'test' split asked for"):
+        score_predictions(pred, data, split="test", n_boot=0)
+    with pytest.raises(InputError, match="is from the 'demo' dataset, not the 'robot' dataset asked for"):
+        score_predictions(pred, data, split="val", dataset="robot", n_boot=0)
+    with pytest.raises(InputError, match="is the 'val' split"):
+        load_table(data, split="test")
+    assert score_predictions(pred, data, split="val", dataset="demo", n_boot=0).to_dict()["acc@0.5"] == 1.0
