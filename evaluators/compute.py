@@ -199,14 +199,18 @@ def _id_format_hint(preds: Predictions, gt: GroundTruth, overlap: int) -> str:
 def _split_hint(preds: Predictions, gt: GroundTruth, overlap: int) -> str:
     """Say which sibling split the predictions belong to when they do not fit this one."""
     import pyarrow.compute as pc
+    import pyarrow.parquet as pq
 
     from evaluators.arrow import read_parquet
+    from llmrg_data.schema import provenance_in
 
     best: tuple[int, str, Path] | None = None
     for name, path in gt.other_splits.items():
         try:
+            if provenance_in(pq.read_metadata(path).metadata).get("schema_version") is None:
+                continue  # a Parquet file beside the data that is not a prepared split (predictions, ...)
             ids = read_parquet(path, columns=["sample_id"]).column("sample_id")
-        except (pa.ArrowException, OSError, KeyError):
+        except (pa.ArrowException, OSError, KeyError, ValueError):
             continue
         count = int(pc.sum(pc.is_in(preds.sample_ids, value_set=ids.combine_chunks())).as_py() or 0)
         if count > overlap and (best is None or count > best[0]):

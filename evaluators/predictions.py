@@ -109,7 +109,7 @@ def _describe(value: Any) -> str:
     if isinstance(value, dict):
         return "an object"
     if isinstance(value, (list, tuple)):
-        return f"{len(value)} values"
+        return f"a list of {len(value)} value{'' if len(value) == 1 else 's'}"
     return repr(value)
 
 

@@ -608,3 +608,23 @@ def test_a_file_given_with_another_split_or_dataset_name_is_an_error(tmp_path: P
     with pytest.raises(InputError, match="is the 'val' split"):
         load_table(data, split="test")
     assert score_predictions(pred, data, split="val", dataset="demo", n_boot=0).to_dict()["acc@0.5"] == 1.0
+
+
+def test_the_wrong_split_hint_reads_only_prepared_splits(tmp_path: Path) -> None:
+    rows = make_rows(6, split="test")
+    data = write_split(tmp_path, rows, split="test")
+    val_rows = make_rows(6, split="val")
+    for row in val_rows:
+        row["sample_id"] = "v" + row["sample_id"]
+    records = perfect(val_rows)
+    # a predictions Parquet beside the data holds the same ids, but it is not a split
+    pq.write_table(
+        pa.table({"sample_id": [r["sample_id"] for r in records], "box": [r["box"] for r in records]}),
+        data.parent / "run.parquet",
+    )
+    with pytest.raises(InputError) as info:
+        score_predictions(write_jsonl(tmp_path / "p.jsonl", records), data, n_boot=0)
+    assert "run" not in info.value.line() and "none of the 6 prediction ids is in this data" in info.value.line()
+    write_split(tmp_path, val_rows, split="val")  # now a real val split beside it: named
+    with pytest.raises(InputError, match=r"6 of the 6 predictions are sample ids of split 'val'"):
+        score_predictions(write_jsonl(tmp_path / "p.jsonl", records), data, n_boot=0)

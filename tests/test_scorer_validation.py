@@ -51,6 +51,11 @@ JSONL_CASES = [
     ),
     ('{"sample_id": "b", "box": [1, null, 3, 4]}', "line 2 (sample_id b): box[1] must be a number, got null"),
     (
+        '{"sample_id": "b", "box": [[1], 2, 3, 4]}',
+        "line 2 (sample_id b): box[0] must be a number, got a list of 1 value",
+    ),
+    ('{"sample_id": "b", "box": [1, 2, [3, 4], 4]}', "box[2] must be a number, got a list of 2 values"),
+    (
         '{"sample_id": "b", "box": [1, 2, 0, 4]}',
         "line 2 (sample_id b): box [1, 2, 0, 4] has w=0, h=4: width and height must be > 0",
     ),
