@@ -102,8 +102,8 @@ def run() -> None:
         main()
     except SystemExit as exit_:
         status = exit_status(exit_.code)
-        if exit_.code is not None and not isinstance(exit_.code, int):
-            sys.stderr.write(f"{exit_.code}\n")
+        if exit_.code is not None and not isinstance(exit_.code, int) and sys.stderr is not None:
+            sys.stderr.write(f"{exit_.code}\n")  # as the interpreter prints a SystemExit message
     _exit_now(status)
 
 
@@ -117,7 +117,7 @@ def _exit_now(status: int) -> None:
             stream.flush()
         except (OSError, ValueError):  # a closed pipe (``llmrg-data score ... | head``)
             status = status or 1
-    atexit._run_exitfuncs()
+    atexit._run_exitfuncs()  # (CPython's own hook for this; handlers run once, as at a normal exit)
     os._exit(status)
 
 
