@@ -35,14 +35,9 @@ def _mean(values: np.ndarray) -> float:
     return float(np.mean(values)) if len(values) else float("nan")
 
 
-def mean_iou_ci(
-    table: SampleTable | np.ndarray, n_boot: int, seed: int, clusters: Clusters | None = None
-) -> BootstrapResult:
-    """The mean-IoU interval (continuous totals: up to 1,024 binned profiles, the slowest draw),
-    of a table or of its IoUs (then ``clusters`` is required)."""
-    iou = table if isinstance(table, np.ndarray) else table.iou
-    if clusters is None:
-        clusters = Clusters.of(table.frame_codes, table.n_frames)  # type: ignore[union-attr]
+def mean_iou_ci(iou: np.ndarray, n_boot: int, seed: int, clusters: Clusters) -> BootstrapResult:
+    """The mean-IoU interval of the rows' IoUs (continuous totals: up to 1,024 binned profiles,
+    the slowest draw); the scorer starts it as soon as the IoUs exist."""
     return clusters.mean_ci(iou, n_boot, rng_for(seed, "mean_iou"))
 
 
@@ -74,7 +69,7 @@ def headline(
         out[name] = (float(np.sum(value, dtype=np.int64)) / n if n else float("nan")) / scale
         results[name] = clusters.all_ci(value, n_boot, rng_for(seed, name))
     out["mean_iou"] = _mean(table.iou)
-    results["mean_iou"] = mean_iou.result() if mean_iou is not None else mean_iou_ci(table, n_boot, seed, clusters)
+    results["mean_iou"] = mean_iou.result() if mean_iou is not None else mean_iou_ci(table.iou, n_boot, seed, clusters)
     ci: dict[str, list[float | None]] = {}
     methods: dict[str, Any] = {}
     for name in METRICS:
@@ -233,7 +228,7 @@ def aggregate(
     clusters = layout[0]
     with ThreadPoolExecutor(max_workers=1) as pool:  # numpy's multinomial draws release the GIL
         if mean_iou is None:
-            mean_iou = pool.submit(mean_iou_ci, table, n_boot, seed, clusters)
+            mean_iou = pool.submit(mean_iou_ci, table.iou, n_boot, seed, clusters)
         parts = breakdowns(table, n_boot, seed, layout)
         out = headline(table, n_boot, seed, clusters, mean_iou)
     if table.rule == "official":

@@ -37,6 +37,7 @@ from __future__ import annotations
 
 import json
 import math
+import re
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -713,9 +714,10 @@ def load_predictions(
     meta_source = None
     stream = None if path.is_file() else _read_bytes(path)  # a pipe (/dev/stdin, <(...)) is read once
     if stream is not None:
-        if not stream.strip():
+        first = re.search(rb"\S", stream)  # (no copy of the bytes, unlike strip())
+        if first is None:
             raise InputError(path, "is empty")
-        kind = detect_format(path, stream if stream.startswith(b"PAR1") else stream.lstrip()[:4096])
+        kind = detect_format(path, stream[first.start() : first.start() + 4096])
     elif path.suffix.lower() in (".parquet", ".pq"):
         kind = "parquet"
     else:
