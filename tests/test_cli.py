@@ -100,3 +100,11 @@ def test_console_script_with_stdout_or_stderr_closed() -> None:
     for closed in ("stdout", "stderr"):
         done = _console_script(["--version"], f"sys.{closed} = None  # what Python sets when the descriptor is closed")
         assert done.returncode == 0 and "Traceback" not in done.stderr, (closed, done.stderr)
+
+
+def test_console_script_prints_a_system_exit_message_like_the_interpreter() -> None:
+    stub = "import llmrg_data.cli.main as entry\nentry.main = lambda: sys.exit('stopped: no GPU')"
+    done = _console_script(["score"], stub)
+    assert done.returncode == 1 and done.stderr == "stopped: no GPU\n"
+    silent = _console_script(["score"], stub + "\nsys.stderr = None")
+    assert silent.returncode == 1 and silent.stderr == ""
