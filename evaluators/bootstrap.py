@@ -60,6 +60,33 @@ def _clean(value: float) -> float | None:
     return None if value is None or not np.isfinite(value) else float(value)
 
 
+WRITTEN_COUNTS_MIN = 1 << 15  # bins from which bincount() writes its zeros before adding
+
+
+def bincount(codes: np.ndarray, weights: np.ndarray | None = None, minlength: int = 0) -> np.ndarray:
+    """``np.bincount(codes, weights, minlength)``, the same values in the same order, without the
+    copy-on-write faults of a large output.
+
+    ``np.bincount`` adds into fresh memory from ``calloc``: its first read of each page maps the
+    kernel's shared zero page and its first write then copies it, a fault that also flushes the
+    TLB of every core running the process (~20 µs on a 2-core VM, against ~1 µs for a page that
+    is written first). From ``WRITTEN_COUNTS_MIN`` bins the zeros are written, then
+    ``np.add.at`` adds in the same row order (as fast as bincount since numpy 1.25).
+    """
+    if minlength < WRITTEN_COUNTS_MIN:
+        return np.bincount(codes, weights=weights, minlength=minlength)
+    codes = np.asarray(codes)
+    if codes.dtype.kind not in "iu":
+        raise TypeError(f"bincount needs integer codes, got {codes.dtype}")
+    if len(codes) and int(codes.min()) < 0:
+        raise ValueError("bincount needs non-negative codes")
+    size = max(minlength, int(codes.max()) + 1 if len(codes) else 0)
+    out = np.empty(size, dtype=np.intp if weights is None else np.float64)
+    out.fill(0)
+    np.add.at(out, codes, 1 if weights is None else np.asarray(weights, dtype=np.float64))
+    return out
+
+
 def rng_for(seed: int, key: str) -> np.random.Generator:
     """The random stream of one (seed, metric/bucket key)."""
     return np.random.default_rng(np.random.SeedSequence([int(seed), zlib.crc32(key.encode("utf-8"))]))
@@ -72,8 +99,8 @@ def cluster_totals(
     if mask is not None:
         rows = np.flatnonzero(mask)
         codes, values = codes[rows], values[rows]
-    weights = np.bincount(codes, minlength=n_clusters).astype(np.float64)
-    sums = np.bincount(codes, weights=values, minlength=n_clusters)
+    weights = bincount(codes, minlength=n_clusters).astype(np.float64)
+    sums = bincount(codes, weights=values, minlength=n_clusters)
     return weights, sums
 
 
@@ -108,7 +135,7 @@ def _distinct(values: np.ndarray) -> np.ndarray:
     as_int = values.astype(np.int64)
     if len(values) and as_int.min() >= 0 and as_int.max() < 4 * len(values) + 1_000_000:
         if np.array_equal(as_int, values):
-            return np.flatnonzero(np.bincount(as_int)).astype(values.dtype)
+            return np.flatnonzero(bincount(as_int)).astype(values.dtype)
     return np.unique(values)
 
 
@@ -228,7 +255,7 @@ class Clusters:
     def of(cls, codes: np.ndarray, n_clusters: int) -> Clusters:
         """The structure of cluster ``codes`` (0..n_clusters-1, one per row)."""
         codes = np.asarray(codes)
-        sizes = np.bincount(codes, minlength=n_clusters)
+        sizes = bincount(codes, minlength=n_clusters)
         single = sizes[codes] == 1
         single_rows, multi_rows = np.flatnonzero(single), np.flatnonzero(~single)
         is_multi = sizes > 1
@@ -250,8 +277,8 @@ class Clusters:
         code_single, code_multi = self.split(codes)
         single_codes = code_single.astype(np.int64)
         cells = code_multi.astype(np.int64) * self.n_multi + self.multi_codes
-        single_counts = np.bincount(single_codes, minlength=n_labels)
-        rows = np.bincount(cells, minlength=n_labels * self.n_multi).reshape(n_labels, self.n_multi)
+        single_counts = bincount(single_codes, minlength=n_labels)
+        rows = bincount(cells, minlength=n_labels * self.n_multi).reshape(n_labels, self.n_multi)
         groups: dict[int, GroupLayout] = {}
         for label in range(n_labels):
             occupied = np.flatnonzero(rows[label])
@@ -264,7 +291,7 @@ class Clusters:
     def mask_layout(self, mask: np.ndarray) -> MaskLayout:
         """The data-only half of the interval of the rows where ``mask`` (one per row) is True."""
         in_single, in_multi = self.split(np.asarray(mask, dtype=bool))
-        rows = np.bincount(self.multi_codes, weights=in_multi, minlength=self.n_multi)
+        rows = bincount(self.multi_codes, weights=in_multi, minlength=self.n_multi)
         occupied = np.flatnonzero(rows)
         w = rows.take(occupied)
         n_single = int(np.count_nonzero(in_single))
@@ -286,8 +313,8 @@ class Clusters:
         """
         hit_single, hit_multi = hits
         if single_hits is None:
-            single_hits = np.bincount(layout.single_codes, weights=hit_single, minlength=layout.n_labels)
-        sums = np.bincount(layout.cells, weights=hit_multi, minlength=layout.n_labels * self.n_multi)
+            single_hits = bincount(layout.single_codes, weights=hit_single, minlength=layout.n_labels)
+        sums = bincount(layout.cells, weights=hit_multi, minlength=layout.n_labels * self.n_multi)
         out: dict[int, tuple[int, BootstrapResult]] = {}
         for label, rng in rngs.items():
             group = layout.groups[label]
@@ -311,7 +338,7 @@ class Clusters:
         group = layout.group
         if single_hit is None:
             single_hit = int(np.count_nonzero(layout.in_single & hit_single))
-        sums = np.bincount(self.multi_codes, weights=layout.in_multi & hit_multi, minlength=self.n_multi)
+        sums = bincount(self.multi_codes, weights=layout.in_multi & hit_multi, minlength=self.n_multi)
         s = sums.take(group.occupied)
         singles = np.array([group.n_single - single_hit, single_hit])
         return single_hit + int(round(s.sum())), _parts_ci(group.rows, s, singles, self, n_boot, rng)
@@ -319,15 +346,15 @@ class Clusters:
     def all_ci(self, values: np.ndarray, n_boot: int, rng: np.random.Generator) -> BootstrapResult:
         """Interval of the mean of non-negative integer ``values`` (one per row) over all rows."""
         value_single, value_multi = self.split(values)
-        singles = np.bincount(value_single)
-        sums = np.bincount(self.multi_codes, weights=value_multi, minlength=self.n_multi)
+        singles = bincount(value_single)
+        sums = bincount(self.multi_codes, weights=value_multi, minlength=self.n_multi)
         return _parts_ci(self.multi_sizes, sums, singles, self, n_boot, rng)
 
     def mean_ci(self, values: np.ndarray, n_boot: int, rng: np.random.Generator) -> BootstrapResult:
         """Interval of the mean of continuous ``values`` (mean IoU): :func:`bootstrap_totals`
         (``integer=False``), with the binned profiles built from the clusters' parts."""
         value_single, value_multi = self.split(np.asarray(values, dtype=np.float64))
-        multi_sums = np.bincount(self.multi_codes, weights=value_multi, minlength=self.n_multi)
+        multi_sums = bincount(self.multi_codes, weights=value_multi, minlength=self.n_multi)
         n_empty = self.n_clusters - len(self.single_rows) - self.n_multi
         if self.n_clusters <= INDEX_MAX_CLUSTERS or n_boot <= 0:  # few clusters: the general path
             weights, sums = cluster_totals(self.codes, np.asarray(values, dtype=np.float64), self.n_clusters)
@@ -338,7 +365,7 @@ class Clusters:
         grid = max(span / max(MAX_PROFILES - len(sizes), 1), 1e-12)
         single_steps = np.round(value_single / grid)
         multi_steps = np.round(multi_sums / grid)
-        single_hist = np.bincount(single_steps.astype(np.int64)) if len(single_steps) else np.zeros(0, np.int64)
+        single_hist = bincount(single_steps.astype(np.int64)) if len(single_steps) else np.zeros(0, np.int64)
         pw, ps, counts = _parts_profiles(self.multi_sizes, multi_steps, single_hist, self.n_clusters)
         stats = _multinomial_stats(pw, ps, counts, n_boot, rng, scale=grid)
         total = len(value_single) + float(self.multi_sizes.sum())
@@ -383,12 +410,12 @@ def _parts_profiles(
     keys = np.concatenate([w * span + (s - s_min), span + single_values - s_min]).astype(np.int64)
     weights = np.concatenate([np.ones(len(w)), single_counts])
     if int(keys.max()) < 4 * occupied + 1_000_000:
-        histogram = np.bincount(keys, weights=weights)
+        histogram = bincount(keys, weights=weights)
         present = np.flatnonzero(histogram)
         counts = histogram[present]
     else:
         present, inverse = np.unique(keys, return_inverse=True)
-        counts = np.bincount(inverse, weights=weights)
+        counts = bincount(inverse, weights=weights)
     pw = (present // span).astype(np.float64)
     ps = (present % span + s_min).astype(np.float64)
     counts = np.rint(counts).astype(np.int64)

@@ -409,8 +409,10 @@ def expression_features(gt: GroundTruth) -> tuple[np.ndarray, list[tuple[str, ..
 
 def _count_thresholds(iou: np.ndarray, thresholds: tuple[float, ...], rule: str) -> np.ndarray:
     """int8 per row: how many of the rising ``thresholds`` the IoU reaches under ``rule``."""
-    count = np.zeros(len(iou), dtype=np.int8)
-    for t in thresholds:
+    if not thresholds:
+        return np.zeros(len(iou), dtype=np.int8)
+    count = hits_at(iou, thresholds[0], rule).astype(np.int8)  # written before it is read
+    for t in thresholds[1:]:
         count += hits_at(iou, t, rule)
     return count
 
@@ -456,8 +458,8 @@ class JointCodes:
         shape = tuple(int(n) for _, n in parts)
         if int(np.prod(shape, dtype=np.float64)) > JOINT_MAX_CELLS:
             return None
-        joint = np.zeros(len(tag_codes), dtype=np.int64)
-        for values, n in parts:
+        joint = parts[0][0].astype(np.int64)  # written before it is read: no zero-page copy-on-write faults
+        for values, n in parts[1:]:
             joint *= n
             joint += values
         return cls((*codes, "tag_set"), shape, joint, joint.take(clusters.single_rows))

@@ -82,6 +82,20 @@ def test_console_script_runs_atexit_handlers_and_gives_numpy_one_blas_thread() -
     assert chosen.stdout.strip().splitlines()[-1] == "blas 2"
 
 
+def test_console_script_has_arrow_return_freed_memory_when_scoring() -> None:
+    prologue = (
+        "import atexit, os\natexit.register(lambda: print('purge', os.environ.get('MIMALLOC_PURGE_DELAY'), flush=True))"
+    )
+    for command, expected in (("score", "0"), ("compare", "0"), ("leaderboard", "0"), ("prepare", "None")):
+        done = _console_script([command, "--help"], prologue)
+        assert done.returncode == 0 and done.stdout.strip().splitlines()[-1] == f"purge {expected}", command
+    chosen = _console_script(["score", "--help"], "import os\nos.environ['MIMALLOC_PURGE_DELAY'] = '50'\n" + prologue)
+    assert chosen.stdout.strip().splitlines()[-1] == "purge 50"
+    # too late once arrow is loaded (mimalloc reads its options then): left alone
+    late = _console_script(["score", "--help"], "import pyarrow\n" + prologue)
+    assert late.stdout.strip().splitlines()[-1] == "purge None"
+
+
 def test_exit_status_of_system_exit_codes() -> None:
     from llmrg_data.cli.main import exit_status
 

@@ -278,6 +278,24 @@ def test_resamples_drawn_in_blocks_equal_one_draw() -> None:
     assert np.array_equal(blocked, expected)
 
 
+def test_bincount_with_written_zeros_equals_numpy_bit_for_bit() -> None:
+    from evaluators.bootstrap import WRITTEN_COUNTS_MIN, bincount
+
+    rng = np.random.default_rng(11)
+    size = WRITTEN_COUNTS_MIN * 3
+    codes = rng.integers(0, size - 5, 200_000)
+    for weights in (None, rng.random(len(codes)), rng.random(len(codes)) < 0.3, rng.integers(0, 5, len(codes))):
+        for minlength in (0, 10, WRITTEN_COUNTS_MIN, size):
+            got, expected = bincount(codes, weights, minlength), np.bincount(codes, weights, minlength)
+            assert got.dtype == expected.dtype and got.shape == expected.shape
+            assert np.array_equal(got, expected)  # the same sums, added in the same order
+    assert np.array_equal(bincount(np.zeros(0, np.int64), minlength=size), np.zeros(size, np.intp))
+    with pytest.raises(ValueError):
+        bincount(np.array([3, -1]), minlength=size)
+    with pytest.raises(TypeError):
+        bincount(np.array([0.5, 1.0]), minlength=size)
+
+
 def test_joint_bucket_sums_equal_one_bincount_per_dimension() -> None:
     from evaluators.compute import JointCodes
 

@@ -70,6 +70,14 @@ def main() -> None:
 # (model inference) keeps the library default; an OPENBLAS_NUM_THREADS already set always wins.
 _ONE_BLAS_THREAD = {"prepare", "score", "compare", "merge", "leaderboard", "export", "figures", "gallery"}
 
+# Commands that read whole splits and predictions with arrow, whose allocator (mimalloc) then
+# returns freed memory to the system at once instead of after 1 s. Kept, a freed buffer is handed
+# out again with pages the kernel mapped to its shared zero page (arrow copies a growing buffer's
+# whole capacity, written or not), and the first write to each such page is a copy-on-write fault
+# that flushes the TLB on both cores: ~20 us, against ~1 us for a fresh page. Scoring a million
+# rows took ~4,000 of them (75 ms of CPU). A MIMALLOC_PURGE_DELAY already set always wins.
+_RETURN_FREED_MEMORY = {"score", "compare", "leaderboard"}
+
 
 GC_FIRST_GENERATION = 50_000
 
@@ -93,6 +101,8 @@ def run() -> None:
 
     if len(sys.argv) > 1 and sys.argv[1] in _ONE_BLAS_THREAD and "numpy" not in sys.modules:
         os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+    if len(sys.argv) > 1 and sys.argv[1] in _RETURN_FREED_MEMORY and "pyarrow" not in sys.modules:
+        os.environ.setdefault("MIMALLOC_PURGE_DELAY", "0")
     # The first generation is collected every 700 new objects by default: importing numpy,
     # pyarrow and rich alone triggers hundreds of collections and a full one or two (25-35 ms of a
     # 1 s score). Cyclic garbage is still collected, 70x less often.
