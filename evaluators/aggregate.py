@@ -23,7 +23,14 @@ from typing import Any
 import numpy as np
 
 from evaluators.bootstrap import BootstrapResult, Clusters, CodesLayout, MaskLayout, rng_for
-from evaluators.compute import OFFICIAL_THRESHOLDS, BreakdownLayout, SampleTable, breakdown_layout, tag_carriers
+from evaluators.compute import (
+    OFFICIAL_THRESHOLDS,
+    BreakdownLayout,
+    RowScores,
+    SampleTable,
+    breakdown_layout,
+    tag_carriers,
+)
 from evaluators.taxonomy import TAGS
 
 SMALL_N = 30
@@ -41,33 +48,41 @@ def mean_iou_ci(iou: np.ndarray, n_boot: int, seed: int, clusters: Clusters) -> 
     return clusters.mean_ci(iou, n_boot, rng_for(seed, "mean_iou"))
 
 
+def _accuracy_values(scores: RowScores | SampleTable) -> dict[str, np.ndarray]:
+    counts = scores.thresholds_hit
+    return {"acc@0.5": scores.hit, "acc@0.25": scores.hit_025, "acc@0.75": counts > 5, "acc@[0.5:0.95]": counts}
+
+
+def accuracy_intervals(
+    scores: RowScores | SampleTable, n_boot: int, seed: int, clusters: Clusters
+) -> dict[str, BootstrapResult]:
+    """The intervals of the headline accuracies (Acc@0.5, @0.25, @0.75, @[0.5:0.95] x 10): they
+    need the rows' hits and frames only, so the scorer draws them while the row features are built."""
+    return {name: clusters.all_ci(value, n_boot, rng_for(seed, name)) for name, value in _accuracy_values(scores).items()}
+
+
 def headline(
-    table: SampleTable,
+    table: RowScores | SampleTable,
     n_boot: int,
     seed: int,
     clusters: Clusters | None = None,
     mean_iou: Future[BootstrapResult] | None = None,
+    accuracy: dict[str, BootstrapResult] | None = None,
 ) -> dict[str, Any]:
     """The headline metrics and their intervals.
 
     ``mean_iou``: the mean-IoU interval already being drawn on another thread (see
-    :func:`aggregate`); each interval has its own random stream, so threads change nothing.
+    :func:`aggregate`); ``accuracy``: :func:`accuracy_intervals`, already drawn. Each interval
+    has its own random stream, so where and when it is drawn changes nothing.
     """
     n = len(table)
     clusters = clusters or Clusters.of(table.frame_codes, table.n_frames)
-    counts = table.thresholds_hit
-    values = {
-        "acc@0.5": table.hit,
-        "acc@0.25": table.hit_025,
-        "acc@0.75": counts > 5,
-        "acc@[0.5:0.95]": counts,
-    }
+    values = _accuracy_values(table)
     out: dict[str, Any] = {"n": n, "hits": int(np.count_nonzero(table.hit))}
-    results = {}
+    results = dict(accuracy) if accuracy is not None else accuracy_intervals(table, n_boot, seed, clusters)
     for name, value in values.items():
         scale = 10.0 if name == "acc@[0.5:0.95]" else 1.0
         out[name] = (float(np.sum(value, dtype=np.int64)) / n if n else float("nan")) / scale
-        results[name] = clusters.all_ci(value, n_boot, rng_for(seed, name))
     out["mean_iou"] = _mean(table.iou)
     results["mean_iou"] = mean_iou.result() if mean_iou is not None else mean_iou_ci(table.iou, n_boot, seed, clusters)
     ci: dict[str, list[float | None]] = {}
@@ -215,12 +230,17 @@ def failures(table: SampleTable) -> dict[str, Any]:
 
 
 def aggregate(
-    table: SampleTable, n_boot: int = 1000, seed: int = 0, mean_iou: Future[BootstrapResult] | None = None
+    table: SampleTable,
+    n_boot: int = 1000,
+    seed: int = 0,
+    mean_iou: Future[BootstrapResult] | None = None,
+    accuracy: dict[str, BootstrapResult] | None = None,
 ) -> dict[str, Any]:
     """Metrics, intervals, breakdowns and failure counts of a scored per-sample table.
 
     ``mean_iou``: :func:`mean_iou_ci` of this table already being computed (the scorer starts
-    it as soon as the IoUs are known); else it is drawn here on a second thread.
+    it as soon as the IoUs are known); else it is drawn here on a second thread. ``accuracy``:
+    :func:`accuracy_intervals` of this table, already drawn.
     """
     from concurrent.futures import ThreadPoolExecutor
 
@@ -230,7 +250,7 @@ def aggregate(
         if mean_iou is None:
             mean_iou = pool.submit(mean_iou_ci, table.iou, n_boot, seed, clusters)
         parts = breakdowns(table, n_boot, seed, layout)
-        out = headline(table, n_boot, seed, clusters, mean_iou)
+        out = headline(table, n_boot, seed, clusters, mean_iou, accuracy)
     if table.rule == "official":
         out["official"] = official_metrics(table)
     out["breakdowns"] = parts

@@ -227,6 +227,28 @@ def _split_hint(preds: Predictions, gt: GroundTruth, overlap: int) -> str:
 
 
 @dataclass
+class RowScores:
+    """The scores of every data row (data order), before the row features are joined to them."""
+
+    rule: str
+    frame_codes: np.ndarray
+    n_frames: int
+    iou: np.ndarray
+    hit: np.ndarray
+    thresholds_hit: np.ndarray
+    hit_025: np.ndarray
+    has_prediction: np.ndarray
+    has_box: np.ndarray
+    pred_box: np.ndarray
+    outside_image: np.ndarray
+    fully_outside: np.ndarray
+    fields: dict[str, pa.Array] = field(default_factory=dict)
+
+    def __len__(self) -> int:
+        return len(self.iou)
+
+
+@dataclass
 class SampleTable:
     """Step 1's output: per-sample arrays, all of length n (data order)."""
 
@@ -528,7 +550,7 @@ def row_features(gt: GroundTruth) -> RowFeatures:
     if gt.features is not None:
         return gt.features
     with ThreadPoolExecutor(max_workers=1) as helper:  # half of the work on a second thread
-        clusters_future = helper.submit(Clusters.of, gt.frame_codes, gt.n_frames)
+        clusters_future = helper.submit(gt.frame_clusters)
         tag_codes, tag_sets, words, length_code = expression_features(gt)
         area = gt.boxes[:, 2] * gt.boxes[:, 3]
         codes = {
@@ -556,14 +578,14 @@ def row_features(gt: GroundTruth) -> RowFeatures:
     return gt.features
 
 
-def per_sample(
+def score_rows(
     preds: Predictions,
     gt: GroundTruth,
     matched: Matched,
     rule: str = "paper",
     iou_ready: Callable[[np.ndarray], object] | None = None,
-) -> SampleTable:
-    """Compute IoU, hits and buckets for every data row (see the module docstring).
+) -> RowScores:
+    """IoU and hits of every data row (the part of :func:`per_sample` that needs no row features).
 
     ``iou_ready(iou)`` is called as soon as the IoUs are final, before the rest of the table is
     built (the scorer starts the mean-IoU interval, its slowest, on another thread there).
@@ -617,10 +639,8 @@ def per_sample(
         fields = dict(preds.fields)
     else:
         fields = {name: _take_field(array, index) for name, array in preds.fields.items()}
-    features = row_features(gt)
-    return SampleTable(
+    return RowScores(
         rule=rule,
-        sample_id=gt.sample_ids,
         frame_codes=gt.frame_codes,
         n_frames=gt.n_frames,
         iou=iou,
@@ -630,9 +650,45 @@ def per_sample(
         has_prediction=has_prediction,
         has_box=has_box,
         pred_box=pred_box,
-        target_box=gt.boxes,
         outside_image=outside,
         fully_outside=fully,
+        fields=fields,
+    )
+
+
+def per_sample(
+    preds: Predictions,
+    gt: GroundTruth,
+    matched: Matched,
+    rule: str = "paper",
+    iou_ready: Callable[[np.ndarray], object] | None = None,
+) -> SampleTable:
+    """Compute IoU, hits and buckets for every data row (see the module docstring).
+
+    ``iou_ready(iou)`` is called as soon as the IoUs are final, before the rest of the table is
+    built (the scorer starts the mean-IoU interval, its slowest, on another thread there).
+    """
+    return sample_table(score_rows(preds, gt, matched, rule=rule, iou_ready=iou_ready), gt)
+
+
+def sample_table(scores: RowScores, gt: GroundTruth) -> SampleTable:
+    """The :class:`SampleTable` of :func:`score_rows`' scores and the data's row features."""
+    features = row_features(gt)
+    return SampleTable(
+        rule=scores.rule,
+        sample_id=gt.sample_ids,
+        frame_codes=gt.frame_codes,
+        n_frames=gt.n_frames,
+        iou=scores.iou,
+        hit=scores.hit,
+        thresholds_hit=scores.thresholds_hit,
+        hit_025=scores.hit_025,
+        has_prediction=scores.has_prediction,
+        has_box=scores.has_box,
+        pred_box=scores.pred_box,
+        target_box=gt.boxes,
+        outside_image=scores.outside_image,
+        fully_outside=scores.fully_outside,
         tag_codes=features.tag_codes,
         tag_sets=features.tag_sets,
         category_code=features.category_code,
@@ -647,6 +703,6 @@ def per_sample(
         frame_id=gt.frame_ids,
         expression=gt.expressions,
         target_category=gt.categories,
-        fields=fields,
+        fields=scores.fields,
         features=features,
     )

@@ -17,6 +17,7 @@ equals the target's (see :mod:`evaluators.categories`).
 
 from __future__ import annotations
 
+import threading
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -70,9 +71,21 @@ class GroundTruth:
     warnings: list[str] = field(default_factory=list)
     other_splits: dict[str, Path] = field(default_factory=dict)
     features: Any = None  # evaluators.compute.RowFeatures, computed once by row_features()
+    _clusters: Any = field(default=None, repr=False)
+    _clusters_lock: threading.Lock = field(default_factory=threading.Lock, repr=False)
 
     def __len__(self) -> int:
         return len(self.sample_ids)
+
+    def frame_clusters(self) -> Any:
+        """The rows' :class:`~evaluators.bootstrap.Clusters` (frames), built once; a thread that
+        asks while another builds them waits for that one."""
+        from evaluators.bootstrap import Clusters
+
+        with self._clusters_lock:
+            if self._clusters is None:
+                self._clusters = Clusters.of(self.frame_codes, self.n_frames)
+            return self._clusters
 
 
 def resolve_data_path(data: str | Path, split: str | None = None, dataset: str | None = None) -> Path:
@@ -387,7 +400,9 @@ def load_ground_truth(
 
     ``sha256`` may be the file's hash, or a future computing it (hashing runs beside parsing).
     """
-    from concurrent.futures import ThreadPoolExecutor
+    path = resolve_data_path(data, split, dataset)
+    table, meta = read_prepared(path, columns=USED_COLUMNS + ((tags_column,) if tags_column else ()))
+    from concurrent.futures import ThreadPoolExecutor  # (after the read: the scorer imports pyarrow.compute meanwhile)
 
     import pyarrow.compute as pc
 
@@ -395,8 +410,6 @@ def load_ground_truth(
     from evaluators.categories import group_codes
     from llmrg_data.fileio import sha256_file
 
-    path = resolve_data_path(data, split, dataset)
-    table, meta = read_prepared(path, columns=USED_COLUMNS + ((tags_column,) if tags_column else ()))
     missing = [
         c
         for c in ("sample_id", "frame_id", "expression", "image_width", "image_height", "target_box")

@@ -22,6 +22,7 @@ from llmrg_data.errors import InputError
 
 if TYPE_CHECKING:
     from collections.abc import Callable
+    from concurrent.futures import Future
 
     import pandas as pd
     import pyarrow as pa
@@ -136,15 +137,9 @@ def score_predictions(
     is still being read (the CLI imports its table renderer there, off the critical path).
     Raises :class:`~llmrg_data.errors.InputError` for any problem in either file.
     """
-    from concurrent.futures import ThreadPoolExecutor
+    from concurrent.futures import FIRST_COMPLETED, Future, ThreadPoolExecutor, wait
 
-    import pyarrow.compute  # noqa: F401  (imported once here, not raced for by the threads below)
-    import pyarrow.parquet  # noqa: F401
-
-    import evaluators.aggregate  # noqa: F401
-    import evaluators.compute  # noqa: F401
-    from evaluators.data import resolve_data_path, warm_expression_tags
-    from evaluators.predictions import load_predictions
+    from evaluators.data import resolve_data_path
     from llmrg_data.fileio import sha256_file
 
     check_bootstrap_options(n_boot, seed)
@@ -152,16 +147,29 @@ def score_predictions(
     pred_file = Path(pred_path)
     preloaded = None
     if not pred_file.is_file():  # missing: fail before any thread starts reading the data; a pipe: read it once, here
+        from evaluators.predictions import load_predictions
+
         preloaded = load_predictions(pred_file, box_format=box_format)
     # pyarrow and hashlib release the GIL: read and check the data, hash both files and tag the
     # distinct expressions while the predictions parse here. A problem in the predictions is
-    # reported first, then one in the data.
+    # reported first, then one in the data. Each thread starts as soon as what it needs is
+    # imported: the hashes at once, the data once pyarrow.parquet is; the rest of the imports
+    # (pyarrow.compute alone takes ~25 ms) run here while the data is read.
     with ThreadPoolExecutor(max_workers=4) as pool:
         data_sha = pool.submit(sha256_file, data_file) if data_file.is_file() else None
         pred_sha = pool.submit(sha256_file, pred_file) if pred_file.is_file() else None
+        import pyarrow.parquet  # noqa: F401  (imported once here, not raced for by the threads below)
+
+        published: Future[Any] = Future()
+        future_gt = pool.submit(_load_data, data_file, tags_column, data_sha, published)
+        import pyarrow.compute  # noqa: F401
+
+        import evaluators.aggregate  # noqa: F401
+        from evaluators.data import warm_expression_tags
+        from evaluators.predictions import load_predictions
+
         if tags_column is None and data_file.is_file():
             pool.submit(warm_expression_tags, data_file)
-        future_gt = pool.submit(_load_data, data_file, tags_column, data_sha)
         try:
             preds = (
                 preloaded
@@ -173,7 +181,7 @@ def score_predictions(
                 if future is not None:
                     future.cancel()
             raise
-        if not future_gt.done() and not _data_starts_with(data_file, preds):
+        if not published.done() and not _data_starts_with(data_file, preds):
             # the data thread is still busy and the predictions are in another order: index their
             # ids for a hash-free join (in the data's order the join is one comparison)
             from evaluators.arrow import id_index
@@ -181,10 +189,16 @@ def score_predictions(
             preds.id_index = id_index(preds.sample_ids)
         if while_reading is not None:
             while_reading()
-        gt = future_gt.result()
+        wait([published, future_gt], return_when=FIRST_COMPLETED)
+        if not published.done():
+            future_gt.result()  # the data's error
+        gt = published.result()
         if pred_sha is not None:
             preds.sha256 = pred_sha.result()
-    return score_loaded(preds, gt, rule=rule, missing_as_wrong=missing_as_wrong, n_boot=n_boot, seed=seed)
+        # scored here while the data thread builds the row features (future_gt)
+        return score_loaded(
+            preds, gt, rule=rule, missing_as_wrong=missing_as_wrong, n_boot=n_boot, seed=seed, features=future_gt
+        )
 
 
 def _data_starts_with(data_file: Path, preds: Any) -> bool:
@@ -196,12 +210,14 @@ def _data_starts_with(data_file: Path, preds: Any) -> bool:
     return bool(head) and preds.sample_ids.slice(0, len(head)).to_pylist() == head
 
 
-def _load_data(data_file: Path, tags_column: str | None, data_sha: Any) -> Any:
-    """The ground truth with its data-only row features (bucket codes, tags, frame clusters)."""
+def _load_data(data_file: Path, tags_column: str | None, data_sha: Any, published: Future[Any]) -> Any:
+    """The ground truth, handed to ``published`` as soon as it is read and checked, then its
+    data-only row features (bucket codes, tags, breakdown layouts)."""
     from evaluators.compute import row_features
     from evaluators.data import load_ground_truth
 
     gt = load_ground_truth(data_file, None, None, tags_column, data_sha)
+    published.set_result(gt)
     row_features(gt)
     return gt
 
@@ -215,27 +231,42 @@ def check_bootstrap_options(n_boot: int, seed: int) -> None:
 
 
 def score_loaded(
-    preds: Any, gt: Any, rule: str = "paper", missing_as_wrong: bool = False, n_boot: int = 1000, seed: int = 0
+    preds: Any,
+    gt: Any,
+    rule: str = "paper",
+    missing_as_wrong: bool = False,
+    n_boot: int = 1000,
+    seed: int = 0,
+    features: Future[Any] | None = None,
 ) -> Report:
-    """Score already loaded :class:`Predictions` against a :class:`GroundTruth`."""
-    from concurrent.futures import Future, ThreadPoolExecutor
+    """Score already loaded :class:`Predictions` against a :class:`GroundTruth`.
 
-    from evaluators.aggregate import aggregate, mean_iou_ci
+    ``features``: a future that completes when another thread has built ``gt``'s row features
+    (:func:`~evaluators.compute.row_features`); the IoUs, hits, headline intervals and the
+    mean-IoU interval are computed meanwhile. Without it the features are built here.
+    """
+    from concurrent.futures import ThreadPoolExecutor
+
+    from evaluators.aggregate import accuracy_intervals, aggregate, mean_iou_ci
     from evaluators.bootstrap import BootstrapResult
-    from evaluators.compute import match_predictions, per_sample, row_features
+    from evaluators.compute import match_predictions, sample_table, score_rows
 
     check_bootstrap_options(n_boot, seed)
     matched = match_predictions(preds, gt, missing_as_wrong=missing_as_wrong)
-    clusters = row_features(gt).clusters
+    clusters = gt.frame_clusters()
     with ThreadPoolExecutor(max_workers=1) as pool:  # the mean-IoU interval from the moment IoUs exist
         started: list[Future[BootstrapResult]] = []
 
         def start_mean_iou(iou: np.ndarray) -> None:
             started.append(pool.submit(mean_iou_ci, iou, n_boot, seed, clusters))
 
-        table = per_sample(preds, gt, matched, rule=rule, iou_ready=start_mean_iou)
+        scores = score_rows(preds, gt, matched, rule=rule, iou_ready=start_mean_iou)
+        accuracy = accuracy_intervals(scores, n_boot, seed, clusters)
+        if features is not None:
+            features.result()
+        table = sample_table(scores, gt)
         warnings, run = _run_warnings(preds, gt, table, matched)
-        summary = aggregate(table, n_boot=n_boot, seed=seed, mean_iou=started[0])
+        summary = aggregate(table, n_boot=n_boot, seed=seed, mean_iou=started[0], accuracy=accuracy)
     return _report(preds, gt, table, matched, summary, warnings, run, rule)
 
 

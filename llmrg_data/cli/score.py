@@ -52,6 +52,9 @@ def score_command(
     """Score a predictions file: Acc@0.5 with 95 % CIs and breakdowns by expression type, category, distance, ..."""
     import importlib
 
+    from llmrg_data.cli.heap import heap_estimate, warm_heap
+
+    warm_heap(heap_estimate([predictions, data], split))  # before numpy and pyarrow load: see its module
     from evaluators.report import check_output_path, score_predictions
     from llmrg_data.cli.common import console, warn
     from llmrg_data.fileio import check_outputs_apart
@@ -106,6 +109,9 @@ def compare_command(
     seed: int = typer.Option(0, "--seed", min=0, help="Bootstrap seed."),
 ) -> None:
     """Compare predictions files pairwise: paired differences, exact McNemar with Holm, tied groups."""
+    from llmrg_data.cli.heap import heap_estimate, warm_heap
+
+    warm_heap(heap_estimate([*predictions, data], split))
     from evaluators.compare import compare_predictions
     from evaluators.render import print_comparison
     from evaluators.report import check_output_path

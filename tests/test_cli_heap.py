@@ -1,0 +1,101 @@
+"""The heap warm-up of ``score`` and ``compare`` (llmrg_data.cli.heap): what it changes and when it stays out."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+from test_scorer_support import make_rows, write_jsonl, write_split
+
+from llmrg_data.cli.heap import HEAP_EXTRA, HEAP_MAX, HEAP_PER_INPUT_BYTE, heap_estimate
+
+GLIBC_LINUX = sys.platform.startswith("linux") and os.confstr("CS_GNU_LIBC_VERSION").startswith("glibc")
+
+
+def _python(code: str, **env: str) -> str:
+    done = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, timeout=120, env={**os.environ, **env}
+    )
+    assert done.returncode == 0, done.stderr
+    return done.stdout.strip().splitlines()[-1]
+
+
+def test_heap_estimate_counts_the_input_files(tmp_path: Path) -> None:
+    data = tmp_path / "prepared" / "demo" / "test.parquet"
+    data.parent.mkdir(parents=True)
+    data.write_bytes(b"x" * 1000)
+    predictions = tmp_path / "run.jsonl"
+    predictions.write_bytes(b"y" * 500)
+    assert heap_estimate([predictions, data]) == HEAP_PER_INPUT_BYTE * 1500 + HEAP_EXTRA
+    # a prepare output folder counts its files of the split; missing paths and None count nothing
+    assert heap_estimate([predictions, tmp_path / "prepared"], "test") == HEAP_PER_INPUT_BYTE * 1500 + HEAP_EXTRA
+    assert heap_estimate([predictions, tmp_path / "prepared"], "val") == HEAP_PER_INPUT_BYTE * 500 + HEAP_EXTRA
+    assert heap_estimate([tmp_path / "missing.jsonl", None]) == HEAP_EXTRA
+    big = tmp_path / "big.bin"
+    with open(big, "wb") as handle:
+        handle.truncate(HEAP_MAX)  # sparse: the size counts, not the disk
+    assert heap_estimate([big]) == HEAP_MAX
+
+
+@pytest.mark.skipif(not GLIBC_LINUX, reason="the warm-up is for Linux with glibc; elsewhere it changes nothing")
+def test_warm_heap_fills_the_heap_and_has_arrow_allocate_from_it() -> None:
+    code = (
+        "import os\n"
+        "from llmrg_data.cli.heap import warm_heap\n"
+        "def rss():\n"
+        "    return int([l for l in open('/proc/self/status') if l.startswith('VmRSS')][0].split()[1]) * 1024\n"
+        "before = rss()\n"
+        "thread = warm_heap(64 << 20)\n"
+        "thread.join()\n"
+        "grown = rss() - before\n"
+        "import pyarrow as pa\n"
+        "print(os.environ['ARROW_DEFAULT_MEMORY_POOL'], pa.default_memory_pool().backend_name, grown >> 20)\n"
+    )
+    env_pool, backend, grown_mb = _python(code).split()
+    assert (env_pool, backend) == ("system", "system")
+    kernel = tuple(int(part) for part in os.uname().release.split(".")[:2] if part.isdigit())
+    if kernel >= (5, 14):  # MADV_POPULATE_WRITE: the pages are mapped before anything uses them
+        assert int(grown_mb) >= 60
+
+
+@pytest.mark.skipif(not GLIBC_LINUX, reason="the warm-up is for Linux with glibc")
+def test_warm_heap_stays_out_when_asked_or_too_late() -> None:
+    code = (
+        "import os\nfrom llmrg_data.cli.heap import warm_heap\n"
+        "print(warm_heap(1 << 20) is None, os.environ.get('ARROW_DEFAULT_MEMORY_POOL'))\n"
+    )
+    assert _python(code, LLMRG_HEAP_WARMUP="0") == "True None"
+    assert _python(code, ARROW_DEFAULT_MEMORY_POOL="mimalloc") == "True mimalloc"
+    assert _python("import pyarrow\n" + code) == "True None"  # arrow's pool is chosen when it loads
+
+
+def test_scores_are_the_same_with_and_without_the_warm_up(tmp_path: Path) -> None:
+    rows = make_rows(300, frames=120)
+    data = write_split(tmp_path / "prepared", rows)
+    records = [{"sample_id": r["sample_id"], "box": [100 + (i % 7) * 9, 100, 100, 100]} for i, r in enumerate(rows)]
+    predictions = write_jsonl(tmp_path / "run.jsonl", records)
+    results = []
+    for setting in ("1", "0"):
+        out = tmp_path / f"result{setting}.json"
+        code = (
+            "import sys\nfrom llmrg_data.cli.main import run\n"
+            f"sys.argv = ['llmrg-data', 'score', {str(predictions)!r}, '--data', {str(data)!r}, '--json', {str(out)!r}]\n"
+            "run()\n"
+        )
+        done = subprocess.run(
+            [sys.executable, "-c", code],
+            capture_output=True,
+            text=True,
+            timeout=120,
+            env={**os.environ, "LLMRG_HEAP_WARMUP": setting},
+        )
+        assert done.returncode == 0, done.stderr
+        result = json.loads(out.read_text())
+        result.pop("provenance", None)
+        results.append(result)
+    assert results[0] == results[1]
+    assert results[0]["n"] == 300 and 0 < results[0]["acc@0.5"] < 1
