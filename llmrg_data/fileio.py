@@ -6,21 +6,77 @@ import contextlib
 import hashlib
 import json
 import os
+import stat
 import tempfile
-from collections.abc import Iterator
+import threading
+from collections.abc import Iterable, Iterator
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from llmrg_data.errors import InputError
 
+if TYPE_CHECKING:
+    from concurrent.futures import Future
+
 
 def sha256_file(path: str | Path, chunk_size: int = 1 << 20) -> str:
-    """Hex sha256 of a file's bytes."""
+    """Hex sha256 of a file's bytes (the result of :func:`start_sha256` when it hashed this
+    file, unchanged since: same device, inode, size and modification time)."""
+    key = _file_identity(path)
+    with _STARTED_LOCK:
+        started = _STARTED.pop(key, None) if key is not None else None
+    if started is not None:
+        return started.result()
+    return _sha256(path, chunk_size)
+
+
+def _sha256(path: str | Path, chunk_size: int = 1 << 20) -> str:
     digest = hashlib.sha256()
     with open(path, "rb") as handle:
         while chunk := handle.read(chunk_size):
-            digest.update(chunk)
+            digest.update(chunk)  # (hashlib releases the GIL on large chunks)
     return digest.hexdigest()
+
+
+_STARTED: dict[tuple[int, int, int, int], Future[str]] = {}
+_STARTED_LOCK = threading.Lock()
+
+
+def _file_identity(path: str | Path) -> tuple[int, int, int, int] | None:
+    try:
+        info = os.stat(path)
+    except (OSError, ValueError):
+        return None
+    if not stat.S_ISREG(info.st_mode):
+        return None
+    return (info.st_dev, info.st_ino, info.st_size, info.st_mtime_ns)
+
+
+def start_sha256(paths: Iterable[str | Path | None]) -> None:
+    """Start hashing the regular files among ``paths`` on a background thread, for a later
+    :func:`sha256_file` of the same file to pick up (the CLI starts this before numpy and
+    pyarrow are imported, on the core the imports leave idle). A file that changed since is
+    hashed again; an error is raised by that later call, as it would have been."""
+    from concurrent.futures import Future
+
+    jobs: list[tuple[Path, Future[str]]] = []
+    with _STARTED_LOCK:
+        for path in paths:
+            key = _file_identity(path) if path is not None else None
+            if key is not None and key not in _STARTED:
+                _STARTED[key] = future = Future()
+                jobs.append((Path(path), future))  # type: ignore[arg-type]
+    if not jobs:
+        return
+
+    def work() -> None:
+        for path, future in jobs:
+            try:
+                future.set_result(_sha256(path))
+            except BaseException as error:  # handed to the caller of sha256_file
+                future.set_exception(error)
+
+    threading.Thread(target=work, name="llmrg-sha256", daemon=True).start()
 
 
 def _umask() -> int:

@@ -99,3 +99,30 @@ def test_scores_are_the_same_with_and_without_the_warm_up(tmp_path: Path) -> Non
         results.append(result)
     assert results[0] == results[1]
     assert results[0]["n"] == 300 and 0 < results[0]["acc@0.5"] < 1
+
+
+def test_hashes_started_early_are_picked_up_only_for_the_same_unchanged_file(tmp_path: Path) -> None:
+    import hashlib
+    import time
+
+    from llmrg_data import fileio
+
+    first, second = tmp_path / "a.bin", tmp_path / "b.bin"
+    first.write_bytes(b"a" * 3_000_000)
+    second.write_bytes(b"b" * 10)
+    fileio.start_sha256([first, second, tmp_path, tmp_path / "missing", None])  # folders and missing files: skipped
+    assert fileio.sha256_file(first) == hashlib.sha256(first.read_bytes()).hexdigest()
+    assert not any(f for f in fileio._STARTED.values() if f.done() and f.exception())
+    time.sleep(0.01)
+    second.write_bytes(b"c" * 10)  # changed after it was hashed: hashed again
+    assert fileio.sha256_file(second) == hashlib.sha256(b"c" * 10).hexdigest()
+    with fileio._STARTED_LOCK:
+        fileio._STARTED.clear()
+    gone = tmp_path / "gone.bin"
+    gone.write_bytes(b"x")
+    fileio.start_sha256([gone])
+    fileio._STARTED[fileio._file_identity(gone)].result()
+    gone.unlink()  # removed after it was hashed: the later call reports it as it always did
+    with pytest.raises(FileNotFoundError):
+        fileio.sha256_file(gone)
+    fileio._STARTED.clear()

@@ -53,8 +53,10 @@ def score_command(
     import importlib
 
     from llmrg_data.cli.heap import heap_estimate, warm_heap
+    from llmrg_data.fileio import start_sha256
 
     warm_heap(heap_estimate([predictions, data], split))  # before numpy and pyarrow load: see its module
+    start_sha256([predictions, data])  # the provenance hashes, while they load
     from evaluators.report import check_output_path, score_predictions
     from llmrg_data.cli.common import console, warn
     from llmrg_data.fileio import check_outputs_apart
@@ -110,8 +112,10 @@ def compare_command(
 ) -> None:
     """Compare predictions files pairwise: paired differences, exact McNemar with Holm, tied groups."""
     from llmrg_data.cli.heap import heap_estimate, warm_heap
+    from llmrg_data.fileio import start_sha256
 
     warm_heap(heap_estimate([*predictions, data], split))
+    start_sha256([*predictions, data])
     from evaluators.compare import compare_predictions
     from evaluators.render import print_comparison
     from evaluators.report import check_output_path
