@@ -36,7 +36,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-MAX_PROFILES = 1024
+MAX_PROFILES = 256
 INDEX_MAX_CLUSTERS = 20_000
 _CHUNK = 250
 _DRAW_BLOCK = 4096  # resamples drawn at a time: (block x profiles) int64, at most 32 MB

@@ -19,7 +19,7 @@ if TYPE_CHECKING:
     from concurrent.futures import Future
 
 
-def sha256_file(path: str | Path, chunk_size: int = 1 << 20) -> str:
+def sha256_file(path: str | Path, chunk_size: int = 8 << 20) -> str:
     """Hex sha256 of a file's bytes (the result of :func:`start_sha256` when it hashed this
     file, unchanged since: same device, inode, size and modification time)."""
     key = _file_identity(path)
@@ -30,11 +30,11 @@ def sha256_file(path: str | Path, chunk_size: int = 1 << 20) -> str:
     return _sha256(path, chunk_size)
 
 
-def _sha256(path: str | Path, chunk_size: int = 1 << 20) -> str:
+def _sha256(path: str | Path, chunk_size: int = 8 << 20) -> str:
     digest = hashlib.sha256()
     with open(path, "rb") as handle:
         while chunk := handle.read(chunk_size):
-            digest.update(chunk)  # (hashlib releases the GIL on large chunks)
+            digest.update(chunk)  # (hashlib releases the GIL; in 8 MB chunks, a thread beside a busy one takes it back rarely)
     return digest.hexdigest()
 
 

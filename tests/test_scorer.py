@@ -178,7 +178,26 @@ def test_mean_iou_bootstrap_binned_path_agrees_with_exact() -> None:
     assert binned.lo < iou.mean() < binned.hi
     expected_half = 1.96 * iou.std() / np.sqrt(n)
     assert (binned.hi - binned.lo) / 2 == pytest.approx(expected_half, rel=0.15)
-    assert bootstrap.MAX_PROFILES >= 1000
+    assert bootstrap.MAX_PROFILES >= 100
+
+
+def test_binned_mean_iou_interval_equals_resampling_the_frames(monkeypatch: pytest.MonkeyPatch) -> None:
+    """The binned profiles' rounding is far below the bootstrap's own Monte Carlo error: with
+    frames of 1-4 rows (the coarsest grid), both ends match direct frame resampling to within
+    10 % of the interval's width (their Monte Carlo error at 2,000 resamples is ~1.5 %)."""
+    from evaluators import bootstrap
+
+    rng = np.random.default_rng(8)
+    sizes = rng.choice([1, 2, 3, 4], size=24_000, p=[0.8, 0.12, 0.05, 0.03])
+    codes = np.repeat(np.arange(len(sizes)), sizes)
+    iou = np.where(rng.random(len(codes)) < 0.45, rng.uniform(0.5, 1.0, len(codes)), rng.uniform(0, 0.5, len(codes)))
+    binned = cluster_ci(codes, iou, len(sizes), n_boot=2000, seed=1, key="m", integer=False)
+    assert binned.method == "binned-profiles" and binned.grid == pytest.approx(10 / (bootstrap.MAX_PROFILES - 4))
+    monkeypatch.setattr(bootstrap, "INDEX_MAX_CLUSTERS", 10**9)
+    exact = cluster_ci(codes, iou, len(sizes), n_boot=2000, seed=2, key="m", integer=False)
+    assert exact.method == "clusters"
+    width = exact.hi - exact.lo
+    assert abs(binned.lo - exact.lo) < 0.1 * width and abs(binned.hi - exact.hi) < 0.1 * width
 
 
 def test_breakdowns_buckets_and_small_n(tmp_path: Path) -> None:

@@ -6,7 +6,7 @@ that read the files (~1.3 µs a page alone, several times that when both threads
 Before the first table is read, :func:`warm_heap` sets glibc's allocator to keep one heap
 (one arena, no ``mmap`` per large block, nothing returned to the system before exit), has arrow
 allocate from it too (``ARROW_DEFAULT_MEMORY_POOL=system`` instead of its mimalloc), and fills the
-heap's first pages on a background thread with ``MADV_POPULATE_WRITE`` (~1 µs a page, in 8 MB
+heap's first pages on a background thread with ``MADV_POPULATE_WRITE`` (~1 µs a page, in 1 MB
 steps) while numpy and pyarrow are still being imported: the readers then find their pages
 already mapped.
 
@@ -28,7 +28,9 @@ from pathlib import Path
 HEAP_PER_INPUT_BYTE = 6  # 1M rows: 53 MB of Parquet used ~400 MB of heap; 122 MB of JSONL + Parquet ~620 MB
 HEAP_EXTRA = 16 << 20
 HEAP_MAX = 1 << 30
-POPULATE_STEP = 8 << 20  # bytes per madvise call (each holds the address-space lock for reading)
+# bytes per madvise call: each holds the address-space lock for reading, and the imports' own
+# mappings (dlopen) wait for it: with 8 MB steps the imports took ~45 ms longer, with 1 MB ~15 ms
+POPULATE_STEP = 1 << 20
 
 _M_TRIM_THRESHOLD, _M_MMAP_MAX, _M_ARENA_MAX = -1, -4, -8  # glibc mallopt parameters
 _MADV_POPULATE_WRITE = 23  # Linux 5.14+
