@@ -38,7 +38,6 @@ USED_COLUMNS = (
     "image_height",
     "target_box",
     "target_category",
-    "target_id",
     "target_box_3d",
     "candidates",
 )
