@@ -43,7 +43,7 @@ def _mean(values: np.ndarray) -> float:
 
 
 def mean_iou_ci(iou: np.ndarray, n_boot: int, seed: int, clusters: Clusters) -> BootstrapResult:
-    """The mean-IoU interval of the rows' IoUs (continuous totals: up to 1,024 binned profiles,
+    """The mean-IoU interval of the rows' IoUs (continuous totals: up to 256 binned profiles,
     the slowest draw); the scorer starts it as soon as the IoUs exist."""
     return clusters.mean_ci(iou, n_boot, rng_for(seed, "mean_iou"))
 

@@ -14,8 +14,11 @@ each distinct *profile* of totals: ``Multinomial(K, count_g / K)``. For accuraci
 are few (integer totals), so 1,000 resamples of a million rows cost microseconds and are
 exact. For a continuous value (mean IoU) on at most ``INDEX_MAX_CLUSTERS`` clusters the
 clusters are resampled directly; above that, cluster IoU sums are rounded to a grid fine enough
-to leave at most ``MAX_PROFILES`` (1,024) profiles, and the interval is shifted by the rounding's
-effect on the point estimate (the grid is reported).
+to leave at most ``MAX_PROFILES`` (256) profiles, and the interval is shifted by the rounding's
+effect on the point estimate (the grid is reported). The rounding moves each frame's sum by at
+most half a grid step (0.02 for frames of 1-4 rows), far below the interval's own Monte Carlo
+error: both ends match direct frame resampling as closely as two resampling runs match each
+other (``tests/test_scorer.py``); 1,024 profiles cost four times the draws for no visible change.
 
 Every (seed, key) pair has its own random stream (``SeedSequence([seed, crc32(key)])``), so
 adding a bucket or a metric never changes the others' intervals.

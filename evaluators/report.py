@@ -27,7 +27,10 @@ if TYPE_CHECKING:
     import pandas as pd
     import pyarrow as pa
 
-SCORER_VERSION = "1.0"
+# Results carry it; the leaderboard flags results of another version as stale. 1.1: the binned
+# mean-IoU interval (more than 20,000 frames) uses at most 256 profiles instead of 1,024, which
+# moves its ends within their Monte Carlo error; everything else is computed as in 1.0.
+SCORER_VERSION = "1.1"
 
 
 @dataclass
