@@ -223,7 +223,7 @@ def scorer_on_loaded(data: Path, predictions: Path, repeat: int = 2) -> float:
 
 
 def _cli(*args: str) -> None:
-    subprocess.run([sys.executable, "-m", "llmrg_data.cli.main", "score", *args], check=True, capture_output=True)
+    subprocess.run([sys.executable, "-m", "llmrg_data.cli", "score", *args], check=True, capture_output=True)
 
 
 def main() -> None:
@@ -252,7 +252,7 @@ def main() -> None:
         e2e_shuffled = best(lambda: _cli(str(shuffled), "--data", str(data), "-q"), repeat=2)
         loaded = scorer_on_loaded(data, parquet)
         check = subprocess.run(
-            [sys.executable, "-m", "llmrg_data.cli.main", "score", str(jsonl), "--data", str(data), "-q"],
+            [sys.executable, "-m", "llmrg_data.cli", "score", str(jsonl), "--data", str(data), "-q"],
             capture_output=True,
             text=True,
             check=True,

@@ -126,3 +126,41 @@ def test_hashes_started_early_are_picked_up_only_for_the_same_unchanged_file(tmp
     with pytest.raises(FileNotFoundError):
         fileio.sha256_file(gone)
     fileio._STARTED.clear()
+
+
+def test_the_console_script_names_the_inputs_of_the_scoring_commands(tmp_path: Path) -> None:
+    from llmrg_data.cli.launch import named_inputs
+
+    data = tmp_path / "prepared"
+    (data / "demo").mkdir(parents=True)
+    run_file = tmp_path / "run.jsonl"
+    run_file.write_text("{}\n")
+    old_result = tmp_path / "result.json"
+    old_result.write_text("{}")
+    args = [str(run_file), "--data", str(data), "--split", "val", "--json", str(old_result), "-q"]
+    assert named_inputs(args) == ([run_file, data], "val")  # the --json value is an output, not an input
+    assert named_inputs([str(run_file), str(tmp_path / "missing.jsonl"), "--split=test"]) == ([run_file], "test")
+    assert named_inputs(["--label", str(run_file), str(run_file)]) == ([run_file], None)
+
+
+def test_python_dash_m_runs_the_console_script(tmp_path: Path) -> None:
+    rows = make_rows(50, frames=20)
+    data = write_split(tmp_path / "prepared", rows)
+    predictions = write_jsonl(tmp_path / "run.jsonl", [{"sample_id": r["sample_id"], "box": r["target_box"]} for r in rows])
+    code = (
+        "import atexit, sys\n"
+        "atexit.register(lambda: print('warmed', __import__('llmrg_data.cli.heap').cli.heap._started, flush=True))\n"
+        f"sys.argv = ['llmrg-data', 'score', {str(predictions)!r}, '--data', {str(data)!r}, '-q']\n"
+        "import runpy\nrunpy.run_module('llmrg_data.cli', run_name='__main__')\n"
+    )
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0, done.stderr
+    lines = done.stdout.strip().splitlines()
+    assert lines[0].startswith("acc@0.5 100.00 % (50/50)") and lines[-1] == "warmed True"
+    bad = subprocess.run(
+        [sys.executable, "-m", "llmrg_data.cli", "score", str(tmp_path / "missing.jsonl"), "--data", str(data)],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert bad.returncode == 2 and bad.stderr.strip() == f"error: {tmp_path / 'missing.jsonl'}: file not found"

@@ -34,6 +34,7 @@ POPULATE_STEP = 1 << 20
 
 _M_TRIM_THRESHOLD, _M_MMAP_MAX, _M_ARENA_MAX = -1, -4, -8  # glibc mallopt parameters
 _MADV_POPULATE_WRITE = 23  # Linux 5.14+
+_started = False
 
 
 def heap_estimate(paths: Iterable[Path | None], split: str | None = None) -> int:
@@ -69,9 +70,14 @@ def _glibc() -> bool:
 def warm_heap(nbytes: int) -> threading.Thread | None:
     """Set up the one-heap allocator and start filling ``nbytes`` of it (see the module docstring).
 
-    Returns the filling thread (a daemon), or None when nothing was changed. Call it before
-    pyarrow is imported and before any thread that allocates starts.
+    Returns the filling thread (a daemon), or None when nothing was changed (or when a previous
+    call in this process already did). Call it before pyarrow is imported and before any thread
+    that allocates starts.
     """
+    global _started
+    if _started:  # the console script warms up before the command line is parsed; the command again
+        return None
+    _started = True
     if os.environ.get("LLMRG_HEAP_WARMUP") == "0" or not _glibc() or "pyarrow" in sys.modules:
         return None
     if os.environ.get("ARROW_DEFAULT_MEMORY_POOL", "system") != "system":

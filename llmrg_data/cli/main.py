@@ -1,4 +1,4 @@
-"""Entry point of the ``llmrg-data`` console script.
+"""The ``llmrg-data`` command line (the console script, :mod:`llmrg_data.cli.launch`, ends in :func:`run`).
 
 Each command group lives in its own module under ``llmrg_data.cli`` with a ``register(app)``
 function; the modules import only typer at import time and load library code inside the
@@ -90,7 +90,7 @@ def exit_status(code: object) -> int:
 
 
 def run() -> None:
-    """The ``llmrg-data`` console script: :func:`main`, then exit without the interpreter's teardown.
+    """The console script's last step: :func:`main`, then exit without the interpreter's teardown.
 
     Everything the command writes is complete when it returns (outputs are renamed into place,
     consoles flushed here, ``atexit`` handlers run); what is skipped is the final garbage
