@@ -63,7 +63,7 @@ def _clean(value: float) -> float | None:
     return None if value is None or not np.isfinite(value) else float(value)
 
 
-WRITTEN_COUNTS_MIN = 1 << 15  # bins from which bincount() writes its zeros before adding
+WRITTEN_COUNTS_MIN = 1 << 15  # minlength from which bincount() writes its zeros before adding
 
 
 def bincount(codes: np.ndarray, weights: np.ndarray | None = None, minlength: int = 0) -> np.ndarray:
@@ -73,8 +73,9 @@ def bincount(codes: np.ndarray, weights: np.ndarray | None = None, minlength: in
     ``np.bincount`` adds into fresh memory from ``calloc``: its first read of each page maps the
     kernel's shared zero page and its first write then copies it, a fault that also flushes the
     TLB of every core running the process (~20 µs on a 2-core VM, against ~1 µs for a page that
-    is written first). From ``WRITTEN_COUNTS_MIN`` bins the zeros are written, then
-    ``np.add.at`` adds in the same row order (as fast as bincount since numpy 1.25).
+    is written first). With a ``minlength`` of ``WRITTEN_COUNTS_MIN`` bins or more (the scorer's
+    per-frame and per-cell sums; its other counts have a few hundred bins at most) the zeros are
+    written, then ``np.add.at`` adds in the same row order (as fast as bincount since numpy 1.25).
     """
     if minlength < WRITTEN_COUNTS_MIN:
         return np.bincount(codes, weights=weights, minlength=minlength)

@@ -587,8 +587,8 @@ def score_rows(
 ) -> RowScores:
     """IoU and hits of every data row (the part of :func:`per_sample` that needs no row features).
 
-    ``iou_ready(iou)`` is called as soon as the IoUs are final, before the rest of the table is
-    built (the scorer starts the mean-IoU interval, its slowest, on another thread there).
+    ``iou_ready(iou)`` is called as soon as the IoUs are final, before the hits are counted (the
+    scorer starts the mean-IoU interval on another thread there).
     """
     from llmrg_data.boxes import outside_image_xywh
 
@@ -663,11 +663,8 @@ def per_sample(
     rule: str = "paper",
     iou_ready: Callable[[np.ndarray], object] | None = None,
 ) -> SampleTable:
-    """Compute IoU, hits and buckets for every data row (see the module docstring).
-
-    ``iou_ready(iou)`` is called as soon as the IoUs are final, before the rest of the table is
-    built (the scorer starts the mean-IoU interval, its slowest, on another thread there).
-    """
+    """Compute IoU, hits and buckets for every data row (see the module docstring):
+    :func:`score_rows`, then :func:`sample_table`."""
     return sample_table(score_rows(preds, gt, matched, rule=rule, iou_ready=iou_ready), gt)
 
 
