@@ -58,7 +58,9 @@ def accuracy_intervals(
 ) -> dict[str, BootstrapResult]:
     """The intervals of the headline accuracies (Acc@0.5, @0.25, @0.75, @[0.5:0.95] x 10): they
     need the rows' hits and frames only, so the scorer draws them while the row features are built."""
-    return {name: clusters.all_ci(value, n_boot, rng_for(seed, name)) for name, value in _accuracy_values(scores).items()}
+    return {
+        name: clusters.all_ci(value, n_boot, rng_for(seed, name)) for name, value in _accuracy_values(scores).items()
+    }
 
 
 def headline(

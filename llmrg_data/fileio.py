@@ -34,7 +34,9 @@ def _sha256(path: str | Path, chunk_size: int = 8 << 20) -> str:
     digest = hashlib.sha256()
     with open(path, "rb") as handle:
         while chunk := handle.read(chunk_size):
-            digest.update(chunk)  # (hashlib releases the GIL; in 8 MB chunks, a thread beside a busy one takes it back rarely)
+            digest.update(
+                chunk
+            )  # (hashlib releases the GIL; in 8 MB chunks, a thread beside a busy one takes it back rarely)
     return digest.hexdigest()
 
 
@@ -52,22 +54,27 @@ def _file_identity(path: str | Path) -> tuple[int, int, int, int] | None:
     return (info.st_dev, info.st_ino, info.st_size, info.st_mtime_ns)
 
 
-def start_sha256(paths: Iterable[str | Path | None]) -> None:
+def start_sha256(paths: Iterable[str | Path | None]) -> list[tuple[int, int, int, int]]:
     """Start hashing the regular files among ``paths`` on a background thread, for a later
     :func:`sha256_file` of the same file to pick up (the CLI starts this before numpy and
     pyarrow are imported, on the core the imports leave idle). A file that changed since is
-    hashed again; an error is raised by that later call, as it would have been."""
+    hashed again; an error is raised by that later call, as it would have been. Returns the
+    identities (device, inode, size, modification time) of the files."""
     from concurrent.futures import Future
 
     jobs: list[tuple[Path, Future[str]]] = []
+    keys: list[tuple[int, int, int, int]] = []
     with _STARTED_LOCK:
         for path in paths:
             key = _file_identity(path) if path is not None else None
-            if key is not None and key not in _STARTED:
+            if key is None:
+                continue
+            keys.append(key)
+            if key not in _STARTED:
                 _STARTED[key] = future = Future()
                 jobs.append((Path(path), future))  # type: ignore[arg-type]
     if not jobs:
-        return
+        return keys
 
     def work() -> None:
         for path, future in jobs:
@@ -77,6 +84,21 @@ def start_sha256(paths: Iterable[str | Path | None]) -> None:
                 future.set_exception(error)
 
     threading.Thread(target=work, name="llmrg-sha256", daemon=True).start()
+    return keys
+
+
+@contextlib.contextmanager
+def hashing_ahead(paths: Iterable[str | Path | None]) -> Iterator[None]:
+    """:func:`start_sha256` for the length of a block; at its end the hashes of these files that
+    no :func:`sha256_file` picked up are dropped (a failed command leaves none behind, so a file
+    made later with the same inode, size and time in a long-lived process is never mistaken for it)."""
+    keys = start_sha256(paths)
+    try:
+        yield
+    finally:
+        with _STARTED_LOCK:
+            for key in keys:
+                _STARTED.pop(key, None)
 
 
 def _umask() -> int:

@@ -118,6 +118,19 @@ def test_hashes_started_early_are_picked_up_only_for_the_same_unchanged_file(tmp
     assert fileio.sha256_file(second) == hashlib.sha256(b"c" * 10).hexdigest()
     with fileio._STARTED_LOCK:
         fileio._STARTED.clear()
+
+
+def test_hashes_started_for_a_command_do_not_outlive_it(tmp_path: Path) -> None:
+    from llmrg_data import fileio
+
+    unused = tmp_path / "unused.bin"
+    unused.write_bytes(b"u" * 100)
+    with fileio.hashing_ahead([unused, None, tmp_path]):
+        assert fileio._file_identity(unused) in fileio._STARTED
+    assert fileio._file_identity(unused) not in fileio._STARTED  # a failed command leaves no hash behind
+    with pytest.raises(ValueError), fileio.hashing_ahead([unused]):
+        raise ValueError("the command failed")
+    assert fileio._file_identity(unused) not in fileio._STARTED
     gone = tmp_path / "gone.bin"
     gone.write_bytes(b"x")
     fileio.start_sha256([gone])
@@ -146,7 +159,9 @@ def test_the_console_script_names_the_inputs_of_the_scoring_commands(tmp_path: P
 def test_python_dash_m_runs_the_console_script(tmp_path: Path) -> None:
     rows = make_rows(50, frames=20)
     data = write_split(tmp_path / "prepared", rows)
-    predictions = write_jsonl(tmp_path / "run.jsonl", [{"sample_id": r["sample_id"], "box": r["target_box"]} for r in rows])
+    predictions = write_jsonl(
+        tmp_path / "run.jsonl", [{"sample_id": r["sample_id"], "box": r["target_box"]} for r in rows]
+    )
     code = (
         "import atexit, sys\n"
         "atexit.register(lambda: print('warmed', __import__('llmrg_data.cli.heap').cli.heap._started, flush=True))\n"

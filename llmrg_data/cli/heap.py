@@ -48,7 +48,9 @@ def heap_estimate(paths: Iterable[Path | None], split: str | None = None) -> int
             if path.is_file():
                 total += path.stat().st_size
             elif path.is_dir() and split:
-                total += sum(p.stat().st_size for p in [*path.glob(f"{split}.parquet"), *path.glob(f"*/{split}.parquet")])
+                total += sum(
+                    p.stat().st_size for p in [*path.glob(f"{split}.parquet"), *path.glob(f"*/{split}.parquet")]
+                )
         except OSError:
             continue
     try:

@@ -53,45 +53,47 @@ def score_command(
     import importlib
 
     from llmrg_data.cli.heap import heap_estimate, warm_heap
-    from llmrg_data.fileio import start_sha256
+    from llmrg_data.fileio import hashing_ahead
 
     warm_heap(heap_estimate([predictions, data], split))  # before numpy and pyarrow load: see its module
-    start_sha256([predictions, data])  # the provenance hashes, while they load
-    from evaluators.report import check_output_path, score_predictions
-    from llmrg_data.cli.common import console, warn
-    from llmrg_data.fileio import check_outputs_apart
+    with hashing_ahead([predictions, data]):  # the provenance hashes, while they load
+        from evaluators.report import check_output_path, score_predictions
+        from llmrg_data.cli.common import console, warn
+        from llmrg_data.fileio import check_outputs_apart
 
-    check_output_path(json_out, "--json")
-    check_output_path(per_sample_out, "--per-sample")
-    outputs = {"--json": json_out, "--per-sample": per_sample_out}
-    check_outputs_apart(outputs, [("predictions file", predictions), ("data file", _data_file(data, split, dataset))])
-    report = score_predictions(
-        predictions,
-        data,
-        rule="official" if official else "paper",
-        box_format=box_format,
-        missing_as_wrong=missing_as_wrong,
-        n_boot=n_boot,
-        seed=seed,
-        tags_column=tags_column,
-        split=split,
-        dataset=dataset,
-        while_reading=lambda: importlib.import_module("evaluators.render"),  # rich, while the data is read
-    )
-    from evaluators.render import print_report
-
-    report.write(json_path=json_out, per_sample_path=per_sample_out)
-    for message in report.warnings:
-        warn(message)
-    result = report.to_dict()
-    if quiet:
-        console().print(
-            f"acc@0.5 {100 * result['acc@0.5']:.2f} % ({result['hits']}/{result['n']}), "
-            f"mean IoU {result['mean_iou']:.4f} ({result['rule']})",
-            highlight=False,
+        check_output_path(json_out, "--json")
+        check_output_path(per_sample_out, "--per-sample")
+        outputs = {"--json": json_out, "--per-sample": per_sample_out}
+        check_outputs_apart(
+            outputs, [("predictions file", predictions), ("data file", _data_file(data, split, dataset))]
         )
-    else:
-        print_report(console(), result)
+        report = score_predictions(
+            predictions,
+            data,
+            rule="official" if official else "paper",
+            box_format=box_format,
+            missing_as_wrong=missing_as_wrong,
+            n_boot=n_boot,
+            seed=seed,
+            tags_column=tags_column,
+            split=split,
+            dataset=dataset,
+            while_reading=lambda: importlib.import_module("evaluators.render"),  # rich, while the data is read
+        )
+        from evaluators.render import print_report
+
+        report.write(json_path=json_out, per_sample_path=per_sample_out)
+        for message in report.warnings:
+            warn(message)
+        result = report.to_dict()
+        if quiet:
+            console().print(
+                f"acc@0.5 {100 * result['acc@0.5']:.2f} % ({result['hits']}/{result['n']}), "
+                f"mean IoU {result['mean_iou']:.4f} ({result['rule']})",
+                highlight=False,
+            )
+        else:
+            print_report(console(), result)
 
 
 def compare_command(
@@ -112,45 +114,47 @@ def compare_command(
 ) -> None:
     """Compare predictions files pairwise: paired differences, exact McNemar with Holm, tied groups."""
     from llmrg_data.cli.heap import heap_estimate, warm_heap
-    from llmrg_data.fileio import start_sha256
+    from llmrg_data.fileio import hashing_ahead
 
     warm_heap(heap_estimate([*predictions, data], split))
-    start_sha256([*predictions, data])
-    from evaluators.compare import compare_predictions
-    from evaluators.render import print_comparison
-    from evaluators.report import check_output_path
-    from llmrg_data.cli.common import console, warn
-    from llmrg_data.errors import InputError
-    from llmrg_data.fileio import check_outputs_apart, write_json_atomic
+    with hashing_ahead([*predictions, data]):
+        from evaluators.compare import compare_predictions
+        from evaluators.render import print_comparison
+        from evaluators.report import check_output_path
+        from llmrg_data.cli.common import console, warn
+        from llmrg_data.errors import InputError
+        from llmrg_data.fileio import check_outputs_apart, write_json_atomic
 
-    check_output_path(json_out, "--json")
-    inputs = [("predictions file", path) for path in predictions] + [("data file", _data_file(data, split, dataset))]
-    check_outputs_apart({"--json": json_out}, inputs)
-    if label:
-        if len(label) != len(predictions):
-            raise InputError(
-                None,
-                f"--label was given {len(label)} time{'s' if len(label) != 1 else ''} for {len(predictions)} files",
-            )
-        named: dict[str, Path] | list[Path] = dict(zip(label, predictions))
-        if len(named) != len(label):
-            raise InputError(None, "--label names must be distinct")
-    else:
-        named = list(predictions)
-    comparison = compare_predictions(
-        named,
-        data,
-        n_boot=n_boot,
-        seed=seed,
-        rule="official" if official else "paper",
-        box_format=box_format,
-        missing_as_wrong=missing_as_wrong,
-        split=split,
-        dataset=dataset,
-        alpha=alpha,
-    )
-    if json_out is not None:
-        write_json_atomic(json_out, comparison.to_dict())
-    for message in comparison.warnings:
-        warn(message)
-    print_comparison(console(), comparison.to_dict())
+        check_output_path(json_out, "--json")
+        inputs = [("predictions file", path) for path in predictions] + [
+            ("data file", _data_file(data, split, dataset))
+        ]
+        check_outputs_apart({"--json": json_out}, inputs)
+        if label:
+            if len(label) != len(predictions):
+                raise InputError(
+                    None,
+                    f"--label was given {len(label)} time{'s' if len(label) != 1 else ''} for {len(predictions)} files",
+                )
+            named: dict[str, Path] | list[Path] = dict(zip(label, predictions))
+            if len(named) != len(label):
+                raise InputError(None, "--label names must be distinct")
+        else:
+            named = list(predictions)
+        comparison = compare_predictions(
+            named,
+            data,
+            n_boot=n_boot,
+            seed=seed,
+            rule="official" if official else "paper",
+            box_format=box_format,
+            missing_as_wrong=missing_as_wrong,
+            split=split,
+            dataset=dataset,
+            alpha=alpha,
+        )
+        if json_out is not None:
+            write_json_atomic(json_out, comparison.to_dict())
+        for message in comparison.warnings:
+            warn(message)
+        print_comparison(console(), comparison.to_dict())
