@@ -168,6 +168,24 @@ def _to_camera(center: list[float], frame: str, extrinsic: Any, ego_pose: Any) -
     return None
 
 
+def _norms(xyz: np.ndarray) -> np.ndarray:
+    """‖row‖ of an (n, 3) array, x² + y² + z² summed in the order ``.sum(axis=1)`` sums them."""
+    norm = xyz[:, 0] * xyz[:, 0]
+    norm += xyz[:, 1] * xyz[:, 1]
+    norm += xyz[:, 2] * xyz[:, 2]
+    return np.sqrt(norm, out=norm)
+
+
+def _all_camera(frames: pa.Array) -> bool:
+    """True when every 3D box's frame is ``camera`` or null (which means the camera), from the
+    dictionary alone when the column was read dictionary-encoded."""
+    if frames.null_count == len(frames):
+        return True
+    if pa.types.is_dictionary(frames.type):
+        return frames.dictionary.to_pylist() == ["camera"]
+    return False
+
+
 def target_distance(table: pa.Table, read_poses: Any = None) -> np.ndarray:
     """‖target centre‖ in the camera frame per row (NaN where the 3D box or the poses are unknown).
 
@@ -176,23 +194,26 @@ def target_distance(table: pa.Table, read_poses: Any = None) -> np.ndarray:
     """
     import pyarrow.compute as pc
 
-    from evaluators.arrow import float_view, integers, numbers, valid_mask
+    from evaluators.arrow import every_list_has, float_view, integers, numbers, valid_mask
 
     n = table.num_rows
-    out = np.full(n, np.nan)
     if "target_box_3d" not in table.column_names:
-        return out
+        return np.full(n, np.nan)
     box3d = one_array(table.column("target_box_3d"))
     if box3d.null_count == n:
-        return out
+        return np.full(n, np.nan)
     centers = pc.struct_field(box3d, "center")
+    frame_names = pc.struct_field(box3d, "frame")  # read dictionary-encoded by read_prepared
+    if not box3d.null_count and every_list_has(centers, 3) and _all_camera(frame_names):
+        flat = float_view(pc.list_flatten(centers)).reshape(-1, 3)  # every row: no masks, no gather
+        return _norms(flat)
+    out = np.full(n, np.nan)
     lengths = numbers(pc.list_value_length(centers), fill=0.0)
     has = (
         (lengths == 3)
         if box3d.null_count == 0 and centers.null_count == 0
         else valid_mask(box3d) & valid_mask(centers) & (lengths == 3)
     )
-    frame_names = pc.struct_field(box3d, "frame")  # read dictionary-encoded by read_prepared
     encoded = frame_names if pa.types.is_dictionary(frame_names.type) else pc.dictionary_encode(frame_names)
     names = encoded.dictionary.to_pylist()
     codes = integers(encoded.indices, fill=-1) if len(names) else np.full(n, -1, dtype=np.int64)
@@ -202,11 +223,8 @@ def target_distance(table: pa.Table, read_poses: Any = None) -> np.ndarray:
         valid_centers = valid_mask(centers)
         if np.all(lengths[valid_centers] == 3):
             flat = float_view(pc.list_flatten(centers)).reshape(-1, 3)
-            if camera.all():  # every row: no gather, and x² + y² + z² summed as .sum(axis=1) does
-                norm = flat[:, 0] * flat[:, 0]
-                norm += flat[:, 1] * flat[:, 1]
-                norm += flat[:, 2] * flat[:, 2]
-                return np.sqrt(norm, out=norm)
+            if camera.all():  # every row: no gather
+                return _norms(flat)
             xyz = np.full((n, 3), np.nan)
             xyz[valid_centers] = flat
             out[camera] = np.sqrt((xyz[camera] ** 2).sum(axis=1))
@@ -403,12 +421,6 @@ def load_ground_truth(
     table, meta = read_prepared(path, columns=USED_COLUMNS + ((tags_column,) if tags_column else ()))
     from concurrent.futures import ThreadPoolExecutor  # (after the read: the scorer imports pyarrow.compute meanwhile)
 
-    import pyarrow.compute as pc
-
-    from evaluators.arrow import all_distinct, bool_array, cluster_codes, numbers
-    from evaluators.categories import group_codes
-    from llmrg_data.fileio import sha256_file
-
     missing = [
         c
         for c in ("sample_id", "frame_id", "expression", "image_width", "image_height", "target_box")
@@ -422,6 +434,34 @@ def load_ground_truth(
     ids_all = one_array(table.column("sample_id"))
     if ids_all.null_count:
         raise InputError(path, "column 'sample_id' has nulls")
+    helper = ThreadPoolExecutor(max_workers=1)  # the frames' clusters beside the checks and the 3D distances
+    try:
+        return _checked_ground_truth(path, table, meta, ids_all, tags_column, sha256, helper)
+    finally:
+        helper.shutdown(wait=False)  # (a check that fails does not wait for the frames' clusters)
+
+
+def _checked_ground_truth(
+    path: Path,
+    table: pa.Table,
+    meta: dict[str, Any],
+    ids_all: pa.Array,
+    tags_column: str | None,
+    sha256: Any,
+    helper: Any,
+) -> GroundTruth:
+    """:func:`load_ground_truth` after the read: the checks and the derived columns (``helper``:
+    an executor for the frames' clusters, started before the checks when every row is scored)."""
+    import pyarrow.compute as pc
+
+    from evaluators.arrow import all_distinct, bool_array, cluster_codes, numbers
+    from evaluators.categories import group_codes
+    from llmrg_data.fileio import sha256_file
+
+    n_all = table.num_rows
+    early_frames = None
+    if not table.column("frame_id").null_count and not table.column("target_box").null_count:
+        early_frames = helper.submit(cluster_codes, one_array(table.column("frame_id")))  # every row is scored
     if not all_distinct(ids_all):
         counts = pc.value_counts(ids_all)
         dup = [v["values"] for v in counts.to_pylist() if v["counts"] > 1][0]
@@ -462,11 +502,10 @@ def load_ground_truth(
         if "target_category" in table.column_names
         else pa.nulls(n, pa.string())
     )
-    with ThreadPoolExecutor(max_workers=1) as helper:  # the frames' clusters beside the 3D distances
-        frame_future = helper.submit(cluster_codes, frames)
-        distance = target_distance(table, read_poses)
-        same_category = same_category_counts(table, group_codes(categories))
-        frame_codes, n_frames = frame_future.result()
+    frame_future = early_frames if early_frames is not None else helper.submit(cluster_codes, frames)
+    distance = target_distance(table, read_poses)
+    same_category = same_category_counts(table, group_codes(categories))
+    frame_codes, n_frames = frame_future.result()
     split_value = meta.get("split")
     dataset_value = meta.get("dataset")
     if split_value is None and "split" in table.column_names:
