@@ -294,7 +294,11 @@ class Clusters:
 
     def mask_layout(self, mask: np.ndarray) -> MaskLayout:
         """The data-only half of the interval of the rows where ``mask`` (one per row) is True."""
-        in_single, in_multi = self.split(np.asarray(mask, dtype=bool))
+        return self.split_mask_layout(*self.split(np.asarray(mask, dtype=bool)))
+
+    def split_mask_layout(self, in_single: np.ndarray, in_multi: np.ndarray) -> MaskLayout:
+        """:meth:`mask_layout` of a mask already split by :meth:`split` (many masks of one code
+        array: split the codes once, then look each mask up on the halves)."""
         rows = bincount(self.multi_codes, weights=in_multi, minlength=self.n_multi)
         occupied = np.flatnonzero(rows)
         w = rows.take(occupied)

@@ -526,16 +526,29 @@ def breakdown_layout(
 ) -> BreakdownLayout:
     """The :class:`BreakdownLayout` of bucket codes (name -> (codes, number of labels)) and tags.
 
-    ``helper``: an executor that builds every other dimension's layout meanwhile (numpy releases
-    the GIL in most of the work: two threads take about half the time).
+    ``helper``: an executor that builds the tags' layouts and the first dimension's meanwhile
+    (about half of the work; numpy releases the GIL in much of it).
     """
     names = list(codes)
-    handed = {name: helper.submit(clusters.codes_layout, *codes[name]) for name in names[::2] if helper is not None}
-    own = {name: clusters.codes_layout(*codes[name]) for name in names if name not in handed}
-    tags = {tag: clusters.mask_layout(carries[tag_codes]) for tag, carries in tag_carriers(tag_sets).items()}
+
+    def tag_layouts() -> dict[str, MaskLayout]:
+        code_single, code_multi = clusters.split(tag_codes)  # once: each tag then looks its sets up
+        return {
+            tag: clusters.split_mask_layout(carries[code_single], carries[code_multi])
+            for tag, carries in tag_carriers(tag_sets).items()
+        }
+
+    def first_and_tags() -> tuple[CodesLayout, dict[str, MaskLayout]]:
+        return clusters.codes_layout(*codes[names[0]]), tag_layouts()
+
+    handed = helper.submit(first_and_tags) if helper is not None and names else None
+    own = {name: clusters.codes_layout(*codes[name]) for name in names[1 if handed is not None else 0 :]}
     joint = JointCodes.of(clusters, codes, tag_codes, len(tag_sets))
-    dimensions = {name: handed[name].result() if name in handed else own[name] for name in names}
-    return BreakdownLayout(dimensions, tags, joint)
+    if handed is not None:
+        own[names[0]], tags = handed.result()
+    else:
+        tags = tag_layouts()
+    return BreakdownLayout({name: own[name] for name in names}, tags, joint)
 
 
 def row_features(gt: GroundTruth) -> RowFeatures:
