@@ -19,10 +19,11 @@ is changed.
 
 from __future__ import annotations
 
+import contextlib
 import os
 import sys
 import threading
-from collections.abc import Iterable
+from collections.abc import Iterable, Iterator
 from pathlib import Path
 
 HEAP_PER_INPUT_BYTE = 6  # 1M rows: 53 MB of Parquet used ~400 MB of heap; 122 MB of JSONL + Parquet ~620 MB
@@ -115,3 +116,17 @@ def warm_heap(nbytes: int) -> threading.Thread | None:
     thread = threading.Thread(target=populate, name="llmrg-heap-warmup", daemon=True)
     thread.start()
     return thread
+
+
+@contextlib.contextmanager
+def reading_inputs(paths: Iterable[Path | None], split: str | None = None) -> Iterator[None]:
+    """What ``score`` and ``compare`` start before numpy and pyarrow load: the warm heap for their
+    inputs (unless the console script already started it) and the inputs' provenance hashes,
+    dropped at the end of the block if nothing asked for them (:func:`~llmrg_data.fileio.hashing_ahead`)."""
+    from llmrg_data.fileio import hashing_ahead
+
+    paths = list(paths)
+    if not _started:
+        warm_heap(heap_estimate(paths, split))
+    with hashing_ahead(paths):
+        yield

@@ -52,11 +52,9 @@ def score_command(
     """Score a predictions file: Acc@0.5 with 95 % CIs and breakdowns by expression type, category, distance, ..."""
     import importlib
 
-    from llmrg_data.cli.heap import heap_estimate, warm_heap
-    from llmrg_data.fileio import hashing_ahead
+    from llmrg_data.cli.heap import reading_inputs
 
-    warm_heap(heap_estimate([predictions, data], split))  # before numpy and pyarrow load: see its module
-    with hashing_ahead([predictions, data]):  # the provenance hashes, while they load
+    with reading_inputs([predictions, data], split):  # the warm heap and the hashes, while numpy and pyarrow load
         from evaluators.report import check_output_path, score_predictions
         from llmrg_data.cli.common import console, warn
         from llmrg_data.fileio import check_outputs_apart
@@ -113,11 +111,9 @@ def compare_command(
     seed: int = typer.Option(0, "--seed", min=0, help="Bootstrap seed."),
 ) -> None:
     """Compare predictions files pairwise: paired differences, exact McNemar with Holm, tied groups."""
-    from llmrg_data.cli.heap import heap_estimate, warm_heap
-    from llmrg_data.fileio import hashing_ahead
+    from llmrg_data.cli.heap import reading_inputs
 
-    warm_heap(heap_estimate([*predictions, data], split))
-    with hashing_ahead([*predictions, data]):
+    with reading_inputs([*predictions, data], split):
         from evaluators.compare import compare_predictions
         from evaluators.render import print_comparison
         from evaluators.report import check_output_path
