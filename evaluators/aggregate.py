@@ -17,7 +17,7 @@ multi-label, so an expression counts in each of its tags' buckets. Every interva
 from __future__ import annotations
 
 from collections import Counter
-from concurrent.futures import Future
+from concurrent.futures import Executor, Future
 from typing import Any
 
 import numpy as np
@@ -123,6 +123,8 @@ def official_metrics(table: SampleTable) -> dict[str, float]:
 
 
 def _entry(n: int, hits: int, iou_sum: float, ci: Any) -> dict[str, Any]:
+    if isinstance(ci, Future):
+        ci = ci.result()
     return {
         "n": n,
         "hits": hits,
@@ -142,6 +144,9 @@ def _layout(table: SampleTable) -> tuple[Clusters, BreakdownLayout]:
     return clusters, breakdown_layout(clusters, codes, table.tag_codes, table.tag_sets)
 
 
+_Bucket = tuple[int, int, float, Any]  # rows, hits, IoU sum, interval (or its future)
+
+
 def _categorical(
     table: SampleTable,
     clusters: Clusters,
@@ -151,7 +156,8 @@ def _categorical(
     n_boot: int,
     seed: int,
     sums: tuple[np.ndarray, np.ndarray] | None = None,
-) -> dict[str, Any]:
+    executor: Executor | None = None,
+) -> dict[str, _Bucket]:
     """One dimension's buckets (``sums``: its one-row-cluster hits and IoU sums per label, from
     the joint tables of :func:`breakdowns`; counted here when None)."""
     codes, labels = table.dimension(dimension)
@@ -159,10 +165,9 @@ def _categorical(
     if iou_sums is None:
         iou_sums = np.bincount(codes, weights=table.iou, minlength=len(labels))
     rngs = {code: rng_for(seed, f"{dimension}/{labels[code]}") for code in sorted(layout.groups)}
-    cis = clusters.codes_cis(layout, hits, n_boot, rngs, single_hits)
+    cis = clusters.codes_cis(layout, hits, n_boot, rngs, single_hits, executor)
     return {
-        labels[code]: _entry(layout.groups[code].n, n_hit, float(iou_sums[code]), ci)
-        for code, (n_hit, ci) in cis.items()
+        labels[code]: (layout.groups[code].n, n_hit, float(iou_sums[code]), ci) for code, (n_hit, ci) in cis.items()
     }
 
 
@@ -174,7 +179,8 @@ def _tag_breakdown(
     n_boot: int,
     seed: int,
     sums: tuple[np.ndarray, np.ndarray] | None = None,
-) -> dict[str, Any]:
+    executor: Executor | None = None,
+) -> dict[str, _Bucket]:
     """Expression types (multi-label): each tag's rows are those whose tag set carries it
     (``sums``: one-row-cluster hits and IoU sums per tag set, as for :func:`_categorical`)."""
     order = [t for t in TAGS if t in layouts] + sorted(t for t in layouts if t not in TAGS)
@@ -182,21 +188,29 @@ def _tag_breakdown(
     if set_iou is None:
         set_iou = np.bincount(table.tag_codes, weights=table.iou, minlength=len(table.tag_sets))
     carriers = tag_carriers(table.tag_sets)
-    out: dict[str, Any] = {}
+    out: dict[str, _Bucket] = {}
     for tag in order:
         layout = layouts[tag]
         if layout.group.n:
             single_hit = None if set_hits is None else int(round(set_hits[carriers[tag]].sum()))
             rng = rng_for(seed, f"expression_type/{tag}")
-            n_hit, ci = clusters.mask_ci(layout, hits, n_boot, rng, single_hit)
-            out[tag] = _entry(layout.group.n, n_hit, float(set_iou[carriers[tag]].sum()), ci)
+            n_hit, ci = clusters.mask_ci(layout, hits, n_boot, rng, single_hit, executor)
+            out[tag] = (layout.group.n, n_hit, float(set_iou[carriers[tag]].sum()), ci)
     return out
+
+
+DRAW_THREADS = 2  # the buckets' resamples (numpy's multinomial releases the GIL) beside their profiles
 
 
 def breakdowns(
     table: SampleTable, n_boot: int, seed: int, layout: tuple[Clusters, BreakdownLayout] | None = None
 ) -> dict[str, Any]:
-    """Every breakdown dimension -> bucket -> counts, accuracy, interval (``layout``: :func:`_layout`'s)."""
+    """Every breakdown dimension -> bucket -> counts, accuracy, interval (``layout``: :func:`_layout`'s).
+
+    The buckets' profiles are built here while :data:`DRAW_THREADS` threads draw the resamples
+    of those already built."""
+    from concurrent.futures import ThreadPoolExecutor
+
     clusters, layout = layout or _layout(table)
     hits = clusters.split(table.hit)
     joint = layout.joint
@@ -204,14 +218,22 @@ def breakdowns(
     if joint is not None:  # every dimension's one-row-cluster hits and IoU sums from two bincounts
         hit_cells, iou_cells = joint.sums(hits[0], single=True), joint.sums(table.iou)
         marginals = {name: (joint.marginal(hit_cells, name), joint.marginal(iou_cells, name)) for name in joint.names}
-    out = {
-        "expression_type": _tag_breakdown(table, clusters, layout.tags, hits, n_boot, seed, marginals.get("tag_set"))
-    }
-    for dimension in DIMENSIONS[1:]:
-        out[dimension] = _categorical(
-            table, clusters, layout.dimensions[dimension], hits, dimension, n_boot, seed, marginals.get(dimension)
-        )
-    return out
+    with ThreadPoolExecutor(max_workers=DRAW_THREADS) as pool:
+        buckets = {
+            "expression_type": _tag_breakdown(
+                table, clusters, layout.tags, hits, n_boot, seed, marginals.get("tag_set"), pool
+            )
+        }
+        for dimension in DIMENSIONS[1:]:
+            dimension_layout = layout.dimensions[dimension]
+            sums = marginals.get(dimension)
+            buckets[dimension] = _categorical(
+                table, clusters, dimension_layout, hits, dimension, n_boot, seed, sums, pool
+            )
+        return {
+            dimension: {label: _entry(*bucket) for label, bucket in parts.items()}
+            for dimension, parts in buckets.items()
+        }
 
 
 def failures(table: SampleTable) -> dict[str, Any]:

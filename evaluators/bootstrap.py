@@ -35,7 +35,9 @@ intervals are those of :func:`bootstrap_totals` on the per-cluster totals, bit f
 from __future__ import annotations
 
 import zlib
+from concurrent.futures import Executor
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -219,12 +221,19 @@ class GroupLayout:
 
 @dataclass
 class CodesLayout:
-    """The buckets of one code per row: what is known before any hit (see :meth:`Clusters.codes_layout`)."""
+    """The buckets of one code per row: what is known before any hit (see :meth:`Clusters.codes_layout`).
+
+    A *cell* is one (code, multi-row cluster) pair that holds rows; cells are numbered in order
+    of code, then cluster.
+    """
 
     n_labels: int
     single_codes: np.ndarray  # the code of each one-row cluster's row
     cells: np.ndarray  # per row of a multi-row cluster: code * n_multi + cluster
     groups: dict[int, GroupLayout]  # the codes that occur
+    cell_ids: np.ndarray  # per cell: code * n_multi + cluster, ascending
+    cell_key: np.ndarray  # per cell: (code * base + its rows) * base, its profile key before the hits
+    base: int  # more than the most rows of any cell (and at least 2)
 
 
 @dataclass
@@ -282,15 +291,23 @@ class Clusters:
         single_codes = code_single.astype(np.int64)
         cells = code_multi.astype(np.int64) * self.n_multi + self.multi_codes
         single_counts = bincount(single_codes, minlength=n_labels)
-        rows = bincount(cells, minlength=n_labels * self.n_multi).reshape(n_labels, self.n_multi)
+        rows = bincount(cells, minlength=n_labels * self.n_multi)
+        cell_ids = np.flatnonzero(rows)  # in order of code, then cluster
+        cell_rows = rows.take(cell_ids)
+        cell_label = cell_ids // max(self.n_multi, 1)
+        base = max(int(cell_rows.max()) if len(cell_rows) else 0, 1) + 1
+        bounds = np.searchsorted(cell_label, np.arange(n_labels + 1))
         groups: dict[int, GroupLayout] = {}
         for label in range(n_labels):
-            occupied = np.flatnonzero(rows[label])
-            w = rows[label].take(occupied)
+            lo, hi = int(bounds[label]), int(bounds[label + 1])
+            w = cell_rows[lo:hi]
             n = int(w.sum()) + int(single_counts[label])
             if n:
-                groups[label] = GroupLayout(occupied, w, int(single_counts[label]), n)
-        return CodesLayout(n_labels, single_codes, cells, groups)
+                groups[label] = GroupLayout(cell_ids[lo:hi] - label * self.n_multi, w, int(single_counts[label]), n)
+        cell_key = cell_label * base
+        cell_key += cell_rows
+        cell_key *= base
+        return CodesLayout(n_labels, single_codes, cells, groups, cell_ids, cell_key, base)
 
     def mask_layout(self, mask: np.ndarray) -> MaskLayout:
         """The data-only half of the interval of the rows where ``mask`` (one per row) is True."""
@@ -312,24 +329,44 @@ class Clusters:
         n_boot: int,
         rngs: dict[int, np.random.Generator],
         single_hits: np.ndarray | None = None,
-    ) -> dict[int, tuple[int, BootstrapResult]]:
+        executor: Executor | None = None,
+    ) -> dict[int, tuple[int, Any]]:
         """(hits, interval of the accuracy) of each bucket of ``layout`` named in ``rngs``.
 
         ``hits``: the 0/1 hits split by :meth:`split`. Each interval equals, bit for bit,
         :func:`bootstrap_totals` (integer) on that bucket's per-cluster totals.
         ``single_hits``: the hits of the one-row clusters per label, when already counted.
+        ``executor``: draw the resamples there; the intervals are then futures.
+
+        The profiles of every bucket come from one histogram of the cells' (code, rows, hits)
+        keys (a cell's hits never exceed its rows), in the order of :func:`_parts_profiles`.
         """
         hit_single, hit_multi = hits
+        if hit_multi.dtype != bool:
+            raise TypeError(f"codes_cis needs boolean hits, got {hit_multi.dtype}")
         if single_hits is None:
             single_hits = bincount(layout.single_codes, weights=hit_single, minlength=layout.n_labels)
         sums = bincount(layout.cells, weights=hit_multi, minlength=layout.n_labels * self.n_multi)
-        out: dict[int, tuple[int, BootstrapResult]] = {}
+        keys = sums.take(layout.cell_ids).astype(np.int64)  # a cell's hits, at most its rows
+        keys += layout.cell_key
+        square = layout.base * layout.base
+        histogram = np.bincount(keys, minlength=layout.n_labels * square)
+        hits_at = np.arange(square) % layout.base  # the hits of each profile index (rows * base + hits)
+        out: dict[int, tuple[int, Any]] = {}
         for label, rng in rngs.items():
             group = layout.groups[label]
-            s = sums.take(group.occupied + label * self.n_multi)
             single_hit = int(round(single_hits[label]))
-            singles = np.array([group.n_single - single_hit, single_hit])
-            out[label] = (single_hit + int(round(s.sum())), _parts_ci(group.rows, s, singles, self, n_boot, rng))
+            profile = histogram[label * square : (label + 1) * square].copy()
+            n_hit = single_hit + int(profile @ hits_at)
+            profile[layout.base] += group.n_single - single_hit  # one-row clusters: rows 1, hits 0 or 1
+            profile[layout.base + 1] += single_hit
+            if self.n_clusters == 0 or n_boot <= 0:
+                out[label] = (n_hit, BootstrapResult(float("nan"), float("nan"), "none"))
+                continue
+            present = np.flatnonzero(profile)
+            empty = self.n_clusters - int(profile.sum())
+            pw, ps, counts = _profile_arrays(present // layout.base, present % layout.base, profile[present], empty)
+            out[label] = (n_hit, _drawn(executor, pw, ps, counts, n_boot, rng))
         return out
 
     def mask_ci(
@@ -339,9 +376,11 @@ class Clusters:
         n_boot: int,
         rng: np.random.Generator,
         single_hit: int | None = None,
-    ) -> tuple[int, BootstrapResult]:
+        executor: Executor | None = None,
+    ) -> tuple[int, Any]:
         """(hits, interval of the accuracy) of the rows of a :meth:`mask_layout` (``single_hit``:
-        the hits among its one-row clusters, when already counted)."""
+        the hits among its one-row clusters, when already counted; ``executor``: as for
+        :meth:`codes_cis`)."""
         hit_single, hit_multi = hits
         group = layout.group
         if single_hit is None:
@@ -349,7 +388,7 @@ class Clusters:
         sums = bincount(self.multi_codes, weights=layout.in_multi & hit_multi, minlength=self.n_multi)
         s = sums.take(group.occupied)
         singles = np.array([group.n_single - single_hit, single_hit])
-        return single_hit + int(round(s.sum())), _parts_ci(group.rows, s, singles, self, n_boot, rng)
+        return single_hit + int(round(s.sum())), _parts_ci(group.rows, s, singles, self, n_boot, rng, executor)
 
     def all_ci(self, values: np.ndarray, n_boot: int, rng: np.random.Generator) -> BootstrapResult:
         """Interval of the mean of non-negative integer ``values`` (one per row) over all rows."""
@@ -390,23 +429,42 @@ def _parts_ci(
     clusters: Clusters,
     n_boot: int,
     rng: np.random.Generator,
-) -> BootstrapResult:
-    """The integer-profile interval from multi-row cluster totals and the histogram of one-row values."""
+    executor: Executor | None = None,
+) -> Any:
+    """The integer-profile interval from multi-row cluster totals and the histogram of one-row
+    values (a future of it when drawn on ``executor``)."""
     if clusters.n_clusters == 0 or n_boot <= 0:
         return BootstrapResult(float("nan"), float("nan"), "none")
     pw, ps, counts = _parts_profiles(rows, sums, single_hist, clusters.n_clusters)
+    return _drawn(executor, pw, ps, counts, n_boot, rng)
+
+
+def _profile_interval(
+    pw: np.ndarray, ps: np.ndarray, counts: np.ndarray, n_boot: int, rng: np.random.Generator
+) -> BootstrapResult:
     return BootstrapResult(*_percentiles(_multinomial_stats(pw, ps, counts, n_boot, rng)), "profiles")
+
+
+def _drawn(
+    executor: Executor | None, pw: np.ndarray, ps: np.ndarray, counts: np.ndarray, n_boot: int, rng: np.random.Generator
+) -> Any:
+    """The profiles' interval, or a future of it drawn on ``executor`` (each bucket has its own
+    random stream, so where it is drawn changes nothing)."""
+    if executor is None:
+        return _profile_interval(pw, ps, counts, n_boot, rng)
+    return executor.submit(_profile_interval, pw, ps, counts, n_boot, rng)
 
 
 def _parts_profiles(
     rows: np.ndarray, sums: np.ndarray, single_hist: np.ndarray, n_clusters: int
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """:func:`_integer_profiles` of clusters given as multi-row totals (``rows``, ``sums``) plus
-    ``single_hist[v]`` one-row clusters of value ``v``: the same profiles, in the same order."""
-    w = rows.astype(np.int64)
-    s = sums.astype(np.int64)
+    ``single_hist[v]`` one-row clusters of value ``v``: the same profiles, in the same order
+    (by rows, then sum), the empty clusters last."""
+    w = np.asarray(rows).astype(np.int64, copy=False)
+    s = np.asarray(sums).astype(np.int64)
     single_values = np.flatnonzero(single_hist)
-    single_counts = np.asarray(single_hist)[single_values]
+    single_counts = np.asarray(single_hist)[single_values].astype(np.int64)
     occupied = len(w) + int(single_counts.sum())
     if occupied == 0:
         return np.zeros(1), np.zeros(1), np.array([n_clusters], dtype=np.int64)
@@ -415,19 +473,28 @@ def _parts_profiles(
         ends += [int(s.min()), int(s.max())]
     s_min, s_max = min(ends), max(ends)
     span = s_max - s_min + 1
-    keys = np.concatenate([w * span + (s - s_min), span + single_values - s_min]).astype(np.int64)
-    weights = np.concatenate([np.ones(len(w)), single_counts])
-    if int(keys.max()) < 4 * occupied + 1_000_000:
-        histogram = bincount(keys, weights=weights)
+    keys = w * span  # key = w * span + (s - s_min): sorting keys sorts by (rows, sum)
+    keys += s
+    keys -= s_min
+    single_keys = span + single_values - s_min  # one-row clusters: rows 1
+    top = max(int(keys.max()) if len(keys) else 0, int(single_keys.max()) if len(single_keys) else 0)
+    if top < 4 * occupied + 1_000_000:
+        histogram = np.bincount(keys, minlength=top + 1)
+        histogram[single_keys] += single_counts
         present = np.flatnonzero(histogram)
         counts = histogram[present]
     else:
-        present, inverse = np.unique(keys, return_inverse=True)
-        counts = bincount(inverse, weights=weights)
-    pw = (present // span).astype(np.float64)
-    ps = (present % span + s_min).astype(np.float64)
-    counts = np.rint(counts).astype(np.int64)
-    empty = n_clusters - occupied
+        present, inverse = np.unique(np.concatenate([keys, single_keys]), return_inverse=True)
+        weights = np.concatenate([np.ones(len(keys)), single_counts])
+        counts = np.rint(bincount(inverse, weights=weights)).astype(np.int64)
+    return _profile_arrays(present // span, present % span + s_min, counts, n_clusters - occupied)
+
+
+def _profile_arrays(
+    rows: np.ndarray, sums: np.ndarray, counts: np.ndarray, empty: int
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Profiles as the draws take them: float rows and sums, int64 counts, the empty clusters last."""
+    pw, ps, counts = rows.astype(np.float64), sums.astype(np.float64), counts.astype(np.int64, copy=False)
     if empty:
         pw, ps = np.append(pw, 0.0), np.append(ps, 0.0)
         counts = np.append(counts, empty)

@@ -126,6 +126,64 @@ def test_cluster_parts_intervals_equal_bootstrap_totals(seed: int) -> None:
     assert (ci.lo, ci.hi, ci.method) == (expected.lo, expected.hi, expected.method)
 
 
+def _reference_profiles(rows, sums, single_hist, n_clusters):
+    """Profiles counted one cluster at a time: (rows, sum) pairs in sorted order, empty clusters last."""
+    pairs: dict[tuple[int, int], int] = {}
+    for w, s in zip(rows.tolist(), sums.tolist()):
+        pairs[(int(w), int(s))] = pairs.get((int(w), int(s)), 0) + 1
+    for value, count in enumerate(np.asarray(single_hist).tolist()):
+        if count:
+            pairs[(1, value)] = pairs.get((1, value), 0) + int(count)
+    keys = sorted(pairs)
+    pw = [float(w) for w, _ in keys]
+    ps = [float(s) for _, s in keys]
+    counts = [pairs[k] for k in keys]
+    empty = n_clusters - sum(counts)
+    if empty or not keys:
+        pw, ps, counts = pw + [0.0], ps + [0.0], counts + [empty]
+    return pw, ps, counts
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_cluster_profiles_equal_a_count_of_every_cluster(seed: int) -> None:
+    from evaluators.bootstrap import _parts_profiles
+
+    rng = np.random.default_rng(seed)
+    for _ in range(200):
+        m = int(rng.integers(0, 40))
+        rows = rng.integers(2, 6, m)
+        sums = np.minimum(rows, rng.integers(0, 6, m)) * int(rng.choice([1, 10]))  # hits, or thresholds reached
+        single_hist = rng.integers(0, 5, int(rng.integers(0, 12)))
+        n_clusters = m + int(single_hist.sum()) + int(rng.integers(0, 3))
+        if rng.random() < 0.1:  # huge sums: the sorted-keys path
+            sums = sums + 10**9
+        pw, ps, counts = _parts_profiles(rows, sums.astype(float), single_hist, n_clusters)
+        assert (pw.tolist(), ps.tolist(), counts.tolist()) == _reference_profiles(rows, sums, single_hist, n_clusters)
+        assert pw.dtype == ps.dtype == np.float64 and counts.dtype == np.int64
+
+
+def test_intervals_drawn_on_threads_equal_those_drawn_in_place() -> None:
+    from concurrent.futures import ThreadPoolExecutor
+
+    rng = np.random.default_rng(5)
+    k = 4000
+    codes = _frames(rng, k)
+    hits = rng.random(len(codes)) < 0.4
+    clusters = Clusters.of(codes, k)
+    split_hits = clusters.split(hits)
+    layout = clusters.codes_layout(rng.integers(0, 5, len(codes)), 5)
+    mask_layout = clusters.mask_layout(rng.random(len(codes)) < 0.2)
+    in_place = clusters.codes_cis(layout, split_hits, 200, {b: rng_for(1, str(b)) for b in layout.groups})
+    masked = clusters.mask_ci(mask_layout, split_hits, 200, rng_for(1, "m"))
+    with ThreadPoolExecutor(max_workers=2) as pool:
+        drawn = clusters.codes_cis(layout, split_hits, 200, {b: rng_for(1, str(b)) for b in layout.groups}, None, pool)
+        masked_drawn = clusters.mask_ci(mask_layout, split_hits, 200, rng_for(1, "m"), None, pool)
+        assert {b: (n, ci.result()) for b, (n, ci) in drawn.items()} == in_place
+        assert (masked_drawn[0], masked_drawn[1].result()) == masked
+    with pytest.raises(TypeError, match="boolean hits"):
+        clusters.codes_cis(layout, clusters.split(hits.astype(np.int64)), 200, {})
+
+
 def test_mean_interval_binned_from_parts_equals_the_binned_totals() -> None:
     rng = np.random.default_rng(9)
     k = INDEX_MAX_CLUSTERS + 5000
