@@ -54,12 +54,14 @@ def _accuracy_values(scores: RowScores | SampleTable) -> dict[str, np.ndarray]:
 
 
 def accuracy_intervals(
-    scores: RowScores | SampleTable, n_boot: int, seed: int, clusters: Clusters
-) -> dict[str, BootstrapResult]:
+    scores: RowScores | SampleTable, n_boot: int, seed: int, clusters: Clusters, executor: Executor | None = None
+) -> dict[str, Any]:
     """The intervals of the headline accuracies (Acc@0.5, @0.25, @0.75, @[0.5:0.95] x 10): they
-    need the rows' hits and frames only, so the scorer draws them while the row features are built."""
+    need the rows' hits and frames only, so the scorer draws them while the row features are built
+    (``executor``: draw them there; the intervals are then futures)."""
     return {
-        name: clusters.all_ci(value, n_boot, rng_for(seed, name)) for name, value in _accuracy_values(scores).items()
+        name: clusters.all_ci(value, n_boot, rng_for(seed, name), executor)
+        for name, value in _accuracy_values(scores).items()
     }
 
 
@@ -69,7 +71,7 @@ def headline(
     seed: int,
     clusters: Clusters | None = None,
     mean_iou: Future[BootstrapResult] | None = None,
-    accuracy: dict[str, BootstrapResult] | None = None,
+    accuracy: dict[str, Any] | None = None,
 ) -> dict[str, Any]:
     """The headline metrics and their intervals.
 
@@ -82,6 +84,7 @@ def headline(
     values = _accuracy_values(table)
     out: dict[str, Any] = {"n": n, "hits": int(np.count_nonzero(table.hit))}
     results = dict(accuracy) if accuracy is not None else accuracy_intervals(table, n_boot, seed, clusters)
+    results = {name: ci.result() if isinstance(ci, Future) else ci for name, ci in results.items()}
     for name, value in values.items():
         scale = 10.0 if name == "acc@[0.5:0.95]" else 1.0
         out[name] = (float(np.sum(value, dtype=np.int64)) / n if n else float("nan")) / scale
@@ -258,7 +261,7 @@ def aggregate(
     n_boot: int = 1000,
     seed: int = 0,
     mean_iou: Future[BootstrapResult] | None = None,
-    accuracy: dict[str, BootstrapResult] | None = None,
+    accuracy: dict[str, Any] | None = None,
 ) -> dict[str, Any]:
     """Metrics, intervals, breakdowns and failure counts of a scored per-sample table.
 

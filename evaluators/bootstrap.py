@@ -390,12 +390,15 @@ class Clusters:
         singles = np.array([group.n_single - single_hit, single_hit])
         return single_hit + int(round(s.sum())), _parts_ci(group.rows, s, singles, self, n_boot, rng, executor)
 
-    def all_ci(self, values: np.ndarray, n_boot: int, rng: np.random.Generator) -> BootstrapResult:
-        """Interval of the mean of non-negative integer ``values`` (one per row) over all rows."""
+    def all_ci(
+        self, values: np.ndarray, n_boot: int, rng: np.random.Generator, executor: Executor | None = None
+    ) -> Any:
+        """Interval of the mean of non-negative integer ``values`` (one per row) over all rows
+        (``executor``: as for :meth:`codes_cis`)."""
         value_single, value_multi = self.split(values)
         singles = bincount(value_single)
         sums = bincount(self.multi_codes, weights=value_multi, minlength=self.n_multi)
-        return _parts_ci(self.multi_sizes, sums, singles, self, n_boot, rng)
+        return _parts_ci(self.multi_sizes, sums, singles, self, n_boot, rng, executor)
 
     def mean_ci(self, values: np.ndarray, n_boot: int, rng: np.random.Generator) -> BootstrapResult:
         """Interval of the mean of continuous ``values`` (mean IoU): :func:`bootstrap_totals`

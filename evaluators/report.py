@@ -257,14 +257,14 @@ def score_loaded(
     check_bootstrap_options(n_boot, seed)
     matched = match_predictions(preds, gt, missing_as_wrong=missing_as_wrong)
     clusters = gt.frame_clusters()
-    with ThreadPoolExecutor(max_workers=1) as pool:  # the mean-IoU interval from the moment IoUs exist
+    with ThreadPoolExecutor(max_workers=2) as pool:  # the mean-IoU interval from the moment IoUs exist
         started: list[Future[BootstrapResult]] = []
 
         def start_mean_iou(iou: np.ndarray) -> None:
             started.append(pool.submit(mean_iou_ci, iou, n_boot, seed, clusters))
 
         scores = score_rows(preds, gt, matched, rule=rule, iou_ready=start_mean_iou)
-        accuracy = accuracy_intervals(scores, n_boot, seed, clusters)
+        accuracy = accuracy_intervals(scores, n_boot, seed, clusters, pool)  # drawn there, beside the breakdowns
         if features is not None:
             features.result()
         table = sample_table(scores, gt)
