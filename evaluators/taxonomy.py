@@ -345,32 +345,52 @@ for _phrase in PHRASES:
         _PHRASE_STARTS[_first] = max(_PHRASE_STARTS.get(_first, 0), len(_rest) + 1)
 
 
+def _token_parts(token: str) -> tuple[str, ...]:
+    """One regex token's words: contractions expanded, a possessive 's dropped, other
+    apostrophes removed, a hyphenated word split unless it is a known word or phrase."""
+    if token in CONTRACTIONS:
+        return tuple(CONTRACTIONS[token].split())
+    if token.endswith("'s"):
+        token = token[:-2]
+    elif "'" in token:
+        token = token.replace("'", "")
+    if "-" in token and token not in HYPHEN_WORDS and token not in PHRASES:
+        return tuple(part for part in token.split("-") if part)
+    return (token,)
+
+
+_TOKEN_PARTS: dict[str, tuple[str, ...]] = {}  # (a cache: the same few thousand tokens recur)
+_TOKEN_PARTS_MAX = 100_000
+
+
 def tokenize(text: str) -> list[str]:
     """Lower-cased word tokens with contractions expanded and :data:`PHRASES` joined."""
     raw: list[str] = []
+    cache = _TOKEN_PARTS
     for token in _TOKEN.findall(text.lower().replace("’", "'")):
-        if token in CONTRACTIONS:
-            raw.extend(CONTRACTIONS[token].split())
-            continue
-        if token.endswith("'s"):
-            token = token[:-2]
-        elif "'" in token:
-            token = token.replace("'", "")
-        if "-" in token and token not in HYPHEN_WORDS and token not in PHRASES:
-            raw.extend(part for part in token.split("-") if part)
-            continue
-        raw.append(token)
+        parts = cache.get(token)
+        if parts is None:
+            parts = _token_parts(token)
+            if len(cache) < _TOKEN_PARTS_MAX:
+                cache[token] = parts
+        raw += parts
     out: list[str] = []
-    i = 0
-    while i < len(raw):
-        for size in range(min(_PHRASE_STARTS.get(raw[i], 0), len(raw) - i), 1, -1):
-            phrase = " ".join(raw[i : i + size])
-            if phrase in PHRASES:
-                out.append(PHRASES[phrase])
-                i += size
-                break
+    i, n = 0, len(raw)
+    while i < n:
+        word = raw[i]
+        longest = _PHRASE_STARTS.get(word)
+        if longest:  # the longest phrase starting here, if any
+            for size in range(min(longest, n - i), 1, -1):
+                phrase = " ".join(raw[i : i + size])
+                if phrase in PHRASES:
+                    out.append(PHRASES[phrase])
+                    i += size
+                    break
+            else:
+                out.append(PHRASES.get(word, word))
+                i += 1
         else:
-            out.append(PHRASES.get(raw[i], raw[i]))
+            out.append(PHRASES.get(word, word))
             i += 1
     return out
 
@@ -420,7 +440,7 @@ class _Parse:
                 if self.at(i + 1) in OBJECT_NOUNS:
                     continue
                 found.append(i)
-            elif self.is_one_mention(i):
+            elif token == "one" and self.is_one_mention(i):
                 found.append(i)
         return found
 

@@ -109,6 +109,15 @@ def test_tokenizer_phrases_and_contractions() -> None:
     assert explain("park the car behind the van")["mentions"] == ["van"]
 
 
+def test_tokens_are_the_same_from_the_token_cache() -> None:
+    texts = ["Don't pass the man's dog", "make a u-turn behind the pick-up truck", "the car’s left—no, right", "a--b"]
+    first = [tokenize(text) for text in texts]  # fills the cache with these tokens
+    assert [tokenize(text) for text in texts] == first
+    assert first[0] == ["do", "not", "pass", "the", "man", "dog"]
+    assert first[1] == ["make", "a", "u-turn", "behind", "the", "pickup_truck"]
+    assert first[3] == ["a", "b"]
+
+
 def test_version_and_word_lists_are_exposed() -> None:
     assert TAXONOMY_VERSION == "1.0"
     lists = word_lists()
