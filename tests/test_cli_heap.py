@@ -120,6 +120,27 @@ def test_hashes_started_early_are_picked_up_only_for_the_same_unchanged_file(tmp
         fileio._STARTED.clear()
 
 
+def test_sha256_of_mapped_files_empty_files_and_pipes(tmp_path: Path) -> None:
+    import hashlib
+    import os
+
+    from llmrg_data import fileio
+
+    large, small, empty = tmp_path / "large.bin", tmp_path / "small.bin", tmp_path / "empty.bin"
+    large.write_bytes(os.urandom(3 << 20) + b"end")  # mapped, hashed in several steps
+    small.write_bytes(b"x")
+    empty.write_bytes(b"")
+    for path in (large, small, empty):
+        assert fileio._sha256(path, chunk_size=1 << 20) == hashlib.sha256(path.read_bytes()).hexdigest()
+    read, write = os.pipe()  # not a regular file: read, not mapped
+    os.write(write, b"piped bytes")
+    os.close(write)
+    try:
+        assert fileio._sha256(f"/dev/fd/{read}") == hashlib.sha256(b"piped bytes").hexdigest()
+    finally:
+        os.close(read)
+
+
 def test_hashes_started_for_a_command_do_not_outlive_it(tmp_path: Path) -> None:
     from llmrg_data import fileio
 
