@@ -292,21 +292,19 @@ class Clusters:
         cells = code_multi.astype(np.int64) * self.n_multi + self.multi_codes
         single_counts = bincount(single_codes, minlength=n_labels)
         rows = bincount(cells, minlength=n_labels * self.n_multi)
-        cell_ids = np.flatnonzero(rows)  # in order of code, then cluster
+        cell_ids = np.flatnonzero(rows != 0)  # in order of code, then cluster (nonzero is 2x faster on booleans)
         cell_rows = rows.take(cell_ids)
-        cell_label = cell_ids // max(self.n_multi, 1)
         base = max(int(cell_rows.max()) if len(cell_rows) else 0, 1) + 1
-        bounds = np.searchsorted(cell_label, np.arange(n_labels + 1))
+        cell_key = cell_rows * base
+        bounds = np.searchsorted(cell_ids, np.arange(n_labels + 1) * self.n_multi)
         groups: dict[int, GroupLayout] = {}
         for label in range(n_labels):
             lo, hi = int(bounds[label]), int(bounds[label + 1])
+            cell_key[lo:hi] += label * base * base
             w = cell_rows[lo:hi]
             n = int(w.sum()) + int(single_counts[label])
             if n:
                 groups[label] = GroupLayout(cell_ids[lo:hi] - label * self.n_multi, w, int(single_counts[label]), n)
-        cell_key = cell_label * base
-        cell_key += cell_rows
-        cell_key *= base
         return CodesLayout(n_labels, single_codes, cells, groups, cell_ids, cell_key, base)
 
     def mask_layout(self, mask: np.ndarray) -> MaskLayout:
@@ -317,7 +315,7 @@ class Clusters:
         """:meth:`mask_layout` of a mask already split by :meth:`split` (many masks of one code
         array: split the codes once, then look each mask up on the halves)."""
         rows = bincount(self.multi_codes, weights=in_multi, minlength=self.n_multi)
-        occupied = np.flatnonzero(rows)
+        occupied = np.flatnonzero(rows != 0)
         w = rows.take(occupied)
         n_single = int(np.count_nonzero(in_single))
         return MaskLayout(in_single, in_multi, GroupLayout(occupied, w, n_single, n_single + int(round(w.sum()))))
