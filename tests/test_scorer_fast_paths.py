@@ -446,3 +446,25 @@ def test_while_reading_runs_once_after_the_predictions_load(tmp_path: Path) -> N
     with pytest.raises(InputError):
         score_predictions(bad, data, n_boot=50, while_reading=lambda: calls.append("y"))
     assert calls == ["x"]  # a predictions file that fails to load never gets there
+
+
+def test_columns_are_read_costliest_first_and_all_of_them(tmp_path: Path) -> None:
+    import pyarrow.parquet as pq
+
+    from evaluators.data import _largest_first
+
+    n = 2000
+    table = pa.table(
+        {
+            "small": pa.array(["a"] * n),
+            "ids": pa.array([f"{i:032x}" for i in range(n)]),
+            "boxes": pa.array([[float(i), 1.0, 2.0, 3.0] for i in range(n)], pa.list_(pa.float64())),
+            "nested": pa.array([{"center": [1.0, 2.0, float(i)], "frame": "camera"} for i in range(n)]),
+        }
+    )
+    pq.write_table(table, tmp_path / "t.parquet")
+    footer = pq.read_metadata(tmp_path / "t.parquet")
+    order = _largest_first(footer, ["small", "nested.center", "ids", "boxes", "missing"])
+    assert sorted(order) == sorted(["small", "nested.center", "ids", "boxes", "missing"])
+    assert order.index("ids") < order.index("small") and order.index("boxes") < order.index("small")
+    assert order[-1] == "missing"  # unknown to the footer: no cost
