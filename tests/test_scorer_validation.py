@@ -274,6 +274,12 @@ DATA_CASES = [
     (lambda t: t.slice(0, 0), "has no rows"),
     (_replace("sample_id", ["s00000", "s00001", "s00001"]), "duplicate sample_id 's00001'"),
     (_replace("frame_id", ["f0", None, "f1"]), "column 'frame_id' has nulls"),
+    (  # checked beside the other checks, and still reported first
+        lambda t: _replace("target_box", [[1.0, 1.0, 5.0, 5.0], [1.0, 1.0, 0.0, 5.0], [1.0, 1.0, 5.0, 5.0]])(
+            _replace("sample_id", ["s00000", "s00001", "s00001"])(t)
+        ),
+        "duplicate sample_id 's00001'",
+    ),
     (
         _replace("target_box", [[1.0, 1.0, 5.0, 5.0], [1.0, 1.0, 0.0, 5.0], [1.0, 1.0, 5.0, 5.0]]),
         "row 1 (sample_id s00001): target_box has a non-positive size",
