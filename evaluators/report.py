@@ -256,14 +256,18 @@ def score_loaded(
 
     check_bootstrap_options(n_boot, seed)
     matched = match_predictions(preds, gt, missing_as_wrong=missing_as_wrong)
-    clusters = gt.frame_clusters()
     with ThreadPoolExecutor(max_workers=2) as pool:  # the mean-IoU interval from the moment IoUs exist
         started: list[Future[BootstrapResult]] = []
 
-        def start_mean_iou(iou: np.ndarray) -> None:
-            started.append(pool.submit(mean_iou_ci, iou, n_boot, seed, clusters))
+        def mean_iou(iou: np.ndarray) -> BootstrapResult:
+            return mean_iou_ci(iou, n_boot, seed, gt.frame_clusters())
 
+        def start_mean_iou(iou: np.ndarray) -> None:
+            started.append(pool.submit(mean_iou, iou))
+
+        # the frames' clusters are asked for after the IoUs: the data thread builds them meanwhile
         scores = score_rows(preds, gt, matched, rule=rule, iou_ready=start_mean_iou)
+        clusters = gt.frame_clusters()
         accuracy = accuracy_intervals(scores, n_boot, seed, clusters, pool)  # drawn there, beside the breakdowns
         if features is not None:
             features.result()
