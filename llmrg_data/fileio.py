@@ -5,7 +5,6 @@ from __future__ import annotations
 import contextlib
 import hashlib
 import json
-import mmap
 import os
 import stat
 import tempfile
@@ -32,31 +31,13 @@ def sha256_file(path: str | Path, chunk_size: int = 8 << 20) -> str:
 
 
 def _sha256(path: str | Path, chunk_size: int = 8 << 20) -> str:
-    """Hashed in 8 MB steps (hashlib releases the GIL; a thread beside a busy one takes it back
-    rarely), from a read-only mapping of a regular file (no copy into read buffers: 66 -> 51 ms
-    for 54 MB in the page cache), else read."""
     digest = hashlib.sha256()
     with open(path, "rb") as handle:
-        mapped = _mapped(handle)
-        if mapped is not None:
-            with mapped, memoryview(mapped) as data:
-                for start in range(0, len(data), chunk_size):
-                    with data[start : start + chunk_size] as part:
-                        digest.update(part)
-            return digest.hexdigest()
         while chunk := handle.read(chunk_size):
-            digest.update(chunk)
+            digest.update(
+                chunk
+            )  # (hashlib releases the GIL; in 8 MB chunks, a thread beside a busy one takes it back rarely)
     return digest.hexdigest()
-
-
-def _mapped(handle: Any) -> mmap.mmap | None:
-    """A read-only mapping of an open regular, non-empty file, or None (pipes, empty files)."""
-    try:
-        if not stat.S_ISREG(os.fstat(handle.fileno()).st_mode) or os.fstat(handle.fileno()).st_size == 0:
-            return None
-        return mmap.mmap(handle.fileno(), 0, access=mmap.ACCESS_READ)
-    except (OSError, ValueError):
-        return None
 
 
 _STARTED: dict[tuple[int, int, int, int], Future[str]] = {}

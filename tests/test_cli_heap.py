@@ -120,19 +120,19 @@ def test_hashes_started_early_are_picked_up_only_for_the_same_unchanged_file(tmp
         fileio._STARTED.clear()
 
 
-def test_sha256_of_mapped_files_empty_files_and_pipes(tmp_path: Path) -> None:
+def test_sha256_of_large_small_empty_files_and_pipes(tmp_path: Path) -> None:
     import hashlib
     import os
 
     from llmrg_data import fileio
 
     large, small, empty = tmp_path / "large.bin", tmp_path / "small.bin", tmp_path / "empty.bin"
-    large.write_bytes(os.urandom(3 << 20) + b"end")  # mapped, hashed in several steps
+    large.write_bytes(os.urandom(3 << 20) + b"end")  # hashed in several steps
     small.write_bytes(b"x")
     empty.write_bytes(b"")
     for path in (large, small, empty):
         assert fileio._sha256(path, chunk_size=1 << 20) == hashlib.sha256(path.read_bytes()).hexdigest()
-    read, write = os.pipe()  # not a regular file: read, not mapped
+    read, write = os.pipe()  # not a regular file
     os.write(write, b"piped bytes")
     os.close(write)
     try:
