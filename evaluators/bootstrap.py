@@ -210,13 +210,21 @@ def bootstrap_totals(
 
 @dataclass
 class GroupLayout:
-    """A group of rows as the bootstrap sees it: the multi-row clusters it occupies, its rows in
-    each, and how many one-row clusters it holds."""
+    """A group of rows (a :class:`MaskLayout`'s) as the bootstrap sees it: the multi-row clusters
+    it occupies, its rows in each, and how many one-row clusters it holds."""
 
     occupied: np.ndarray  # indices of the multi-row clusters it occupies
     rows: np.ndarray  # its rows in each of them
     n_single: int  # one-row clusters in the group
     n: int  # rows in the group
+
+
+@dataclass
+class BucketSize:
+    """The rows of one bucket of a :class:`CodesLayout`, and how many of them are one-row clusters."""
+
+    n_single: int
+    n: int
 
 
 @dataclass
@@ -230,7 +238,7 @@ class CodesLayout:
     n_labels: int
     single_codes: np.ndarray  # the code of each one-row cluster's row
     cells: np.ndarray  # per row of a multi-row cluster: code * n_multi + cluster
-    groups: dict[int, GroupLayout]  # the codes that occur
+    groups: dict[int, BucketSize]  # the codes that occur
     cell_ids: np.ndarray  # per cell: code * n_multi + cluster, ascending
     cell_key: np.ndarray  # per cell: (code * base + its rows) * base, its profile key before the hits
     base: int  # more than the most rows of any cell (and at least 2)
@@ -297,14 +305,13 @@ class Clusters:
         base = max(int(cell_rows.max()) if len(cell_rows) else 0, 1) + 1
         cell_key = cell_rows * base
         bounds = np.searchsorted(cell_ids, np.arange(n_labels + 1) * self.n_multi)
-        groups: dict[int, GroupLayout] = {}
+        groups: dict[int, BucketSize] = {}
         for label in range(n_labels):
             lo, hi = int(bounds[label]), int(bounds[label + 1])
             cell_key[lo:hi] += label * base * base
-            w = cell_rows[lo:hi]
-            n = int(w.sum()) + int(single_counts[label])
+            n = int(cell_rows[lo:hi].sum()) + int(single_counts[label])
             if n:
-                groups[label] = GroupLayout(cell_ids[lo:hi] - label * self.n_multi, w, int(single_counts[label]), n)
+                groups[label] = BucketSize(int(single_counts[label]), n)
         return CodesLayout(n_labels, single_codes, cells, groups, cell_ids, cell_key, base)
 
     def mask_layout(self, mask: np.ndarray) -> MaskLayout:
