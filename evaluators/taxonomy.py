@@ -378,21 +378,25 @@ def tokenize(text: str) -> list[str]:
     i, n = 0, len(raw)
     while i < n:
         word = raw[i]
-        longest = _PHRASE_STARTS.get(word)
-        if longest:  # the longest phrase starting here, if any
-            for size in range(min(longest, n - i), 1, -1):
-                phrase = " ".join(raw[i : i + size])
-                if phrase in PHRASES:
-                    out.append(PHRASES[phrase])
-                    i += size
-                    break
-            else:
-                out.append(PHRASES.get(word, word))
-                i += 1
-        else:
+        longest = _PHRASE_STARTS.get(word)  # (most words start no phrase: no join is tried for them)
+        found = _phrase_at(raw, i, longest) if longest else None
+        if found is None:
             out.append(PHRASES.get(word, word))
             i += 1
+        else:
+            out.append(found[0])
+            i += found[1]
     return out
+
+
+def _phrase_at(raw: list[str], i: int, longest: int) -> tuple[str, int] | None:
+    """The joined form and the length of the longest phrase of :data:`PHRASES` (at most
+    ``longest`` words) that starts at ``raw[i]``, or None."""
+    for size in range(min(longest, len(raw) - i), 1, -1):
+        phrase = " ".join(raw[i : i + size])
+        if phrase in PHRASES:
+            return PHRASES[phrase], size
+    return None
 
 
 class _Parse:
