@@ -84,7 +84,7 @@ def headline(
     values = _accuracy_values(table)
     out: dict[str, Any] = {"n": n, "hits": int(np.count_nonzero(table.hit))}
     results = dict(accuracy) if accuracy is not None else accuracy_intervals(table, n_boot, seed, clusters)
-    results = {name: ci.result() if isinstance(ci, Future) else ci for name, ci in results.items()}
+    results = {name: _resolved(ci) for name, ci in results.items()}
     for name, value in values.items():
         scale = 10.0 if name == "acc@[0.5:0.95]" else 1.0
         out[name] = (float(np.sum(value, dtype=np.int64)) / n if n else float("nan")) / scale
@@ -125,9 +125,13 @@ def official_metrics(table: SampleTable) -> dict[str, float]:
     return result
 
 
+def _resolved(ci: Any) -> BootstrapResult:
+    """An interval, waited for when it is still being drawn (a future)."""
+    return ci.result() if isinstance(ci, Future) else ci
+
+
 def _entry(n: int, hits: int, iou_sum: float, ci: Any) -> dict[str, Any]:
-    if isinstance(ci, Future):
-        ci = ci.result()
+    ci = _resolved(ci)
     return {
         "n": n,
         "hits": hits,
