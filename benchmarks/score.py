@@ -12,9 +12,11 @@ Measured in the same run, on the same boxes:
 - the scorer's metric core (:func:`evaluators.compute.iou_official`, hits at 10 thresholds and
   Acc@0.25, mean IoU) on the same arrays;
 - ``llmrg-data score`` end to end as a subprocess, on JSON Lines and on Parquet predictions:
-  start-up, parsing, validation, join, every breakdown, 1,000 frame-bootstrap resamples; and on
-  Parquet predictions in another order than the data (the hash join instead of the one
-  comparison that predictions written in the data's order need);
+  start-up, parsing, validation, join, every breakdown, 1,000 frame-bootstrap resamples; on
+  the JSON Lines again with the compiled reader turned off (``LLMRG_JSONL_READER=arrow``: arrow's
+  JSON reader, as an install without a C compiler reads them); and on Parquet predictions in
+  another order than the data (the hash join instead of the one comparison that predictions
+  written in the data's order need);
 - the scorer on inputs already loaded (:func:`evaluators.report.score_loaded`: join, IoU, every
   breakdown, 1,000 resamples, the data-only row features included), which is what the loop is
   timed on: its inputs are built before its clock starts; no target, printed for comparison;
@@ -31,6 +33,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import shutil
 import subprocess
 import sys
@@ -222,8 +225,13 @@ def scorer_on_loaded(data: Path, predictions: Path, repeat: int = 2) -> float:
     return min(times)
 
 
-def _cli(*args: str) -> None:
-    subprocess.run([sys.executable, "-m", "llmrg_data.cli", "score", *args], check=True, capture_output=True)
+def _cli(*args: str, env: dict[str, str] | None = None) -> None:
+    subprocess.run(
+        [sys.executable, "-m", "llmrg_data.cli", "score", *args],
+        check=True,
+        capture_output=True,
+        env=None if env is None else {**os.environ, **env},
+    )
 
 
 def main() -> None:
@@ -248,6 +256,8 @@ def main() -> None:
         core = best(lambda: metric_core(pred, target), repeat=5)
         e2e_jsonl = best(lambda: _cli(str(jsonl), "--data", str(data), "-q"), repeat=2)
         e2e_parquet = best(lambda: _cli(str(parquet), "--data", str(data), "-q"), repeat=2)
+        arrow_only = {"LLMRG_JSONL_READER": "arrow"}
+        e2e_jsonl_arrow = best(lambda: _cli(str(jsonl), "--data", str(data), "-q", env=arrow_only), repeat=2)
         shuffled = tmp / "preds_shuffled.parquet"
         e2e_shuffled = best(lambda: _cli(str(shuffled), "--data", str(data), "-q"), repeat=2)
         loaded = scorer_on_loaded(data, parquet)
@@ -283,8 +293,14 @@ def main() -> None:
     print(f"eval.py evaluate() loop        {loop:8.3f} s {loop_note}")
     print(f"bare numpy IoU                 {bare:8.3f} s")
     print(f"metric core (IoU + thresholds) {core:8.3f} s   {core / bare:6.2f}x bare numpy IoU   (target <= 2x)")
+    from evaluators.jsonl_fast import built
+
+    reader = "compiled reader" if built() else "NOT BUILT: arrow"
     print(
-        f"llmrg-data score, JSONL        {e2e_jsonl:8.3f} s   {loop / e2e_jsonl:6.1f}x faster than the loop (target >= 30x)"
+        f"llmrg-data score, JSONL        {e2e_jsonl:8.3f} s   {loop / e2e_jsonl:6.1f}x faster than the loop (target >= 30x; {reader})"
+    )
+    print(
+        f"  JSONL with arrow's reader    {e2e_jsonl_arrow:8.3f} s   {loop / e2e_jsonl_arrow:6.1f}x faster than the loop"
     )
     print(
         f"llmrg-data score, Parquet      {e2e_parquet:8.3f} s   {loop / e2e_parquet:6.1f}x faster than the loop (target >= 30x)"

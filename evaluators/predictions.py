@@ -466,24 +466,18 @@ def detect_format(path: Path, head: bytes) -> str:
 def _read_jsonl(
     path: Path, data: bytes | pa.Buffer, box_format: str, unique: bool = True
 ) -> tuple[pa.Table, list[str] | None]:
-    """JSON Lines: arrow's parser when every line is a well-formed record, else record by record.
+    """JSON Lines: the compiled reader (:mod:`evaluators.jsonl_fast`), else arrow's parser, when
+    every line is a well-formed record; record by record (to name the first problem) otherwise.
 
     ``data``: the file's bytes, or a memory-mapped :class:`pyarrow.Buffer` of it.
     """
-    import pyarrow.json as pj
+    from evaluators.jsonl_fast import read_table
 
-    table = None
-    try:
-        table = pj.read_json(
-            pa.BufferReader(data),  # zero-copy, read natively (a Python file object takes the GIL per read)
-            read_options=pj.ReadOptions(block_size=16 << 20),
-            parse_options=pj.ParseOptions(explicit_schema=_FAST_SCHEMA, unexpected_field_behavior="ignore"),
-        )
-    except (pa.ArrowException, ValueError):
-        table = None
-    if table is not None:
-        if table.num_rows == _line_count(data) and "box" in table.column_names and _fast_ok(table, box_format, unique):
-            return table, None  # line i+1 is row i
+    table = read_table(data)  # None where it does not take the file; it takes no blank line
+    if table is None:
+        table = _arrow_jsonl(data)
+    if table is not None and _fast_ok(table, box_format, unique):
+        return table, None  # line i+1 is row i
     if isinstance(data, pa.Buffer):
         data = data.to_pybytes()
     collector = _Collector(path, box_format)
@@ -493,6 +487,23 @@ def _read_jsonl(
     if not collector.ids:
         raise InputError(path, "has no predictions")
     return collector.table()
+
+
+def _arrow_jsonl(data: bytes | pa.Buffer) -> pa.Table | None:
+    """arrow's reading of JSON Lines ``data``: None unless it gives one row per line, with boxes."""
+    import pyarrow.json as pj
+
+    try:
+        table = pj.read_json(
+            pa.BufferReader(data),  # zero-copy, read natively (a Python file object takes the GIL per read)
+            read_options=pj.ReadOptions(block_size=16 << 20),
+            parse_options=pj.ParseOptions(explicit_schema=_FAST_SCHEMA, unexpected_field_behavior="ignore"),
+        )
+    except (pa.ArrowException, ValueError):
+        return None
+    if table.num_rows != _line_count(data) or "box" not in table.column_names:
+        return None
+    return table
 
 
 def _read_talk2car_json(

@@ -11,7 +11,8 @@ from pathlib import Path
 import pytest
 from test_scorer_support import make_rows, write_jsonl, write_split
 
-from llmrg_data.cli.heap import HEAP_EXTRA, HEAP_MAX, HEAP_PER_INPUT_BYTE, heap_estimate
+from evaluators import jsonl_fast
+from llmrg_data.cli.heap import HEAP_EXTRA, HEAP_MAX, HEAP_PER_INPUT_BYTE, HEAP_PER_JSONL_BYTE, heap_estimate
 
 GLIBC_LINUX = sys.platform.startswith("linux") and os.confstr("CS_GNU_LIBC_VERSION").startswith("glibc")
 
@@ -24,17 +25,24 @@ def _python(code: str, **env: str) -> str:
     return done.stdout.strip().splitlines()[-1]
 
 
-def test_heap_estimate_counts_the_input_files(tmp_path: Path) -> None:
+def test_heap_estimate_counts_the_input_files(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     data = tmp_path / "prepared" / "demo" / "test.parquet"
     data.parent.mkdir(parents=True)
     data.write_bytes(b"x" * 1000)
-    predictions = tmp_path / "run.jsonl"
+    predictions = tmp_path / "run.csv"
     predictions.write_bytes(b"y" * 500)
     assert heap_estimate([predictions, data]) == HEAP_PER_INPUT_BYTE * 1500 + HEAP_EXTRA
     # a prepare output folder counts its files of the split; missing paths and None count nothing
     assert heap_estimate([predictions, tmp_path / "prepared"], "test") == HEAP_PER_INPUT_BYTE * 1500 + HEAP_EXTRA
     assert heap_estimate([predictions, tmp_path / "prepared"], "val") == HEAP_PER_INPUT_BYTE * 500 + HEAP_EXTRA
     assert heap_estimate([tmp_path / "missing.jsonl", None]) == HEAP_EXTRA
+    # JSON Lines for the compiled reader need far less heap than arrow's reader (and other formats)
+    lines = tmp_path / "run.jsonl"
+    lines.write_bytes(b"y" * 1000)
+    factor = HEAP_PER_JSONL_BYTE if jsonl_fast.built() else HEAP_PER_INPUT_BYTE
+    assert heap_estimate([lines]) == int(factor * 1000) + HEAP_EXTRA
+    monkeypatch.setenv("LLMRG_JSONL_READER", "arrow")
+    assert heap_estimate([lines]) == HEAP_PER_INPUT_BYTE * 1000 + HEAP_EXTRA
     big = tmp_path / "big.bin"
     with open(big, "wb") as handle:
         handle.truncate(HEAP_MAX)  # sparse: the size counts, not the disk

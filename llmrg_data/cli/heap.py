@@ -27,6 +27,9 @@ from collections.abc import Iterable, Iterator
 from pathlib import Path
 
 HEAP_PER_INPUT_BYTE = 6  # 1M rows: 53 MB of Parquet used ~400 MB of heap; 122 MB of JSONL + Parquet ~620 MB
+# JSON Lines read by the compiled reader (evaluators/_jsonl.c): its columns are ~0.8x the file, and
+# arrow's reader is not used; 1M rows of JSONL + data Parquet used ~the heap of Parquet + Parquet
+HEAP_PER_JSONL_BYTE = 1.5
 HEAP_EXTRA = 16 << 20
 HEAP_MAX = 1 << 30
 # bytes per madvise call: each holds the address-space lock for reading, and the imports' own
@@ -47,9 +50,10 @@ def heap_estimate(paths: Iterable[Path | None], split: str | None = None) -> int
             continue
         try:
             if path.is_file():
-                total += path.stat().st_size
+                factor = HEAP_PER_JSONL_BYTE if _compiled_jsonl(path) else HEAP_PER_INPUT_BYTE
+                total += int(factor * path.stat().st_size)
             elif path.is_dir() and split:
-                total += sum(
+                total += HEAP_PER_INPUT_BYTE * sum(
                     p.stat().st_size for p in [*path.glob(f"{split}.parquet"), *path.glob(f"*/{split}.parquet")]
                 )
         except OSError:
@@ -58,7 +62,19 @@ def heap_estimate(paths: Iterable[Path | None], split: str | None = None) -> int
         memory = os.sysconf("SC_PHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
     except (OSError, ValueError):
         memory = 4 * HEAP_MAX
-    return int(min(HEAP_PER_INPUT_BYTE * total + HEAP_EXTRA, memory // 4, HEAP_MAX))
+    return int(min(total + HEAP_EXTRA, memory // 4, HEAP_MAX))
+
+
+def _compiled_jsonl(path: Path) -> bool:
+    """True for a JSON Lines file that the compiled reader will read (when it is built and on)."""
+    if path.suffix.lower() not in (".jsonl", ".ndjson") or os.environ.get("LLMRG_JSONL_READER") == "arrow":
+        return False
+    import importlib.util
+
+    try:
+        return importlib.util.find_spec("evaluators._jsonl") is not None
+    except (ImportError, ValueError):
+        return False
 
 
 def _glibc() -> bool:
