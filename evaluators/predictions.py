@@ -29,8 +29,9 @@ and never chosen among several. Any problem raises :class:`~llmrg_data.errors.In
 the file, the line/row/key, the sample id and what is wrong, followed by the count of further
 problems in the file.
 
-Large files are parsed by pyarrow and checked with vectorised numpy; only when that finds (or
-cannot rule out) a problem is the file re-read record by record to name the first bad one.
+Large files are parsed natively (JSON Lines by the compiled reader of :mod:`evaluators.jsonl_fast`
+where it takes the file, else by pyarrow) and checked with vectorised numpy; only when that finds
+(or cannot rule out) a problem is the file re-read record by record to name the first bad one.
 """
 
 from __future__ import annotations
