@@ -493,15 +493,20 @@ static int scan_line(Reader *r, const char *base, const char *p, const char *end
 }
 
 /* Every line of [base, base + size). 1: all rows read, 0: outside the shape, -1: out of memory. */
-/* buffers sized for `lines` rows of the first line's shape, so that they rarely grow */
-static int reserve_rows(Reader *r, size_t lines, size_t id_bytes) {
+#define SHORTEST_ROW 28 /* {"sample_id":"","box":null} and its newline */
+
+/* Buffers sized for the rows the file can hold (at most one a line, at most one per SHORTEST_ROW
+ * bytes), ids as long as the first one, so that they rarely grow. Only a hint: where memory for it
+ * cannot be had, the buffers grow as they fill. */
+static void reserve_rows(Reader *r, size_t lines, size_t size, size_t id_bytes) {
     Column *ids = &r->col[K_SAMPLE_ID], *box = &r->col[K_BOX];
-    if (buf_reserve(&ids->offsets, (lines + 1) * sizeof(int32_t))) return -1;
-    if (buf_reserve(&ids->data, lines * id_bytes + (lines * id_bytes) / 16)) return -1;
-    if (buf_reserve(&ids->valid, lines / 8 + 1)) return -1;
-    if (buf_reserve(&box->offsets, (lines + 1) * sizeof(int32_t))) return -1;
-    if (buf_reserve(&box->data, lines * 4 * sizeof(double))) return -1;
-    return buf_reserve(&box->valid, lines / 8 + 1);
+    size_t rows = lines < size / SHORTEST_ROW + 1 ? lines : size / SHORTEST_ROW + 1;
+    size_t id_total = rows * id_bytes + (rows * id_bytes) / 16;
+    if (id_total > size) id_total = size;
+    if (buf_reserve(&ids->offsets, (rows + 1) * sizeof(int32_t)) || buf_reserve(&ids->data, id_total) ||
+        buf_reserve(&ids->valid, rows / 8 + 1) || buf_reserve(&box->offsets, (rows + 1) * sizeof(int32_t)) ||
+        buf_reserve(&box->data, rows * 4 * sizeof(double)) || buf_reserve(&box->valid, rows / 8 + 1))
+        return;
 }
 
 static int scan_all(Reader *r, const char *base, size_t size) {
@@ -514,7 +519,7 @@ static int scan_all(Reader *r, const char *base, size_t size) {
         const char *end = newline ? newline : stop;
         int got = scan_line(r, base, p, end);
         if (got <= 0) return got;
-        if (r->rows == 1 && reserve_rows(r, lines, r->col[K_SAMPLE_ID].data.len)) return -1;
+        if (r->rows == 1) reserve_rows(r, lines, size, r->col[K_SAMPLE_ID].data.len);
         p = newline ? newline + 1 : stop;
     }
     return r->rows > 0;
