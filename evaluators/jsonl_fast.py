@@ -1,8 +1,8 @@
 """The compiled JSON Lines reader (``evaluators/_jsonl.c``) as an arrow table.
 
 It reads the rows the toolkit's method runner writes (``sample_id``, ``box`` and the optional
-fields, nothing else) about 5x faster than arrow's JSON reader, with the GIL released, and it is
-strict JSON: see the C source for the exact shape. Where a line falls outside that shape, where
+fields, nothing else) in about a quarter of the CPU time of arrow's JSON reader, with the GIL
+released, and it is strict JSON: see the C source (or docs/scoring.md) for the exact shape. Where a line falls outside that shape, where
 the extension was not built (an install without a C compiler) or where ``LLMRG_JSONL_READER=arrow``
 is set, :func:`read_table` returns None and the caller reads the file with arrow, then record by
 record. Which reader read a file changes nothing in what is scored, only the time.
