@@ -2,25 +2,26 @@
 
 It reads the rows the toolkit's method runner writes (``sample_id``, ``box`` and the optional
 fields, nothing else) in about a quarter of the CPU time of arrow's JSON reader, with the GIL
-released, and it is strict JSON: see the C source (or docs/scoring.md) for the exact shape. Where a line falls outside that shape, where
-the extension was not built (an install without a C compiler) or where ``LLMRG_JSONL_READER=arrow``
-is set, :func:`read_table` returns None and the caller reads the file with arrow, then record by
-record. Which reader read a file changes nothing in what is scored, only the time.
+released, and it is strict JSON: see the C source (or docs/scoring.md) for the exact shape.
+Where a line falls outside that shape, where the extension was not built (an install without a
+C compiler) or where ``LLMRG_JSONL_READER=arrow`` is set, :func:`read_table` returns None and
+the caller reads the file with arrow, then record by record. Which reader read a file changes
+nothing in what is scored, only the time. Importing this module does not import pyarrow (the
+CLI asks :func:`available` before its heap warm-up).
 """
 
 from __future__ import annotations
 
 import os
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-import pyarrow as pa
+if TYPE_CHECKING:
+    import pyarrow as pa
 
 try:
     from evaluators import _jsonl
 except ImportError:  # built without a C compiler: arrow reads every file
     _jsonl = None
-
-STRING_COLUMNS = ("sample_id", "object_id", "raw_output", "reasoning", "error", "fallback")
 
 
 def built() -> bool:
@@ -39,6 +40,8 @@ def read_table(data: Any) -> pa.Table | None:
     not take this file (it is then read the general way) or is not available."""
     if not available():
         return None
+    import pyarrow as pa
+
     parsed = _jsonl.parse(data)
     if parsed is None:
         return None

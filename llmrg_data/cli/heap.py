@@ -27,8 +27,9 @@ from collections.abc import Iterable, Iterator
 from pathlib import Path
 
 HEAP_PER_INPUT_BYTE = 6  # 1M rows: 53 MB of Parquet used ~400 MB of heap; 122 MB of JSONL + Parquet ~620 MB
-# JSON Lines read by the compiled reader (evaluators/_jsonl.c): its columns are ~0.8x the file, and
-# arrow's reader is not used; 1M rows of JSONL + data Parquet used ~the heap of Parquet + Parquet
+# JSON Lines read by the compiled reader (evaluators/_jsonl.c): its columns take ~0.8x the file, and
+# arrow's reader and its temporaries are not used (1M rows: max RSS 508 MB for JSONL + data, 501 MB
+# for Parquet + data); 1.5x scored faster than 1x, 2.5x or 6x
 HEAP_PER_JSONL_BYTE = 1.5
 HEAP_EXTRA = 16 << 20
 HEAP_MAX = 1 << 30
@@ -67,14 +68,11 @@ def heap_estimate(paths: Iterable[Path | None], split: str | None = None) -> int
 
 def _compiled_jsonl(path: Path) -> bool:
     """True for a JSON Lines file that the compiled reader will read (when it is built and on)."""
-    if path.suffix.lower() not in (".jsonl", ".ndjson") or os.environ.get("LLMRG_JSONL_READER") == "arrow":
+    if path.suffix.lower() not in (".jsonl", ".ndjson"):
         return False
-    import importlib.util
+    from evaluators.jsonl_fast import available  # (imports no pyarrow)
 
-    try:
-        return importlib.util.find_spec("evaluators._jsonl") is not None
-    except (ImportError, ValueError):
-        return False
+    return available()
 
 
 def _glibc() -> bool:
