@@ -358,6 +358,12 @@ static int column_start(Column *c, int key, size_t rows) {
     return 0;
 }
 
+/* row's value of column c is null */
+static int put_null(Column *c, size_t row) {
+    c->nulls++;
+    return put_bit(&c->valid, row, 0);
+}
+
 static int note_slow(Reader *r, const char *base, const char *start, const char *stop, int column, size_t index) {
     Slow s = {(size_t)(start - base), (size_t)(stop - start), column, index};
     return buf_put(&r->slow, &s, sizeof s);
@@ -370,8 +376,7 @@ static int scan_value(Reader *r, int k, const char *base, const char **pp, const
     size_t row = r->rows;
     if (k == K_BOX) {
         if (literal_null(&p, end)) {
-            c->nulls++;
-            if (put_bit(&c->valid, row, 0)) return -1;
+            if (put_null(c, row)) return -1;
         } else {
             if (p >= end || *p != '[') return 0;
             p++;
@@ -394,8 +399,7 @@ static int scan_value(Reader *r, int k, const char *base, const char **pp, const
     } else if (k == K_SCORE) {
         double v = 0.0;
         if (literal_null(&p, end)) {
-            c->nulls++;
-            if (put_bit(&c->valid, row, 0)) return -1;
+            if (put_null(c, row)) return -1;
         } else {
             const char *start = p;
             int got = scan_number(&p, end, &v);
@@ -406,8 +410,7 @@ static int scan_value(Reader *r, int k, const char *base, const char **pp, const
         if (put_f64(&c->data, v)) return -1;
     } else {
         if (k != K_SAMPLE_ID && literal_null(&p, end)) {
-            c->nulls++;
-            if (put_bit(&c->valid, row, 0)) return -1;
+            if (put_null(c, row)) return -1;
         } else {
             if (p >= end || *p != '"') return 0;
             p++;
@@ -424,8 +427,7 @@ static int scan_value(Reader *r, int k, const char *base, const char **pp, const
 
 /* a column missing from this row: a null */
 static int column_null(Column *c, int k, size_t row) {
-    c->nulls++;
-    if (put_bit(&c->valid, row, 0)) return -1;
+    if (put_null(c, row)) return -1;
     if (k == K_SCORE) return put_f64(&c->data, 0.0);
     int32_t last;
     memcpy(&last, c->offsets.data + c->offsets.len - sizeof last, sizeof last);
@@ -492,34 +494,31 @@ static int scan_line(Reader *r, const char *base, const char *p, const char *end
     return 1;
 }
 
-/* Every line of [base, base + size). 1: all rows read, 0: outside the shape, -1: out of memory. */
-#define SHORTEST_ROW 28 /* {"sample_id":"","box":null} and its newline */
-
-/* Buffers sized for the rows the file can hold (at most one a line, at most one per SHORTEST_ROW
- * bytes), ids as long as the first one, so that they rarely grow. Only a hint: where memory for it
- * cannot be had, the buffers grow as they fill. */
-static void reserve_rows(Reader *r, size_t lines, size_t size, size_t id_bytes) {
+/* Buffers sized for as many rows as the file holds lines as long as its first one (`line`
+ * bytes with its newline), ids as long as the first one, so that they rarely grow. Only a hint:
+ * where the memory cannot be had, the buffers grow as they fill (buf_reserve leaves them as they
+ * were). */
+static void reserve_rows(Reader *r, size_t size, size_t line, size_t id_bytes) {
     Column *ids = &r->col[K_SAMPLE_ID], *box = &r->col[K_BOX];
-    size_t rows = lines < size / SHORTEST_ROW + 1 ? lines : size / SHORTEST_ROW + 1;
-    size_t id_total = rows * id_bytes + (rows * id_bytes) / 16;
-    if (id_total > size) id_total = size;
-    if (buf_reserve(&ids->offsets, (rows + 1) * sizeof(int32_t)) || buf_reserve(&ids->data, id_total) ||
-        buf_reserve(&ids->valid, rows / 8 + 1) || buf_reserve(&box->offsets, (rows + 1) * sizeof(int32_t)) ||
-        buf_reserve(&box->data, rows * 4 * sizeof(double)) || buf_reserve(&box->valid, rows / 8 + 1))
-        return;
+    size_t rows = size / line + 1;
+    buf_reserve(&ids->offsets, (rows + 1) * sizeof(int32_t));
+    buf_reserve(&ids->data, rows * id_bytes + (rows * id_bytes) / 16);
+    buf_reserve(&ids->valid, rows / 8 + 1);
+    buf_reserve(&box->offsets, (rows + 1) * sizeof(int32_t));
+    buf_reserve(&box->data, rows * 4 * sizeof(double));
+    buf_reserve(&box->valid, rows / 8 + 1);
 }
 
+/* Every line of [base, base + size). 1: all rows read, 0: outside the shape, -1: out of memory. */
 static int scan_all(Reader *r, const char *base, size_t size) {
     const char *p = base, *stop = base + size;
     if (size > INT32_MAX / 2) return 0; /* int32 offsets: such files are read the general way */
-    size_t lines = 1;
-    for (const char *q = base; (q = memchr(q, '\n', (size_t)(stop - q))) != NULL; q++) lines++;
     while (p < stop) {
         const char *newline = memchr(p, '\n', (size_t)(stop - p));
         const char *end = newline ? newline : stop;
         int got = scan_line(r, base, p, end);
         if (got <= 0) return got;
-        if (r->rows == 1) reserve_rows(r, lines, size, r->col[K_SAMPLE_ID].data.len);
+        if (r->rows == 1) reserve_rows(r, size, (size_t)(end - p) + 1, r->col[K_SAMPLE_ID].data.len);
         p = newline ? newline + 1 : stop;
     }
     return r->rows > 0;
@@ -540,6 +539,7 @@ static PyObject *block_from(Buf *b) {
     return (PyObject *)block;
 }
 
+/* The numbers scan_number left (an integer zero, "-0" included, never is one: it is exact). */
 static int convert_slow(Reader *r, const char *base) {
     Slow *entries = (Slow *)r->slow.data;
     size_t n = r->slow.len / sizeof(Slow);
@@ -556,14 +556,12 @@ static int convert_slow(Reader *r, const char *base) {
         char *stop = NULL;
         double v = PyOS_string_to_double(text, &stop, NULL);
         int whole = stop == text + s->length;
-        int negative_int_zero = text[0] == '-' && !strpbrk(text, ".eE") && v == 0.0;
         if (text != small) free(text);
         if (v == -1.0 && PyErr_Occurred()) return -1;
         if (!whole) {
             PyErr_SetString(PyExc_ValueError, "number not converted whole");
             return -1;
         }
-        if (negative_int_zero) v = 0.0;
         memcpy(r->col[s->column].data.data + s->index * sizeof(double), &v, sizeof v);
     }
     return 0;

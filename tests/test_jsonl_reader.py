@@ -102,7 +102,7 @@ def _read(data: bytes) -> dict[str, list[Any]] | None:
 
 
 def _same(got: dict[str, list[Any]], want: dict[str, list[Any]]) -> None:
-    assert list(got) == [k for k in KNOWN if k in want] or set(got) == set(want)
+    assert list(got) == list(want)  # the columns that occur, in KNOWN's order
     for key, values in want.items():
         if key == "box":
             assert [None if b is None else [_bits(v) for v in b] for b in got[key]] == [
