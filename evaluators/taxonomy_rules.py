@@ -1,0 +1,468 @@
+"""The rules of the expression-type taxonomy: find the referent, read its modifiers, tag them.
+
+    tag_tokens(tokenize(text, vocabulary), vocabulary)   # ("color", "spatial")
+
+:mod:`evaluators.taxonomy` holds the public functions and the vocabularies; this module holds
+only the reading of one tokenised expression. Every word comes from the vocabulary; rules that
+later vocabularies switch on (``vocabulary.rules``, names in :data:`evaluators.taxonomy.RULES`)
+are marked where they act, so a vocabulary without them reads exactly as taxonomy 1.0 did.
+docs/scoring.md describes the rules in prose.
+"""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING
+
+from evaluators.taxonomy import _BOUNDARY, TAGS
+
+if TYPE_CHECKING:
+    from evaluators.taxonomy import Vocabulary
+
+
+class Parse:
+    """One expression's tokens and the tags found on its referent."""
+
+    def __init__(self, tokens: list[str], v: Vocabulary) -> None:
+        self.v = v
+        self.t = tokens
+        self.n = len(tokens)
+        self.tags: set[str] = set()
+        self.r = v.rules
+
+    def at(self, i: int) -> str:
+        return self.t[i] if 0 <= i < self.n else ""
+
+    # ---- mentions -------------------------------------------------------------------------
+
+    def is_ego_mention(self, i: int) -> bool:
+        """'the car' right after a driving verb ("park the car behind ...") is our own car."""
+        if self.at(i - 1) in self.v.vocatives:
+            return True  # "hi car, ...": the expression talks to our car
+        if self.t[i] not in self.v.ego_nouns:
+            return False
+        j = i - 1
+        if self.at(j) in ("the", "this", "our", "my"):
+            j -= 1
+        return self.at(j) in self.v.ego_verbs
+
+    def is_one_mention(self, i: int) -> bool:
+        """'one' used as a noun: after a determiner or an adjective ("the one", "the white one")."""
+        if self.t[i] != "one":
+            return False
+        prev = self.at(i - 1)
+        return (
+            prev in self.v.determiners
+            or prev in self.v.colors
+            or prev in self.v.ordinals
+            or prev in self.v.size_adjectives
+            or (prev in self.v.spatial_adjectives)
+        )
+
+    def mentions(self) -> list[int]:
+        found = []
+        for i, token in enumerate(self.t):
+            if token in self.v.object_nouns and not self.is_ego_mention(i):
+                # a noun directly followed by another object noun is a modifier ("police car", "bus driver")
+                if self.at(i + 1) in self.v.object_nouns:
+                    continue
+                if "of-phrases" in self.r and token in self.v.group_nouns and self.at(i + 1) == "of":
+                    continue  # "a group of cars": the cars
+                found.append(i)
+            elif token == "one" and self.is_one_mention(i):
+                found.append(i)
+        return found
+
+    # ---- noun phrases ---------------------------------------------------------------------
+
+    def premodifiers(self, head: int) -> None:
+        """Tags from the adjectives before the referent's head noun."""
+        j = head - 1
+        if "of-phrases" in self.r and self.at(j) == "of" and self.at(j - 1) in self.v.group_nouns:
+            j -= 2  # "the next set of garbage cans": the group's adjectives are the referent's
+        steps = 0
+        while j >= 0 and steps < 6:
+            token = self.t[j]
+            if token == "," and "adjective-forms" in self.r and self.at(j - 1) in self.v.colors:
+                j -= 1  # "the white, work truck"
+                continue
+            if token in self.v.determiners or token in _BOUNDARY or token == ",":
+                break
+            if token in self.v.colors:
+                self.tags.add("color")
+            elif token in self.v.ordinals:
+                self.tags.add("ordinal")
+                if token in self.v.spatial_adjectives:
+                    self.tags.add("spatial")
+            elif token in self.v.spatial_adjectives:
+                self.tags.add("spatial")
+            elif token in self.v.action_adjectives:
+                self.tags.add("action")
+            elif (
+                token in self.v.object_nouns
+                or token in self.v.size_adjectives
+                or token in self.v.numbers
+                or token in self.v.material_words
+                or token == "colored"
+            ):
+                pass
+            else:
+                break
+            j -= 1
+            steps += 1
+
+    def anchor(self, i: int) -> tuple[str, int]:
+        """Classify the noun phrase starting at ``i`` (after a preposition).
+
+        Returns (kind, end) with kind one of ego, layout, object, appearance, color, time,
+        none and ``end`` the index after the phrase.
+        """
+        j = i
+        kind = "none"
+        steps = 0
+        while j < self.n and steps < 8:
+            token = self.t[j]
+            if token in _BOUNDARY or token == "," or token == "and":
+                break
+            if token in self.v.ego_possessives:
+                # "our right", "our lane": relative to us
+                nxt = self.at(j + 1)
+                if nxt in self.v.layout_words or nxt in self.v.spatial_adjectives or nxt in ("own",):
+                    kind = "ego"
+                    j += 2
+                    if self.at(j) in self.v.layout_words:
+                        j += 1
+                    break
+                j += 1
+                steps += 1
+                continue
+            of_head = "of-phrases" in self.r and self.at(j + 1) == "of"
+            if of_head and token in self.v.group_nouns:
+                return "group", self.group_end(j + 2)  # "that line of cars": the referent's own group
+            if (
+                token in self.v.determiners
+                or token in self.v.numbers
+                or token in self.v.size_adjectives
+                or (token in self.v.ordinals and not of_head)  # "the middle of the road": a place
+            ):
+                j += 1
+                steps += 1
+                continue
+            if token in self.v.np_modifiers and self.is_noun(j + 1):
+                j += 1  # "the left lane", "the front car": the noun after decides
+                steps += 1
+                continue
+            if token in self.v.colors:
+                # "in red": a colour as the head of the phrase
+                after = self.at(j + 1)
+                if (
+                    after in _BOUNDARY
+                    or after in ("", ",", "and")
+                    or after in self.v.spatial_preps
+                    or ("adjective-forms" in self.r and (after in self.v.actions or after in self.v.relatives))
+                ):
+                    kind = "color"
+                    j += 1
+                    break
+                j += 1
+                steps += 1
+                continue
+            if token in self.v.ego_words:
+                kind = "ego"
+            elif token in self.v.clothing_words or token in self.v.accessory_words:
+                kind = "appearance"
+            elif token in self.v.time_words:
+                kind = "time"
+            elif token in self.v.object_nouns or token in self.v.landmark_words or token in self.v.pronoun_objects:
+                kind = "object"
+            elif token in self.v.layout_words or token in self.v.spatial_adjectives:
+                kind = "layout"
+                # "the other side of the road", "the back of the truck": the noun after "of" decides
+                if self.at(j + 1) == "of" and token not in ("left", "right"):
+                    inner, end = self.anchor(j + 2)
+                    if inner in ("object", "ego"):
+                        return inner, end
+                    return "layout", max(end, j + 1)
+            elif (
+                token in self.v.spatial_preps
+                or token in self.v.copulas
+                or token in self.v.relatives
+                or token in self.v.actions
+            ):
+                break
+            else:
+                kind = "object"  # any other noun is taken as a thing
+            j += 1
+            # a compound noun ("the bus stop sign", "a parking lot entrance")
+            while self.at(j) in self.v.object_nouns or self.at(j) in self.v.landmark_words:
+                j += 1
+            break
+        return kind, j
+
+    def spatial_phrase(self, prep: str, i: int) -> int:
+        """Tag the phrase ``prep`` + anchor starting at ``i``; return the index after it."""
+        kind, end = self.anchor(i)
+        if prep == "between" and self.at(end) == "and":
+            second, end2 = self.anchor(end + 1)
+            if second == "object":
+                kind = "object"
+            end = end2
+        if prep in ("with", "has", "have") and any(self.t[k] in self.v.part_words for k in range(i, min(end, self.n))):
+            return end  # "with its hazard lights on": a part of the referent (has-objects vocabularies)
+        if prep in ("has", "have"):
+            if kind == "object":
+                self.tags.add("relational")  # "the car that has no cars behind it"
+            return end
+        if prep in self.v.appearance_preps and kind in ("appearance", "color"):
+            self.colors_in(i, end)
+            if kind == "color":
+                self.tags.add("color")
+            return end
+        if prep == "with":
+            if kind == "object":
+                self.tags.add("relational")
+            return end
+        if kind == "time" or kind == "appearance" or kind == "color":
+            return end
+        if kind == "none":
+            if prep in self.v.weak_preps:
+                return end
+            self.tags.add("spatial")  # "the car behind", "the one before"
+            return end
+        if kind in ("ego", "layout"):
+            self.tags.add("spatial")
+        elif kind == "object":
+            if prep == "to":
+                return end
+            self.tags.add("relational")
+        return end
+
+    def colors_in(self, start: int, end: int) -> None:
+        if any(self.t[k] in self.v.colors for k in range(start, min(end, self.n))):
+            self.tags.add("color")
+
+    # ---- the chain after the referent -----------------------------------------------------
+
+    def chain(self, i: int) -> None:
+        """Read the modifiers after the referent's head noun, starting at ``i``."""
+        let = "waited-actions" in self.r and self.let_before(i - 1)
+        guard = 0
+        while i < self.n and guard < 40:
+            guard += 1
+            token = self.t[i]
+            nxt = self.at(i + 1)
+            if token in _BOUNDARY:
+                return
+            if token in (",", "and"):
+                if (
+                    nxt in self.v.relatives
+                    or nxt in self.v.actions
+                    or nxt in self.v.copulas
+                    or nxt in ("wearing", "dressed", "with")
+                ):
+                    i += 1
+                    continue
+                if token == "," and nxt in self.v.determiners and self.at(i + 2) == "one":
+                    return  # "..., the one on the right": read as its own mention
+                if token == "," and "comma-locatives" in self.r and nxt in self.v.spatial_preps - self.v.weak_preps:
+                    i += 1  # "that car up on the right, close to the building"
+                    continue
+                return
+            if "seen-clauses" in self.r and token in ("you", "we", "i"):
+                k = i + 1
+                while self.at(k) in self.v.modals:
+                    k += 1
+                if self.at(k) in ("see", "saw", "notice", "spot", "spotted"):
+                    i = k + 1  # "the white truck you see in front of us"
+                    continue
+            if "waited-actions" in self.r and (token in self.v.modals or (let and token in self.v.base_actions)):
+                k = i if token in self.v.base_actions else i + 1
+                while self.at(k) in self.v.skip_in_chain or self.at(k) in self.v.modals or self.at(k) in ("be", "not"):
+                    k += 1
+                if self.at(k) in self.v.base_actions:
+                    self.tags.add("action")  # "let the bike pass", "for that man to cross": the rest is its complement
+                    return
+                if self.at(k) in self.v.actions:
+                    self.tags.add("action")  # "has passed", "may be backing out"
+                    i = self.after_action(k + 1)
+                    continue
+                if token in ("has", "have"):
+                    i = self.spatial_phrase(token, i + 1)
+                    continue
+            if token in self.v.relatives or token in self.v.copulas or token in self.v.skip_in_chain:
+                if token in self.v.copulas and nxt in self.v.colors:
+                    self.tags.add("color")
+                    i += 2
+                    continue
+                if token == "there" and nxt in self.v.copulas:
+                    return  # "... there is ...": a new clause
+                if token == "there" or token == "here":
+                    self.tags.add("spatial")  # "the man there"
+                i += 1
+                continue
+            if token in self.v.directions and not (token in self.v.spatial_preps and self.starts_phrase(i + 1)):
+                self.tags.add("spatial")  # "the car ahead", "the truck behind"
+                i += 1
+                continue
+            if token in self.v.ordinals:
+                self.tags.add("ordinal")
+                i += 1
+                if self.at(i) in ("to", "from"):
+                    kind, i = self.anchor(i + 1)
+                    if kind == "object":
+                        self.tags.add("relational")
+                    elif kind == "ego" and "ordinal-anchors" in self.r:
+                        self.tags.add("spatial")  # "closest to us"
+                elif self.at(i) == "of":
+                    _, i = self.anchor(i + 1)
+                continue
+            if token == "about_to":
+                self.tags.add("action")
+                return
+            if token in self.v.actions:
+                self.tags.add("action")
+                i = self.after_action(i + 1)
+                continue
+            if token in ("wearing", "dressed"):
+                kind, end = self.anchor(i + 1 if nxt != "in" else i + 2)
+                self.colors_in(i, end)
+                if kind == "color":
+                    self.tags.add("color")
+                i = end
+                continue
+            if token == "to" and not self.starts_phrase(i + 1):
+                return  # "to" + a verb ("allow the cyclist to proceed"): a new clause
+            if token in self.v.spatial_preps or token == "with":
+                i = self.spatial_phrase(token, i + 1)
+                continue
+            if token in ("left", "right") and nxt in _BOUNDARY | {"", ","}:
+                return  # "the car turned left" / a manoeuvre: not a modifier
+            return
+
+    def after_action(self, i: int) -> int:
+        """The index after an action's particles, object and (motion-paths) path, from ``i``."""
+        # particles of the action ("backing up", "turning left"), unless they open a phrase ("up the road")
+        while self.at(i) in self.v.action_particles and not (
+            self.at(i) in self.v.spatial_preps and self.starts_phrase(i + 1)
+        ):
+            i += 1
+        if self.at(i) in self.v.path_preps and "motion-paths" in self.r:
+            return self.anchor(i + 1)[1]  # "coming out of his car", "driving over the lines": its path
+        if self.at(i) in ("there", "here") and "action-there" in self.r:
+            self.tags.add("spatial")  # "my wife standing there"
+            return i + 1
+        # the action's object ("crossing the street", "walking his dog") is not a modifier
+        if self.at(i) not in self.v.spatial_preps and (
+            self.at(i) in self.v.determiners or self.at(i) in self.v.object_nouns or self.at(i) in self.v.layout_words
+        ):
+            return self.anchor(i)[1]
+        return i
+
+    def let_before(self, head: int) -> bool:
+        """A let-verb ("let", "allow") in the referent's clause before it ("let the bike pass")."""
+        k = head - 1
+        while k >= 0 and self.t[k] not in _BOUNDARY and self.t[k] != ",":
+            if self.t[k] in self.v.let_verbs:
+                return True
+            k -= 1
+        return False
+
+    def group_end(self, j: int) -> int:
+        """The index after the noun phrase of a group ("of parked cars"), from ``j``."""
+        v = self.v
+        while self.at(j) in v.determiners or self.at(j) in v.colors or self.at(j) in v.action_adjectives:
+            j += 1
+        return j + 1 if self.is_noun(j) else j
+
+    def fallback_head(self) -> int | None:
+        """Without a known noun: the last word of the first determiner phrase ("the silver chevy malibu")."""
+        v = self.v
+        stop = v.spatial_preps | v.relatives | v.copulas | v.ego_words | v.actions | {",", "and"} | _BOUNDARY
+        for k in range(self.n):
+            if self.t[k] not in v.determiners or self.t[k] in v.ego_possessives:
+                continue
+            j = k + 1
+            while j + 1 < self.n and j - k < 4 and self.t[j + 1] not in stop:
+                j += 1
+            head = self.t[j] if j < self.n else ""
+            if head and head not in stop and head not in v.nouns and head not in v.time_words and head != "one":
+                return j
+            return None
+        return None
+
+    def fronted(self, referent: int) -> None:
+        """'on the left there is a man': a clause-initial spatial phrase before the referent."""
+        start = referent
+        while start > 0 and self.t[start - 1] not in _BOUNDARY:
+            start -= 1
+        token = self.at(start)
+        if token in self.v.directions and self.at(start + 1) in self.v.copulas | {"there", "is"}:
+            self.tags.add("spatial")
+            return
+        if token not in self.v.spatial_preps:
+            return
+        kind, end = self.anchor(start + 1)
+        if (
+            end < referent
+            and self.at(end) in self.v.copulas | {"there"}
+            and not any(self.is_mention_token(k) for k in range(end, referent))
+        ):
+            if kind in ("ego", "layout"):
+                self.tags.add("spatial")
+            elif kind == "object":
+                self.tags.add("relational")
+
+    def is_noun(self, k: int) -> bool:
+        token = self.at(k)
+        return token in self.v.nouns
+
+    def starts_phrase(self, k: int) -> bool:
+        """True when a noun phrase starts at ``k`` (a determiner, a possessive or a noun)."""
+        token = self.at(k)
+        if "has-objects" in self.r and token in self.v.pronoun_objects:
+            return True  # "no cars behind it": a phrase, not a bare direction
+        return token in self.v.determiners or token in self.v.ego_words or token in self.v.nouns
+
+    def is_mention_token(self, k: int) -> bool:
+        return self.t[k] in self.v.object_nouns or self.is_one_mention(k)
+
+    def first_pronoun(self) -> int | None:
+        """Without a noun mention, a pronoun subject with a copula/action stands for the referent."""
+        found = self.coreferent_pronouns(-1)
+        return found[0] if found else None
+
+    def coreferent_pronouns(self, after: int) -> list[int]:
+        """Pronouns after the referent followed by a copula or an action ("he is on the left")."""
+        found = []
+        for k in range(after + 1, self.n):
+            if self.t[k] in self.v.pronoun_subjects and (
+                self.at(k + 1) in self.v.copulas or self.at(k + 1) in self.v.actions
+            ):
+                found.append(k)
+        return found
+
+
+def tag_tokens(tokens: list[str], v: Vocabulary) -> tuple[str, ...]:
+    """The tags of one tokenised expression, in :data:`TAGS` order (``category-only`` if none)."""
+    parse = Parse(tokens, v)
+    mentions = parse.mentions()
+    if mentions:
+        referent = mentions[0]
+        parse.premodifiers(referent)
+        parse.chain(referent + 1)
+        parse.fronted(referent)
+        for later in mentions[1:]:
+            if parse.t[later] == "one":
+                parse.premodifiers(later)
+                parse.chain(later + 1)
+        for pronoun in parse.coreferent_pronouns(referent):
+            parse.chain(pronoun + 1)
+    else:
+        pronoun = parse.first_pronoun()
+        head = parse.fallback_head() if pronoun is None and "fallback-head" in parse.r else None
+        if pronoun is not None:  # "i need to pick up james. he is on the left."
+            parse.chain(pronoun + 1)
+        elif head is not None:
+            parse.premodifiers(head)
+            parse.chain(head + 1)
+    tags = [tag for tag in TAGS if tag in parse.tags]
+    return tuple(tags) if tags else ("category-only",)
