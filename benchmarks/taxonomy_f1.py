@@ -5,12 +5,14 @@
 The labels (``tests/fixtures/talk2car_expression_labels.json``: command token, split, stratum,
 tags; written by reading each command, guide in docs/scoring.md) are joined by token with the
 commands in ``../shared/data/talk2car/{val,test}_commands.json``. Printed per type: support,
-precision, recall and F1 of the tagger's tags, on the 300 randomly drawn commands and on all
-435 (the random ones plus 135 drawn from patterns rich in relational and ordinal phrases, so that
-the rare types have enough support). Macro-F1 is the mean F1 over the six types; exact match is
-the share of commands whose whole tag set is right. ``--errors TYPE`` lists the disagreements of
-one type (the command text is printed, never stored). The baseline is the first vocabulary
-measured in the same run, ``driving-v1`` (taxonomy 1.0) unless ``--baseline`` names another.
+precision and recall on all labels, and F1 on three groups: ``dev`` (the 435 commands driving-v2's
+rules were written against: 300 drawn at random and 135 drawn from patterns rich in relational and
+ordinal phrases, so the rare types have support), ``held-out`` (140 commands labelled after those
+rules were written and before they were run on them: 100 at random, 40 naming two objects) and
+``all``. Macro-F1 is the mean F1 over the six types; exact match is the share of commands whose
+whole tag set is right. ``--errors TYPE`` lists the disagreements of one type (the command text is
+printed, never stored). The baseline, measured in the same run, is ``driving-v1`` (taxonomy 1.0)
+unless ``--baseline`` names another.
 """
 
 from __future__ import annotations
@@ -73,12 +75,19 @@ def summary(scores: Mapping[str, Mapping[str, float]], gold: Sequence, predicted
     return {"macro_f1": sum(f1s) / len(f1s), "min_f1": min(f1s), "exact_match": exact}
 
 
+GROUPS = {
+    "dev": ("random", "relational-pattern", "ordinal-pattern", "two-objects"),
+    "held-out": ("held-out-random", "held-out-two-objects"),
+}
+
+
 def measure(rows: Sequence[Mapping[str, object]], vocabulary: str) -> dict[str, object]:
-    """Scores of one vocabulary on the random stratum and on all rows."""
+    """Scores of one vocabulary on the dev rows, the held-out rows and all rows."""
     from evaluators.taxonomy import TAGS, expression_tags
 
     result: dict[str, object] = {"vocabulary": vocabulary}
-    for name, subset in (("random", [r for r in rows if r["stratum"] == "random"]), ("all", list(rows))):
+    groups = {name: [r for r in rows if r["stratum"] in strata] for name, strata in GROUPS.items()}
+    for name, subset in (*groups.items(), ("all", list(rows))):
         gold = [r["tags"] for r in subset]
         predicted = [expression_tags(str(r["text"]), vocabulary=vocabulary) for r in subset]
         scores = per_type_scores(gold, predicted, TAGS)
@@ -89,31 +98,21 @@ def measure(rows: Sequence[Mapping[str, object]], vocabulary: str) -> dict[str, 
 def _table(result: Mapping[str, object], markdown: bool) -> list[str]:
     from evaluators.taxonomy import TAGS
 
-    lines = []
-    if markdown:
-        lines += [
-            "| type | support (random/all) | precision | recall | F1 random | F1 all |",
-            "|---|---|---|---|---|---|",
-        ]
-    else:
-        lines.append(f"{'type':<15}{'support':>10}{'prec':>8}{'recall':>8}{'F1 rand':>9}{'F1 all':>8}")
-    rnd, every = result["random"], result["all"]
+    dev, held, every = result["dev"], result["held-out"], result["all"]
+    head = ["type", "support dev/held-out", "precision", "recall", "F1 dev", "F1 held-out", "F1 all"]
+    rows = []
     for tag in TAGS:
-        r, a = rnd["types"][tag], every["types"][tag]
-        support = f"{r['support']}/{a['support']}"
-        if markdown:
-            lines.append(
-                f"| {tag} | {support} | {a['precision']:.3f} | {a['recall']:.3f} | {r['f1']:.3f} | {a['f1']:.3f} |"
-            )
-        else:
-            lines.append(
-                f"{tag:<15}{support:>10}{a['precision']:>8.3f}{a['recall']:>8.3f}{r['f1']:>9.3f}{a['f1']:>8.3f}"
-            )
-    tail = (
-        f"macro-F1 {rnd['macro_f1']:.3f} random ({rnd['n']}), {every['macro_f1']:.3f} all ({every['n']}); "
-        f"lowest type F1 {every['min_f1']:.3f}; exact match {rnd['exact_match']:.3f} / {every['exact_match']:.3f}"
-    )
-    return lines + [tail]
+        d, h, a = dev["types"][tag], held["types"][tag], every["types"][tag]
+        rows.append(
+            [tag, f"{d['support']}/{h['support']}", f"{a['precision']:.3f}", f"{a['recall']:.3f}"]
+            + [f"{x['f1']:.3f}" for x in (d, h, a)]
+        )
+    rows.append(["macro-F1", f"{dev['n']}/{held['n']}", "", ""] + [f"{x['macro_f1']:.3f}" for x in (dev, held, every)])
+    rows.append(["exact match", "", "", ""] + [f"{x['exact_match']:.3f}" for x in (dev, held, every)])
+    if markdown:
+        return ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)] + ["| " + " | ".join(r) + " |" for r in rows]
+    widths = [14, 21, 10, 7, 7, 12, 7]
+    return ["".join(c.rjust(w) if k else c.ljust(w) for k, (c, w) in enumerate(zip(r, widths))) for r in [head, *rows]]
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -137,8 +136,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"\n{result['vocabulary']}")
         print("\n".join(_table(result, args.markdown)))
     if len(results) == 2:
-        base, new = (r["all"]["macro_f1"] for r in results)
-        print(f"\nmacro-F1 (all) {target} / {args.baseline}: {new:.3f} / {base:.3f} = {new / base:.3f}x")
+        for group in ("dev", "held-out", "all"):
+            base, new = (r[group]["macro_f1"] for r in results)
+            print(f"macro-F1 {group:<9} {target} / {args.baseline}: {new:.3f} / {base:.3f} = {new / base:.3f}x")
     if args.errors:
         print(f"\n{args.errors} disagreements ({target}): gold -> tagger")
         for row in rows:

@@ -57,6 +57,9 @@ RULES = frozenset(
         "action-there",  # "my wife standing there"
         "fallback-head",  # "the silver chevy malibu": an unknown head noun after a determiner
         "adjective-forms",  # "the white, work truck"; "the one in white parked on the left"
+        "predicate-nouns",  # "he is the man near the motorcycle"
+        "temporal-clauses",  # "after the gold car has moved": a time, not a place
+        "appearance-preps",  # worn/ridden things count as looks only after in/on/with: "behind that motorcycle"
     }
 )
 _BOUNDARY = frozenset(".!?;:")

@@ -209,7 +209,7 @@ class Parse:
         if prep in ("with", "has", "have") and any(self.t[k] in self.v.part_words for k in range(i, min(end, self.n))):
             return end  # "with its hazard lights on": a part of the referent (has-objects vocabularies)
         if prep in ("has", "have"):
-            if kind == "object":
+            if kind == "object" and any(self.t[k] in self.v.object_nouns for k in range(i, min(end, self.n))):
                 self.tags.add("relational")  # "the car that has no cars behind it"
             return end
         if prep in self.v.appearance_preps and kind in ("appearance", "color"):
@@ -221,6 +221,12 @@ class Parse:
             if kind == "object":
                 self.tags.add("relational")
             return end
+        if "temporal-clauses" in self.r and prep in ("after", "before", "until") and kind == "object":
+            nxt = self.at(end)
+            if nxt in self.v.copulas or nxt in self.v.modals or nxt in self.v.actions:
+                return end  # "after the gold car has moved": when, not where
+        if kind == "appearance" and "appearance-preps" in self.r and prep not in self.v.appearance_preps:
+            kind = "object"  # "behind that other motorcycle": a thing, not the referent's look
         if kind == "time" or kind == "appearance" or kind == "color":
             return end
         if kind == "none":
@@ -288,11 +294,20 @@ class Parse:
                 if token in ("has", "have"):
                     i = self.spatial_phrase(token, i + 1)
                     continue
+                if token != "to":
+                    i += 1  # "he would be somewhere near the trees"
+                    continue
             if token in self.v.relatives or token in self.v.copulas or token in self.v.skip_in_chain:
                 if token in self.v.copulas and nxt in self.v.colors:
                     self.tags.add("color")
                     i += 2
                     continue
+                if token in self.v.copulas and nxt in self.v.determiners and "predicate-nouns" in self.r:
+                    head = self.predicate_head(i + 1)
+                    if head is not None:  # "he is the man near the motorcycle", "that is the closest to us"
+                        self.premodifiers(head)
+                        i = head + 1
+                        continue
                 if token == "there" and nxt in self.v.copulas:
                     return  # "... there is ...": a new clause
                 if token == "there" or token == "here":
@@ -310,8 +325,8 @@ class Parse:
                     kind, i = self.anchor(i + 1)
                     if kind == "object":
                         self.tags.add("relational")
-                    elif kind == "ego" and "ordinal-anchors" in self.r:
-                        self.tags.add("spatial")  # "closest to us"
+                    elif kind in ("ego", "layout") and "ordinal-anchors" in self.r:
+                        self.tags.add("spatial")  # "closest to us", "closest to the curb"
                 elif self.at(i) == "of":
                     _, i = self.anchor(i + 1)
                 continue
@@ -357,6 +372,21 @@ class Parse:
             return self.anchor(i)[1]
         return i
 
+    def predicate_head(self, j: int) -> int | None:
+        """The noun (or ordinal) of a predicate phrase starting at a determiner ``j``, or None."""
+        v = self.v
+        for k in range(j + 1, min(j + 5, self.n)):
+            token = self.t[k]
+            if token in v.object_nouns or token == "one":
+                return k
+            if token in v.ordinals and self.at(k + 1) in ("to", "from", "of", *_BOUNDARY, ""):
+                return k - 1 if k - 1 > j else None  # "the closest to us": read from the ordinal on
+            if not (
+                token in v.colors or token in v.size_adjectives or token in v.ordinals or token in v.spatial_adjectives
+            ):
+                return None
+        return None
+
     def let_before(self, head: int) -> bool:
         """A let-verb ("let", "allow") in the referent's clause before it ("let the bike pass")."""
         k = head - 1
@@ -377,6 +407,9 @@ class Parse:
         """Without a known noun: the last word of the first determiner phrase ("the silver chevy malibu")."""
         v = self.v
         stop = v.spatial_preps | v.relatives | v.copulas | v.ego_words | v.actions | {",", "and"} | _BOUNDARY
+        if self.n > 1 and self.t[1] in v.copulas and self.t[0] not in stop and self.t[0] not in v.determiners:
+            if self.t[0] not in v.nouns and self.t[0] not in v.pronoun_subjects and self.t[0] != "there":
+                return 0  # "andy is at the bus stop to our right"
         for k in range(self.n):
             if self.t[k] not in v.determiners or self.t[k] in v.ego_possessives:
                 continue
@@ -434,9 +467,10 @@ class Parse:
         """Pronouns after the referent followed by a copula or an action ("he is on the left")."""
         found = []
         for k in range(after + 1, self.n):
-            if self.t[k] in self.v.pronoun_subjects and (
-                self.at(k + 1) in self.v.copulas or self.at(k + 1) in self.v.actions
-            ):
+            nxt = self.at(k + 1)
+            if "predicate-nouns" in self.r and nxt in self.v.modals and self.at(k + 2) in self.v.copulas:
+                nxt = self.at(k + 2)  # "he would be ..."
+            if self.t[k] in self.v.pronoun_subjects and (nxt in self.v.copulas or nxt in self.v.actions):
                 found.append(k)
         return found
 
