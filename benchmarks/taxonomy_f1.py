@@ -5,14 +5,14 @@
 The labels (``tests/fixtures/talk2car_expression_labels.json``: command token, split, stratum,
 tags; written by reading each command, guide in docs/scoring.md) are joined by token with the
 commands in ``../shared/data/talk2car/{val,test}_commands.json``. Printed per type: support,
-precision and recall on all labels, and F1 on three groups: ``dev`` (the 435 commands driving-v2's
-rules were written against: 300 drawn at random and 135 drawn from patterns rich in relational and
-ordinal phrases, so the rare types have support), ``held-out`` (140 commands labelled after those
-rules were written and before they were run on them: 100 at random, 40 naming two objects) and
-``all``. Macro-F1 is the mean F1 over the six types; exact match is the share of commands whose
-whole tag set is right. ``--errors TYPE`` lists the disagreements of one type (the command text is
-printed, never stored). The baseline, measured in the same run, is ``driving-v1`` (taxonomy 1.0)
-unless ``--baseline`` names another.
+precision and recall on all labels, and F1 on three groups: ``dev`` (the 575 commands driving-v2's
+rules were written against: 400 drawn at random, 175 from patterns rich in relational and ordinal
+phrases or naming two objects, so that the rare types have support), ``held-out`` (140 commands,
+100 at random and 40 naming two objects, labelled after driving-v2 was final and never used to
+change it) and ``all``. Macro-F1 is the mean F1 over the six types; exact match is the share of
+commands whose whole tag set is right. ``--errors TYPE`` lists the disagreements of one type (the
+command text is printed, never stored). The baseline, measured in the same run, is ``driving-v1``
+(taxonomy 1.0) unless ``--baseline`` names another.
 """
 
 from __future__ import annotations
@@ -76,7 +76,7 @@ def summary(scores: Mapping[str, Mapping[str, float]], gold: Sequence, predicted
 
 
 GROUPS = {
-    "dev": ("random", "relational-pattern", "ordinal-pattern", "two-objects"),
+    "dev": ("random", "relational-pattern", "ordinal-pattern", "two-objects", "second-random", "second-two-objects"),
     "held-out": ("held-out-random", "held-out-two-objects"),
 }
 
