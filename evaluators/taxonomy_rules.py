@@ -262,6 +262,7 @@ class Parse(PhraseReader):
                 j += 1
             head = self.t[j] if j < self.n else ""
             if head and head not in stop and head not in v.nouns and head not in v.time_words and head != "one":
+                self.colors_in(k, j)  # "the silver chevy malibu": a colour among unknown words
                 return j
             return None
         return None

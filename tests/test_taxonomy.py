@@ -1,10 +1,31 @@
-"""The expression-type taxonomy on hand-written examples of every type and the structural cases."""
+"""The expression-type taxonomy on hand-written examples of every type and the structural cases,
+for both driving vocabularies (driving-v1 is taxonomy 1.0), plus the tabletop vocabulary, the
+selection by data and the measured agreement with the hand labels of real Talk2Car commands."""
 
 from __future__ import annotations
 
+import hashlib
+import importlib.util
+import json
+from pathlib import Path
+
 import pytest
 
-from evaluators.taxonomy import TAGS, TAXONOMY_VERSION, explain, expression_tags, tags_for, tokenize, word_lists
+from evaluators.taxonomy import (
+    DEFAULT_VOCABULARIES,
+    TAGS,
+    explain,
+    expression_tags,
+    load_vocabulary,
+    tags_for,
+    tokenize,
+    use_vocabulary,
+    vocabulary_for_data,
+    vocabulary_for_dataset,
+    word_lists,
+)
+
+DRIVING = ("driving-v1", "driving-v2")
 
 CASES = [
     # color
@@ -32,7 +53,6 @@ CASES = [
     ("park behind the second car", ["ordinal"]),
     ("follow the last truck", ["ordinal"]),
     ("stop next to the closest pedestrian", ["ordinal"]),
-    ("pull up to the truck nearest to us", ["ordinal"]),
     ("the biggest bus, follow it", ["ordinal"]),
     # action
     ("stop behind the parked car", ["action"]),
@@ -48,9 +68,41 @@ CASES = [
 ]
 
 
+@pytest.mark.parametrize("vocabulary", DRIVING)
 @pytest.mark.parametrize(("text", "expected"), CASES, ids=[c[0] for c in CASES])
-def test_examples(text: str, expected: list[str]) -> None:
-    assert expression_tags(text) == expected
+def test_examples(text: str, expected: list[str], vocabulary: str) -> None:
+    assert expression_tags(text, vocabulary=vocabulary) == expected
+
+
+# What driving-v2 reads differently from taxonomy 1.0 (driving-v1), each as the labelling guide says.
+CHANGED = [
+    # text, driving-v1, driving-v2
+    ("pull up to the truck nearest to us", ["ordinal"], ["spatial", "ordinal"]),
+    ("slow down and let the bike pass", ["category-only"], ["action"]),
+    ("wait for that person to cross the road", ["category-only"], ["action"]),
+    ("turn left after the truck has passed", ["category-only"], ["action"]),
+    ("the truck on the right may be backing out. slow down.", ["spatial"], ["spatial", "action"]),
+    ("slow down, a car is in front of you.", ["relational"], ["spatial"]),
+    ("stop next to the man coming out of his vehicle.", ["relational", "action"], ["action"]),
+    ("park behind that truck with its hazard lights on.", ["relational"], ["category-only"]),
+    ("park by that car up on the right, close to the building", ["spatial"], ["spatial", "relational"]),
+    ("stop next to the first gray car you see in the parking lot to the right", ["color", "ordinal"],
+     ["color", "spatial", "ordinal"]),
+    ("park behind the first car in that line of cars on our right.", ["spatial", "relational", "ordinal"],
+     ["spatial", "ordinal"]),
+    ("get closer to this construction worker in the middle of the roundabout", ["relational"], ["spatial"]),
+    ("park behind the car that has no cars behind it", ["category-only"], ["relational"]),
+    ("oh that is jack! stop near him, he is the man near the motorcycle", ["category-only"], ["relational"]),
+    ("there is a motorcycle behind that other motorcycle.", ["category-only"], ["relational"]),
+    ("park near the bike on the sidewalk after the gold car has moved", ["spatial", "relational"], ["spatial"]),
+    ("stop beside the silver chevy malibu in front of me", ["category-only"], ["color", "spatial"]),
+]  # fmt: skip
+
+
+@pytest.mark.parametrize(("text", "v1", "v2"), CHANGED, ids=[c[0] for c in CHANGED])
+def test_driving_v2_changes_and_v1_keeps_taxonomy_1_0(text: str, v1: list[str], v2: list[str]) -> None:
+    assert expression_tags(text, vocabulary="driving-v1") == v1
+    assert expression_tags(text, vocabulary="driving-v2") == v2
 
 
 STRUCTURE = [
@@ -81,9 +133,10 @@ STRUCTURE = [
 ]
 
 
+@pytest.mark.parametrize("vocabulary", DRIVING)
 @pytest.mark.parametrize(("text", "expected"), STRUCTURE, ids=[c[0] for c in STRUCTURE])
-def test_structure_not_just_words(text: str, expected: list[str]) -> None:
-    assert expression_tags(text) == expected
+def test_structure_not_just_words(text: str, expected: list[str], vocabulary: str) -> None:
+    assert expression_tags(text, vocabulary=vocabulary) == expected
 
 
 def test_tags_are_deterministic_ordered_and_known() -> None:
@@ -119,7 +172,142 @@ def test_tokens_are_the_same_from_the_token_cache() -> None:
 
 
 def test_version_and_word_lists_are_exposed() -> None:
-    assert TAXONOMY_VERSION == "1.0"
+    import evaluators.taxonomy as taxonomy
+    from evaluators import TAXONOMY_VERSION
+
+    assert TAXONOMY_VERSION == taxonomy.TAXONOMY_VERSION == DEFAULT_VOCABULARIES["driving"] == "driving-v2"
     lists = word_lists()
     assert "red" in lists["COLORS"] and "second" in lists["ORDINALS"] and "parked" in lists["ACTIONS"]
-    assert "lane" in lists["LAYOUT_WORDS"] and "us" in lists["EGO_WORDS"]
+    assert "lane" in lists["LAYOUT_WORDS"] and "us" in lists["EGO_WORDS"] and "you" in lists["EGO_WORDS"]
+    assert "you" not in word_lists("driving-v1")["EGO_WORDS"]
+    assert "ball" in word_lists("tabletop-v1")["OBJECT_NOUNS"] and "robot" in word_lists("tabletop-v1")["EGO_WORDS"]
+
+
+def test_selecting_a_vocabulary() -> None:
+    import evaluators.taxonomy as taxonomy
+
+    assert load_vocabulary("1.0").name == "driving-v1"  # the published version's name selects it
+    with use_vocabulary("1.0"):
+        assert taxonomy.TAXONOMY_VERSION == "driving-v1"
+        assert expression_tags("slow down and let the bike pass") == ["category-only"]
+        with use_vocabulary("tabletop-v1"):
+            assert expression_tags("the ball closest to the robot") == ["spatial", "ordinal"]
+        assert taxonomy.TAXONOMY_VERSION == "driving-v1"
+    assert taxonomy.TAXONOMY_VERSION == "driving-v2"
+    assert expression_tags("slow down and let the bike pass") == ["action"]
+    with pytest.raises(KeyError, match="unknown taxonomy 'driving-v9'.*driving-v2"):
+        load_vocabulary("driving-v9")
+    assert vocabulary_for_dataset("talk2car") == "driving-v2" and vocabulary_for_dataset("robot") == "tabletop-v1"
+    assert vocabulary_for_dataset("robot", {"options": {"taxonomy": "driving-v2"}}) == "driving-v2"
+
+
+def test_vocabulary_follows_the_prepared_files_metadata(tmp_path: Path) -> None:
+    from llmrg_data.loaders.robot import prepare_robot
+    from llmrg_data.loaders.robot_synthetic import generate_robot_capture
+
+    result = prepare_robot(generate_robot_capture(tmp_path / "capture", n_images=2), tmp_path / "out")
+    assert vocabulary_for_data(result.paths["test"]) == "tabletop-v1"
+    assert vocabulary_for_data(tmp_path / "missing.parquet") == "driving-v2"
+
+
+TABLETOP = [
+    ("the red ball", ["color"]),
+    ("the blue cup", ["color"]),
+    ("the ball on the left", ["spatial"]),
+    ("the ball closest to the robot", ["spatial", "ordinal"]),
+    ("the cup in front of the robot", ["spatial"]),
+    ("the cup on top of the box", ["relational"]),
+    ("the mug next to the green bottle", ["relational"]),
+    ("the cup on the table", ["spatial"]),
+    ("the second block from the left", ["spatial", "ordinal"]),
+    ("pick up the green block to the left of the red cup", ["color", "relational"]),
+    ("the rolling ball", ["action"]),
+    ("the box furthest to the right", ["spatial", "ordinal"]),
+    ("grab the toy car", ["category-only"]),
+    ("the bottle", ["category-only"]),
+]
+
+
+@pytest.mark.parametrize(("text", "expected"), TABLETOP, ids=[c[0] for c in TABLETOP])
+def test_tabletop_expressions(text: str, expected: list[str]) -> None:
+    assert expression_tags(text, vocabulary="tabletop-v1") == expected
+
+
+def test_driving_words_miss_tabletop_relations() -> None:
+    # why robot data gets its own vocabulary: the robot is another object and a box is a place to driving words
+    assert expression_tags("the cup in front of the robot", vocabulary="driving-v2") == ["relational"]
+    assert expression_tags("the cup on top of the box", vocabulary="driving-v2") == ["category-only"]
+    assert expression_tags("the ball closest to the robot", vocabulary="driving-v1") == ["category-only"]
+
+
+def test_a_broken_vocabulary_file_is_refused(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    import evaluators.taxonomy as taxonomy
+
+    payload = json.loads((taxonomy.HERE / "taxonomy-driving-v2.json").read_text())
+    payload["rules"] = [*payload["rules"], "mind-reading"]
+    (tmp_path / "taxonomy-broken-v1.json").write_text(json.dumps(payload))
+    monkeypatch.setattr(taxonomy, "HERE", tmp_path)
+    load_vocabulary.cache_clear()
+    try:
+        with pytest.raises(ValueError, match="unknown rules \\['mind-reading'\\]"):
+            load_vocabulary("broken-v1")
+    finally:
+        load_vocabulary.cache_clear()
+
+
+# ---- the real Talk2Car commands (../shared/data) ----------------------------------------------
+
+V1_DIGEST = "6e7e22ac8b4304b1ca389a176bbb01e50b7c02c2749debfad5a3c0df5f1d9d2b"  # taxonomy 1.0 as shipped
+
+
+def _commands(shared_data: Path) -> list[dict[str, str]]:
+    commands = []
+    for split in ("val", "test"):
+        path = shared_data / "talk2car" / f"{split}_commands.json"
+        if not path.is_file():
+            pytest.skip(f"real data not available: {path} is absent")
+        commands += json.loads(path.read_text())["commands"]
+    return commands
+
+
+def test_driving_v1_reproduces_taxonomy_1_0_on_every_talk2car_command(shared_data: Path) -> None:
+    digest = hashlib.sha256()
+    commands = _commands(shared_data)
+    for command in commands:
+        tags = expression_tags(command["command"], vocabulary="driving-v1")
+        digest.update(f"{command['command_token']}:{','.join(tags)}\n".encode())
+    assert len(commands) == 3610 and digest.hexdigest() == V1_DIGEST
+
+
+def _benchmark():
+    path = Path(__file__).resolve().parents[1] / "benchmarks" / "taxonomy_f1.py"
+    spec = importlib.util.spec_from_file_location("taxonomy_f1", path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_hand_labels_fixture_holds_tokens_and_tags_only() -> None:
+    payload = json.loads(_benchmark().LABELS.read_text())
+    rows = payload["labels"]
+    assert payload["guide_version"] == "talk2car-labels-1" and len(rows) == 715
+    assert len({r["command_token"] for r in rows}) == len(rows)
+    assert all(set(r) == {"command_token", "split", "stratum", "tags"} for r in rows)
+    assert all(r["tags"] and set(r["tags"]) <= set(TAGS) for r in rows)
+    assert all(len(r["tags"]) == 1 for r in rows if "category-only" in r["tags"])
+    assert {r["split"] for r in rows} == {"val", "test"} and set(payload["strata"]) == {r["stratum"] for r in rows}
+    held_out = [r for r in rows if r["stratum"].startswith("held-out")]
+    assert len(held_out) == 140 and {r["stratum"] for r in held_out} == {"held-out-random", "held-out-two-objects"}
+    for tag in TAGS:  # every type is represented, in the held-out set too
+        assert sum(tag in r["tags"] for r in held_out) >= 4, tag
+
+
+def test_tagger_agrees_with_the_hand_labels(shared_data: Path) -> None:
+    _commands(shared_data)  # skips without the real data
+    benchmark = _benchmark()
+    rows = benchmark.load_labelled(shared_data / "talk2car")
+    new, old = benchmark.measure(rows, "driving-v2"), benchmark.measure(rows, "driving-v1")
+    assert new["all"]["macro_f1"] >= 0.90 and new["all"]["min_f1"] >= 0.80, new["all"]
+    assert new["held-out"]["macro_f1"] >= 0.85, new["held-out"]  # labelled after the rules were final
+    assert old["all"]["macro_f1"] < 0.85  # the fixture can tell the versions apart
+    assert new["all"]["types"]["relational"]["f1"] > old["all"]["types"]["relational"]["f1"] + 0.2
