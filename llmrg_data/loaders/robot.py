@@ -25,9 +25,6 @@ naming the file and the record.
 
 from __future__ import annotations
 
-import contextlib
-import io
-import json
 import math
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
@@ -41,15 +38,25 @@ from llmrg_data import geometry
 from llmrg_data.errors import InputError
 from llmrg_data.fileio import sha256_file
 from llmrg_data.loaders.images import image_size
-from llmrg_data.loaders.jsonfile import read_json
+from llmrg_data.loaders.robot_files import (
+    ANNOTATIONS,
+    BOX_TOLERANCE,
+    DEFAULT_DEPTH_SCALE,
+    image_ref,
+    read_cameras,
+    read_capture,
+    read_coco,
+    read_depth,
+    read_jsonl,
+    read_pose,
+)
 from llmrg_data.loaders.talk2car import PrepareResult, SplitSummary
-from llmrg_data.schema import box_problem, provenance, rows_to_table, validate_table, write_table
+from llmrg_data.schema import provenance, rows_to_table, validate_table, write_table
+
+__all__ = ["BOX_TOLERANCE", "box_pixel_ranges", "depth_center", "prepare_robot", "read_coco", "read_depth"]
 
 DATASET = "robot"
 DEFAULT_SPLIT = "test"
-DEFAULT_DEPTH_SCALE = 0.001  # metres per depth unit: uint16 millimetres
-BOX_TOLERANCE = 0.01  # px: float round-off allowed past the image border
-ANNOTATIONS = "annotations.json"
 EXPRESSIONS = "expressions.jsonl"
 CAMERAS = "cameras.json"
 POSES = "poses.jsonl"
@@ -87,173 +94,6 @@ def depth_center(
     return geometry.backproject([[x + w / 2.0, y + h / 2.0]], [float(np.median(values))], intrinsic)[0]
 
 
-def read_depth(path: Path, width: int, height: int, scale: float) -> npt.NDArray[np.float64]:
-    """A 16-bit depth PNG as metres (float64, 0 where no reading); checks its size against the image."""
-    from PIL import Image, UnidentifiedImageError
-
-    try:
-        with Image.open(path) as image:
-            mode, size = image.mode, image.size
-            array = np.asarray(image)
-    except (UnidentifiedImageError, OSError) as error:
-        raise InputError(path, f"not a readable depth image ({error.__class__.__name__})") from None
-    if mode not in ("I;16", "I;16B", "I;16L", "I"):
-        raise InputError(path, f"depth image has mode {mode}, expected 16-bit single-channel (uint16 depth units)")
-    if size != (width, height):
-        raise InputError(path, f"depth map is {size[0]}x{size[1]}, its image is {width}x{height}")
-    if array.min() < 0 or array.max() > 65535:
-        raise InputError(path, "depth values outside the uint16 range")
-    return array.astype(np.float64) * scale
-
-
-def _read_jsonl(path: Path) -> list[tuple[int, dict[str, Any]]]:
-    """``(line number, object)`` for every non-blank line of a JSON Lines file."""
-    try:
-        text = path.read_text(encoding="utf-8")
-    except OSError as error:
-        raise InputError(path, f"cannot read ({error.strerror})") from None
-    except UnicodeDecodeError:
-        raise InputError(path, "not UTF-8 text") from None
-    records = []
-    for number, line in enumerate(text.splitlines(), start=1):
-        if not line.strip():
-            continue
-        try:
-            record = json.loads(line)
-        except json.JSONDecodeError as error:
-            raise InputError(path, f"not valid JSON (column {error.colno})", f"line {number}") from None
-        if not isinstance(record, dict):
-            raise InputError(path, f"expected an object, got {type(record).__name__}", f"line {number}")
-        records.append((number, record))
-    return records
-
-
-def _matrix(value: Any, path: Path, record: str) -> list[list[float]]:
-    array = np.asarray(value, dtype=object)
-    if array.shape != (3, 3):
-        raise InputError(path, f"intrinsic must be a 3x3 matrix, got {value!r}", record)
-    try:
-        numbers = np.asarray(value, dtype=np.float64)
-    except (TypeError, ValueError):
-        raise InputError(path, "intrinsic has non-numeric values", record) from None
-    if not np.all(np.isfinite(numbers)) or numbers[0, 0] <= 0 or numbers[1, 1] <= 0:
-        raise InputError(path, "intrinsic must be finite with positive focal lengths", record)
-    return numbers.tolist()
-
-
-def _pose(value: Any, path: Path, record: str, name: str) -> dict[str, list[float]]:
-    if not isinstance(value, Mapping):
-        raise InputError(path, f"{name} must be an object with translation and rotation", record)
-    out = {}
-    for key, length in (("translation", 3), ("rotation", 4)):
-        numbers = value.get(key)
-        if (
-            not isinstance(numbers, list)
-            or len(numbers) != length
-            or not all(isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) for v in numbers)
-        ):
-            raise InputError(path, f"{name}.{key} must be {length} finite numbers, got {numbers!r}", record)
-        out[key] = [float(v) for v in numbers]
-    if math.isclose(float(np.linalg.norm(out["rotation"])), 0.0):
-        raise InputError(path, f"{name}.rotation is a zero quaternion", record)
-    return out
-
-
-def read_coco(path: Path) -> Any:
-    """The COCO file checked for broken references, as a pycocotools ``COCO`` object."""
-    from pycocotools.coco import COCO
-
-    payload = read_json(path)
-    if not isinstance(payload, dict):
-        raise InputError(path, f"expected a COCO object, got {type(payload).__name__}")
-    for key in ("images", "annotations", "categories"):
-        if not isinstance(payload.get(key), list):
-            raise InputError(path, f"has no {key!r} list (not a COCO detection file)")
-    images: dict[int, dict[str, Any]] = {}
-    names: set[str] = set()
-    for index, image in enumerate(payload["images"]):
-        where = f"images[{index}]"
-        if not isinstance(image, dict) or not isinstance(image.get("id"), int):
-            raise InputError(path, "image has no integer id", where)
-        where = f"images[{index}] (id {image['id']})"
-        if image["id"] in images:
-            raise InputError(path, f"duplicate image id {image['id']}", where)
-        if not isinstance(image.get("file_name"), str) or not image["file_name"]:
-            raise InputError(path, "image has no file_name", where)
-        if image["file_name"] in names:
-            raise InputError(path, f"duplicate file_name {image['file_name']!r}", where)
-        for key in ("width", "height"):
-            if not isinstance(image.get(key), int) or image[key] <= 0:
-                raise InputError(path, f"image {key} must be a positive integer, got {image.get(key)!r}", where)
-        images[image["id"]] = image
-        names.add(image["file_name"])
-    categories: set[int] = set()
-    for index, category in enumerate(payload["categories"]):
-        if not isinstance(category, dict) or not isinstance(category.get("id"), int) or not category.get("name"):
-            raise InputError(path, "category needs an integer id and a name", f"categories[{index}]")
-        categories.add(category["id"])
-    seen: set[int] = set()
-    for index, annotation in enumerate(payload["annotations"]):
-        where = f"annotations[{index}]"
-        if not isinstance(annotation, dict) or not isinstance(annotation.get("id"), int):
-            raise InputError(path, "annotation has no integer id", where)
-        where = f"annotations[{index}] (id {annotation['id']})"
-        if annotation["id"] in seen:
-            raise InputError(path, f"duplicate annotation id {annotation['id']}", where)
-        seen.add(annotation["id"])
-        image = images.get(annotation.get("image_id"))  # type: ignore[arg-type]
-        if image is None:
-            raise InputError(path, f"annotation is on image_id {annotation.get('image_id')!r}, not in images", where)
-        if annotation.get("category_id") not in categories:
-            raise InputError(path, f"category_id {annotation.get('category_id')!r} is not in categories", where)
-        box = annotation.get("bbox")
-        problem = box_problem(box)
-        if problem:
-            raise InputError(path, f"bbox {problem}", where)
-        x, y, w, h = (float(v) for v in box)
-        width, height = image["width"], image["height"]
-        tol = BOX_TOLERANCE
-        if x < -tol or y < -tol or x + w > width + tol or y + h > height + tol:
-            raise InputError(
-                path, f"bbox {list(box)} lies outside its {width}x{height} image {image['file_name']}", where
-            )
-    coco = COCO()
-    coco.dataset = payload
-    with contextlib.redirect_stdout(io.StringIO()):  # pycocotools prints "creating index..."
-        coco.createIndex()
-    return coco
-
-
-def _read_cameras(path: Path) -> dict[str, dict[str, Any]]:
-    payload = read_json(path)
-    if not isinstance(payload, dict) or not payload:
-        raise InputError(path, "expected an object {camera name: {intrinsic: 3x3, ...}}")
-    cameras = {}
-    for name, entry in payload.items():
-        if not isinstance(entry, dict):
-            raise InputError(path, "camera entry must be an object", name)
-        camera = {"intrinsic": _matrix(entry.get("intrinsic"), path, name), "extrinsic": None}
-        if entry.get("extrinsic") is not None:
-            camera["extrinsic"] = _pose(entry["extrinsic"], path, name, "extrinsic")
-        cameras[name] = camera
-    return cameras
-
-
-def _read_capture(path: Path) -> dict[str, Any]:
-    if not path.is_file():
-        return {}
-    payload = read_json(path)
-    if not isinstance(payload, dict):
-        raise InputError(path, f"expected an object, got {type(payload).__name__}")
-    scale = payload.get("depth_scale", DEFAULT_DEPTH_SCALE)
-    if not isinstance(scale, (int, float)) or isinstance(scale, bool) or not scale > 0:
-        raise InputError(path, f"depth_scale must be a positive number (metres per unit), got {scale!r}")
-    for key in ("name", "split"):
-        if key in payload and (not isinstance(payload[key], str) or not payload[key]):
-            raise InputError(path, f"{key} must be a non-empty string")
-    return payload
-
-
 def prepare_robot(root: str | Path, out: str | Path, on_progress: ProgressCallback | None = None) -> PrepareResult:
     """Prepare a robot capture folder into ``OUT/robot/{split}.parquet`` (atomic, all checked first)."""
     root = Path(root)
@@ -264,7 +104,7 @@ def prepare_robot(root: str | Path, out: str | Path, on_progress: ProgressCallba
             raise InputError(
                 root / name, "file not found (a capture folder needs annotations.json and expressions.jsonl)"
             )
-    capture = _read_capture(root / CAPTURE)
+    capture = read_capture(root / CAPTURE)
     capture_name = capture.get("name") or root.resolve().name
     default_split = capture.get("split", DEFAULT_SPLIT)
     depth_scale = float(capture.get("depth_scale", DEFAULT_DEPTH_SCALE))
@@ -272,7 +112,7 @@ def prepare_robot(root: str | Path, out: str | Path, on_progress: ProgressCallba
     coco = read_coco(coco_path)
     categories = {c["id"]: str(c["name"]) for c in coco.dataset["categories"]}
     by_name = {image["file_name"]: image_id for image_id, image in coco.imgs.items()}
-    cameras = _read_cameras(root / CAMERAS) if (root / CAMERAS).is_file() else {}
+    cameras = read_cameras(root / CAMERAS) if (root / CAMERAS).is_file() else {}
     sources = [{"name": ANNOTATIONS, "sha256": sha256_file(coco_path)}]
     for name in (EXPRESSIONS, CAMERAS, POSES, CAPTURE):
         if (root / name).is_file():
@@ -280,18 +120,18 @@ def prepare_robot(root: str | Path, out: str | Path, on_progress: ProgressCallba
 
     poses: dict[int, dict[str, Any]] = {}
     if (root / POSES).is_file():
-        for number, record in _read_jsonl(root / POSES):
+        for number, record in read_jsonl(root / POSES):
             where = f"line {number}"
-            image_id = _image_ref(record.get("image"), by_name, coco.imgs, root / POSES, where)
+            image_id = image_ref(record.get("image"), by_name, coco.imgs, root / POSES, where)
             timestamp = record.get("timestamp")
             if timestamp is not None and (not isinstance(timestamp, int) or isinstance(timestamp, bool)):
                 raise InputError(root / POSES, f"timestamp must be integer microseconds, got {timestamp!r}", where)
             pose = None
             if "translation" in record or "rotation" in record:
-                pose = _pose(record, root / POSES, where, "pose")
+                pose = read_pose(record, root / POSES, where, "pose")
             poses[image_id] = {"timestamp": timestamp, "pose": pose}
 
-    expressions = _read_jsonl(root / EXPRESSIONS)
+    expressions = read_jsonl(root / EXPRESSIONS)
     if not expressions:
         raise InputError(root / EXPRESSIONS, "has no expressions")
     expr_path = root / EXPRESSIONS
@@ -304,7 +144,7 @@ def prepare_robot(root: str | Path, out: str | Path, on_progress: ProgressCallba
         text = record.get("expression")
         if not isinstance(text, str) or not text.strip():
             raise InputError(expr_path, "record has no expression text", where)
-        image_id = _image_ref(record.get("image"), by_name, coco.imgs, expr_path, where)
+        image_id = image_ref(record.get("image"), by_name, coco.imgs, expr_path, where)
         target = record.get("target_annotation_id")
         if not isinstance(target, int) or isinstance(target, bool):
             raise InputError(expr_path, f"target_annotation_id must be an integer, got {target!r}", where)
@@ -379,21 +219,6 @@ def prepare_robot(root: str | Path, out: str | Path, on_progress: ProgressCallba
     out_dir = Path(out) / DATASET
     paths = {split: write_table(table, out_dir / f"{split}.parquet", meta) for split, (table, meta) in tables.items()}
     return PrepareResult(paths=paths, summaries=dict(summaries))
-
-
-def _image_ref(value: Any, by_name: Mapping[str, int], images: Mapping[int, Any], path: Path, where: str) -> int:
-    """The COCO image id an ``image`` field names (a file_name or an image id)."""
-    if isinstance(value, bool) or not isinstance(value, (str, int)):
-        raise InputError(path, f"image must be a COCO file_name or image id, got {value!r}", where)
-    if isinstance(value, int):
-        if value not in images:
-            raise InputError(path, f"image id {value} is not in {ANNOTATIONS}", where)
-        return value
-    # Accept the name with or without the images/ prefix (Label Studio writes file_name with it).
-    for name in (value, value.removeprefix("images/"), f"images/{value}"):
-        if name in by_name:
-            return by_name[name]
-    raise InputError(path, f"image {value!r} is not in {ANNOTATIONS}", where)
 
 
 def _frame(
