@@ -1,4 +1,5 @@
-"""``prepare robot``: the synthetic capture folder, depth -> 3D centres, and every broken reference."""
+"""``prepare robot``: the synthetic capture folder, depth -> 3D centres (and the target's distance),
+the COCO categories as groups, the tabletop vocabulary when scoring, and every broken reference."""
 
 from __future__ import annotations
 
@@ -88,6 +89,14 @@ def test_prepare_robot_rows(tmp_path: Path, capture: Path, monkeypatch, capsys) 
         assert row["image_path"] == f"images/{expression['image']}" and row["frame_id"] == expression["image"]
         assert row["target_box"] == target["bbox"] and row["target_id"] == str(target["id"])
         assert row["expression_tags"] == expression["tags"]
+        target_candidate = next(c for c in row["candidates"] if c["is_target"])
+        assert row["target_box_3d"] == {  # the scorer's distance comes from depth
+            "center": target_candidate["center_3d"],
+            "size": None,
+            "rotation": None,
+            "frame": "camera",
+        }
+        assert row["target_category"] == next(c["name"] for c in coco["categories"] if c["id"] == target["category_id"])
         assert row["camera_intrinsic"] == INTRINSIC
         assert row["camera_extrinsic"]["rotation"] == [0.5, -0.5, 0.5, -0.5]
         assert row["ego_pose"] is not None and row["timestamp"] >= 1_700_000_000_000_000
@@ -124,6 +133,67 @@ def test_capture_without_depth_or_cameras(broken: Path, tmp_path: Path) -> None:
     assert rows[0]["sample_id"] == "lab-000001"  # folder name + line number
     assert rows[0]["camera_intrinsic"] is None and rows[0]["depth_path"] is None and rows[0]["ego_pose"] is None
     assert all(c["center_3d"] is None for c in rows[0]["candidates"])
+    assert all(row["target_box_3d"] is None for row in rows)  # no depth: the distance stays unknown
+
+
+def test_coco_categories_are_the_groups_unless_mapped(broken: Path, tmp_path: Path) -> None:
+    from llmrg_data.schema import read_metadata
+
+    result = robot.prepare_robot(broken, tmp_path / "plain")
+    meta = read_metadata(result.paths["test"])
+    assert meta["category_groups"] == {"cup": "cup", "box": "box", "ball": "ball", "bottle": "bottle"}
+    assert "taxonomy" not in meta["options"]  # the scorer picks the tabletop vocabulary for dataset robot
+
+    mapped = robot.prepare_robot(broken, tmp_path / "mapped", category_groups={"cup": "container", "box": "container"})
+    assert read_metadata(mapped.paths["test"])["category_groups"] == {
+        "cup": "container",
+        "box": "container",
+        "ball": "ball",
+        "bottle": "bottle",
+    }
+    capture = load_json(broken / "capture.json")
+    (broken / "capture.json").write_text(
+        json.dumps({**capture, "category_groups": {"bottle": "drink"}, "taxonomy": "driving-v2"})
+    )
+    from_file = read_metadata(robot.prepare_robot(broken, tmp_path / "file").paths["test"])
+    assert from_file["category_groups"]["bottle"] == "drink" and from_file["options"]["taxonomy"] == "driving-v2"
+
+    with pytest.raises(InputError, match="category_groups names 'mugg', not a category of annotations.json"):
+        robot.prepare_robot(broken, tmp_path / "bad", category_groups={"mugg": "cup"})
+    (broken / "capture.json").write_text(json.dumps({**capture, "category_groups": ["cup"]}))
+    with pytest.raises(InputError, match="category_groups must be an object") as info:
+        robot.prepare_robot(broken, tmp_path / "bad")
+    assert info.value.path == str(broken / "capture.json") and not (tmp_path / "bad").exists()
+
+
+def test_score_tags_robot_expressions_with_the_tabletop_vocabulary(  # type: ignore[no-untyped-def]
+    tmp_path: Path, capture: Path, monkeypatch, capsys
+) -> None:
+    import methods
+
+    split = robot.prepare_robot(capture, tmp_path / "out").paths["test"]
+    methods.run_method("oracle", split, tmp_path / "oracle.jsonl")
+    texts = [row["expression"] for row in read_table(split)[0].to_pylist()]
+    assert any("closest to the robot" in t for t in texts) and any(t.endswith(" on the left") for t in texts)
+    results = {}
+    for name, extra in (("default", []), ("v1", ["--taxonomy", "driving-v1"])):
+        out = tmp_path / f"{name}.json"
+        args = ["score", str(tmp_path / "oracle.jsonl"), "--data", str(split), "--n-boot", "0", "--json", str(out)]
+        code, output = run_cli([*args, *extra], monkeypatch, capsys)
+        assert code == 0, output
+        results[name] = load_json(out)
+    default, v1 = results["default"], results["v1"]
+    assert default["taxonomy_version"] == "tabletop-v1" and v1["taxonomy_version"] == "driving-v1"
+    types = default["breakdowns"]["expression_type"]
+    # "the ball closest to the robot": ordinal and spatial (the robot is the ego), never relational
+    superlatives = sum("closest to the robot" in t or "furthest to the right" in t for t in texts)
+    assert "relational" not in types and types["ordinal"]["n"] == superlatives
+    assert types["spatial"]["n"] == superlatives + sum(t.endswith(" on the left") for t in texts)
+    assert types["color"]["n"] == sum(t.split()[1] in ("red", "green", "blue", "yellow") for t in texts)
+    assert v1["breakdowns"]["expression_type"]["category-only"]["n"] > types.get("category-only", {"n": 0})["n"]
+    code, output = run_cli([*args, "--taxonomy", "driving-v9"], monkeypatch, capsys)
+    lines = output.strip().splitlines()
+    assert code == 2 and len(lines) == 1 and "--taxonomy: unknown taxonomy 'driving-v9'" in lines[0]
 
 
 def test_splits_and_ids_from_the_expressions(broken: Path, tmp_path: Path) -> None:

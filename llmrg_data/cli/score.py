@@ -17,6 +17,25 @@ def register(app: typer.Typer) -> None:
 _DATA_HELP = "Prepared split: a .parquet file, or a prepare output folder with --split."
 
 
+_TAXONOMY_HELP = (
+    "Expression-type vocabulary: driving-v2, tabletop-v1, or driving-v1 (= taxonomy 1.0, for published breakdowns). "
+    "Default: by the data's dataset (robot: tabletop-v1, else driving-v2)."
+)
+
+
+def _taxonomy(name: Optional[str], data_file: Path) -> str:
+    """The vocabulary to tag with: ``--taxonomy`` checked, else the data's default."""
+    from evaluators.taxonomy import load_vocabulary, vocabulary_for_data
+    from llmrg_data.errors import InputError
+
+    if name is None:
+        return vocabulary_for_data(data_file)
+    try:
+        return load_vocabulary(name).name
+    except KeyError as error:
+        raise InputError(None, f"--taxonomy: {error.args[0]}") from None
+
+
 def _data_file(data: Path, split: Optional[str], dataset: Optional[str]) -> Path:
     """The data file a --data folder names (as given when it does not resolve: scoring reports that)."""
     from evaluators.data import resolve_data_path
@@ -45,6 +64,7 @@ def score_command(
     tags_column: Optional[str] = typer.Option(
         None, "--tags-column", help="Take expression-type tags from this data column instead of the taxonomy."
     ),
+    taxonomy: Optional[str] = typer.Option(None, "--taxonomy", help=_TAXONOMY_HELP),
     n_boot: int = typer.Option(1000, "--n-boot", help="Bootstrap resamples for the 95 % intervals (0: none)."),
     seed: int = typer.Option(0, "--seed", min=0, help="Bootstrap seed."),
     quiet: bool = typer.Option(False, "--quiet", "-q", help="Print only the headline line."),
@@ -65,19 +85,22 @@ def score_command(
         check_outputs_apart(
             outputs, [("predictions file", predictions), ("data file", _data_file(data, split, dataset))]
         )
-        report = score_predictions(
-            predictions,
-            data,
-            rule="official" if official else "paper",
-            box_format=box_format,
-            missing_as_wrong=missing_as_wrong,
-            n_boot=n_boot,
-            seed=seed,
-            tags_column=tags_column,
-            split=split,
-            dataset=dataset,
-            while_reading=lambda: importlib.import_module("evaluators.render"),  # rich, while the data is read
-        )
+        from evaluators.taxonomy import use_vocabulary
+
+        with use_vocabulary(_taxonomy(taxonomy, _data_file(data, split, dataset))):
+            report = score_predictions(
+                predictions,
+                data,
+                rule="official" if official else "paper",
+                box_format=box_format,
+                missing_as_wrong=missing_as_wrong,
+                n_boot=n_boot,
+                seed=seed,
+                tags_column=tags_column,
+                split=split,
+                dataset=dataset,
+                while_reading=lambda: importlib.import_module("evaluators.render"),  # rich, while the data is read
+            )
         from evaluators.render import print_report
 
         report.write(json_path=json_out, per_sample_path=per_sample_out)

@@ -12,12 +12,19 @@ A capture folder is what a lab produces with common tools (docs/robot.md has the
       depth/               optional 16-bit PNGs, same relative name with .png: depth in mm (0 = no reading)
       cameras.json         optional {"NAME": {"intrinsic": 3x3, "extrinsic": {"translation", "rotation"}}}
       poses.jsonl          optional {"image", "timestamp" (us), "translation", "rotation"}: robot -> world
-      capture.json         optional {"name", "split", "depth_scale" (m per unit, default 0.001)}
+      capture.json         optional {"name", "split", "depth_scale" (m per unit, default 0.001),
+                           "category_groups" {COCO name: group}, "taxonomy" (expression-type vocabulary)}
 
 Rows: one per expression; candidates are the image's COCO annotations (``source="gt"``, id = the
 annotation id), the target is ``target_annotation_id``. Where an image has depth and intrinsics,
 each candidate's ``center_3d`` is the box centre's ray at the median valid depth inside the box
-(pixels whose centres lie in the box), in the camera frame, with its ``distance``.
+(pixels whose centres lie in the box), in the camera frame, with its ``distance``; the target's
+centre is also its ``target_box_3d`` (centre only, camera frame), so the scorer's distance
+buckets come from depth. The category groups of the scorer's breakdown are the COCO file's
+categories, each its own group, unless a mapping (``category_groups=`` or capture.json's
+``category_groups``, e.g. {"mug": "cup"}) names others; they are stored in the metadata as
+``category_groups`` {COCO name: group}. capture.json's ``taxonomy`` picks the vocabulary of the
+expression types (default: the tabletop vocabulary for dataset ``robot``).
 
 Every reference is checked before anything is written; each broken one is one InputError
 naming the file and the record.
@@ -26,7 +33,7 @@ naming the file and the record.
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -42,6 +49,7 @@ from llmrg_data.loaders.robot_files import (
     ANNOTATIONS,
     BOX_TOLERANCE,
     DEFAULT_DEPTH_SCALE,
+    check_category_groups,
     image_ref,
     read_cameras,
     read_capture,
@@ -94,8 +102,17 @@ def depth_center(
     return geometry.backproject([[x + w / 2.0, y + h / 2.0]], [float(np.median(values))], intrinsic)[0]
 
 
-def prepare_robot(root: str | Path, out: str | Path, on_progress: ProgressCallback | None = None) -> PrepareResult:
-    """Prepare a robot capture folder into ``OUT/robot/{split}.parquet`` (atomic, all checked first)."""
+def prepare_robot(
+    root: str | Path,
+    out: str | Path,
+    on_progress: ProgressCallback | None = None,
+    category_groups: Mapping[str, str] | None = None,
+) -> PrepareResult:
+    """Prepare a robot capture folder into ``OUT/robot/{split}.parquet`` (atomic, all checked first).
+
+    ``category_groups`` maps COCO category names to the groups of the scorer's category breakdown
+    (it replaces capture.json's ``category_groups``); a category it does not name is its own group.
+    """
     root = Path(root)
     if not root.is_dir():
         raise InputError(root, "capture folder not found" if not root.exists() else "is not a folder")
@@ -111,6 +128,7 @@ def prepare_robot(root: str | Path, out: str | Path, on_progress: ProgressCallba
     coco_path = root / ANNOTATIONS
     coco = read_coco(coco_path)
     categories = {c["id"]: str(c["name"]) for c in coco.dataset["categories"]}
+    groups = _category_groups(categories.values(), category_groups, capture, root / CAPTURE)
     by_name = {image["file_name"]: image_id for image_id, image in coco.imgs.items()}
     cameras = read_cameras(root / CAMERAS) if (root / CAMERAS).is_file() else {}
     sources = [{"name": ANNOTATIONS, "sha256": sha256_file(coco_path)}]
@@ -193,6 +211,9 @@ def prepare_robot(root: str | Path, out: str | Path, on_progress: ProgressCallba
                 "target_box": list(target_candidate["box"]),
                 "target_category": target_candidate["category"],
                 "target_id": str(target),
+                "target_box_3d": None
+                if target_candidate["center_3d"] is None
+                else {"center": target_candidate["center_3d"], "size": None, "rotation": None, "frame": "camera"},
                 "camera_intrinsic": frame["intrinsic"],
                 "camera_extrinsic": frame["extrinsic"],
                 "ego_pose": pose.get("pose"),
@@ -215,10 +236,29 @@ def prepare_robot(root: str | Path, out: str | Path, on_progress: ProgressCallba
             "depth_scale": depth_scale,
             "depth_rule": "median valid depth in box",
         }
-        tables[split] = (table, provenance(DATASET, split, sources, options))
+        if capture.get("taxonomy"):
+            options["taxonomy"] = capture["taxonomy"]
+        meta = provenance(DATASET, split, sources, options)
+        meta["category_groups"] = groups
+        tables[split] = (table, meta)
     out_dir = Path(out) / DATASET
     paths = {split: write_table(table, out_dir / f"{split}.parquet", meta) for split, (table, meta) in tables.items()}
     return PrepareResult(paths=paths, summaries=dict(summaries))
+
+
+def _category_groups(
+    names: Iterable[str], given: Mapping[str, str] | None, capture: Mapping[str, Any], capture_path: Path
+) -> dict[str, str]:
+    """{COCO category name: group}: each category its own group unless the mapping names another."""
+    where: Path | None = None if given is not None else capture_path
+    mapping = check_category_groups(given if given is not None else capture.get("category_groups") or {}, where)
+    names = list(names)
+    unknown = sorted(set(mapping) - set(names))
+    if unknown:
+        raise InputError(
+            where, f"category_groups names {', '.join(map(repr, unknown))}, not a category of {ANNOTATIONS}"
+        )
+    return {name: mapping.get(name, name) for name in names}
 
 
 def _frame(

@@ -190,10 +190,22 @@ def read_capture(path: Path) -> dict[str, Any]:
     scale = payload.get("depth_scale", DEFAULT_DEPTH_SCALE)
     if not isinstance(scale, (int, float)) or isinstance(scale, bool) or not scale > 0:
         raise InputError(path, f"depth_scale must be a positive number (metres per unit), got {scale!r}")
-    for key in ("name", "split"):
+    for key in ("name", "split", "taxonomy"):
         if key in payload and (not isinstance(payload[key], str) or not payload[key]):
             raise InputError(path, f"{key} must be a non-empty string")
+    groups = payload.get("category_groups")
+    if groups is not None:
+        check_category_groups(groups, path)
     return payload
+
+
+def check_category_groups(groups: Any, path: Path | None) -> dict[str, str]:
+    """A ``{COCO category name: group}`` mapping, checked: an object of non-empty strings."""
+    if not isinstance(groups, Mapping) or not all(
+        isinstance(k, str) and k and isinstance(v, str) and v.strip() for k, v in groups.items()
+    ):
+        raise InputError(path, "category_groups must be an object {COCO category name: group name}")
+    return {k: v.strip() for k, v in groups.items()}
 
 
 def image_ref(value: Any, by_name: Mapping[str, int], images: Mapping[int, Any], path: Path, where: str) -> int:
