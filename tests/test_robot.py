@@ -330,3 +330,30 @@ def test_label_studio_file_names_and_boxes_touching_the_border(broken: Path, tmp
     rows = read_table(robot.prepare_robot(broken, tmp_path / "out").paths["test"])[0].to_pylist()
     assert rows[0]["image_path"] == "images/frame_0000.jpg" and rows[0]["depth_path"] == "depth/frame_0000.png"
     assert rows[0]["candidates"][0]["box"] == pytest.approx([0.0, 10.0, 640.0, 20.0])
+
+
+def test_data_tags_and_category_groups_for_a_breakdown(tmp_path: Path, capture: Path) -> None:
+    from evaluators.data import load_ground_truth
+    from evaluators.data_tags import data_category_groups, data_tags_of
+
+    split = robot.prepare_robot(capture, tmp_path / "out", category_groups={"cup": "container"}).paths["test"]
+    rows = read_table(split)[0].to_pylist()
+    gt = load_ground_truth(split)
+    codes, sets = data_tags_of(gt)
+    assert [list(sets[c]) for c in codes] == [row["expression_tags"] for row in rows]  # the data's own tags
+    assert set(sets) <= {("colour",), ("spatial",), ("depth",)}
+    codes, labels = data_category_groups(gt)
+    assert labels == ("ball", "bottle", "box", "container", "unknown")
+    assert [labels[c] for c in codes] == [
+        "container" if row["target_category"] == "cup" else row["target_category"] for row in rows
+    ]
+
+    without = tmp_path / "untagged"
+    shutil.copytree(capture, without)
+    rewrite_expressions(without, lambda lines: [line.pop("tags") for line in lines])
+    untagged = load_ground_truth(robot.prepare_robot(without, tmp_path / "out2").paths["test"])
+    assert data_tags_of(untagged) is None
+    rewrite_expressions(without, lambda lines: lines[0].update(tags=["colour", "colour"]))
+    partly = load_ground_truth(robot.prepare_robot(without, tmp_path / "out3").paths["test"])
+    codes, sets = data_tags_of(partly)
+    assert sets[codes[0]] == ("colour",) and all(sets[c] == ("(none)",) for c in codes[1:])
