@@ -37,6 +37,7 @@ class PhraseReader:
         Returns (kind, end) with kind one of ego, layout, object, appearance, color, time,
         none and ``end`` the index after the phrase.
         """
+        v = self.v
         j = i
         kind = "none"
         steps = 0
@@ -44,42 +45,42 @@ class PhraseReader:
             token = self.t[j]
             if token in _BOUNDARY or token == "," or token == "and":
                 break
-            if token in self.v.ego_possessives:
+            if token in v.ego_possessives:
                 # "our right", "our lane": relative to us
                 nxt = self.at(j + 1)
-                if nxt in self.v.layout_words or nxt in self.v.spatial_adjectives or nxt in ("own",):
+                if nxt in v.layout_words or nxt in v.spatial_adjectives or nxt in ("own",):
                     kind = "ego"
                     j += 2
-                    if self.at(j) in self.v.layout_words:
+                    if self.at(j) in v.layout_words:
                         j += 1
                     break
                 j += 1
                 steps += 1
                 continue
             of_head = "of-phrases" in self.r and self.at(j + 1) == "of"
-            if of_head and token in self.v.group_nouns:
+            if of_head and token in v.group_nouns:
                 return "group", self.group_end(j + 2)  # "that line of cars": the referent's own group
             if (
-                token in self.v.determiners
-                or token in self.v.numbers
-                or token in self.v.size_adjectives
-                or (token in self.v.ordinals and not of_head)  # "the middle of the road": a place
+                token in v.determiners
+                or token in v.numbers
+                or token in v.size_adjectives
+                or (token in v.ordinals and not of_head)  # "the middle of the road": a place
             ):
                 j += 1
                 steps += 1
                 continue
-            if token in self.v.np_modifiers and self.is_noun(j + 1):
+            if token in v.np_modifiers and self.is_noun(j + 1):
                 j += 1  # "the left lane", "the front car": the noun after decides
                 steps += 1
                 continue
-            if token in self.v.colors:
+            if token in v.colors:
                 # "in red": a colour as the head of the phrase
                 after = self.at(j + 1)
                 if (
                     after in _BOUNDARY
                     or after in ("", ",", "and")
-                    or after in self.v.spatial_preps
-                    or ("adjective-forms" in self.r and (after in self.v.actions or after in self.v.relatives))
+                    or after in v.spatial_preps
+                    or ("adjective-forms" in self.r and (after in v.actions or after in v.relatives))
                 ):
                     kind = "color"
                     j += 1
@@ -87,15 +88,15 @@ class PhraseReader:
                 j += 1
                 steps += 1
                 continue
-            if token in self.v.ego_words:
+            if token in v.ego_words:
                 kind = "ego"
-            elif token in self.v.clothing_words or token in self.v.accessory_words:
+            elif token in v.clothing_words or token in v.accessory_words:
                 kind = "appearance"
-            elif token in self.v.time_words:
+            elif token in v.time_words:
                 kind = "time"
-            elif token in self.v.object_nouns or token in self.v.landmark_words or token in self.v.pronoun_objects:
+            elif token in v.object_nouns or token in v.landmark_words or token in v.pronoun_objects:
                 kind = "object"
-            elif token in self.v.layout_words or token in self.v.spatial_adjectives:
+            elif token in v.layout_words or token in v.spatial_adjectives:
                 kind = "layout"
                 # "the other side of the road", "the back of the truck": the noun after "of" decides
                 if self.at(j + 1) == "of" and token not in ("left", "right"):
@@ -103,37 +104,33 @@ class PhraseReader:
                     if inner in ("object", "ego"):
                         return inner, end
                     return "layout", max(end, j + 1)
-            elif (
-                token in self.v.spatial_preps
-                or token in self.v.copulas
-                or token in self.v.relatives
-                or token in self.v.actions
-            ):
+            elif token in v.spatial_preps or token in v.copulas or token in v.relatives or token in v.actions:
                 break
             else:
                 kind = "object"  # any other noun is taken as a thing
             j += 1
             # a compound noun ("the bus stop sign", "a parking lot entrance")
-            while self.at(j) in self.v.object_nouns or self.at(j) in self.v.landmark_words:
+            while self.at(j) in v.object_nouns or self.at(j) in v.landmark_words:
                 j += 1
             break
         return kind, j
 
     def spatial_phrase(self, prep: str, i: int) -> int:
         """Tag the phrase ``prep`` + anchor starting at ``i``; return the index after it."""
+        v = self.v
         kind, end = self.anchor(i)
         if prep == "between" and self.at(end) == "and":
             second, end2 = self.anchor(end + 1)
             if second == "object":
                 kind = "object"
             end = end2
-        if prep in ("with", "has", "have") and any(self.t[k] in self.v.part_words for k in range(i, min(end, self.n))):
+        if prep in ("with", "has", "have") and any(self.t[k] in v.part_words for k in range(i, min(end, self.n))):
             return end  # "with its hazard lights on": a part of the referent (has-objects vocabularies)
         if prep in ("has", "have"):
-            if kind == "object" and any(self.t[k] in self.v.object_nouns for k in range(i, min(end, self.n))):
+            if kind == "object" and any(self.t[k] in v.object_nouns for k in range(i, min(end, self.n))):
                 self.tags.add("relational")  # "the car that has no cars behind it"
             return end
-        if prep in self.v.appearance_preps and kind in ("appearance", "color"):
+        if prep in v.appearance_preps and kind in ("appearance", "color"):
             self.colors_in(i, end)
             if kind == "color":
                 self.tags.add("color")
@@ -144,14 +141,14 @@ class PhraseReader:
             return end
         if "temporal-clauses" in self.r and prep in ("after", "before", "until") and kind == "object":
             nxt = self.at(end)
-            if nxt in self.v.copulas or nxt in self.v.modals or nxt in self.v.actions:
+            if nxt in v.copulas or nxt in v.modals or nxt in v.actions:
                 return end  # "after the gold car has moved": when, not where
-        if kind == "appearance" and "appearance-preps" in self.r and prep not in self.v.appearance_preps:
+        if kind == "appearance" and "appearance-preps" in self.r and prep not in v.appearance_preps:
             kind = "object"  # "behind that other motorcycle": a thing, not the referent's look
         if kind == "time" or kind == "appearance" or kind == "color":
             return end
         if kind == "none":
-            if prep in self.v.weak_preps:
+            if prep in v.weak_preps:
                 return end
             self.tags.add("spatial")  # "the car behind", "the one before"
             return end
@@ -182,7 +179,8 @@ class PhraseReader:
 
     def starts_phrase(self, k: int) -> bool:
         """True when a noun phrase starts at ``k`` (a determiner, a possessive or a noun)."""
+        v = self.v
         token = self.at(k)
-        if "has-objects" in self.r and token in self.v.pronoun_objects:
+        if "has-objects" in self.r and token in v.pronoun_objects:
             return True  # "no cars behind it": a phrase, not a bare direction
-        return token in self.v.determiners or token in self.v.ego_words or token in self.v.nouns
+        return token in v.determiners or token in v.ego_words or token in v.nouns

@@ -25,36 +25,39 @@ class Parse(PhraseReader):
 
     def is_ego_mention(self, i: int) -> bool:
         """'the car' right after a driving verb ("park the car behind ...") is our own car."""
-        if self.at(i - 1) in self.v.vocatives:
+        v = self.v
+        if self.at(i - 1) in v.vocatives:
             return True  # "hi car, ...": the expression talks to our car
-        if self.t[i] not in self.v.ego_nouns:
+        if self.t[i] not in v.ego_nouns:
             return False
         j = i - 1
         if self.at(j) in ("the", "this", "our", "my"):
             j -= 1
-        return self.at(j) in self.v.ego_verbs
+        return self.at(j) in v.ego_verbs
 
     def is_one_mention(self, i: int) -> bool:
         """'one' used as a noun: after a determiner or an adjective ("the one", "the white one")."""
+        v = self.v
         if self.t[i] != "one":
             return False
         prev = self.at(i - 1)
         return (
-            prev in self.v.determiners
-            or prev in self.v.colors
-            or prev in self.v.ordinals
-            or prev in self.v.size_adjectives
-            or (prev in self.v.spatial_adjectives)
+            prev in v.determiners
+            or prev in v.colors
+            or prev in v.ordinals
+            or prev in v.size_adjectives
+            or (prev in v.spatial_adjectives)
         )
 
     def mentions(self) -> list[int]:
+        v = self.v
         found = []
         for i, token in enumerate(self.t):
-            if token in self.v.object_nouns and not self.is_ego_mention(i):
+            if token in v.object_nouns and not self.is_ego_mention(i):
                 # a noun directly followed by another object noun is a modifier ("police car", "bus driver")
-                if self.at(i + 1) in self.v.object_nouns:
+                if self.at(i + 1) in v.object_nouns:
                     continue
-                if "of-phrases" in self.r and token in self.v.group_nouns and self.at(i + 1) == "of":
+                if "of-phrases" in self.r and token in v.group_nouns and self.at(i + 1) == "of":
                     continue  # "a group of cars": the cars
                 found.append(i)
             elif token == "one" and self.is_one_mention(i):
@@ -65,32 +68,33 @@ class Parse(PhraseReader):
 
     def premodifiers(self, head: int) -> None:
         """Tags from the adjectives before the referent's head noun."""
+        v = self.v
         j = head - 1
-        if "of-phrases" in self.r and self.at(j) == "of" and self.at(j - 1) in self.v.group_nouns:
+        if "of-phrases" in self.r and self.at(j) == "of" and self.at(j - 1) in v.group_nouns:
             j -= 2  # "the next set of garbage cans": the group's adjectives are the referent's
         steps = 0
         while j >= 0 and steps < 6:
             token = self.t[j]
-            if token == "," and "adjective-forms" in self.r and self.at(j - 1) in self.v.colors:
+            if token == "," and "adjective-forms" in self.r and self.at(j - 1) in v.colors:
                 j -= 1  # "the white, work truck"
                 continue
-            if token in self.v.determiners or token in _BOUNDARY or token == ",":
+            if token in v.determiners or token in _BOUNDARY or token == ",":
                 break
-            if token in self.v.colors:
+            if token in v.colors:
                 self.tags.add("color")
-            elif token in self.v.ordinals:
+            elif token in v.ordinals:
                 self.tags.add("ordinal")
-                if token in self.v.spatial_adjectives:
+                if token in v.spatial_adjectives:
                     self.tags.add("spatial")
-            elif token in self.v.spatial_adjectives:
+            elif token in v.spatial_adjectives:
                 self.tags.add("spatial")
-            elif token in self.v.action_adjectives:
+            elif token in v.action_adjectives:
                 self.tags.add("action")
             elif (
-                token in self.v.object_nouns
-                or token in self.v.size_adjectives
-                or token in self.v.numbers
-                or token in self.v.material_words
+                token in v.object_nouns
+                or token in v.size_adjectives
+                or token in v.numbers
+                or token in v.material_words
                 or token == "colored"
             ):
                 pass
@@ -101,6 +105,7 @@ class Parse(PhraseReader):
 
     def chain(self, i: int) -> None:
         """Read the modifiers after the referent's head noun, starting at ``i``."""
+        v = self.v
         let = "waited-actions" in self.r and self.let_before(i - 1)
         guard = 0
         while i < self.n and guard < 40:
@@ -110,35 +115,30 @@ class Parse(PhraseReader):
             if token in _BOUNDARY:
                 return
             if token in (",", "and"):
-                if (
-                    nxt in self.v.relatives
-                    or nxt in self.v.actions
-                    or nxt in self.v.copulas
-                    or nxt in ("wearing", "dressed", "with")
-                ):
+                if nxt in v.relatives or nxt in v.actions or nxt in v.copulas or nxt in ("wearing", "dressed", "with"):
                     i += 1
                     continue
-                if token == "," and nxt in self.v.determiners and self.at(i + 2) == "one":
+                if token == "," and nxt in v.determiners and self.at(i + 2) == "one":
                     return  # "..., the one on the right": read as its own mention
-                if token == "," and "comma-locatives" in self.r and nxt in self.v.spatial_preps - self.v.weak_preps:
+                if token == "," and "comma-locatives" in self.r and nxt in v.spatial_preps - v.weak_preps:
                     i += 1  # "that car up on the right, close to the building"
                     continue
                 return
             if "seen-clauses" in self.r and token in ("you", "we", "i"):
                 k = i + 1
-                while self.at(k) in self.v.modals:
+                while self.at(k) in v.modals:
                     k += 1
                 if self.at(k) in ("see", "saw", "notice", "spot", "spotted"):
                     i = k + 1  # "the white truck you see in front of us"
                     continue
-            if "waited-actions" in self.r and (token in self.v.modals or (let and token in self.v.base_actions)):
-                k = i if token in self.v.base_actions else i + 1
-                while self.at(k) in self.v.skip_in_chain or self.at(k) in self.v.modals or self.at(k) in ("be", "not"):
+            if "waited-actions" in self.r and (token in v.modals or (let and token in v.base_actions)):
+                k = i if token in v.base_actions else i + 1
+                while self.at(k) in v.skip_in_chain or self.at(k) in v.modals or self.at(k) in ("be", "not"):
                     k += 1
-                if self.at(k) in self.v.base_actions:
+                if self.at(k) in v.base_actions:
                     self.tags.add("action")  # "let the bike pass", "for that man to cross": the rest is its complement
                     return
-                if self.at(k) in self.v.actions:
+                if self.at(k) in v.actions:
                     self.tags.add("action")  # "has passed", "may be backing out"
                     i = self.after_action(k + 1)
                     continue
@@ -148,28 +148,28 @@ class Parse(PhraseReader):
                 if token != "to":
                     i += 1  # "he would be somewhere near the trees"
                     continue
-            if token in self.v.relatives or token in self.v.copulas or token in self.v.skip_in_chain:
-                if token in self.v.copulas and nxt in self.v.colors:
+            if token in v.relatives or token in v.copulas or token in v.skip_in_chain:
+                if token in v.copulas and nxt in v.colors:
                     self.tags.add("color")
                     i += 2
                     continue
-                if token in self.v.copulas and nxt in self.v.determiners and "predicate-nouns" in self.r:
+                if token in v.copulas and nxt in v.determiners and "predicate-nouns" in self.r:
                     head = self.predicate_head(i + 1)
                     if head is not None:  # "he is the man near the motorcycle", "that is the closest to us"
                         self.premodifiers(head)
                         i = head + 1
                         continue
-                if token == "there" and nxt in self.v.copulas:
+                if token == "there" and nxt in v.copulas:
                     return  # "... there is ...": a new clause
                 if token == "there" or token == "here":
                     self.tags.add("spatial")  # "the man there"
                 i += 1
                 continue
-            if token in self.v.directions and not (token in self.v.spatial_preps and self.starts_phrase(i + 1)):
+            if token in v.directions and not (token in v.spatial_preps and self.starts_phrase(i + 1)):
                 self.tags.add("spatial")  # "the car ahead", "the truck behind"
                 i += 1
                 continue
-            if token in self.v.ordinals:
+            if token in v.ordinals:
                 self.tags.add("ordinal")
                 i += 1
                 if self.at(i) in ("to", "from"):
@@ -184,7 +184,7 @@ class Parse(PhraseReader):
             if token == "about_to":
                 self.tags.add("action")
                 return
-            if token in self.v.actions:
+            if token in v.actions:
                 self.tags.add("action")
                 i = self.after_action(i + 1)
                 continue
@@ -197,7 +197,7 @@ class Parse(PhraseReader):
                 continue
             if token == "to" and not self.starts_phrase(i + 1):
                 return  # "to" + a verb ("allow the cyclist to proceed"): a new clause
-            if token in self.v.spatial_preps or token == "with":
+            if token in v.spatial_preps or token == "with":
                 i = self.spatial_phrase(token, i + 1)
                 continue
             if token in ("left", "right") and nxt in _BOUNDARY | {"", ","}:
@@ -206,19 +206,18 @@ class Parse(PhraseReader):
 
     def after_action(self, i: int) -> int:
         """The index after an action's particles, object and (motion-paths) path, from ``i``."""
+        v = self.v
         # particles of the action ("backing up", "turning left"), unless they open a phrase ("up the road")
-        while self.at(i) in self.v.action_particles and not (
-            self.at(i) in self.v.spatial_preps and self.starts_phrase(i + 1)
-        ):
+        while self.at(i) in v.action_particles and not (self.at(i) in v.spatial_preps and self.starts_phrase(i + 1)):
             i += 1
-        if self.at(i) in self.v.path_preps and "motion-paths" in self.r:
+        if self.at(i) in v.path_preps and "motion-paths" in self.r:
             return self.anchor(i + 1)[1]  # "coming out of his car", "driving over the lines": its path
         if self.at(i) in ("there", "here") and "action-there" in self.r:
             self.tags.add("spatial")  # "my wife standing there"
             return i + 1
         # the action's object ("crossing the street", "walking his dog") is not a modifier
-        if self.at(i) not in self.v.spatial_preps and (
-            self.at(i) in self.v.determiners or self.at(i) in self.v.object_nouns or self.at(i) in self.v.layout_words
+        if self.at(i) not in v.spatial_preps and (
+            self.at(i) in v.determiners or self.at(i) in v.object_nouns or self.at(i) in v.layout_words
         ):
             return self.anchor(i)[1]
         return i
@@ -269,19 +268,20 @@ class Parse(PhraseReader):
 
     def fronted(self, referent: int) -> None:
         """'on the left there is a man': a clause-initial spatial phrase before the referent."""
+        v = self.v
         start = referent
         while start > 0 and self.t[start - 1] not in _BOUNDARY:
             start -= 1
         token = self.at(start)
-        if token in self.v.directions and self.at(start + 1) in self.v.copulas | {"there", "is"}:
+        if token in v.directions and self.at(start + 1) in v.copulas | {"there", "is"}:
             self.tags.add("spatial")
             return
-        if token not in self.v.spatial_preps:
+        if token not in v.spatial_preps:
             return
         kind, end = self.anchor(start + 1)
         if (
             end < referent
-            and self.at(end) in self.v.copulas | {"there"}
+            and self.at(end) in v.copulas | {"there"}
             and not any(self.is_mention_token(k) for k in range(end, referent))
         ):
             if kind in ("ego", "layout"):
@@ -299,12 +299,13 @@ class Parse(PhraseReader):
 
     def coreferent_pronouns(self, after: int) -> list[int]:
         """Pronouns after the referent followed by a copula or an action ("he is on the left")."""
+        v = self.v
         found = []
         for k in range(after + 1, self.n):
             nxt = self.at(k + 1)
-            if "predicate-nouns" in self.r and nxt in self.v.modals and self.at(k + 2) in self.v.copulas:
+            if "predicate-nouns" in self.r and nxt in v.modals and self.at(k + 2) in v.copulas:
                 nxt = self.at(k + 2)  # "he would be ..."
-            if self.t[k] in self.v.pronoun_subjects and (nxt in self.v.copulas or nxt in self.v.actions):
+            if self.t[k] in v.pronoun_subjects and (nxt in v.copulas or nxt in v.actions):
                 found.append(k)
         return found
 
