@@ -311,3 +311,24 @@ def test_tagger_agrees_with_the_hand_labels(shared_data: Path) -> None:
     assert new["held-out"]["macro_f1"] >= 0.85, new["held-out"]  # labelled after the rules were final
     assert old["all"]["macro_f1"] < 0.85  # the fixture can tell the versions apart
     assert new["all"]["types"]["relational"]["f1"] > old["all"]["types"]["relational"]["f1"] + 0.2
+
+
+def test_score_reproduces_a_taxonomy_1_0_breakdown(  # type: ignore[no-untyped-def]
+    cli, prepared_talk2car: Path, c4av_predictions: Path, shared_data: Path, tmp_path: Path
+) -> None:
+    commands = json.loads((shared_data / "talk2car" / "val_commands.json").read_text())["commands"]
+    for name, vocabulary in (("1.0", "driving-v1"), (None, "driving-v2")):
+        out = tmp_path / f"{vocabulary}.json"
+        extra = ["--taxonomy", name] if name else []
+        args = ["score", c4av_predictions, "--data", prepared_talk2car, "--split", "val", "--n-boot", "0"]
+        result = cli(*args, "--json", out, *extra)
+        assert result.code == 0, result
+        payload = json.loads(out.read_text())
+        assert payload["taxonomy_version"] == vocabulary and payload["hits"] == 506
+        counts = {tag: 0 for tag in TAGS}
+        for command in commands:
+            for tag in expression_tags(command["command"], vocabulary=vocabulary):
+                counts[tag] += 1
+        assert {k: v["n"] for k, v in payload["breakdowns"]["expression_type"].items()} == {
+            k: v for k, v in counts.items() if v
+        }
