@@ -9,10 +9,14 @@ Layout (every file JSON, indented, keys in a fixed order)::
 
     BOARD/board.json                               title, description, rule, n_boot, seed, split order
     BOARD/entries/<id>/entry.json                  metadata: name, kind, authors, links, date, models, ...
-    BOARD/entries/<id>/predictions.<ext>           re-scored entries: the predictions, copied (sha256 in entry.json)
-    BOARD/entries/<id>/predictions.meta.json       their run metadata, when the submission had a sidecar
+    BOARD/entries/<id>/predictions.<ext>           only with copy_predictions: the predictions, copied
+    BOARD/entries/<id>/predictions.meta.json       their run metadata, copied with them when there is a sidecar
     BOARD/entries/<id>/results/<dataset>.<split>.json   the scorer's report.to_dict() for that split
     BOARD/comparisons/<dataset>.<split>.json       compare_predictions(...).to_dict() over the split's entries
+
+A re-scored entry's ``entry.json`` keeps the predictions' sha256 and where they came from
+(``predictions.source``: a path relative to the board and an absolute one, see
+:mod:`leaderboard.sources`); the file itself is copied into the entry only when asked.
 
 Entries of kind ``reported`` hold published numbers in ``entry.json`` (``reported``: a list of
 ``{dataset, split, metric, value, rule, source}``, ``value`` in percent as published) and have no
@@ -109,17 +113,53 @@ class Entry:
     meta: dict[str, Any]
     results: dict[tuple[str, str], dict[str, Any]] = field(default_factory=dict)
     reported: list[ReportedResult] = field(default_factory=list)
+    warnings: list[str] = field(default_factory=list)  # what add() found worth a look (not stored)
 
     @property
     def is_reported(self) -> bool:
         """True for published numbers without predictions."""
         return self.kind == "reported"
 
+    def __repr__(self) -> str:
+        """One line: id, name, kind and the Acc@0.5 of each split."""
+        if self.is_reported:
+            values = ", ".join(f"{r.dataset} {r.split} {r.value:g}" for r in self.reported)
+        else:
+            values = ", ".join(
+                f"{dataset} {split} {100 * float(result['acc@0.5']):.2f}"
+                for (dataset, split), result in self.results.items()
+            )
+        return f"Entry(id={self.id!r}, name={self.name!r}, kind={self.kind!r}, acc@0.5: {values or 'none'})"
+
+    @property
+    def board_path(self) -> Path:
+        """The board folder this entry belongs to (``BOARD/entries/<id>``)."""
+        return self.path.parent.parent
+
+    @property
+    def predictions_copied(self) -> bool:
+        """Whether the predictions file was copied into the entry folder."""
+        return bool((self.meta.get("predictions") or {}).get("file"))
+
     @property
     def predictions_path(self) -> Path | None:
-        """The copied predictions file (re-scored entries only)."""
+        """The predictions file: the entry's copy, else the recorded source if it still exists (else ``None``)."""
+        from leaderboard.sources import resolve_ref
+
         info = self.meta.get("predictions")
-        return None if not info else self.path / info["file"]
+        if not info:
+            return None
+        if info.get("file"):
+            return self.path / info["file"]
+        return resolve_ref(self.board_path, info.get("source"))
+
+    @property
+    def predictions_source(self) -> str:
+        """Where the predictions are (the copy's name, or the recorded source path), for messages."""
+        from leaderboard.sources import described_ref
+
+        info = self.meta.get("predictions") or {}
+        return str(info["file"]) if info.get("file") else described_ref(info.get("source"))
 
     @property
     def predictions_sha256(self) -> str | None:
@@ -305,14 +345,19 @@ def read_entry(entry_dir: Path, expected_id: str | None = None) -> Entry:
         entry.reported = _read_reported(path, meta.get("reported"))
         return entry
     info = _require(meta, "predictions", dict, path, "predictions")
-    file_name = _require(info, "file", str, path, "predictions.file")
-    if "/" in file_name or "\\" in file_name or file_name.startswith("."):
-        raise InputError(path, f"predictions.file {file_name!r} must be a file name inside the entry folder")
     sha = _require(info, "sha256", str, path, "predictions.sha256")
     if not re.fullmatch(r"[0-9a-f]{64}", sha):
         raise InputError(path, "predictions.sha256 must be 64 hex digits", "predictions.sha256")
-    if not (entry_dir / file_name).is_file():
-        raise InputError(entry_dir / file_name, "predictions file of the entry is missing")
+    if info.get("file") is not None:  # a copy inside the entry folder
+        file_name = _require(info, "file", str, path, "predictions.file")
+        if "/" in file_name or "\\" in file_name or file_name.startswith("."):
+            raise InputError(path, f"predictions.file {file_name!r} must be a file name inside the entry folder")
+        if not (entry_dir / file_name).is_file():
+            raise InputError(entry_dir / file_name, "predictions file of the entry is missing")
+    else:  # recorded by reference: the file may have moved since (find_stale and rescore say so)
+        source = _require(info, "source", dict, path, "predictions.source")
+        if not any(isinstance(source.get(k), str) and source[k] for k in ("path", "absolute")):
+            raise InputError(path, "predictions.source needs a path or an absolute path", "predictions.source")
     results_dir = entry_dir / RESULTS_DIR
     for result_path in sorted(results_dir.glob("*.json")) if results_dir.is_dir() else []:
         result = read_json(result_path)

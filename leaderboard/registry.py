@@ -47,6 +47,7 @@ from leaderboard.board import (
     write_config,
 )
 from leaderboard.escape import safe_url
+from leaderboard.sources import described_ref, file_ref, resolve_ref
 from llmrg_data.errors import InputError
 from llmrg_data.fileio import sha256_file, write_json_atomic, write_text_atomic
 
@@ -127,9 +128,9 @@ def _clean_meta(values: Mapping[str, Any]) -> dict[str, Any]:
         if not value:
             continue
         if key.endswith("_url") and safe_url(value) is None:
-            raise InputError(None, f"--{key.replace('_', '-')} {value!r} must be an absolute http(s) URL")
+            raise InputError(None, f"{key}= {value!r} must be an absolute http(s) URL")
         if key == "date" and not _is_date(value):
-            raise InputError(None, f"--date {value!r} must be a date: YYYY, YYYY-MM or YYYY-MM-DD")
+            raise InputError(None, f"date= {value!r} must be a date: YYYY, YYYY-MM or YYYY-MM-DD")
         out[key] = value
     return out
 
@@ -150,13 +151,13 @@ def _is_date(value: str) -> bool:
 
 def _choose_id(board: Board, name: str, entry_id: str | None, replace: bool) -> str:
     if not isinstance(name, str) or not name.strip():
-        raise InputError(None, "the entry needs a non-empty --name")
+        raise InputError(None, "the entry needs a non-empty name=")
     chosen = check_entry_id(entry_id) if entry_id else slugify(name)
     existing = board.entry(chosen)
     if existing is not None and not replace:
         raise InputError(
             board.path / ENTRIES_DIR / chosen,
-            f"an entry with id {chosen!r} exists ({existing.name!r}): pass --replace, or --id to add a new one",
+            f"an entry with id {chosen!r} exists ({existing.name!r}): pass replace=True, or entry_id= to add a new one",
         )
     return chosen
 
@@ -187,7 +188,7 @@ def _split_of(report: dict[str, Any], data: Path) -> tuple[str, str]:
     return dataset, split
 
 
-def _publish_dir(staging: Path, final: Path) -> None:
+def publish_dir(staging: Path, final: Path) -> None:
     """Move a fully written ``staging`` folder to ``final``, replacing an old one only at the end."""
     old = None
     if final.exists():
@@ -220,7 +221,7 @@ def _write_entry(board: Board, entry_id: str, meta: dict[str, Any], files: Mappi
         final = entries_dir / entry_id
         read_entry(staging, expected_id=entry_id)  # the staged folder must read back before it is published
         make_readable(staging)
-        _publish_dir(staging, final)
+        publish_dir(staging, final)
     except BaseException:
         shutil.rmtree(staging, ignore_errors=True)
         raise
@@ -265,7 +266,7 @@ def _split_members(board: Board, dataset: str, split: str, exclude: str | None =
         if entry.is_reported or entry.id == exclude or (dataset, split) not in entry.results:
             continue
         path = entry.predictions_path
-        if path is not None:
+        if path is not None:  # predictions no longer found: left out (find_stale reports the comparison)
             members[entry.id] = path
     return members
 
@@ -296,11 +297,15 @@ def add(
     models: Mapping[str, str] | None = None,
     replace: bool = False,
     progress: Progress | None = None,
+    copy_predictions: bool = False,
 ) -> Entry:
     """Score ``predictions`` on each prepared split in ``data`` and record the entry (creating the board if needed).
 
-    The predictions (and their ``.meta.json`` run metadata, when present) are copied into the
-    entry with their sha256; the paired comparisons of every split touched are recomputed.
+    The entry keeps the predictions' sha256 and where they are (relative to the board and
+    absolute, :mod:`leaderboard.sources`); with ``copy_predictions`` the file (and its
+    ``.meta.json`` run metadata) is copied into the entry. The paired comparisons of every split
+    touched are recomputed. ``replace=True`` replaces an entry with the same id. The returned
+    entry's ``warnings`` say what deserves a look (another entry with the same predictions file).
     """
     from leaderboard.scorer import score
 
@@ -310,7 +315,7 @@ def add(
         raise InputError(predictions, "predictions file not found" if not predictions.exists() else "is not a file")
     data_paths = [Path(d) for d in ([data] if isinstance(data, (str, Path)) else data)]
     if not data_paths:
-        raise InputError(None, "pass at least one --data file (a prepared split) to score the predictions on")
+        raise InputError(None, "pass at least one data file (a prepared split) to score the predictions on")
     chosen = _choose_id(board, name, entry_id, replace)
     run = _read_run_meta(predictions)
     described = _clean_meta(
@@ -355,16 +360,30 @@ def add(
     if run.get("method"):
         meta["method"] = str(run["method"])
     meta["added"] = _today()
-    meta["predictions"] = {"file": file_name, "sha256": sha256_file(predictions), "original_name": predictions.name}
-    files: dict[str, Path | str] = {file_name: predictions}
-    if _sidecar(predictions).is_file():
-        files["predictions.meta.json"] = _sidecar(predictions)
-        meta["predictions"]["run_metadata"] = "predictions.meta.json"
+    sha = sha256_file(predictions)
+    meta["predictions"] = {
+        "sha256": sha,
+        "original_name": predictions.name,
+        "source": file_ref(board.path, predictions),
+    }
+    files: dict[str, Path | str] = {}
+    if copy_predictions:
+        meta["predictions"]["file"] = file_name
+        files[file_name] = predictions
+        if _sidecar(predictions).is_file():
+            files["predictions.meta.json"] = _sidecar(predictions)
+            meta["predictions"]["run_metadata"] = "predictions.meta.json"
     for (dataset, split), report in reports.items():
-        files[f"{RESULTS_DIR}/{results_file(dataset, split)}"] = dumps(_stored_report(report))
+        stored = _stored_report(report, board.path, data_paths[list(reports).index((dataset, split))])
+        files[f"{RESULTS_DIR}/{results_file(dataset, split)}"] = dumps(stored)
+    same = [e.id for e in board.entries if not e.is_reported and e.id != chosen and e.predictions_sha256 == sha]
     old = board.entry(chosen)
     _ensure_config(board)
     entry = _write_entry(board, chosen, meta, files)
+    if same:
+        entry.warnings.append(
+            f"{chosen} has the same predictions file (sha256 {sha[:12]}…) as {', '.join(same)}: the same run added twice?"
+        )
     for (dataset, split), payload in comparisons.items():
         _write_comparison(board.path, dataset, split, payload)
     if old is not None:  # splits the replaced entry had and the new one has not: recompare without it
@@ -379,13 +398,22 @@ def _run_date(run: Mapping[str, Any]) -> str | None:
     return str(value)[:10] if isinstance(value, str) and value else None
 
 
-def _stored_report(report: dict[str, Any]) -> dict[str, Any]:
-    """The report as stored: the scorer's dict, with the absolute file names made plain names."""
+def _stored_report(report: dict[str, Any], board_dir: Path, data: Path) -> dict[str, Any]:
+    """The report as stored: predictions by plain name, the data file relative to the board (and absolute)."""
     stored = json.loads(json.dumps(report))
     prov = stored.get("provenance") or {}
     if isinstance(prov.get("predictions_file"), str):
         prov["predictions_file"] = Path(prov["predictions_file"]).name
+    if "provenance" in stored:
+        ref = file_ref(board_dir, data)
+        prov["data_file"], prov["data_file_absolute"] = ref["path"], ref["absolute"]
     return stored
+
+
+def recorded_data_file(board_dir: Path, result: Mapping[str, Any]) -> Path | None:
+    """The data file a stored result was scored on, if it still exists (relative to the board, else absolute)."""
+    prov = result.get("provenance") or {}
+    return resolve_ref(board_dir, {"path": prov.get("data_file"), "absolute": prov.get("data_file_absolute")})
 
 
 def _check_same_data(board: Board, pair: tuple[str, str], report: dict[str, Any], data: Path, exclude: str) -> None:
@@ -401,7 +429,7 @@ def _check_same_data(board: Board, pair: tuple[str, str], report: dict[str, Any]
             raise InputError(
                 data,
                 f"differs from the {pair[0]} {pair[1]} data the board's entries were scored on (entry {entry.id}: "
-                f"data sha256 {old_sha[:12]}…, this file {new_sha[:12]}…): run leaderboard rescore with this --data first",
+                f"data sha256 {old_sha[:12]}…, this file {new_sha[:12]}…): rescore the board with this data first",
             )
 
 
@@ -422,10 +450,9 @@ def _recorded_data(board: Board, pair: tuple[str, str]) -> Path | None:
         result = entry.results.get(pair)
         if result is None:
             continue
-        prov = result.get("provenance") or {}
-        file = prov.get("data_file")
-        if isinstance(file, str) and Path(file).is_file() and sha256_file(file) == prov.get("data_sha256"):
-            return Path(file)
+        file = recorded_data_file(board.path, result)
+        if file is not None and sha256_file(file) == (result.get("provenance") or {}).get("data_sha256"):
+            return file
     return None
 
 
@@ -577,7 +604,7 @@ def rescore(
         path = given.get(pair) or _recorded_data(board, pair)
         if path is None:
             raise InputError(
-                board.path, f"no data for {pair[0]} {pair[1]}: pass --data with the prepared {pair[1]}.parquet"
+                board.path, f"no data for {pair[0]} {pair[1]}: pass data= with the prepared {pair[1]}.parquet"
             )
         resolved[pair] = path
     summary = RescoreSummary()
@@ -586,7 +613,12 @@ def rescore(
         if entry.is_reported:
             continue
         predictions = entry.predictions_path
-        assert predictions is not None  # checked by read_entry
+        if predictions is None:
+            raise InputError(
+                entry.path / ENTRY_FILE,
+                f"predictions not found at {entry.predictions_source} (relative to the board) nor at their absolute "
+                "path: put the file back, or add the entry again with copy_predictions=True",
+            )
         actual = sha256_file(predictions)
         if actual != entry.predictions_sha256:
             raise InputError(
@@ -614,7 +646,7 @@ def rescore(
     for entry_id, results in new_results.items():
         for pair, report in results.items():
             path = board.path / ENTRIES_DIR / entry_id / RESULTS_DIR / results_file(*pair)
-            write_text_atomic(path, dumps(_stored_report(report)))
+            write_text_atomic(path, dumps(_stored_report(report, board.path, resolved[pair])))
             make_readable(path)
     for pair, payload in comparisons.items():
         _write_comparison(board.path, *pair, payload)
@@ -650,8 +682,9 @@ def find_stale(board: Board, check_data_files: bool = True) -> tuple[dict[str, l
         if entry.is_reported:
             continue
         path = entry.predictions_path
-        actual = sha256_file(path) if path is not None else None
-        if actual != entry.predictions_sha256:
+        if path is None:
+            flag(entry.id, f"predictions not found at {entry.predictions_source}: rescore needs them")
+        elif sha256_file(path) != entry.predictions_sha256:
             flag(entry.id, "predictions file changed since it was added (sha256 differs from entry.json)")
         for pair, result in entry.results.items():
             prov = result.get("provenance") or {}
@@ -666,12 +699,12 @@ def find_stale(board: Board, check_data_files: bool = True) -> tuple[dict[str, l
                 flag(entry.id, f"{where} result was computed from other predictions")
             sha = str(prov.get("data_sha256"))
             data_sha.setdefault(pair, {}).setdefault(sha, []).append(entry.id)
-            file = prov.get("data_file")
-            if check_data_files and isinstance(file, str) and Path(file).is_file():
-                current = hashed.get(file) or sha256_file(file)
-                hashed[file] = current
+            file = recorded_data_file(board.path, result) if check_data_files else None
+            if file is not None:
+                current = hashed.get(str(file)) or sha256_file(file)
+                hashed[str(file)] = current
                 if current != sha:
-                    flag(entry.id, f"{where} data file {file} changed since scoring (sha256 differs)")
+                    flag(entry.id, f"{where} data file {described_ref(prov.get('data_file'))} changed since scoring")
     for pair, groups in sorted(data_sha.items()):
         if len(groups) > 1:
             detail = "; ".join(f"{sha[:12]}…: {', '.join(ids)}" for sha, ids in groups.items())

@@ -1,15 +1,21 @@
 """The real Talk2Car board: the shipped reported rows plus the C4AV baseline re-scored on val and test.
 
-    result = build_talk2car("site/talk2car", shared_data="../shared/data")
-    result.index            # site/talk2car/index.html; the board itself is copied to site/talk2car/board/
+    result = build_talk2car("/tmp/talk2car-site", shared_data="../shared/data")
+    result.index            # /tmp/talk2car-site/index.html; the board is /tmp/talk2car-site/board/
 
 The shipped board (``leaderboard/boards/talk2car/``) holds the published numbers as reported
 entries: the Talk2Car leaderboard (AP50 on test, counted with IoU > 0.5, the official rule) and the
 LLM-RG paper (Acc@0.5 on val and test, IoU >= 0.5). This recipe copies it, prepares Talk2Car val and
 test from ``SHARED/talk2car/{val,test}_commands.json`` (with Talk2Car-Expr attributes when present),
 scores ``SHARED/talk2car/predictions/c4av_baseline.json`` on both splits under the board's official
-rule (43.51 % val, 44.05 % test) and builds every output. Nothing from the shared data is written
-into the repository.
+rule (43.51 % val, 44.05 % test) and builds every output.
+
+Layout of ``out_dir``: ``board/`` (the board), ``prepared/talk2car/{val,test}.parquet`` (the
+prepared splits, kept so that ``leaderboard rescore --board OUT/board`` finds them again: the
+board stores their paths relative to itself), and the site files. The predictions are *not*
+copied (they are licensed data): the entry keeps their sha256 and path, and ``copy_predictions``
+copies them. The prepared splits hold the licensed commands, so ``out_dir`` belongs outside a
+git clone (or in its ``.gitignore``).
 """
 
 from __future__ import annotations
@@ -35,10 +41,11 @@ def build_talk2car(
     shared_data: str | Path = "../shared/data",
     n_boot: int | None = None,
     progress=None,  # type: ignore[no-untyped-def]
+    copy_predictions: bool = False,
 ):  # type: ignore[no-untyped-def]
-    """Build the Talk2Car board into ``out_dir`` (board copy under ``out_dir/board``); returns the BuildResult."""
+    """Build the Talk2Car board into ``out_dir`` (the board under ``out_dir/board``); returns the BuildResult."""
     from leaderboard.board import load_board, write_config
-    from leaderboard.registry import add
+    from leaderboard.registry import add, publish_dir
     from leaderboard.site import build
     from llmrg_data.loaders.talk2car import prepare_talk2car
 
@@ -58,9 +65,12 @@ def build_talk2car(
         if progress:
             progress("preparing Talk2Car val and test")
         prepared = prepare_talk2car(
-            root.parent, work / "prepared", splits=["val", "test"], expr_dir=expr if expr.is_dir() else None
+            root.parent, out / "prepared", splits=["val", "test"], expr_dir=expr if expr.is_dir() else None
         )
-        board_dir = work / "board"
+    # The board is built beside its final place (so the relative paths it stores hold) and renamed there.
+    board_dir = Path(tempfile.mkdtemp(prefix=".board-new-", dir=out))
+    try:
+        shutil.rmtree(board_dir)
         shutil.copytree(BOARD_DIR, board_dir)
         if n_boot is not None:
             board = load_board(board_dir)
@@ -77,9 +87,10 @@ def build_talk2car(
             description="The official Commands for Autonomous Vehicles (C4AV) challenge baseline's predictions "
             "(baseline/predictions.json of the Talk2Car repository), re-scored from its file.",
             progress=progress,
+            copy_predictions=copy_predictions,
         )
-        final_board = out / "board"
-        if final_board.exists():
-            shutil.rmtree(final_board)
-        shutil.copytree(board_dir, final_board)
-    return build(final_board, out)
+        publish_dir(board_dir, out / "board")
+    except BaseException:
+        shutil.rmtree(board_dir, ignore_errors=True)
+        raise
+    return build(out / "board", out)

@@ -86,7 +86,9 @@ def test_add_scores_copies_and_compares(tmp_path: Path, data: dict[str, Path], b
         "date": "2026-02-03T10:00:00",
     }
     strong = write_predictions(tmp_path, "strong", {"val": 64, "test": 60}, extra=run_meta)
-    entry = leaderboard.add(board, strong, [data["val"], data["test"]], name="Strong", paper_url="https://e.org/p")
+    entry = leaderboard.add(
+        board, strong, [data["val"], data["test"]], name="Strong", paper_url="https://e.org/p", copy_predictions=True
+    )
     assert entry.id == "strong" and entry.kind == "rescored"
     assert entry.results[("toy", "val")]["acc@0.5"] == pytest.approx(64 / N)
     assert entry.results[("toy", "test")]["acc@0.5"] == pytest.approx(60 / N)
@@ -234,7 +236,7 @@ def test_rescore_clears_stale_results(tmp_path: Path, data: dict[str, Path], boa
 def test_rescore_without_data_names_the_split(tmp_path: Path, data: dict[str, Path], board: Path) -> None:
     leaderboard.add(board, write_predictions(tmp_path, "solo", {"val": 30}), [data["val"]], name="Solo")
     moved = data["val"].rename(data["val"].with_name("elsewhere.parquet"))
-    with pytest.raises(InputError, match="no data for toy val: pass --data"):
+    with pytest.raises(InputError, match="no data for toy val: pass data="):
         leaderboard.rescore(board)
     assert leaderboard.rescore(board, data=[moved]).scored == [("solo", "toy", "val")]
 

@@ -6,6 +6,9 @@ Commands raise :class:`~llmrg_data.errors.InputError` for bad input; :func:`main
 
 from __future__ import annotations
 
+import re
+from collections.abc import Iterator, Mapping
+from contextlib import contextmanager
 from typing import TYPE_CHECKING
 
 if TYPE_CHECKING:
@@ -81,3 +84,30 @@ def progress(transient: bool = True) -> Progress:
         console=err_console(),
         transient=transient,
     )
+
+
+@contextmanager
+def cli_flags(names: Mapping[str, str]) -> Iterator[None]:
+    """Re-raise an :class:`InputError` from library code with its Python argument names as this command's flags.
+
+    Library functions name their own arguments (``pass replace=True``), which is right in a
+    notebook; a command maps them to its flags (``{"replace=True": "--replace"}``) so that
+    its messages name what its user types.
+    """
+    from llmrg_data.errors import InputError
+
+    try:
+        yield
+    except InputError as error:
+        message = error.message
+        for python_name, flag in sorted(names.items(), key=lambda item: -len(item[0])):
+            message = re.sub(rf"(?<![\w-]){re.escape(python_name)}", flag, message)
+        if message == error.message:
+            raise
+        raise InputError(error.path, message, error.record) from None
+
+
+def examples(*commands: str) -> str:
+    """A command's help epilog: its real examples, one per paragraph (rich help joins single newlines)."""
+    from_markup = [command.replace("[", "\\[") for command in commands]
+    return "Examples:\n\n" + "\n\n".join(f"  $ {command}" for command in from_markup)

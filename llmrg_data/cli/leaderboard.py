@@ -15,11 +15,30 @@ from typing import Optional
 
 import typer
 
+from llmrg_data.cli.common import examples
+
 leaderboard_app = typer.Typer(
     help="Record submissions on a board; build its HTML page and LaTeX/Markdown tables.", no_args_is_help=True
 )
 
 BOARD = typer.Option(..., "--board", help="The board folder (board.json, entries/, comparisons/).")
+# The library's argument names -> this group's flags, for the messages of its errors.
+FLAGS = {
+    "replace=True": "--replace",
+    "entry_id=": "--id",
+    "name=": "--name",
+    "paper_url=": "--paper-url",
+    "code_url=": "--code-url",
+    "date=": "--date",
+    "data=": "--data",
+    "copy_predictions=True": "--copy-predictions",
+}
+COPY = typer.Option(
+    False,
+    "--copy-predictions",
+    help="Copy the predictions file into the board (default: keep its sha256 and path only; "
+    "Talk2Car predictions are licensed data).",
+)
 
 
 def register(app: typer.Typer) -> None:
@@ -52,7 +71,9 @@ def _print(message: str) -> None:
     console().print(message, highlight=False, markup=False, soft_wrap=True)
 
 
-@leaderboard_app.command("init")
+@leaderboard_app.command(
+    "init", epilog=examples('llmrg-data leaderboard init --board board/ --title "Talk2Car" --rule official')
+)
 def init_command(
     board: Path = BOARD,
     title: str = typer.Option("Leaderboard", "--title", help="Title of the page."),
@@ -70,9 +91,19 @@ def init_command(
     _print(f"created {path}")
 
 
-@leaderboard_app.command("add")
+@leaderboard_app.command(
+    "add",
+    epilog=examples(
+        "llmrg-data leaderboard add runs/cm.jsonl --board board/ --data prepared/talk2car/val.parquet "
+        '--data prepared/talk2car/test.parquet --name "Category match"',
+        "llmrg-data leaderboard add runs/cm.jsonl --board board/ --data prepared/talk2car/val.parquet "
+        '--name "Category match" --replace',
+    ),
+)
 def add_command(
-    predictions: Path = typer.Argument(..., help="Predictions file (JSON Lines, Talk2Car JSON dict, CSV or Parquet)."),
+    predictions: Path = typer.Argument(
+        ..., metavar="PREDICTIONS", help="Predictions file (JSON Lines, Talk2Car JSON dict, CSV or Parquet)."
+    ),
     board: Path = BOARD,
     data: list[Path] = typer.Option(..., "--data", help="Prepared split to score on (repeatable: val and test)."),
     name: str = typer.Option(..., "--name", help="Method name as shown on the board."),
@@ -86,28 +117,33 @@ def add_command(
     baseline: bool = typer.Option(False, "--baseline", help="Mark the entry as a baseline."),
     model: Optional[list[str]] = typer.Option(None, "--model", help="ROLE=MODEL (repeatable; default: run metadata)."),
     replace: bool = typer.Option(False, "--replace", help="Replace an entry with the same id."),
+    copy_predictions: bool = COPY,
 ) -> None:
     """Score a predictions file on each --data split and record it as an entry (the board is created if absent)."""
     from leaderboard.registry import add
-    from llmrg_data.cli.common import warn
+    from llmrg_data.cli.common import cli_flags, warn
 
-    entry = add(
-        board,
-        predictions,
-        data,
-        name,
-        entry_id=entry_id,
-        authors=authors,
-        team=team,
-        paper_url=paper_url,
-        code_url=code_url,
-        date=date,
-        description=description,
-        baseline=baseline,
-        models=_models(model),
-        replace=replace,
-        progress=_say,
-    )
+    with cli_flags(FLAGS):
+        entry = add(
+            board,
+            predictions,
+            data,
+            name,
+            entry_id=entry_id,
+            authors=authors,
+            team=team,
+            paper_url=paper_url,
+            code_url=code_url,
+            date=date,
+            description=description,
+            baseline=baseline,
+            models=_models(model),
+            replace=replace,
+            progress=_say,
+            copy_predictions=copy_predictions,
+        )
+    for line in entry.warnings:
+        warn(line)
     for (dataset, split), result in entry.results.items():
         for line in result.get("warnings") or []:
             warn(f"{dataset} {split}: {line}")
@@ -116,7 +152,15 @@ def add_command(
         _print(f"{entry.id}: {dataset} {split}: Acc@0.5 {100 * result['acc@0.5']:.2f}{interval} (n={result['n']})")
 
 
-@leaderboard_app.command("add-reported")
+@leaderboard_app.command(
+    "add-reported",
+    epilog=examples(
+        "llmrg-data leaderboard add-reported --board board/ --name MAC --dataset talk2car --result test=50.51 "
+        '--rule official --source "Talk2Car leaderboard"',
+        "llmrg-data leaderboard add-reported --board board/ --name LLM-RG --dataset talk2car "
+        "--result val=64.72 --result test=67.91 --rule paper",
+    ),
+)
 def add_reported_command(
     board: Path = BOARD,
     name: str = typer.Option(..., "--name", help="Method name as published."),
@@ -141,28 +185,37 @@ def add_reported_command(
 ) -> None:
     """Record a paper's published numbers (no predictions: shown apart, no CI, no significance)."""
     from leaderboard.registry import add_reported, parse_reported
+    from llmrg_data.cli.common import cli_flags
 
     results = parse_reported(dataset, result, rule, metric=metric, source=source, note=note)
-    entry = add_reported(
-        board,
-        name,
-        results,
-        entry_id=entry_id,
-        authors=authors,
-        team=team,
-        paper_url=paper_url,
-        code_url=code_url,
-        date=date,
-        description=description,
-        baseline=baseline,
-        models=_models(model),
-        replace=replace,
-    )
+    with cli_flags(FLAGS):
+        entry = add_reported(
+            board,
+            name,
+            results,
+            entry_id=entry_id,
+            authors=authors,
+            team=team,
+            paper_url=paper_url,
+            code_url=code_url,
+            date=date,
+            description=description,
+            baseline=baseline,
+            models=_models(model),
+            replace=replace,
+        )
     values = ", ".join(f"{r.split} {r.value:g}" for r in entry.reported)
     _print(f"{entry.id}: reported {values} ({results[0].rule})")
 
 
-@leaderboard_app.command("rescore")
+@leaderboard_app.command(
+    "rescore",
+    epilog=examples(
+        "llmrg-data leaderboard rescore --board board/",
+        "llmrg-data leaderboard rescore --board board/ --data prepared/talk2car/val.parquet "
+        "--data prepared/talk2car/test.parquet",
+    ),
+)
 def rescore_command(
     board: Path = BOARD,
     data: Optional[list[Path]] = typer.Option(
@@ -171,8 +224,10 @@ def rescore_command(
 ) -> None:
     """Re-score every entry from its predictions with the installed scorer and taxonomy."""
     from leaderboard.registry import rescore
+    from llmrg_data.cli.common import cli_flags
 
-    summary = rescore(board, data=data, progress=_say)
+    with cli_flags(FLAGS):
+        summary = rescore(board, data=data, progress=_say)
     for line in summary.changed:
         _print(f"changed: {line}")
     _print(
@@ -181,7 +236,13 @@ def rescore_command(
     )
 
 
-@leaderboard_app.command("build")
+@leaderboard_app.command(
+    "build",
+    epilog=examples(
+        "llmrg-data leaderboard build --board board/ --out site/",
+        "llmrg-data leaderboard build --board board/ --out site/ --ci pm --fail-on-stale",
+    ),
+)
 def build_command(
     board: Path = BOARD,
     out: Path = typer.Option(..., "--out", help="Output folder: index.html, tables.tex, leaderboard.md, ..."),
@@ -208,9 +269,9 @@ def build_command(
     )
 
 
-@leaderboard_app.command("remove")
+@leaderboard_app.command("remove", epilog=examples("llmrg-data leaderboard remove category-match --board board/"))
 def remove_command(
-    entry_id: str = typer.Argument(..., help="Id of the entry to delete."),
+    entry_id: str = typer.Argument(..., metavar="ENTRY_ID", help="Id of the entry to delete."),
     board: Path = BOARD,
 ) -> None:
     """Delete an entry (and recompute the paired comparisons of its splits)."""
@@ -220,19 +281,33 @@ def remove_command(
     _print(f"removed {entry_id}")
 
 
-@leaderboard_app.command("talk2car")
+@leaderboard_app.command(
+    "talk2car",
+    epilog=examples(
+        "llmrg-data leaderboard talk2car --out /tmp/talk2car-site --shared-data ../shared/data",
+        "llmrg-data leaderboard rescore --board /tmp/talk2car-site/board",
+    ),
+)
 def talk2car_command(
-    out: Path = typer.Option(..., "--out", help="Output folder for the site (the board is copied to OUT/board)."),
+    out: Path = typer.Option(
+        ...,
+        "--out",
+        help="Output folder: the site, the board (OUT/board) and the prepared splits (OUT/prepared, licensed "
+        "commands: keep it outside a git clone).",
+    ),
     shared_data: Path = typer.Option(
         Path("../shared/data"), "--shared-data", help="Folder with talk2car/{val,test}_commands.json and predictions/."
     ),
     n_boot: Optional[int] = typer.Option(None, "--n-boot", help="Bootstrap resamples (default: the board's 1000)."),
+    copy_predictions: bool = COPY,
 ) -> None:
     """Build the real Talk2Car board: C4AV baseline re-scored on val and test, plus the published rows."""
     from leaderboard.talk2car import build_talk2car
     from llmrg_data.cli.common import console, warn
 
-    result = build_talk2car(out, shared_data=shared_data, n_boot=n_boot, progress=_say)
+    result = build_talk2car(
+        out, shared_data=shared_data, n_boot=n_boot, progress=_say, copy_predictions=copy_predictions
+    )
     for line in result.stale:
         warn(f"stale: {line}")
     console().print(
