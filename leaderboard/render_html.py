@@ -17,19 +17,16 @@ from collections.abc import Iterable, Sequence
 from leaderboard.board import Entry
 from leaderboard.escape import html_text as h
 from leaderboard.escape import safe_url
+from leaderboard.html_tables import anchor, breakdown_table, split_tables
+from leaderboard.render_charts import PALETTE, breakdown_chart, split_chart
 from leaderboard.tables import (
     DIMENSION_LABELS,
     METRIC_LABELS,
-    METRICS,
     BoardView,
-    Breakdown,
-    Row,
-    SplitTable,
+    dataset_name,
     format_value,
     short_rule,
 )
-
-PALETTE = ("#1f77b4", "#d62728", "#2ca02c", "#9467bd", "#ff7f0e", "#17becf", "#8c564b", "#e377c2", "#7f7f7f", "#bcbd22")
 
 CSS = """
 :root { --fg: #1b1f24; --muted: #59636e; --line: #d0d7de; --bg: #ffffff; --soft: #f6f8fa; --accent: #0550ae;
@@ -37,12 +34,13 @@ CSS = """
 * { box-sizing: border-box; }
 body { margin: 0; font: 15px/1.45 system-ui, -apple-system, "Segoe UI", Roboto, "Helvetica Neue", Arial, sans-serif;
   color: var(--fg); background: var(--bg); }
-main { max-width: 1360px; margin: 0 auto; padding: 24px 20px 64px; }
+main { max-width: 1360px; margin: 0 auto; padding: 24px 16px 64px; }
 h1 { font-size: 1.7em; margin: 0 0 6px; } h2 { margin-top: 40px; border-bottom: 1px solid var(--line); }
 h3 { margin-top: 28px; } h4 { margin: 22px 0 6px; }
 p.lead { color: var(--muted); margin-top: 0; } .meta { color: var(--muted); font-size: 0.86em; }
 nav a { margin-right: 14px; } a { color: var(--accent); }
-.scroll { overflow-x: auto; }
+.scroll { overflow-x: auto; max-width: 100%; -webkit-overflow-scrolling: touch; }
+caption { caption-side: top; text-align: left; color: var(--muted); font-size: 0.86em; padding: 2px 0; }
 table { border-collapse: collapse; margin: 8px 0 4px; font-variant-numeric: tabular-nums; }
 th, td { padding: 5px 10px; border-bottom: 1px solid var(--line); text-align: right; white-space: nowrap; }
 th { background: var(--soft); font-weight: 600; cursor: pointer; user-select: none; position: relative; }
@@ -52,8 +50,9 @@ th[aria-sort="descending"]::after { content: " \\25BC"; font-size: 0.7em; }
 td.text, th.text { text-align: left; white-space: normal; max-width: 420px; overflow-wrap: anywhere; }
 tbody.reported tr { background: var(--rep); }
 tbody.reported tr:first-child td { border-top: 2px solid var(--rep-line); }
-td.rule { white-space: nowrap; } td.kind { min-width: 11em; max-width: 16em; overflow-wrap: normal; font-size: 0.88em; color: var(--muted); }
-td.method { min-width: 14em; max-width: 24em; } th, td { padding: 5px 8px; }
+td.rule { white-space: nowrap; } td.kind { min-width: 10em; max-width: 22em; overflow-wrap: normal; font-size: 0.88em;
+  color: var(--muted); }
+td.method { min-width: 10em; max-width: 18em; } th, td { padding: 5px 5px; }
 .best { font-weight: 700; } .tied { text-decoration: underline; text-underline-offset: 3px; }
 .ci { color: var(--muted); font-size: 0.86em; }
 .badge { display: inline-block; font-size: 0.72em; padding: 1px 6px; border-radius: 9px; margin-left: 6px;
@@ -123,20 +122,11 @@ def _script_hash(script: str) -> str:
     return base64.b64encode(hashlib.sha256(script.encode()).digest()).decode()
 
 
-def anchor(*parts: str) -> str:
-    """An HTML id from dataset/split names (already restricted to ``[a-z0-9_.-]``)."""
-    return "-".join(part.replace(".", "_") for part in parts)
-
-
-def _num(value: float | None) -> str:
-    return "" if value is None else f"{value:.6g}"
-
-
 def _colors(view: BoardView) -> dict[str, str]:
     return {entry.id: PALETTE[index % len(PALETTE)] for index, entry in enumerate(view.board.entries)}
 
 
-def _badges(entry: Entry, stale: list[str] | None = None) -> str:
+def _badges(entry: Entry, stale: list[str] | None = None, same: list[str] | None = None) -> str:
     out = []
     if entry.is_reported:
         out.append('<span class="badge reported" title="published number, not re-scored">reported</span>')
@@ -144,211 +134,23 @@ def _badges(entry: Entry, stale: list[str] | None = None) -> str:
         out.append('<span class="badge baseline">baseline</span>')
     if stale:
         out.append(f'<span class="badge stale" title="{h("; ".join(stale))}">stale</span>')
+    if same:
+        names = ", ".join(same)
+        out.append(f'<span class="badge stale" title="same predictions file (sha256) as {h(names)}">same file</span>')
     return "".join(out)
 
 
-def _value_cell(
-    value: float | None, reported: bool, bold: bool, underline: bool, ci: tuple[float, float] | None
-) -> str:
-    classes = [c for c, on in (("best", bold), ("tied", underline)) if on]
-    attr = f' class="{" ".join(classes)}"' if classes else ""
-    text = f"<span{attr}>{format_value(value, reported)}</span>"
-    return f'<td data-sort="{_num(value)}">{text}</td>'
-
-
-def _ci_cell(ci: tuple[float, float] | None, reported: bool) -> str:
-    if reported or ci is None:
-        title = "reported numbers get no confidence interval" if reported else ""
-        return f'<td class="ci" data-sort="" title="{title}">—</td>'
-    return f'<td class="ci" data-sort="{ci[1] - ci[0]:.6g}">[{ci[0]:.2f}, {ci[1]:.2f}]</td>'
-
-
-def _split_table(table: SplitTable) -> str:
-    heads = [
-        ('<th data-type="num" data-first="asc" title="statistically tied methods share a rank">Rank</th>'),
-        '<th data-type="text" class="text">Method</th>',
-        '<th data-type="num">Acc@0.5</th>',
-        '<th data-type="num" data-first="asc" title="width of the 95 % bootstrap CI">95 % CI</th>',
-        *(f'<th data-type="num">{h(METRIC_LABELS[m])}</th>' for m in METRICS[1:]),
-        '<th data-type="num">n</th>',
-        '<th data-type="num" data-first="asc" title="samples without a box (null with an error, or missing), '
-        'scored as misses">No box</th>',
-        '<th data-type="text" class="text">Rule</th>',
-        '<th data-type="text" class="text" title="re-scored from predictions, or where a reported number was '
-        'published">Source</th>',
-    ]
-    out = [
-        f'<div class="scroll"><table class="board sortable" id="{anchor("t", table.dataset, table.split)}">',
-        f"<thead><tr>{''.join(heads)}</tr></thead>",
-    ]
-    for block, rows in (("rescored", table.rescored), ("reported", table.reported)):
-        if not rows:
-            continue
-        out.append(f'<tbody class="{block}">')
-        for row in rows:
-            out.append(_split_row(row))
-        out.append("</tbody>")
-    out.append("</table></div>")
-    return "\n".join(out)
-
-
-def _split_row(row: Row) -> str:
-    entry = row.entry
-    rank = "" if row.rank is None else str(row.rank)
-    if row.reported:
-        kind = "; ".join(part for part in (row.source or "reported", row.note) if part)
-    else:
-        kind = "re-scored"
-    cells = [
-        f'<td data-sort="{rank}">{rank or "—"}</td>',
-        f'<td class="text method" data-sort="{h(entry.name.lower())}"><a href="#{anchor("e", entry.id)}">{h(entry.name)}</a>'
-        f"{_badges(entry, row.stale)}</td>",
-        _value_cell(row.value, row.reported, row.bold, row.underline, row.ci),
-        _ci_cell(row.ci, row.reported),
-    ]
-    for metric in METRICS[1:]:
-        value = row.metrics.get(metric)
-        cells.append(f'<td data-sort="{_num(value)}">{format_value(value, row.reported)}</td>')
-    cells.append(f'<td data-sort="{row.n if row.n is not None else ""}">{row.n if row.n is not None else "—"}</td>')
-    failures = "" if row.failures is None else str(row.failures)
-    cells.append(f'<td data-sort="{failures}">{failures or "—"}</td>')
-    cells.append(f'<td class="text rule">{h(short_rule(row.rule))}</td>')
-    cells.append(f'<td class="text kind">{h(kind)}</td>')
-    return f'<tr data-entry="{h(entry.id)}">{"".join(cells)}</tr>'
-
-
-def _axis(x0: float, x1: float, y0: float, y1: float, lo: float, hi: float) -> list[str]:
-    out = [f'<line class="axis" x1="{x0}" y1="{y1}" x2="{x1}" y2="{y1}"/>']
-    step = 10 if hi - lo <= 60 else 20
-    tick = int(lo // step * step)
-    while tick <= hi + 1e-9:
-        x = x0 + (tick - lo) / (hi - lo) * (x1 - x0)
-        out.append(f'<line class="axis" x1="{x:.1f}" y1="{y0}" x2="{x:.1f}" y2="{y1}" stroke-dasharray="2,3"/>')
-        out.append(f'<text class="tick" x="{x:.1f}" y="{y1 + 14}" text-anchor="middle">{tick}</text>')
-        tick += step
+def same_predictions(view: BoardView) -> dict[str, list[str]]:
+    """Entry id -> the names of the other entries with the same predictions file (same sha256)."""
+    by_sha: dict[str, list[Entry]] = {}
+    for entry in view.board.entries:
+        if not entry.is_reported and entry.predictions_sha256:
+            by_sha.setdefault(entry.predictions_sha256, []).append(entry)
+    out: dict[str, list[str]] = {}
+    for group in by_sha.values():
+        for entry in group if len(group) > 1 else []:
+            out[entry.id] = [other.name for other in group if other.id != entry.id]
     return out
-
-
-def _point(x: float, y: float, color: str, reported: bool) -> str:
-    if reported:  # hollow diamond: a published number, no interval
-        return (
-            f'<path d="M{x:.1f},{y - 5:.1f} L{x + 5:.1f},{y:.1f} L{x:.1f},{y + 5:.1f} L{x - 5:.1f},{y:.1f} Z" '
-            f'fill="#fff" stroke="{color}" stroke-width="1.6"/>'
-        )
-    return f'<circle cx="{x:.1f}" cy="{y:.1f}" r="4.5" fill="{color}"/>'
-
-
-def _ci_line(x0: float, scale: float, lo_v: float, ci: tuple[float, float], y: float, color: str) -> str:
-    a, b = x0 + (ci[0] - lo_v) * scale, x0 + (ci[1] - lo_v) * scale
-    return (
-        f'<line x1="{a:.1f}" y1="{y:.1f}" x2="{b:.1f}" y2="{y:.1f}" stroke="{color}" stroke-width="2"/>'
-        f'<line x1="{a:.1f}" y1="{y - 4:.1f}" x2="{a:.1f}" y2="{y + 4:.1f}" stroke="{color}" stroke-width="1.5"/>'
-        f'<line x1="{b:.1f}" y1="{y - 4:.1f}" x2="{b:.1f}" y2="{y + 4:.1f}" stroke="{color}" stroke-width="1.5"/>'
-    )
-
-
-def _split_chart(table: SplitTable, colors: dict[str, str]) -> str:
-    rows = [r for r in table.rows if r.value is not None]
-    if not rows:
-        return ""
-    label_w, plot_w, row_h, top = 340, 560, 24, 10
-    x0, x1 = label_w + 10, label_w + 10 + plot_w
-    height = top + row_h * len(rows) + 30
-    scale = plot_w / 100.0
-    title = f"Acc@0.5 with 95 % CI, {table.dataset} {table.split}"
-    out = [
-        f'<svg role="img" aria-label="{h(title)}" viewBox="0 0 {x1 + 20} {height}" width="{x1 + 20}" height="{height}">',
-        f"<title>{h(title)}</title>",
-    ]
-    out += _axis(x0, x1, top, top + row_h * len(rows), 0, 100)
-    for index, row in enumerate(rows):
-        y = top + row_h * index + row_h / 2
-        color = colors.get(row.entry.id, PALETTE[0])
-        label = row.entry.name + (" (reported)" if row.reported else "")
-        if len(label) > 52:
-            label = label[:51] + "…"
-        value_text = format_value(row.value, row.reported)
-        detail = value_text if row.ci is None else f"{value_text} [{row.ci[0]:.2f}, {row.ci[1]:.2f}]"
-        out.append(f"<g><title>{h(row.entry.name)}: {h(detail)}</title>")
-        out.append(f'<text x="{label_w}" y="{y + 4:.1f}" text-anchor="end">{h(label)}</text>')
-        if row.ci is not None:
-            out.append(_ci_line(x0, scale, 0, row.ci, y, color))
-        out.append(_point(x0 + (row.value or 0) * scale, y, color, row.reported))
-        out.append("</g>")
-    out.append("</svg>")
-    return "\n".join(out)
-
-
-def _breakdown_table(item: Breakdown) -> str:
-    heads = ['<th data-type="text" class="text">Method</th>']
-    for bucket in item.buckets:
-        heads.append(
-            f'<th data-type="num" title="n = {item.bucket_n[bucket]}">{h(bucket)}<br>'
-            f'<span class="ci">n={item.bucket_n[bucket]}</span></th>'
-        )
-    out = [
-        f'<div class="scroll"><table class="breakdown sortable" id="{anchor("b", item.dataset, item.split, item.dimension)}">',
-        f"<thead><tr>{''.join(heads)}</tr></thead><tbody>",
-    ]
-    for entry, cells in item.rows:
-        parts = [f'<td class="text method" data-sort="{h(entry.name.lower())}">{h(entry.name)}</td>']
-        for bucket in item.buckets:
-            cell = cells[bucket]
-            classes = [c for c, on in (("best", cell.bold), ("tied", cell.underline)) if on]
-            attr = f' class="{" ".join(classes)}"' if classes else ""
-            text = format_value(cell.value)
-            if cell.small_n and cell.value is not None:
-                text += '<span class="small" title="few samples: read with care">*</span>'
-            title = "" if cell.ci is None else f' title="95 % CI [{cell.ci[0]:.2f}, {cell.ci[1]:.2f}], n={cell.n}"'
-            parts.append(f'<td data-sort="{_num(cell.value)}"{title}><span{attr}>{text}</span></td>')
-        out.append(f"<tr>{''.join(parts)}</tr>")
-    out.append("</tbody></table></div>")
-    return "\n".join(out)
-
-
-def _breakdown_chart(item: Breakdown, colors: dict[str, str]) -> str:
-    if not item.rows:
-        return ""
-    label_w, plot_w, row_h, group_gap, top = 340, 560, 14, 12, 10
-    x0, x1 = label_w + 10, label_w + 10 + plot_w
-    methods = len(item.rows)
-    group_h = methods * row_h + group_gap
-    height = top + group_h * len(item.buckets) + 30 + 18 * methods
-    scale = plot_w / 100.0
-    title = (
-        f"Acc@0.5 with 95 % CI per {DIMENSION_LABELS.get(item.dimension, item.dimension)}, {item.dataset} {item.split}"
-    )
-    out = [
-        f'<svg role="img" aria-label="{h(title)}" viewBox="0 0 {x1 + 20} {height}" width="{x1 + 20}" height="{height}">',
-        f"<title>{h(title)}</title>",
-    ]
-    plot_bottom = top + group_h * len(item.buckets)
-    out += _axis(x0, x1, top, plot_bottom, 0, 100)
-    for g, bucket in enumerate(item.buckets):
-        y_group = top + g * group_h
-        centre = y_group + methods * row_h / 2
-        out.append(
-            f'<text x="{label_w}" y="{centre + 4:.1f}" text-anchor="end">{h(bucket)} (n={item.bucket_n[bucket]})</text>'
-        )
-        for m, (entry, cells) in enumerate(item.rows):
-            cell = cells[bucket]
-            if cell.value is None:
-                continue
-            y = y_group + m * row_h + row_h / 2
-            color = colors.get(entry.id, PALETTE[0])
-            ci = "" if cell.ci is None else f" [{cell.ci[0]:.2f}, {cell.ci[1]:.2f}]"
-            out.append(f"<g><title>{h(entry.name)}, {h(bucket)}: {format_value(cell.value)}{ci}</title>")
-            if cell.ci is not None:
-                out.append(_ci_line(x0, scale, 0, cell.ci, y, color))
-            out.append(_point(x0 + cell.value * scale, y, color, False))
-            out.append("</g>")
-    for m, (entry, _) in enumerate(item.rows):  # legend
-        y = plot_bottom + 34 + 18 * m
-        color = colors.get(entry.id, PALETTE[0])
-        out.append(f'<circle cx="{x0 + 6}" cy="{y - 4}" r="4.5" fill="{color}"/>')
-        out.append(f'<text x="{x0 + 16}" y="{y}">{h(entry.name)}</text>')
-    out.append("</svg>")
-    return "\n".join(out)
 
 
 def _link(label: str, url: object) -> str:
@@ -360,12 +162,12 @@ def _link(label: str, url: object) -> str:
     return f'<dt>{label}</dt><dd><a href="{h(safe)}" rel="noopener noreferrer">{h(safe)}</a></dd>'
 
 
-def _entry_card(entry: Entry, stale: list[str]) -> str:
+def _entry_card(entry: Entry, stale: list[str], same: list[str] | None = None) -> str:
     meta = entry.meta
     classes = "card reported" if entry.is_reported else "card"
     out = [
         f'<article class="{classes}" id="{anchor("e", entry.id)}">',
-        f"<h4>{h(entry.name)}{_badges(entry, stale)}</h4>",
+        f"<h4>{h(entry.name)}{_badges(entry, stale, same)}</h4>",
     ]
     if meta.get("description"):
         out.append(f"<p>{h(meta['description'])}</p>")
@@ -390,7 +192,7 @@ def _entry_card(entry: Entry, stale: list[str]) -> str:
     else:
         info = meta.get("predictions") or {}
         out.append(
-            f"<dt>Predictions</dt><dd><code>{h(info.get('file', ''))}</code> sha256 "
+            f"<dt>Predictions</dt><dd><code>{h(entry.predictions_source)}</code> sha256 "
             f"<code>{h(str(info.get('sha256', ''))[:16])}…</code></dd>"
         )
         for (dataset, split), result in sorted(entry.results.items()):
@@ -401,6 +203,8 @@ def _entry_card(entry: Entry, stale: list[str]) -> str:
             )
     if stale:
         out.append(f'<dt>Stale</dt><dd class="small">{h("; ".join(stale))}</dd>')
+    if same:
+        out.append(f'<dt>Same file</dt><dd class="small">the same predictions (sha256) as {h(", ".join(same))}</dd>')
     out.append("</dl></article>")
     return "\n".join(out)
 
@@ -428,6 +232,7 @@ def render_html(view: BoardView, versions: dict[str, str], extra_links: Sequence
     board = view.board
     config = board.config
     colors = _colors(view)
+    same = same_predictions(view)
     stale_by_entry: dict[str, list[str]] = {}
     for table in view.splits.values():
         for row in table.rows:
@@ -464,7 +269,7 @@ def render_html(view: BoardView, versions: dict[str, str], extra_links: Sequence
         )
         body.extend(f"<li>{h(line)}</li>" for line in view.stale)
         body.append("</ul></section>")
-    links = [f'<a href="#{anchor("s", d, s)}">{h(d)} {h(s)}</a>' for d, s in view.splits]
+    links = [f'<a href="#{anchor("s", d, s)}">{h(dataset_name(d))} {h(s)}</a>' for d, s in view.splits]
     links.append('<a href="#entries">entries</a>')
     links.extend(f'<a href="{h(relative_href(href))}">{h(label)}</a>' for label, href in extra_links)
     body.append(f"<nav>{' '.join(links)}</nav>")
@@ -472,14 +277,14 @@ def render_html(view: BoardView, versions: dict[str, str], extra_links: Sequence
         body.append("<p>This board has no entries yet.</p>")
     body.append(_legend(view))
     for dataset in board.datasets():
-        body.append(f"<h2>{h(dataset)}</h2>")
+        body.append(f"<h2>{h(dataset_name(dataset))}</h2>")
         for (ds, split), table in view.splits.items():
             if ds != dataset:
                 continue
-            body.append(f'<section id="{anchor("s", ds, split)}"><h3>{h(ds)} · {h(split)}</h3>')
+            body.append(f'<section id="{anchor("s", ds, split)}"><h3>{h(dataset_name(ds))} · {h(split)}</h3>')
             body.extend(f'<p class="small">{h(note)}</p>' for note in table.notes)
-            body.append(_split_table(table))
-            body.append(_split_chart(table, colors))
+            body.append(split_tables(table, lambda row: _badges(row.entry, row.stale, same.get(row.entry.id))))
+            body.append(split_chart(table, colors))
             for dimension in ("expression_type", "category"):
                 item = view.breakdowns.get((ds, split, dimension))
                 if item is None:
@@ -493,12 +298,14 @@ def render_html(view: BoardView, versions: dict[str, str], extra_links: Sequence
                     body.append(
                         f'<p class="small">Re-scored entries only: reported rows have no breakdown.{h(note)}</p>'
                     )
-                body.append(_breakdown_table(item))
+                body.append(breakdown_table(item))
                 if dimension == "expression_type":
-                    body.append(_breakdown_chart(item, colors))
+                    body.append(breakdown_chart(item, colors))
             body.append("</section>")
     body.append('<h2 id="entries">Entries</h2><div class="entries">')
-    body.extend(_entry_card(entry, stale_by_entry.get(entry.id, [])) for entry in _entry_order(view))
+    body.extend(
+        _entry_card(entry, stale_by_entry.get(entry.id, []), same.get(entry.id)) for entry in _entry_order(view)
+    )
     body.append("</div>")
     body.append(f"</main><script>{SCRIPT}</script></body></html>")
     return "\n".join(body) + "\n"

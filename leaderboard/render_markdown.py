@@ -1,6 +1,7 @@
 """GitHub-flavoured Markdown tables for READMEs.
 
     text = render_markdown(view, versions)
+    text = render_markdown(view, versions, ci="brackets")   # method x split cells with their 95 % CI ("pm": ±)
 
 Per dataset a method x split table, then per split the full table (rank, Acc@0.5 with its 95 % CI,
 n, rule) and the breakdown by expression type. **Bold** is the best re-scored value, <ins>underlined</ins>
@@ -11,19 +12,22 @@ with their rule, never with a CI or a rank. Every entry text goes through :func:
 from __future__ import annotations
 
 from leaderboard.escape import markdown_text as md
-from leaderboard.tables import DIMENSION_LABELS, BoardView, Cell, format_value, short_rule
+from leaderboard.render_latex import check_ci_style
+from leaderboard.tables import DIMENSION_LABELS, BoardView, Cell, column_digits, dataset_name, format_value, short_rule
 
 
-def _cell(cell: Cell | None, with_ci: bool = False) -> str:
+def _cell(cell: Cell | None, digits: int | None = None, ci: str | None = None) -> str:
     if cell is None or cell.value is None:
         return "–"
-    text = format_value(cell.value, cell.reported)
+    text = format_value(cell.value, cell.reported, digits)
     if cell.underline:
         text = f"<ins>{text}</ins>"
     if cell.bold:
         text = f"**{text}**"
-    if with_ci and cell.ci is not None:
-        text += f" [{cell.ci[0]:.2f}, {cell.ci[1]:.2f}]"
+    if ci and cell.ci is not None:
+        d = 2 if digits is None else digits
+        lo, hi = cell.ci
+        text += f" ±{(hi - lo) / 2:.{d}f}" if ci == "pm" else f" [{lo:.{d}f}, {hi:.{d}f}]"
     return text
 
 
@@ -34,8 +38,9 @@ def _table(header: list[str], rows: list[list[str]], align: list[str]) -> list[s
     return out
 
 
-def render_markdown(view: BoardView, versions: dict[str, str]) -> str:
-    """Every table of the board as one Markdown document."""
+def render_markdown(view: BoardView, versions: dict[str, str], ci: str | None = None) -> str:
+    """Every table of the board as one Markdown document; ``ci``: None, "pm" or "brackets" for the method tables."""
+    check_ci_style(ci)
     board = view.board
     lines = [f"# {md(board.config.title)}", ""]
     if board.config.description:
@@ -54,19 +59,23 @@ def render_markdown(view: BoardView, versions: dict[str, str]) -> str:
         lines.append("")
     for dataset in board.datasets():
         table = view.method_tables[dataset]
-        lines += [f"## {md(dataset)}", ""]
+        lines += [f"## {md(dataset_name(dataset))}", ""]
         rows = []
+        digits = {
+            s: column_digits([(r.cells[s].value, r.reported) for r in table.rows if s in r.cells]) for s in table.splits
+        }
         for row in table.rows:
             name = md(row.entry.name) + (" *(reported)*" if row.reported else "")
             rule = "; ".join(md(short_rule(r)) for r in row.rules)
-            rows.append([name, *(_cell(row.cells.get(s)) for s in table.splits), rule])
+            rows.append([name, *(_cell(row.cells.get(s), digits[s], ci) for s in table.splits), rule])
         lines += _table(["Method", *(md(s) for s in table.splits), "Rule"], rows, ["l", *"r" * len(table.splits), "l"])
         lines.append("")
         for (ds, split), split_table in view.splits.items():
             if ds != dataset:
                 continue
-            lines += [f"### {md(ds)} {md(split)}", ""]
+            lines += [f"### {md(dataset_name(ds))} {md(split)}", ""]
             rows = []
+            digits_here = column_digits([(r.value, r.reported) for r in split_table.rows])
             for row in split_table.rows:
                 cell = Cell(row.value, row.ci, row.n, bold=row.bold, underline=row.underline, reported=row.reported)
                 kind = "reported" + (f" ({md(row.source)})" if row.source else "") if row.reported else "re-scored"
@@ -77,7 +86,7 @@ def render_markdown(view: BoardView, versions: dict[str, str]) -> str:
                     [
                         rank,
                         md(row.entry.name),
-                        _cell(cell),
+                        _cell(cell, digits_here),
                         "–" if row.ci is None else f"[{row.ci[0]:.2f}, {row.ci[1]:.2f}]",
                         "–" if row.n is None else str(row.n),
                         md(short_rule(row.rule)),
@@ -91,7 +100,7 @@ def render_markdown(view: BoardView, versions: dict[str, str]) -> str:
             item = view.breakdowns.get((ds, split, "expression_type"))
             if item is not None and item.rows:
                 label = DIMENSION_LABELS["expression_type"]
-                lines += [f"Acc@0.5 by {label} ({md(ds)} {md(split)}, re-scored entries):", ""]
+                lines += [f"Acc@0.5 by {label} ({md(dataset_name(ds))} {md(split)}, re-scored entries):", ""]
                 rows = []
                 for entry, cells in item.rows:
                     rows.append(

@@ -21,7 +21,7 @@ from typing import Any
 
 from leaderboard.board import Board, load_board, make_readable
 from leaderboard.render_html import render_html
-from leaderboard.render_latex import latex_document, render_latex
+from leaderboard.render_latex import check_ci_style, latex_document, render_latex
 from leaderboard.render_markdown import render_markdown
 from leaderboard.tables import BoardView, board_view
 from llmrg_data.errors import InputError
@@ -87,13 +87,16 @@ def build(
     extra_links: Sequence[tuple[str, str]] = (),
     gallery_images: str | Path | None = None,
     gallery_data: Sequence[str | Path] = (),
+    ci: str | None = None,
 ) -> BuildResult:
     """Render the board into ``out_dir``; with ``fail_on_stale`` a stale result is an :class:`InputError`.
 
     ``extra_links`` are (label, href relative to ``out_dir``) pairs shown in the page's nav bar.
     With ``gallery_images`` (an image root) and ``gallery_data`` (the prepared splits), an error
     gallery is built for every re-scored entry and split under ``out_dir/galleries/`` and linked.
+    ``ci`` ("pm" or "brackets") adds the 95 % intervals to the LaTeX and Markdown tables.
     """
+    check_ci_style(ci)
     board = load_board(board_dir)
     view, versions = view_of(board)
     if fail_on_stale and view.stale:
@@ -117,8 +120,8 @@ def build(
                 )
             )
     html = render_html(view, versions, links)
-    latex = render_latex(view, versions)
-    markdown = render_markdown(view, versions)
+    latex = render_latex(view, versions, ci)
+    markdown = render_markdown(view, versions, ci)
     files = {
         "index.html": out / "index.html",
         "tables.tex": out / "tables.tex",
@@ -142,6 +145,8 @@ def build(
     )
 
 
-def build_site(board_dir: str | Path, out_dir: str | Path, extra_links: Sequence[tuple[str, str]] = ()) -> Path:
+def build_site(
+    board_dir: str | Path, out_dir: str | Path, extra_links: Sequence[tuple[str, str]] = (), ci: str | None = None
+) -> Path:
     """Build every output of the board into ``out_dir`` and return the path of ``index.html``."""
-    return build(board_dir, out_dir, extra_links=extra_links).index
+    return build(board_dir, out_dir, extra_links=extra_links, ci=ci).index

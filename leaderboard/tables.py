@@ -5,7 +5,8 @@
     view.method_tables["talk2car"]            # one row per method name, one column per split (for papers)
     view.breakdowns[("talk2car", "test", "expression_type")]
 
-Values are percentages (the scorer's fractions x 100). Re-scored rows carry the 95 % CI, a rank
+Accuracies are percentages (the scorer's fractions x 100); mean IoU stays a fraction (0.453), as
+the terminal prints it. Each column is printed with one precision (:func:`column_digits`). Re-scored rows carry the 95 % CI, a rank
 from the scorer's paired comparisons (statistically tied rows share a rank), and the ``bold``
 (best re-scored value) and ``underline`` (not significantly worse than it) flags. Reported rows
 carry only the published value and its rule; they are never ranked, tested or given a CI, and
@@ -27,8 +28,11 @@ METRIC_LABELS = {
     "acc@0.25": "Acc@0.25",
     "acc@0.75": "Acc@0.75",
     "acc@[0.5:0.95]": "Acc@[.5:.95]",
-    "mean_iou": "mIoU",
+    "mean_iou": "mean IoU",
 }
+# Dataset names as their authors write them (captions, headings); other names are shown as they are.
+DATASET_NAMES = {"talk2car": "Talk2Car", "talk2car-nuscenes": "Talk2Car on nuScenes", "robot": "Robot capture"}
+FRACTION_METRICS = ("mean_iou",)  # shown as fractions, 3 decimals
 BREAKDOWN_DIMENSIONS = ("expression_type", "category")
 DIMENSION_LABELS = {
     "expression_type": "expression type",
@@ -45,14 +49,37 @@ def percent(value: Any) -> float | None:
     return None if value is None else 100.0 * float(value)
 
 
-def format_value(value: float | None, reported: bool = False) -> str:
-    """Two decimals for re-scored values; reported values as published (71.0, 38.7, 33.71: no invented digits)."""
+def dataset_name(dataset: str) -> str:
+    """``talk2car`` -> ``Talk2Car``: a dataset's name as its authors write it."""
+    return DATASET_NAMES.get(dataset, dataset)
+
+
+def published_digits(value: float) -> int:
+    """The decimals a published value was printed with (71.0 -> 1, 33.71 -> 2), at most 4."""
+    text = repr(round(float(value), 4))
+    return len(text.split(".", 1)[1]) if "." in text and "e" not in text else 0
+
+
+def value_digits(value: float | None, reported: bool, metric: str = "acc@0.5") -> int:
+    """The decimals one value needs: 2 for re-scored percentages, 3 for fractions, as published for reported ones."""
+    if metric in FRACTION_METRICS:
+        return 3
+    if value is None:
+        return 0
+    return max(1, published_digits(value)) if reported else 2
+
+
+def column_digits(values: list[tuple[float | None, bool]], metric: str = "acc@0.5") -> int:
+    """One precision for a column of ``(value, reported)`` pairs: the most any of its values needs (default 2)."""
+    digits = [value_digits(v, r, metric) for v, r in values if v is not None]
+    return max(digits) if digits else 2
+
+
+def format_value(value: float | None, reported: bool = False, digits: int | None = None) -> str:
+    """A value with ``digits`` decimals (a column's, :func:`column_digits`); alone: its own precision."""
     if value is None:
         return "—"
-    if reported:
-        text = repr(round(float(value), 4))
-        return text if "." in text or "e" in text else text + ".0"
-    return f"{value:.2f}"
+    return f"{value:.{value_digits(value, reported) if digits is None else digits}f}"
 
 
 def short_rule(rule: str, threshold: float = 0.5) -> str:
@@ -123,6 +150,7 @@ class MethodRow:
     entry: Entry
     reported: bool
     cells: dict[str, Cell]
+    group: tuple[str, ...] = ()  # the splits this row has a value for: rows of one block are grouped by them
 
     @property
     def rules(self) -> list[str]:
@@ -210,8 +238,8 @@ def split_table(board: Board, dataset: str, split: str, stale: dict[str, list[st
                 continue
             metrics: dict[str, float | None] = {}
             for item in entry.reported:
-                if (item.dataset, item.split) == (dataset, split):
-                    metrics[item.metric] = item.value
+                if (item.dataset, item.split) == (dataset, split):  # published in percent; mean IoU as a fraction
+                    metrics[item.metric] = item.value / 100 if item.metric in FRACTION_METRICS else item.value
             reported.append(
                 Row(
                     entry=entry,
@@ -233,7 +261,7 @@ def split_table(board: Board, dataset: str, split: str, stale: dict[str, list[st
                 reported=False,
                 value=percent(result.get("acc@0.5")),
                 ci=_ci(result),
-                metrics={m: percent(result.get(m)) for m in METRICS},
+                metrics={m: result.get(m) if m in FRACTION_METRICS else percent(result.get(m)) for m in METRICS},
                 n=result.get("n"),
                 rule=str(result.get("rule", "")),
                 failures=_failures(result),
@@ -292,14 +320,20 @@ def method_table(board: Board, dataset: str, tables: dict[tuple[str, str], Split
                 reported=row.reported,
                 rule=row.rule,
             )
-    last = splits[-1] if splits else ""
+    position = {split: index for index, split in enumerate(splits)}
+    for row in rows.values():
+        row.group = tuple(s for s in splits if row.cells.get(s) is not None and row.cells[s].value is not None)
 
-    def key(entry_id: str) -> tuple[int, float, str]:
+    def key(entry_id: str) -> tuple[int, int, list[int], float, str]:
+        # Re-scored block first. Inside a block, rows are grouped by the splits they have (all splits
+        # first, then those with the later split, e.g. test-only before val-only), and each group is
+        # sorted by its primary metric: Acc@0.5 on the last split it has. No group sinks below another
+        # by a missing value, so the best of a group is its first row.
         row = rows[entry_id]
-        cell = row.cells.get(last)
-        # Re-scored block first, each block by the last split (test), rows without it after.
-        value = cell.value if cell is not None and cell.value is not None else -1.0
-        return (1 if row.reported else 0, -value, row.entry.name.lower())
+        primary = row.group[-1] if row.group else ""
+        value = row.cells[primary].value if primary else None
+        later_first = sorted(-position[s] for s in row.group)
+        return (1 if row.reported else 0, -len(row.group), later_first, -(value or 0.0), row.entry.name.lower())
 
     return MethodTable(dataset, splits, [rows[i] for i in sorted(order, key=key)])
 

@@ -42,6 +42,7 @@ def build_talk2car(
     n_boot: int | None = None,
     progress=None,  # type: ignore[no-untyped-def]
     copy_predictions: bool = False,
+    ci: str | None = None,
 ):  # type: ignore[no-untyped-def]
     """Build the Talk2Car board into ``out_dir`` (the board under ``out_dir/board``); returns the BuildResult."""
     from leaderboard.board import load_board, write_config
@@ -93,4 +94,4 @@ def build_talk2car(
     except BaseException:
         shutil.rmtree(board_dir, ignore_errors=True)
         raise
-    return build(out / "board", out)
+    return build(out / "board", out, ci=ci)

@@ -212,7 +212,7 @@ def test_add_reported_cli_and_output_marks(tmp_path: Path, data: dict[str, Path]
     assert "Old &lt;b&gt;net&lt;/b&gt;" in page and "<b>net</b>" not in page
     assert 'tbody class="reported"' in page
     markdown = (tmp_path / "site" / "leaderboard.md").read_text()
-    assert "| – | Old &lt;b&gt;net&lt;/b&gt; | 63.1 | – | – | IoU &gt; 0.5 | reported (A leaderboard) |" in markdown
+    assert "| – | Old &lt;b&gt;net&lt;/b&gt; | 63.10 | – | – | IoU &gt; 0.5 | reported (A leaderboard) |" in markdown
 
 
 def test_rescore_clears_stale_results(tmp_path: Path, data: dict[str, Path], board: Path, cli) -> None:

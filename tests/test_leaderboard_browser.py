@@ -212,9 +212,9 @@ def test_page_in_headless_chromium(browser: DevTools, tmp_path: Path) -> None:
     _click(browser, session, f"#{table} thead th:nth-child(3)")  # Acc@0.5, numbers sort highest first
     assert _rows(browser, session, table) == ["alpha", "beta", "gamma", "evil"]
     reported = browser.evaluate(
-        session, f"Array.from(document.querySelectorAll('#{table} tbody.reported tr')).map(r => r.dataset.entry)"
+        session, "Array.from(document.querySelectorAll('#r-toy-test tbody.reported tr')).map(r => r.dataset.entry)"
     )
-    assert reported == ["published-co", "paper-method"]  # reported rows stay in their own block
+    assert reported == ["published-co", "paper-method"]  # reported rows: their own table, untouched
 
     browser.evaluate(session, "window.scrollTo(0, 0)")
     shot = browser.call("Page.captureScreenshot", {"format": "png", "captureBeyondViewport": False}, session)
@@ -239,3 +239,66 @@ def test_page_in_headless_chromium(browser: DevTools, tmp_path: Path) -> None:
     assert not errors, errors
     requests = [e["params"]["request"]["url"] for e in events if e.get("method") == "Network.requestWillBeSent"]
     assert all(u == url or u.startswith("data:") for u in requests), requests
+
+
+LAYOUT = """(() => {
+  const page = document.documentElement.scrollWidth, win = window.innerWidth;
+  const tables = Array.from(document.querySelectorAll('table')).map(t => {
+    const box = t.parentElement, r = t.getBoundingClientRect(), b = box.getBoundingClientRect();
+    const heads = Array.from(t.tHead.rows[0].cells).map(c => c.textContent.trim());
+    return {id: t.id, width: r.width, boxRight: b.right, boxScrolls: getComputedStyle(box).overflowX === 'auto',
+            fits: box.scrollWidth <= box.clientWidth + 1, heads: heads};
+  });
+  return {page: page, win: win, tables: tables};
+})()"""
+
+
+def _layout(devtools: DevTools, session: str, url: str, width: int) -> dict[str, Any]:
+    devtools.call(
+        "Emulation.setDeviceMetricsOverride",
+        {"width": width, "height": 900, "deviceScaleFactor": 1, "mobile": width < 600},
+        session,
+    )
+    devtools.events.clear()
+    devtools.call("Page.navigate", {"url": url}, session)
+    devtools.wait_for("Page.loadEventFired")
+    return devtools.evaluate(session, LAYOUT)
+
+
+def _check_widths(devtools: DevTools, index: Path, shots: Path | None = None) -> dict[int, dict[str, Any]]:
+    """At 1,400 and 1,024 px every table fits the window (all columns visible); at 390 px the page never
+    scrolls sideways and each wider table scrolls inside its own box."""
+    target = devtools.call("Target.createTarget", {"url": "about:blank"})["targetId"]
+    session = devtools.call("Target.attachToTarget", {"targetId": target, "flatten": True})["sessionId"]
+    devtools.call("Page.enable", session=session)
+    seen = {}
+    for width in (1400, 1024, 390):
+        layout = _layout(devtools, session, index.resolve().as_uri(), width)
+        seen[width] = layout
+        assert layout["page"] <= layout["win"], (width, layout["page"])  # the page itself never overflows
+        for table in layout["tables"]:
+            assert table["boxScrolls"], table  # every table in its own scrolling box
+            assert table["boxRight"] <= width + 0.5, (width, table)
+            if width >= 1024:
+                assert table["fits"], (width, table["id"], table["width"])  # every column on screen
+    return seen
+
+
+def test_page_widths_on_a_toy_board(browser: DevTools, tmp_path: Path) -> None:
+    index = build(write_fake_board(tmp_path), tmp_path / "site").index
+    seen = _check_widths(browser, index)
+    narrow = {t["id"]: t for t in seen[390]["tables"]}
+    assert not narrow["t-toy-test"]["fits"]  # wider than a phone: it scrolls in its box, the page does not
+
+
+def test_real_talk2car_page_widths(browser: DevTools, tmp_path: Path, shared_data: Path) -> None:
+    from leaderboard import build_talk2car
+
+    result = build_talk2car(tmp_path / "site", shared_data=shared_data, n_boot=50)
+    seen = _check_widths(browser, result.index)
+    tables = {t["id"]: t for t in seen[1024]["tables"]}
+    # The Rule column (IoU > 0.5 against IoU >= 0.5) is drawn in both blocks and on screen at 1,024 px.
+    assert "Rule" in tables["t-talk2car-test"]["heads"] and "Rule" in tables["r-talk2car-test"]["heads"]
+    # Columns empty for every row of a block are not drawn: published numbers have no CI, rank, n or AP.
+    assert tables["r-talk2car-test"]["heads"] == ["Method", "Acc@0.5", "Rule", "Source"]
+    assert "Source" not in tables["t-talk2car-test"]["heads"] and "95 % CI" in tables["t-talk2car-test"]["heads"]

@@ -252,8 +252,8 @@ def test_markdown_marks_reported_and_escapes(fake_board: Path, tmp_path: Path) -
     text = build(fake_board, tmp_path / "site").files["leaderboard.md"].read_text()
     assert r"x \| y \*bold\* \[link\](http://e.com)" in text
     assert "&lt;script&gt;alert(1)&lt;/script&gt;" in text and "<script>" not in text
-    assert "| Published &amp; Co *(reported)* | 70.25 | **71.0** | IoU &gt; 0.5 |" in text
-    assert "| – | Paper\\_method | 38.7 | – | – | IoU &gt;= 0.5 | reported (A paper) |" in text
+    assert "| Published &amp; Co *(reported)* | 70.25 | **71.00** | IoU &gt; 0.5 |" in text
+    assert "| – | Paper\\_method | 38.70 | – | – | IoU &gt;= 0.5 | reported (A paper) |" in text
     assert "| 1 | Alpha | **62.00** | [58.50, 65.50] | 200 | IoU &gt;= 0.5 | re-scored |" in text
     assert "| 1 | x \\| y" in text and "<ins>60.00</ins>" in text
     # Every table row has the same number of unescaped pipes as its header.
@@ -271,8 +271,8 @@ def test_latex_escapes_and_marks(fake_board: Path, tmp_path: Path) -> None:
     assert r"\toprule" in text and r"\midrule" in text and r"\bottomrule" in text
     assert r"Alpha & \underline{58.00} & \textbf{62.00} & IoU $\geq$ 0.5 \\" in text
     assert r"x \textbar{} y *bold* [link](http://e.com) & \textbf{61.00} & \underline{60.00}" in text
-    assert r"Published \& Co$^\dagger$ & 70.25 & \textbf{71.0} & IoU $>$ 0.5 \\" in text
-    assert r"Paper\_method$^\dagger$ & -- & 38.7 & IoU $\geq$ 0.5 \\" in text
+    assert r"Published \& Co$^\dagger$ & 70.25 & \textbf{71.00} & IoU $>$ 0.5 \\" in text
+    assert r"Paper\_method$^\dagger$ & -- & 38.70 & IoU $\geq$ 0.5 \\" in text
     assert "Acc@0.5 (\\%) by expression type" in text
     # No unescaped specials from entry text: every & outside escapes separates columns.
     for line in text.splitlines():
@@ -333,7 +333,8 @@ def test_reported_values_keep_published_precision(tmp_path: Path) -> None:
     text = build(board, tmp_path / "site").files["leaderboard.md"].read_text()
     assert "| – | Whole | 66.0 | – | – | IoU &gt; 0.5 | reported |" in text and "66.00" not in text
     page = html.unescape((tmp_path / "site" / "index.html").read_text())
-    assert "reported numbers get no confidence interval" in page
+    assert "Reported: published numbers, not re-scored (no CI, rank or test)" in page
+    assert ">66.0<" in page and ">95 % CI<" not in page  # a reported-only table draws no CI column
 
 
 def test_extra_links_are_relative_and_escaped(tmp_path) -> None:

@@ -88,9 +88,66 @@ def test_real_board_rescores_c4av(shared_data: Path, tmp_path: Path) -> None:
 
     latex = result.files["tables.tex"].read_text()
     assert r"C4AV baseline & 43.51 & 44.05 & IoU $>$ 0.5 \\" in latex
-    assert r"C4AV baseline$^\dagger$ & -- & 44.1 & IoU $>$ 0.5 \\" in latex
+    assert r"C4AV baseline$^\dagger$ & -- & 44.10 & IoU $>$ 0.5 \\" in latex
     assert r"LLM-RG$^\dagger$ & 64.72 & 67.91 & IoU $\geq$ 0.5 \\" in latex
     page = result.index.read_text()
     assert "44.05" in page and "Stacked VLBert" in page and "IoU &gt;= 0.5" in page
     markdown = result.files["leaderboard.md"].read_text()
     assert "| 1 | C4AV baseline | 44.05 | [" in markdown
+
+
+def _table_rows(latex: str, label: str) -> list[str]:
+    """The method names of the table with ``label``, in order (dagger and escapes kept)."""
+    block = latex[: latex.index(label)]
+    block = block[block.rindex("\\begin{tabular}") : block.rindex("\\end{tabular}")]
+    return [line.split(" & ")[0] for line in block.splitlines() if line.endswith("\\\\") and " & " in line][1:]
+
+
+def test_paper_table_sorts_each_group_and_names_the_dataset(shared_data: Path, tmp_path: Path) -> None:
+    result = build_talk2car(tmp_path / "site", shared_data=shared_data, n_boot=50)
+    latex = result.files["tables.tex"].read_text()
+    names = [n.replace("$^\\dagger$", "") for n in _table_rows(latex, "tab:talk2car-results")]
+    # Reported block: val+test rows by test, then test-only rows by test, then val-only rows by val,
+    # so the best val-only row (77.93, bold) leads its group instead of ending the table.
+    both = [n for n, (_, test) in PAPER.items() if test is not None]
+    assert names[1 : 1 + len(both)] == sorted(both, key=lambda n: -PAPER[n][1])
+    test_only = sorted(LEADERBOARD_TEST, key=lambda n: -LEADERBOARD_TEST[n])
+    assert names[1 + len(both) : 1 + len(both) + len(test_only)] == test_only
+    assert names[-2:] == ["LLM-RG + GT boxes from nuScenes", "LLM-RG + LiDAR"]
+    assert "\\textbf{77.93} & --" in latex
+    # The dataset as its authors write it; the caption explains only the marks the table has.
+    assert "Acc@0.5 (\\%) on Talk2Car." in latex and "on talk2car" not in latex
+    caption = latex[latex.index("\\caption{Acc@0.5 (\\%) on Talk2Car.") :].split("\n", 1)[0]
+    assert "\\underline" not in caption  # one re-scored row: nothing is underlined
+    assert "$^\\dagger$Reported" in caption and "Bold marks the best reported value" in caption
+    assert "## Talk2Car" in result.files["leaderboard.md"].read_text()
+    assert "<h2>Talk2Car</h2>" in result.index.read_text()
+
+
+def test_real_board_keeps_no_licensed_copy_and_rescores_later(shared_data: Path, tmp_path: Path, cli) -> None:
+    out = tmp_path / "site"
+    assert cli("leaderboard", "talk2car", "--out", out, "--shared-data", shared_data, "--n-boot", "50").code == 0
+    # No copy of the licensed predictions in the board: their sha256 and where they came from.
+    assert not [p for p in out.rglob("*") if p.name.startswith("predictions") or p.suffix == ".jsonl"]
+    entry = json.loads((out / "board" / "entries" / "c4av-baseline" / "entry.json").read_text())
+    info = entry["predictions"]
+    assert "file" not in info and len(info["sha256"]) == 64 and info["original_name"] == "c4av_baseline.json"
+    assert (
+        Path(info["source"]["absolute"]) == (shared_data / "talk2car" / "predictions" / "c4av_baseline.json").resolve()
+    )
+    # Data paths are relative to the board, so rescore finds the data later, with no --data.
+    stored = json.loads((out / "board" / "entries" / "c4av-baseline" / "results" / "talk2car.val.json").read_text())
+    assert stored["provenance"]["data_file"] == "../prepared/talk2car/val.parquet"
+    later = cli("leaderboard", "rescore", "--board", out / "board")
+    assert later.code == 0, later
+    assert "re-scored 2 result(s)" in later.stdout and "0 changed" in later.stdout
+    # Moved together (board, prepared data), the board still finds its data by the relative path.
+    moved = tmp_path / "moved"
+    out.rename(moved)
+    assert cli("leaderboard", "rescore", "--board", moved / "board").code == 0
+    # With --copy-predictions the file is copied (sha256 unchanged).
+    copied = tmp_path / "copied"
+    assert cli("leaderboard", "talk2car", "--out", copied, "--shared-data", shared_data, "--n-boot", "50",
+               "--copy-predictions").code == 0  # fmt: skip
+    copy = copied / "board" / "entries" / "c4av-baseline" / "predictions.json"
+    assert copy.read_bytes() == (shared_data / "talk2car" / "predictions" / "c4av_baseline.json").read_bytes()

@@ -32,7 +32,14 @@ FLAGS = {
     "date=": "--date",
     "data=": "--data",
     "copy_predictions=True": "--copy-predictions",
+    "ci=": "--ci ",
 }
+CI = typer.Option(
+    None,
+    "--ci",
+    metavar="STYLE",
+    help="Intervals in the LaTeX and Markdown tables: pm (value ±half-width) or brackets (value [lo, hi]).",
+)
 COPY = typer.Option(
     False,
     "--copy-predictions",
@@ -253,12 +260,16 @@ def build_command(
         help="Image root: also build an error gallery per entry and split, linked from the page.",
     ),
     data: Optional[list[Path]] = typer.Option(None, "--data", help="Prepared split for the galleries (repeatable)."),
+    ci: Optional[str] = CI,
 ) -> None:
     """Build the HTML page, LaTeX and Markdown tables; say which stored results are stale."""
     from leaderboard.site import build
-    from llmrg_data.cli.common import warn
+    from llmrg_data.cli.common import cli_flags, warn
 
-    result = build(board, out, fail_on_stale=fail_on_stale, gallery_images=gallery_images, gallery_data=data or [])
+    with cli_flags(FLAGS):
+        result = build(
+            board, out, fail_on_stale=fail_on_stale, gallery_images=gallery_images, gallery_data=data or [], ci=ci
+        )
     for line in result.stale:
         warn(f"stale: {line}")
     if result.stale:
@@ -300,14 +311,16 @@ def talk2car_command(
     ),
     n_boot: Optional[int] = typer.Option(None, "--n-boot", help="Bootstrap resamples (default: the board's 1000)."),
     copy_predictions: bool = COPY,
+    ci: Optional[str] = CI,
 ) -> None:
     """Build the real Talk2Car board: C4AV baseline re-scored on val and test, plus the published rows."""
     from leaderboard.talk2car import build_talk2car
-    from llmrg_data.cli.common import console, warn
+    from llmrg_data.cli.common import cli_flags, console, warn
 
-    result = build_talk2car(
-        out, shared_data=shared_data, n_boot=n_boot, progress=_say, copy_predictions=copy_predictions
-    )
+    with cli_flags(FLAGS):
+        result = build_talk2car(
+            out, shared_data=shared_data, n_boot=n_boot, progress=_say, copy_predictions=copy_predictions, ci=ci
+        )
     for line in result.stale:
         warn(f"stale: {line}")
     console().print(

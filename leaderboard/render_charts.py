@@ -1,0 +1,123 @@
+"""The page's SVG charts: Acc@0.5 with its 95 % CI per method, per split and per bucket.
+
+    svg = split_chart(table, colors)         # one row per method: a dot (re-scored) or a hollow diamond (reported)
+    svg = breakdown_chart(item, colors)      # one group per bucket, one row per re-scored method
+
+Plain inline SVG (no script, no network); every text goes through :func:`leaderboard.escape.html_text`.
+"""
+
+from __future__ import annotations
+
+from leaderboard.escape import html_text as h
+from leaderboard.tables import DIMENSION_LABELS, Breakdown, SplitTable, format_value
+
+PALETTE = ("#1f77b4", "#d62728", "#2ca02c", "#9467bd", "#ff7f0e", "#17becf", "#8c564b", "#e377c2", "#7f7f7f", "#bcbd22")
+
+
+def _axis(x0: float, x1: float, y0: float, y1: float, lo: float, hi: float) -> list[str]:
+    out = [f'<line class="axis" x1="{x0}" y1="{y1}" x2="{x1}" y2="{y1}"/>']
+    step = 10 if hi - lo <= 60 else 20
+    tick = int(lo // step * step)
+    while tick <= hi + 1e-9:
+        x = x0 + (tick - lo) / (hi - lo) * (x1 - x0)
+        out.append(f'<line class="axis" x1="{x:.1f}" y1="{y0}" x2="{x:.1f}" y2="{y1}" stroke-dasharray="2,3"/>')
+        out.append(f'<text class="tick" x="{x:.1f}" y="{y1 + 14}" text-anchor="middle">{tick}</text>')
+        tick += step
+    return out
+
+
+def _point(x: float, y: float, color: str, reported: bool) -> str:
+    if reported:  # hollow diamond: a published number, no interval
+        return (
+            f'<path d="M{x:.1f},{y - 5:.1f} L{x + 5:.1f},{y:.1f} L{x:.1f},{y + 5:.1f} L{x - 5:.1f},{y:.1f} Z" '
+            f'fill="#fff" stroke="{color}" stroke-width="1.6"/>'
+        )
+    return f'<circle cx="{x:.1f}" cy="{y:.1f}" r="4.5" fill="{color}"/>'
+
+
+def _ci_line(x0: float, scale: float, lo_v: float, ci: tuple[float, float], y: float, color: str) -> str:
+    a, b = x0 + (ci[0] - lo_v) * scale, x0 + (ci[1] - lo_v) * scale
+    return (
+        f'<line x1="{a:.1f}" y1="{y:.1f}" x2="{b:.1f}" y2="{y:.1f}" stroke="{color}" stroke-width="2"/>'
+        f'<line x1="{a:.1f}" y1="{y - 4:.1f}" x2="{a:.1f}" y2="{y + 4:.1f}" stroke="{color}" stroke-width="1.5"/>'
+        f'<line x1="{b:.1f}" y1="{y - 4:.1f}" x2="{b:.1f}" y2="{y + 4:.1f}" stroke="{color}" stroke-width="1.5"/>'
+    )
+
+
+def split_chart(table: SplitTable, colors: dict[str, str]) -> str:
+    """Acc@0.5 of every row of a split, with the 95 % CI of the re-scored ones."""
+    rows = [r for r in table.rows if r.value is not None]
+    if not rows:
+        return ""
+    label_w, plot_w, row_h, top = 340, 560, 24, 10
+    x0, x1 = label_w + 10, label_w + 10 + plot_w
+    height = top + row_h * len(rows) + 30
+    scale = plot_w / 100.0
+    title = f"Acc@0.5 with 95 % CI, {table.dataset} {table.split}"
+    out = [
+        f'<svg role="img" aria-label="{h(title)}" viewBox="0 0 {x1 + 20} {height}" width="{x1 + 20}" height="{height}">',
+        f"<title>{h(title)}</title>",
+    ]
+    out += _axis(x0, x1, top, top + row_h * len(rows), 0, 100)
+    for index, row in enumerate(rows):
+        y = top + row_h * index + row_h / 2
+        color = colors.get(row.entry.id, PALETTE[0])
+        label = row.entry.name + (" (reported)" if row.reported else "")
+        if len(label) > 52:
+            label = label[:51] + "…"
+        value_text = format_value(row.value, row.reported)
+        detail = value_text if row.ci is None else f"{value_text} [{row.ci[0]:.2f}, {row.ci[1]:.2f}]"
+        out.append(f"<g><title>{h(row.entry.name)}: {h(detail)}</title>")
+        out.append(f'<text x="{label_w}" y="{y + 4:.1f}" text-anchor="end">{h(label)}</text>')
+        if row.ci is not None:
+            out.append(_ci_line(x0, scale, 0, row.ci, y, color))
+        out.append(_point(x0 + (row.value or 0) * scale, y, color, row.reported))
+        out.append("</g>")
+    out.append("</svg>")
+    return "\n".join(out)
+
+
+def breakdown_chart(item: Breakdown, colors: dict[str, str]) -> str:
+    """Acc@0.5 with its 95 % CI per bucket and re-scored method, with a legend."""
+    if not item.rows:
+        return ""
+    label_w, plot_w, row_h, group_gap, top = 340, 560, 14, 12, 10
+    x0, x1 = label_w + 10, label_w + 10 + plot_w
+    methods = len(item.rows)
+    group_h = methods * row_h + group_gap
+    height = top + group_h * len(item.buckets) + 30 + 18 * methods
+    scale = plot_w / 100.0
+    title = (
+        f"Acc@0.5 with 95 % CI per {DIMENSION_LABELS.get(item.dimension, item.dimension)}, {item.dataset} {item.split}"
+    )
+    out = [
+        f'<svg role="img" aria-label="{h(title)}" viewBox="0 0 {x1 + 20} {height}" width="{x1 + 20}" height="{height}">',
+        f"<title>{h(title)}</title>",
+    ]
+    plot_bottom = top + group_h * len(item.buckets)
+    out += _axis(x0, x1, top, plot_bottom, 0, 100)
+    for g, bucket in enumerate(item.buckets):
+        y_group = top + g * group_h
+        centre = y_group + methods * row_h / 2
+        out.append(
+            f'<text x="{label_w}" y="{centre + 4:.1f}" text-anchor="end">{h(bucket)} (n={item.bucket_n[bucket]})</text>'
+        )
+        for m, (entry, cells) in enumerate(item.rows):
+            cell = cells[bucket]
+            if cell.value is None:
+                continue
+            y = y_group + m * row_h + row_h / 2
+            color = colors.get(entry.id, PALETTE[0])
+            ci = "" if cell.ci is None else f" [{cell.ci[0]:.2f}, {cell.ci[1]:.2f}]"
+            out.append(f"<g><title>{h(entry.name)}, {h(bucket)}: {format_value(cell.value)}{ci}</title>")
+            if cell.ci is not None:
+                out.append(_ci_line(x0, scale, 0, cell.ci, y, color))
+            out.append(_point(x0 + cell.value * scale, y, color, False))
+            out.append("</g>")
+    for m, (entry, _) in enumerate(item.rows):  # legend
+        y = plot_bottom + 34 + 18 * m
+        color = colors.get(entry.id, PALETTE[0])
+        out.append(f'<circle cx="{x0 + 6}" cy="{y - 4}" r="4.5" fill="{color}"/>')
+        out.append(f'<text x="{x0 + 16}" y="{y}">{h(entry.name)}</text>')
+    out.append("</svg>")
+    return "\n".join(out)
