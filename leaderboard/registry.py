@@ -73,11 +73,18 @@ def init_board(
     n_boot: int = 1000,
     seed: int = 0,
     split_order: Sequence[str] | None = None,
+    exists_ok: bool = False,
 ) -> Path:
-    """Create ``board_dir/board.json`` (refuses a folder that already is a board)."""
+    """Create ``board_dir/board.json``; an existing board is refused, or with ``exists_ok`` kept as it is
+    (when its rule is the one asked for: a board scored under another rule is never silently reused)."""
     root = Path(board_dir)
     if (root / BOARD_FILE).exists():
-        raise InputError(root / BOARD_FILE, "the board already exists")
+        if not exists_ok:
+            raise InputError(root / BOARD_FILE, "the board already exists: pass exists_ok=True to keep it")
+        held = load_board(root).config.rule
+        if held != rule:
+            raise InputError(root / BOARD_FILE, f"the board exists with rule {held!r}, not {rule!r}")
+        return root / BOARD_FILE
     if rule not in RULES:
         raise InputError(None, f"unknown rule {rule!r} (expected official or paper)")
     if n_boot < 1:

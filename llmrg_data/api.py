@@ -66,14 +66,37 @@ def load_table(path_or_dir: str | Path, split: str | None = None, dataset: str |
     return table
 
 
+def to_pandas(table: pa.Table) -> pd.DataFrame:
+    """``table`` as a DataFrame whose integer and boolean columns stay integer and boolean with nulls.
+
+    Plain ``to_pandas`` turns an integer column holding a null (or only nulls, like ``timestamp``
+    outside nuScenes) into float64; here they become pandas' nullable ``Int32``/``Int64``/``boolean``.
+    """
+    import pandas as pd
+    import pyarrow as pa
+
+    nullable = {
+        pa.int8(): pd.Int8Dtype(),
+        pa.int16(): pd.Int16Dtype(),
+        pa.int32(): pd.Int32Dtype(),
+        pa.int64(): pd.Int64Dtype(),
+        pa.uint8(): pd.UInt8Dtype(),
+        pa.uint16(): pd.UInt16Dtype(),
+        pa.uint32(): pd.UInt32Dtype(),
+        pa.uint64(): pd.UInt64Dtype(),
+        pa.bool_(): pd.BooleanDtype(),
+    }
+    return table.to_pandas(types_mapper=nullable.get)
+
+
 def load(path_or_dataset: Any, split: str | None = None, dataset: str | None = None) -> pd.DataFrame:
-    """The rows of a prepared split as a pandas DataFrame.
+    """The rows of a prepared split as a pandas DataFrame (integer columns nullable integers, see :func:`to_pandas`).
 
     ``path_or_dataset`` is a Parquet file, a prepare output folder (with ``split``), or a
     Hugging Face ``datasets.Dataset``/``DatasetDict`` loaded from such files.
     """
-    if hasattr(path_or_dataset, "to_pandas"):  # datasets.Dataset
-        return path_or_dataset.to_pandas()
     if hasattr(path_or_dataset, "keys") and split is not None and hasattr(path_or_dataset[split], "to_pandas"):
-        return path_or_dataset[split].to_pandas()
-    return load_table(path_or_dataset, split, dataset).to_pandas()
+        path_or_dataset = path_or_dataset[split]
+    if hasattr(path_or_dataset, "to_pandas"):  # datasets.Dataset: its Arrow table, with the same dtypes
+        return to_pandas(path_or_dataset.with_format("arrow")[:])
+    return to_pandas(load_table(path_or_dataset, split, dataset))

@@ -112,7 +112,7 @@ def test_standalone_pdf_has_only_embedded_outline_fonts(tmp_path: Path) -> None:
         assert not _outline_fonts_only(_fonts(pdffonts, bare.with_suffix(".pdf")))
 
 
-def test_ci_styles_in_latex_and_markdown(tmp_path: Path) -> None:
+def test_ci_styles_in_latex_and_markdown(tmp_path: Path, cli) -> None:
     board = write_fake_board(tmp_path)
     plain = build(board, tmp_path / "plain")
     assert "\\pm" not in plain.files["tables.tex"].read_text()
@@ -134,10 +134,8 @@ def test_ci_styles_in_latex_and_markdown(tmp_path: Path) -> None:
     with pytest.raises(InputError, match="ci='x' must be one of pm, brackets"):
         build(board, tmp_path / "bad", ci="x")
     # And with --ci on the command line; its error names the flag.
-    from llmrg_data.cli.main import app
-    from typer.testing import CliRunner
-
-    runner = CliRunner()
-    ok = runner.invoke(app, ["leaderboard", "build", "--board", str(board), "--out", str(tmp_path / "c"), "--ci", "pm"])
-    assert ok.exit_code == 0, ok.output
+    ok = cli("leaderboard", "build", "--board", board, "--out", tmp_path / "c", "--ci", "pm")
+    assert ok.code == 0, ok
     assert "$\\pm$" in (tmp_path / "c" / "tables.tex").read_text()
+    bad = cli("leaderboard", "build", "--board", board, "--out", tmp_path / "d", "--ci", "x")
+    assert bad.code == 2 and "--ci 'x' must be one of pm, brackets" in bad.stderr

@@ -101,7 +101,8 @@ def cli_flags(names: Mapping[str, str]) -> Iterator[None]:
     except InputError as error:
         message = error.message
         for python_name, flag in sorted(names.items(), key=lambda item: -len(item[0])):
-            message = re.sub(rf"(?<![\w-]){re.escape(python_name)}", flag, message)
+            guard = r"(?<![\w-])" if python_name[:1].isalnum() else ""  # a whole name, not the end of one
+            message = re.sub(guard + re.escape(python_name), lambda _match, flag=flag: flag, message)
         if message == error.message:
             raise
         raise InputError(error.path, message, error.record) from None

@@ -33,6 +33,7 @@ FLAGS = {
     "data=": "--data",
     "copy_predictions=True": "--copy-predictions",
     "ci=": "--ci ",
+    ": pass exists_ok=True to keep it": "",
 }
 CI = typer.Option(
     None,
@@ -93,8 +94,10 @@ def init_command(
 ) -> None:
     """Create an empty board."""
     from leaderboard.registry import init_board
+    from llmrg_data.cli.common import cli_flags
 
-    path = init_board(board, title=title, description=description, rule=rule, n_boot=n_boot, seed=seed)
+    with cli_flags(FLAGS):
+        path = init_board(board, title=title, description=description, rule=rule, n_boot=n_boot, seed=seed)
     _print(f"created {path}")
 
 
