@@ -75,6 +75,14 @@ def test_demo_end_to_end_in_an_empty_folder(cli, tmp_path: Path) -> None:
     # the robot path: generator -> prepare robot -> model-free methods -> score
     assert (out / "prepared" / "robot" / "test.parquet").is_file()
     assert "100.00" in result.stdout.split("│ robot: oracle / test")[1].splitlines()[0]
+    # every scored split of every dataset on the board is on the page: Talk2Car and the robot capture
+    from leaderboard import load_board
+
+    board = load_board(out / "board")
+    assert {ds for ds, _ in board.splits()} == {"talk2car", "robot"}
+    for dataset, split in board.splits():
+        assert f'id="s-{dataset}-{split}"' in page and f'id="t-{dataset}-{split}"' in page, (dataset, split)
+    assert "Oracle (robot)" in page and "<h2>Robot capture</h2>" in page
     # running again replaces the earlier demo
     assert cli("demo", "--out", out, "--frames", "6").code == 0
 

@@ -6,8 +6,9 @@
 Steps: generate a synthetic Talk2Car (official layout) -> ``prepare talk2car`` with its
 proposals -> run the model-free methods on val and test and merge each method's two runs into
 one submission -> score them -> add them to a leaderboard and build its site -> an error
-gallery for the first method; then a synthetic robot capture folder -> ``prepare robot`` ->
-model-free methods -> score. Later steps call the other rooms (methods, evaluators,
+gallery for the first method; a synthetic robot capture folder -> ``prepare robot`` ->
+model-free methods -> score -> the same board, so the page shows every scored split of both
+datasets. Later steps call the other rooms (methods, evaluators,
 leaderboard) through their public functions, imported here lazily; none needs a model, a GPU
 or an optional extra.
 """
@@ -94,6 +95,7 @@ def run_demo(out: str | Path, n_frames: int = 30, seed: int = 0, on_step: StepCa
             baseline=baseline,
             description=f"llmrg-data run {method}",
         )
+    _robot_demo(out, seed, outputs, record, board)
     record("leaderboard board (plain files)", board)
     from leaderboard.viz import build_gallery
 
@@ -105,27 +107,37 @@ def run_demo(out: str | Path, n_frames: int = 30, seed: int = 0, on_step: StepCa
     )
     outputs.site = site
     record("leaderboard page", site)
-    _robot_demo(out, seed, outputs, record)
     return outputs
 
 
-def _robot_demo(out: Path, seed: int, outputs: DemoOutputs, record: StepCallback) -> None:
-    """A synthetic robot capture folder -> ``prepare robot`` -> model-free methods -> score."""
+ROBOT_METHODS = (("category-match", "Category match (robot)"), ("oracle", "Oracle (robot)"))
+
+
+def _robot_demo(out: Path, seed: int, outputs: DemoOutputs, record: StepCallback, board: Path) -> None:
+    """A synthetic robot capture folder -> ``prepare robot`` -> model-free methods -> score -> the board."""
+    import leaderboard
     from evaluators import score_predictions
     from llmrg_data.loaders.robot import prepare_robot
     from llmrg_data.loaders.robot_synthetic import generate_robot_capture
-    from methods import run_method
+    from methods import merge_predictions, run_method
 
     capture = generate_robot_capture(out / "source" / "robot", n_images=6, seed=seed)
     record("synthetic robot capture folder (COCO + JSONL)", capture)
     prepared = prepare_robot(capture, out / "prepared")
+    parts: dict[str, list[Path]] = {method: [] for method, _ in ROBOT_METHODS}
     for split, data in prepared.paths.items():
         record(f"prepared robot {split} ({prepared.summaries[split].rows} expressions)", data)
-        for method in ("category-match", "oracle"):
+        for method, _ in ROBOT_METHODS:
             predictions = out / "runs" / "robot" / f"{method}-{split}.jsonl"
             run_method(method, data, predictions)
             outputs.scores[f"robot: {method} / {split}"] = score_predictions(predictions, data).to_dict()
             record(f"robot {method} predictions ({split})", predictions)
+            parts[method].append(predictions)
+    for method, name in ROBOT_METHODS:
+        submission = merge_predictions(parts[method], out / "runs" / "robot" / f"{method}.jsonl")
+        leaderboard.add(
+            board, submission, list(prepared.paths.values()), name=name, description=f"llmrg-data run {method}"
+        )
 
 
 def _clear(out: Path) -> None:
