@@ -11,6 +11,8 @@ from collections.abc import Iterator, Mapping
 from contextlib import contextmanager
 from typing import TYPE_CHECKING
 
+from typer.core import TyperCommand
+
 if TYPE_CHECKING:
     from rich.console import Console
     from rich.progress import Progress
@@ -112,3 +114,15 @@ def examples(*commands: str) -> str:
     """A command's help epilog: its real examples, one per paragraph (rich help joins single newlines)."""
     from_markup = [command.replace("[", "\\[") for command in commands]
     return "Examples:\n\n" + "\n\n".join(f"  $ {command}" for command in from_markup)
+
+
+class PlainUsageCommand(TyperCommand):
+    """A command whose usage line names required arguments plainly (``run [OPTIONS] METHOD``).
+
+    Typer writes a required argument as ``{METHOD}`` in the usage line, which reads like a
+    literal to type; the conventional ``METHOD`` (optional ones stay ``[NAME]``) is what users know.
+    """
+
+    def collect_usage_pieces(self, ctx):  # type: ignore[no-untyped-def]
+        """The usage pieces, without the braces around required arguments."""
+        return [re.sub(r"^\{(.+)\}$", r"\1", piece) for piece in super().collect_usage_pieces(ctx)]

@@ -9,7 +9,13 @@ import typer
 
 def register(app: typer.Typer) -> None:
     """Add the ``demo`` command to the main app."""
-    app.command("demo", rich_help_panel="Data")(demo_command)
+    from llmrg_data.cli.common import examples
+
+    app.command(
+        "demo",
+        rich_help_panel="Data",
+        epilog=examples("llmrg-data demo", "llmrg-data demo --out /tmp/llmrg-demo --frames 60 --seed 1"),
+    )(demo_command)
 
 
 def demo_command(

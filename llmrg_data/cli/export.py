@@ -6,7 +6,16 @@ from pathlib import Path
 
 import typer
 
-export_app = typer.Typer(help="Export prepared data and results to other tools' formats.", no_args_is_help=True)
+from llmrg_data.cli.common import PlainUsageCommand, examples
+
+export_app = typer.Typer(
+    help="Export prepared data and results to other tools' formats.",
+    no_args_is_help=True,
+    epilog=examples(
+        "llmrg-data export coco prepared/talk2car/val.parquet --out val.coco.json",
+        "llmrg-data export model-index --board board/ --out model-index/",
+    ),
+)
 
 
 def register(app: typer.Typer) -> None:
@@ -14,9 +23,16 @@ def register(app: typer.Typer) -> None:
     app.add_typer(export_app, name="export", rich_help_panel="Publishing")
 
 
-@export_app.command("coco")
+@export_app.command(
+    "coco",
+    cls=PlainUsageCommand,
+    epilog=examples(
+        "llmrg-data export coco prepared/talk2car/val.parquet --out val.coco.json",
+        "llmrg-data export coco prepared/robot/test.parquet --out robot-test.coco.json --keep-unlabelled",
+    ),
+)
 def export_coco_command(
-    data: Path = typer.Argument(..., help="A prepared split (DATA.parquet)."),
+    data: Path = typer.Argument(..., metavar="DATA", help="A prepared split (DATA.parquet)."),
     out: Path = typer.Option(..., "--out", help="COCO/RefCOCO-style JSON file to write."),
     keep_unlabelled: bool = typer.Option(
         False, "--keep-unlabelled", help="Keep expressions without a target box as refs with ann_id null."
@@ -37,7 +53,13 @@ def export_coco_command(
     )
 
 
-@export_app.command("model-index")
+@export_app.command(
+    "model-index",
+    epilog=examples(
+        "llmrg-data export model-index --board board/ --out model-index/",
+        "llmrg-data export model-index --board /tmp/talk2car-site/board --out model-index/ --metric acc@0.5",
+    ),
+)
 def export_model_index_command(
     board: Path = typer.Option(..., "--board", help="The board folder (board.json, entries/, comparisons/)."),
     out: Path = typer.Option(..., "--out", help="Folder for model-index/<entry>.yaml and papers-with-code.json."),

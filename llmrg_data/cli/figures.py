@@ -24,8 +24,30 @@ RULE = typer.Option("paper", "--rule", help="Hit rule: paper (IoU >= 0.5) or off
 
 def register(app: typer.Typer) -> None:
     """Add the ``figures`` and ``gallery`` commands to the main app."""
-    app.command("figures", rich_help_panel="Publishing")(figures_command)
-    app.command("gallery", rich_help_panel="Publishing")(gallery_command)
+    from llmrg_data.cli.common import PlainUsageCommand, examples
+
+    app.command(
+        "figures",
+        cls=PlainUsageCommand,
+        rich_help_panel="Publishing",
+        epilog=examples(
+            "llmrg-data figures runs/cm-val.jsonl --data prepared/talk2car/val.parquet --images Talk2Car/images "
+            "--out figures/ --select worst --n 8",
+            "llmrg-data figures runs/llm-rg-val.jsonl --data prepared/talk2car/val.parquet --images Talk2Car/images "
+            "--out figures/ --compare runs/cm-val.jsonl --select a-right",
+        ),
+    )(figures_command)
+    app.command(
+        "gallery",
+        cls=PlainUsageCommand,
+        rich_help_panel="Publishing",
+        epilog=examples(
+            "llmrg-data gallery runs/cm-val.jsonl --data prepared/talk2car/val.parquet --images Talk2Car/images "
+            "--out gallery/",
+            "llmrg-data gallery runs/cm-val.jsonl --data prepared/talk2car/val.parquet --images Talk2Car/images "
+            "--out gallery/ --embed",
+        ),
+    )(gallery_command)
 
 
 def _split_ids(values: Optional[list[str]]) -> list[str]:
@@ -33,7 +55,9 @@ def _split_ids(values: Optional[list[str]]) -> list[str]:
 
 
 def figures_command(
-    predictions: Path = typer.Argument(..., help="Predictions file (JSON Lines, Talk2Car JSON dict, CSV or Parquet)."),
+    predictions: Path = typer.Argument(
+        ..., metavar="PREDICTIONS", help="Predictions file (JSON Lines, Talk2Car JSON dict, CSV or Parquet)."
+    ),
     data: Path = DATA,
     images: Path = IMAGES,
     out: Path = typer.Option(..., "--out", help="Output folder for NAME.png, NAME.pdf and NAME.json."),
@@ -149,7 +173,9 @@ def figures_command(
 
 
 def gallery_command(
-    predictions: Path = typer.Argument(..., help="Predictions file (JSON Lines, Talk2Car JSON dict, CSV or Parquet)."),
+    predictions: Path = typer.Argument(
+        ..., metavar="PREDICTIONS", help="Predictions file (JSON Lines, Talk2Car JSON dict, CSV or Parquet)."
+    ),
     data: Path = DATA,
     images: Path = IMAGES,
     out: Path = typer.Option(..., "--out", help="Output folder: index.html, thumbs/, frames/."),

@@ -15,10 +15,16 @@ from typing import Optional
 
 import typer
 
-from llmrg_data.cli.common import examples
+from llmrg_data.cli.common import PlainUsageCommand, examples
 
 leaderboard_app = typer.Typer(
-    help="Record submissions on a board; build its HTML page and LaTeX/Markdown tables.", no_args_is_help=True
+    help="Record submissions on a board; build its HTML page and LaTeX/Markdown tables.",
+    no_args_is_help=True,
+    epilog=examples(
+        "llmrg-data leaderboard add runs/cm.jsonl --board board/ --data prepared/talk2car/val.parquet "
+        '--name "Category match"',
+        "llmrg-data leaderboard build --board board/ --out site/",
+    ),
 )
 
 BOARD = typer.Option(..., "--board", help="The board folder (board.json, entries/, comparisons/).")
@@ -103,6 +109,7 @@ def init_command(
 
 @leaderboard_app.command(
     "add",
+    cls=PlainUsageCommand,
     epilog=examples(
         "llmrg-data leaderboard add runs/cm.jsonl --board board/ --data prepared/talk2car/val.parquet "
         '--data prepared/talk2car/test.parquet --name "Category match"',
@@ -283,7 +290,9 @@ def build_command(
     )
 
 
-@leaderboard_app.command("remove", epilog=examples("llmrg-data leaderboard remove category-match --board board/"))
+@leaderboard_app.command(
+    "remove", cls=PlainUsageCommand, epilog=examples("llmrg-data leaderboard remove category-match --board board/")
+)
 def remove_command(
     entry_id: str = typer.Argument(..., metavar="ENTRY_ID", help="Id of the entry to delete."),
     board: Path = BOARD,
@@ -299,7 +308,7 @@ def remove_command(
     "talk2car",
     epilog=examples(
         "llmrg-data leaderboard talk2car --out /tmp/talk2car-site --shared-data ../shared/data",
-        "llmrg-data leaderboard rescore --board /tmp/talk2car-site/board",
+        "llmrg-data leaderboard talk2car --out /tmp/talk2car-site --ci pm --copy-predictions",
     ),
 )
 def talk2car_command(

@@ -23,6 +23,7 @@ app = typer.Typer(
     pretty_exceptions_enable=False,
     add_completion=False,
     rich_markup_mode="rich",
+    epilog="Examples:\n\n  $ llmrg-data demo\n\n  $ llmrg-data score runs/cm-val.jsonl --data prepared/talk2car/val.parquet",
 )
 
 # Command modules, in the order their commands appear in --help.

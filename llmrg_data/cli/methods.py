@@ -20,14 +20,34 @@ import typer
 
 def register(app: typer.Typer) -> None:
     """Add ``methods`` and ``run`` to the main app."""
-    app.command("methods", rich_help_panel="Methods")(methods_command)
-    app.command("run", no_args_is_help=True, rich_help_panel="Methods")(run_command)
-    app.command("merge", no_args_is_help=True, rich_help_panel="Methods")(merge_command)
+    from llmrg_data.cli.common import PlainUsageCommand, examples
+
+    app.command("methods", rich_help_panel="Methods", epilog=examples("llmrg-data methods", "llmrg-data methods -v"))(
+        methods_command
+    )
+    app.command(
+        "run",
+        cls=PlainUsageCommand,
+        no_args_is_help=True,
+        rich_help_panel="Methods",
+        epilog=examples(
+            "llmrg-data run category-match --data prepared/talk2car/val.parquet --out runs/cm-val.jsonl",
+            "llmrg-data run llm-rg --data prepared/talk2car/val.parquet --out runs/llm-rg-val.jsonl "
+            "--config run.toml --images Talk2Car/images",
+        ),
+    )(run_command)
+    app.command(
+        "merge",
+        cls=PlainUsageCommand,
+        no_args_is_help=True,
+        rich_help_panel="Methods",
+        epilog=examples("llmrg-data merge runs/cm-val.jsonl runs/cm-test.jsonl --out runs/cm.jsonl"),
+    )(merge_command)
 
 
 def merge_command(
     parts: list[Path] = typer.Argument(
-        ..., help="Predictions files of complete runs of one method (e.g. val and test)."
+        ..., metavar="PARTS...", help="Predictions files of complete runs of one method (e.g. val and test)."
     ),
     out: Path = typer.Option(..., "--out", help="The merged predictions file (JSONL); its .meta.json lists the parts."),
 ) -> None:
@@ -90,7 +110,7 @@ def _backend_flags(role: str, url: Optional[str], model: Optional[str], path: Op
 
 
 def run_command(
-    method: str = typer.Argument(..., help="Method name (see `llmrg-data methods`)."),
+    method: str = typer.Argument(..., metavar="METHOD", help="Method name (see `llmrg-data methods`)."),
     data: Path = typer.Option(..., "--data", help="Prepared split (.parquet) to run on."),
     out: Path = typer.Option(..., "--out", help="Predictions file (.jsonl); OUT.meta.json is written beside it."),
     config: Optional[Path] = typer.Option(None, "--config", help="Run config (TOML); flags override it."),

@@ -7,7 +7,16 @@ from typing import Optional
 
 import typer
 
-prepare_app = typer.Typer(help="Normalise a dataset into the shared Parquet schema.", no_args_is_help=True)
+from llmrg_data.cli.common import examples
+
+prepare_app = typer.Typer(
+    help="Normalise a dataset into the shared Parquet schema.",
+    no_args_is_help=True,
+    epilog=examples(
+        "llmrg-data prepare talk2car --root Talk2Car --out prepared",
+        "llmrg-data prepare robot --root captures/lab-01 --out prepared",
+    ),
+)
 
 
 def register(app: typer.Typer) -> None:
@@ -15,7 +24,14 @@ def register(app: typer.Typer) -> None:
     app.add_typer(prepare_app, name="prepare", rich_help_panel="Data")
 
 
-@prepare_app.command("talk2car")
+@prepare_app.command(
+    "talk2car",
+    epilog=examples(
+        "llmrg-data prepare talk2car --root Talk2Car --out prepared --split val --split test",
+        "llmrg-data prepare talk2car --root Talk2Car --out prepared --proposals "
+        "Talk2Car/talk2car_w_rpn_no_duplicates.json --expr Talk2Car-Expr",
+    ),
+)
 def prepare_talk2car_command(
     root: Path = typer.Option(
         ..., "--root", help="Talk2Car root: holds commands/ (or data/commands/), optionally images/."
@@ -52,7 +68,15 @@ def prepare_talk2car_command(
     print_prepare_summary(console(), "talk2car", result)
 
 
-@prepare_app.command("nuscenes")
+@prepare_app.command(
+    "nuscenes",
+    epilog=examples(
+        "llmrg-data prepare nuscenes --root /data/nuscenes --version v1.0-trainval --commands Talk2Car/data/commands "
+        "--out prepared",
+        "llmrg-data prepare nuscenes --root /data/nuscenes --version v1.0-mini --commands Talk2Car --out prepared "
+        "--lidar",
+    ),
+)
 def prepare_nuscenes_command(
     root: Path = typer.Option(..., "--root", help="nuScenes dataroot: holds VERSION/*.json, samples/, sweeps/, maps/."),
     version: str = typer.Option("v1.0-trainval", "--version", help="nuScenes tables version (folder under ROOT)."),
@@ -113,7 +137,7 @@ def prepare_nuscenes_command(
     print_prepare_summary(console(), "talk2car-nuscenes", result)
 
 
-@prepare_app.command("robot")
+@prepare_app.command("robot", epilog=examples("llmrg-data prepare robot --root captures/lab-01 --out prepared"))
 def prepare_robot_command(
     root: Path = typer.Option(
         ..., "--root", help="Capture folder: annotations.json (COCO), expressions.jsonl, images/, optional depth/."

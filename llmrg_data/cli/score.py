@@ -10,8 +10,26 @@ import typer
 
 def register(app: typer.Typer) -> None:
     """Add the ``score`` and ``compare`` commands to the main app."""
-    app.command("score", rich_help_panel="Scoring")(score_command)
-    app.command("compare", rich_help_panel="Scoring")(compare_command)
+    from llmrg_data.cli.common import PlainUsageCommand, examples
+
+    app.command(
+        "score",
+        cls=PlainUsageCommand,
+        rich_help_panel="Scoring",
+        epilog=examples(
+            "llmrg-data score runs/cm-val.jsonl --data prepared/talk2car/val.parquet",
+            "llmrg-data score predictions.json --data prepared --split test --official --json test.json",
+        ),
+    )(score_command)
+    app.command(
+        "compare",
+        cls=PlainUsageCommand,
+        rich_help_panel="Scoring",
+        epilog=examples(
+            "llmrg-data compare runs/llm-rg-val.jsonl runs/cm-val.jsonl --data prepared/talk2car/val.parquet",
+            "llmrg-data compare a.jsonl b.jsonl c.jsonl --data prepared --split val --label A --label B --label C",
+        ),
+    )(compare_command)
 
 
 _DATA_HELP = "Prepared split: a .parquet file, or a prepare output folder with --split."
@@ -29,7 +47,9 @@ def _data_file(data: Path, split: Optional[str], dataset: Optional[str]) -> Path
 
 
 def score_command(
-    predictions: Path = typer.Argument(..., help="Predictions: .jsonl, .json (Talk2Car dict), .csv or .parquet."),
+    predictions: Path = typer.Argument(
+        ..., metavar="PREDICTIONS", help="Predictions: .jsonl, .json (Talk2Car dict), .csv or .parquet."
+    ),
     data: Path = typer.Option(..., "--data", help=_DATA_HELP),
     split: Optional[str] = typer.Option(None, "--split", help="Split to score when --data is a folder."),
     dataset: Optional[str] = typer.Option(None, "--dataset", help="Dataset folder when --data holds several."),
@@ -95,7 +115,7 @@ def score_command(
 
 
 def compare_command(
-    predictions: list[Path] = typer.Argument(..., help="Two or more predictions files."),
+    predictions: list[Path] = typer.Argument(..., metavar="PREDICTIONS...", help="Two or more predictions files."),
     data: Path = typer.Option(..., "--data", help=_DATA_HELP),
     split: Optional[str] = typer.Option(None, "--split", help="Split to score when --data is a folder."),
     dataset: Optional[str] = typer.Option(None, "--dataset", help="Dataset folder when --data holds several."),
