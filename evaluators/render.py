@@ -10,7 +10,9 @@ from __future__ import annotations
 from typing import Any
 
 from rich.console import Console
+from rich.markup import escape
 from rich.table import Table
+from rich.text import Text
 
 _DIMENSION_TITLES = {
     "expression_type": "expression type",
@@ -34,12 +36,23 @@ def interval(pair: list[float | None] | None, scale: float = 100.0, digits: int 
     return f"{scale * pair[0]:.{digits}f}–{scale * pair[1]:.{digits}f}"
 
 
+def fits(console: Console, table: Table) -> bool:
+    """Whether ``table`` renders at the console's width with no cell wrapped or cut."""
+    natural = console.measure(table, options=console.options.update_width(100_000)).maximum
+    return natural <= console.width
+
+
+def title_line(console: Console, text: str) -> None:
+    """A title on its own line, never wrapped inside a word (a file name stays whole; the terminal folds it)."""
+    console.print(Text(text, style="bold"), soft_wrap=True)
+
+
 def print_report(console: Console, result: dict[str, Any]) -> None:
     """The headline table, one table per breakdown, failures and provenance."""
     prov = result.get("provenance", {})
     where = " ".join(str(v) for v in (prov.get("dataset"), prov.get("split")) if v)
-    title = f"{prov.get('predictions_file', 'predictions')} on {where or prov.get('data_file', 'data')}"
-    head = Table(title=title, title_justify="left", caption=f"rule {result['rule']}; 95 % CI: frame bootstrap")
+    title_line(console, f"{prov.get('predictions_file', 'predictions')} on {where or prov.get('data_file', 'data')}")
+    head = Table(caption=f"rule {result['rule']}; 95 % CI: frame bootstrap")
     head.add_column("metric")
     head.add_column("value", justify="right")
     head.add_column("95 % CI", justify="right")
@@ -49,17 +62,12 @@ def print_report(console: Console, result: dict[str, Any]) -> None:
         head.add_row(key, percent(result[key]) + " %" + extra, interval(result["ci95"].get(key)))
     mean_iou = result["mean_iou"]
     head.add_row(
-        "mean IoU", "-" if mean_iou is None else f"{mean_iou:.4f}", interval(result["ci95"].get("mean_iou"), 1.0, 4)
+        "mean IoU", "-" if mean_iou is None else f"{mean_iou:.3f}", interval(result["ci95"].get("mean_iou"), 1.0, 3)
     )
     console.print(head)
     official = result.get("official")
     if official:
-        table = Table(title="official Talk2Car eval.py (IoU > t)", title_justify="left")
-        table.add_column("key")
-        table.add_column("value", justify="right")
-        for key, value in official.items():
-            table.add_row(key, f"{value:.4f}")
-        console.print(table)
+        print_official(console, official)
     for dimension, buckets in result.get("breakdowns", {}).items():
         if not buckets:
             continue
@@ -111,23 +119,56 @@ def print_report(console: Console, result: dict[str, Any]) -> None:
     )
 
 
+def print_official(console: Console, official: dict[str, float]) -> None:
+    """Talk2Car eval.py's row (AP50 ... AP95, AP50..95 in %, mIoU as a fraction), split into rows that fit."""
+    title_line(console, "official Talk2Car eval.py (IoU > t), AP in %")
+    cells = [
+        (key, f"{value:.3f}" if key.lower() == "miou" else f"{100 * value:.2f}") for key, value in official.items()
+    ]
+    per_row = len(cells)
+    while per_row > 1:
+        tables = [_row_table(cells[i : i + per_row]) for i in range(0, len(cells), per_row)]
+        if all(fits(console, table) for table in tables):
+            break
+        per_row -= 1
+    for start in range(0, len(cells), per_row):
+        console.print(_row_table(cells[start : start + per_row]))
+
+
+def _row_table(cells: list[tuple[str, str]]) -> Table:
+    table = Table()
+    for key, _ in cells:
+        table.add_column(key, justify="right", no_wrap=True)
+    table.add_row(*(value for _, value in cells))
+    return table
+
+
 def print_comparison(console: Console, result: dict[str, Any]) -> None:
-    """Methods with their accuracy, then every pair with its paired test."""
-    methods = Table(title=f"methods on the same {result['n']:,} samples ({result['rule']})", title_justify="left")
+    """Methods with their accuracy, then every pair with its paired test (stacked, one pair a line, when the
+    table does not fit the terminal: no name, interval or p-value is ever cut)."""
+    title_line(console, f"methods on the same {result['n']:,} samples ({result['rule']})")
+    methods = Table()
     methods.add_column("method")
     methods.add_column("acc@0.5 %", justify="right")
     methods.add_column("95 % CI", justify="right")
     methods.add_column("group", justify="right")
     for row in result["methods"]:
         methods.add_row(row["name"], percent(row["acc@0.5"]), interval(row["ci95"]), str(row["group"]))
-    console.print(methods)
-    pairs = Table(
-        title="paired differences (A - B)",
-        title_justify="left",
-        caption=f"McNemar exact, Holm over {len(result['pairs'])} pairs, alpha {result['alpha']}",
-    )
-    for column in ("A", "B", "diff pp", "95 % CI", "A only", "B only", "p", "p Holm", ""):
-        pairs.add_column(column, justify="left" if column in ("A", "B", "") else "right")
+    if fits(console, methods):
+        console.print(methods)
+    else:
+        for row in result["methods"]:
+            console.print(
+                f"{row['name']}: acc@0.5 {percent(row['acc@0.5'])} %, 95 % CI {interval(row['ci95'])}, "
+                f"group {row['group']}",
+                highlight=False,
+                markup=False,
+            )
+    caption = f"McNemar exact, Holm over {len(result['pairs'])} pairs, alpha {result['alpha']}"
+    title_line(console, "paired differences (A - B)")
+    pairs = Table(caption=caption)
+    for column in ("A", "B", "diff pp", "95 % CI", "A only", "B only", "p", "p Holm", "verdict"):
+        pairs.add_column(column, justify="left" if column in ("A", "B", "verdict") else "right")
     for row in result["pairs"]:
         pairs.add_row(
             row["a"],
@@ -140,7 +181,21 @@ def print_comparison(console: Console, result: dict[str, Any]) -> None:
             f"{row['p_holm']:.3g}",
             "tied" if row["tied"] else "[bold]differ[/bold]",
         )
-    console.print(pairs)
+    if fits(console, pairs):
+        console.print(pairs)
+    else:  # stacked: each pair on its own lines, wrapped between words only
+        for row in result["pairs"]:
+            verdict = "tied" if row["tied"] else "[bold]differ[/bold]"
+            ci = row["ci95"] or [None, None]
+            ci_text = "-" if ci[0] is None else f"[{100 * ci[0]:.2f}, {100 * ci[1]:.2f}]"
+            console.print(f"{escape(row['a'])} vs {escape(row['b'])}: {verdict}", highlight=False)
+            console.print(
+                f"  diff {100 * row['diff']:+.2f} pp {ci_text}; A only {row['a_only']:,}, B only "
+                f"{row['b_only']:,}; p {row['p_value']:.3g}, p Holm {row['p_holm']:.3g}",
+                highlight=False,
+                markup=False,
+            )
+        console.print(caption, style="dim", highlight=False)
     groups = [g for g in result.get("tied_groups", []) if len(g) > 1]
     if groups:
         console.print("[bold]statistically tied:[/bold] " + "; ".join(" ~ ".join(g) for g in groups), highlight=False)

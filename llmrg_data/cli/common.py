@@ -126,3 +126,9 @@ class PlainUsageCommand(TyperCommand):
     def collect_usage_pieces(self, ctx):  # type: ignore[no-untyped-def]
         """The usage pieces, without the braces around required arguments."""
         return [re.sub(r"^\{(.+)\}$", r"\1", piece) for piece in super().collect_usage_pieces(ctx)]
+
+
+def fits(console: Console, renderable: object) -> bool:
+    """Whether ``renderable`` (a rich Table) renders at the console's width with no cell wrapped or cut."""
+    natural = console.measure(renderable, options=console.options.update_width(100_000)).maximum
+    return natural <= console.width

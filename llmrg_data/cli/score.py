@@ -107,7 +107,7 @@ def score_command(
         if quiet:
             console().print(
                 f"acc@0.5 {100 * result['acc@0.5']:.2f} % ({result['hits']}/{result['n']}), "
-                f"mean IoU {result['mean_iou']:.4f} ({result['rule']})",
+                f"mean IoU {result['mean_iou']:.3f} ({result['rule']})",
                 highlight=False,
             )
         else:
