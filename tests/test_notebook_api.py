@@ -84,3 +84,14 @@ def test_load_keeps_every_column_dtype_with_all_null_columns(tmp_path: Path) -> 
     datasets = pytest.importorskip("datasets")
     from_hf = llmrg_data.load(datasets.Dataset.from_parquet(str(path), cache_dir=str(tmp_path / "hf")))
     assert dict(from_hf.dtypes) == dict(frame.dtypes)
+
+
+def test_readme_examples_write_nothing_git_would_take(tmp_path: Path) -> None:
+    """The README's talk2car example writes outside the clone; the cell's folders are in .gitignore."""
+    root = README.parent
+    text = README.read_text(encoding="utf-8")
+    out = re.search(r"llmrg-data leaderboard talk2car --out (\S+)", text).group(1)
+    ignored = {line.strip().strip("/") for line in (root / ".gitignore").read_text().splitlines()}
+    assert Path(out).is_absolute() or out.strip("/").split("/")[0] in ignored, out
+    for folder in re.findall(r'"(board|site|runs|prepared)[/"]', _python_cell()):
+        assert folder in ignored, folder
