@@ -121,7 +121,10 @@ def test_paper_table_sorts_each_group_and_names_the_dataset(shared_data: Path, t
     assert "\\underline" not in caption  # one re-scored row: nothing is underlined
     assert "$^\\dagger$Reported" in caption and "Bold marks the best reported value" in caption
     assert "## Talk2Car" in result.files["leaderboard.md"].read_text()
-    assert "<h2>Talk2Car</h2>" in result.index.read_text()
+    page = result.index.read_text()
+    assert "<h2>Talk2Car</h2>" in page
+    # One precision per column: the published 71.0 beside 67.91 is 71.00, on the page as in the tables.
+    assert ">71.00<" in page and ">71.0<" not in page and "\\textbf{71.00}" in latex
 
 
 def test_real_board_keeps_no_licensed_copy_and_rescores_later(shared_data: Path, tmp_path: Path, cli) -> None:
