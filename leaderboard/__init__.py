@@ -18,8 +18,11 @@ A board is a folder of JSON files (see :mod:`leaderboard.board`); the scorer is 
 from __future__ import annotations
 
 from leaderboard.board import Board, BoardConfig, Entry, ReportedResult, load_board, rule_text
-from leaderboard.registry import add, add_reported, data_by_split, find_stale, init_board, remove, rescore
+from leaderboard.registry import add, init_board, remove
+from leaderboard.reported import add_reported
+from leaderboard.rescore import data_by_split, rescore
 from leaderboard.site import BuildResult, build, build_site
+from leaderboard.stale import find_stale
 from leaderboard.talk2car import build_talk2car
 
 __all__ = [

@@ -5,7 +5,7 @@
 
 Each block of a split is its own table with its own columns, and a column empty for every row of
 its block (no CI for published numbers, no AP for a re-scored run that has none) is not drawn. Each
-column is printed with one precision (:func:`leaderboard.tables.column_digits`); mean IoU is a
+column is printed with one precision (:func:`leaderboard.formatting.column_digits`); mean IoU is a
 fraction with three decimals, as the terminal prints it. Each table sits in its own horizontally
 scrolling box, so a narrow window scrolls the table, never the page.
 """
@@ -16,16 +16,8 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 from leaderboard.escape import html_text as h
-from leaderboard.tables import (
-    METRIC_LABELS,
-    METRICS,
-    Breakdown,
-    Row,
-    SplitTable,
-    column_digits,
-    format_value,
-    short_rule,
-)
+from leaderboard.formatting import METRIC_LABELS, METRICS, column_digits, format_value, short_rule
+from leaderboard.tables import Breakdown, Row, SplitTable
 
 Badges = Callable[[Row], str]
 

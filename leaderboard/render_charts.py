@@ -9,7 +9,8 @@ Plain inline SVG (no script, no network); every text goes through :func:`leaderb
 from __future__ import annotations
 
 from leaderboard.escape import html_text as h
-from leaderboard.tables import DIMENSION_LABELS, Breakdown, SplitTable, format_value
+from leaderboard.formatting import DIMENSION_LABELS, format_value
+from leaderboard.tables import Breakdown, SplitTable
 
 PALETTE = ("#1f77b4", "#d62728", "#2ca02c", "#9467bd", "#ff7f0e", "#17becf", "#8c564b", "#e377c2", "#7f7f7f", "#bcbd22")
 

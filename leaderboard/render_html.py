@@ -17,16 +17,10 @@ from collections.abc import Iterable, Sequence
 from leaderboard.board import Entry
 from leaderboard.escape import html_text as h
 from leaderboard.escape import safe_url
+from leaderboard.formatting import DIMENSION_LABELS, METRIC_LABELS, dataset_name, format_value, short_rule
 from leaderboard.html_tables import anchor, breakdown_table, split_tables
 from leaderboard.render_charts import PALETTE, breakdown_chart, split_chart
-from leaderboard.tables import (
-    DIMENSION_LABELS,
-    METRIC_LABELS,
-    BoardView,
-    dataset_name,
-    format_value,
-    short_rule,
-)
+from leaderboard.tables import BoardView
 
 CSS = """
 :root { --fg: #1b1f24; --muted: #59636e; --line: #d0d7de; --bg: #ffffff; --soft: #f6f8fa; --accent: #0550ae;

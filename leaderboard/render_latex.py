@@ -16,18 +16,8 @@ the caption explains only the marks the table shows.
 from __future__ import annotations
 
 from leaderboard.escape import latex_text
-from leaderboard.tables import (
-    DIMENSION_LABELS,
-    BoardView,
-    Breakdown,
-    Cell,
-    MethodRow,
-    MethodTable,
-    column_digits,
-    dataset_name,
-    format_value,
-    short_rule,
-)
+from leaderboard.formatting import DIMENSION_LABELS, column_digits, dataset_name, format_value, short_rule
+from leaderboard.tables import BoardView, Breakdown, Cell, MethodRow, MethodTable
 
 DAGGER = r"$^\dagger$"
 CI_STYLES = ("pm", "brackets")

@@ -12,8 +12,9 @@ with their rule, never with a CI or a rank. Every entry text goes through :func:
 from __future__ import annotations
 
 from leaderboard.escape import markdown_text as md
+from leaderboard.formatting import DIMENSION_LABELS, column_digits, dataset_name, format_value, short_rule
 from leaderboard.render_latex import check_ci_style
-from leaderboard.tables import DIMENSION_LABELS, BoardView, Cell, column_digits, dataset_name, format_value, short_rule
+from leaderboard.tables import BoardView, Cell
 
 
 def _cell(cell: Cell | None, digits: int | None = None, ci: str | None = None) -> str:

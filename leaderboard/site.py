@@ -41,8 +41,8 @@ class BuildResult:
 
 def view_of(board: Board) -> tuple[BoardView, dict[str, str]]:
     """The board's tables and the installed versions (stale results flagged)."""
-    from leaderboard.registry import find_stale
     from leaderboard.scorer import current_versions
+    from leaderboard.stale import find_stale
 
     by_entry, lines = find_stale(board)
     return board_view(board, by_entry, lines), current_versions()

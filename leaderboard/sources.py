@@ -14,10 +14,16 @@ sha256 before it is used.
 
 from __future__ import annotations
 
+import json
 import os
 from collections.abc import Mapping
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
+
+from llmrg_data.fileio import sha256_file
+
+if TYPE_CHECKING:
+    from leaderboard.board import Board
 
 
 def file_ref(board_dir: str | Path, path: str | Path) -> dict[str, str]:
@@ -54,3 +60,32 @@ def described_ref(ref: Mapping[str, Any] | str | None) -> str:
     if not ref:
         return "(no path recorded)"
     return str(ref.get("path") or ref.get("absolute"))
+
+
+def stored_report(report: dict[str, Any], board_dir: Path, data: Path) -> dict[str, Any]:
+    """The report as stored: predictions by plain name, the data file relative to the board (and absolute)."""
+    stored = json.loads(json.dumps(report))
+    prov = stored.get("provenance") or {}
+    if isinstance(prov.get("predictions_file"), str):
+        prov["predictions_file"] = Path(prov["predictions_file"]).name
+    if "provenance" in stored:
+        ref = file_ref(board_dir, data)
+        prov["data_file"], prov["data_file_absolute"] = ref["path"], ref["absolute"]
+    return stored
+
+
+def recorded_data_file(board_dir: Path, result: Mapping[str, Any]) -> Path | None:
+    """The data file a stored result was scored on, if it still exists (relative to the board, else absolute)."""
+    prov = result.get("provenance") or {}
+    return resolve_ref(board_dir, {"path": prov.get("data_file"), "absolute": prov.get("data_file_absolute")})
+
+
+def recorded_data(board: Board, pair: tuple[str, str]) -> Path | None:
+    for entry in board.entries:
+        result = entry.results.get(pair)
+        if result is None:
+            continue
+        file = recorded_data_file(board.path, result)
+        if file is not None and sha256_file(file) == (result.get("provenance") or {}).get("data_sha256"):
+            return file
+    return None

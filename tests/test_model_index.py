@@ -55,7 +55,8 @@ def _rescored(board: Path, entry_id: str, name: str, reports: list[dict], **meta
 @pytest.fixture
 def board(tmp_path: Path) -> Path:
     from leaderboard.board import ReportedResult
-    from leaderboard.registry import add_reported, init_board
+    from leaderboard.registry import init_board
+    from leaderboard.reported import add_reported
 
     root = tmp_path / "board"
     init_board(root, title="Talk2Car \u2014 re-scored", rule="official")
@@ -153,7 +154,7 @@ def test_dump_yaml_quotes_every_string_safely() -> None:
 
 def test_board_without_rescored_entries_is_one_clear_error(tmp_path: Path) -> None:
     from leaderboard.board import ReportedResult
-    from leaderboard.registry import add_reported
+    from leaderboard.reported import add_reported
 
     root = tmp_path / "board"
     add_reported(root, "MAC", [ReportedResult("talk2car", "test", 50.51, "official: IoU > 0.5")])

@@ -352,7 +352,7 @@ def build_board_galleries(
     scored with the board's rule; splits without a ``data`` file are skipped.
     """
     from leaderboard.board import load_board
-    from leaderboard.registry import data_by_split
+    from leaderboard.rescore import data_by_split
     from leaderboard.viz.samples import load_samples
 
     board = load_board(board_dir)

@@ -201,7 +201,7 @@ def add_reported_command(
     replace: bool = typer.Option(False, "--replace", help="Replace an entry with the same id."),
 ) -> None:
     """Record a paper's published numbers (no predictions: shown apart, no CI, no significance)."""
-    from leaderboard.registry import add_reported, parse_reported
+    from leaderboard.reported import add_reported, parse_reported
     from llmrg_data.cli.common import cli_flags
 
     results = parse_reported(dataset, result, rule, metric=metric, source=source, note=note)
@@ -240,7 +240,7 @@ def rescore_command(
     ),
 ) -> None:
     """Re-score every entry from its predictions with the installed scorer and taxonomy."""
-    from leaderboard.registry import rescore
+    from leaderboard.rescore import rescore
     from llmrg_data.cli.common import cli_flags
 
     with cli_flags(FLAGS):
