@@ -204,14 +204,30 @@ def _entry_card(entry: Entry, stale: list[str], same: list[str] | None = None) -
 
 
 def _legend(view: BoardView) -> str:
-    return (
-        '<p class="legend"><b>Bold</b>: best re-scored value; <span class="tied">underlined</span>: not significantly '
-        "worse than it (paired bootstrap over the same samples, Holm-corrected, 95 %). Methods with the same rank are "
-        "statistically tied with each other. Rows on a yellow ground are <b>reported</b>: numbers as published, not "
-        "re-scored from predictions, so they have no confidence interval, rank or significance test, and they may use "
-        "another rule than the re-scored rows (see the Rule column); "
-        "bold in their block marks the best reported value. * marks buckets with few samples.</p>"
-    )
+    """What the page's marks mean: only the marks the page shows."""
+    rows = [row for table in view.splits.values() for row in table.rows]
+    cells = [cell for item in view.breakdowns.values() for _, by_bucket in item.rows for cell in by_bucket.values()]
+    parts = []
+    if any(r.bold for r in rows if not r.reported) or any(c.bold for c in cells):
+        parts.append("<b>Bold</b>: best re-scored value.")
+    if any(r.underline for r in rows) or any(c.underline for c in cells):
+        parts.append(
+            '<span class="tied">Underlined</span>: not significantly worse than it (paired bootstrap over the same '
+            "samples, Holm-corrected, 95 %)."
+        )
+    if sum(1 for r in rows if not r.reported) > len(view.splits):
+        parts.append("Methods with the same rank are statistically tied with each other.")
+    if any(r.reported for r in rows):
+        parts.append(
+            "Rows on a yellow ground are <b>reported</b>: numbers as published, not re-scored from predictions, so "
+            "they have no confidence interval, rank or significance test, and they may use another rule than the "
+            "re-scored rows (see the Rule column)."
+        )
+        if any(r.bold for r in rows if r.reported):
+            parts.append("Bold in their block marks the best reported value.")
+    if any(c.small_n and c.value is not None for c in cells):
+        parts.append("* marks buckets with few samples.")
+    return f'<p class="legend">{" ".join(parts)}</p>' if parts else ""
 
 
 def relative_href(href: str) -> str:

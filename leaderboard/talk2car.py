@@ -95,3 +95,22 @@ def build_talk2car(
         shutil.rmtree(board_dir, ignore_errors=True)
         raise
     return build(out / "board", out, ci=ci)
+
+
+def unignored_in_clone(path: str | Path) -> Path | None:
+    """The git work tree ``path`` lies in when git would take it (not ignored); ``None`` otherwise or without git.
+
+    The Talk2Car board's output holds the prepared (licensed) commands: worth a warning inside a clone.
+    """
+    import subprocess
+
+    git = shutil.which("git")
+    folder = Path(path).resolve()
+    if git is None or not folder.is_dir():
+        return None
+    top = subprocess.run([git, "-C", str(folder), "rev-parse", "--show-toplevel"], capture_output=True, text=True)
+    if top.returncode != 0:
+        return None
+    root = top.stdout.strip()
+    ignored = subprocess.run([git, "-C", root, "check-ignore", "-q", str(folder)], capture_output=True)
+    return None if ignored.returncode == 0 else Path(root)

@@ -266,3 +266,16 @@ def test_cli_help_lists_leaderboard(cli) -> None:
     assert result.code == 0
     for command in ("add", "add-reported", "rescore", "build", "talk2car"):
         assert command in result.stdout
+
+
+def test_page_legend_explains_only_the_marks_it_shows(tmp_path: Path, data: dict[str, Path], board: Path) -> None:
+    leaderboard.add(board, write_predictions(tmp_path, "solo", {"val": 30}), [data["val"]], name="Solo")
+    page = leaderboard.build(board, tmp_path / "site").index.read_text()
+    legend = page.split('<p class="legend">', 1)[1].split("</p>", 1)[0] if '<p class="legend">' in page else ""
+    assert "Underlined" not in legend and "reported" not in legend and "Bold" not in legend
+    leaderboard.add(board, write_predictions(tmp_path, "two", {"val": 70}), [data["val"]], name="Two")
+    leaderboard.add_reported(board, "Paper", [ReportedResult("toy", "val", 50.0, "paper: IoU >= 0.5")])
+    page = leaderboard.build(board, tmp_path / "site").index.read_text()
+    legend = page.split('<p class="legend">', 1)[1].split("</p>", 1)[0]
+    assert "<b>Bold</b>: best re-scored value." in legend and "<b>reported</b>" in legend
+    assert "Bold in their block" not in legend  # a lone reported value is not "best" of anything

@@ -154,3 +154,26 @@ def test_real_board_keeps_no_licensed_copy_and_rescores_later(shared_data: Path,
                "--copy-predictions").code == 0  # fmt: skip
     copy = copied / "board" / "entries" / "c4av-baseline" / "predictions.json"
     assert copy.read_bytes() == (shared_data / "talk2car" / "predictions" / "c4av_baseline.json").read_bytes()
+
+
+def test_unignored_output_inside_a_clone_is_named(tmp_path: Path) -> None:
+    import shutil
+    import subprocess
+
+    import pytest
+
+    from leaderboard.talk2car import unignored_in_clone
+
+    if shutil.which("git") is None:
+        pytest.skip("git not found")
+    clone = tmp_path / "clone"
+    subprocess.run(["git", "init", "-q", str(clone)], check=True)
+    (clone / "site").mkdir()
+    (clone / "elsewhere").mkdir()
+    assert unignored_in_clone(clone / "site") == clone.resolve()
+    (clone / ".gitignore").write_text("/site/\n")
+    assert unignored_in_clone(clone / "site") is None
+    assert unignored_in_clone(clone / "elsewhere") == clone.resolve()
+    outside = tmp_path / "outside"
+    outside.mkdir()
+    assert unignored_in_clone(outside) is None

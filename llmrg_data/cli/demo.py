@@ -24,13 +24,14 @@ def demo_command(
     seed: int = typer.Option(0, "--seed", min=0, help="Seed of the generator."),
 ) -> None:
     """Generate a small synthetic Talk2Car and run prepare -> method -> score -> leaderboard on it."""
+    from rich.markup import escape
     from rich.table import Table
 
     from llmrg_data.cli.common import console
     from llmrg_data.demo.pipeline import run_demo
 
     def on_step(name: str, path: Path) -> None:
-        console().print(f"[green]✓[/green] {name}: {path}", highlight=False)
+        console().print(f"[green]✓[/green] {escape(name)}: {escape(str(path))}", highlight=False, soft_wrap=True)
 
     outputs = run_demo(out, n_frames=frames, seed=seed, on_step=on_step)
     if outputs.scores:
@@ -47,4 +48,6 @@ def demo_command(
                 f"{result['mean_iou']:.3f}",
             )
         console().print(table)
-    console().print(f"Open {outputs.site} in a browser to see the leaderboard.", highlight=False)
+    console().print(
+        f"Open {outputs.site} in a browser to see the leaderboard.", highlight=False, markup=False, soft_wrap=True
+    )

@@ -49,7 +49,10 @@ def export_coco_command(
         warn(f"{stats.skipped_unlabelled:,} expressions without a target box skipped (--keep-unlabelled keeps them)")
     console().print(
         f"wrote {out}: {stats.images:,} images, {stats.annotations:,} annotations, "
-        f"{stats.categories:,} categories, {stats.refs:,} refs"
+        f"{stats.categories:,} categories, {stats.refs:,} refs",
+        highlight=False,
+        markup=False,
+        soft_wrap=True,
     )
 
 
@@ -102,4 +105,4 @@ def export_model_index_command(
         markup=False,
     )
     for path in result.files:
-        console().print(f"  {path}", highlight=False, markup=False)
+        console().print(f"  {path}", highlight=False, markup=False, soft_wrap=True)

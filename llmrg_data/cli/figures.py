@@ -169,7 +169,7 @@ def figures_command(
     shown = sum(len(page) for page in result.pages)
     console().print(f"{shown} panels on {len(result.pages)} page(s), {dpi} dpi:", highlight=False, markup=False)
     for path in result.files:
-        console().print(f"  {path}", highlight=False, markup=False)
+        console().print(f"  {path}", highlight=False, markup=False, soft_wrap=True)
 
 
 def gallery_command(
@@ -204,4 +204,4 @@ def gallery_command(
         warn(result.missing.line())
     counts = ", ".join(f"{ERROR_KINDS[k].lower()}: {v}" for k, v in result.counts.items())
     console().print(f"misses by kind: {counts}", highlight=False, markup=False)
-    console().print(f"wrote {result.index}", highlight=False, markup=False)
+    console().print(f"wrote {result.index}", highlight=False, markup=False, soft_wrap=True)

@@ -326,8 +326,8 @@ def talk2car_command(
     ci: Optional[str] = CI,
 ) -> None:
     """Build the real Talk2Car board: C4AV baseline re-scored on val and test, plus the published rows."""
-    from leaderboard.talk2car import build_talk2car
-    from llmrg_data.cli.common import cli_flags, console, warn
+    from leaderboard.talk2car import build_talk2car, unignored_in_clone
+    from llmrg_data.cli.common import cli_flags, warn
 
     with cli_flags(FLAGS):
         result = build_talk2car(
@@ -335,6 +335,10 @@ def talk2car_command(
         )
     for line in result.stale:
         warn(f"stale: {line}")
-    console().print(
-        f"built {result.index} ({result.entries} re-scored, {result.reported} reported)", highlight=False, markup=False
-    )
+    clone = unignored_in_clone(out)
+    if clone is not None:
+        warn(
+            f"{out} is inside the git clone {clone} and not ignored: {out}/prepared holds the licensed Talk2Car "
+            "commands; write the board outside the clone or add the folder to .gitignore"
+        )
+    _print(f"built {result.index} ({result.entries} re-scored, {result.reported} reported)")
