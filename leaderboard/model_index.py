@@ -9,8 +9,9 @@
     rows = pwc_rows(board)                  # [{"task": ..., "metric": ..., "value": ...}, ...]
     text = dump_yaml(blocks["llm-rg"])      # the YAML text (no PyYAML needed)
 
-Only re-scored entries are exported: their numbers come from the scorer on the board's copy of the
-predictions (values in percent, as on the board: the scorer's fractions x 100, two decimals). Entries
+Only re-scored entries are exported: their numbers come from the scorer's stored results (accuracies
+in percent, as on the board: the scorer's fractions x 100, two decimals; mean IoU a fraction with
+three decimals, as the page and the terminal show it). Entries
 of kind ``reported`` (published numbers without predictions) are skipped and counted. Every metric
 carries the hit rule it was counted with (``official: IoU > 0.5`` or ``paper: IoU >= 0.5``) in its
 name and arguments, with the 95 % CI, the number of samples and the sha256 of the predictions;
@@ -65,10 +66,11 @@ class ModelIndexResult:
     skipped_reported: list[str] = field(default_factory=list)
 
 
-def _percent(value: Any) -> float | None:
+def _percent(value: Any, metric: str = "acc@0.5") -> float | None:
+    """An accuracy in percent (two decimals); mean IoU stays a fraction (three decimals), as everywhere else."""
     if not isinstance(value, (int, float)) or isinstance(value, bool) or not math.isfinite(value):
         return None
-    return round(100.0 * float(value), 2)
+    return round(float(value), 3) if metric == "mean_iou" else round(100.0 * float(value), 2)
 
 
 def _metric_name(metric: str, rule: str) -> str:
@@ -92,7 +94,7 @@ def _ci(result: Mapping[str, Any], metric: str) -> list[float] | None:
     ci = (result.get("ci95") or {}).get(metric)
     if not isinstance(ci, (list, tuple)) or len(ci) != 2:
         return None
-    low, high = _percent(ci[0]), _percent(ci[1])
+    low, high = _percent(ci[0], metric), _percent(ci[1], metric)
     return None if low is None or high is None else [low, high]
 
 
@@ -113,7 +115,7 @@ def _results(board: Board, metrics: Sequence[str]) -> list[tuple[Any, str, str, 
         for pair in sorted(entry.results, key=lambda p: order.get(p, len(order))):
             report = entry.results[pair]
             for metric in metrics:
-                value = _percent(report.get(metric))
+                value = _percent(report.get(metric), metric)
                 if value is not None:
                     out.append((entry, pair[0], pair[1], report, metric, value))
     return out

@@ -98,7 +98,7 @@ def test_yaml_round_trips_through_pyyaml_and_huggingface_hub(board: Path, tmp_pa
     assert test_acc.task_type == "referring-expression-comprehension"
     assert test_acc.dataset_type == "talk2car" and test_acc.dataset_name == "Talk2Car"
     assert test_acc.source_name is None  # no --source-url: the Hub wants a url with a source name
-    assert by_key[("val", "mean_iou")].metric_value == 55.0
+    assert by_key[("val", "mean_iou")].metric_value == 0.55  # a fraction, as the terminal and the page show it
     assert by_key[("test", "acc@[0.5:0.95]")].metric_name == "Acc@[0.5:0.95] (IoU > t, t = 0.5:0.05:0.95)"
     # The real reader of a model card: README front matter -> ModelCardData.eval_results.
     readme = tmp_path / "README.md"
