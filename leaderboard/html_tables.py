@@ -138,9 +138,9 @@ BLOCKS = {
 def _block_table(table: SplitTable, block: str, rows: list[Row], badges: Badges) -> str:
     prefix, caption = BLOCKS[block]
     columns = [c for c in _columns(rows, badges) if any(cell is not None for cell in c.cells)]
-    out = [
+    out = [  # the caption outside the scrolling box, so that it wraps to the window, not to the table
+        f'<p class="block">{h(caption)}</p>',
         f'<div class="scroll"><table class="board sortable {block}" id="{anchor(prefix, table.dataset, table.split)}">',
-        f"<caption>{h(caption)}</caption>",
         f"<thead><tr>{''.join(c.head for c in columns)}</tr></thead>",
         f'<tbody class="{block}">',
     ]

@@ -34,7 +34,7 @@ h3 { margin-top: 28px; } h4 { margin: 22px 0 6px; }
 p.lead { color: var(--muted); margin-top: 0; } .meta { color: var(--muted); font-size: 0.86em; }
 nav a { margin-right: 14px; } a { color: var(--accent); }
 .scroll { overflow-x: auto; max-width: 100%; -webkit-overflow-scrolling: touch; }
-caption { caption-side: top; text-align: left; color: var(--muted); font-size: 0.86em; padding: 2px 0; }
+p.block { color: var(--muted); font-size: 0.86em; margin: 14px 0 0; }
 table { border-collapse: collapse; margin: 8px 0 4px; font-variant-numeric: tabular-nums; }
 th, td { padding: 5px 10px; border-bottom: 1px solid var(--line); text-align: right; white-space: nowrap; }
 th { background: var(--soft); font-weight: 600; cursor: pointer; user-select: none; position: relative; }
