@@ -118,3 +118,36 @@ def test_leaderboard_commands_at_80_columns(project: Path, prepared: Path, runs:
     score = run("score", runs[0], "--data", prepared, "-q", cwd=project).stdout
     mean_iou = score.split("mean IoU ")[1].split()[0]
     assert f">{mean_iou}<" in page  # the same mean IoU, written the same way, on the page and at the terminal
+
+
+def test_board_upkeep_and_export_at_80_columns(project: Path, prepared: Path, runs: list[Path]) -> None:
+    board = project / "upkeep-board"
+    init = run("leaderboard", "init", "--board", board, "--title", "T", cwd=project)
+    assert init.returncode == 0, init.stderr
+    assert_readable(init.stdout, whole=[str(board / "board.json")])
+    for path, name in ((runs[1], "Largest"), (runs[2], "Centre")):
+        added = run("leaderboard", "add", path, "--board", board, "--data", prepared, "--name", name, cwd=project)
+        assert added.returncode == 0, added.stderr
+        assert_readable(added.stdout)
+    reported = run("leaderboard", "add-reported", "--board", board, "--name", "A published method with a long name",
+                   "--dataset", "talk2car", "--result", "val=63.1", "--rule", "official", cwd=project)  # fmt: skip
+    assert reported.returncode == 0, reported.stderr
+    assert_readable(reported.stdout)
+    rescored = run("leaderboard", "rescore", "--board", board, cwd=project)
+    assert rescored.returncode == 0, rescored.stderr
+    assert_readable(rescored.stdout)
+    removed = run("leaderboard", "remove", "centre", "--board", board, cwd=project)
+    assert removed.returncode == 0 and removed.stdout.strip() == "removed centre"
+    out = project / "an-export-folder-with-a-name-long-enough-to-need-more-than-one-line" / "val.coco.json"
+    exported = run("export", "coco", prepared, "--out", out, cwd=project)
+    assert exported.returncode == 0, exported.stderr
+    assert_readable(exported.stdout, whole=[str(out)])
+
+
+def test_demo_at_80_columns(tmp_path: Path) -> None:
+    out = tmp_path / "a-demo-folder-whose-name-is-long-enough-to-be-wrapped-at-eighty-columns"
+    result = run("demo", "--out", out, "--frames", "6", cwd=tmp_path)
+    assert result.returncode == 0, result.stderr
+    assert_readable(result.stdout, whole=[str(out)])  # each step's line ends with the path it wrote, whole
+    steps = [line for line in result.stdout.splitlines() if line.startswith("✓")]
+    assert len(steps) > 10 and all(line.split(": ")[-1].startswith(str(out)) for line in steps), steps
