@@ -5,8 +5,9 @@
     view.method_tables["talk2car"]            # one row per method name, one column per split (for papers)
     view.breakdowns[("talk2car", "test", "expression_type")]
 
-Values are percentages (the scorer's fractions x 100). Re-scored rows carry the 95 % CI, a rank
-from the scorer's paired comparisons (statistically tied rows share a rank), and the ``bold``
+Accuracies are percentages (the scorer's fractions x 100); mean IoU stays a fraction (0.453), as
+the terminal prints it (how each is written: :mod:`leaderboard.formatting`). Re-scored rows carry
+the 95 % CI, a rank from the scorer's paired comparisons (statistically tied rows share a rank), and the ``bold``
 (best re-scored value) and ``underline`` (not significantly worse than it) flags. Reported rows
 carry only the published value and its rule; they are never ranked, tested or given a CI, and
 they are marked apart in every output (bold marks the best reported value within their own block).
@@ -14,51 +15,12 @@ they are marked apart in every output (bold marks the best reported value within
 
 from __future__ import annotations
 
-import re
 from dataclasses import dataclass, field
 from typing import Any, TypeVar
 
 from leaderboard.board import Board, Entry
+from leaderboard.formatting import BREAKDOWN_DIMENSIONS, FRACTION_METRICS, METRICS, percent
 from leaderboard.ranking import rank_groups, ranks_from_groups, tied_with
-
-METRICS = ("acc@0.5", "acc@0.25", "acc@0.75", "acc@[0.5:0.95]", "mean_iou")
-METRIC_LABELS = {
-    "acc@0.5": "Acc@0.5",
-    "acc@0.25": "Acc@0.25",
-    "acc@0.75": "Acc@0.75",
-    "acc@[0.5:0.95]": "Acc@[.5:.95]",
-    "mean_iou": "mIoU",
-}
-BREAKDOWN_DIMENSIONS = ("expression_type", "category")
-DIMENSION_LABELS = {
-    "expression_type": "expression type",
-    "category": "category",
-    "distance": "distance",
-    "size": "box size",
-    "length": "expression length",
-    "same_category_candidates": "same-category candidates",
-}
-
-
-def percent(value: Any) -> float | None:
-    """A scorer fraction as a percentage, ``None`` for missing values."""
-    return None if value is None else 100.0 * float(value)
-
-
-def format_value(value: float | None, reported: bool = False) -> str:
-    """Two decimals for re-scored values; reported values as published (71.0, 38.7, 33.71: no invented digits)."""
-    if value is None:
-        return "—"
-    if reported:
-        text = repr(round(float(value), 4))
-        return text if "." in text or "e" in text else text + ".0"
-    return f"{value:.2f}"
-
-
-def short_rule(rule: str, threshold: float = 0.5) -> str:
-    """``official: IoU > t`` -> ``IoU > 0.5`` (the scorer's ``t`` at ``threshold``); other text unchanged."""
-    text = rule.split(":", 1)[1].strip() if ":" in rule else rule
-    return re.sub(r"\bt\b", f"{threshold:g}", text) if re.fullmatch(r"IoU [<>]=? t", text) else text
 
 
 @dataclass
@@ -123,6 +85,7 @@ class MethodRow:
     entry: Entry
     reported: bool
     cells: dict[str, Cell]
+    group: tuple[str, ...] = ()  # the splits this row has a value for: rows of one block are grouped by them
 
     @property
     def rules(self) -> list[str]:
@@ -210,8 +173,8 @@ def split_table(board: Board, dataset: str, split: str, stale: dict[str, list[st
                 continue
             metrics: dict[str, float | None] = {}
             for item in entry.reported:
-                if (item.dataset, item.split) == (dataset, split):
-                    metrics[item.metric] = item.value
+                if (item.dataset, item.split) == (dataset, split):  # published in percent; mean IoU as a fraction
+                    metrics[item.metric] = item.value / 100 if item.metric in FRACTION_METRICS else item.value
             reported.append(
                 Row(
                     entry=entry,
@@ -233,7 +196,7 @@ def split_table(board: Board, dataset: str, split: str, stale: dict[str, list[st
                 reported=False,
                 value=percent(result.get("acc@0.5")),
                 ci=_ci(result),
-                metrics={m: percent(result.get(m)) for m in METRICS},
+                metrics={m: result.get(m) if m in FRACTION_METRICS else percent(result.get(m)) for m in METRICS},
                 n=result.get("n"),
                 rule=str(result.get("rule", "")),
                 failures=_failures(result),
@@ -292,14 +255,20 @@ def method_table(board: Board, dataset: str, tables: dict[tuple[str, str], Split
                 reported=row.reported,
                 rule=row.rule,
             )
-    last = splits[-1] if splits else ""
+    position = {split: index for index, split in enumerate(splits)}
+    for row in rows.values():
+        row.group = tuple(s for s in splits if row.cells.get(s) is not None and row.cells[s].value is not None)
 
-    def key(entry_id: str) -> tuple[int, float, str]:
+    def key(entry_id: str) -> tuple[int, int, list[int], float, str]:
+        # Re-scored block first. Inside a block, rows are grouped by the splits they have (all splits
+        # first, then those with the later split, e.g. test-only before val-only), and each group is
+        # sorted by its primary metric: Acc@0.5 on the last split it has. No group sinks below another
+        # by a missing value, so the best of a group is its first row.
         row = rows[entry_id]
-        cell = row.cells.get(last)
-        # Re-scored block first, each block by the last split (test), rows without it after.
-        value = cell.value if cell is not None and cell.value is not None else -1.0
-        return (1 if row.reported else 0, -value, row.entry.name.lower())
+        primary = row.group[-1] if row.group else ""
+        value = row.cells[primary].value if primary else None
+        later_first = sorted(-position[s] for s in row.group)
+        return (1 if row.reported else 0, -len(row.group), later_first, -(value or 0.0), row.entry.name.lower())
 
     return MethodTable(dataset, splits, [rows[i] for i in sorted(order, key=key)])
 

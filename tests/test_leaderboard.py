@@ -86,7 +86,9 @@ def test_add_scores_copies_and_compares(tmp_path: Path, data: dict[str, Path], b
         "date": "2026-02-03T10:00:00",
     }
     strong = write_predictions(tmp_path, "strong", {"val": 64, "test": 60}, extra=run_meta)
-    entry = leaderboard.add(board, strong, [data["val"], data["test"]], name="Strong", paper_url="https://e.org/p")
+    entry = leaderboard.add(
+        board, strong, [data["val"], data["test"]], name="Strong", paper_url="https://e.org/p", copy_predictions=True
+    )
     assert entry.id == "strong" and entry.kind == "rescored"
     assert entry.results[("toy", "val")]["acc@0.5"] == pytest.approx(64 / N)
     assert entry.results[("toy", "test")]["acc@0.5"] == pytest.approx(60 / N)
@@ -210,7 +212,7 @@ def test_add_reported_cli_and_output_marks(tmp_path: Path, data: dict[str, Path]
     assert "Old &lt;b&gt;net&lt;/b&gt;" in page and "<b>net</b>" not in page
     assert 'tbody class="reported"' in page
     markdown = (tmp_path / "site" / "leaderboard.md").read_text()
-    assert "| – | Old &lt;b&gt;net&lt;/b&gt; | 63.1 | – | – | IoU &gt; 0.5 | reported (A leaderboard) |" in markdown
+    assert "| – | Old &lt;b&gt;net&lt;/b&gt; | 63.10 | – | – | IoU &gt; 0.5 | reported (A leaderboard) |" in markdown
 
 
 def test_rescore_clears_stale_results(tmp_path: Path, data: dict[str, Path], board: Path, cli) -> None:
@@ -234,7 +236,7 @@ def test_rescore_clears_stale_results(tmp_path: Path, data: dict[str, Path], boa
 def test_rescore_without_data_names_the_split(tmp_path: Path, data: dict[str, Path], board: Path) -> None:
     leaderboard.add(board, write_predictions(tmp_path, "solo", {"val": 30}), [data["val"]], name="Solo")
     moved = data["val"].rename(data["val"].with_name("elsewhere.parquet"))
-    with pytest.raises(InputError, match="no data for toy val: pass --data"):
+    with pytest.raises(InputError, match="no data for toy val: pass data="):
         leaderboard.rescore(board)
     assert leaderboard.rescore(board, data=[moved]).scored == [("solo", "toy", "val")]
 
@@ -264,3 +266,16 @@ def test_cli_help_lists_leaderboard(cli) -> None:
     assert result.code == 0
     for command in ("add", "add-reported", "rescore", "build", "talk2car"):
         assert command in result.stdout
+
+
+def test_page_legend_explains_only_the_marks_it_shows(tmp_path: Path, data: dict[str, Path], board: Path) -> None:
+    leaderboard.add(board, write_predictions(tmp_path, "solo", {"val": 30}), [data["val"]], name="Solo")
+    page = leaderboard.build(board, tmp_path / "site").index.read_text()
+    legend = page.split('<p class="legend">', 1)[1].split("</p>", 1)[0] if '<p class="legend">' in page else ""
+    assert "Underlined" not in legend and "reported" not in legend and "Bold" not in legend
+    leaderboard.add(board, write_predictions(tmp_path, "two", {"val": 70}), [data["val"]], name="Two")
+    leaderboard.add_reported(board, "Paper", [ReportedResult("toy", "val", 50.0, "paper: IoU >= 0.5")])
+    page = leaderboard.build(board, tmp_path / "site").index.read_text()
+    legend = page.split('<p class="legend">', 1)[1].split("</p>", 1)[0]
+    assert "<b>Bold</b>: best re-scored value." in legend and "<b>reported</b>" in legend
+    assert "Bold in their block" not in legend  # a lone reported value is not "best" of anything

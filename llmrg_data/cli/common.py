@@ -6,7 +6,12 @@ Commands raise :class:`~llmrg_data.errors.InputError` for bad input; :func:`main
 
 from __future__ import annotations
 
+import re
+from collections.abc import Iterator, Mapping
+from contextlib import contextmanager
 from typing import TYPE_CHECKING
+
+from typer.core import TyperCommand
 
 if TYPE_CHECKING:
     from rich.console import Console
@@ -81,3 +86,49 @@ def progress(transient: bool = True) -> Progress:
         console=err_console(),
         transient=transient,
     )
+
+
+@contextmanager
+def cli_flags(names: Mapping[str, str]) -> Iterator[None]:
+    """Re-raise an :class:`InputError` from library code with its Python argument names as this command's flags.
+
+    Library functions name their own arguments (``pass replace=True``), which is right in a
+    notebook; a command maps them to its flags (``{"replace=True": "--replace"}``) so that
+    its messages name what its user types.
+    """
+    from llmrg_data.errors import InputError
+
+    try:
+        yield
+    except InputError as error:
+        message = error.message
+        for python_name, flag in sorted(names.items(), key=lambda item: -len(item[0])):
+            guard = r"(?<![\w-])" if python_name[:1].isalnum() else ""  # a whole name, not the end of one
+            message = re.sub(guard + re.escape(python_name), lambda _match, flag=flag: flag, message)
+        if message == error.message:
+            raise
+        raise InputError(error.path, message, error.record) from None
+
+
+def examples(*commands: str) -> str:
+    """A command's help epilog: its real examples, one per paragraph (rich help joins single newlines)."""
+    from_markup = [command.replace("[", "\\[") for command in commands]
+    return "Examples:\n\n" + "\n\n".join(f"  $ {command}" for command in from_markup)
+
+
+class PlainUsageCommand(TyperCommand):
+    """A command whose usage line names required arguments plainly (``run [OPTIONS] METHOD``).
+
+    Typer writes a required argument as ``{METHOD}`` in the usage line, which reads like a
+    literal to type; the conventional ``METHOD`` (optional ones stay ``[NAME]``) is what users know.
+    """
+
+    def collect_usage_pieces(self, ctx):  # type: ignore[no-untyped-def]
+        """The usage pieces, without the braces around required arguments."""
+        return [re.sub(r"^\{(.+)\}$", r"\1", piece) for piece in super().collect_usage_pieces(ctx)]
+
+
+def fits(console: Console, renderable: object) -> bool:
+    """Whether ``renderable`` (a rich Table) renders at the console's width with no cell wrapped or cut."""
+    natural = console.measure(renderable, options=console.options.update_width(100_000)).maximum
+    return natural <= console.width
