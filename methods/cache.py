@@ -89,6 +89,14 @@ class DiskCache:
         with self._lock:
             return {kind: dict(counts) for kind, counts in sorted(self._counts.items())}
 
+    def add_counts(self, stats: dict[str, dict[str, int]]) -> None:
+        """Add hit/miss counts made elsewhere (``stats()`` of another process's cache, e.g. a Ray worker's)."""
+        with self._lock:
+            for kind, counts in stats.items():
+                mine = self._counts.setdefault(kind, {"hits": 0, "misses": 0})
+                mine["hits"] += int(counts.get("hits", 0))
+                mine["misses"] += int(counts.get("misses", 0))
+
     def close(self) -> None:
         """Close the database."""
         with self._lock:

@@ -84,6 +84,14 @@ class PromptStore:
         self._loaded: dict[str, Prompt] = {}
         self._lock = threading.Lock()
 
+    def __getstate__(self) -> dict[str, object]:
+        """Picklable (sent to Ray workers with the templates already loaded): the lock is left out."""
+        return {key: value for key, value in self.__dict__.items() if key != "_lock"}
+
+    def __setstate__(self, state: dict[str, object]) -> None:
+        self.__dict__.update(state)
+        self._lock = threading.Lock()
+
     def get(self, name: str) -> Prompt:
         """The template ``name`` (a user override if one was given)."""
         with self._lock:

@@ -107,6 +107,40 @@ def _check_prediction(method: str, row: Mapping[str, Any], prediction: Predictio
         raise RuntimeError(f"method {method} returned a box that {problem} for {row['sample_id']!r}")
 
 
+def check_batch(method: str, rows: list[dict[str, Any]], predictions: list[Prediction]) -> None:
+    """One prediction per row, each for its row and following the contract (RuntimeError otherwise: a bug)."""
+    if len(predictions) != len(rows):
+        raise RuntimeError(f"method {method} returned {len(predictions)} predictions for {len(rows)} rows")
+    for row, prediction in zip(rows, predictions):
+        _check_prediction(method, row, prediction)
+
+
+def make_context(
+    resolved: Mapping[str, Any],
+    built: dict[str, Any],
+    images: ImageStore | None,
+    cache: DiskCache,
+    prompts: PromptStore,
+    counter: CallCounter,
+    warn: Callable[[str], None],
+) -> MethodContext:
+    """The method's context from a resolved config and its built backends (local runner and Ray workers)."""
+    max_tokens = {
+        role: int(resolved[role]["max_tokens"]) for role in ROLES if (resolved.get(role) or {}).get("max_tokens")
+    }
+    return MethodContext(
+        options=resolved["options"],
+        fallback=resolved["fallback"],
+        backends=built,
+        images=images,
+        cache=cache,
+        prompts=prompts,
+        counter=counter,
+        max_tokens=max_tokens,
+        warn=warn,
+    )
+
+
 def _build_backends(
     method: type[Method], resolved: Mapping[str, Any], given: Mapping[str, Any] | None, warn: Callable[[str], None]
 ) -> dict[str, Any]:
@@ -135,15 +169,25 @@ def run_method(
     on_progress: ProgressCallback | None = None,
     warn: Callable[[str], None] | None = None,
     config_source: str = "config",
+    engine: str = "local",
+    address: str | None = None,
+    workers: int | None = None,
+    gpus_per_worker: float | None = None,
+    cpus_per_worker: float | None = None,
 ) -> RunSummary:
     """Run method ``name`` on the prepared Parquet ``data``, writing predictions to ``out`` (.jsonl).
 
     ``config`` is the run config as a dict (the TOML layout, see :mod:`methods.config`);
     ``backends`` may hand in ready backend objects by role (``llm``, ``vlm``, ``detector``),
-    which then need no config table. Returns the :class:`RunSummary`.
+    which then need no config table. ``engine="ray"`` runs the batches on a Ray actor pool
+    (:mod:`methods.engine_ray`; ``address``, ``workers``, ``gpus_per_worker``, ``cpus_per_worker``).
+    Returns the :class:`RunSummary`.
     """
     started = time.perf_counter()
     warn = warn or (lambda message: None)
+    from methods.engine_ray import engine_for
+
+    scale_out = engine_for(engine, address, workers, gpus_per_worker, cpus_per_worker, backends, warn)
     method_cls = load_method(name)
     config = dict(config or {})
     if backends:  # roles handed in need no table in the config
@@ -220,26 +264,17 @@ def run_method(
             resolved["cache_dir"] = str(out.parent / ".llmrg-cache")
         cache = DiskCache(resolved["cache_dir"])
         counter = CallCounter()
-        built = _build_backends(method_cls, resolved, backends, warn) if pending_index else {}
+        built = _build_backends(method_cls, resolved, backends, warn) if pending_index and not scale_out else {}
+        if scale_out and pending_index:  # connect and check the cluster before anything is written
+            scale_out.connect(resolved)
     except BaseException:
+        if scale_out:
+            scale_out.close()
         if cache is not None:
             cache.close()
         raise
     resolved["images"] = resolved_images
-    max_tokens = {
-        role: int(resolved[role]["max_tokens"]) for role in ROLES if (resolved.get(role) or {}).get("max_tokens")
-    }
-    context = MethodContext(
-        options=options,
-        fallback=resolved["fallback"],
-        backends=built,
-        images=images,
-        cache=cache,
-        prompts=prompts,
-        counter=counter,
-        max_tokens=max_tokens,
-        warn=warn,
-    )
+    context = make_context(resolved, built, images, cache, prompts, counter, warn)
     models = {role: context.model_name(role) for role in built} or dict(previous.get("models") or {})
     for role in method_cls.roles(options):
         models.setdefault(role, str((resolved.get(role) or {}).get("model") or (resolved.get(role) or {}).get("path")))
@@ -261,6 +296,7 @@ def run_method(
         "data_file": str(data),
         "status": "running",
         "summary": previous.get("summary"),
+        "engine": scale_out.describe() if scale_out else {"name": "local", "workers": 1},
     }
     if overwrite:  # only now that everything is set up: a bad config leaves the old run in place
         out.unlink(missing_ok=True)
@@ -277,18 +313,18 @@ def run_method(
         bar.start()
         task = bar.add_task(name, total=total, completed=resumed)
     records = list(existing)
-    pipeline = 2 if method_cls.thread_safe and all(getattr(b, "thread_safe", False) for b in built.values()) else 1
+    pipeline = (
+        2
+        if not scale_out and method_cls.thread_safe and all(getattr(b, "thread_safe", False) for b in built.values())
+        else 1
+    )
     pool = ThreadPoolExecutor(max_workers=pipeline, thread_name_prefix="llmrg-batch") if pipeline > 1 else None
     in_flight: deque[tuple[list[dict[str, Any]], Future[list[Prediction]]]] = deque()
     try:
-        method = method_cls(context)
+        method = method_cls(context) if not scale_out else None
         batch_size = resolved["batch_size"]
 
-        def finish(rows: list[dict[str, Any]], predictions: list[Prediction]) -> None:
-            if len(predictions) != len(rows):
-                raise RuntimeError(f"method {name} returned {len(predictions)} predictions for {len(rows)} rows")
-            for row, prediction in zip(rows, predictions):
-                _check_prediction(name, row, prediction)
+        def write(predictions: list[Prediction]) -> None:
             batch_records = [prediction.to_dict() for prediction in predictions]
             log.append(batch_records)
             records.extend(batch_records)
@@ -298,8 +334,14 @@ def run_method(
             if on_progress is not None:
                 on_progress(resumed + summary.new_rows, total)
 
+        def finish(rows: list[dict[str, Any]], predictions: list[Prediction]) -> None:
+            check_batch(name, rows, predictions)
+            write(predictions)
+
         try:
-            for start in range(0, len(pending_index), batch_size):
+            if scale_out and pending_index:
+                scale_out.run(method_cls, table, pending_index, context, write)
+            for start in range(0, 0 if scale_out else len(pending_index), batch_size):  # Ray: written above
                 rows = table.take(pending_index[start : start + batch_size]).to_pylist()
                 if pool is None:
                     finish(rows, method.predict_batch(rows))
@@ -324,6 +366,10 @@ def run_method(
                 future.cancel()
             pool.shutdown(wait=True)
         log.close()
+        if scale_out:
+            scale_out.close()
+            models.update(scale_out.models)
+            meta["engine"] = scale_out.describe()
         if bar is not None:
             bar.stop()
         for backend in built.values():

@@ -6,6 +6,8 @@ llmrg-data run llm-wrapper --data val.parquet --out runs/wrapper.jsonl \\
     --llm-url http://127.0.0.1:8080/v1 --llm-model gemma-3-270m --concurrency 16
 llmrg-data run llm-rg --data val.parquet --out runs/llm-rg.jsonl --config llm-rg.toml --3d \\
     --images /data/talk2car --set options.max_candidates=16
+llmrg-data run llm-rg --data val.parquet --out runs/llm-rg.jsonl --config llm-rg.toml \\
+    --engine ray --gpus-per-worker 1          # one actor per GPU (docs/scale-out.md)
 
 Re-running the same command after a crash or kill -9 resumes; ``--overwrite`` starts over.
 """
@@ -128,6 +130,15 @@ def run_command(
     cache_dir: Optional[Path] = typer.Option(None, "--cache-dir", help="Caption/detection cache folder."),
     no_cache: bool = typer.Option(False, "--no-cache", help="Do not read or write the cache."),
     overwrite: bool = typer.Option(False, "--overwrite", help="Start over instead of resuming."),
+    engine: str = typer.Option(
+        "local", "--engine", help="local (this process) or ray (a Ray actor pool, [ray] extra)."
+    ),
+    address: Optional[str] = typer.Option(
+        None, "--address", help="ray: the cluster to join (auto, or HOST:PORT); default: start a local Ray."
+    ),
+    workers: Optional[int] = typer.Option(None, "--workers", help="ray: actors, one model each (default: what fits)."),
+    gpus_per_worker: Optional[float] = typer.Option(None, "--gpus-per-worker", help="ray: GPUs per actor (e.g. 1)."),
+    cpus_per_worker: Optional[float] = typer.Option(None, "--cpus-per-worker", help="ray: CPUs per actor (default 1)."),
     json_out: bool = typer.Option(False, "--json", help="Print the summary as JSON on stdout."),
     quiet: bool = typer.Option(False, "--quiet", "-q", help="No progress bar."),
 ) -> None:
@@ -200,6 +211,11 @@ def run_command(
         overwrite=overwrite,
         warn=warn,
         config_source=source,
+        engine=engine,
+        address=address,
+        workers=workers,
+        gpus_per_worker=gpus_per_worker,
+        cpus_per_worker=cpus_per_worker,
     )
     if json_out:
         typer.echo(json.dumps(summary.to_dict(), indent=2))
