@@ -142,12 +142,12 @@ class RayEngine:
         """Join (or start) Ray and check that it holds what was asked for; InputError before any work."""
         import ray
 
+        if self.address is not None:
+            probe_address(self.address)
         if ray.is_initialized():
             if self.address is not None:
                 raise InputError(None, "this process is already connected to Ray: leave out --address")
         else:
-            if self.address is not None:
-                probe_address(self.address)
             ray.init(
                 address=self.address,
                 include_dashboard=False if self.address is None else None,

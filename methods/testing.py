@@ -18,12 +18,15 @@ so concurrency can be measured.
 from __future__ import annotations
 
 import json
+import os
 import threading
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
 from pathlib import Path
 from typing import Any
+
+from methods.base import Method, Option, Prediction
 
 Responder = Callable[[dict[str, Any]], Any]  # -> str | (status, payload) | (status, payload, headers)
 
@@ -212,3 +215,45 @@ def write_test_data(
             }
         )
     return write_table(rows_to_table(rows), folder / "data" / "val.parquet", provenance("test", "val", []))
+
+
+class BusyMethod(Method):
+    """A model-free test method that spends time per row: ``cpu_ms`` of CPU, ``sleep_ms`` of waiting.
+
+    It answers like ``largest`` (the largest candidate), so its rows are deterministic. Not
+    registered as a plugin; tests and benchmarks add it to the registry themselves::
+
+        monkeypatch.setitem(methods.registry.BUILTINS, "test-busy", "methods.testing:BusyMethod")
+
+    With ``pid_dir`` set, each instance writes an empty file named after its process id there
+    (how the tests find a Ray worker's process to kill).
+    """
+
+    name = "test-busy"
+    version = "1"
+    description = "Test method: the largest candidate, after cpu_ms of CPU and sleep_ms of sleep per row."
+    options = {
+        "cpu_ms": Option(0.0, "milliseconds of CPU spent per row", float),
+        "sleep_ms": Option(0.0, "milliseconds slept per row", float),
+        "pid_dir": Option(None, "folder for a file named after each instance's process id", str),
+    }
+
+    def __init__(self, context: Any) -> None:
+        super().__init__(context)
+        if self.opts["pid_dir"]:
+            folder = Path(self.opts["pid_dir"])
+            folder.mkdir(parents=True, exist_ok=True)
+            (folder / str(os.getpid())).touch()
+
+    def predict_batch(self, rows: Sequence[dict[str, Any]]) -> list[Prediction]:
+        predictions = []
+        for row in rows:
+            end = time.thread_time() + self.opts["cpu_ms"] / 1000.0
+            while time.thread_time() < end:
+                pass
+            if self.opts["sleep_ms"]:
+                time.sleep(self.opts["sleep_ms"] / 1000.0)
+            candidates = row.get("candidates") or []
+            chosen = max(candidates, key=lambda c: c["box"][2] * c["box"][3]) if candidates else None
+            predictions.append(self.choose(row, candidates, chosen, error="no_candidates"))
+        return predictions

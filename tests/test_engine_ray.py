@@ -1,0 +1,260 @@
+"""``--engine ray`` on one local Ray (``ray.init(num_cpus=2)``, started once for this module).
+
+Same rows as the local engine (model-free: byte-identical after sorting; ``llm-wrapper`` against
+the fake OpenAI-compatible server), a worker killed mid-run, Ctrl-C and kill -9 of a driver that
+joined this module's cluster followed by a resume, the resources on the built plan, and the bad
+arguments that must stop with one line before any work starts.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import re
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from llmrg_data.errors import InputError
+from methods import registry, run_method
+from methods.config import comparable
+from methods.testing import OpenAITestServer, request_text, write_test_data
+
+ray = pytest.importorskip("ray", reason="the [ray] extra is not installed")
+
+N_ROWS = 40
+
+
+@pytest.fixture(scope="module")
+def cluster():
+    """One local Ray for the whole module: its GCS address (drivers in subprocesses join it)."""
+    ray.init(num_cpus=2, include_dashboard=False, logging_level="WARNING")
+    try:
+        yield ray.get_runtime_context().gcs_address
+    finally:
+        ray.shutdown()
+
+
+@pytest.fixture
+def busy_method(monkeypatch: pytest.MonkeyPatch) -> str:
+    monkeypatch.setitem(registry.BUILTINS, "test-busy", "methods.testing:BusyMethod")
+    return "test-busy"
+
+
+def _answer(request: dict) -> object:
+    number = int(re.search(r'"command (\d+)"', request_text(request)).group(1))
+    if number % 13 == 7:  # a call that fails (no retries): backend_error and the fallback
+        return 500, {"error": {"message": "overloaded"}}
+    if number % 11 == 5:  # an answer with no id: parse_failure
+        return "I cannot tell."
+    return f'{{"reasoning": "rule", "id": {number % 4}}}'
+
+
+def _lines(path: Path) -> list[str]:
+    return sorted(path.read_text(encoding="utf-8").splitlines())
+
+
+def _meta(path: Path) -> dict:
+    return json.loads(path.with_suffix(".meta.json").read_text(encoding="utf-8"))
+
+
+def _data(tmp_path: Path) -> Path:
+    commands = [f"command {i}" for i in range(N_ROWS)]
+    return write_test_data(tmp_path, n_rows=N_ROWS, images=False, expressions=commands)
+
+
+def test_model_free_rows_are_byte_identical_to_local(cluster: str, tmp_path: Path):
+    from evaluators import score_predictions
+
+    data = write_test_data(tmp_path, n_rows=30, images=False)
+    local = run_method("category-match", data, tmp_path / "local.jsonl")
+    remote = run_method("category-match", data, tmp_path / "ray.jsonl", {"batch_size": 4}, engine="ray")
+    assert _lines(tmp_path / "ray.jsonl") == _lines(tmp_path / "local.jsonl")
+    assert (remote.rows, remote.errors, remote.fallbacks) == (local.rows, local.errors, local.fallbacks)
+    meta = _meta(tmp_path / "ray.jsonl")
+    assert meta["status"] == "complete" and comparable(meta["config"]) == comparable(
+        _meta(tmp_path / "local.jsonl")["config"]
+    )
+    engine = meta["engine"]
+    assert engine["name"] == "ray" and engine["workers"] == 2 and engine["resources_per_worker"] == {"CPU": 1, "GPU": 0}
+    assert engine["cluster"] == {"nodes": 1, "CPU": 2, "GPU": 0} and engine["caches"] == {"shared": 2}
+    assert _meta(tmp_path / "local.jsonl")["engine"] == {"name": "local", "workers": 1}
+    reports = [score_predictions(tmp_path / name, data) for name in ("local.jsonl", "ray.jsonl")]
+    assert reports[0].to_dict()["acc@0.5"] == reports[1].to_dict()["acc@0.5"]
+    tables = [r.per_sample.sort_values("sample_id").reset_index(drop=True) for r in reports]
+    assert tables[0].equals(tables[1])
+    # Resume with the other engine: nothing left to do, nothing written twice.
+    again = run_method("category-match", data, tmp_path / "ray.jsonl", {"batch_size": 4})
+    assert again.new_rows == 0 and again.resumed_rows == 30 and len(_lines(tmp_path / "ray.jsonl")) == 30
+
+
+def test_llm_wrapper_same_rows_calls_and_errors_as_local(cluster: str, tmp_path: Path):
+    data = _data(tmp_path)
+    with OpenAITestServer(_answer) as server:
+        llm = {"backend": "openai", "base_url": server.base_url, "model": "m", "concurrency": 2, "max_retries": 0}
+        config = {"llm": llm, "batch_size": 3}
+        local = run_method("llm-wrapper", data, tmp_path / "local.jsonl", config)
+        asked_locally = len(server.requests)
+        remote = run_method("llm-wrapper", data, tmp_path / "ray.jsonl", config, engine="ray", workers=2)
+        asked_by_ray = len(server.requests) - asked_locally
+    assert _lines(tmp_path / "ray.jsonl") == _lines(tmp_path / "local.jsonl")
+    assert asked_locally == asked_by_ray == N_ROWS  # one call per row, none repeated
+    assert remote.errors == local.errors and set(local.errors) == {"backend_error", "parse_failure"}
+    assert remote.calls == local.calls == {"llm": N_ROWS}
+    assert remote.call_failures == local.call_failures == {"llm": 3}
+    assert remote.models == local.models == {"llm": "m"}
+    assert _meta(tmp_path / "ray.jsonl")["models"] == {"llm": "m"}
+
+
+def test_a_killed_worker_has_its_batch_retried(cluster: str, tmp_path: Path, busy_method: str):
+    data = write_test_data(tmp_path, n_rows=N_ROWS, images=False)
+    pid_dir = tmp_path / "pids"
+    options = {"options": {"sleep_ms": 40.0, "pid_dir": str(pid_dir)}, "batch_size": 4}
+    run_method(busy_method, data, tmp_path / "local.jsonl", {**options, "options": {"sleep_ms": 0.0}})
+    killed: list[int] = []
+
+    def kill_one_worker(done: int, total: int) -> None:
+        if killed:
+            return
+        # One batch is written; the other worker is inside its batch (4 rows x 40 ms).
+        pids = sorted(int(p.name) for p in pid_dir.iterdir())
+        os.kill(pids[0], signal.SIGKILL)
+        killed.append(pids[0])
+
+    summary = run_method(busy_method, data, tmp_path / "ray.jsonl", options, engine="ray", on_progress=kill_one_worker)
+    assert killed and summary.complete and summary.new_rows == N_ROWS
+    lines = _lines(tmp_path / "ray.jsonl")
+    assert len({json.loads(line)["sample_id"] for line in lines}) == len(lines) == N_ROWS
+    assert lines == _lines(tmp_path / "local.jsonl")
+    engine = _meta(tmp_path / "ray.jsonl")["engine"]
+    assert engine["worker_processes"] >= 3  # the two first ones and the killed one's replacement
+    assert len(list(pid_dir.iterdir())) >= 3
+
+
+def _cli(data: Path, out: Path, base_url: str, address: str) -> list[str]:
+    return [
+        sys.executable,
+        "-m",
+        "llmrg_data.cli.main",
+        "run",
+        "llm-wrapper",
+        "--data",
+        str(data),
+        "--out",
+        str(out),
+        "--llm-url",
+        base_url,
+        "--llm-model",
+        "m",
+        "--batch-size",
+        "2",
+        "--concurrency",
+        "2",
+        "--engine",
+        "ray",
+        "--address",
+        address,
+        "--workers",
+        "2",
+        "--quiet",
+    ]
+
+
+def _start_and_wait(command: list[str], out: Path, lines: int) -> subprocess.Popen:
+    process = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    deadline = time.monotonic() + 120
+    while time.monotonic() < deadline and (not out.exists() or len(out.read_bytes().splitlines()) < lines):
+        if process.poll() is not None:
+            break
+        time.sleep(0.02)
+    assert process.poll() is None, f"run ended before it could be stopped: {process.communicate()}"
+    return process
+
+
+@pytest.mark.slow
+def test_ctrl_c_and_kill_9_of_the_driver_then_resume(cluster: str, tmp_path: Path):
+    data = _data(tmp_path)
+    out = tmp_path / "runs" / "w.jsonl"
+    expected = {f"s{i:03d}" for i in range(N_ROWS)}
+    with OpenAITestServer(lambda r: '{"id": 1}', delay=0.05) as server:
+        command = _cli(data, out, server.base_url, cluster)
+        # Ctrl-C: the workers stop, the run says how to resume, the metadata says incomplete.
+        process = _start_and_wait(command, out, 4)
+        process.send_signal(signal.SIGINT)
+        _, stderr = process.communicate(timeout=60)
+        assert process.returncode == 130, stderr
+        assert "run the same command again to resume" in stderr.lower(), stderr
+        assert _meta(out)["status"] == "incomplete"
+        after_interrupt = out.read_text().splitlines()
+        # kill -9: complete lines stay, the same command resumes.
+        process = _start_and_wait(command, out, len(after_interrupt) + 4)
+        os.kill(process.pid, signal.SIGKILL)
+        process.communicate()
+        written = out.read_text().splitlines()
+        assert len(after_interrupt) < len(written) < N_ROWS
+        assert written[: len(after_interrupt)] == after_interrupt
+        rerun = subprocess.run(command, capture_output=True, text=True, timeout=180)
+        assert rerun.returncode == 0, rerun.stderr
+    final = out.read_text().splitlines()
+    ids = [json.loads(line)["sample_id"] for line in final]
+    assert len(ids) == len(set(ids)) == N_ROWS and set(ids) == expected  # 0 lost, 0 duplicated
+    assert final[: len(written)] == written
+    meta = _meta(out)
+    assert meta["status"] == "complete" and meta["sessions"] == 3
+    assert meta["summary"]["resumed_rows"] == len(written) and meta["engine"]["address"] == cluster
+    asked = {int(re.search(r"command (\d+)", request_text(r)).group(1)) for r in server.requests}
+    assert asked == set(range(N_ROWS))
+
+
+def test_the_plan_asks_for_the_resources(cluster: str, tmp_path: Path):
+    from llmrg_data.schema import read_table
+    from methods.context import MethodContext
+    from methods.engine_ray import RayEngine
+    from methods.llm_wrapper import LLMWrapper
+    from methods.prompting import PromptStore
+
+    data = write_test_data(tmp_path, n_rows=10, images=False)
+    table, _ = read_table(data)
+    engine = RayEngine(None, 3, 1.0, 2.0, lambda message: None, ray.__version__)
+    engine._resolved = {"batch_size": 4, "cache_dir": None, "options": {}, "fallback": "none"}
+    dataset = engine.dataset(LLMWrapper, table, list(range(10)), MethodContext(options={}, prompts=PromptStore()))
+    operator = dataset._logical_plan.dag
+    assert type(operator).__name__ == "MapBatches"
+    assert operator.ray_remote_args["num_gpus"] == 1.0 and operator.ray_remote_args["num_cpus"] == 2.0
+    assert (operator.compute.min_size, operator.compute.max_size) == (3, 3)
+    assert operator.batch_size == 4 and operator.batch_format == "pyarrow"
+    assert operator.fn_constructor_args[0].gpus == 1.0  # the workers put local models on "cuda"
+
+
+def test_bad_arguments_stop_before_any_work(cluster: str, tmp_path: Path, monkeypatch: pytest.MonkeyPatch):
+    data = write_test_data(tmp_path, n_rows=4, images=False)
+    out = tmp_path / "p.jsonl"
+    with pytest.raises(InputError, match=r"--gpus-per-worker 1: the Ray cluster \(1 node, 2 CPUs, 0 GPUs\) has no GPU"):
+        run_method("largest", data, out, engine="ray", gpus_per_worker=1)
+    with pytest.raises(InputError, match=r"--workers 3 x \(0 GPUs, 1 CPUs\) per worker: the Ray cluster .* holds 2"):
+        run_method("largest", data, out, engine="ray", workers=3)
+    with pytest.raises(InputError, match="--address 127.0.0.1:9: no Ray cluster answers at 127.0.0.1:9"):
+        run_method("largest", data, out, engine="ray", address="127.0.0.1:9")
+    with pytest.raises(InputError, match="--workers is an option of --engine ray"):
+        run_method("largest", data, out, workers=2)
+    with pytest.raises(InputError, match="--engine must be one of local, ray, got 'spark'"):
+        run_method("largest", data, out, engine="spark")
+    assert not out.exists() and not out.with_suffix(".meta.json").exists()
+    monkeypatch.setitem(sys.modules, "ray", None)  # as without the [ray] extra
+    with pytest.raises(InputError, match=r"--engine ray needs the \[ray\] extra: pip install 'llmrg-data\[ray\]'"):
+        run_method("largest", data, out, engine="ray")
+    assert not out.exists()
+
+
+def test_cli_bad_address_is_one_line_and_exit_2(tmp_path: Path):
+    data = write_test_data(tmp_path, n_rows=4, images=False)
+    out = tmp_path / "p.jsonl"
+    command = [sys.executable, "-m", "llmrg_data.cli.main", "run", "largest", "--data", str(data), "--out", str(out)]
+    result = subprocess.run([*command, "--engine", "ray", "--address", "127.0.0.1:9"], capture_output=True, text=True)
+    assert result.returncode == 2 and result.stderr.count("\n") == 1 and "Traceback" not in result.stderr
+    assert "no Ray cluster answers at 127.0.0.1:9" in result.stderr
+    assert not out.exists()
