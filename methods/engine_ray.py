@@ -30,6 +30,7 @@ import json
 import logging
 import os
 import socket
+import time
 import uuid
 from collections.abc import Callable
 from pathlib import Path
@@ -136,6 +137,7 @@ class RayEngine:
         self._resolved: dict[str, Any] = {}
         self._token: Path | None = None
         self._seen_warnings: set[str] = set()
+        self.run_started_at = 0.0
 
     # -- before any work ------------------------------------------------------------------------
     def connect(self, resolved: dict[str, Any]) -> None:
@@ -207,6 +209,11 @@ class RayEngine:
             "worker_processes": len(self.processes),  # this session's, restarted ones included
             "hosts": sorted({info["host"] for info in self.processes.values()}),
             "caches": dict(sorted(caches.items())),
+            # when each worker had built its method, in seconds after the Ray run began (actor start-up)
+            "worker_ready_s": sorted(
+                round(info["ready_at"] - self.run_started_at, 2) for info in self.processes.values()
+            ),
+            "worker_build_s": max((info["build_s"] for info in self.processes.values()), default=None),
         }
 
     # -- the run ----------------------------------------------------------------------------------
@@ -230,7 +237,10 @@ class RayEngine:
             driver_host=socket.gethostname(),
             gpus=self.gpus,
         )
-        return ray.data.from_arrow(blocks).map_batches(
+        # from_blocks keeps one block per batch and reads the blocks' metadata here; from_arrow would run a
+        # remote task per block for it (and may merge blocks). A Ray without from_blocks gets from_arrow.
+        source = getattr(ray.data, "from_blocks", None) or ray.data.from_arrow
+        return source(blocks).map_batches(
             PredictWorker,
             fn_constructor_args=(spec,),
             batch_size=size,
@@ -250,6 +260,7 @@ class RayEngine:
         write: Callable[[list[Prediction]], None],
     ) -> None:
         """Run the pending rows on the pool and ``write`` each batch as it comes back (any order)."""
+        self.run_started_at = time.time()
         dataset = self.dataset(method_cls, table, pending_index, context)
         pending = set(table.take(pending_index).column("sample_id").to_pylist())
         written: set[str] = set()

@@ -26,6 +26,7 @@ import hashlib
 import json
 import os
 import socket
+import time
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -87,6 +88,7 @@ class PredictWorker:
         self.cache = DiskCache(None)
         self.warnings: list[str] = []
         self.failure: tuple[str, str] | None = None  # (kind, one line)
+        started = time.time()
         self.models: dict[str, str] = {}
         self.info: dict[str, Any] = {"pid": os.getpid(), "host": socket.gethostname(), "cache": "off"}
         self._sent: dict[str, Any] = {"calls": {}, "failures": {}, "cache": {}, "warnings": 0}
@@ -99,6 +101,7 @@ class PredictWorker:
             self.failure = ("backend", str(error))
         except Exception as error:  # noqa: BLE001 - reported to the driver as one line, not a remote traceback
             self.failure = ("input", f"a Ray worker could not build {spec.name}: {type(error).__name__}: {error}")
+        self.info.update(ready_at=time.time(), build_s=round(time.time() - started, 3))
 
     def _build(self) -> None:
         from methods.runner import _build_backends, make_context

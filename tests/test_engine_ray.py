@@ -108,6 +108,11 @@ def test_llm_wrapper_same_rows_calls_and_errors_as_local(cluster: str, tmp_path:
     assert remote.call_failures == local.call_failures == {"llm": 3}
     assert remote.models == local.models == {"llm": "m"}
     assert _meta(tmp_path / "ray.jsonl")["models"] == {"llm": "m"}
+    # A backend that stops the run on a worker stops it with the local run's line (nothing answers on port 9).
+    dead = {"llm": {**llm, "base_url": "http://127.0.0.1:9/v1"}, "batch_size": 3}
+    with pytest.raises(InputError, match=r"llm-wrapper: the backend stopped the run after 0 rows \(run the same"):
+        run_method("llm-wrapper", data, tmp_path / "dead.jsonl", dead, engine="ray", workers=2)
+    assert _meta(tmp_path / "dead.jsonl")["status"] == "incomplete"
 
 
 def test_a_killed_worker_has_its_batch_retried(cluster: str, tmp_path: Path, busy_method: str):

@@ -1,0 +1,146 @@
+"""Benchmark: ``--engine ray`` against the local engine, and worker scaling, ratios in one run.
+
+    python benchmarks/run_ray.py [--samples 1000] [--delay 0.05] [--cpu-rows 200] [--cpu-ms 20]
+
+1. The fake OpenAI-compatible server of ``run_http.py`` (its own process) answers every call
+   after ``--delay``. ``llm-wrapper`` (one call per row) over ``--samples`` rows: the local engine
+   at concurrency 16, and Ray with 2 actors x 8 concurrent calls each, both against the ideal
+   ``calls x delay / 16``. Ray's start-up (``ray.init``, a local 2-CPU Ray) is timed apart; each
+   engine gets one untimed warm-up run first, and each timed Ray run includes building its
+   actors (worker processes importing the method and building the backend). The per-row
+   overhead of the Ray path is (Ray wall time - ideal) / rows.
+2. Scaling: a model-free test method spending ``--cpu-ms`` of CPU per row
+   (:class:`methods.testing.BusyMethod`) over ``--cpu-rows`` rows with 1 and with 2 actors.
+
+Targets: Ray within 1.25x of the ideal; scaling from 1 to 2 actors >= 1.7x on 2 cores.
+Nothing is asserted. The machine's load (``os.getloadavg``) is printed before and after.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import multiprocessing
+import os
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+
+def _load() -> str:
+    return "load average " + ", ".join(f"{value:.2f}" for value in os.getloadavg())
+
+
+def _timed(fn) -> tuple[float, object]:  # type: ignore[no-untyped-def]
+    start = time.perf_counter()
+    result = fn()
+    return time.perf_counter() - start, result
+
+
+def _ray_run(run, out: Path, **kwargs) -> dict:  # type: ignore[no-untyped-def]
+    """One timed Ray run: its wall time, when its workers were up, the rows written after that moment."""
+    marks: list[tuple[float, int]] = []
+    called = time.time()
+    summary = run(out=out, on_progress=lambda done, total: marks.append((time.time(), done)), **kwargs)
+    wall = time.time() - called
+    engine = json.loads(out.with_suffix(".meta.json").read_text())["engine"]
+    up = called + max(engine["worker_ready_s"])  # the last worker has built its method (start-up is over)
+    after = [(t, done) for t, done in marks if t >= up]
+    steady_rows = after[-1][1] - after[0][1] if len(after) > 1 else 0
+    steady_s = after[-1][0] - after[0][0] if len(after) > 1 else 0.0
+    return {"wall": wall, "up": up - called, "steady_rows": steady_rows, "steady_s": steady_s, "summary": summary}
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--samples", type=int, default=1000)
+    parser.add_argument("--delay", type=float, default=0.05)
+    parser.add_argument("--cpu-rows", type=int, default=200)
+    parser.add_argument("--cpu-ms", type=float, default=20.0)
+    args = parser.parse_args()
+
+    import ray
+    from run_http import _data, _serve
+
+    from methods import registry, run_method
+
+    registry.BUILTINS["test-busy"] = "methods.testing:BusyMethod"  # this process only; workers get the class
+    print(f"machine: {os.cpu_count()} CPUs, {_load()}")
+    context = multiprocessing.get_context("spawn")
+    queue = context.Queue()
+    server = context.Process(target=_serve, args=(queue, args.delay), daemon=True)
+    server.start()
+    base_url = queue.get(timeout=30)
+    try:
+        with tempfile.TemporaryDirectory() as tmp:
+            folder = Path(tmp)
+            data = _data(folder / "bench.parquet", args.samples)
+
+            def llm(concurrency: int) -> dict:
+                section = {"backend": "openai", "base_url": base_url, "model": "bench", "concurrency": concurrency}
+                return {"llm": section, "cache_dir": ""}
+
+            run_method("llm-wrapper", data, folder / "warm.jsonl", {**llm(16), "limit": 64})
+            local_s, local = _timed(lambda: run_method("llm-wrapper", data, folder / "local.jsonl", llm(16)))
+
+            startup_s, _ = _timed(lambda: ray.init(num_cpus=2, include_dashboard=False, logging_level="WARNING"))
+            try:
+                ray_kwargs = {"engine": "ray", "workers": 2}
+                run_method("llm-wrapper", data, folder / "ray-warm.jsonl", {**llm(8), "limit": 256}, **ray_kwargs)
+                remote = _ray_run(
+                    run_method, folder / "ray.jsonl", name="llm-wrapper", data=data, config=llm(8), **ray_kwargs
+                )
+                busy = {"options": {"cpu_ms": args.cpu_ms}, "limit": args.cpu_rows, "batch_size": 8}
+                run_method("test-busy", data, folder / "busy-warm.jsonl", {**busy, "limit": 16}, **ray_kwargs)
+                scaling = {
+                    workers: _ray_run(
+                        run_method,
+                        folder / f"busy{workers}.jsonl",
+                        name="test-busy",
+                        data=data,
+                        config=busy,
+                        engine="ray",
+                        workers=workers,
+                    )
+                    for workers in (1, 2)
+                }
+            finally:
+                ray.shutdown()
+    finally:
+        server.terminate()
+        server.join()
+
+    calls = local.calls.get("llm", 0)  # type: ignore[attr-defined]
+    per_call = args.delay / 16
+    ideal = calls * per_call
+    print(f"llm-wrapper: {args.samples} rows, {calls} calls, server delay {args.delay * 1000:.0f} ms")
+    print(f"ideal calls x delay / 16 = {ideal:.3f} s")
+    print(f"local engine, concurrency 16: {local_s:.3f} s, ratio {local_s / ideal:.3f}")
+    print(
+        f"Ray start-up: ray.init (a local Ray, 2 CPUs) {startup_s:.3f} s; the run's 2 actors up after {remote['up']:.3f} s"
+    )
+    print(f"Ray, 2 actors x 8 calls, whole run (actor start-up included): {remote['wall']:.3f} s")
+    steady_ideal = remote["steady_rows"] * per_call
+    ratio = remote["steady_s"] / steady_ideal if steady_ideal else float("nan")
+    verdict = "met" if ratio <= 1.25 else "NOT met"
+    print(
+        f"Ray after start-up: {remote['steady_rows']} rows in {remote['steady_s']:.3f} s, ideal {steady_ideal:.3f} s, "
+        f"ratio {ratio:.3f} (target <= 1.25: {verdict})"
+    )
+    overhead = (remote["steady_s"] - steady_ideal) / max(1, remote["steady_rows"]) * 1000
+    print(f"  per-row overhead of the Ray path after start-up: {overhead:.2f} ms (calls {remote['summary'].calls})")
+    rates = {w: r["steady_rows"] / r["steady_s"] if r["steady_s"] else float("nan") for w, r in scaling.items()}
+    print(f"test-busy, {args.cpu_rows} rows x {args.cpu_ms:g} ms CPU, batch 8, after start-up:")
+    for workers, result in scaling.items():
+        print(
+            f"  {workers} actor(s): {rates[workers]:.1f} rows/s (whole run {result['wall']:.3f} s, up after {result['up']:.3f} s)"
+        )
+    speedup = rates[2] / rates[1]
+    print(f"  scaling 1 -> 2 actors: {speedup:.2f}x (target >= 1.7: {'met' if speedup >= 1.7 else 'NOT met'})")
+    print(f"machine after: {_load()}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
