@@ -6,11 +6,14 @@
    after ``--delay``. ``llm-wrapper`` (one call per row) over ``--samples`` rows: the local engine
    at concurrency 16, and Ray with 2 actors x 8 concurrent calls each, both against the ideal
    ``calls x delay / 16``. Ray's start-up (``ray.init``, a local 2-CPU Ray) is timed apart; each
-   engine gets one untimed warm-up run first, and each timed Ray run includes building its
-   actors (worker processes importing the method and building the backend). The per-row
-   overhead of the Ray path is (Ray wall time - ideal) / rows.
+   engine gets one untimed warm-up run first. A Ray run's wall time includes starting its actors
+   (worker processes importing the method and building the backend: seconds), printed apart;
+   "after start-up" is the window from the first batch written after the last actor was up
+   (``engine.worker_ready_s`` in the metadata) to the end, against the ideal for the rows written
+   in it. The per-row overhead of the Ray path is that window's time per row less the ideal's.
 2. Scaling: a model-free test method spending ``--cpu-ms`` of CPU per row
-   (:class:`methods.testing.BusyMethod`) over ``--cpu-rows`` rows with 1 and with 2 actors.
+   (:class:`methods.testing.BusyMethod`) over ``--cpu-rows`` rows with 1 and with 2 actors, as
+   rows per second after start-up (the same window).
 
 Targets: Ray within 1.25x of the ideal; scaling from 1 to 2 actors >= 1.7x on 2 cores.
 Nothing is asserted. The machine's load (``os.getloadavg``) is printed before and after.
@@ -121,15 +124,21 @@ def main() -> int:
         f"Ray start-up: ray.init (a local Ray, 2 CPUs) {startup_s:.3f} s; the run's 2 actors up after {remote['up']:.3f} s"
     )
     print(f"Ray, 2 actors x 8 calls, whole run (actor start-up included): {remote['wall']:.3f} s")
-    steady_ideal = remote["steady_rows"] * per_call
-    ratio = remote["steady_s"] / steady_ideal if steady_ideal else float("nan")
-    verdict = "met" if ratio <= 1.25 else "NOT met"
+    # The window starts at the first batch written after the last worker was up; batches the other worker
+    # had under way then were partly done before it, so the window's rows are at most one batch too many.
+    rows, window = remote["steady_rows"], remote["steady_s"]
+    batch = 64
+    low, high = window / (rows * per_call), window / ((rows - batch) * per_call)
+    verdict = "met" if high <= 1.25 else "NOT met"
     print(
-        f"Ray after start-up: {remote['steady_rows']} rows in {remote['steady_s']:.3f} s, ideal {steady_ideal:.3f} s, "
-        f"ratio {ratio:.3f} (target <= 1.25: {verdict})"
+        f"Ray after start-up: {rows} rows in {window:.3f} s against an ideal of {rows * per_call:.3f} s: "
+        f"ratio {low:.3f}-{high:.3f} (less one batch of {batch} rows; target <= 1.25: {verdict})"
     )
-    overhead = (remote["steady_s"] - steady_ideal) / max(1, remote["steady_rows"]) * 1000
-    print(f"  per-row overhead of the Ray path after start-up: {overhead:.2f} ms (calls {remote['summary'].calls})")
+    overhead = (window / (rows - batch) - per_call) * 1000, (window / rows - per_call) * 1000
+    print(
+        f"  per-row overhead of the Ray path after start-up: {overhead[1]:.2f} to {overhead[0]:.2f} ms "
+        f"(ideal {per_call * 1000:.3f} ms a row; calls {remote['summary'].calls})"
+    )
     rates = {w: r["steady_rows"] / r["steady_s"] if r["steady_s"] else float("nan") for w, r in scaling.items()}
     print(f"test-busy, {args.cpu_rows} rows x {args.cpu_ms:g} ms CPU, batch 8, after start-up:")
     for workers, result in scaling.items():

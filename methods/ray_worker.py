@@ -55,6 +55,18 @@ class WorkerSpec:
     gpus: float = 0.0
 
 
+def worker_config(resolved: dict[str, Any], gpus: float) -> dict[str, Any]:
+    """The config a worker builds its backends from: with GPUs, local models go on ``cuda`` (the actor's GPU:
+    Ray shows an actor only the GPUs it gave it); the driver's config is left as it is."""
+    resolved = copy.deepcopy(resolved)
+    if gpus:
+        for role in ROLES:
+            section = resolved.get(role)
+            if isinstance(section, dict) and section.get("backend") == "hf":
+                section["device"] = "cuda"
+    return resolved
+
+
 def local_cache_dir(cache_dir: str) -> Path:
     """The cache folder a worker off the driver's machine uses for the run's cache ``cache_dir``."""
     digest = hashlib.sha256(str(cache_dir).encode()).hexdigest()[:16]
@@ -107,12 +119,7 @@ class PredictWorker:
         from methods.runner import _build_backends, make_context
 
         spec = self.spec
-        resolved = copy.deepcopy(spec.resolved)
-        if spec.gpus:  # Ray shows the actor only its own GPUs, so "cuda" is the actor's GPU
-            for role in ROLES:
-                section = resolved.get(role)
-                if isinstance(section, dict) and section.get("backend") == "hf":
-                    section["device"] = "cuda"
+        resolved = worker_config(spec.resolved, spec.gpus)
         folder, kind = choose_cache(spec)
         self.cache = DiskCache(folder)
         self.info.update(cache=kind, cache_dir=folder)

@@ -12,6 +12,7 @@ import json
 import os
 import re
 import signal
+import socket
 import subprocess
 import sys
 import time
@@ -233,6 +234,24 @@ def test_the_plan_asks_for_the_resources(cluster: str, tmp_path: Path):
     assert (operator.compute.min_size, operator.compute.max_size) == (3, 3)
     assert operator.batch_size == 4 and operator.batch_format == "pyarrow"
     assert operator.fn_constructor_args[0].gpus == 1.0  # the workers put local models on "cuda"
+
+
+def test_workers_put_local_models_on_their_gpu_and_choose_their_cache(tmp_path: Path):
+    from methods.prompting import PromptStore
+    from methods.ray_worker import WorkerSpec, choose_cache, local_cache_dir, worker_config
+
+    resolved = {"llm": {"backend": "openai", "base_url": "http://x/v1"}, "vlm": {"backend": "hf", "device": "cpu"}}
+    assert worker_config(resolved, 1.0)["vlm"]["device"] == "cuda" and resolved["vlm"]["device"] == "cpu"
+    assert worker_config(resolved, 1.0)["llm"] == resolved["llm"] and worker_config(resolved, 0.0) == resolved
+    spec = WorkerSpec(object, "x", {}, PromptStore(), cache_dir=str(tmp_path), cache_token=".ray-driver-t")
+    spec.driver_host = socket.gethostname()
+    assert choose_cache(spec) == (str(local_cache_dir(str(tmp_path))), "local")  # no token: not the driver's folder
+    (tmp_path / ".ray-driver-t").touch()
+    assert choose_cache(spec) == (str(tmp_path), "shared")
+    spec.driver_host = "another-machine"
+    assert choose_cache(spec)[1] == "local"
+    spec.cache_dir = None
+    assert choose_cache(spec) == (None, "off")
 
 
 def test_bad_arguments_stop_before_any_work(cluster: str, tmp_path: Path, monkeypatch: pytest.MonkeyPatch):
