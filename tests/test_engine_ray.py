@@ -116,6 +116,33 @@ def test_llm_wrapper_same_rows_calls_and_errors_as_local(cluster: str, tmp_path:
     assert _meta(tmp_path / "dead.jsonl")["status"] == "incomplete"
 
 
+def _scripted(request: dict) -> str:
+    text = request_text(request)
+    if "Describe it in one short phrase" in text:
+        return "a grey car parked facing away"
+    if "List the kinds of objects" in text:
+        return '{"categories": ["car", "truck"]}'
+    return '{"reasoning": "first", "id": 0}'
+
+
+def test_llm_rg_with_images_and_the_shared_caption_cache(cluster: str, tmp_path: Path):
+    data = write_test_data(tmp_path, n_rows=8)  # images on disk, two rows per frame
+    with OpenAITestServer(_scripted) as server:
+        backend = {"backend": "openai", "base_url": server.base_url, "model": "scripted", "concurrency": 2}
+        config = {"options": {"max_candidates": 4}, "llm": backend, "vlm": backend, "batch_size": 2}
+        local = run_method("llm-rg", data, tmp_path / "local" / "p.jsonl", config)
+        remote = run_method("llm-rg", data, tmp_path / "ray" / "p.jsonl", config, engine="ray", workers=2)
+        again = run_method("llm-rg", data, tmp_path / "ray" / "again.jsonl", config, engine="ray", workers=2)
+    assert _lines(tmp_path / "ray" / "p.jsonl") == _lines(tmp_path / "local" / "p.jsonl")
+    assert any("image_url" in json.dumps(r) for r in server.requests)  # the workers read the images
+    asked = sum(local.cache["captions"].values())
+    assert sum(remote.cache["captions"].values()) == asked and remote.calls["llm"] == local.calls["llm"]
+    assert again.cache["captions"] == {"hits": asked, "misses": 0}  # every caption from the run's cache
+    assert "vlm" not in again.calls
+    assert set(_meta(tmp_path / "ray" / "again.jsonl")["engine"]["caches"]) == {"shared"}
+    assert not list((tmp_path / "ray" / ".llmrg-cache").glob(".ray-driver-*"))  # the token is gone
+
+
 def test_a_killed_worker_has_its_batch_retried(cluster: str, tmp_path: Path, busy_method: str):
     data = write_test_data(tmp_path, n_rows=N_ROWS, images=False)
     pid_dir = tmp_path / "pids"
