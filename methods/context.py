@@ -5,6 +5,7 @@ ctx.detect(row, ["car", "tree"])                            # list[Detection], c
 ctx.images.load(row)                                        # PIL image
 ctx.prompts.get("llm_rg_select").render(...)
 ctx.apply_fallback(prediction, candidates)                  # the declared fallback
+ctx = make_context(resolved, backends, images, cache, prompts, counter, warn)   # from a resolved config
 """
 
 from __future__ import annotations
@@ -113,3 +114,32 @@ class MethodContext:
             prediction.score = None if chosen.get("score") is None else float(chosen["score"])
             prediction.fallback = self.fallback
         return prediction
+
+
+def make_context(
+    resolved: Mapping[str, Any],
+    built: dict[str, Any],
+    images: ImageStore | None,
+    cache: DiskCache,
+    prompts: PromptStore,
+    counter: CallCounter,
+    warn: Callable[[str], None],
+) -> MethodContext:
+    """The method's context from a resolved config (:func:`methods.config.resolve_config`) and its built
+    backends: what the local runner and each Ray worker hand the method."""
+    from methods.config import ROLES
+
+    max_tokens = {
+        role: int(resolved[role]["max_tokens"]) for role in ROLES if (resolved.get(role) or {}).get("max_tokens")
+    }
+    return MethodContext(
+        options=resolved["options"],
+        fallback=resolved["fallback"],
+        backends=built,
+        images=images,
+        cache=cache,
+        prompts=prompts,
+        counter=counter,
+        max_tokens=max_tokens,
+        warn=warn,
+    )

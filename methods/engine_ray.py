@@ -134,6 +134,7 @@ class RayEngine:
         self.cluster: dict[str, Any] = {}
         self.processes: dict[str, dict[str, Any]] = {}  # "host:pid" -> what the worker reported
         self.owns_connection = False  # this engine called ray.init (and so calls ray.shutdown)
+        self.connection = address or "local"  # for the metadata: the address, local, or an earlier ray.init()
         self._resolved: dict[str, Any] = {}
         self._token: Path | None = None
         self._seen_warnings: set[str] = set()
@@ -149,6 +150,7 @@ class RayEngine:
         if ray.is_initialized():
             if self.address is not None:
                 raise InputError(None, "this process is already connected to Ray: leave out --address")
+            self.connection = "this process's ray.init()"
         else:
             ray.init(
                 address=self.address,
@@ -201,8 +203,7 @@ class RayEngine:
         return {
             "name": "ray",
             "ray_version": self.version,
-            "address": self.address
-            or ("this process's ray.init()" if self.cluster and not self.owns_connection else "local"),
+            "address": self.connection,
             "workers": self.workers,
             "resources_per_worker": {"CPU": self.cpus, "GPU": self.gpus},
             "cluster": self.cluster,

@@ -116,7 +116,8 @@ class PredictWorker:
         self.info.update(ready_at=time.time(), build_s=round(time.time() - started, 3))
 
     def _build(self) -> None:
-        from methods.runner import _build_backends, make_context
+        from methods.context import make_context
+        from methods.runner import _build_backends
 
         spec = self.spec
         resolved = worker_config(spec.resolved, spec.gpus)

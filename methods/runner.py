@@ -32,7 +32,7 @@ from methods.backends.base import BackendFatalError, CallCounter
 from methods.base import Method, Prediction
 from methods.cache import DiskCache
 from methods.config import ROLES, comparable, resolve_config
-from methods.context import MethodContext
+from methods.context import make_context
 from methods.images import ImageStore, check_images, resolve_image_root
 from methods.output import PredictionLog, meta_path_for
 from methods.prompting import PromptStore
@@ -113,32 +113,6 @@ def check_batch(method: str, rows: list[dict[str, Any]], predictions: list[Predi
         raise RuntimeError(f"method {method} returned {len(predictions)} predictions for {len(rows)} rows")
     for row, prediction in zip(rows, predictions):
         _check_prediction(method, row, prediction)
-
-
-def make_context(
-    resolved: Mapping[str, Any],
-    built: dict[str, Any],
-    images: ImageStore | None,
-    cache: DiskCache,
-    prompts: PromptStore,
-    counter: CallCounter,
-    warn: Callable[[str], None],
-) -> MethodContext:
-    """The method's context from a resolved config and its built backends (local runner and Ray workers)."""
-    max_tokens = {
-        role: int(resolved[role]["max_tokens"]) for role in ROLES if (resolved.get(role) or {}).get("max_tokens")
-    }
-    return MethodContext(
-        options=resolved["options"],
-        fallback=resolved["fallback"],
-        backends=built,
-        images=images,
-        cache=cache,
-        prompts=prompts,
-        counter=counter,
-        max_tokens=max_tokens,
-        warn=warn,
-    )
 
 
 def _build_backends(
