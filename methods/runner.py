@@ -287,11 +287,7 @@ def run_method(
         bar.start()
         task = bar.add_task(name, total=total, completed=resumed)
     records = list(existing)
-    pipeline = (
-        2
-        if not scale_out and method_cls.thread_safe and all(getattr(b, "thread_safe", False) for b in built.values())
-        else 1
-    )
+    pipeline = 2 if method_cls.thread_safe and all(getattr(b, "thread_safe", False) for b in built.values()) else 1
     pool = ThreadPoolExecutor(max_workers=pipeline, thread_name_prefix="llmrg-batch") if pipeline > 1 else None
     in_flight: deque[tuple[list[dict[str, Any]], Future[list[Prediction]]]] = deque()
     try:
