@@ -41,6 +41,32 @@ def _timed(fn) -> tuple[float, object]:  # type: ignore[no-untyped-def]
     return time.perf_counter() - start, result
 
 
+def _spin(go, seconds: float) -> None:  # type: ignore[no-untyped-def]
+    go.wait()
+    end = time.thread_time() + seconds
+    while time.thread_time() < end:
+        pass
+
+
+def _machine_scaling(context, seconds: float) -> float:  # type: ignore[no-untyped-def]
+    """What this machine gives two processes now: the same CPU work in one process, then split over two
+    (the processes are started first; the clock runs from the signal to go to the last one's end)."""
+
+    def wall(parts: int) -> float:
+        go = context.Event()
+        processes = [context.Process(target=_spin, args=(go, seconds / parts)) for _ in range(parts)]
+        for process in processes:
+            process.start()
+        time.sleep(2.0)  # every process has imported and waits
+        start = time.perf_counter()
+        go.set()
+        for process in processes:
+            process.join()
+        return time.perf_counter() - start
+
+    return wall(1) / wall(2)
+
+
 def _ray_run(run, out: Path, **kwargs) -> dict:  # type: ignore[no-untyped-def]
     """One timed Ray run: its wall time, when its workers were up, the rows written after that moment."""
     marks: list[tuple[float, int]] = []
@@ -110,6 +136,7 @@ def main() -> int:
                 }
             finally:
                 ray.shutdown()
+            machine = _machine_scaling(context, args.cpu_rows * args.cpu_ms / 1000 / 2)
     finally:
         server.terminate()
         server.join()
@@ -147,6 +174,7 @@ def main() -> int:
         )
     speedup = rates[2] / rates[1]
     print(f"  scaling 1 -> 2 actors: {speedup:.2f}x (target >= 1.7: {'met' if speedup >= 1.7 else 'NOT met'})")
+    print(f"  baseline, this machine now: the same CPU work in 2 plain processes instead of 1: {machine:.2f}x")
     print(f"machine after: {_load()}")
     return 0
 
