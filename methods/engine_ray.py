@@ -134,7 +134,8 @@ class RayEngine:
         self.cluster: dict[str, Any] = {}
         self.processes: dict[str, dict[str, Any]] = {}  # "host:pid" -> what the worker reported
         self.owns_connection = False  # this engine called ray.init (and so calls ray.shutdown)
-        self.connection = address or "local"  # for the metadata: the address, local, or an earlier ray.init()
+        # for the metadata: the address (ray.init reads RAY_ADDRESS when none is given), local, or an earlier ray.init()
+        self.connection = address or os.environ.get("RAY_ADDRESS") or "local"
         self._resolved: dict[str, Any] = {}
         self._token: Path | None = None
         self._seen_warnings: set[str] = set()
@@ -152,12 +153,18 @@ class RayEngine:
                 raise InputError(None, "this process is already connected to Ray: leave out --address")
             self.connection = "this process's ray.init()"
         else:
-            ray.init(
-                address=self.address,
-                include_dashboard=False if self.address is None else None,
-                logging_level=logging.WARNING,
-                configure_logging=True,
-            )
+            try:
+                ray.init(
+                    address=self.address,
+                    include_dashboard=False if self.address is None else None,
+                    logging_level=logging.WARNING,
+                    configure_logging=True,
+                )
+            except (ConnectionError, RuntimeError, ValueError) as error:  # e.g. another Ray version at the head
+                where = f"--address {self.address}" if self.address else "a local Ray"
+                raise InputError(
+                    None, f"{where}: Ray could not start or join ({' '.join(str(error).split())[:300]})"
+                ) from None
             self.owns_connection = True
         self._resolved = resolved
         nodes = [node for node in ray.nodes() if node.get("Alive")]
@@ -173,7 +180,7 @@ class RayEngine:
             raise InputError(
                 None, f"one worker asks for {self.gpus:g} GPUs and {self.cpus:g} CPUs: no node of {where} has that"
             )
-        fit = int(gpus // self.gpus) if self.gpus else int(cpus // self.cpus)
+        fit = min(int(gpus // self.gpus), int(cpus // self.cpus)) if self.gpus else int(cpus // self.cpus)
         if self.workers is None:
             self.workers = max(1, fit)
         elif self.workers > fit:
