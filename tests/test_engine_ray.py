@@ -294,6 +294,8 @@ def test_bad_arguments_stop_before_any_work(cluster: str, tmp_path: Path, monkey
         run_method("largest", data, out, workers=2)
     with pytest.raises(InputError, match="--engine must be one of local, ray, got 'spark'"):
         run_method("largest", data, out, engine="spark")
+    with pytest.raises(InputError, match="--engine ray builds each worker's backends from the config"):
+        run_method("llm-wrapper", data, out, engine="ray", backends={"llm": object()})
     assert not out.exists() and not out.with_suffix(".meta.json").exists()
     monkeypatch.setitem(sys.modules, "ray", None)  # as without the [ray] extra
     with pytest.raises(InputError, match=r"--engine ray needs the \[ray\] extra: pip install 'llmrg-data\[ray\]'"):
