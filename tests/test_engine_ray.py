@@ -311,3 +311,22 @@ def test_cli_bad_address_is_one_line_and_exit_2(tmp_path: Path):
     assert result.returncode == 2 and result.stderr.count("\n") == 1 and "Traceback" not in result.stderr
     assert "no Ray cluster answers at 127.0.0.1:9" in result.stderr
     assert not out.exists()
+
+
+@pytest.mark.models
+def test_a_local_transformers_model_is_built_on_each_worker(cluster: str, tmp_path: Path):
+    pytest.importorskip("torch", reason="the [models] extra (torch) is not installed")
+    pytest.importorskip("transformers", reason="the [models] extra (transformers) is not installed")
+    from methods.backends.hf_testing import build_tiny_causal_lm
+
+    data = write_test_data(tmp_path, n_rows=6, images=False)
+    folder = build_tiny_causal_lm(tmp_path / "models" / "tiny-llm")
+    config = {"llm": {"backend": "hf", "path": str(folder)}, "options": {"max_tokens": 6}, "batch_size": 3}
+    local = run_method("llm-wrapper", data, tmp_path / "local.jsonl", config)
+    remote = run_method("llm-wrapper", data, tmp_path / "ray.jsonl", config, engine="ray", workers=2)
+    # Random weights answer noise; greedy decoding in other processes (other thread counts) may break a
+    # near-tie differently, so the rows are compared by id and the counts by kind, not byte for byte.
+    ids = [{json.loads(line)["sample_id"] for line in _lines(tmp_path / name)} for name in ("local.jsonl", "ray.jsonl")]
+    assert ids[0] == ids[1] and len(ids[1]) == 6 and remote.complete
+    assert remote.calls == local.calls == {"llm": 6} and remote.models == local.models == {"llm": "tiny-llm"}
+    assert _meta(tmp_path / "ray.jsonl")["engine"]["worker_build_s"] > 0  # the model was loaded on the workers
