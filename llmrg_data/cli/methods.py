@@ -131,7 +131,7 @@ def run_command(
     no_cache: bool = typer.Option(False, "--no-cache", help="Do not read or write the cache."),
     overwrite: bool = typer.Option(False, "--overwrite", help="Start over instead of resuming."),
     engine: str = typer.Option(
-        "local", "--engine", help="local (this process) or ray (a Ray actor pool, [ray] extra)."
+        "local", "--engine", help="local (this process) or ray (a Ray actor pool; needs the ray extra)."
     ),
     address: Optional[str] = typer.Option(
         None, "--address", help="ray: the cluster to join (auto, or HOST:PORT); default: start a local Ray."
