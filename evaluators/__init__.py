@@ -1,28 +1,31 @@
 """evaluators: the strict scorer for referring-expression grounding predictions.
 
     from evaluators import score_predictions, compare_predictions, load_predictions
-    report = score_predictions("runs/llm-rg.jsonl", "prepared/", split="test")   # or a .parquet file
-    report.to_dict()      # n, acc@0.5, acc@0.25, acc@0.75, acc@[0.5:0.95], mean_iou, ci95, rule,
-                          # taxonomy_version, breakdowns, failures, warnings, provenance, run (+ official)
+    report = score_predictions("runs/llm-rg.jsonl", "prepared/", split="test")   # or .json/.csv/.parquet
+    report.to_dict()      # n, hits, acc@0.5, acc@0.25, acc@0.75, acc@[0.5:0.95], mean_iou, ci95, rule,
+                          # taxonomy_version, breakdowns, failures, warnings, bootstrap, provenance, run
     report.per_sample     # pandas DataFrame: sample_id, frame_id, iou, hit, pred_box, target_box, tags, ...
-    report.warnings       # list[str]
     cmp = compare_predictions({"A": path_a, "B": path_b}, "prepared/", split="test")
-    cmp.to_dict()         # {"pairs": [{a, b, acc_a, acc_b, diff, ci95, p_value, p_holm, tied, n, a_only,
-                          #   b_only}], "tied_groups": [...], "methods": [...], ...}
+    cmp.to_dict()         # {"methods": [...], "pairs": [{a, b, diff, ci95, p_value, p_holm, tied, ...}], "tied_groups"}
 
-Actual API (the contract's names, plus keyword-only extras): ``score_predictions(pred_path, data_path,
-rule="paper", box_format="xywh", missing_as_wrong=False, n_boot=1000, seed=0, tags_column=None,
-split=None, dataset=None)``; ``compare_predictions(preds, data_path, n_boot=1000, seed=0, rule="paper",
-box_format="xywh", missing_as_wrong=False, split=None, dataset=None, alpha=0.05, tags_column=None)``
-where ``preds`` is a dict name -> path or a list of paths (named by file stem);
-``load_predictions(path, box_format="xywh") -> Predictions``.
+Parameters and their defaults (:class:`evaluators.params.ScoreParams`): ``rule="paper"`` (IoU >= t;
+``"official"``: Talk2Car eval.py, IoU > t), ``box_format="xywh"`` (or ``"xyxy"``),
+``missing_as_wrong=False``, ``n_boot=1000``, ``seed=0``, ``tags_column=None``; ``split``/``dataset``
+pick the file in a prepare folder; ``compare_predictions`` also takes ``alpha=0.05``.
 
-The pipeline follows pycocotools' COCOeval: a per-sample table (:mod:`evaluators.compute`), an
-aggregate (:mod:`evaluators.aggregate`, intervals from :mod:`evaluators.bootstrap`), and renderers
-(:mod:`evaluators.render`) that only format the aggregate. Predictions are read and validated by
-:mod:`evaluators.predictions`, the ground truth by :mod:`evaluators.data`; expression types come
-from :mod:`evaluators.taxonomy`, category groups from :mod:`evaluators.categories`, paired
-comparisons from :mod:`evaluators.compare`. Nothing here imports methods/, torch or transformers.
+The steps follow pycocotools' COCOeval, each reading only what the one before produced:
+
+1. evaluate: :mod:`~evaluators.predictions` reads and validates the predictions (formats in
+   :mod:`~evaluators.formats`), :mod:`~evaluators.ground_truth` the prepared split,
+   :mod:`~evaluators.match` joins them, and :mod:`~evaluators.per_sample` computes the per-sample
+   table (IoU, hits, bucket codes from :mod:`~evaluators.buckets`, tags from
+   :mod:`~evaluators.taxonomy`, failure flags);
+2. accumulate: :mod:`~evaluators.aggregate` computes metrics, breakdowns and intervals
+   (:mod:`~evaluators.bootstrap`) from that table alone; :mod:`~evaluators.compare` the paired tests;
+3. summarize: :mod:`~evaluators.report` assembles the result with its provenance, and
+   :mod:`~evaluators.render` prints it; neither recomputes anything.
+
+Nothing here imports methods/, torch or transformers.
 """
 
 from __future__ import annotations

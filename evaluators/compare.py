@@ -34,6 +34,7 @@ from typing import Any
 
 import numpy as np
 
+from evaluators.params import ScoreParams, rule_text
 from llmrg_data.errors import InputError
 
 _EXACT_LIMIT = 20_000
@@ -124,6 +125,27 @@ def _components(names: list[str], tied: set[tuple[str, str]], acc: dict[str, flo
     return sorted(ordered, key=lambda g: (-acc[g[0]], g[0]))
 
 
+def paired_tests(hits: Mapping[str, np.ndarray], alpha: float = 0.05) -> tuple[list[dict[str, Any]], list[list[str]]]:
+    """Every pair's exact McNemar test with Holm's adjustment, and the tied groups, from per-sample
+    hit arrays of the same rows (name -> bool array; no intervals)."""
+    names = list(hits)
+    acc = {name: float(hits[name].mean()) for name in names}
+    pairs = []
+    for a, b in combinations(names, 2):
+        a_only = int((hits[a] & ~hits[b]).sum())
+        b_only = int((hits[b] & ~hits[a]).sum())
+        p_value = mcnemar_exact(a_only, b_only)
+        pair = {"a": a, "b": b, "acc_a": acc[a], "acc_b": acc[b], "diff": acc[a] - acc[b], "p_value": p_value}
+        pairs.append(pair | {"n": len(hits[a]), "a_only": a_only, "b_only": b_only})
+    tied_pairs: set[tuple[str, str]] = set()
+    for pair, p_holm in zip(pairs, holm([p["p_value"] for p in pairs])):
+        pair["p_holm"] = p_holm
+        pair["tied"] = bool(p_holm >= alpha)
+        if pair["tied"]:
+            tied_pairs.add((pair["a"], pair["b"]))
+    return pairs, _components(names, tied_pairs, acc)
+
+
 def compare_predictions(
     preds: Mapping[str, str | Path] | Sequence[str | Path],
     data_path: str | Path,
@@ -139,52 +161,28 @@ def compare_predictions(
 ) -> Comparison:
     """Score every file on the same data rows and compare every pair (see the module docstring)."""
     from evaluators.bootstrap import cluster_ci
-    from evaluators.data import load_ground_truth
+    from evaluators.ground_truth import load_ground_truth
     from evaluators.predictions import load_predictions
-    from evaluators.report import check_bootstrap_options, score_loaded
+    from evaluators.report import score_loaded
 
     if not 0 < alpha < 1:
         raise InputError(None, f"alpha must be between 0 and 1, got {alpha}")
-    check_bootstrap_options(n_boot, seed)
+    params = ScoreParams(rule, box_format, missing_as_wrong, n_boot, seed, tags_column)
     named = _names(preds)
     gt = load_ground_truth(data_path, split=split, dataset=dataset, tags_column=tags_column)
-    reports = {}
-    for name, path in named.items():
-        loaded = load_predictions(path, box_format=box_format)
-        reports[name] = score_loaded(loaded, gt, rule=rule, missing_as_wrong=missing_as_wrong, n_boot=n_boot, seed=seed)
+    reports = {name: score_loaded(load_predictions(path, box_format), gt, params) for name, path in named.items()}
     names = list(named)
     hits = {name: reports[name].table.hit for name in names}
     acc = {name: float(hits[name].mean()) for name in names}
     n = len(gt)
-    pairs = []
-    for a, b in combinations(names, 2):
-        ha, hb = hits[a], hits[b]
-        a_only = int((ha & ~hb).sum())
-        b_only = int((hb & ~ha).sum())
-        diff = ha.astype(np.float64) - hb.astype(np.float64)
-        ci = cluster_ci(gt.frame_codes, diff, gt.n_frames, n_boot, seed, key=f"compare/{a}/{b}", integer=True)
-        pairs.append(
-            {
-                "a": a,
-                "b": b,
-                "acc_a": acc[a],
-                "acc_b": acc[b],
-                "diff": acc[a] - acc[b],
-                "ci95": ci.pair(),
-                "p_value": mcnemar_exact(a_only, b_only),
-                "n": n,
-                "a_only": a_only,
-                "b_only": b_only,
-            }
-        )
-    adjusted = holm([p["p_value"] for p in pairs])
-    tied_pairs: set[tuple[str, str]] = set()
-    for pair, p_holm in zip(pairs, adjusted):
-        pair["p_holm"] = p_holm
-        pair["tied"] = bool(p_holm >= alpha)
-        if pair["tied"]:
-            tied_pairs.add((pair["a"], pair["b"]))
-    groups = _components(names, tied_pairs, acc)
+    pairs, groups = paired_tests(hits, alpha)
+    for pair in pairs:
+        diff = hits[pair["a"]].astype(np.float64) - hits[pair["b"]].astype(np.float64)
+        key = f"compare/{pair['a']}/{pair['b']}"
+        ci = cluster_ci(gt.frame_codes, diff, gt.n_frames, n_boot, seed, key=key, integer=True)
+        pair_items = list(pair.items())
+        pair.clear()
+        pair.update(pair_items[:5] + [("ci95", ci.pair())] + pair_items[5:])
     group_of = {name: index + 1 for index, group in enumerate(groups) for name in group}
     methods = [
         {
@@ -200,8 +198,6 @@ def compare_predictions(
         for name in sorted(names, key=lambda x: (-acc[x], x))
     ]
     warnings = [f"{name}: {w}" for name in names for w in reports[name].warnings]
-    from evaluators.compute import rule_text
-
     summary = {
         "n": n,
         "rule": rule_text(rule),

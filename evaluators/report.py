@@ -1,4 +1,8 @@
-"""Scoring one predictions file: load -> per-sample table -> aggregate -> :class:`Report`.
+"""Step 3 of 3 (summarize): one predictions file scored into a :class:`Report`, and its outputs.
+
+load (:mod:`~evaluators.predictions`, :mod:`~evaluators.ground_truth`) -> per-sample table
+(:mod:`~evaluators.per_sample`) -> aggregate (:mod:`~evaluators.aggregate`) -> this report, which
+the renderers (:mod:`~evaluators.render`, the JSON, the per-sample Parquet) only format.
 
 report = score_predictions("runs/llm-rg.jsonl", "prepared/", split="test")
 report.to_dict()["acc@0.5"]          # 0.4405...
@@ -17,20 +21,17 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from evaluators.compute import SampleTable
+from evaluators.ground_truth import GroundTruth
+from evaluators.params import SCORER_VERSION, ScoreParams, rule_text
+from evaluators.per_sample import SampleTable
+from evaluators.predictions import Predictions
 from llmrg_data.errors import InputError
 
 if TYPE_CHECKING:
-    from collections.abc import Callable
-    from concurrent.futures import Future
-
     import pandas as pd
     import pyarrow as pa
 
-# Results carry it; the leaderboard flags results of another version as stale. 1.1: the binned
-# mean-IoU interval (more than 20,000 frames) uses at most 256 profiles instead of 1,024, which
-# moves its ends within their Monte Carlo error; everything else is computed as in 1.0.
-SCORER_VERSION = "1.1"
+__all__ = ["SCORER_VERSION", "Report", "score_loaded", "score_predictions"]
 
 
 @dataclass
@@ -110,13 +111,13 @@ def _xyxy_reading(preds: Any, table: SampleTable) -> tuple[float, float] | None:
     boxes = table.pred_box if every else table.pred_box.take(rows, axis=0)
     if not (np.all(boxes[:, 2] > boxes[:, 0]) and np.all(boxes[:, 3] > boxes[:, 1])):
         return None  # (a real xywh file fails here: some box lies right of or below its own size)
-    from evaluators.compute import iou_official
+    from llmrg_data.boxes import iou_xywh
 
     corners = boxes.copy()
     corners[:, 2:] -= boxes[:, :2]
-    targets = table.target_box if every else table.target_box.take(rows, axis=0)
+    targets = table.gt.boxes if every else table.gt.boxes.take(rows, axis=0)
     as_given = float((table.iou if every else table.iou.take(rows)).mean())
-    as_corners = float(iou_official(corners, targets).mean())
+    as_corners = float(iou_xywh(corners, targets).mean())
     return (as_given, as_corners) if as_corners > 2 * as_given and as_corners - as_given > 0.1 else None
 
 
@@ -131,150 +132,33 @@ def score_predictions(
     tags_column: str | None = None,
     split: str | None = None,
     dataset: str | None = None,
-    while_reading: Callable[[], object] | None = None,
 ) -> Report:
     """Score a predictions file against a prepared split (a file, or a prepare folder + ``split``).
 
     ``rule="paper"``: hit when IoU >= 0.5; ``rule="official"``: Talk2Car eval.py (IoU > t).
-    ``while_reading()`` runs on the calling thread once the predictions are loaded, while the data
-    is still being read (the CLI imports its table renderer there, off the critical path).
-    Raises :class:`~llmrg_data.errors.InputError` for any problem in either file.
+    Raises :class:`~llmrg_data.errors.InputError` for any problem in either file (the
+    predictions' first).
     """
-    from concurrent.futures import FIRST_COMPLETED, Future, ThreadPoolExecutor, wait
+    from evaluators.ground_truth import load_ground_truth, resolve_data_path
+    from evaluators.predictions import load_predictions
 
-    from evaluators.data import resolve_data_path
-    from llmrg_data.fileio import sha256_file
-
-    check_bootstrap_options(n_boot, seed)
+    params = ScoreParams(rule, box_format, missing_as_wrong, n_boot, seed, tags_column)
     data_file = resolve_data_path(data_path, split, dataset)
-    pred_file = Path(pred_path)
-    preloaded = None
-    if not pred_file.is_file():  # missing: fail before any thread starts reading the data; a pipe: read it once, here
-        from evaluators.predictions import load_predictions
-
-        preloaded = load_predictions(pred_file, box_format=box_format)
-    # pyarrow and hashlib release the GIL: read and check the data, hash both files and tag the
-    # distinct expressions while the predictions parse here. A problem in the predictions is
-    # reported first, then one in the data. Each thread starts as soon as what it needs is
-    # imported: the hashes at once, the data once pyarrow.parquet is; the rest of the imports
-    # (pyarrow.compute alone takes ~25 ms) run here while the data is read.
-    with ThreadPoolExecutor(max_workers=4) as pool:
-        data_sha = pool.submit(sha256_file, data_file) if data_file.is_file() else None
-        pred_sha = pool.submit(sha256_file, pred_file) if pred_file.is_file() else None
-        import pyarrow.parquet  # noqa: F401  (imported once here, not raced for by the threads below)
-
-        published: Future[Any] = Future()
-        future_gt = pool.submit(_load_data, data_file, tags_column, data_sha, published)
-        import pyarrow.compute  # noqa: F401
-
-        import evaluators.aggregate  # noqa: F401
-        from evaluators.data import warm_expression_tags
-        from evaluators.predictions import load_predictions
-
-        if tags_column is None and data_file.is_file():
-            pool.submit(warm_expression_tags, data_file)
-        try:
-            preds = (
-                preloaded
-                if preloaded is not None
-                else load_predictions(pred_file, box_format=box_format, check_unique=False, hash_bytes=False)
-            )
-        except BaseException:
-            for future in (future_gt, data_sha, pred_sha):
-                if future is not None:
-                    future.cancel()
-            raise
-        if not published.done() and not _data_starts_with(data_file, preds):
-            # the data thread is still busy and the predictions are in another order: index their
-            # ids for a hash-free join (in the data's order the join is one comparison)
-            from evaluators.arrow import id_index
-
-            preds.id_index = id_index(preds.sample_ids)
-        if while_reading is not None:
-            while_reading()
-        wait([published, future_gt], return_when=FIRST_COMPLETED)
-        if not published.done():
-            future_gt.result()  # the data's error
-        gt = published.result()
-        if pred_sha is not None:
-            preds.sha256 = pred_sha.result()
-        # scored here while the data thread builds the row features (future_gt)
-        return score_loaded(
-            preds, gt, rule=rule, missing_as_wrong=missing_as_wrong, n_boot=n_boot, seed=seed, features=future_gt
-        )
+    preds = load_predictions(pred_path, box_format=box_format)
+    return score_loaded(preds, load_ground_truth(data_file, tags_column=tags_column), params)
 
 
-def _data_starts_with(data_file: Path, preds: Any) -> bool:
-    """True when the data's first sample ids are the predictions' first ones, in order (a guess
-    that they are in the data's order: a wrong guess costs time, never a wrong join)."""
-    from evaluators.data import first_sample_ids
+def score_loaded(preds: Predictions, gt: GroundTruth, params: ScoreParams) -> Report:
+    """Score already loaded predictions: evaluate (the per-sample table), accumulate, and the report."""
+    from evaluators.aggregate import accumulate
+    from evaluators.match import match_predictions
+    from evaluators.per_sample import per_sample
 
-    head = first_sample_ids(data_file)
-    return bool(head) and preds.sample_ids.slice(0, len(head)).to_pylist() == head
-
-
-def _load_data(data_file: Path, tags_column: str | None, data_sha: Any, published: Future[Any]) -> Any:
-    """The ground truth, handed to ``published`` as soon as it is read and checked, then its
-    data-only row features (bucket codes, tags, breakdown layouts)."""
-    from evaluators.compute import row_features
-    from evaluators.data import load_ground_truth
-
-    gt = load_ground_truth(data_file, None, None, tags_column, data_sha)
-    published.set_result(gt)
-    row_features(gt)
-    return gt
-
-
-def check_bootstrap_options(n_boot: int, seed: int) -> None:
-    """Raise InputError unless ``n_boot`` and ``seed`` are non-negative (before any file is read)."""
-    if n_boot < 0:
-        raise InputError(None, f"n_boot must be >= 0, got {n_boot}")
-    if seed < 0:
-        raise InputError(None, f"seed must be >= 0, got {seed}")
-
-
-def score_loaded(
-    preds: Any,
-    gt: Any,
-    rule: str = "paper",
-    missing_as_wrong: bool = False,
-    n_boot: int = 1000,
-    seed: int = 0,
-    features: Future[Any] | None = None,
-) -> Report:
-    """Score already loaded :class:`Predictions` against a :class:`GroundTruth`.
-
-    ``features``: a future that completes when another thread has built ``gt``'s row features
-    (:func:`~evaluators.compute.row_features`); the IoUs, hits, headline intervals and the
-    mean-IoU interval are computed meanwhile. Without it the features are built here.
-    """
-    from concurrent.futures import ThreadPoolExecutor
-
-    from evaluators.aggregate import accuracy_intervals, aggregate, mean_iou_ci
-    from evaluators.bootstrap import BootstrapResult
-    from evaluators.compute import match_predictions, sample_table, score_rows
-
-    check_bootstrap_options(n_boot, seed)
-    matched = match_predictions(preds, gt, missing_as_wrong=missing_as_wrong)
-    with ThreadPoolExecutor(max_workers=2) as pool:  # the mean-IoU interval from the moment IoUs exist
-        started: list[Future[BootstrapResult]] = []
-
-        def mean_iou(iou: np.ndarray) -> BootstrapResult:
-            return mean_iou_ci(iou, n_boot, seed, gt.frame_clusters())
-
-        def start_mean_iou(iou: np.ndarray) -> None:
-            started.append(pool.submit(mean_iou, iou))
-
-        # the frames' clusters are asked for after the IoUs: the data thread builds them meanwhile
-        scores = score_rows(preds, gt, matched, rule=rule, iou_ready=start_mean_iou)
-        clusters = gt.frame_clusters()
-        accuracy = accuracy_intervals(scores, n_boot, seed, clusters, pool)  # drawn there, beside the breakdowns
-        if features is not None:
-            features.result()
-        table = sample_table(scores, gt)
-        warnings, run = _run_warnings(preds, gt, table, matched)
-        summary = aggregate(table, n_boot=n_boot, seed=seed, mean_iou=started[0], accuracy=accuracy)
-    return _report(preds, gt, table, matched, summary, warnings, run, rule)
+    matched = match_predictions(preds, gt, missing_as_wrong=params.missing_as_wrong)
+    table = per_sample(preds, gt, matched, params)
+    summary = accumulate(table, params)
+    warnings, run = _run_warnings(preds, gt, table, matched)
+    return _report(preds, gt, table, matched, summary, warnings, run, params.rule)
 
 
 def _run_warnings(preds: Any, gt: Any, table: SampleTable, matched: Any) -> tuple[list[str], dict[str, Any]]:
@@ -316,10 +200,8 @@ def _report(
     rule: str,
 ) -> Report:
     """The :class:`Report`: the summary's keys in their documented order, with provenance."""
-    from evaluators.compute import rule_text
     from evaluators.taxonomy import TAXONOMY_VERSION
     from llmrg_data import __version__
-    from llmrg_data.fileio import sha256_file
     from llmrg_data.schema import SCHEMA_VERSION
 
     data_sha = gt.sha256
@@ -339,7 +221,7 @@ def _report(
     ordered["provenance"] = {
         "predictions_file": str(preds.path),
         "predictions_format": preds.format,
-        "predictions_sha256": preds.sha256 or sha256_file(preds.path),
+        "predictions_sha256": preds.sha256,
         "box_format": preds.box_format,
         "data_file": str(gt.path),
         "data_sha256": data_sha,

@@ -162,7 +162,9 @@ def _choose_id(board: Board, name: str, entry_id: str | None, replace: bool) -> 
 
 
 def _sidecar(predictions: Path) -> Path:
-    return predictions.with_suffix(".meta.json")
+    from llmrg_data.fileio import sidecar_path
+
+    return sidecar_path(predictions)
 
 
 def _read_run_meta(predictions: Path) -> dict[str, Any]:

@@ -6,22 +6,22 @@
     cmp["breakdowns"]["expression_type"]["spatial"]    # the same comparison on the split's spatial expressions
     current_versions()                                 # {"scorer_version", "taxonomy_version", "toolkit_version"}
 
-Per-bucket comparisons (for the underline in the breakdown tables) are the scorer's own
-``compare_predictions`` run on the split's rows of one bucket: the bucket of each row (its
-expression-type tags, its category group) comes from the scorer's per-sample table, and the rows
-are written to a temporary Parquet file with the split's metadata.
+Per-bucket comparisons (for the underline in the breakdown tables) are the scorer's paired tests
+(``evaluators.compare.paired_tests``) on the per-sample hits of one bucket's rows, kept in memory:
+the bucket of each row (its expression-type tags, its category group) comes from the scorer's
+per-sample table.
 """
 
 from __future__ import annotations
 
-import tempfile
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from leaderboard.board import BoardConfig
 
-BUCKET_DIMENSIONS = {"expression_type": "tags", "category": "category_group"}
 PAIR_KEYS = ("a", "b", "acc_a", "acc_b", "diff", "p_value", "p_holm", "tied", "n", "a_only", "b_only")
 
 
@@ -33,61 +33,46 @@ def score(predictions: Path, data: Path, config: BoardConfig) -> dict[str, Any]:
     return report.to_dict()
 
 
-def _bucket_rows(per_sample: Any) -> dict[str, dict[str, list[int]]]:
-    """Row positions of each bucket, per dimension, from the scorer's per-sample DataFrame."""
-    out: dict[str, dict[str, list[int]]] = {}
-    for dimension, column in BUCKET_DIMENSIONS.items():
-        if column not in per_sample.columns:
-            continue
-        buckets: dict[str, list[int]] = {}
-        for position, value in enumerate(per_sample[column].tolist()):
-            labels = list(value) if column == "tags" and value is not None else [value]
-            for label in labels:
-                if label is not None:
-                    buckets.setdefault(str(label), []).append(position)
-        out[dimension] = buckets
-    return out
+def _bucket_rows(table: Any) -> dict[str, dict[str, np.ndarray]]:
+    """Rows of each bucket, per dimension, as masks, from the scorer's per-sample table
+    (expression types from each row's tags, categories from its category group)."""
+    from evaluators.buckets import DIMENSIONS
+
+    tags = sorted({tag for tags in table.tag_sets for tag in tags})
+    carried = {tag: np.array([tag in tags for tags in table.tag_sets])[table.tag_codes] for tag in tags}
+    codes = table.codes["category"]
+    labels = next(d.labels for d in DIMENSIONS if d.name == "category")
+    categories = {labels[code]: codes == code for code in sorted(set(codes.tolist()))}
+    return {"expression_type": carried, "category": dict(sorted(categories.items()))}
 
 
 def compare(paths: Mapping[str, Path], data: Path, config: BoardConfig, buckets: bool = True) -> dict[str, Any]:
     """The scorer's paired comparisons of every pair of ``paths`` on ``data`` (and on each bucket's rows)."""
     from evaluators import compare_predictions
-    from llmrg_data.schema import read_table, write_table
+    from evaluators.compare import paired_tests
 
     result = compare_predictions(dict(paths), data, n_boot=config.n_boot, seed=config.seed, rule=config.rule)
     out: dict[str, Any] = {"comparison": result.to_dict(), "breakdowns": {}}
     if not buckets or not result.reports:
         return out
-    first = next(iter(result.reports.values()))
-    per_sample = first.per_sample
-    rows = _bucket_rows(per_sample)
-    if not rows:
-        return out
-    table, meta = read_table(data)
-    position = {sample_id: index for index, sample_id in enumerate(table.column("sample_id").to_pylist())}
-    order = [position[sample_id] for sample_id in per_sample["sample_id"].tolist()]
-    with tempfile.TemporaryDirectory(prefix="leaderboard-buckets-") as tmp:
-        for dimension, members in rows.items():
-            per_bucket: dict[str, Any] = {}
-            for index, (bucket, sample_rows) in enumerate(sorted(members.items())):
-                subset = table.take([order[row] for row in sample_rows])
-                path = Path(tmp) / f"{dimension}-{index}" / data.name
-                write_table(subset, path, meta)
-                bucket_result = compare_predictions(
-                    dict(paths), path, n_boot=config.n_boot, seed=config.seed, rule=config.rule
-                ).to_dict()
-                per_bucket[bucket] = {
-                    "n": bucket_result.get("n"),
-                    "pairs": [{k: pair.get(k) for k in PAIR_KEYS} for pair in bucket_result.get("pairs", [])],
-                    "tied_groups": bucket_result.get("tied_groups", []),
-                }
-            out["breakdowns"][dimension] = per_bucket
+    hits = {name: report.table.hit for name, report in result.reports.items()}
+    first = next(iter(result.reports.values())).table
+    for dimension, members in _bucket_rows(first).items():
+        per_bucket: dict[str, Any] = {}
+        for bucket, rows in members.items():
+            pairs, groups = paired_tests({name: hit[rows] for name, hit in hits.items()})
+            per_bucket[bucket] = {
+                "n": int(rows.sum()),
+                "pairs": [{k: pair.get(k) for k in PAIR_KEYS} for pair in pairs],
+                "tied_groups": groups,
+            }
+        out["breakdowns"][dimension] = per_bucket
     return out
 
 
 def current_versions() -> dict[str, str]:
     """The versions a stored result must match to be current."""
-    from evaluators.report import SCORER_VERSION
+    from evaluators.params import SCORER_VERSION
     from evaluators.taxonomy import TAXONOMY_VERSION
     from llmrg_data import __version__
 

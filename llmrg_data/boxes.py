@@ -56,22 +56,21 @@ def box_center_xywh(boxes: npt.ArrayLike) -> FloatArray:
 
 
 def iou_xywh(pred: npt.ArrayLike, target: npt.ArrayLike) -> FloatArray:
-    """Row-wise IoU of two (N, 4) xywh arrays (no pairing across rows).
+    """Row-wise IoU of two (N, 4) xywh arrays (no pairing across rows): the toolkit's one IoU.
 
-    Continuous-coordinate IoU (no +1 pixel convention), the same as pycocotools' ``iou``
-    for boxes and Talk2Car's ``jaccard``.
+    Talk2Car ``eval.py``'s arithmetic exactly (its ``jaccard``: corners ``x + w``, areas from the
+    corners, the union clipped at 1e-7), which equals pycocotools' ``iou`` for boxes to rounding;
+    continuous coordinates, no +1 pixel convention. Degenerate boxes have IoU 0.
     """
     a = as_boxes(pred)
     b = as_boxes(target)
     if a.shape != b.shape:
         raise ValueError(f"shape mismatch: {a.shape} vs {b.shape}")
-    ix = np.minimum(a[:, 0] + a[:, 2], b[:, 0] + b[:, 2]) - np.maximum(a[:, 0], b[:, 0])
-    iy = np.minimum(a[:, 1] + a[:, 3], b[:, 1] + b[:, 3]) - np.maximum(a[:, 1], b[:, 1])
-    inter = np.clip(ix, 0.0, None) * np.clip(iy, 0.0, None)
-    union = a[:, 2] * a[:, 3] + b[:, 2] * b[:, 3] - inter
-    with np.errstate(divide="ignore", invalid="ignore"):
-        iou = np.where(union > 0, inter / union, 0.0)
-    return iou
+    ax1, ay1, bx1, by1 = a[:, 0] + a[:, 2], a[:, 1] + a[:, 3], b[:, 0] + b[:, 2], b[:, 1] + b[:, 3]
+    inter = np.clip(np.minimum(ax1, bx1) - np.maximum(a[:, 0], b[:, 0]), 0.0, None)
+    inter *= np.clip(np.minimum(ay1, by1) - np.maximum(a[:, 1], b[:, 1]), 0.0, None)
+    union = (ax1 - a[:, 0]) * (ay1 - a[:, 1]) + (bx1 - b[:, 0]) * (by1 - b[:, 1]) - inter
+    return inter / np.clip(union, 1e-7, None)
 
 
 def iou_matrix_xywh(a: npt.ArrayLike, b: npt.ArrayLike) -> FloatArray:

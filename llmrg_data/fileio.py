@@ -1,4 +1,4 @@
-"""Small file helpers: sha256, atomic writes (temporary file, then rename)."""
+"""Small file helpers: sha256, atomic writes (temporary file, then rename), the run-metadata sidecar path."""
 
 from __future__ import annotations
 
@@ -6,99 +6,28 @@ import contextlib
 import hashlib
 import json
 import os
-import stat
 import tempfile
-import threading
-from collections.abc import Iterable, Iterator
+from collections.abc import Iterator
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 from llmrg_data.errors import InputError
 
-if TYPE_CHECKING:
-    from concurrent.futures import Future
-
 
 def sha256_file(path: str | Path, chunk_size: int = 8 << 20) -> str:
-    """Hex sha256 of a file's bytes (the result of :func:`start_sha256` when it hashed this
-    file, unchanged since: same device, inode, size and modification time)."""
-    key = _file_identity(path)
-    with _STARTED_LOCK:
-        started = _STARTED.pop(key, None) if key is not None else None
-    if started is not None:
-        return started.result()
-    return _sha256(path, chunk_size)
-
-
-def _sha256(path: str | Path, chunk_size: int = 8 << 20) -> str:
+    """Hex sha256 of a file's bytes."""
     digest = hashlib.sha256()
     with open(path, "rb") as handle:
         while chunk := handle.read(chunk_size):
-            digest.update(
-                chunk
-            )  # (hashlib releases the GIL; in 8 MB chunks, a thread beside a busy one takes it back rarely)
+            digest.update(chunk)
     return digest.hexdigest()
 
 
-_STARTED: dict[tuple[int, int, int, int], Future[str]] = {}
-_STARTED_LOCK = threading.Lock()
-
-
-def _file_identity(path: str | Path) -> tuple[int, int, int, int] | None:
-    try:
-        info = os.stat(path)
-    except (OSError, ValueError):
-        return None
-    if not stat.S_ISREG(info.st_mode):
-        return None
-    return (info.st_dev, info.st_ino, info.st_size, info.st_mtime_ns)
-
-
-def start_sha256(paths: Iterable[str | Path | None]) -> list[tuple[int, int, int, int]]:
-    """Start hashing the regular files among ``paths`` on a background thread, for a later
-    :func:`sha256_file` of the same file to pick up (the CLI starts this before numpy and
-    pyarrow are imported, on the core the imports leave idle). A file that changed since is
-    hashed again; an error is raised by that later call, as it would have been. Returns the
-    identities (device, inode, size, modification time) of the files."""
-    from concurrent.futures import Future
-
-    jobs: list[tuple[Path, Future[str]]] = []
-    keys: list[tuple[int, int, int, int]] = []
-    with _STARTED_LOCK:
-        for path in paths:
-            key = _file_identity(path) if path is not None else None
-            if key is None:
-                continue
-            keys.append(key)
-            if key not in _STARTED:
-                _STARTED[key] = future = Future()
-                jobs.append((Path(path), future))  # type: ignore[arg-type]
-    if not jobs:
-        return keys
-
-    def work() -> None:
-        for path, future in jobs:
-            try:
-                future.set_result(_sha256(path))
-            except BaseException as error:  # handed to the caller of sha256_file
-                future.set_exception(error)
-
-    threading.Thread(target=work, name="llmrg-sha256", daemon=True).start()
-    return keys
-
-
-@contextlib.contextmanager
-def hashing_ahead(paths: Iterable[str | Path | None]) -> Iterator[None]:
-    """:func:`start_sha256` for the length of a block; at its end the hashes of these files that
-    no :func:`sha256_file` picked up are dropped (a failed command leaves none behind, so a file
-    made later with the same inode, size and time in a long-lived process is never mistaken for it)."""
-    keys = start_sha256(paths)
-    try:
-        yield
-    finally:
-        with _STARTED_LOCK:
-            for key in keys:
-                _STARTED.pop(key, None)
+def sidecar_path(path: str | Path) -> Path:
+    """The run-metadata sidecar of a predictions file: the last suffix replaced by ``.meta.json``
+    (``preds`` -> ``preds.meta.json``)."""
+    path = Path(path)
+    return path.with_suffix(".meta.json") if path.suffix else path.with_name(path.name + ".meta.json")
 
 
 def _umask() -> int:

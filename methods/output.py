@@ -24,9 +24,10 @@ from llmrg_data.errors import InputError
 
 
 def meta_path_for(predictions: str | Path) -> Path:
-    """The sidecar metadata path: the last suffix replaced by ``.meta.json``."""
-    path = Path(predictions)
-    return path.with_suffix(".meta.json")
+    """The sidecar metadata path (:func:`llmrg_data.fileio.sidecar_path`)."""
+    from llmrg_data.fileio import sidecar_path
+
+    return sidecar_path(predictions)
 
 
 class PredictionLog:

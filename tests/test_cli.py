@@ -48,8 +48,10 @@ def test_prepare_imports_no_model_libraries(tmp_path) -> None:
 
 
 def _console_script(args: list[str], prologue: str = "") -> subprocess.CompletedProcess[str]:
-    """Run the console script's entry (``run``: main, then exit without teardown) in a subprocess."""
-    code = f"import sys\n{prologue}\nsys.argv = ['llmrg-data', *{args!r}]\nfrom llmrg_data.cli.main import run\nrun()\n"
+    """Run the console script's entry (``main``) in a subprocess."""
+    code = (
+        f"import sys\n{prologue}\nsys.argv = ['llmrg-data', *{args!r}]\nfrom llmrg_data.cli.main import main\nmain()\n"
+    )
     return subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
 
 
@@ -69,47 +71,6 @@ def test_console_script_flushes_writes_and_exits_with_the_status(tmp_path) -> No
     assert usage.returncode == 2 and "Missing argument" in usage.stderr
 
 
-def test_console_script_runs_atexit_handlers_and_gives_numpy_one_blas_thread() -> None:
-    prologue = (
-        "import atexit, os\natexit.register(lambda: print('blas', os.environ.get('OPENBLAS_NUM_THREADS'), flush=True))"
-    )
-    scoring = _console_script(["score", "--help"], prologue)
-    assert scoring.returncode == 0 and scoring.stdout.strip().splitlines()[-1] == "blas 1"
-    # model inference keeps the library default, and a value already set always wins
-    running = _console_script(["run", "--help"], prologue)
-    assert running.returncode == 0 and running.stdout.strip().splitlines()[-1] == "blas None"
-    chosen = _console_script(["score", "--help"], "import os\nos.environ['OPENBLAS_NUM_THREADS'] = '2'\n" + prologue)
-    assert chosen.stdout.strip().splitlines()[-1] == "blas 2"
-
-
-def test_console_script_has_arrow_return_freed_memory_when_scoring() -> None:
-    prologue = (
-        "import atexit, os\natexit.register(lambda: print('purge', os.environ.get('MIMALLOC_PURGE_DELAY'), flush=True))"
-    )
-    for command, expected in (("score", "0"), ("compare", "0"), ("leaderboard", "0"), ("prepare", "None")):
-        done = _console_script([command, "--help"], prologue)
-        assert done.returncode == 0 and done.stdout.strip().splitlines()[-1] == f"purge {expected}", command
-    chosen = _console_script(["score", "--help"], "import os\nos.environ['MIMALLOC_PURGE_DELAY'] = '50'\n" + prologue)
-    assert chosen.stdout.strip().splitlines()[-1] == "purge 50"
-    # too late once arrow is loaded (mimalloc reads its options then): left alone
-    late = _console_script(["score", "--help"], "import pyarrow\n" + prologue)
-    assert late.stdout.strip().splitlines()[-1] == "purge None"
-
-
-def test_exit_status_of_system_exit_codes() -> None:
-    from llmrg_data.cli.main import exit_status
-
-    assert [exit_status(c) for c in (None, 0, 2, 130, "message")] == [0, 0, 2, 130, 1]
-
-
-def test_console_script_collects_garbage_less_often() -> None:
-    from llmrg_data.cli.main import GC_FIRST_GENERATION
-
-    prologue = "import atexit, gc\natexit.register(lambda: print('gc', gc.get_threshold()[0], flush=True))"
-    done = _console_script(["--version"], prologue)
-    assert done.returncode == 0 and done.stdout.strip().splitlines()[-1] == f"gc {GC_FIRST_GENERATION}"
-
-
 def test_console_script_with_stdout_or_stderr_closed() -> None:
     for closed in ("stdout", "stderr"):
         done = _console_script(["--version"], f"sys.{closed} = None  # what Python sets when the descriptor is closed")
@@ -120,5 +81,3 @@ def test_console_script_prints_a_system_exit_message_like_the_interpreter() -> N
     stub = "import llmrg_data.cli.main as entry\nentry.main = lambda: sys.exit('stopped: no GPU')"
     done = _console_script(["score"], stub)
     assert done.returncode == 1 and done.stderr == "stopped: no GPU\n"
-    silent = _console_script(["score"], stub + "\nsys.stderr = None")
-    assert silent.returncode == 1 and silent.stderr == ""

@@ -14,7 +14,7 @@ from typer.testing import CliRunner
 
 from evaluators import score_predictions
 from evaluators.bootstrap import cluster_ci
-from evaluators.compute import iou_official
+from llmrg_data.boxes import iou_xywh as iou_official
 from llmrg_data.cli.main import app
 from llmrg_data.errors import InputError
 
@@ -56,7 +56,7 @@ def test_c4av_test_official_and_paper_agree(prepared_talk2car: Path, c4av_predic
 
 def test_official_matches_a_literal_eval_py_loop(prepared_talk2car: Path, c4av_predictions: Path) -> None:
     """Re-implement eval.py's evaluate() and compare every number."""
-    from evaluators.arrow import read_parquet
+    from pyarrow.parquet import read_table as read_parquet
 
     table = read_parquet(prepared_talk2car / "talk2car" / "val.parquet")
     gt = {sid: list(map(int, box)) for sid, box in zip(table["sample_id"].to_pylist(), table["target_box"].to_pylist())}

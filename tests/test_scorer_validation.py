@@ -313,26 +313,6 @@ def test_data_file_errors(tmp_path: Path, change: object, message: str) -> None:
     assert "\n" not in line and line.startswith(str(data)) and message in line, line
 
 
-@pytest.mark.parametrize(("change", "message"), DATA_CASES)
-def test_data_file_errors_while_the_data_thread_is_still_busy(
-    tmp_path: Path, change: object, message: str, monkeypatch: pytest.MonkeyPatch
-) -> None:
-    """The same errors when the predictions finish loading first (the scorer then peeks at the
-    data's first ids): a slow disk, a loaded machine."""
-    import time
-
-    import evaluators.report as report
-
-    load_data = report._load_data
-
-    def slow(*args: object) -> object:
-        time.sleep(0.3)
-        return load_data(*args)
-
-    monkeypatch.setattr(report, "_load_data", slow)
-    test_data_file_errors(tmp_path, change, message)
-
-
 def test_a_parquet_file_that_is_not_a_prepared_split_is_one_line_at_the_terminal(tmp_path: Path) -> None:
     import subprocess
     import sys

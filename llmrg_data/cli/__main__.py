@@ -1,5 +1,5 @@
 """``python -m llmrg_data.cli``: the ``llmrg-data`` console script."""
 
-from llmrg_data.cli.launch import run
+from llmrg_data.cli.main import main
 
-run()
+main()

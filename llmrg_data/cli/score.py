@@ -19,7 +19,7 @@ _DATA_HELP = "Prepared split: a .parquet file, or a prepare output folder with -
 
 def _data_file(data: Path, split: Optional[str], dataset: Optional[str]) -> Path:
     """The data file a --data folder names (as given when it does not resolve: scoring reports that)."""
-    from evaluators.data import resolve_data_path
+    from evaluators.ground_truth import resolve_data_path
     from llmrg_data.errors import InputError
 
     try:
@@ -50,48 +50,40 @@ def score_command(
     quiet: bool = typer.Option(False, "--quiet", "-q", help="Print only the headline line."),
 ) -> None:
     """Score a predictions file: Acc@0.5 with 95 % CIs and breakdowns by expression type, category, distance, ..."""
-    import importlib
+    from evaluators.report import check_output_path, score_predictions
+    from llmrg_data.cli.common import console, warn
+    from llmrg_data.fileio import check_outputs_apart
 
-    from llmrg_data.cli.heap import reading_inputs
+    check_output_path(json_out, "--json")
+    check_output_path(per_sample_out, "--per-sample")
+    outputs = {"--json": json_out, "--per-sample": per_sample_out}
+    check_outputs_apart(outputs, [("predictions file", predictions), ("data file", _data_file(data, split, dataset))])
+    report = score_predictions(
+        predictions,
+        data,
+        rule="official" if official else "paper",
+        box_format=box_format,
+        missing_as_wrong=missing_as_wrong,
+        n_boot=n_boot,
+        seed=seed,
+        tags_column=tags_column,
+        split=split,
+        dataset=dataset,
+    )
+    from evaluators.render import print_report
 
-    with reading_inputs([predictions, data], split):  # the warm heap and the hashes, while numpy and pyarrow load
-        from evaluators.report import check_output_path, score_predictions
-        from llmrg_data.cli.common import console, warn
-        from llmrg_data.fileio import check_outputs_apart
-
-        check_output_path(json_out, "--json")
-        check_output_path(per_sample_out, "--per-sample")
-        outputs = {"--json": json_out, "--per-sample": per_sample_out}
-        check_outputs_apart(
-            outputs, [("predictions file", predictions), ("data file", _data_file(data, split, dataset))]
+    report.write(json_path=json_out, per_sample_path=per_sample_out)
+    for message in report.warnings:
+        warn(message)
+    result = report.to_dict()
+    if quiet:
+        console().print(
+            f"acc@0.5 {100 * result['acc@0.5']:.2f} % ({result['hits']}/{result['n']}), "
+            f"mean IoU {result['mean_iou']:.4f} ({result['rule']})",
+            highlight=False,
         )
-        report = score_predictions(
-            predictions,
-            data,
-            rule="official" if official else "paper",
-            box_format=box_format,
-            missing_as_wrong=missing_as_wrong,
-            n_boot=n_boot,
-            seed=seed,
-            tags_column=tags_column,
-            split=split,
-            dataset=dataset,
-            while_reading=lambda: importlib.import_module("evaluators.render"),  # rich, while the data is read
-        )
-        from evaluators.render import print_report
-
-        report.write(json_path=json_out, per_sample_path=per_sample_out)
-        for message in report.warnings:
-            warn(message)
-        result = report.to_dict()
-        if quiet:
-            console().print(
-                f"acc@0.5 {100 * result['acc@0.5']:.2f} % ({result['hits']}/{result['n']}), "
-                f"mean IoU {result['mean_iou']:.4f} ({result['rule']})",
-                highlight=False,
-            )
-        else:
-            print_report(console(), result)
+    else:
+        print_report(console(), result)
 
 
 def compare_command(
@@ -111,46 +103,41 @@ def compare_command(
     seed: int = typer.Option(0, "--seed", min=0, help="Bootstrap seed."),
 ) -> None:
     """Compare predictions files pairwise: paired differences, exact McNemar with Holm, tied groups."""
-    from llmrg_data.cli.heap import reading_inputs
+    from evaluators.compare import compare_predictions
+    from evaluators.render import print_comparison
+    from evaluators.report import check_output_path
+    from llmrg_data.cli.common import console, warn
+    from llmrg_data.errors import InputError
+    from llmrg_data.fileio import check_outputs_apart, write_json_atomic
 
-    with reading_inputs([*predictions, data], split):
-        from evaluators.compare import compare_predictions
-        from evaluators.render import print_comparison
-        from evaluators.report import check_output_path
-        from llmrg_data.cli.common import console, warn
-        from llmrg_data.errors import InputError
-        from llmrg_data.fileio import check_outputs_apart, write_json_atomic
-
-        check_output_path(json_out, "--json")
-        inputs = [("predictions file", path) for path in predictions] + [
-            ("data file", _data_file(data, split, dataset))
-        ]
-        check_outputs_apart({"--json": json_out}, inputs)
-        if label:
-            if len(label) != len(predictions):
-                raise InputError(
-                    None,
-                    f"--label was given {len(label)} time{'s' if len(label) != 1 else ''} for {len(predictions)} files",
-                )
-            named: dict[str, Path] | list[Path] = dict(zip(label, predictions))
-            if len(named) != len(label):
-                raise InputError(None, "--label names must be distinct")
-        else:
-            named = list(predictions)
-        comparison = compare_predictions(
-            named,
-            data,
-            n_boot=n_boot,
-            seed=seed,
-            rule="official" if official else "paper",
-            box_format=box_format,
-            missing_as_wrong=missing_as_wrong,
-            split=split,
-            dataset=dataset,
-            alpha=alpha,
-        )
-        if json_out is not None:
-            write_json_atomic(json_out, comparison.to_dict())
-        for message in comparison.warnings:
-            warn(message)
-        print_comparison(console(), comparison.to_dict())
+    check_output_path(json_out, "--json")
+    inputs = [("predictions file", path) for path in predictions] + [("data file", _data_file(data, split, dataset))]
+    check_outputs_apart({"--json": json_out}, inputs)
+    if label:
+        if len(label) != len(predictions):
+            raise InputError(
+                None,
+                f"--label was given {len(label)} time{'s' if len(label) != 1 else ''} for {len(predictions)} files",
+            )
+        named: dict[str, Path] | list[Path] = dict(zip(label, predictions))
+        if len(named) != len(label):
+            raise InputError(None, "--label names must be distinct")
+    else:
+        named = list(predictions)
+    comparison = compare_predictions(
+        named,
+        data,
+        n_boot=n_boot,
+        seed=seed,
+        rule="official" if official else "paper",
+        box_format=box_format,
+        missing_as_wrong=missing_as_wrong,
+        split=split,
+        dataset=dataset,
+        alpha=alpha,
+    )
+    if json_out is not None:
+        write_json_atomic(json_out, comparison.to_dict())
+    for message in comparison.warnings:
+        warn(message)
+    print_comparison(console(), comparison.to_dict())

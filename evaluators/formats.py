@@ -1,0 +1,346 @@
+"""The accepted predictions formats, read into a typed arrow table or into records.
+
+    kind = detect_format(path, head)            # "jsonl", "json", "csv" or "parquet"
+    table = jsonl_table(data)                   # arrow's reading, or None where it does not take the file
+    records = jsonl_records(data)               # one Record per line, with any parse problem
+
+Each format has a native reader (pyarrow's JSON Lines, CSV and Parquet readers) and a reader of
+records, one by one, used only when the native reading fails or the table it gives does not pass
+:func:`evaluators.predictions.validate` (it then names the first bad record). Parquet files are
+always read natively; their records come from the table. The Talk2Car dict is read by ``json``.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+from collections.abc import Iterator
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pyarrow as pa
+
+from llmrg_data.arrow import box_array, numbers, valid_mask
+from llmrg_data.errors import InputError
+
+STRING_FIELDS = ("object_id", "raw_output", "reasoning", "error", "fallback")
+NUMBER_FIELDS = ("score",)
+OPTIONAL_FIELDS = NUMBER_FIELDS + STRING_FIELDS
+RUN_METADATA_KEY = b"llmrg_run"
+COORDINATES = ("x", "y", "w", "h")
+_SCHEMA = pa.schema(
+    [("sample_id", pa.string()), ("box", pa.list_(pa.float64()))]
+    + [(name, pa.float64()) for name in NUMBER_FIELDS]
+    + [(name, pa.string()) for name in STRING_FIELDS]
+)
+
+
+@dataclass
+class Record:
+    """One prediction as read, before validation."""
+
+    label: str  # "line 7", "row 3", "key 'abc'"
+    sample_id: Any = None
+    box: Any = None
+    fields: dict[str, Any] = field(default_factory=dict)
+    problem: str | None = None  # a parse problem found while reading the record
+
+
+def describe(value: Any) -> str:
+    """A value's kind for a message: ``a string ('abc')``, ``null``, ``a list of 3 values``."""
+    if value is None:
+        return "null"
+    if isinstance(value, bool):
+        return f"a boolean ({json.dumps(value)})"
+    if isinstance(value, str):
+        return f"a string ({value[:40]!r})"
+    if isinstance(value, dict):
+        return "an object"
+    if isinstance(value, (list, tuple)):
+        return f"a list of {len(value)} value{'' if len(value) == 1 else 's'}"
+    return repr(value)
+
+
+class DuplicateKey(ValueError):
+    """A JSON object with a key twice."""
+
+    def __init__(self, key: str) -> None:
+        super().__init__(key)
+        self.key = key
+
+
+def no_duplicate_keys(pairs: list[tuple[str, Any]]) -> dict[str, Any]:
+    """``json.loads``' ``object_pairs_hook`` that rejects a repeated key."""
+    out: dict[str, Any] = {}
+    for key, value in pairs:
+        if key in out:
+            raise DuplicateKey(key)
+        out[key] = value
+    return out
+
+
+def detect_format(path: Path, head: bytes) -> str:
+    """The predictions format of ``path``: by extension, else by its first bytes."""
+    suffix = path.suffix.lower()
+    by_suffix = {".jsonl": "jsonl", ".ndjson": "jsonl", ".json": "json", ".csv": "csv", ".parquet": "parquet"}
+    if suffix in by_suffix or suffix == ".pq":
+        return by_suffix.get(suffix, "parquet")
+    if head.startswith(b"PAR1"):
+        return "parquet"
+    stripped = head.lstrip()
+    if stripped.startswith(b"{"):
+        return "json"
+    first_line = stripped.split(b"\n", 1)[0]
+    if b"sample_id" in first_line and b"," in first_line:
+        return "csv"
+    raise InputError(
+        path,
+        'unknown predictions format: use .jsonl (one {"sample_id", "box"} per line), .json '
+        "({command_token: [x, y, w, h]}), .csv (sample_id,x,y,w,h) or .parquet",
+    )
+
+
+def _line_count(data: bytes) -> int:
+    """Lines of ``data`` (a last line without its newline counts)."""
+    return data.count(b"\n") + (0 if data.endswith(b"\n") else 1)
+
+
+def jsonl_table(data: bytes) -> pa.Table | None:
+    """arrow's reading of JSON Lines ``data``: None unless it gives one row per line, with boxes."""
+    import pyarrow.json as pj
+
+    try:
+        table = pj.read_json(
+            pa.BufferReader(data),
+            read_options=pj.ReadOptions(block_size=16 << 20),
+            parse_options=pj.ParseOptions(explicit_schema=_SCHEMA, unexpected_field_behavior="ignore"),
+        )
+    except (pa.ArrowException, ValueError):
+        return None
+    if table.num_rows != _line_count(data) or "box" not in table.column_names:
+        return None
+    return table
+
+
+def _json_error(error: Exception) -> str:
+    if isinstance(error, DuplicateKey):
+        return f"key {error.key!r} appears twice in one object"
+    if isinstance(error, json.JSONDecodeError):
+        return f"not valid JSON ({error.msg} at column {error.colno})"
+    if isinstance(error, UnicodeDecodeError):
+        return "not valid UTF-8 text"
+    return f"not valid JSON ({error})"
+
+
+def jsonl_records(data: bytes) -> Iterator[Record]:
+    """One record per non-blank line."""
+    for number, raw in enumerate(data.split(b"\n"), start=1):
+        if not raw.strip():
+            continue
+        label = f"line {number}"
+        try:
+            obj = json.loads(raw.decode("utf-8"), object_pairs_hook=no_duplicate_keys)
+        except (ValueError, UnicodeDecodeError) as error:
+            yield Record(label, problem=_json_error(error))
+            continue
+        if not isinstance(obj, dict):
+            kind = "an array" if isinstance(obj, list) else describe(obj)
+            yield Record(label, problem=f'expected an object {{"sample_id": ..., "box": [x, y, w, h]}}, got {kind}')
+            continue
+        if "box" not in obj:
+            yield Record(label, sample_id=obj.get("sample_id"), problem="has no 'box' key")
+            continue
+        yield Record(label, obj.get("sample_id"), obj["box"], {name: obj.get(name) for name in OPTIONAL_FIELDS})
+
+
+def talk2car_records(path: Path, data: bytes) -> list[Record] | None:
+    """The records of the Talk2Car dict ``{command_token: [x, y, w, h]}``; None when the file is
+    JSON Lines after all (several JSON values, or one record object)."""
+    try:
+        payload = json.loads(data.decode("utf-8-sig"), object_pairs_hook=no_duplicate_keys)
+    except json.JSONDecodeError as error:
+        if error.msg == "Extra data":  # several JSON values: JSON Lines in a .json file
+            return None
+        raise InputError(path, f"not valid JSON ({error.msg} at line {error.lineno} column {error.colno})") from None
+    except DuplicateKey as error:
+        raise InputError(path, f"duplicate sample_id (key {error.key!r} appears twice)") from None
+    except UnicodeDecodeError:
+        raise InputError(path, "not valid UTF-8 text") from None
+    if isinstance(payload, dict) and "sample_id" in payload and "box" in payload:
+        return None  # a JSON Lines file with one record
+    if not isinstance(payload, dict):
+        kind = "an array" if isinstance(payload, list) else describe(payload)
+        raise InputError(
+            path,
+            f"expected the Talk2Car object {{command_token: [x, y, w, h]}}, got {kind} "
+            "(for one record per line use .jsonl)",
+        )
+    if not payload:
+        raise InputError(path, "has no predictions (empty object)")
+    null = "box is null (the Talk2Car dict format has no 'error')"
+    return [Record(f"key {k!r}", k, v, problem=null if v is None else None) for k, v in payload.items()]
+
+
+def csv_text(path: Path, data: bytes) -> str:
+    """The CSV file's text, its header checked (sample_id, x, y, w, h, no column twice)."""
+    try:
+        text = data.decode("utf-8-sig")
+    except UnicodeDecodeError:
+        raise InputError(path, "not valid UTF-8 text") from None
+    header_line = text.split("\n", 1)[0].strip("\r")
+    header = [h.strip() for h in next(csv.reader([header_line]))]
+    missing = [name for name in ("sample_id", *COORDINATES) if name not in header]
+    if missing:
+        separator = next((c for c in ";\t|" if c in header_line), None) if len(header) == 1 else None
+        hint = f" (the header is separated by {separator!r}: use commas)" if separator else ""
+        raise InputError(path, f"CSV header must have sample_id,x,y,w,h; missing {', '.join(missing)}{hint}", "line 1")
+    if len(set(header)) != len(header):
+        raise InputError(path, "CSV header repeats a column name", "line 1")
+    return text
+
+
+def csv_table(data: bytes, text: str) -> pa.Table | None:
+    """arrow's reading of a CSV file: None where it does not take it, or a box is half given."""
+    import pyarrow.csv as pcsv
+
+    header = [h.strip() for h in next(csv.reader([text.split("\n", 1)[0].strip("\r")]))]
+    include = ["sample_id", *COORDINATES] + [n for n in OPTIONAL_FIELDS if n in header]
+    types = {"sample_id": pa.string(), **{c: pa.float64() for c in (*COORDINATES, *NUMBER_FIELDS)}}
+    types.update({n: pa.string() for n in STRING_FIELDS})
+    try:
+        raw = pcsv.read_csv(
+            io.BytesIO(data),
+            read_options=pcsv.ReadOptions(block_size=16 << 20),
+            parse_options=pcsv.ParseOptions(newlines_in_values=False),
+            convert_options=pcsv.ConvertOptions(
+                column_types={k: v for k, v in types.items() if k in include},
+                include_columns=include,
+                strings_can_be_null=True,
+                null_values=[""],
+                quoted_strings_can_be_null=True,
+            ),
+        )
+    except (pa.ArrowException, ValueError):
+        return None
+    nulls = np.vstack([~valid_mask(raw.column(c)) for c in COORDINATES])
+    no_box = nulls.all(axis=0)
+    if not (nulls.any(axis=0) == no_box).all():
+        return None  # a box with some cells empty: named record by record
+    if raw.num_rows != text.count("\n") + (0 if text.endswith("\n") else 1) - 1:
+        return None  # blank lines
+    values = np.column_stack([numbers(raw.column(c)) for c in COORDINATES])
+    values[no_box] = 0.0
+    columns = {"sample_id": raw.column("sample_id"), "box": box_array(values, valid=~no_box)}
+    return pa.table(columns | {n: raw.column(n) for n in OPTIONAL_FIELDS if n in raw.column_names})
+
+
+def _csv_number(name: str, cell: str) -> tuple[float | None, str | None]:
+    try:
+        return float(cell), None
+    except ValueError:
+        return None, f"{name} must be a number, got {cell!r}"
+
+
+def csv_records(text: str) -> Iterator[Record]:
+    """One record per non-blank row after the header."""
+    reader = csv.reader(io.StringIO(text, newline=""))
+    header = next(reader)
+    columns = {name.strip(): index for index, name in enumerate(header)}
+    for row in reader:
+        label = f"line {reader.line_num}"
+        if not row or (len(row) == 1 and not row[0].strip()):
+            continue
+        if len(row) != len(header):
+            yield Record(label, problem=f"has {len(row)} fields, the header has {len(header)}")
+            continue
+        problems: list[str] = []
+        fields: dict[str, Any] = {}
+        for name in (n for n in OPTIONAL_FIELDS if n in columns):
+            cell = row[columns[name]]
+            if name not in NUMBER_FIELDS:
+                fields[name] = cell if cell != "" else None
+            elif cell.strip() == "":
+                fields[name] = None
+            else:
+                fields[name], problem = _csv_number(name, cell)
+                problems += [problem] if problem else []
+        cells = [row[columns[name]].strip() for name in COORDINATES]
+        box: list[float] | None = None
+        if any(c != "" for c in cells):
+            box = []
+            for name, cell in zip(COORDINATES, cells):
+                if cell == "":
+                    problems.append(f"{name} is empty (a box needs all 4 of x, y, w, h, or none)")
+                    break
+                value, problem = _csv_number(name, cell)
+                if problem:
+                    problems.append(problem)
+                    break
+                box.append(value)
+        yield Record(label, row[columns["sample_id"]], box, fields, problems[0] if problems else None)
+
+
+def _is_text(kind: pa.DataType) -> bool:
+    """Strings, large strings, or a dictionary of them (pandas writes ``category`` columns so)."""
+    if pa.types.is_dictionary(kind):
+        kind = kind.value_type
+    return pa.types.is_string(kind) or pa.types.is_large_string(kind)
+
+
+def _is_number(kind: pa.DataType) -> bool:
+    return pa.types.is_integer(kind) or pa.types.is_floating(kind)
+
+
+def parquet_table(path: Path, stream: bytes | None = None) -> tuple[pa.Table, dict[str, Any], str | None]:
+    """A predictions Parquet file (``stream``: the bytes of a pipe), its columns checked and cast
+    to the common types, with its run metadata (Parquet key ``llmrg_run``) and where that came from."""
+    import pyarrow.parquet as pq
+
+    try:
+        handle = pq.ParquetFile(path if stream is None else pa.BufferReader(stream))
+        schema = handle.schema_arrow
+        table = handle.read(columns=[n for n in ("sample_id", "box", *OPTIONAL_FIELDS) if n in schema.names])
+    except (pa.ArrowException, OSError) as error:
+        raise InputError(path, f"not a readable Parquet file ({error})") from None
+    meta: dict[str, Any] = {}
+    raw_meta = (schema.metadata or {}).get(RUN_METADATA_KEY)
+    if raw_meta:
+        try:
+            meta = json.loads(raw_meta)
+        except ValueError:
+            raise InputError(path, "Parquet metadata 'llmrg_run' is not valid JSON") from None
+        if not isinstance(meta, dict):
+            raise InputError(path, "Parquet metadata 'llmrg_run' must be a JSON object")
+    for name in ("sample_id", "box"):
+        if name not in table.column_names:
+            raise InputError(
+                path, f"has no {name!r} column (expected sample_id: string, box: list<float64> [x, y, w, h])"
+            )
+    if table.num_rows == 0:
+        raise InputError(path, "has no predictions (0 rows)")
+    ids_type, box_type = table.schema.field("sample_id").type, table.schema.field("box").type
+    if not _is_text(ids_type):
+        raise InputError(path, f"column 'sample_id' has type {ids_type}, expected string")
+    if not (pa.types.is_list(box_type) or pa.types.is_large_list(box_type) or pa.types.is_fixed_size_list(box_type)):
+        raise InputError(path, f"column 'box' has type {box_type}, expected a list of 4 numbers [x, y, w, h]")
+    if not _is_number(box_type.value_type):
+        raise InputError(path, f"column 'box' holds {box_type.value_type} values, expected numbers")
+    for name in (n for n in OPTIONAL_FIELDS if n in table.column_names):
+        kind = table.schema.field(name).type
+        number = name in NUMBER_FIELDS
+        if not ((_is_number(kind) if number else _is_text(kind)) or pa.types.is_null(kind)):
+            raise InputError(path, f"column {name!r} has type {kind}, expected {'a number' if number else 'a string'}")
+    table = pa.table({n: table.column(n).cast(_SCHEMA.field(n).type) for n in table.column_names})
+    return table, meta, (f"{path.name} (Parquet metadata llmrg_run)" if raw_meta else None)
+
+
+def table_records(table: pa.Table) -> Iterator[Record]:
+    """The records of a typed table (a Parquet file's), labelled ``row i``."""
+    names = [n for n in OPTIONAL_FIELDS if n in table.column_names]
+    ids, boxes = table.column("sample_id").to_pylist(), table.column("box").to_pylist()
+    extra = {n: table.column(n).to_pylist() for n in names}
+    for index in range(table.num_rows):
+        yield Record(f"row {index}", ids[index], boxes[index], {n: extra[n][index] for n in names})

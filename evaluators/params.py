@@ -1,0 +1,78 @@
+"""The scorer's parameters, declared once as data (as pycocotools' ``Params``).
+
+    params = ScoreParams()                       # rule "paper", thresholds 0.50..0.95, 1,000 resamples, seed 0
+    params = ScoreParams(rule="official", n_boot=0)
+    params.thresholds                            # the Acc@t thresholds of the rule
+    rule_text("paper")                           # "paper: IoU >= t" (as every result shows it)
+
+Rules: ``paper`` counts a hit when IoU >= t (the default); ``official`` reproduces Talk2Car's
+``eval.py``: IoU > t, the ground truth truncated to integers, thresholds ``np.arange(0.5, 1.0,
+0.05)`` as floats, exactly as eval.py builds them.
+
+The breakdown buckets (edges and labels) are declared in :data:`BUCKET_EDGES`; the functions that
+compute each dimension's values from the data are in :mod:`evaluators.buckets`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from llmrg_data.errors import InputError
+
+# Results carry it; the leaderboard flags results of another version as stale. 1.1: the binned
+# mean-IoU interval (more than 20,000 frames) uses at most 256 profiles instead of 1,024.
+SCORER_VERSION = "1.1"
+RULES = ("paper", "official")
+BOX_FORMATS = ("xywh", "xyxy")
+THRESHOLDS = tuple(round(0.5 + 0.05 * i, 2) for i in range(10))  # 0.50 .. 0.95, exact decimals
+OFFICIAL_THRESHOLDS = tuple(np.arange(0.5, 1.0, 0.05).tolist())  # as Talk2Car's eval.py builds them
+METRICS = ("acc@0.5", "acc@0.25", "acc@0.75", "acc@[0.5:0.95]", "mean_iou")
+SMALL_N = 30  # a bucket with fewer samples is flagged ``small_n``
+
+# dimension -> (edges, labels): value < edges[0] is labels[0], ..., and a last "unknown" label
+# where the value is not known (NaN, or a negative count)
+BUCKET_EDGES: dict[str, tuple[tuple[float, ...], tuple[str, ...]]] = {
+    "distance": ((15.0, 30.0), ("<15m", "15-30m", ">=30m", "unknown")),  # metres from the camera
+    "size": ((32.0**2, 96.0**2), ("small", "medium", "large")),  # COCO, on the target box area
+    "length": ((6, 11, 16, 21), ("1-5", "6-10", "11-15", "16-20", "21+")),  # words
+    "same_category_candidates": ((1, 2, 3, 5), ("0", "1", "2", "3-4", "5+", "unknown")),
+}
+
+
+def rule_text(rule: str) -> str:
+    """The rule as shown in every result."""
+    return "paper: IoU >= t" if rule == "paper" else "official: IoU > t"
+
+
+def hits_at(iou: np.ndarray, threshold: float, rule: str) -> np.ndarray:
+    """Hit mask at one threshold under ``rule``."""
+    return iou > threshold if rule == "official" else iou >= threshold
+
+
+@dataclass(frozen=True)
+class ScoreParams:
+    """Everything a score depends on besides the two files."""
+
+    rule: str = "paper"
+    box_format: str = "xywh"
+    missing_as_wrong: bool = False
+    n_boot: int = 1000
+    seed: int = 0
+    tags_column: str | None = None
+
+    def __post_init__(self) -> None:
+        if self.rule not in RULES:
+            raise InputError(None, f"unknown rule {self.rule!r} (expected paper or official)")
+        if self.box_format not in BOX_FORMATS:
+            raise InputError(None, f"unknown box format {self.box_format!r} (expected xywh or xyxy)")
+        if self.n_boot < 0:
+            raise InputError(None, f"n_boot must be >= 0, got {self.n_boot}")
+        if self.seed < 0:
+            raise InputError(None, f"seed must be >= 0, got {self.seed}")
+
+    @property
+    def thresholds(self) -> tuple[float, ...]:
+        """The thresholds of Acc@[0.5:0.95] (and of eval.py's AP50..AP95 under ``official``)."""
+        return OFFICIAL_THRESHOLDS if self.rule == "official" else THRESHOLDS

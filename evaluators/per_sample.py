@@ -1,0 +1,155 @@
+"""Step 1 of 3 (evaluate): the per-sample table, one row per scored expression.
+
+    table = per_sample(preds, gt, matched, params)   # SampleTable of numpy arrays, data order
+    table.hit, table.iou, table.codes["distance"], table.to_arrow()
+
+This is where Acc@0.5 is decided: ``hit`` is IoU >= 0.5 under the paper rule (IoU > 0.5 under
+``official``, with the ground truth truncated to integers as eval.py does). IoU is
+:func:`llmrg_data.boxes.iou_xywh` (eval.py's arithmetic). A missing prediction (with
+``missing_as_wrong``) or a null box (with an ``error``) has IoU 0. Each row also carries how
+many of the rule's thresholds it reaches, its bucket code in every dimension of
+:data:`evaluators.buckets.DIMENSIONS`, its expression-type tags and its failure flags.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+import pyarrow as pa
+
+from evaluators.buckets import DIMENSIONS, expression_tags_of, target_area, word_counts
+from evaluators.ground_truth import GroundTruth
+from evaluators.match import Matched
+from evaluators.params import ScoreParams, hits_at
+from evaluators.predictions import Predictions
+from llmrg_data.arrow import bool_array, box_array, float_array, int_array, string_array
+
+FIELD_TYPES = {"error": pa.string(), "fallback": pa.string(), "object_id": pa.string(), "score": pa.float64()}
+FIELD_TYPES |= {"raw_output": pa.string(), "reasoning": pa.string()}
+
+
+@dataclass
+class SampleTable:
+    """Step 1's output: per-sample arrays, all of length n (data order)."""
+
+    rule: str
+    gt: GroundTruth
+    iou: np.ndarray
+    hit: np.ndarray  # the Acc@0.5 hit of each row
+    thresholds_hit: np.ndarray  # how many of the rule's 10 thresholds 0.50..0.95 the row reaches
+    hit_025: np.ndarray
+    has_prediction: np.ndarray
+    has_box: np.ndarray
+    pred_box: np.ndarray  # NaN rows where there is no box
+    outside_image: np.ndarray
+    fully_outside: np.ndarray
+    codes: dict[str, np.ndarray]  # dimension -> bucket code per row
+    tag_codes: np.ndarray  # per row: index into tag_sets
+    tag_sets: list[tuple[str, ...]]
+    fields: dict[str, pa.Array] = field(default_factory=dict)  # error, fallback, score, ... (null where absent)
+
+    def __len__(self) -> int:
+        return len(self.iou)
+
+    def to_arrow(self) -> pa.Table:
+        """The per-sample table as pyarrow (what ``--per-sample`` writes)."""
+        import pyarrow.compute as pc
+
+        gt, n = self.gt, len(self)
+        set_sizes = np.array([len(tags) for tags in self.tag_sets], dtype=np.int64)
+        set_starts = np.concatenate([[0], np.cumsum(set_sizes)])[:-1]
+        sizes = set_sizes[self.tag_codes]
+        offsets = np.concatenate([[0], np.cumsum(sizes)]).astype(np.int32)
+        flat = np.repeat(set_starts[self.tag_codes] - offsets[:-1], sizes) + np.arange(offsets[-1])  # row i's k-th tag
+        tag_values = pc.take(string_array([tag for tags in self.tag_sets for tag in tags]), int_array(flat))
+        tags = pa.ListArray.from_arrays(int_array(offsets).cast(pa.int32()), tag_values)
+
+        def labels(name: str, names: tuple[str, ...]) -> pa.Array:
+            return pc.take(string_array(list(names)), int_array(self.codes[name]))
+
+        buckets = {d.name: labels(d.name, d.labels) for d in DIMENSIONS}
+        same, distance = gt.same_category, gt.distance
+        columns: dict[str, Any] = {
+            "sample_id": gt.sample_ids,
+            "frame_id": gt.frame_ids,
+            "expression": gt.expressions,
+            "iou": float_array(self.iou),
+            "hit": bool_array(self.hit),
+            "pred_box": box_array(np.nan_to_num(self.pred_box), self.has_box),
+            "target_box": box_array(gt.boxes),
+            "has_prediction": bool_array(self.has_prediction),
+            "outside_image": bool_array(self.outside_image),
+            "tags": tags,
+            "target_category": gt.categories,
+            "category_group": buckets["category"],
+            "distance": float_array(np.nan_to_num(distance), ~np.isnan(distance)),
+            "distance_bucket": buckets["distance"],
+            "area": float_array(target_area(gt)),
+            "size_bucket": buckets["size"],
+            "n_words": int_array(word_counts(gt)),
+            "length_bucket": buckets["length"],
+            "same_category_candidates": int_array(np.maximum(same, 0), same >= 0),
+            "same_category_bucket": buckets["same_category_candidates"],
+        }
+        for name, kind in FIELD_TYPES.items():
+            columns[name] = self.fields.get(name, pa.nulls(n, kind))
+        return pa.table(columns)
+
+
+def _count_thresholds(iou: np.ndarray, thresholds: tuple[float, ...], rule: str) -> np.ndarray:
+    """int8 per row: how many of the rising ``thresholds`` the IoU reaches under ``rule``."""
+    count = np.zeros(len(iou), dtype=np.int8)
+    for t in thresholds:
+        count += hits_at(iou, t, rule)
+    return count
+
+
+def _outside(boxes: np.ndarray, has_box: np.ndarray, gt: GroundTruth) -> tuple[np.ndarray, np.ndarray]:
+    """Boxes partly outside the image, and wholly outside it."""
+    from llmrg_data.boxes import outside_image_xywh
+
+    x, y, w, h = np.where(has_box[:, None], boxes, 0.0).T
+    fully = (x >= gt.width) | (y >= gt.height) | (x + w <= 0) | (y + h <= 0)
+    partly = outside_image_xywh(np.column_stack([x, y, w, h]), gt.width, gt.height)
+    return partly & has_box, fully & has_box
+
+
+def per_sample(preds: Predictions, gt: GroundTruth, matched: Matched, params: ScoreParams) -> SampleTable:
+    """IoU, hits, buckets, tags and failure flags of every data row (see the module docstring)."""
+    import pyarrow.compute as pc
+
+    from llmrg_data.boxes import iou_xywh
+
+    index = matched.pred_index
+    has_prediction = index >= 0
+    safe = np.where(has_prediction, index, 0)
+    has_box = preds.has_box[safe] & has_prediction
+    pred_box = preds.boxes[safe]
+    pred_box[~has_box] = np.nan
+    target = np.trunc(gt.boxes) if params.rule == "official" else gt.boxes
+    iou = iou_xywh(np.where(has_box[:, None], pred_box, (-2.0, -2.0, 1.0, 1.0)), target)  # any finite box
+    iou[~has_box] = 0.0
+    thresholds_hit = _count_thresholds(iou, params.thresholds, params.rule)
+    outside, fully = _outside(pred_box, has_box, gt)
+    take = int_array(safe, valid=has_prediction)
+    fields = {name: pc.take(array, take) for name, array in preds.fields.items()}
+    tag_codes, tag_sets = expression_tags_of(gt)
+    return SampleTable(
+        rule=params.rule,
+        gt=gt,
+        iou=iou,
+        hit=hits_at(iou, 0.5, params.rule),
+        thresholds_hit=thresholds_hit,
+        hit_025=hits_at(iou, 0.25, params.rule),
+        has_prediction=has_prediction,
+        has_box=has_box,
+        pred_box=pred_box,
+        outside_image=outside,
+        fully_outside=fully,
+        codes={d.name: d.codes(gt) for d in DIMENSIONS},
+        tag_codes=tag_codes,
+        tag_sets=tag_sets,
+        fields=fields,
+    )
