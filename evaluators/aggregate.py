@@ -10,9 +10,11 @@ holds eval.py's ``AP50``..``AP95``, ``AP50..95`` and ``mIoU``.
 
 Breakdowns: dimension -> bucket -> ``{"n", "hits", "acc@0.5", "mean_iou", "ci95", "small_n"}``
 where ``small_n`` flags buckets with fewer than :data:`~evaluators.params.SMALL_N` samples.
-Expression types are multi-label, so an expression counts in each of its tags' buckets. Every
-interval is the 95 % frame-cluster bootstrap of :mod:`evaluators.bootstrap`, computed from the
-table's hits and frames alone.
+Expression types are multi-label, so an expression counts in each of its tags' buckets. The 95 %
+intervals of accuracies are :func:`evaluators.intervals.proportion_interval` (a Wilson interval
+with the frames' design effect); those of mean IoU and Acc@[0.5:0.95] the frame bootstrap of
+:mod:`evaluators.bootstrap`. All come from the table's hits and frames alone; intervals from fewer
+than ``MIN_CLUSTERS`` frames are listed in ``interval_warnings``.
 """
 
 from __future__ import annotations
@@ -24,17 +26,23 @@ import numpy as np
 
 from evaluators.bootstrap import BootstrapResult, bootstrap_totals, cluster_totals, rng_for
 from evaluators.buckets import DIMENSIONS
+from evaluators.intervals import MIN_CLUSTERS, Interval, proportion_interval
 from evaluators.params import METRICS, OFFICIAL_THRESHOLDS, SMALL_N, ScoreParams
 from evaluators.per_sample import SampleTable
 from evaluators.taxonomy import TAGS
 
 
-def _interval(table: SampleTable, values: np.ndarray, params: ScoreParams, key: str, mask: Any = None) -> Any:
-    """The bootstrap interval of ``mean(values[mask])`` over the table's frames."""
-    gt = table.gt
-    weights, sums = cluster_totals(gt.frame_codes, values, gt.n_frames, mask)
+def _bootstrap(table: SampleTable, values: np.ndarray, params: ScoreParams, key: str) -> BootstrapResult:
+    """The frame bootstrap interval of ``mean(values)`` (mean IoU, Acc@[0.5:0.95]'s threshold counts)."""
+    weights, sums = cluster_totals(table.gt.frame_codes, values, table.gt.n_frames)
     integer = values.dtype != np.float64
     return bootstrap_totals(weights, sums, params.n_boot, rng_for(params.seed, key), integer)
+
+
+def _proportion(table: SampleTable, hits: np.ndarray, mask: Any = None) -> Interval:
+    """The frame-adjusted Wilson interval of an accuracy (:func:`evaluators.intervals.proportion_interval`)."""
+    frames = table.gt.frame_codes
+    return proportion_interval(hits, frames) if mask is None else proportion_interval(hits[mask], frames[mask])
 
 
 def headline(table: SampleTable, params: ScoreParams) -> dict[str, Any]:
@@ -47,21 +55,24 @@ def headline(table: SampleTable, params: ScoreParams) -> dict[str, Any]:
         "acc@[0.5:0.95]": table.thresholds_hit,  # hits over the 10 thresholds: / 10 below
     }
     out: dict[str, Any] = {"n": n, "hits": int(np.count_nonzero(table.hit))}
-    results: dict[str, BootstrapResult] = {}
+    results: dict[str, BootstrapResult | Interval] = {}
     for name, value in values.items():
         scale = 10.0 if name == "acc@[0.5:0.95]" else 1.0
         out[name] = (float(np.sum(value, dtype=np.int64)) / n if n else float("nan")) / scale
-        results[name] = _interval(table, value.astype(np.int64), params, name)
+        binary = name != "acc@[0.5:0.95]"
+        results[name] = _proportion(table, value) if binary else _bootstrap(table, value.astype(np.int64), params, name)
     out["mean_iou"] = float(np.mean(table.iou)) if n else float("nan")
-    results["mean_iou"] = _interval(table, table.iou, params, "mean_iou")
+    results["mean_iou"] = _bootstrap(table, table.iou, params, "mean_iou")
     ci: dict[str, list[float | None]] = {}
     methods: dict[str, Any] = {}
     for name in METRICS:
         scale = 10.0 if name == "acc@[0.5:0.95]" else 1.0
         result = results[name]
         ci[name] = [None if v is None else v / scale for v in result.pair()]
-        methods[name] = {"method": result.method, **({"grid": result.grid} if result.grid else {})}
+        grid = getattr(result, "grid", None)
+        methods[name] = {"method": result.method, **({"grid": grid} if grid else {})}
     out["ci95"] = ci
+    out["interval_warnings"] = [w for w in (results["acc@0.5"].warning,) if w]
     clusters = {"clusters": table.gt.n_frames, "unit": "frame_id"}
     out["bootstrap"] = {"n_boot": params.n_boot, "seed": params.seed, **clusters, "metrics": methods}
     return out
@@ -77,15 +88,19 @@ def official_metrics(table: SampleTable) -> dict[str, float]:
     return result
 
 
-def _bucket(table: SampleTable, mask: np.ndarray, hits: np.ndarray, params: ScoreParams, key: str) -> dict:
+def _bucket(table: SampleTable, mask: np.ndarray, few: list[str], key: str) -> dict[str, Any]:
+    """One bucket's entry; a bucket whose interval comes from few frames is added to ``few``."""
     n = int(np.count_nonzero(mask))
-    n_hit = int(np.count_nonzero(hits[mask]))
+    n_hit = int(np.count_nonzero(table.hit[mask]))
+    interval = _proportion(table, table.hit, mask)
+    if interval.warning:
+        few.append(f"{key} ({interval.n_clusters})")
     return {
         "n": n,
         "hits": n_hit,
         "acc@0.5": n_hit / n if n else None,
         "mean_iou": float(table.iou[mask].sum()) / n if n else None,
-        "ci95": _interval(table, hits, params, key, mask).pair(),
+        "ci95": interval.pair(),
         "small_n": n < SMALL_N,
     }
 
@@ -100,21 +115,19 @@ def tag_masks(table: SampleTable) -> dict[str, np.ndarray]:
     return {tag: carriers[tag][table.tag_codes] for tag in order if carriers[tag][table.tag_codes].any()}
 
 
-def breakdowns(table: SampleTable, params: ScoreParams) -> dict[str, Any]:
-    """Every breakdown dimension -> bucket -> counts, accuracy, interval."""
-    hits = table.hit.astype(np.int64)
+def breakdowns(table: SampleTable, few: list[str]) -> dict[str, Any]:
+    """Every breakdown dimension -> bucket -> counts, accuracy, interval (buckets whose interval
+    comes from fewer than MIN_CLUSTERS frames are added to ``few``)."""
     out: dict[str, Any] = {
         "expression_type": {
-            tag: _bucket(table, mask, hits, params, f"expression_type/{tag}") for tag, mask in tag_masks(table).items()
+            tag: _bucket(table, mask, few, f"expression_type/{tag}") for tag, mask in tag_masks(table).items()
         }
     }
     for dimension in DIMENSIONS:
         codes = table.codes[dimension.name]
         present = np.flatnonzero(np.bincount(codes, minlength=len(dimension.labels)))
         out[dimension.name] = {
-            dimension.labels[code]: _bucket(
-                table, codes == code, hits, params, f"{dimension.name}/{dimension.labels[code]}"
-            )
+            dimension.labels[code]: _bucket(table, codes == code, few, f"{dimension.name}/{dimension.labels[code]}")
             for code in present
         }
     return out
@@ -139,6 +152,12 @@ def accumulate(table: SampleTable, params: ScoreParams) -> dict[str, Any]:
     out = headline(table, params)
     if table.rule == "official":
         out["official"] = official_metrics(table)
-    out["breakdowns"] = breakdowns(table, params)
+    few: list[str] = []
+    out["breakdowns"] = breakdowns(table, few)
+    if few:
+        out["interval_warnings"].append(
+            f"{len(few)} breakdown bucket(s) have intervals from fewer than {MIN_CLUSTERS} frames, so treat them "
+            f"as rough: {', '.join(few[:8])}{', ...' if len(few) > 8 else ''} (frames in brackets)"
+        )
     out["failures"] = failures(table)
     return out

@@ -1,22 +1,20 @@
 """Paired comparison of several predictions files on the same samples.
 
     cmp = compare_predictions({"llm-rg": "runs/a.jsonl", "c4av": "c4av.json"}, "prepared/", split="test")
-    cmp.to_dict()["pairs"][0]    # {"a", "b", "acc_a", "acc_b", "diff", "ci95", "p_value", "p_holm", "tied",
-                                 #  "n", "a_only", "b_only"}
+    cmp.to_dict()["pairs"][0]    # {"a", "b", "acc_a", "acc_b", "diff", "ci95", "p_value", "n", "a_only",
+                                 #  "b_only", "p_holm", "tied"}
     cmp.to_dict()["tied_groups"] # [["llm-rg", "c4av"], ...] connected groups of tied methods
-    mcnemar_exact(b=12, c=3)     # two-sided exact p-value on the discordant counts
-    holm([0.01, 0.04, 0.03])     # Holm-adjusted p-values, same order
+    pairs, groups = paired_tests({"a": hits_a, "b": hits_b})   # the same from per-sample hit arrays
 
 Every file is scored against the same data rows (the same strict validation as ``score``), so
 each pair is paired sample by sample. For each pair (A, B):
 
-- ``diff`` = Acc@0.5(A) - Acc@0.5(B), with a 95 % frame-cluster bootstrap interval of the
-  difference (resampling frames once for both methods: per-row ``hit_A - hit_B``);
+- ``diff`` = Acc@0.5(A) - Acc@0.5(B), with the 95 % interval of
+  :func:`evaluators.intervals.paired_difference_interval` (per-sample ``hit_A - hit_B``, widened
+  by the frames' design effect);
 - ``p_value``: the exact McNemar test on the discordant samples (``a_only`` = A right and B
-  wrong, ``b_only`` the reverse): ``min(1, 2 * P[X <= min(a_only, b_only)])``,
-  ``X ~ Binomial(a_only + b_only, 1/2)``; 1.0 when there are no discordant samples;
-- ``p_holm``: Holm's step-down adjustment over all pairs;
-- ``tied``: ``p_holm >= alpha`` (default 0.05): the data cannot tell the two apart.
+  wrong, ``b_only`` the reverse), :func:`evaluators.intervals.mcnemar_exact`;
+- ``p_holm``: Holm's step-down adjustment over all pairs; ``tied``: ``p_holm >= alpha`` (0.05).
 
 ``tied_groups`` are the connected components of the "tied" graph, best accuracy first, each
 listed best first (a method tied with nobody is a group of one); ``methods[i]["group"]`` is
@@ -25,7 +23,6 @@ the 1-based index of its group. These are the leaderboard's rank groups.
 
 from __future__ import annotations
 
-import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from itertools import combinations
@@ -34,44 +31,9 @@ from typing import Any
 
 import numpy as np
 
+from evaluators.intervals import holm, mcnemar_exact, paired_difference_interval
 from evaluators.params import ScoreParams, rule_text
 from llmrg_data.errors import InputError
-
-_EXACT_LIMIT = 20_000
-
-
-def mcnemar_exact(b: int, c: int) -> float:
-    """Two-sided exact McNemar p-value for discordant counts ``b`` and ``c``."""
-    n = b + c
-    if n == 0:
-        return 1.0
-    k = min(b, c)
-    if n <= _EXACT_LIMIT:
-        term = tail = 1  # C(n, 0); each next term C(n, i) = C(n, i - 1) * (n - i + 1) / i, exactly
-        for i in range(1, k + 1):
-            term = term * (n - i + 1) // i
-            tail += term
-        return min(1.0, 2 * tail / 2**n)
-    # large n: log-space sum of the binomial pmf via the ratio recurrence
-    i = np.arange(k, dtype=np.float64)
-    log_ratio = np.log(n - i) - np.log(i + 1)  # log pmf(i+1) - log pmf(i)
-    log_pmf0 = -n * math.log(2.0)
-    log_pmf = np.concatenate([[log_pmf0], log_pmf0 + np.cumsum(log_ratio)])
-    top = log_pmf.max()
-    log_tail = top + math.log(float(np.exp(log_pmf - top).sum()))
-    return float(min(1.0, 2 * math.exp(log_tail)))
-
-
-def holm(p_values: Sequence[float]) -> list[float]:
-    """Holm step-down adjusted p-values, in the input order."""
-    m = len(p_values)
-    order = sorted(range(m), key=lambda i: p_values[i])
-    adjusted = [0.0] * m
-    running = 0.0
-    for rank, index in enumerate(order):
-        running = max(running, min(1.0, (m - rank) * p_values[index]))
-        adjusted[index] = running
-    return adjusted
 
 
 @dataclass
@@ -160,7 +122,6 @@ def compare_predictions(
     tags_column: str | None = None,
 ) -> Comparison:
     """Score every file on the same data rows and compare every pair (see the module docstring)."""
-    from evaluators.bootstrap import cluster_ci
     from evaluators.ground_truth import load_ground_truth
     from evaluators.predictions import load_predictions
     from evaluators.report import score_loaded
@@ -176,13 +137,13 @@ def compare_predictions(
     acc = {name: float(hits[name].mean()) for name in names}
     n = len(gt)
     pairs, groups = paired_tests(hits, alpha)
-    for pair in pairs:
-        diff = hits[pair["a"]].astype(np.float64) - hits[pair["b"]].astype(np.float64)
-        key = f"compare/{pair['a']}/{pair['b']}"
-        ci = cluster_ci(gt.frame_codes, diff, gt.n_frames, n_boot, seed, key=key, integer=True)
-        pair_items = list(pair.items())
-        pair.clear()
-        pair.update(pair_items[:5] + [("ci95", ci.pair())] + pair_items[5:])
+    interval_warnings = []
+    for index, pair in enumerate(pairs):
+        interval = paired_difference_interval(hits[pair["a"]], hits[pair["b"]], gt.frame_codes)
+        items = list(pair.items())
+        pairs[index] = dict(items[:5] + [("ci95", interval.pair())] + items[5:])  # (after diff, as always)
+        if interval.warning:
+            interval_warnings.append(f"{pair['a']} - {pair['b']}: {interval.warning}")
     group_of = {name: index + 1 for index, group in enumerate(groups) for name in group}
     methods = [
         {
@@ -197,7 +158,7 @@ def compare_predictions(
         }
         for name in sorted(names, key=lambda x: (-acc[x], x))
     ]
-    warnings = [f"{name}: {w}" for name in names for w in reports[name].warnings]
+    warnings = [f"{name}: {w}" for name in names for w in reports[name].warnings] + interval_warnings[:1]
     summary = {
         "n": n,
         "rule": rule_text(rule),

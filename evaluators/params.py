@@ -41,9 +41,10 @@ BUCKET_EDGES: dict[str, tuple[tuple[float, ...], tuple[str, ...]]] = {
 }
 
 
-def rule_text(rule: str) -> str:
-    """The rule as shown in every result."""
-    return "paper: IoU >= t" if rule == "paper" else "official: IoU > t"
+def rule_text(rule: str, threshold: float | None = None) -> str:
+    """The rule as shown in every result (``paper: IoU >= t``), or at one threshold (``paper: IoU >= 0.5``)."""
+    t = "t" if threshold is None else f"{threshold:g}"
+    return f"paper: IoU >= {t}" if rule == "paper" else f"official: IoU > {t}"
 
 
 def hits_at(iou: np.ndarray, threshold: float, rule: str) -> np.ndarray:

@@ -158,6 +158,7 @@ def score_loaded(preds: Predictions, gt: GroundTruth, params: ScoreParams) -> Re
     table = per_sample(preds, gt, matched, params)
     summary = accumulate(table, params)
     warnings, run = _run_warnings(preds, gt, table, matched)
+    warnings += summary.pop("interval_warnings")  # intervals from few frames
     return _report(preds, gt, table, matched, summary, warnings, run, params.rule)
 
 

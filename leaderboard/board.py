@@ -40,7 +40,7 @@ COMPARISONS_DIR = "comparisons"
 ENTRY_FILE = "entry.json"
 RESULTS_DIR = "results"
 KINDS = ("rescored", "reported")
-RULES = {"official": "official: IoU > {t}", "paper": "paper: IoU >= {t}"}
+RULES = ("official", "paper")  # the wording of each is evaluators.params.rule_text
 REPORTED_METRICS = ("acc@0.5", "acc@0.25", "acc@0.75", "acc@[0.5:0.95]", "mean_iou")
 DEFAULT_SPLIT_ORDER = ("train", "val", "test")
 _ID_RE = re.compile(r"^[a-z0-9][a-z0-9-]{0,79}$")
@@ -190,9 +190,11 @@ def check_name(value: str, what: str, where: str | Path | None = None) -> str:
 
 def rule_text(rule: str, threshold: float = 0.5) -> str:
     """The scorer's rule string for ``rule`` ("official"/"paper") at ``threshold``, e.g. ``official: IoU > 0.5``."""
+    from evaluators.params import rule_text as scorer_rule_text
+
     if rule not in RULES:
         raise InputError(None, f"unknown rule {rule!r} (expected official or paper)")
-    return RULES[rule].format(t=f"{threshold:g}")
+    return scorer_rule_text(rule, threshold)
 
 
 def results_file(dataset: str, split: str) -> str:

@@ -480,10 +480,12 @@ def reported_rule(rule: str, metric: str = "acc@0.5") -> str:
         if not text:
             raise InputError(None, "--rule must say how a hit was counted (official, paper, or your own words)")
         return text
+    from evaluators.params import rule_text
+
     if metric.startswith("acc@") and metric[4:].replace(".", "", 1).isdigit():
-        return RULES[text].format(t=f"{float(metric[4:]):g}")
+        return rule_text(text, float(metric[4:]))
     if metric == "acc@[0.5:0.95]":
-        return RULES[text].format(t="t") + ", t = 0.5:0.05:0.95"
+        return rule_text(text) + ", t = 0.5:0.05:0.95"
     return f"{text} rule (no IoU threshold for {metric})"
 
 

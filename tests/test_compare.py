@@ -25,15 +25,15 @@ def test_mcnemar_exact_values() -> None:
     # the large-n path agrees with exact integer arithmetic
     assert mcnemar_exact(3, 17) == pytest.approx(2 * sum(math.comb(20, i) for i in range(4)) / 2**20)
     # the large-n (log-space) path agrees with the exact integer path at the switch-over
-    from evaluators import compare
+    from evaluators import intervals
 
     b, c = 9_800, 10_150
     exact = mcnemar_exact(b, c)
-    limit, compare._EXACT_LIMIT = compare._EXACT_LIMIT, 0
+    limit, intervals._EXACT_MCNEMAR_MAX = intervals._EXACT_MCNEMAR_MAX, 0
     try:
         assert mcnemar_exact(b, c) == pytest.approx(exact, rel=1e-9)
     finally:
-        compare._EXACT_LIMIT = limit
+        intervals._EXACT_MCNEMAR_MAX = limit
 
 
 def test_holm() -> None:
@@ -76,7 +76,7 @@ def test_compare_known_difference(three: tuple[dict[str, Path], Path]) -> None:
     assert sw["ci95"][0] < 0.5 < sw["ci95"][1] and sw["ci95"][0] > 0.3
     ss = pairs[("strong", "strong2")]
     assert (ss["a_only"], ss["b_only"], ss["p_value"], ss["p_holm"], ss["tied"]) == (1, 0, 1.0, 1.0, True)
-    assert ss["ci95"][0] == 0.0 and ss["ci95"][1] <= 0.03
+    assert ss["ci95"][0] < 0.01 < ss["ci95"][1] <= 0.05  # never of zero width (evaluators.intervals)
     # Holm over 3 pairs
     assert sw["p_holm"] == pytest.approx(3 * sw["p_value"])
     assert result["tied_groups"] == [["strong", "strong2"], ["weak"]]

@@ -227,7 +227,8 @@ def test_breakdowns_buckets_and_small_n(tmp_path: Path) -> None:
     assert (b["distance"]["<15m"]["n"], b["distance"]["15-30m"]["n"], b["distance"][">=30m"]["n"]) == (10, 15, 15)
     assert b["expression_type"]["spatial"]["n"] == 10 and b["expression_type"]["category-only"]["n"] == 30
     assert b["same_category_candidates"] == {"unknown": b["same_category_candidates"]["unknown"]}
-    assert b["category"]["car"]["acc@0.5"] == 1.0 and b["category"]["car"]["ci95"] == [1.0, 1.0]
+    assert b["category"]["car"]["acc@0.5"] == 1.0 and 0.8 < b["category"]["car"]["ci95"][0] < 1.0  # never zero width
+    assert b["category"]["car"]["ci95"][1] == 1.0
     assert result["taxonomy_version"] == "1.0"
 
 

@@ -18,7 +18,6 @@ from __future__ import annotations
 
 import base64
 import hashlib
-import html
 import io
 import math
 import re
@@ -59,7 +58,9 @@ details{margin-top:.2rem}summary{cursor:pointer;color:#444}pre{white-space:pre-w
 
 
 def _e(value: Any) -> str:
-    return html.escape("" if value is None else str(value), quote=True)
+    from leaderboard.escape import html_text
+
+    return html_text("" if value is None else value)
 
 
 def file_stem(sample_id: str) -> str:
