@@ -7,9 +7,14 @@
 Each cell is a number of frames K (3, 5, 10, 20, 50, 200), an intra-frame correlation (0, 0.3,
 0.7) and an accuracy (0.1, 0.5, 0.9); each data set draws K frame sizes from 1-4 (``talk2car``:
 the shares of Talk2Car test's frames, 1,579 of one command, 227 of two, 63 of three and 47 of
-four or more, folded into 4; ``uniform``: 1-4 equally likely, a harder case) and scores it with
-the scorer's own interval functions (:mod:`evaluators.intervals`). Printed per cell: the share
-of data sets whose interval holds the true value, in per cent.
+four or more, folded into 4; ``uniform``: 1-4 equally likely, a harder case). Printed per cell:
+the share of data sets whose 95 % interval holds the true value, in per cent.
+
+The accuracy goes through the scorer's real accumulate step (:func:`evaluators.aggregate.accumulate`):
+100 data sets at a time form one per-sample table, each data set tagged as its own expression
+type, and each interval is the ``ci95`` that accumulate reports for that bucket. The paired
+difference is :func:`evaluators.intervals.paired_difference_interval` on the two hit arrays and
+the frames, the call ``compare`` makes for every pair.
 
 - **accuracy**: frame ``k`` has its own accuracy ``q_k ~ Beta`` with mean p and intra-frame
   correlation ``rho`` (``q_k = p`` when ``rho = 0``); each of its samples is a hit with
@@ -24,9 +29,10 @@ of data sets whose interval holds the true value, in per cent.
 
 Target: 93-97 % in every cell with at least 10 frames, at least 90 % with fewer, and no interval
 of zero width (for an accuracy: whenever the estimate is strictly between 0 and 1). Cells outside
-it are marked ``!``. The output is the Markdown kept in benchmarks/README.md. ``--baseline`` adds, for the accuracy, the coverage
-of the named baseline measured in the same run: the percentile frame bootstrap the scorer used before
-(:func:`evaluators.bootstrap.cluster_ci`, 1,000 resamples, seed = the data set's index).
+it are marked ``!``. The output is the Markdown kept in benchmarks/README.md. ``--baseline`` adds,
+for the accuracy, the coverage of the named baseline measured in the same run: the percentile
+frame bootstrap the scorer used before (:func:`evaluators.bootstrap.cluster_ci`, 1,000 resamples,
+seed = the data set's index).
 """
 
 from __future__ import annotations
@@ -41,8 +47,15 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
+import pyarrow as pa  # noqa: E402
+
+from evaluators.aggregate import accumulate  # noqa: E402
 from evaluators.bootstrap import cluster_ci  # noqa: E402
-from evaluators.intervals import paired_difference_interval, proportion_interval  # noqa: E402
+from evaluators.buckets import DIMENSIONS  # noqa: E402
+from evaluators.ground_truth import GroundTruth  # noqa: E402
+from evaluators.intervals import paired_difference_interval  # noqa: E402
+from evaluators.params import ScoreParams  # noqa: E402
+from evaluators.per_sample import SampleTable  # noqa: E402
 
 FRAMES = (3, 5, 10, 20, 50, 200)
 ICCS = (0.0, 0.3, 0.7)
@@ -50,6 +63,8 @@ ACCURACIES = (0.1, 0.5, 0.9)
 DIFFERENCE = 0.05  # accuracy of A minus that of B
 METHOD_CORRELATION = 0.5  # of the two methods' per-sample latent difficulties
 MAX_SIZE = 4
+DATASETS_PER_TABLE = 100  # simulated data sets scored by one accumulate call, one bucket each
+NO_BOOTSTRAP = ScoreParams(n_boot=0)  # the accuracy intervals need no resampling; mean IoU's is not read
 SIZE_LAWS = {  # frame sizes 1..4 and their probabilities
     "talk2car": np.array([1579, 227, 63, 47]) / 1916,
     "uniform": np.full(4, 0.25),
@@ -85,28 +100,87 @@ def paired_hits(
     return a, b
 
 
+def simulated_table(hits: np.ndarray, frame_codes: np.ndarray, dataset: np.ndarray, n_datasets: int) -> SampleTable:
+    """A per-sample table of several simulated data sets, data set ``d`` tagged ``d{d}``: accumulate then
+    reports each data set as one expression-type bucket (as the data's ``--tags-column`` would give them)."""
+    n = len(hits)
+    gt = GroundTruth(
+        path=Path("simulated"),
+        sha256="",
+        meta={},
+        split=None,
+        dataset=None,
+        sample_ids=pa.array(np.arange(n).astype(str)),
+        frame_ids=pa.array(frame_codes.astype(str)),
+        frame_codes=frame_codes.astype(np.int64),
+        n_frames=int(frame_codes.max()) + 1,
+        expressions=pa.array(np.full(n, "")),
+        boxes=np.zeros((n, 4)),
+        width=np.ones(n),
+        height=np.ones(n),
+        categories=pa.array(np.full(n, "")),
+        distance=np.full(n, np.nan),
+        same_category=np.full(n, -1),
+    )
+    no = np.zeros(n, dtype=bool)
+    return SampleTable(
+        rule="paper",
+        gt=gt,
+        iou=hits.astype(np.float64),
+        hit=hits,
+        thresholds_hit=hits.astype(np.int64) * 10,
+        hit_025=hits,
+        has_prediction=~no,
+        has_box=~no,
+        pred_box=np.zeros((n, 4)),
+        outside_image=no,
+        fully_outside=no,
+        codes={dimension.name: np.zeros(n, dtype=np.int8) for dimension in DIMENSIONS},
+        tag_codes=dataset.astype(np.int64),
+        tag_sets=[(f"d{d}",) for d in range(n_datasets)],
+    )
+
+
+def accumulated_intervals(hits: np.ndarray, exists: np.ndarray) -> list[dict]:
+    """The ``breakdowns`` entry of each simulated data set (reps, frames, MAX_SIZE), through accumulate."""
+    reps, frames = exists.shape[:2]
+    entries = []
+    for start in range(0, reps, DATASETS_PER_TABLE):
+        dataset, frame, slot = np.nonzero(exists[start : start + DATASETS_PER_TABLE])
+        chunk = int(dataset.max()) + 1
+        table = simulated_table(hits[start + dataset, frame, slot], dataset * frames + frame, dataset, chunk)
+        buckets = accumulate(table, NO_BOOTSTRAP)["breakdowns"]["expression_type"]
+        entries += [buckets[f"d{d}"] for d in range(chunk)]
+    return entries
+
+
 def accuracy_cell(
     rng: np.random.Generator, reps: int, frames: int, icc: float, p: float, law: str, baseline: bool = False
 ) -> dict:
     """Coverage and zero-width count of the accuracy interval in one cell (and of the baseline's)."""
     exists = frame_sizes(rng, reps, frames, law)
     hits = accuracy_hits(rng, (reps, frames), icc, p)
-    covered = zero_width = boot_covered = boot_zero_width = 0
-    for r in range(reps):
-        frame_of_row, slot = np.nonzero(exists[r])
-        h = hits[r, frame_of_row, slot]
-        inside = 0 < h.mean() < 1
-        interval = proportion_interval(h, frame_of_row)
-        covered += interval.lo <= p <= interval.hi
-        zero_width += interval.hi <= interval.lo and inside
-        if baseline:
-            boot = cluster_ci(frame_of_row, h.astype(np.float64), frames, n_boot=1000, seed=r, key="acc@0.5")
-            boot_covered += boot.lo <= p <= boot.hi
-            boot_zero_width += boot.hi <= boot.lo and inside
+    covered = zero_width = 0
+    for entry in accumulated_intervals(hits, exists):
+        lo, hi = entry["ci95"]
+        covered += lo <= p <= hi
+        zero_width += hi <= lo and 0 < entry["hits"] < entry["n"]
     out = {"coverage": covered / reps, "zero_width": zero_width}
     if baseline:
-        out["baseline"] = {"coverage": boot_covered / reps, "zero_width": boot_zero_width}
+        out["baseline"] = bootstrap_cell(hits, exists, p)
     return out
+
+
+def bootstrap_cell(hits: np.ndarray, exists: np.ndarray, p: float) -> dict:
+    """The baseline's coverage: the percentile frame bootstrap (1,000 resamples, seed = data set index)."""
+    covered = zero_width = 0
+    for r in range(len(exists)):
+        frame_of_row, slot = np.nonzero(exists[r])
+        h = hits[r, frame_of_row, slot]
+        boot = cluster_ci(frame_of_row, h.astype(np.float64), exists.shape[1], n_boot=1000, seed=r, key="acc@0.5")
+        covered += boot.lo <= p <= boot.hi
+        zero_width += boot.hi <= boot.lo and 0 < h.mean() < 1
+    return {"coverage": covered / len(exists), "zero_width": zero_width}
 
 
 def difference_cell(rng: np.random.Generator, reps: int, frames: int, icc: float, p: float, law: str) -> dict:
