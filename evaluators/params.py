@@ -21,9 +21,11 @@ import numpy as np
 
 from llmrg_data.errors import InputError
 
-# Results carry it; the leaderboard flags results of another version as stale. 1.1: the binned
-# mean-IoU interval (more than 20,000 frames) uses at most 256 profiles instead of 1,024.
-SCORER_VERSION = "1.1"
+# Results carry it; the leaderboard flags results of another version as stale. 1.2: accuracy and
+# paired-difference intervals from evaluators.intervals (frame-adjusted Wilson, Agresti-Min); plain
+# category words grouped by the shared vocabulary (llmrg_data.categories). Hits, IoUs, accuracies,
+# the mean-IoU and Acc@[0.5:0.95] intervals are computed as in 1.1.
+SCORER_VERSION = "1.2"
 RULES = ("paper", "official")
 BOX_FORMATS = ("xywh", "xyxy")
 THRESHOLDS = tuple(round(0.5 + 0.05 * i, 2) for i in range(10))  # 0.50 .. 0.95, exact decimals
