@@ -4,7 +4,7 @@
     cmp.to_dict()["pairs"][0]    # {"a", "b", "acc_a", "acc_b", "diff", "ci95", "p_value", "n", "a_only",
                                  #  "b_only", "p_holm", "tied"}
     cmp.to_dict()["tied_groups"] # [["llm-rg", "c4av"], ...] connected groups of tied methods
-    pairs, groups = paired_tests({"a": hits_a, "b": hits_b})   # the same from per-sample hit arrays
+    pairs, groups = paired_tests({"a": hits_a, "b": hits_b}, {"a": acc_a, "b": acc_b})   # from hit arrays
 
 Every file is scored against the same data rows (the same strict validation as ``score``), so
 each pair is paired sample by sample. For each pair (A, B):
@@ -87,11 +87,12 @@ def _components(names: list[str], tied: set[tuple[str, str]], acc: dict[str, flo
     return sorted(ordered, key=lambda g: (-acc[g[0]], g[0]))
 
 
-def paired_tests(hits: Mapping[str, np.ndarray], alpha: float = 0.05) -> tuple[list[dict[str, Any]], list[list[str]]]:
+def paired_tests(
+    hits: Mapping[str, np.ndarray], acc: Mapping[str, float], alpha: float = 0.05
+) -> tuple[list[dict[str, Any]], list[list[str]]]:
     """Every pair's exact McNemar test with Holm's adjustment, and the tied groups, from per-sample
-    hit arrays of the same rows (name -> bool array; no intervals)."""
+    hit arrays of the same rows (name -> bool array) and their Acc@0.5 (as the reports give it)."""
     names = list(hits)
-    acc = {name: float(hits[name].mean()) for name in names}
     pairs = []
     for a, b in combinations(names, 2):
         a_only = int((hits[a] & ~hits[b]).sum())
@@ -134,9 +135,9 @@ def compare_predictions(
     reports = {name: score_loaded(load_predictions(path, box_format), gt, params) for name, path in named.items()}
     names = list(named)
     hits = {name: reports[name].table.hit for name in names}
-    acc = {name: float(hits[name].mean()) for name in names}
+    acc = {name: reports[name].summary["acc@0.5"] for name in names}
     n = len(gt)
-    pairs, groups = paired_tests(hits, alpha)
+    pairs, groups = paired_tests(hits, acc, alpha)
     interval_warnings = []
     for index, pair in enumerate(pairs):
         interval = paired_difference_interval(hits[pair["a"]], hits[pair["b"]], gt.frame_codes)

@@ -60,7 +60,8 @@ def compare(paths: Mapping[str, Path], data: Path, config: BoardConfig, buckets:
     for dimension, members in _bucket_rows(first).items():
         per_bucket: dict[str, Any] = {}
         for bucket, rows in members.items():
-            pairs, groups = paired_tests({name: hit[rows] for name, hit in hits.items()})
+            acc = {name: r.summary["breakdowns"][dimension][bucket]["acc@0.5"] for name, r in result.reports.items()}
+            pairs, groups = paired_tests({name: hit[rows] for name, hit in hits.items()}, acc)
             per_bucket[bucket] = {
                 "n": int(rows.sum()),
                 "pairs": [{k: pair.get(k) for k in PAIR_KEYS} for pair in pairs],
