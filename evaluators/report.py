@@ -93,31 +93,24 @@ def write_outputs(
             tmp_json.write_text(json.dumps(summary, indent=2, ensure_ascii=False, allow_nan=False) + "\n", "utf-8")
 
 
-def _looks_normalised(preds: Any) -> bool:
-    boxes = preds.boxes if preds.has_box.all() else preds.boxes[preds.has_box]
+def _looks_normalised(preds: Predictions) -> bool:
+    boxes = preds.boxes[preds.has_box]
     return bool(len(boxes) >= 5 and np.nanmax(boxes) <= 1.5 and np.nanmin(boxes) >= -1.5)
 
 
-def _xyxy_reading(preds: Any, table: SampleTable) -> tuple[float, float] | None:
+def _xyxy_reading(preds: Predictions, table: SampleTable) -> tuple[float, float] | None:
     """(mean IoU as given, mean IoU read as [x1, y1, x2, y2]) when xywh boxes look like corners:
     every box has w > x and h > y and the corner reading fits the targets far better. Only a
     warning: the score is always the box format the user gave."""
-    if preds.box_format != "xywh":
-        return None
-    every = bool(table.has_box.all())
-    rows = None if every else np.flatnonzero(table.has_box)
-    if (len(table.iou) if every else len(rows)) < 20:
-        return None
-    boxes = table.pred_box if every else table.pred_box.take(rows, axis=0)
-    if not (np.all(boxes[:, 2] > boxes[:, 0]) and np.all(boxes[:, 3] > boxes[:, 1])):
-        return None  # (a real xywh file fails here: some box lies right of or below its own size)
     from llmrg_data.boxes import iou_xywh
 
+    rows = table.has_box
+    boxes = table.pred_box[rows]
+    if preds.box_format != "xywh" or len(boxes) < 20 or not (boxes[:, 2:] > boxes[:, :2]).all():
+        return None  # (a real xywh file fails the last: some box lies right of or below its own size)
     corners = boxes.copy()
     corners[:, 2:] -= boxes[:, :2]
-    targets = table.gt.boxes if every else table.gt.boxes.take(rows, axis=0)
-    as_given = float((table.iou if every else table.iou.take(rows)).mean())
-    as_corners = float(iou_xywh(corners, targets).mean())
+    as_given, as_corners = float(table.iou[rows].mean()), float(iou_xywh(corners, table.gt.boxes[rows]).mean())
     return (as_given, as_corners) if as_corners > 2 * as_given and as_corners - as_given > 0.1 else None
 
 
