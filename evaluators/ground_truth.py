@@ -40,9 +40,8 @@ USED_COLUMNS = (
     "target_category",
     "target_box_3d",
     "candidates",
-    "camera_extrinsic",
-    "ego_pose",
 )
+POSE_COLUMNS = ("camera_extrinsic", "ego_pose")  # read only when a 3D box is not in the camera frame
 REQUIRED_COLUMNS = ("sample_id", "frame_id", "expression", "image_width", "image_height", "target_box")
 
 
@@ -205,7 +204,8 @@ def _column_tags(table: pa.Table, name: str, path: Path) -> list[list[str]]:
 
 def read_prepared(path: Path, columns: tuple[str, ...]) -> tuple[pa.Table, dict[str, Any]]:
     """:func:`llmrg_data.schema.read_table`'s checks (file, Parquet, schema version, column types),
-    reading only ``columns`` (those present)."""
+    reading only ``columns`` (those present): of ``target_box_3d`` the centre and frame, of
+    ``candidates`` the category (the rest of them is most of the file)."""
     import pyarrow.parquet as pq
 
     from llmrg_data.schema import SCHEMA, SCHEMA_VERSION, provenance_in
@@ -233,9 +233,13 @@ def read_prepared(path: Path, columns: tuple[str, ...]) -> tuple[pa.Table, dict[
             raise InputError(
                 path, f"column {name!r} has type {schema.field(name).type}, expected {SCHEMA.field(name).type}"
             )
+    nested = {"target_box_3d": ["target_box_3d.center", "target_box_3d.frame"]}
+    leaves = [handle.schema.column(i).path for i in range(len(handle.schema))]
+    nested["candidates"] = [p for p in leaves if p.startswith("candidates.") and p.endswith(".category")][:1]
+    selected = [leaf for name in wanted for leaf in (nested.get(name) or [name])]
     try:
         with handle:
-            return handle.read(columns=wanted), meta
+            return handle.read(columns=selected), meta
     except (pa.ArrowException, OSError) as error:
         raise InputError(path, f"not a readable Parquet file ({error})") from None
 
@@ -303,6 +307,13 @@ def load_ground_truth(
     )
     frames = one_array(table.column("frame_id"))
     encoded = pc.dictionary_encode(frames)  # frames numbered in order of first appearance
+    if "target_box_3d" in table.column_names:
+        box_frames = pc.unique(pc.struct_field(table.column("target_box_3d"), "frame")).to_pylist()
+        if any(frame not in (None, "camera") for frame in box_frames):  # poses needed: read them too
+            poses, _ = read_prepared(path, POSE_COLUMNS)
+            poses = poses.filter(bool_array(has_target)) if dropped else poses
+            for name in poses.column_names:
+                table = table.append_column(name, poses.column(name))
     return GroundTruth(
         path=path,
         sha256=sha256_file(path),
