@@ -93,10 +93,11 @@ def box_problem(box: Any, box_format: str = "xywh") -> str | None:
     for index, value in enumerate(box):
         if not isinstance(value, (int, float)) or isinstance(value, bool):
             return f"box[{index}] must be a number, got {describe(value)}"
-        if not math.isfinite(value):
+        if isinstance(value, float) and not math.isfinite(value):
             return f"box[{index}] is {value} (must be finite)"
-        if abs(value) > ABSURD_PX:
-            return f"box[{index}] = {value:g} is absurd (|value| > {ABSURD_PX:g} px; boxes are pixels, never rescaled)"
+        if abs(value) > ABSURD_PX:  # (an integer too large for a float is shown by its first digits)
+            shown = f"{value:g}" if abs(value) < 1e300 else f"{str(value)[:12]}..."
+            return f"box[{index}] = {shown} is absurd (|value| > {ABSURD_PX:g} px; boxes are pixels, never rescaled)"
     x, y, a, b = (float(v) for v in box)
     if box_format == "xyxy":
         if a <= x or b <= y:
@@ -223,6 +224,14 @@ def _read(path: Path, kind: str, data: bytes, box_format: str) -> tuple[pa.Table
     checker = Checker(path, box_format)
     records = formats.talk2car_records(path, data) if kind == "json" else None
     if records is not None:
+        boxes = [r.box for r in records]
+        numbers_only = all(type(b) is list and len(b) == 4 and all(type(v) in (int, float) for v in b) for b in boxes)
+        if numbers_only and all(abs(v) <= ABSURD_PX for b in boxes for v in b):  # then each is a float64
+            table = pa.table(
+                {"sample_id": string_array([r.sample_id for r in records]), "box": float_list_array(boxes)}
+            )
+            if validate(table, box_format):
+                return table, [r.label for r in records], "talk2car-json"
         return (*checker.table(records, "has no predictions"), "talk2car-json")
     if kind == "csv":
         text = formats.csv_text(path, data)

@@ -140,3 +140,16 @@ def test_data_and_predictions_in_many_row_groups_score_the_same(tmp_path: Path) 
     pq.write_table(pred_table, chunked_preds, row_group_size=16)
     assert _same(_summary(score_predictions(chunked_preds, chunked_data, n_boot=200)), reference)
     assert _same(_summary(score_predictions(one_group, chunked_data, n_boot=200)), reference)
+
+
+@pytest.mark.parametrize("suffix", [".json", ".jsonl"])
+def test_an_integer_too_large_for_a_float_is_named_not_a_crash(tmp_path: Path, suffix: str) -> None:
+    data = write_split(tmp_path, make_rows(2))
+    huge = "1" + "0" * 400
+    path = tmp_path / f"p{suffix}"
+    if suffix == ".json":
+        path.write_text(f'{{"s00000": [1, 2, 3, {huge}], "s00001": [1, 2, 3, 4]}}', encoding="utf-8")
+    else:
+        path.write_text(f'{{"sample_id": "s00000", "box": [1, 2, 3, {huge}]}}\n', encoding="utf-8")
+    with pytest.raises(InputError, match=r"box\[3\] = 100000000000\.\.\. is absurd"):
+        score_predictions(path, data, n_boot=0)
