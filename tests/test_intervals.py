@@ -11,6 +11,9 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import scipy.stats as stats
+import statsmodels.stats.multitest as multitest
+import statsmodels.stats.proportion as proportion
 
 from evaluators.intervals import (
     DIFFERENCE_METHOD,
@@ -25,12 +28,6 @@ from evaluators.intervals import (
     paired_difference_interval,
     proportion_interval,
 )
-
-stats = pytest.importorskip("scipy.stats", reason="scipy (the [test] extra) is the McNemar oracle")
-multitest = pytest.importorskip(
-    "statsmodels.stats.multitest", reason="statsmodels (the [test] extra) is the Holm oracle"
-)
-proportion = pytest.importorskip("statsmodels.stats.proportion")
 
 Z = 1.959963984540054
 
