@@ -96,14 +96,17 @@ def _binary(hits: np.ndarray, name: str = "hits") -> np.ndarray:
     return values
 
 
-def _frame_totals(values: np.ndarray, clusters: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Per occupied frame: rows ``m``, sum of values ``s`` and sum of squared values ``q``."""
+def _frame_totals(
+    values: np.ndarray, clusters: np.ndarray, binary: bool = False
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Per occupied frame: rows ``m``, sum of values ``s`` and sum of squared values ``q``
+    (``binary``: the values are 0/1, so ``q`` is ``s``)."""
     codes = _cluster_codes(clusters, len(values))
-    m = np.bincount(codes).astype(np.float64)
-    occupied = m > 0
-    s = np.bincount(codes, weights=values)[occupied]
-    q = np.bincount(codes, weights=values * values)[occupied]
-    return m[occupied], s, q
+    rows = np.bincount(codes)
+    occupied = np.flatnonzero(rows)
+    s = np.bincount(codes, weights=values).take(occupied)
+    q = s if binary else np.bincount(codes, weights=values * values).take(occupied)
+    return rows.take(occupied).astype(np.float64), s, q
 
 
 def _design_effect(m: np.ndarray, s: np.ndarray, q: np.ndarray) -> float:
@@ -154,7 +157,7 @@ def proportion_interval(hits: np.ndarray, clusters: np.ndarray, confidence: floa
     values = _binary(hits)
     if len(values) == 0:
         return Interval(math.nan, math.nan, PROPORTION_METHOD, 0, NO_SAMPLES_WARNING)
-    m, s, q = _frame_totals(values, clusters)
+    m, s, q = _frame_totals(values, clusters, binary=True)
     n = float(m.sum())
     n_eff = n / _design_effect(m, s, q)
     lo, hi = wilson(float(s.sum()) / n, n_eff, z)
