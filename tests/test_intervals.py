@@ -6,6 +6,7 @@ scipy and statsmodels (the ``[test]`` extra) are oracles here only; the scorer n
 from __future__ import annotations
 
 import importlib.util
+import json
 import math
 from pathlib import Path
 
@@ -247,6 +248,52 @@ def test_difference_is_clipped_and_antisymmetric() -> None:
     x, y = rng.random(90) < 0.7, rng.random(90) < 0.4
     forward, backward = paired_difference_interval(x, y, frames), paired_difference_interval(y, x, frames)
     assert (forward.lo, forward.hi) == pytest.approx((-backward.hi, -backward.lo), rel=1e-12)
+
+
+# --- the few-frames warning reaches the report, its JSON, the terminal and compare ---------------
+
+
+def _robot_like(folder: Path) -> tuple[Path, Path, Path]:
+    """37 commands in 6 frames, 26 of them right (the demo's robot split), and a second method."""
+    from test_scorer_support import make_rows, perfect, write_jsonl, write_split
+
+    rows = make_rows(37, frames=6)
+    data = write_split(folder / "prepared", rows)
+    right = perfect(rows)
+    for record in right[26:]:
+        record["box"] = [900.0, 600.0, 50.0, 50.0]  # IoU 0
+    other = [dict(r, box=r["box"] if i % 2 else [900.0, 600.0, 50.0, 50.0]) for i, r in enumerate(perfect(rows))]
+    return data, write_jsonl(folder / "a.jsonl", right), write_jsonl(folder / "b.jsonl", other)
+
+
+def test_few_frames_warning_reaches_report_json_and_terminal(tmp_path: Path, cli) -> None:
+    from evaluators import score_predictions
+
+    data, run, _ = _robot_like(tmp_path)
+    warning = FEW_CLUSTERS_WARNING.format(k=6, min=MIN_CLUSTERS)
+    report = score_predictions(run, data)
+    summary = report.to_dict()
+    assert summary["acc@0.5"] == pytest.approx(26 / 37)
+    assert warning in report.warnings and warning in summary["warnings"]
+    assert any("breakdown bucket(s)" in w and "(6)" in w for w in summary["warnings"])
+    lo, hi = summary["ci95"]["acc@0.5"]
+    assert lo < 0.6 and hi > 0.8  # about as wide as Wilson on 37 independent commands, not [66.7, 75.7]
+    assert summary["bootstrap"]["metrics"]["acc@0.5"]["method"] == PROPORTION_METHOD
+    out = tmp_path / "out.json"
+    result = cli("score", run, "--data", data, "--json", out)
+    assert result.code == 0
+    assert "interval from only 6 frame(s)" in " ".join((result.stdout + result.stderr).split())
+    assert warning in json.loads(out.read_text())["warnings"]
+
+
+def test_few_frames_warning_reaches_compare(tmp_path: Path) -> None:
+    from evaluators import compare_predictions
+
+    data, a, b = _robot_like(tmp_path)
+    summary = compare_predictions({"a": a, "b": b}, data).to_dict()
+    assert any(w.endswith(FEW_CLUSTERS_WARNING.format(k=6, min=MIN_CLUSTERS)) for w in summary["warnings"])
+    lo, hi = summary["pairs"][0]["ci95"]
+    assert lo < summary["pairs"][0]["diff"] < hi
 
 
 # --- the coverage benchmark is reproducible for a seed -------------------------------------------
