@@ -16,6 +16,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
+import pyarrow as pa
 
 from evaluators.ground_truth import GroundTruth
 from evaluators.params import BUCKET_EDGES
@@ -34,11 +35,16 @@ class Dimension:
 
 def word_counts(gt: GroundTruth) -> np.ndarray:
     """Words per expression (whitespace-separated), counted once per distinct text."""
-    import pyarrow.compute as pc
 
-    encoded = pc.dictionary_encode(gt.expressions)
+    encoded = _encoded(gt.expressions)
     counts = np.array([len(text.split()) for text in encoded.dictionary.to_pylist()] or [0], dtype=np.int64)
     return counts[integers(encoded.indices, fill=0)]
+
+
+def _encoded(texts: pa.Array) -> pa.DictionaryArray:
+    import pyarrow.compute as pc
+
+    return texts if pa.types.is_dictionary(texts.type) else pc.dictionary_encode(texts)
 
 
 def target_area(gt: GroundTruth) -> np.ndarray:
@@ -86,14 +92,13 @@ DIMENSIONS = _dimensions()
 def expression_tags_of(gt: GroundTruth) -> tuple[np.ndarray, list[tuple[str, ...]]]:
     """Per row: an index into the distinct tag sets, and those sets (from the data's tags column
     when asked, else from :func:`evaluators.taxonomy.expression_tags`, once per distinct text)."""
-    import pyarrow.compute as pc
 
     from evaluators.taxonomy import expression_tags
 
     sets: dict[tuple[str, ...], int] = {}
     if gt.tags is not None:
         return np.array([sets.setdefault(tuple(t), len(sets)) for t in gt.tags], dtype=np.int64), list(sets)
-    encoded = pc.dictionary_encode(gt.expressions)
+    encoded = _encoded(gt.expressions)
     texts = encoded.dictionary.to_pylist()
     per_text = np.array([sets.setdefault(tuple(expression_tags(t)), len(sets)) for t in texts], dtype=np.int64)
     indices = integers(encoded.indices, fill=0)

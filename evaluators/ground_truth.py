@@ -58,11 +58,11 @@ class GroundTruth:
     frame_ids: pa.Array
     frame_codes: np.ndarray  # int64 cluster index per row (frames)
     n_frames: int
-    expressions: pa.Array
+    expressions: pa.Array  # dictionary-encoded
     boxes: np.ndarray  # (n, 4) xywh float64
     width: np.ndarray
     height: np.ndarray
-    categories: pa.Array
+    categories: pa.Array  # dictionary-encoded, or nulls
     distance: np.ndarray  # metres, NaN where unknown
     same_category: np.ndarray  # int64, -1 where candidates are unknown
     tags: list[list[str]] | None = None  # from tags_column, when asked
@@ -233,6 +233,9 @@ def read_prepared(path: Path, columns: tuple[str, ...]) -> tuple[pa.Table, dict[
             raise InputError(
                 path, f"column {name!r} has type {schema.field(name).type}, expected {SCHEMA.field(name).type}"
             )
+    as_dictionary = [c for c in ("dataset", "split", "expression", "target_category") if c in wanted]
+    handle.close()
+    handle = pq.ParquetFile(path, read_dictionary=as_dictionary)  # few distinct texts: no hashing of every row
     nested = {"target_box_3d": ["target_box_3d.center", "target_box_3d.frame"]}
     leaves = [handle.schema.column(i).path for i in range(len(handle.schema))]
     nested["candidates"] = [p for p in leaves if p.startswith("candidates.") and p.endswith(".category")][:1]

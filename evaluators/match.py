@@ -49,6 +49,8 @@ def match_predictions(preds: Predictions, gt: GroundTruth, missing_as_wrong: boo
     import pyarrow.compute as pc
 
     n = len(gt)
+    if len(preds) == n and pc.all(pc.equal(gt.sample_ids, preds.sample_ids)).as_py():  # the data's own order
+        return Matched(pred_index=np.arange(n, dtype=np.int64), missing=0, extra=0)
     pred_index = integers(pc.index_in(gt.sample_ids, value_set=preds.sample_ids), fill=-1)
     present = pred_index >= 0
     missing = int((~present).sum())

@@ -74,7 +74,7 @@ class SampleTable:
         columns: dict[str, Any] = {
             "sample_id": gt.sample_ids,
             "frame_id": gt.frame_ids,
-            "expression": gt.expressions,
+            "expression": _plain(gt.expressions),
             "iou": float_array(self.iou),
             "hit": bool_array(self.hit),
             "pred_box": box_array(np.nan_to_num(self.pred_box), self.has_box),
@@ -82,7 +82,7 @@ class SampleTable:
             "has_prediction": bool_array(self.has_prediction),
             "outside_image": bool_array(self.outside_image),
             "tags": tags,
-            "target_category": gt.categories,
+            "target_category": _plain(gt.categories),
             "category_group": buckets["category"],
             "distance": float_array(np.nan_to_num(distance), ~np.isnan(distance)),
             "distance_bucket": buckets["distance"],
@@ -96,6 +96,11 @@ class SampleTable:
         for name, kind in FIELD_TYPES.items():
             columns[name] = self.fields.get(name, pa.nulls(n, kind))
         return pa.table(columns)
+
+
+def _plain(array: pa.Array) -> pa.Array:
+    """A dictionary-encoded string array as plain strings."""
+    return array.dictionary_decode() if pa.types.is_dictionary(array.type) else array
 
 
 def _count_thresholds(iou: np.ndarray, thresholds: tuple[float, ...], rule: str) -> np.ndarray:
