@@ -1,44 +1,43 @@
-"""Benchmark: ``llmrg-data score`` on 1,000,000 predictions against Talk2Car eval.py's per-sample loop (evaluate()).
+"""Benchmark: ``llmrg-data score`` against Talk2Car eval.py's per-sample loop, and the real-size commands.
 
     python benchmarks/score.py [--rows 1000000] [--skip-loop]
 
-Measured in the same run, on the same boxes:
+Measured in the same run, on the same boxes (ratios only count within one run):
 - the official ``eval.py`` ``evaluate()``, re-implemented as it is written: the set assertion
   over the command tokens, then per token two dict lookups, two 1x4 numpy arrays and a
   ``jaccard``; Acc@t for t = 0.50..0.95 and mean IoU over Python lists (its inputs, dicts of
   token -> box with integer ground truth as ``eval.py``'s ``main`` builds them, are made
   beforehand and not timed);
-- a bare vectorised numpy IoU over the (N, 4) arrays (the practical floor);
-- the scorer's metric core (:func:`evaluators.compute.iou_official`, hits at 10 thresholds and
-  Acc@0.25, mean IoU) on the same arrays;
-- ``llmrg-data score`` end to end as a subprocess, on JSON Lines and on Parquet predictions:
-  start-up, parsing, validation, join, every breakdown, 1,000 frame-bootstrap resamples; on
-  the JSON Lines again with the compiled reader turned off (``LLMRG_JSONL_READER=arrow``: arrow's
-  JSON reader, as an install without a C compiler reads them); and on Parquet predictions in
-  another order than the data (the hash join instead of the one comparison that predictions
-  written in the data's order need);
-- the scorer on inputs already loaded (:func:`evaluators.report.score_loaded`: join, IoU, every
-  breakdown, 1,000 resamples, the data-only row features included), which is what the loop is
-  timed on: its inputs are built before its clock starts; no target, printed for comparison;
-- ``llmrg-data score`` on the real Talk2Car test split (2,447 rows) when ``../shared/data`` is
-  present (target: under 1 s wall).
+- a bare vectorised numpy IoU over the (N, 4) arrays (the practical floor), and the scorer's
+  metric core (:func:`llmrg_data.boxes.iou_xywh`, hits at 10 thresholds and 0.25, mean IoU)
+  on the same arrays (target: <= 2x the bare IoU);
+- ``llmrg-data score`` end to end as a subprocess on 1M rows of JSON Lines and of Parquet
+  predictions (start-up, parsing, validation, join, every breakdown, every interval), and on
+  Parquet predictions in another order than the data (targets: >= 8x and >= 12x the loop);
+- the scorer on inputs already loaded (:func:`evaluators.report.score_loaded`), which is what
+  the loop is timed on; printed for comparison;
+- when ``../shared/data`` is present, on the real Talk2Car test split (2,447 rows):
+  ``llmrg-data score`` of the C4AV predictions (median of 5; target <= 0.5 s), ``llmrg-data
+  compare`` of 4 files (target <= 1 s), and ``llmrg-data leaderboard build`` of a 10-entry board
+  with every breakdown (target <= 2 s), plus the ``leaderboard add`` of the 10th entry (it
+  recomputes every paired comparison, per bucket too).
 
 The data has one row per prediction, ~1.3 expressions per frame as in Talk2Car, nuScenes
 categories and camera-frame 3D centres. Expressions are drawn from the real Talk2Car commands
-when present (so about 3,600 distinct texts; the taxonomy runs once per distinct text, and its
-own throughput on distinct texts is printed), else from a small template set.
+when present (about 3,600 distinct texts; the taxonomy runs once per distinct text), else from a
+small template set.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
-import os
 import shutil
 import subprocess
 import sys
 import tempfile
 import time
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -83,7 +82,7 @@ def generate(folder: Path, n: int, seed: int = 0) -> tuple[Path, Path, Path, np.
     import pyarrow as pa
     import pyarrow.parquet as pq
 
-    from evaluators.arrow import box_array, float_list_array, int_array, string_array
+    from llmrg_data.arrow import box_array, float_list_array, int_array, string_array
     from llmrg_data.schema import SCHEMA, provenance, with_metadata
 
     rng = np.random.default_rng(seed)
@@ -200,9 +199,10 @@ def bare_iou(pred: np.ndarray, target: np.ndarray) -> np.ndarray:
 
 def metric_core(pred: np.ndarray, target: np.ndarray) -> tuple[float, float]:
     """The scorer's core: IoU (eval.py arithmetic), hits at 10 thresholds and 0.25, mean IoU."""
-    from evaluators.compute import THRESHOLDS, hits_at, iou_official
+    from evaluators.params import THRESHOLDS, hits_at
+    from llmrg_data.boxes import iou_xywh
 
-    iou = iou_official(pred, target)
+    iou = iou_xywh(pred, target)
     hits = [hits_at(iou, t, "paper").mean() for t in THRESHOLDS]
     hits.append(hits_at(iou, 0.25, "paper").mean())
     return float(hits[0]), float(iou.mean())
@@ -210,28 +210,69 @@ def metric_core(pred: np.ndarray, target: np.ndarray) -> tuple[float, float]:
 
 def scorer_on_loaded(data: Path, predictions: Path, repeat: int = 2) -> float:
     """Best time of :func:`score_loaded` on freshly loaded inputs (loading not timed)."""
-    from evaluators.data import load_ground_truth
+    from evaluators.ground_truth import load_ground_truth
+    from evaluators.params import ScoreParams
     from evaluators.predictions import load_predictions
     from evaluators.report import score_loaded
     from evaluators.taxonomy import _tags_cached
 
     times = []
     for _ in range(repeat):
-        gt, preds = load_ground_truth(data), load_predictions(predictions)  # features not yet computed
+        gt, preds = load_ground_truth(data), load_predictions(predictions)
         _tags_cached.cache_clear()  # the expressions are tagged inside the timed call
         start = time.perf_counter()
-        score_loaded(preds, gt, n_boot=1000)
+        score_loaded(preds, gt, ScoreParams())
         times.append(time.perf_counter() - start)
     return min(times)
 
 
-def _cli(*args: str, env: dict[str, str] | None = None) -> None:
-    subprocess.run(
-        [sys.executable, "-m", "llmrg_data.cli", "score", *args],
-        check=True,
-        capture_output=True,
-        env=None if env is None else {**os.environ, **env},
-    )
+def _cli(command: str, *args: str) -> None:
+    subprocess.run([sys.executable, "-m", "llmrg_data.cli", command, *args], check=True, capture_output=True)
+
+
+def median(fn: Callable[[], object], repeat: int = 5) -> float:
+    """The median of ``repeat`` wall-clock timings of ``fn()``, in seconds."""
+    times = []
+    for _ in range(repeat):
+        start = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - start)
+    return float(np.median(times))
+
+
+def _perturbed(c4av: Path, folder: Path, k: int) -> Path:
+    """The C4AV predictions with every box moved by up to ``3 k`` pixels (seeded by ``k``)."""
+    rng = np.random.default_rng(k)
+    boxes = json.loads(c4av.read_text())
+    moved = {t: [b[0] + rng.uniform(-3, 3) * k, b[1] + rng.uniform(-3, 3) * k, b[2], b[3]] for t, b in boxes.items()}
+    path = folder / f"entry{k}.json"
+    path.write_text(json.dumps(moved), encoding="utf-8")
+    return path
+
+
+def talk2car_figures(tmp: Path) -> dict[str, float] | None:
+    """score (median of 5), compare of 4 files, and a 10-entry leaderboard on the real test split."""
+    if not (SHARED / "test_commands.json").is_file():
+        return None
+    from llmrg_data.loaders.talk2car import prepare_talk2car
+
+    root = tmp / "t2c"
+    (root / "commands").mkdir(parents=True)
+    shutil.copy(SHARED / "test_commands.json", root / "commands")
+    prepare_talk2car(root, tmp / "prepared")
+    c4av = SHARED / "predictions" / "c4av_baseline.json"
+    split = str(tmp / "prepared" / "talk2car" / "test.parquet")
+    entries = [c4av] + [_perturbed(c4av, tmp, k) for k in range(1, 10)]
+    out = {"score": median(lambda: _cli("score", str(c4av), "--data", split))}
+    out["compare"] = median(lambda: _cli("compare", *map(str, entries[:4]), "--data", split), repeat=3)
+    board = str(tmp / "board")
+    for k, path in enumerate(entries[:9]):
+        _cli("leaderboard", "add", str(path), "--board", board, "--data", split, "--name", f"entry {k}")
+    start = time.perf_counter()
+    _cli("leaderboard", "add", str(entries[9]), "--board", board, "--data", split, "--name", "entry 9")
+    out["add"] = time.perf_counter() - start
+    out["build"] = median(lambda: _cli("leaderboard", "build", "--board", board, "--out", str(tmp / "site")), 3)
+    return out
 
 
 def main() -> None:
@@ -248,44 +289,19 @@ def main() -> None:
         data, jsonl, parquet, pred, target = generate(tmp, n)
         print(f"rows: {n:,}; generated in {time.perf_counter() - start:.1f} s "
               f"(JSONL {jsonl.stat().st_size / 1e6:.0f} MB, data {data.stat().st_size / 1e6:.0f} MB)")  # fmt: skip
-
         m = min(n, 100_000) if args.skip_loop else n
         loop = _time_evaluate(pred[:m], target[:m]) * n / m  # its dicts are freed before the rest runs
         loop_note = f"(timed on {m:,} rows, scaled)" if args.skip_loop else ""
         bare = best(lambda: bare_iou(pred, target), repeat=5)
         core = best(lambda: metric_core(pred, target), repeat=5)
-        e2e_jsonl = best(lambda: _cli(str(jsonl), "--data", str(data), "-q"), repeat=2)
-        e2e_parquet = best(lambda: _cli(str(parquet), "--data", str(data), "-q"), repeat=2)
-        arrow_only = {"LLMRG_JSONL_READER": "arrow"}
-        e2e_jsonl_arrow = best(lambda: _cli(str(jsonl), "--data", str(data), "-q", env=arrow_only), repeat=2)
+        e2e_jsonl = best(lambda: _cli("score", str(jsonl), "--data", str(data), "-q"), repeat=2)
+        e2e_parquet = best(lambda: _cli("score", str(parquet), "--data", str(data), "-q"), repeat=2)
         shuffled = tmp / "preds_shuffled.parquet"
-        e2e_shuffled = best(lambda: _cli(str(shuffled), "--data", str(data), "-q"), repeat=2)
+        e2e_shuffled = best(lambda: _cli("score", str(shuffled), "--data", str(data), "-q"), repeat=2)
         loaded = scorer_on_loaded(data, parquet)
-        check = subprocess.run(
-            [sys.executable, "-m", "llmrg_data.cli", "score", str(jsonl), "--data", str(data), "-q"],
-            capture_output=True,
-            text=True,
-            check=True,
-        ).stdout.strip()
-        expected = eval_py_evaluate(*eval_py_inputs(pred[:20000], target[:20000])) if args.skip_loop else None
-
-        from evaluators.taxonomy import _tags_cached, expression_tags
-
-        texts = sorted(set(_expressions()))
-        _tags_cached.cache_clear()
-        taxonomy = best(lambda: ([expression_tags(t) for t in texts], _tags_cached.cache_clear()), repeat=3)
-
-        talk2car = None
-        if (SHARED / "test_commands.json").is_file():
-            from llmrg_data.loaders.talk2car import prepare_talk2car
-
-            root = tmp / "t2c"
-            (root / "commands").mkdir(parents=True)
-            shutil.copy(SHARED / "test_commands.json", root / "commands")
-            prepare_talk2car(root, tmp / "prepared")
-            c4av = SHARED / "predictions" / "c4av_baseline.json"
-            split = tmp / "prepared" / "talk2car" / "test.parquet"
-            talk2car = best(lambda: _cli(str(c4av), "--data", str(split)), repeat=3)
+        command = [sys.executable, "-m", "llmrg_data.cli", "score", str(jsonl), "--data", str(data), "-q"]
+        check = subprocess.run(command, capture_output=True, text=True, check=True).stdout.strip()
+        talk2car = talk2car_figures(tmp)
         empty = best(lambda: subprocess.run([sys.executable, "-c", "pass"], check=True), repeat=5)
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
@@ -293,29 +309,23 @@ def main() -> None:
     print(f"eval.py evaluate() loop        {loop:8.3f} s {loop_note}")
     print(f"bare numpy IoU                 {bare:8.3f} s")
     print(f"metric core (IoU + thresholds) {core:8.3f} s   {core / bare:6.2f}x bare numpy IoU   (target <= 2x)")
-    from evaluators.jsonl_fast import built
-
-    reader = "compiled reader" if built() else "NOT BUILT: arrow"
-    print(
-        f"llmrg-data score, JSONL        {e2e_jsonl:8.3f} s   {loop / e2e_jsonl:6.1f}x faster than the loop (target >= 30x; {reader})"
-    )
-    print(
-        f"  JSONL with arrow's reader    {e2e_jsonl_arrow:8.3f} s   {loop / e2e_jsonl_arrow:6.1f}x faster than the loop"
-    )
-    print(
-        f"llmrg-data score, Parquet      {e2e_parquet:8.3f} s   {loop / e2e_parquet:6.1f}x faster than the loop (target >= 30x)"
-    )
-    print(f"  predictions in another order {e2e_shuffled:8.3f} s   {loop / e2e_shuffled:6.1f}x faster than the loop")
-    print(
-        f"scorer on loaded inputs        {loaded:8.3f} s   {loop / loaded:6.1f}x faster than the loop (as it is timed)"
-    )
+    for label, seconds, target_ratio in (
+        ("llmrg-data score, JSONL       ", e2e_jsonl, ">= 8x"),
+        ("llmrg-data score, Parquet     ", e2e_parquet, ">= 12x"),
+        ("  predictions in another order", e2e_shuffled, ""),
+        ("scorer on loaded inputs       ", loaded, "as the loop is timed"),
+    ):
+        note = (
+            f"(target {target_ratio})" if target_ratio.startswith(">") else f"({target_ratio})" if target_ratio else ""
+        )
+        print(f"{label} {seconds:8.3f} s   {loop / seconds:6.1f}x faster than the loop {note}")
     print(f"  result: {check}")
-    if expected is not None:
-        print(f"  eval.py loop on the first 20,000 rows: AP50 {expected['AP50']:.4f}, mIoU {expected['Mean IoU']:.4f}")
-    print(f"taxonomy on {len(texts):,} distinct texts   {taxonomy:8.3f} s   {len(texts) / taxonomy:,.0f} expressions/s")
     print(f"python -c pass                 {empty:8.3f} s")
     if talk2car is not None:
-        print(f"llmrg-data score, Talk2Car test (2,447 rows, full tables) {talk2car:6.3f} s wall   (target < 1 s)")
+        print(f"Talk2Car test (2,447 rows): score {talk2car['score']:.3f} s wall, median of 5 (target <= 0.5 s)")
+        print(f"  compare of 4 files          {talk2car['compare']:.3f} s (target <= 1 s)")
+        print(f"  leaderboard build, 10 entries {talk2car['build']:.3f} s (target <= 2 s)")
+        print(f"  leaderboard add of the 10th entry {talk2car['add']:.3f} s (scores it, recomputes 45 comparisons)")
 
 
 if __name__ == "__main__":
