@@ -40,7 +40,8 @@ class Report:
 
     summary: dict[str, Any]
     table: SampleTable
-    warnings: list[str] = field(default_factory=list)
+    warnings: list[str] = field(default_factory=list)  # every warning, interval_warnings included
+    interval_warnings: list[str] = field(default_factory=list)  # intervals from few frames
 
     def to_dict(self) -> dict[str, Any]:
         """The JSON-ready result (what ``--json`` writes)."""
@@ -151,8 +152,10 @@ def score_loaded(preds: Predictions, gt: GroundTruth, params: ScoreParams) -> Re
     table = per_sample(preds, gt, matched, params)
     summary = accumulate(table, params)
     warnings, run = _run_warnings(preds, gt, table, matched)
-    warnings += summary.pop("interval_warnings")  # intervals from few frames
-    return _report(preds, gt, table, matched, summary, warnings, run, params.rule)
+    intervals = summary.pop("interval_warnings")
+    report = _report(preds, gt, table, matched, summary, warnings + intervals, run, params.rule)
+    report.interval_warnings = intervals
+    return report
 
 
 def _run_warnings(preds: Any, gt: Any, table: SampleTable, matched: Any) -> tuple[list[str], dict[str, Any]]:

@@ -137,7 +137,7 @@ def load_samples(
         report=summary,
         predictions_path=predictions,
         data_path=data,
-        warnings=list(getattr(report, "warnings", []) or []),
+        warnings=[w for w in report.warnings if w not in report.interval_warnings],  # (figures show no intervals)
     )
 
 
