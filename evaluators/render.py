@@ -52,7 +52,7 @@ def print_report(console: Console, result: dict[str, Any]) -> None:
     prov = result.get("provenance", {})
     where = " ".join(str(v) for v in (prov.get("dataset"), prov.get("split")) if v)
     title_line(console, f"{prov.get('predictions_file', 'predictions')} on {where or prov.get('data_file', 'data')}")
-    head = Table(caption=f"rule {result['rule']}; 95 % CI: frame bootstrap")
+    head = Table(caption=f"rule {result['rule']}; 95 % CI: clustered by frame")
     head.add_column("metric")
     head.add_column("value", justify="right")
     head.add_column("95 % CI", justify="right")
