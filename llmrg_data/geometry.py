@@ -12,6 +12,7 @@ box sizes ``w, l, h``, camera frame x right / y down / z forward, row-vector poi
     boxes = project_boxes_2d(corners, intrinsic, w, h)      # (M, 4) xywh, NaN rows where not visible
     inside = points_in_boxes_2d(uv, boxes)                  # (M, N) bool
     centroids, counts = lidar_cues(points_cam, uv, boxes)   # (M, 3) medians, (M,) counts
+    centroids, counts = lidar_cues_for_boxes(points_cam, intrinsic, boxes)  # projects the points itself
 
 The 2D-box rule (:func:`box_2d_from_corners`) is the nuScenes devkit's own rule from
 ``export_2d_annotations_as_json``: project the box corners that lie in front of the camera
@@ -293,3 +294,23 @@ def lidar_cues(
     for index in np.flatnonzero(counts):
         centroids[index] = np.median(p[inside[index]], axis=0)
     return centroids, counts.astype(np.int64)
+
+
+def lidar_cues_for_boxes(
+    points_cam: npt.ArrayLike,
+    intrinsic: npt.ArrayLike,
+    boxes: npt.ArrayLike,
+    min_depth: float = 1.0,
+) -> tuple[FloatArray, npt.NDArray[np.int64]]:
+    """:func:`lidar_cues` for any xywh boxes (M, 4) on an image, from camera-frame points (N, 3) alone.
+
+    The points deeper than ``min_depth`` are projected with the 3x3 ``intrinsic`` first, so a
+    caller needs no pixels of its own (a detector's boxes at run time, say). The cue of a box is
+    the per-axis median of the points whose pixel falls inside it: points of the frustum behind
+    and in front of the object count too, so it is a robust centre of what the box sees, not the
+    object's 3D centre.
+    """
+    p = np.asarray(points_cam, dtype=np.float64).reshape(-1, 3)
+    b = np.asarray(boxes, dtype=np.float64).reshape(-1, 4)
+    p = p[p[:, 2] > min_depth]
+    return lidar_cues(p, project_to_image(p, intrinsic), b, min_depth)

@@ -32,7 +32,9 @@ from llmrg_data import __version__
 from llmrg_data.errors import InputError
 from llmrg_data.fileio import atomic_path
 
-SCHEMA_VERSION = "1.0"
+SCHEMA_VERSION = "1.1"
+# Nullable columns added after 1.0: files written before them read with those columns null.
+ADDED_COLUMNS = {"1.1": ("lidar_path", "lidar_to_camera")}
 METADATA_KEY = b"llmrg_data"
 HF_METADATA_KEY = b"huggingface"
 
@@ -98,6 +100,8 @@ COLUMNS: list[tuple[str, pa.DataType, bool, str]] = [
     ("ego_pose", POSE_TYPE, True, "ego -> global pose at the image timestamp"),
     ("timestamp", pa.int64(), True, "capture time in microseconds"),
     ("depth_path", pa.string(), True, "depth image path relative to the data root"),
+    ("lidar_path", pa.string(), True, "LiDAR sweep of the frame (nuScenes .pcd.bin) relative to the data root"),
+    ("lidar_to_camera", pa.list_(_float_list), True, "4x4 LiDAR -> camera transform at the image time, row-major"),
     ("candidates", pa.list_(CANDIDATE_TYPE), True, "candidate objects of the frame (see CANDIDATE_FIELDS)"),
     ("target_attributes", ATTRIBUTES_TYPE, True, "annotated attributes of the target (Talk2Car-Expr)"),
     ("expression_tags", pa.list_(pa.string()), True, "expression-type tags given by the data (optional)"),
@@ -117,7 +121,7 @@ CANDIDATE_FIELDS: list[tuple[str, str]] = [
     ("rotation_3d", "quaternion w, x, y, z in the camera frame, nullable"),
     ("distance", "distance of the 3D centre from the camera (m), nullable"),
     ("visibility", "visibility level (nuScenes: v0-40 ... v80-100), nullable"),
-    ("lidar_centroid", "median of the LiDAR points inside the box, camera frame, nullable"),
+    ("lidar_centroid", "per-axis median of the LiDAR points inside the box, camera frame, nullable"),
     ("lidar_points", "number of LiDAR points inside the box, nullable"),
     ("is_target", "true for the referred object when it is known"),
 ]
@@ -332,6 +336,16 @@ def read_table(path: str | Path, validate: bool = True) -> tuple[pa.Table, dict[
         raise InputError(path, "has no llmrg_data metadata: not a file written by llmrg-data prepare")
     if version.split(".")[0] != SCHEMA_VERSION.split(".")[0]:
         raise InputError(path, f"schema version {version} is not compatible with {SCHEMA_VERSION}")
+    table = _with_added_columns(table)
     if validate:
         validate_table(table.select(COLUMN_NAMES) if set(COLUMN_NAMES) <= set(table.column_names) else table, path)
     return table, meta
+
+
+def _with_added_columns(table: pa.Table) -> pa.Table:
+    """``table`` with the columns of later minor versions (:data:`ADDED_COLUMNS`) added as nulls where absent."""
+    for names in ADDED_COLUMNS.values():
+        for name in names:
+            if name not in table.column_names:
+                table = table.append_column(SCHEMA.field(name), pa.nulls(len(table), SCHEMA.field(name).type))
+    return table

@@ -24,7 +24,9 @@ intersected with the image. The referred object's projection is compared with th
 With ``lidar=True`` the sample's LIDAR_TOP sweep is mapped into the camera (lidar -> ego ->
 global -> ego at the camera time -> camera, one 4x4 matrix, float64), and for every candidate
 box the points inside it deeper than 1 m give ``lidar_centroid`` (median x, y, z) and
-``lidar_points`` (count): one projection per frame, one mask for all its boxes.
+``lidar_points`` (count): one projection per frame, one mask for all its boxes. Each row then
+also carries ``lidar_path`` (the sweep, relative to the root like ``image_path``) and
+``lidar_to_camera`` (that 4x4 matrix), so a method can compute the same cue for its own boxes.
 
 With ``proposals`` (the C4AV CenterNet file) the candidates are the proposals instead
 (``source="proposal"``), with their LiDAR cues when ``lidar=True``.
@@ -322,6 +324,17 @@ def lidar_cues_for_boxes(
     return geometry.lidar_cues(points_cam, uv, np.asarray(boxes, dtype=np.float64).reshape(-1, 4), min_depth)
 
 
+def _lidar_source(nusc: NuScenes, camera_token: str, seen: dict[str, dict[str, Any]]) -> dict[str, Any]:
+    """The row's ``lidar_path`` and ``lidar_to_camera`` for the camera image (once per frame, kept in ``seen``)."""
+    if camera_token not in seen:
+        lidar_token = lidar_token_of(nusc, camera_token)
+        seen[camera_token] = {
+            "lidar_path": nusc.get("sample_data", lidar_token)["filename"],
+            "lidar_to_camera": lidar_to_camera_matrix(nusc, lidar_token, camera_token).tolist(),
+        }
+    return seen[camera_token]
+
+
 def _gt_candidates(frame: Frame, target_token: str | None, fallback_box: list[float] | None) -> list[dict[str, Any]]:
     candidates = []
     for index, token in enumerate(frame.annotation_tokens):
@@ -384,6 +397,7 @@ def prepare_nuscenes(
 
     frames: dict[str, Frame] = {}
     lidar_cache: dict[str, tuple[npt.NDArray[np.float64], npt.NDArray[np.float64]]] = {}
+    lidar_sources: dict[str, dict[str, Any]] = {}
     tables = {}
     summaries: dict[str, SplitSummary] = {}
     for split in chosen:
@@ -476,6 +490,7 @@ def prepare_nuscenes(
                     candidate["lidar_centroid"] = None if count == 0 else centroid.tolist()
                     summary.lidar_points += int(count)
                     summary.boxes_without_points += int(count == 0)
+            lidar_source = _lidar_source(nusc, frame_token, lidar_sources) if lidar else {}
             if candidates:
                 summary.candidates += len(candidates)
                 summary.rows_with_candidates += 1
@@ -500,6 +515,7 @@ def prepare_nuscenes(
                     "ego_pose": frame.ego_pose,
                     "timestamp": frame.timestamp,
                     "candidates": candidates or None,
+                    **lidar_source,
                 }
             )
             if on_progress is not None and (index % 200 == 0 or index == len(records) - 1):
