@@ -182,20 +182,26 @@ class Method:
         chosen: Sequence[Sequence[Mapping[str, Any]]],
         asked: Sequence[int],
         conversations: Sequence[Any],
+        failed: Mapping[int, tuple[str, str | None]] | None = None,
     ) -> list[Prediction]:
         """Send ``role`` the id question of each row in ``asked`` (``conversations``, in that order;
         ``max_tokens`` option) and read each answer over the row's ``chosen`` candidates: one
-        prediction per row, ``no_candidates`` where a row has none."""
+        prediction per row, ``no_candidates`` where a row has none, and for a row in ``failed``
+        (an earlier stage's error type and raw reply) that error."""
         from methods.parsing import ID_SCHEMA
 
         replies = self.context.chat(role, conversations, json_schema=ID_SCHEMA, max_tokens=self.opts["max_tokens"])
         answers = dict(zip(asked, replies))
-        return [
-            self.choose_from_reply(row, chosen[i], answers[i])
-            if chosen[i]
-            else Prediction(row["sample_id"], None, error=NO_CANDIDATES)
-            for i, row in enumerate(rows)
-        ]
+        predictions = []
+        for i, row in enumerate(rows):
+            if failed and i in failed:
+                error, raw = failed[i]
+                predictions.append(self.choose(row, chosen[i], None, error=error, raw_output=raw))
+            elif chosen[i]:
+                predictions.append(self.choose_from_reply(row, chosen[i], answers[i]))
+            else:
+                predictions.append(Prediction(row["sample_id"], None, error=NO_CANDIDATES))
+        return predictions
 
 
 def _float_or_none(value: Any) -> float | None:

@@ -1,8 +1,8 @@
-"""Pieces the model methods share: candidate filtering, crops, captions, numbered boxes, 3D text.
+"""Pieces the model methods share: candidate filtering, crops, captions, numbered boxes.
 
 chosen = select_candidates(row["candidates"], max_candidates=16, min_score=0.2)
 crop = crop_box(image, box, pad=0.1)
-captions = caption_candidates(ctx, [(row, candidate), ...])   # cached on disk per crop
+captions = caption_candidates(ctx, [(row, candidate), ...], name_of, role="vlm")   # cached per crop
 drawn = draw_numbered_boxes(image, [c["box"] for c in chosen])
 """
 
@@ -24,7 +24,7 @@ CANDIDATE_OPTIONS: dict[str, Option] = {
 CAPTION_OPTIONS: dict[str, Option] = {
     "captions": Option("vlm", "caption each candidate crop with the VLM, or none (names only)", str, ("vlm", "none")),
     "crop_pad": Option(0.1, "crop margin as a fraction of the box size, each side", float),
-    "caption_max_tokens": Option(48, "token limit of one caption", int),
+    "caption_max_tokens": Option(64, "token limit of one caption", int),
 }
 
 
@@ -73,33 +73,35 @@ def clean_caption(text: str, limit: int = 160) -> str:
     return line[:limit]
 
 
-def caption_candidates(
-    ctx: MethodContext, items: Sequence[tuple[Mapping[str, Any], Mapping[str, Any]]], name_of: Any
-) -> list[str]:
-    """A caption per (row, candidate), from the disk cache or the VLM ('' where the call failed).
+def caption_key(ctx: MethodContext, role: str, row: Mapping[str, Any], candidate: Mapping[str, Any], name: str) -> str:
+    """The cache key of one crop's caption: (image sha256, box, captioner model, caption prompt sha256,
+    crop margin, object name, token limit). The role is not in it, so LLM-RG's ``vlm`` and
+    boxes-captions-vlm's ``captioner`` share captions when they are the same model on the same crops."""
+    if ctx.images is None:
+        raise RuntimeError("captions need images")
+    return ctx.cache.key(
+        "caption",
+        ctx.images.sha256(row),
+        ctx.cache.box_key(candidate["box"]),
+        ctx.model_name(role),
+        ctx.prompts.get("llm_rg_caption").sha256,
+        float(ctx.options.get("crop_pad", 0.1)),
+        name,
+        int(ctx.options.get("caption_max_tokens", 64)),
+    )
 
-    The cache key is (image sha256, box, VLM model, caption prompt sha256, crop margin, name).
-    """
+
+def caption_candidates(
+    ctx: MethodContext, items: Sequence[tuple[Mapping[str, Any], Mapping[str, Any]]], name_of: Any, role: str = "vlm"
+) -> list[str]:
+    """A caption per (row, candidate), from the disk cache or ``role``'s model ('' where the call failed)."""
     if not items:
         return []
     if ctx.images is None:
         raise RuntimeError("captions need images")
     prompt = ctx.prompts.get("llm_rg_caption")
     pad = float(ctx.options.get("crop_pad", 0.1))
-    model = ctx.model_name("vlm")
-    keys = []
-    for row, candidate in items:
-        keys.append(
-            ctx.cache.key(
-                "caption",
-                ctx.images.sha256(row),
-                ctx.cache.box_key(candidate["box"]),
-                model,
-                prompt.sha256,
-                pad,
-                name_of(candidate),
-            )
-        )
+    keys = [caption_key(ctx, role, row, candidate, name_of(candidate)) for row, candidate in items]
     captions: dict[str, str] = {}
     todo: dict[str, int] = {}
     for index, key in enumerate(keys):
@@ -120,7 +122,7 @@ def caption_candidates(
             conversations.append(
                 [{"role": "user", "content": [{"type": "image", "image": crop}, {"type": "text", "text": text}]}]
             )
-        replies = ctx.chat("vlm", conversations, max_tokens=int(ctx.options.get("caption_max_tokens", 48)))
+        replies = ctx.chat(role, conversations, max_tokens=int(ctx.options.get("caption_max_tokens", 64)))
         for key, reply in zip(todo, replies):
             if isinstance(reply, BackendError):
                 captions[key] = ""
@@ -135,15 +137,18 @@ def captions_by_row(
     rows: Sequence[Mapping[str, Any]],
     candidate_sets: Sequence[Sequence[Mapping[str, Any]]],
     skip: Container[int] = (),
+    role: str = "vlm",
 ) -> dict[int, list[str]]:
     """Each row's candidate captions in candidate order, by row index (rows in ``skip`` left out).
 
-    VLM captions of the candidate crops (:func:`caption_candidates`) with ``captions = "vlm"``,
+    ``role``'s captions of the candidate crops (:func:`caption_candidates`) with ``captions = "vlm"``,
     else an empty caption per candidate.
     """
     pairs = [(i, c) for i, cs in enumerate(candidate_sets) if i not in skip for c in cs]
     if ctx.options["captions"] == "vlm":
-        captions = caption_candidates(ctx, [(rows[i], c) for i, c in pairs], lambda c: display_name(c.get("category")))
+        captions = caption_candidates(
+            ctx, [(rows[i], c) for i, c in pairs], lambda c: display_name(c.get("category")), role
+        )
     else:
         captions = [""] * len(pairs)
     by_row: dict[int, list[str]] = {}
@@ -162,18 +167,6 @@ def number(value: float | None, digits: int = 1) -> str:
     if value is None or not math.isfinite(float(value)):
         return "None"
     return f"{float(value):.{digits}f}"
-
-
-def position_3d(candidate: Mapping[str, Any]) -> list[float | None]:
-    """[right, ahead, distance] in metres from ``center_3d``, else ``lidar_centroid``, else ``distance``."""
-    point = candidate.get("center_3d") or candidate.get("lidar_centroid")
-    distance = candidate.get("distance")
-    if point is not None and len(point) >= 3:
-        right, ahead = float(point[0]), float(point[2])
-        if distance is None:
-            distance = math.sqrt(sum(float(v) ** 2 for v in point[:3]))
-        return [right, ahead, float(distance)]
-    return [None, None, None if distance is None else float(distance)]
 
 
 _COLOURS = [

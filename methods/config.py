@@ -13,15 +13,20 @@
     [prompts]                         # optional: your own template files, by template name
     llm_rg_select = "my_select.txt"
 
-    [llm] / [vlm] / [detector]        # backends, see methods.backends.factory
+    [llm] / [vlm] / [captioner] / [detector]   # backends, see methods.backends.factory
 
     config = load_config("run.toml")                       # dict, InputError on bad TOML
+    config = load_config("paper/llm-rg")                   # a shipped config (methods/configs/), by name
     config = merge(config, parse_overrides(["options.use_3d=true", "llm.concurrency=4"]))
     resolved = resolve_config(method_cls, config, source="run.toml")
 
 Relative paths in a config file (``images``, ``cache_dir``, ``[prompts]``, a local model's
 ``path``) are relative to the file's folder; on the command line, to the working directory.
 The resolved config (every default filled in) is written into the run metadata.
+
+Shipped configs (``methods/configs/paper/*.toml``, one per row of the paper's tables, see
+docs/methods.md) name their models with values that start with ``FILL IN``: a run whose config
+still holds one stops with one line naming the key (``--set llm.path=/models/...`` fills it).
 """
 
 from __future__ import annotations
@@ -49,16 +54,28 @@ RUN_DEFAULTS: dict[str, Any] = {
     "cache_dir": "auto",
     "limit": None,
 }
-SECTIONS = ("options", "prompts", "llm", "vlm", "detector")
-ROLES = ("llm", "vlm", "detector")
+SECTIONS = ("options", "prompts", "llm", "vlm", "captioner", "detector")
+ROLES = ("llm", "vlm", "captioner", "detector")
+CONFIGS_DIR = Path(__file__).resolve().parent / "configs"
+PLACEHOLDER = "FILL IN"  # how a shipped config marks a value the user must give
 RUN_OPERATIONAL = frozenset({"batch_size", "images", "cache_dir", "limit"})
 
 
+def shipped_configs() -> dict[str, Path]:
+    """The configs shipped with the package by name (``paper/llm-rg`` -> its file)."""
+    return {p.relative_to(CONFIGS_DIR).with_suffix("").as_posix(): p for p in sorted(CONFIGS_DIR.rglob("*.toml"))}
+
+
 def load_config(path: str | Path) -> dict[str, Any]:
-    """Read a TOML run config."""
+    """Read a TOML run config: a file, else a shipped config by name (``paper/llm-rg``)."""
     path = Path(path)
     if not path.is_file():
-        raise InputError(path, "config file not found")
+        shipped = shipped_configs()
+        name = path.with_suffix("").as_posix() if path.suffix == ".toml" else path.as_posix()
+        if name not in shipped:
+            names = ", ".join(shipped) or "none"
+            raise InputError(path, f"config file not found (nor a shipped config; shipped: {names})")
+        path = shipped[name]
     try:
         with open(path, "rb") as handle:
             config = tomllib.load(handle)
@@ -71,6 +88,8 @@ def _relative_to(config: dict[str, Any], folder: Path) -> dict[str, Any]:
     """Relative paths in a config file (images, cache_dir, prompts, local model folders) mean its folder."""
 
     def fix(value: Any) -> Any:
+        if isinstance(value, str) and value.startswith(PLACEHOLDER):
+            return value
         if isinstance(value, str) and value and value != "auto" and not Path(value).expanduser().is_absolute():
             return str(folder / value)
         return value
@@ -174,12 +193,27 @@ def resolve_config(method: type[Method], config: Mapping[str, Any] | None, sourc
         section = config.get(role)
         if role in roles:
             if not section:
-                flag = "--detector-path" if role == "detector" else f"--{role}-url/--{role}-model or --{role}-path"
+                flag = {"detector": "--detector-path", "captioner": "--set captioner.path=FOLDER"}.get(
+                    role, f"--{role}-url/--{role}-model or --{role}-path"
+                )
                 raise InputError(
                     source, f"method {method.name!r} needs a {role} backend: give {flag} or a [{role}] table"
                 )
+            _check_filled(role, section, source)
+            if role == "captioner" and section.get("backend", "openai" if "base_url" in section else "hf") == "hf":
+                section = {"kind": "vlm", **section}  # a local captioner is a VLM
             resolved[role] = resolve_section(role, section, source)
     return resolved
+
+
+def _check_filled(role: str, section: Mapping[str, Any], source: str) -> None:
+    """One line naming the first ``FILL IN`` value of a backend table (a shipped config not yet completed)."""
+    for key, value in section.items():
+        if isinstance(value, str) and value.startswith(PLACEHOLDER):
+            raise InputError(
+                source,
+                f"[{role}] {key} is not filled in ({value}): set it in a copy of the config or --set {role}.{key}=...",
+            )
 
 
 def comparable(config: Mapping[str, Any]) -> dict[str, Any]:

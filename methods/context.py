@@ -2,6 +2,7 @@
 
 ctx.chat("llm", conversations, json_schema=ANSWER_SCHEMA)   # list[str | BackendError], counted
 ctx.detect(row, ["car", "tree"])                            # list[Detection], cached on disk
+ctx.detect_many(rows, [["car"], ["truck", "cone"]])         # the misses in one batched detector call
 ctx.images.load(row)                                        # PIL image
 ctx.prompts.get("llm_rg_select").render(...)
 ctx.apply_fallback(prediction, candidates)                  # the declared fallback
@@ -9,6 +10,8 @@ ctx.apply_fallback(prediction, candidates)                  # the declared fallb
 
 from __future__ import annotations
 
+import contextlib
+import threading
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
@@ -53,6 +56,13 @@ class MethodContext:
     counter: CallCounter = field(default_factory=CallCounter)
     max_tokens: dict[str, int] = field(default_factory=dict)
     warn: Callable[[str], None] = lambda message: None
+    _locks: dict[int, threading.Lock] = field(default_factory=dict, repr=False)
+
+    def _guard(self, backend: Any) -> Any:
+        """A lock for a backend that is not thread-safe (two pipeline stages may share it), else a no-op."""
+        if getattr(backend, "thread_safe", False):
+            return contextlib.nullcontext()
+        return self._locks.setdefault(id(backend), threading.Lock())
 
     def backend(self, role: str) -> Any:
         """The backend for ``role`` (``llm``, ``vlm``, ``detector``)."""
@@ -76,7 +86,9 @@ class MethodContext:
         if not conversations:
             return []
         limit = max_tokens if max_tokens is not None else self.max_tokens.get(role, 512)
-        results = chat_many_results(self.backend(role), conversations, max_tokens=limit, json_schema=json_schema)
+        backend = self.backend(role)
+        with self._guard(backend):
+            results = chat_many_results(backend, conversations, max_tokens=limit, json_schema=json_schema)
         if len(results) != len(conversations):
             raise RuntimeError(f"{role} backend returned {len(results)} replies for {len(conversations)} conversations")
         failures = sum(isinstance(r, BackendError) for r in results)
@@ -95,12 +107,64 @@ class MethodContext:
         cached = self.cache.get("detections", key)
         if cached is not None:
             return [Detection(tuple(d["box"]), d["label"], float(d["score"])) for d in cached]
-        found = list(detector.detect(self.images.load(row), list(labels)))
+        with self._guard(detector):
+            found = list(detector.detect(self.images.load(row), list(labels)))
         self.counter.add("detector", 1)
         self.cache.put(
             "detections", key, [{"box": list(d.box), "label": d.label, "score": float(d.score)} for d in found]
         )
         return found
+
+    def detect_many(self, rows: Sequence[Mapping[str, Any]], labels: Sequence[Sequence[str]]) -> list[list[Detection]]:
+        """:meth:`detect` for several rows, the cache misses in one batched detector call.
+
+        A detector with ``detect_many(images, labels)`` gets all misses at once (one forward pass
+        over a batch of images); one without it is called image by image.
+        """
+        detector = self.backend("detector")
+        if self.images is None:
+            raise RuntimeError("detect() needs images: the method must declare needs_images")
+        settings = {k: getattr(detector, k) for k in ("box_threshold", "text_threshold") if hasattr(detector, k)}
+        model = self.model_name("detector")
+        keys = [
+            self.cache.key("detect", self.images.sha256(row), sorted(set(row_labels)), model, settings)
+            for row, row_labels in zip(rows, labels)
+        ]
+        known: dict[str, list[Detection]] = {}
+        todo: list[int] = []  # the first row of each key neither cached nor seen earlier in this batch
+        for i, key in enumerate(keys):
+            if not labels[i]:  # nothing to detect (the extraction failed): no detector call, no cache
+                known[key] = []
+                continue
+            if key in known or any(keys[j] == key for j in todo):
+                self.cache.count_hit("detections")
+                continue
+            cached = self.cache.get("detections", key)
+            if cached is None:
+                todo.append(i)
+            else:
+                known[key] = [Detection(tuple(d["box"]), d["label"], float(d["score"])) for d in cached]
+        if todo:
+            images = [self.images.load(rows[i]) for i in todo]
+            asked = [list(labels[i]) for i in todo]
+            batch = getattr(detector, "detect_many", None)
+            with self._guard(detector):
+                found_lists = (
+                    list(batch(images, asked))
+                    if callable(batch)
+                    else [detector.detect(image, names) for image, names in zip(images, asked)]
+                )
+            if len(found_lists) != len(todo):
+                raise RuntimeError(f"detector returned {len(found_lists)} results for {len(todo)} images")
+            self.counter.add("detector", len(todo))
+            for i, found in zip(todo, found_lists):
+                known[keys[i]] = list(found)
+                self.cache.put(
+                    "detections",
+                    keys[i],
+                    [{"box": list(d.box), "label": d.label, "score": float(d.score)} for d in found],
+                )
+        return [list(known[key]) for key in keys]
 
     def apply_fallback(self, prediction: Prediction, candidates: Sequence[Mapping[str, Any]]) -> Prediction:
         """Fill a failed prediction's box with the declared fallback's candidate (the error stays)."""

@@ -1,43 +1,52 @@
 """``llm-rg``: the LLM-RG pipeline (extract, detect, caption, reason).
 
-(A) an LLM extracts the object categories the command names ("Park near the car under the tree"
--> ["car", "tree"]); (B) Grounding DINO detects those categories (``candidates = "detector"``),
-or the candidates already in the data are used (``candidates = "data"``: proposals or ground-truth
-objects); (C) a VLM captions each candidate crop with fine-grained attributes (colour, type,
-orientation, state; ``captions = "none"`` skips it); (D) one prompt lists the objects as
-``[id, 'name', 'caption', [x, y]]`` (box centre in pixels; with ``use_3d`` also
-``[right, ahead, distance]`` in metres from ``center_3d`` / ``lidar_centroid`` / ``distance``)
-after two worked examples, asks for step-by-step reasoning and a final id as JSON, and the id
-is mapped back to its box.
+    llmrg-data run llm-rg --data val.parquet --out runs/llm-rg.jsonl --config paper/llm-rg
 
-    llmrg-data run llm-rg --data val.parquet --out runs/llm-rg.jsonl --config llm-rg.toml [--3d]
+(A) an LLM lists the objects the command names with their types and attributes ("Park near the
+white car under the tree" -> car [white], tree []; :mod:`methods.proposals`); (B) Grounding DINO
+detects one phrase per object ("white car . tree .") in a batch of images (``candidates =
+"detector"``), or the data's candidates are used (``candidates = "data"``: proposals or
+ground-truth objects); (C) a VLM captions each candidate crop (colour, material, shape,
+affordances, orientation, state; ``captions = "none"`` skips it); (D) one prompt lists the
+objects as ``[id, 'name', 'caption', [x, y]]`` (box centre in pixels; with ``position_source``
+``lidar`` or ``gt`` also ``[right, ahead, distance]`` in metres, see :mod:`methods.positions`)
+after two worked examples, asks for step-by-step reasoning and the id as JSON on the last line,
+and the id is mapped back to its box.
 
-Detections borrow the 3D position of the data candidate they overlap most (IoU >= 0.5).
+Options (``[options]`` in the run config): ``candidates`` (data | detector),
+``position_source`` (none | lidar | gt), ``captions`` (vlm | none), ``detector_attributes``,
+``max_categories``, ``max_candidates``, ``min_score``, ``crop_pad``, ``caption_max_tokens``,
+``extract_max_tokens``, ``max_tokens``, ``stage_batch``.
+
+A batch from the runner is cut into chunks of ``stage_batch`` rows that flow through the four
+stages with one chunk per stage in flight (:mod:`methods.stages`): the detector works on chunk
+k + 1 while chunk k is captioned and chunk k - 1 reasoned about.
 """
 
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
 from typing import Any
 
-from llmrg_data.boxes import iou_matrix_xywh
-from methods.backends.base import BackendError
-from methods.base import BACKEND_ERROR, NO_CANDIDATES, PARSE_FAILURE, Method, Option, Prediction
+from llmrg_data.errors import InputError
+from methods.base import NO_CANDIDATES, Method, Option, Prediction
 from methods.categories import display_name
-from methods.common import (
-    CANDIDATE_OPTIONS,
-    CAPTION_OPTIONS,
-    captions_by_row,
-    number,
-    position_3d,
-    quote,
-    select_candidates,
-)
-from methods.parsing import CATEGORIES_SCHEMA, ID_SCHEMA, parse_categories
+from methods.common import CANDIDATE_OPTIONS, CAPTION_OPTIONS, captions_by_row, number, quote, select_candidates
+from methods.context import MethodContext
+from methods.parsing import ID_SCHEMA
+from methods.positions import POSITION_SOURCES, LidarFrames, check_lidar_candidates, position_of
+from methods.proposals import PROPOSAL_OPTIONS, detect_candidates, detector_labels, extract_objects
+from methods.stages import run_stages
+
+POSITION_TEXT = {
+    "lidar": "the median of the LiDAR points inside its box",
+    "gt": "the annotated 3D centre of the object",
+}
 
 
-def object_line(index: int, candidate: Mapping[str, Any], caption: str, use_3d: bool) -> str:
-    """``[id, 'name', 'caption', [x, y]]`` (and ``[right, ahead, distance]`` with 3D)."""
+def object_line(index: int, candidate: Mapping[str, Any], caption: str, position_source: str = "none") -> str:
+    """``[id, 'name', 'caption', [x, y]]`` (and ``[right, ahead, distance]`` with a position source)."""
     x, y, w, h = (float(v) for v in candidate["box"])
     parts = [
         str(index),
@@ -45,40 +54,40 @@ def object_line(index: int, candidate: Mapping[str, Any], caption: str, use_3d: 
         quote(caption),
         f"[{x + w / 2:.0f}, {y + h / 2:.0f}]",
     ]
-    if use_3d:
-        parts.append("[" + ", ".join(number(v) for v in position_3d(candidate)) + "]")
+    if position_source != "none":
+        parts.append("[" + ", ".join(number(v) for v in position_of(candidate, position_source)) + "]")
     return "[" + ", ".join(parts) + "]"
 
 
-def _borrow_3d(detections: list[dict[str, Any]], data_candidates: Sequence[Mapping[str, Any]]) -> None:
-    with_3d = [c for c in data_candidates or [] if c.get("center_3d") or c.get("lidar_centroid") or c.get("distance")]
-    if not detections or not with_3d:
-        return
-    ious = iou_matrix_xywh([d["box"] for d in detections], [c["box"] for c in with_3d])
-    for i, detection in enumerate(detections):
-        j = int(ious[i].argmax())
-        if ious[i, j] >= 0.5:
-            for key in ("center_3d", "lidar_centroid", "distance"):
-                detection[key] = with_3d[j].get(key)
+@dataclass
+class _Chunk:
+    """One chunk of rows on its way through the stages."""
+
+    rows: Sequence[dict[str, Any]]
+    failed: dict[int, tuple[str, str | None]] = field(default_factory=dict)  # row -> (error, raw reply)
+    labels: list[list[str]] = field(default_factory=list)
+    categories: list[dict[str, str]] = field(default_factory=list)
+    candidates: list[list[dict[str, Any]]] = field(default_factory=list)
+    captions: dict[int, list[str]] = field(default_factory=dict)
+    predictions: list[Prediction] = field(default_factory=list)
 
 
 class LLMRG(Method):
     """The four-stage LLM-RG pipeline."""
 
     name = "llm-rg"
-    version = "1"
+    version = "2"
     thread_safe = True
-    description = "LLM-RG: LLM extracts categories, detector/data candidates, VLM captions, LLM reasons to an id."
+    description = "LLM-RG: LLM extracts objects, detector/data candidates, VLM captions, LLM reasons to an id."
     options = {
-        "candidates": Option(
-            "data", "where candidates come from: the data's candidates or the detector", str, ("data", "detector")
+        **PROPOSAL_OPTIONS,
+        "position_source": Option(
+            "none", "3D position per object: the LiDAR cue, the annotated centre, or none", str, POSITION_SOURCES
         ),
-        "use_3d": Option(False, "add each object's 3D position/distance from the data (--3d)", bool),
         **CANDIDATE_OPTIONS,
         **CAPTION_OPTIONS,
-        "max_categories": Option(6, "at most this many extracted categories are detected", int),
-        "extract_max_tokens": Option(96, "token limit of the extraction answer", int),
         "max_tokens": Option(512, "token limit of the reasoning answer", int),
+        "stage_batch": Option(16, "rows per pipeline chunk (one chunk per stage in flight)", int),
     }
 
     @classmethod
@@ -96,96 +105,91 @@ class LLMRG(Method):
 
     @classmethod
     def prompt_names(cls, options: Mapping[str, Any]) -> tuple[str, ...]:
-        names = ["llm_rg_select_3d" if options.get("use_3d") else "llm_rg_select"]
+        names = ["llm_rg_select" if options.get("position_source", "none") == "none" else "llm_rg_select_3d"]
         if options.get("captions", "vlm") == "vlm":
             names.append("llm_rg_caption")
         if options.get("candidates") == "detector":
             names.append("llm_rg_extract")
         return tuple(names)
 
-    # -- stages -------------------------------------------------------------------------------
-    def _extract(self, rows: Sequence[dict[str, Any]]) -> list[tuple[list[str], str | None, str | None]]:
-        """(A): per row (categories, raw reply, error)."""
-        prompt = self.context.prompts.get("llm_rg_extract")
-        conversations = [[{"role": "user", "content": prompt.render(expression=r["expression"])}] for r in rows]
-        replies = self.context.chat(
-            "llm", conversations, json_schema=CATEGORIES_SCHEMA, max_tokens=self.opts["extract_max_tokens"]
-        )
-        results = []
-        for reply in replies:
-            if isinstance(reply, BackendError):
-                results.append(([], str(reply), BACKEND_ERROR))
-                continue
-            categories = parse_categories(reply, self.opts["max_categories"])
-            results.append((categories, reply, None if categories else PARSE_FAILURE))
-        return results
+    def __init__(self, context: MethodContext) -> None:
+        super().__init__(context)
+        source, detector = self.opts["position_source"], self.opts["candidates"] == "detector"
+        if source == "gt" and detector:
+            raise InputError(
+                None, "llm-rg: position_source = 'gt' needs candidates = 'data' (detections have no annotated centre)"
+            )
+        if self.opts["stage_batch"] < 1:
+            raise InputError(None, f"llm-rg: stage_batch must be at least 1, got {self.opts['stage_batch']}")
+        self.lidar = LidarFrames(context.images.root) if source == "lidar" and detector and context.images else None
 
-    def _detect(self, row: Mapping[str, Any], categories: list[str]) -> list[dict[str, Any]]:
-        """(B): detections as candidates ``d0, d1, ...``."""
-        found = self.context.detect(row, categories)
-        detections = [
-            {
-                "id": f"d{i}",
-                "category": d.label,
-                "box": [float(v) for v in d.box],
-                "score": float(d.score),
-                "source": "detection",
-            }
-            for i, d in enumerate(found)
-            if d.box[2] > 0 and d.box[3] > 0
-        ]
-        if self.opts["use_3d"]:
-            _borrow_3d(detections, row.get("candidates") or [])
-        return select_candidates(detections, self.opts["max_candidates"], self.opts["min_score"])
+    # -- stages, each over one chunk ------------------------------------------------------------
+    def _extract(self, chunk: _Chunk) -> _Chunk:
+        """(A): the objects each command names; rows whose answer failed are set aside."""
+        for i, extraction in enumerate(extract_objects(self.context, chunk.rows)):
+            if extraction.error:
+                chunk.failed[i] = (extraction.error, extraction.raw)
+            labels = detector_labels(extraction.objects, self.opts["detector_attributes"])
+            chunk.labels.append([] if extraction.error else labels)
+            chunk.categories.append(dict(zip(labels, extraction.categories)))
+        return chunk
 
-    def predict_batch(self, rows: Sequence[dict[str, Any]]) -> list[Prediction]:
+    def _detect(self, chunk: _Chunk) -> _Chunk:
+        """(B): detections of the chunk's images in one batch (with their own LiDAR cues), or the data's candidates."""
         opts = self.opts
-        failed: dict[int, tuple[str, str | None]] = {}
         if opts["candidates"] == "detector":
-            extracted = self._extract(rows)
-            candidate_sets = []
-            for i, (row, (categories, raw, error)) in enumerate(zip(rows, extracted)):
-                if error:
-                    failed[i] = (error, raw)
-                    candidate_sets.append([])
-                else:
-                    candidate_sets.append(self._detect(row, categories))
+            chunk.candidates = detect_candidates(self.context, chunk.rows, chunk.labels, chunk.categories)
+            if self.lidar is not None:
+                for row, candidates in zip(chunk.rows, chunk.candidates):
+                    self.lidar.add_cues(row, candidates)
         else:
-            candidate_sets = [
-                select_candidates(r.get("candidates"), opts["max_candidates"], opts["min_score"]) for r in rows
+            chunk.candidates = [
+                select_candidates(r.get("candidates"), opts["max_candidates"], opts["min_score"]) for r in chunk.rows
             ]
+            if opts["position_source"] == "lidar":
+                for row, candidates in zip(chunk.rows, chunk.candidates):
+                    check_lidar_candidates(row, candidates)
+        return chunk
 
-        by_row = captions_by_row(self.context, rows, candidate_sets, skip=failed)
+    def _caption(self, chunk: _Chunk) -> _Chunk:
+        """(C): a caption per candidate crop (cached on disk)."""
+        chunk.captions = captions_by_row(self.context, chunk.rows, chunk.candidates, skip=chunk.failed)
+        return chunk
 
-        prompt = self.context.prompts.get("llm_rg_select_3d" if opts["use_3d"] else "llm_rg_select")
-        asked = [i for i, cs in enumerate(candidate_sets) if cs and i not in failed]
+    def _select(self, chunk: _Chunk) -> _Chunk:
+        """(D): one reasoning prompt per row; the answered id mapped back to its candidate."""
+        source = self.opts["position_source"]
+        prompt = self.context.prompts.get("llm_rg_select" if source == "none" else "llm_rg_select_3d")
+        asked = [i for i, cs in enumerate(chunk.candidates) if cs and i not in chunk.failed]
         conversations = []
         for i in asked:
-            row = rows[i]
+            row = chunk.rows[i]
             lines = "\n".join(
-                object_line(k, c, caption, opts["use_3d"])
-                for k, (c, caption) in enumerate(zip(candidate_sets[i], by_row[i]))
+                object_line(k, c, caption, source)
+                for k, (c, caption) in enumerate(zip(chunk.candidates[i], chunk.captions[i]))
             )
-            text = prompt.render(
-                width=row["image_width"], height=row["image_height"], objects=lines, expression=row["expression"]
-            )
+            values = {"width": row["image_width"], "height": row["image_height"], "objects": lines}
+            if source != "none":
+                values["position_text"] = POSITION_TEXT[source]
+            text = prompt.render(expression=row["expression"], **values)
             conversations.append([{"role": "user", "content": text}])
-        replies = dict(
-            zip(asked, self.context.chat("llm", conversations, json_schema=ID_SCHEMA, max_tokens=opts["max_tokens"]))
-        )
+        replies = self.context.chat("llm", conversations, json_schema=ID_SCHEMA, max_tokens=self.opts["max_tokens"])
+        answers = dict(zip(asked, replies))
+        for i, row in enumerate(chunk.rows):
+            candidates = chunk.candidates[i]
+            if i in chunk.failed:
+                error, raw = chunk.failed[i]
+                chunk.predictions.append(self.choose(row, candidates, None, error=error, raw_output=raw))
+            elif not candidates:
+                chunk.predictions.append(self.choose(row, candidates, None, error=NO_CANDIDATES))
+            else:
+                chunk.predictions.append(self.choose_from_reply(row, candidates, answers[i]))
+        return chunk
 
-        predictions = []
-        for i, row in enumerate(rows):
-            fallback_pool = candidate_sets[i] or select_candidates(
-                row.get("candidates"), opts["max_candidates"], opts["min_score"]
-            )
-            if i in failed:
-                error, raw = failed[i]
-                predictions.append(self.choose(row, fallback_pool, None, error=error, raw_output=raw))
-                continue
-            candidates = candidate_sets[i]
-            if not candidates:
-                predictions.append(self.choose(row, fallback_pool, None, error=NO_CANDIDATES))
-                continue
-            predictions.append(self.choose_from_reply(row, candidates, replies[i]))
-        return predictions
+    def predict_batch(self, rows: Sequence[dict[str, Any]]) -> list[Prediction]:
+        size = self.opts["stage_batch"]
+        chunks = [_Chunk(rows[start : start + size]) for start in range(0, len(rows), size)]
+        stages = [self._detect, self._caption, self._select]
+        if self.opts["candidates"] == "detector":
+            stages.insert(0, self._extract)
+        return [p for chunk in run_stages(chunks, stages) for p in chunk.predictions]

@@ -1,25 +1,39 @@
-"""``llm-wrapper``: the zero-shot LLM-Wrapper scheme (Cardiel et al., 2024).
+"""``llm-wrapper``: the zero-shot LLM-Wrapper scheme (Cardiel et al., ICLR 2025), no image read.
 
-The LLM gets one line per candidate, ``Box i: <label>, [x1, y1, x2, y2]`` in pixels, with the
-command, and answers the index of the best box; the index is mapped back to the candidate. No
-image is read. A missing or out-of-range index gets its error type and the declared fallback.
+    llmrg-data run llm-wrapper --data val.parquet --out runs/wrapper.jsonl --config paper/llm-wrapper
 
-    llmrg-data run llm-wrapper --data val.parquet --out runs/wrapper.jsonl \\
-        --llm-url http://127.0.0.1:8080/v1 --llm-model gemma-3-270m
+``prompt = "official"`` (default) follows the official inference script (valeoai/LLM_wrapper,
+prompt version 32): the boxes the detector found for the expression (``candidates =
+"detector"``: Grounding DINO gets the whole expression) or the data's candidates, one line each
+with its detected phrase, xyxy pixel coordinates and score::
+
+    * In box 0: 'the white car' with xyxy coordinates '[412.0, 520.5, 611.0, 702.0]' with score 0.52,
+
+then "Which box is best matching '<expression>' ? Answer with just the index of the best box.
+No explanation." and ``Answer:``. The reply is that index: a reply that is only an integer is
+read as ``answer: N``; anything else goes through the project's answer parser (JSON on the last
+line, then an explicit ``answer: N``). No JSON schema is sent, since the prompt asks for a bare
+index. ``prompt = "labels"`` is the class-label variant: ``Box i: <label>, [x1, y1, x2, y2]``
+per candidate and the JSON answer with reasoning on the last line.
 """
 
 from __future__ import annotations
 
+import re
 from collections.abc import Mapping, Sequence
 from typing import Any
 
-from methods.base import Method, Option, Prediction
+from methods.backends.base import BackendError
+from methods.base import BACKEND_ERROR, NO_CANDIDATES, Method, Option, Prediction
 from methods.categories import display_name
 from methods.common import CANDIDATE_OPTIONS, select_candidates
+from methods.parsing import parse_id
+
+_BARE_INDEX = re.compile(r"\s*[\[\(]?\s*(\d+)\s*[\]\)]?\s*\.?\s*")
 
 
 def box_lines(candidates: Sequence[Mapping[str, Any]]) -> str:
-    """``Box i: label, [x1, y1, x2, y2]`` per candidate (integer pixels)."""
+    """``Box i: label, [x1, y1, x2, y2]`` per candidate (integer pixels): the class-label variant."""
     lines = []
     for index, candidate in enumerate(candidates):
         x, y, w, h = (float(v) for v in candidate["box"])
@@ -29,44 +43,100 @@ def box_lines(candidates: Sequence[Mapping[str, Any]]) -> str:
     return "\n".join(lines)
 
 
+def official_box_lines(candidates: Sequence[Mapping[str, Any]]) -> str:
+    """The official listing: ``* In box i: 'phrase' with xyxy coordinates '[x1, y1, x2, y2]' with score s,``."""
+    lines = []
+    for index, candidate in enumerate(candidates):
+        x, y, w, h = (float(v) for v in candidate["box"])
+        corners = [round(x, 1), round(y, 1), round(x + w, 1), round(y + h, 1)]
+        phrase = candidate.get("phrase") or display_name(candidate.get("category"))
+        score = "" if candidate.get("score") is None else f" with score {round(float(candidate['score']), 2)}"
+        lines.append(f"* In box {index}: '{phrase}' with xyxy coordinates '{corners}'{score},")
+    return ("\n".join(lines)).rstrip(",") + "."
+
+
+def index_reply(reply: str) -> str:
+    """The reply as the parser reads it: a bare integer (what the official prompt asks for) becomes ``answer: N``."""
+    match = _BARE_INDEX.fullmatch(reply)
+    return f"answer: {match.group(1)}" if match else reply
+
+
 class LLMWrapper(Method):
     """Candidates as text lines with xyxy coordinates; the LLM answers an index."""
 
     name = "llm-wrapper"
-    version = "1"
+    version = "2"
     thread_safe = True
-    description = "Zero-shot LLM-Wrapper: the LLM reads one line per candidate box (xyxy) and answers its index."
+    description = (
+        "Zero-shot LLM-Wrapper: the LLM reads the detector's boxes (phrase, xyxy, score) and answers an index."
+    )
     options = {
+        "prompt": Option(
+            "official", "official LLM-Wrapper listing, or the class-label variant", str, ("official", "labels")
+        ),
+        "candidates": Option(
+            "data", "the data's candidates, or the detector's boxes for the whole expression", str, ("data", "detector")
+        ),
         **CANDIDATE_OPTIONS,
         "max_tokens": Option(256, "token limit of the answer", int),
     }
 
     @classmethod
     def roles(cls, options: Mapping[str, Any]) -> tuple[str, ...]:
-        return ("llm",)
+        return ("llm", "detector") if options.get("candidates") == "detector" else ("llm",)
 
     @classmethod
     def needs_images(cls, options: Mapping[str, Any]) -> bool:
-        return False
+        return options.get("candidates") == "detector"
 
     @classmethod
     def prompt_names(cls, options: Mapping[str, Any]) -> tuple[str, ...]:
-        return ("llm_wrapper",)
+        return ("llm_wrapper_official",) if options.get("prompt", "official") == "official" else ("llm_wrapper",)
+
+    def _candidates(self, rows: Sequence[dict[str, Any]]) -> list[list[dict[str, Any]]]:
+        opts = self.opts
+        if opts["candidates"] == "detector":
+            from methods.proposals import detect_candidates
+
+            return detect_candidates(self.context, rows, [[r["expression"]] for r in rows])
+        return [select_candidates(r.get("candidates"), opts["max_candidates"], opts["min_score"]) for r in rows]
 
     def predict_batch(self, rows: Sequence[dict[str, Any]]) -> list[Prediction]:
-        prompt = self.context.prompts.get("llm_wrapper")
-        chosen = [
-            select_candidates(r.get("candidates"), self.opts["max_candidates"], self.opts["min_score"]) for r in rows
-        ]
+        official = self.opts["prompt"] == "official"
+        prompt = self.context.prompts.get("llm_wrapper_official" if official else "llm_wrapper")
+        chosen = self._candidates(rows)
         asked = [i for i, candidates in enumerate(chosen) if candidates]
         conversations = []
         for i in asked:
             row = rows[i]
-            text = prompt.render(
-                width=row["image_width"],
-                height=row["image_height"],
-                objects=box_lines(chosen[i]),
-                expression=row["expression"],
-            )
+            if official:
+                text = prompt.render(
+                    n=len(chosen[i]), objects=official_box_lines(chosen[i]), expression=row["expression"]
+                )
+            else:
+                text = prompt.render(
+                    width=row["image_width"],
+                    height=row["image_height"],
+                    objects=box_lines(chosen[i]),
+                    expression=row["expression"],
+                )
             conversations.append([{"role": "user", "content": text}])
-        return self.ask_ids("llm", rows, chosen, asked, conversations)
+        if not official:
+            return self.ask_ids("llm", rows, chosen, asked, conversations)
+        replies = dict(zip(asked, self.context.chat("llm", conversations, max_tokens=self.opts["max_tokens"])))
+        predictions = []
+        for i, row in enumerate(rows):
+            candidates = chosen[i]
+            if not candidates:
+                predictions.append(self.choose(row, candidates, None, error=NO_CANDIDATES))
+                continue
+            reply = replies[i]
+            if isinstance(reply, BackendError):
+                predictions.append(self.choose(row, candidates, None, error=BACKEND_ERROR, raw_output=str(reply)))
+                continue
+            parsed = parse_id(index_reply(reply), len(candidates))
+            pick = candidates[parsed.index] if parsed.index is not None else None
+            predictions.append(
+                self.choose(row, candidates, pick, error=parsed.error, raw_output=reply, reasoning=parsed.reasoning)
+            )
+        return predictions

@@ -7,8 +7,14 @@
   over the row's candidates.
 - ``crops-vlm``: one message with each candidate crop after ``Object i:``; the VLM answers an id.
 - ``boxes-captions-vlm``: the whole image with numbered boxes drawn on it (Pillow) plus one line
-  per box (name and, with ``captions = "vlm"``, a VLM caption of its crop); the VLM answers the
-  number.
+  per box (name and, with ``captions = "vlm"``, a caption of its crop by the separate
+  ``captioner`` role: Qwen2-VL captions, Gemini chooses, as in the paper); the VLM answers the
+  number. Captions share LLM-RG's cache: the same captioner model on the same crops (same
+  boxes, margin, caption prompt and token limit) is never asked twice.
+
+``crops-vlm`` and ``boxes-captions-vlm`` take ``candidates = "detector"`` too: LLM-RG's stages
+(A) and (B) (:mod:`methods.proposals`; an ``llm`` role extracts, the ``detector`` finds), so
+a baseline sees exactly LLM-RG's candidates.
 
     llmrg-data run naive-vlm --data val.parquet --out runs/qwen.jsonl \\
         --vlm-url http://127.0.0.1:8000/v1 --vlm-model Qwen2.5-VL-7B-Instruct --box-format qwen2.5-vl
@@ -31,6 +37,7 @@ from methods.common import (
     select_candidates,
 )
 from methods.parsing import BOX_FORMATS, parse_box
+from methods.proposals import PROPOSAL_OPTIONS, proposal_roles, row_candidates
 
 NAIVE_PROMPTS = {
     "qwen2-vl": "naive_vlm_qwen2vl",
@@ -125,22 +132,28 @@ class CropsVLM(_VLMMethod):
     """Each candidate crop, labelled with its id, in one message; the VLM answers the id."""
 
     name = "crops-vlm"
+    version = "2"
     description = "Each candidate crop with its id goes to the VLM, which answers the best id."
     options = {
+        **PROPOSAL_OPTIONS,
         **CANDIDATE_OPTIONS,
         "crop_pad": Option(0.1, "crop margin as a fraction of the box size, each side", float),
         "max_tokens": Option(256, "token limit of the answer", int),
     }
 
     @classmethod
+    def roles(cls, options: Mapping[str, Any]) -> tuple[str, ...]:
+        return ("vlm", *proposal_roles(options))
+
+    @classmethod
     def prompt_names(cls, options: Mapping[str, Any]) -> tuple[str, ...]:
-        return ("crops_vlm",)
+        return ("crops_vlm", *(("llm_rg_extract",) if proposal_roles(options) else ()))
 
     def predict_batch(self, rows: Sequence[dict[str, Any]]) -> list[Prediction]:
         opts = self.opts
         prompt = self.context.prompts.get("crops_vlm")
-        chosen = [select_candidates(r.get("candidates"), opts["max_candidates"], opts["min_score"]) for r in rows]
-        asked = [i for i, cs in enumerate(chosen) if cs]
+        chosen, failed = row_candidates(self.context, rows)
+        asked = [i for i, cs in enumerate(chosen) if cs and i not in failed]
         conversations = []
         for i in asked:
             row = rows[i]
@@ -151,32 +164,41 @@ class CropsVLM(_VLMMethod):
                 parts.append({"type": "image", "image": crop_box(image, candidate["box"], opts["crop_pad"])})
             parts.append({"type": "text", "text": prompt.render(n=len(chosen[i]), expression=row["expression"])})
             conversations.append([{"role": "user", "content": parts}])
-        return self.ask_ids("vlm", rows, chosen, asked, conversations)
+        return self.ask_ids("vlm", rows, chosen, asked, conversations, failed)
 
 
 class BoxesCaptionsVLM(_VLMMethod):
     """The image with numbered boxes drawn on it, plus a caption per box; the VLM answers the number."""
 
     name = "boxes-captions-vlm"
-    description = (
-        "The image with numbered candidate boxes drawn on it, plus their captions; the VLM answers the number."
-    )
-    options = {**CANDIDATE_OPTIONS, **CAPTION_OPTIONS, "max_tokens": Option(256, "token limit of the answer", int)}
+    version = "2"
+    description = "The image with numbered candidate boxes drawn on it, plus their captioner captions; the VLM answers the number."
+    options = {
+        **PROPOSAL_OPTIONS,
+        **CANDIDATE_OPTIONS,
+        **CAPTION_OPTIONS,
+        "max_tokens": Option(256, "token limit of the answer", int),
+    }
+
+    @classmethod
+    def roles(cls, options: Mapping[str, Any]) -> tuple[str, ...]:
+        captioner = ("captioner",) if options.get("captions", "vlm") == "vlm" else ()
+        return ("vlm", *captioner, *proposal_roles(options))
 
     @classmethod
     def prompt_names(cls, options: Mapping[str, Any]) -> tuple[str, ...]:
-        return (
-            ("boxes_captions_vlm", "llm_rg_caption")
-            if options.get("captions", "vlm") == "vlm"
-            else ("boxes_captions_vlm",)
-        )
+        names = ["boxes_captions_vlm"]
+        if options.get("captions", "vlm") == "vlm":
+            names.append("llm_rg_caption")
+        if proposal_roles(options):
+            names.append("llm_rg_extract")
+        return tuple(names)
 
     def predict_batch(self, rows: Sequence[dict[str, Any]]) -> list[Prediction]:
-        opts = self.opts
         prompt = self.context.prompts.get("boxes_captions_vlm")
-        chosen = [select_candidates(r.get("candidates"), opts["max_candidates"], opts["min_score"]) for r in rows]
-        by_row = captions_by_row(self.context, rows, chosen)
-        asked = [i for i, cs in enumerate(chosen) if cs]
+        chosen, failed = row_candidates(self.context, rows)
+        by_row = captions_by_row(self.context, rows, chosen, skip=failed, role="captioner")
+        asked = [i for i, cs in enumerate(chosen) if cs and i not in failed]
         conversations = []
         for i in asked:
             row = rows[i]
@@ -189,4 +211,4 @@ class BoxesCaptionsVLM(_VLMMethod):
             conversations.append(
                 [{"role": "user", "content": [{"type": "image", "image": drawn}, {"type": "text", "text": text}]}]
             )
-        return self.ask_ids("vlm", rows, chosen, asked, conversations)
+        return self.ask_ids("vlm", rows, chosen, asked, conversations, failed)

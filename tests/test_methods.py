@@ -376,7 +376,8 @@ def test_custom_prompt_file_is_used_and_hashed(data, tmp_path):
             return [self.chat(c) for c in conversations]
 
     out = tmp_path / "w.jsonl"
-    run_method("llm-wrapper", data, out, {"prompts": {"llm_wrapper": str(template)}}, backends={"llm": Echo()})
+    config = {"prompts": {"llm_wrapper": str(template)}, "options": {"prompt": "labels"}}
+    run_method("llm-wrapper", data, out, config, backends={"llm": Echo()})
     assert seen[0].startswith("Command: park behind the truck\nBox 0: car, [10, 60, 130, 150]")
     meta = json.loads(out.with_suffix(".meta.json").read_text())
     assert meta["prompt_hashes"] == {"llm_wrapper.custom": sha256_file(template)}

@@ -105,7 +105,7 @@ def test_llm_rg_with_data_candidates_captions_and_cache(data, tmp_path):
     # The caption crop carries the margin: the truck is 90 px wide, 10 % each side -> 108 px.
     assert vlm.seen and all(len(images) == 1 for _, images in vlm.seen)
     meta = json.loads((tmp_path / "rg.meta.json").read_text())
-    assert set(meta["prompt_hashes"]) == {"llm_rg_select.v1", "llm_rg_caption.v1"}
+    assert set(meta["prompt_hashes"]) == {"llm_rg_select.v1", "llm_rg_caption.v2"}
     assert all(re.fullmatch(r"[0-9a-f]{64}", h) for h in meta["prompt_hashes"].values())
     assert meta["models"] == {"llm": "fake-llm", "vlm": "fake-vlm"}
 
@@ -116,24 +116,26 @@ def test_llm_rg_with_data_candidates_captions_and_cache(data, tmp_path):
     assert _lines(tmp_path / "rg2.jsonl") == rows
 
 
-def test_llm_rg_3d_and_no_captions(data, tmp_path):
+def test_llm_rg_gt_positions_and_no_captions(data, tmp_path):
     llm = ScriptedChat("fake-llm", lambda text, images: "answer: 3")
     out = tmp_path / "rg3d.jsonl"
-    summary = run_method("llm-rg", data, out, {"options": {"use_3d": True, "captions": "none"}}, backends={"llm": llm})
+    options = {"position_source": "gt", "captions": "none"}
+    summary = run_method("llm-rg", data, out, {"options": options}, backends={"llm": llm})
     assert summary.calls == {"llm": 6}
     lines = _object_lines(llm.seen[0][0])
     # [right, ahead, distance] from center_3d (x right, z ahead) and distance.
     assert lines[2] == "[2, 'truck', '', [245, 85], [5.0, 18.0, 18.7]]"
-    assert "[right, ahead, distance]" in llm.seen[0][0]
+    assert "[right, ahead, distance]" in llm.seen[0][0] and "the annotated 3D centre" in llm.seen[0][0]
     assert {r["object_id"] for r in _lines(out)} == {"c3"}
     meta = json.loads((tmp_path / "rg3d.meta.json").read_text())
-    assert set(meta["prompt_hashes"]) == {"llm_rg_select_3d.v1"}
+    assert set(meta["prompt_hashes"]) == {"llm_rg_select_3d.v2"}
 
 
 def test_llm_rg_with_the_detector(data, tmp_path):
     def llm_answer(text, images):
-        if "List the kinds of objects" in text:
-            return '{"categories": ["truck"]}' if "truck" in text.split("Command:")[-1] else "nothing useful"
+        if "List the objects the command names" in text:
+            command = text.split("Command:")[-1]
+            return '{"objects": [{"type": "truck", "attributes": []}]}' if "truck" in command else "nothing useful"
         return '{"reasoning": "first", "id": 0}'
 
     llm = ScriptedChat("fake-llm", llm_answer)
@@ -149,11 +151,11 @@ def test_llm_rg_with_the_detector(data, tmp_path):
     rows = _lines(out)
     # Rows 0 and 3 say "truck": detections d0/d1, answer 0 -> d0 (the truck box).
     assert rows[0]["object_id"] == "d0" and rows[0]["box"] == [200.0, 50.0, 90.0, 70.0] and rows[0]["score"] == 0.8
-    # The other commands' extraction gives no category: parse_failure, fallback over the data candidates.
-    assert (
-        rows[1]["error"] == "parse_failure" and rows[1]["fallback"] == "highest_score" and rows[1]["object_id"] == "c0"
-    )
-    assert summary.errors == {"parse_failure": 4} and summary.fallbacks == {"highest_score": 4}
+    # The other commands' extraction gives no object: parse_failure, and no detection to fall back on
+    # (a detector run never borrows the data's candidates).
+    assert rows[1]["error"] == "parse_failure" and rows[1]["box"] is None and "fallback" not in rows[1]
+    assert rows[1]["raw_output"] == "nothing useful"
+    assert summary.errors == {"parse_failure": 4} and summary.fallbacks == {}
     # Rows 0 and 3 share a frame? No: frames are i % 3, so 0 and 3 share frame 0 -> one detector call, one hit.
     assert detector.calls == [["truck"]]
     assert summary.cache["detections"] == {"hits": 1, "misses": 1}
@@ -172,7 +174,8 @@ def test_llm_wrapper_prompt_parse_failures_and_fallbacks(tmp_path):
     data = write_test_data(tmp_path, n_rows=6, images=False, expressions=list(answers))
     llm = ScriptedChat("fake-llm", lambda text, images: answers[re.search(r'"(command \d)"', text).group(1)])
     out = tmp_path / "w.jsonl"
-    summary = run_method("llm-wrapper", data, out, {"fallback": "largest", "batch_size": 6}, backends={"llm": llm})
+    config = {"fallback": "largest", "batch_size": 6, "options": {"prompt": "labels"}}
+    summary = run_method("llm-wrapper", data, out, config, backends={"llm": llm})
     prompt = llm.seen[0][0]
     assert "Box 2: truck, [200, 50, 290, 120]" in prompt and "Box 0: car, [10, 60, 130, 150]" in prompt
     rows = _lines(out)
@@ -188,7 +191,8 @@ def test_llm_wrapper_prompt_parse_failures_and_fallbacks(tmp_path):
 
 def test_llm_wrapper_max_candidates(data, tmp_path):
     llm = ScriptedChat("fake-llm", lambda text, images: '{"id": 1}')
-    run_method("llm-wrapper", data, tmp_path / "w.jsonl", {"options": {"max_candidates": 2}}, backends={"llm": llm})
+    config = {"options": {"max_candidates": 2, "prompt": "labels"}}
+    run_method("llm-wrapper", data, tmp_path / "w.jsonl", config, backends={"llm": llm})
     assert "Box 2" not in llm.seen[0][0]
     assert {r["object_id"] for r in _lines(tmp_path / "w.jsonl")} == {"c1"}  # the two best scores: c0, c1
 
@@ -248,7 +252,7 @@ def test_boxes_captions_vlm_draws_numbered_boxes(data, tmp_path):
         return "The truck is box 2. Answer: 2"
 
     vlm = ScriptedChat("fake-vlm", respond)
-    summary = run_method("boxes-captions-vlm", data, tmp_path / "b.jsonl", backends={"vlm": vlm})
+    summary = run_method("boxes-captions-vlm", data, tmp_path / "b.jsonl", backends={"vlm": vlm, "captioner": vlm})
     final = [(t, ims) for t, ims in vlm.seen if "numbered boxes" in t]
     assert len(final) == 6
     text, images = final[0]

@@ -4,7 +4,7 @@ llmrg-data methods [--verbose]
 llmrg-data run largest --data prepared/talk2car/val.parquet --out runs/largest.jsonl
 llmrg-data run llm-wrapper --data val.parquet --out runs/wrapper.jsonl \\
     --llm-url http://127.0.0.1:8080/v1 --llm-model gemma-3-270m --concurrency 16
-llmrg-data run llm-rg --data val.parquet --out runs/llm-rg.jsonl --config llm-rg.toml --3d \\
+llmrg-data run llm-rg --data val.parquet --out runs/llm-rg.jsonl --config paper/llm-rg --positions lidar \\
     --images /data/talk2car --set options.max_candidates=16
 
 Re-running the same command after a crash or kill -9 resumes; ``--overwrite`` starts over.
@@ -100,7 +100,9 @@ def run_command(
     set_: Optional[list[str]] = typer.Option(
         None, "--set", help="Config override KEY=VALUE, dotted, TOML values (e.g. options.max_candidates=16)."
     ),
-    use_3d: bool = typer.Option(False, "--3d", help="llm-rg: add each object's 3D position/distance."),
+    positions: Optional[str] = typer.Option(
+        None, "--positions", help="llm-rg: 3D positions from 'lidar' (LiDAR cue), 'gt' (annotated centres) or 'none'."
+    ),
     candidates: Optional[str] = typer.Option(
         None, "--candidates", help="llm-rg: candidates from 'data' or 'detector'."
     ),
@@ -142,8 +144,8 @@ def run_command(
     settings: dict[str, Any] = load_config(config) if config is not None else {}
     flags: dict[str, Any] = {}
     options: dict[str, Any] = {}
-    if use_3d:
-        options["use_3d"] = True
+    if positions is not None:
+        options["position_source"] = positions
     if candidates is not None:
         options["candidates"] = candidates
     if captions is not None:
@@ -174,7 +176,7 @@ def run_command(
                 settings[role] = {}  # a flag-given backend replaces the file's table
             flags[role] = section
     settings = merge(merge(settings, flags), parse_overrides(set_ or []))
-    for role in ("llm", "vlm", "detector"):
+    for role in ("llm", "vlm", "captioner", "detector"):
         section = settings.get(role)
         if not isinstance(section, dict):
             continue
