@@ -176,7 +176,7 @@ def write_test_data(
         frame = i % frames
         image_path = f"images/frame_{frame}.png"
         if images and not (folder / image_path).exists():
-            image = Image.new("RGB", (width, height), (90 + 10 * frame, 120, 140))
+            image = Image.new("RGB", (width, height), ((90 + 10 * frame) % 256, (120 + frame // 16) % 256, 140))
             draw = ImageDraw.Draw(image)
             for k, (box, _, _, _) in enumerate(boxes.values()):
                 x, y, w, h = box
@@ -212,3 +212,45 @@ def write_test_data(
             }
         )
     return write_table(rows_to_table(rows), folder / "data" / "val.parquet", provenance("test", "val", []))
+
+
+class FixedLatencyDetector:
+    """A detector for tests and benchmarks: one device that takes ``seconds_per_image`` per image.
+
+    ``detect_many`` holds the device for ``len(images) x seconds_per_image`` (a batch costs what
+    its images cost, as on a busy GPU) and answers the same ``boxes`` (xywh, label, score) for
+    every image; ``detect`` is a batch of one. ``batches`` records each call's image count.
+    """
+
+    name = "fixed-latency-detector"
+    thread_safe = True  # the device lock below serialises the calls
+    box_threshold = 0.35
+
+    def __init__(
+        self, seconds_per_image: float = 0.04, boxes: list[tuple[list[float], str, float]] | None = None
+    ) -> None:
+        self.seconds_per_image = float(seconds_per_image)
+        self.boxes = boxes or [
+            ([200.0, 50.0, 90.0, 70.0], "truck", 0.8),
+            ([10.0, 60.0, 120.0, 90.0], "car", 0.7),
+            ([140.0, 70.0, 20.0, 50.0], "person", 0.6),
+            ([150.0, 80.0, 24.0, 16.0], "car", 0.5),
+        ]
+        self.batches: list[int] = []
+        self._device = threading.Lock()
+
+    def detect_many(self, images: list[Any], label_lists: list[list[str]]) -> list[list[Any]]:
+        """The same boxes for every image, after ``len(images) x seconds_per_image`` on the device."""
+        from methods.backends.base import Detection
+
+        with self._device:
+            time.sleep(self.seconds_per_image * len(images))
+            self.batches.append(len(images))
+        return [
+            [Detection(tuple(box), label if label in labels else labels[0], score) for box, label, score in self.boxes]
+            for labels in label_lists
+        ]
+
+    def detect(self, image: Any, labels: list[str]) -> list[Any]:
+        """A batch of one."""
+        return self.detect_many([image], [list(labels)])[0]

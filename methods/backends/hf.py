@@ -590,13 +590,13 @@ class HFDetector:
 
     def detect(self, image: Any, labels: Sequence[str]) -> list[Detection]:
         """Boxes for ``labels`` in ``image`` (a PIL image), best first; ``[]`` when no label is given."""
-        import torch
+        return self.detect_many([image], [labels])[0]
 
+    def _label_tokens(self, labels: Sequence[str]) -> tuple[list[str], str, list[list[int]]]:
+        """The labels kept, the prompt text and each label's token positions (one label per span)."""
         cleaned, originals, text, spans = _label_prompt(labels)
         if not cleaned:
-            return []
-        image = image.convert("RGB")
-        width, height = image.size
+            return originals, text, []
         encoded = self.processor.tokenizer(text, return_offsets_mapping=True, add_special_tokens=True)
         if len(encoded["input_ids"]) > self.max_text_len:
             raise ValueError(
@@ -604,15 +604,47 @@ class HFDetector:
             )
         token_sets = []
         for start, end in spans:
-            tokens = [i for i, (a, b) in enumerate(encoded["offset_mapping"]) if b > a and a < end and b > start]
-            token_sets.append(tokens)
-        inputs = self.processor(images=image, text=text, return_tensors="pt").to(self.device)
+            token_sets.append(
+                [i for i, (a, b) in enumerate(encoded["offset_mapping"]) if b > a and a < end and b > start]
+            )
+        return originals, text, token_sets
+
+    def detect_many(self, images: Sequence[Any], label_lists: Sequence[Sequence[str]]) -> list[list[Detection]]:
+        """:meth:`detect` for several images in one forward pass (texts padded to the longest)."""
+        import torch
+
+        prompts = [self._label_tokens(labels) for labels in label_lists]
+        asked = [i for i, (_, _, token_sets) in enumerate(prompts) if token_sets]
+        results: list[list[Detection]] = [[] for _ in images]
+        if not asked:
+            return results
+        batch = [images[i].convert("RGB") for i in asked]
+        inputs = self.processor(
+            images=batch, text=[prompts[i][1] for i in asked], return_tensors="pt", padding=True
+        ).to(self.device)
         with torch.inference_mode():
             outputs = self.model(**inputs)
         self.calls += 1
-        probs = outputs.logits[0].sigmoid().float().cpu()  # (queries, max_text_len)
-        boxes = outputs.pred_boxes[0].float().cpu()  # (queries, 4) cx, cy, w, h in 0-1
-        valid = int(inputs["input_ids"].shape[1])
+        mask = inputs.get("attention_mask")
+        for b, i in enumerate(asked):
+            valid = int(mask[b].sum()) if mask is not None else int(inputs["input_ids"].shape[1])
+            results[i] = self._decode(
+                outputs.logits[b].sigmoid().float().cpu(),
+                outputs.pred_boxes[b].float().cpu(),
+                valid,
+                prompts[i],
+                batch[b].size,
+            )
+        return results
+
+    def _decode(
+        self, probs: Any, boxes: Any, valid: int, prompt: tuple[list[str], str, list[list[int]]], size: tuple[int, int]
+    ) -> list[Detection]:
+        """One image's detections from its (queries, text_len) probabilities and (queries, 4) cxcywh boxes."""
+        import torch
+
+        originals, _, token_sets = prompt
+        width, height = size
         box_scores = probs[:, :valid].max(dim=1).values
         found: list[Detection] = []
         for query in torch.nonzero(box_scores > self.box_threshold).flatten().tolist():
