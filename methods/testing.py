@@ -217,9 +217,10 @@ def write_test_data(
 class FixedLatencyDetector:
     """A detector for tests and benchmarks: one device that takes ``seconds_per_image`` per image.
 
-    ``detect_many`` holds the device for ``len(images) x seconds_per_image`` (a batch costs what
-    its images cost, as on a busy GPU) and answers the same ``boxes`` (xywh, label, score) for
-    every image; ``detect`` is a batch of one. ``batches`` records each call's image count.
+        ``detect_many`` holds the device for ``len(images) x seconds_per_image`` (a batch costs what
+        its images cost, as on a busy GPU) and answers the same ``boxes`` (xywh, label, score) for
+        every image; ``detect`` is a batch of one. ``batches`` records each call's image count and
+    ``asked`` every image's phrases.
     """
 
     name = "fixed-latency-detector"
@@ -237,6 +238,7 @@ class FixedLatencyDetector:
             ([150.0, 80.0, 24.0, 16.0], "car", 0.5),
         ]
         self.batches: list[int] = []
+        self.asked: list[list[str]] = []
         self._device = threading.Lock()
 
     def detect_many(self, images: list[Any], label_lists: list[list[str]]) -> list[list[Any]]:
@@ -246,6 +248,7 @@ class FixedLatencyDetector:
         with self._device:
             time.sleep(self.seconds_per_image * len(images))
             self.batches.append(len(images))
+            self.asked.extend(list(labels) for labels in label_lists)
         return [
             [Detection(tuple(box), label if label in labels else labels[0], score) for box, label, score in self.boxes]
             for labels in label_lists

@@ -28,7 +28,8 @@ from methods.backends.hf import CONVERSION_INFO, convert_gguf, load_chat_model  
 from methods.base import ID_OUT_OF_RANGE, PARSE_FAILURE  # noqa: E402
 from methods.common import select_candidates  # noqa: E402
 from methods.context import fallback_candidate  # noqa: E402
-from methods.parsing import parse_categories, parse_id  # noqa: E402
+from methods.parsing import parse_id  # noqa: E402
+from methods.proposals import parse_extraction  # noqa: E402
 
 pytestmark = pytest.mark.models
 ROWS = 6  # rows of the demo val split each run covers
@@ -172,7 +173,7 @@ def test_llm_wrapper_end_to_end_through_the_run_config(gguf_path, converted, dem
     out = demo["root"] / "runs" / "llm-wrapper.jsonl"
     config = {
         "llm": {"backend": "hf", "path": str(gguf_path.parent), "gguf_file": gguf_path.name, "batch_size": 6},
-        "options": {"max_tokens": 48},
+        "options": {"max_tokens": 48, "prompt": "labels"},
         "limit": ROWS,
     }
     summary = run_method("llm-wrapper", demo["val"], out, config=config)
@@ -220,7 +221,7 @@ def test_llm_rg_stages_a_and_d_with_gemma(gemma, demo, tmp_path_factory):
     assert summary.rows == ROWS == len(records)
     assert summary.calls["llm"] == len(recorder.calls)
     extraction = {
-        user: (prompt, reply) for user, prompt, reply in recorder.calls if "List the kinds of objects" in user
+        user: (prompt, reply) for user, prompt, reply in recorder.calls if "List the objects the command names" in user
     }
     selection = {user: (prompt, reply) for user, prompt, reply in recorder.calls if "Now the real command" in user}
     assert len(extraction) + len(selection) == len(recorder.calls)
@@ -231,12 +232,12 @@ def test_llm_rg_stages_a_and_d_with_gemma(gemma, demo, tmp_path_factory):
         (user, (prompt, reply)), *others = [item for item in extraction.items() if user_ends(item[0], command)]
         assert not others
         assert prompt.startswith("<bos><start_of_turn>user\n") and prompt.endswith("<start_of_turn>model\n")
-        categories = parse_categories(reply, 6)
-        if not categories:  # (A) failed: the extraction reply is the row's raw output, the data candidates the fallback
+        if not parse_extraction(
+            reply, 6
+        ):  # (A) failed: the reply is the row's raw output; no detection to fall back on
             assert record["error"] == PARSE_FAILURE and record["raw_output"] == reply
             expected_errors[PARSE_FAILURE] += 1
-            pool = select_candidates(row["candidates"])
-            assert record["box"] == [float(v) for v in fallback_candidate(pool, "highest_score")["box"]]
+            assert record["box"] is None and "fallback" not in record
             continue
         asked = [(u, v) for u, v in selection.items() if user_ends(u, command)]
         if not asked:  # the detector found nothing for these categories
@@ -257,7 +258,7 @@ def test_llm_rg_stages_a_and_d_with_gemma(gemma, demo, tmp_path_factory):
         else:
             assert record["object_id"] == f"d{parsed.index}"  # detections are listed as d0, d1, ... in order
     assert summary.errors == dict(expected_errors)
-    assert summary.calls.get("detector", 0) + summary.cache["detections"]["hits"] >= len(selection)
+    assert summary.calls.get("detector", 0) + summary.cache.get("detections", {}).get("hits", 0) >= len(selection)
 
 
 def user_ends(text: str, command: str) -> bool:

@@ -56,7 +56,12 @@ def setup(tmp_path_factory) -> dict[str, Path]:
 CASES = {
     "naive-vlm": ("naive-vlm", {"box_format": "qwen2-vl", "max_tokens": 12}, ("vlm",), ("vlm",)),
     "crops-vlm": ("crops-vlm", {"max_tokens": 8}, ("vlm",), ("vlm",)),
-    "boxes-captions-vlm": ("boxes-captions-vlm", {"max_tokens": 8, "caption_max_tokens": 6}, ("vlm",), ("vlm",)),
+    "boxes-captions-vlm": (
+        "boxes-captions-vlm",
+        {"max_tokens": 8, "caption_max_tokens": 6},
+        ("vlm", "captioner"),
+        ("vlm", "captioner"),
+    ),
     "llm-rg-data": (
         "llm-rg",
         {"candidates": "data", "captions": "vlm", "caption_max_tokens": 6, "max_tokens": 8},
@@ -89,7 +94,8 @@ def test_model_method_runs_on_demo_data_and_scores(case, setup):
     if "vlm" in roles and not TORCHVISION:
         pytest.skip("transformers 5's Qwen2-VL processor needs torchvision (not installed)")
     options = {k: v for k, v in options.items() if k in load_method(name).options}
-    config = {role: {"backend": "hf", "path": str(setup[role])} for role in roles}
+    models = {role: setup["vlm" if role == "captioner" else role] for role in roles}  # the tiny VLM captions too
+    config = {role: {"backend": "hf", "path": str(models[role])} for role in roles}
     if "detector" in roles:
         config["detector"]["box_threshold"] = 0.2
     config.update(
@@ -109,7 +115,7 @@ def test_model_method_runs_on_demo_data_and_scores(case, setup):
         if record.get("error"):
             assert record.get("fallback") in (None, "highest_score")
     meta = json.loads(out.with_suffix(".meta.json").read_text())
-    assert meta["models"] == {role: setup[role].name for role in roles}  # every configured backend was loaded
+    assert meta["models"] == {role: models[role].name for role in roles}  # every configured backend was loaded
     assert all(meta["config"][role]["backend"] == "hf" for role in roles)
     report = score_predictions(out, setup["val"], missing_as_wrong=True)
     assert report.to_dict()["n"] > 0

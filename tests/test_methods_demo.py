@@ -17,10 +17,12 @@ def _respond(request: dict) -> str:
     text = request_text(request)
     if "Describe it in one short phrase" in text:
         return "a grey car parked facing away"
-    if "List the kinds of objects" in text:
-        return '{"categories": ["car"]}'
+    if "List the objects the command names" in text:
+        return 'Reasoning: a car.\n{"objects": [{"type": "car", "attributes": []}]}'
     if "box_2d" in text:
         return '```json\n{"box_2d": [400, 300, 600, 500], "label": "car"}\n```'
+    if "Answer with just the index" in text:
+        return "0"
     return 'Reasoning: the first one.\n{"reasoning": "first", "id": 0}'
 
 
@@ -36,7 +38,7 @@ def demo(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path]:
 
 
 MODEL_CONFIGS = {
-    "llm-rg": {"options": {"use_3d": True, "max_candidates": 4}},
+    "llm-rg": {"options": {"max_candidates": 4}},
     "naive-vlm": {"options": {"box_format": "gemini"}},
     "crops-vlm": {"options": {"max_candidates": 4}},
     "boxes-captions-vlm": {"options": {"max_candidates": 4}},
@@ -56,7 +58,10 @@ def test_all_nine_run_on_the_demo_and_score(demo, tmp_path):
         for method, config in MODEL_CONFIGS.items():
             outs[method] = tmp_path / f"{method}.jsonl"
             summary = run_method(
-                method, data, outs[method], {**config, "images": str(root), "llm": backend, "vlm": backend}
+                method,
+                data,
+                outs[method],
+                {**config, "images": str(root), "llm": backend, "vlm": backend, "captioner": backend},
             )
             assert summary.complete and summary.errors == {}, (method, summary.errors)
     assert any("image_url" in json.dumps(r) for r in server.requests)
