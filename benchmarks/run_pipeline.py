@@ -1,6 +1,6 @@
 """Benchmark: LLM-RG's four stages over 200 rows with fixed-latency fake models, against the ideal critical path.
 
-    python benchmarks/run_pipeline.py [--rows 200] [--batch-size 64] [--stage-batch 8] [--concurrency 32]
+    python benchmarks/run_pipeline.py [--rows 200] [--batch-size 64] [--stage-batch 16] [--concurrency 32]
 
 The models (all fakes, no GPU):
 
@@ -99,7 +99,7 @@ def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--rows", type=int, default=200)
     parser.add_argument("--batch-size", type=int, default=64)
-    parser.add_argument("--stage-batch", type=int, default=8)
+    parser.add_argument("--stage-batch", type=int, default=16)
     parser.add_argument("--concurrency", type=int, default=32)
     args = parser.parse_args()
 

@@ -22,7 +22,7 @@ N_ROWS = 40
 
 
 def _answer(request: dict) -> str:
-    number = int(re.search(r'"command (\d+)"', request_text(request)).group(1))
+    number = int(re.search(r"[\"']command (\d+)[\"']", request_text(request)).group(1))
     return f'{{"reasoning": "rule", "id": {number % 4}}}'
 
 
@@ -87,7 +87,7 @@ def test_kill_9_then_resume(tmp_path: Path):
     assert meta["summary"]["rows"] == N_ROWS and meta["summary"]["resumed_rows"] == len(written)
     assert meta["summary"]["new_rows"] == N_ROWS - len(written) and meta["summary"]["repaired_bytes"] == 17
     # Nothing was asked twice beyond the batches in flight when the process died (pipeline of 2 x 2 rows).
-    asked = [int(re.search(r'"command (\d+)"', request_text(r)).group(1)) for r in server.requests]
+    asked = [int(re.search(r"[\"']command (\d+)[\"']", request_text(r)).group(1)) for r in server.requests]
     assert set(asked) == set(range(N_ROWS)) and len(asked) - N_ROWS <= 4
 
 
