@@ -192,7 +192,7 @@ def test_llm_wrapper_end_to_end_through_the_run_config(gguf_path, converted, dem
     meta = json.loads(out.with_suffix(".meta.json").read_text())
     assert meta["models"] == {"llm": "gemma-3-270m-q4_k_m"}
     assert meta["config"]["llm"]["gguf_file"] == gguf_path.name and meta["config"]["llm"]["backend"] == "hf"
-    assert set(meta["prompt_hashes"]) == {"llm_wrapper.v1"}
+    assert set(meta["prompt_hashes"]) == {"llm_wrapper.v2"}
     report = score_predictions(out, demo["val"], missing_as_wrong=True)
     assert report.to_dict()["n"] > 0
 
