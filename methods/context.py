@@ -23,6 +23,14 @@ from methods.images import ImageStore
 from methods.prompting import PromptStore
 
 
+def _stored(detection: Detection) -> dict[str, Any]:
+    """A detection as the cache keeps it (JSON)."""
+    stored: dict[str, Any] = {"box": list(detection.box), "label": detection.label, "score": float(detection.score)}
+    if detection.phrase is not None:
+        stored["phrase"] = detection.phrase
+    return stored
+
+
 def candidate_area(candidate: Mapping[str, Any]) -> float:
     """The area of a candidate's xywh box (w x h)."""
     box = candidate["box"]
@@ -106,13 +114,11 @@ class MethodContext:
         )
         cached = self.cache.get("detections", key)
         if cached is not None:
-            return [Detection(tuple(d["box"]), d["label"], float(d["score"])) for d in cached]
+            return [Detection(tuple(d["box"]), d["label"], float(d["score"]), d.get("phrase")) for d in cached]
         with self._guard(detector):
             found = list(detector.detect(self.images.load(row), list(labels)))
         self.counter.add("detector", 1)
-        self.cache.put(
-            "detections", key, [{"box": list(d.box), "label": d.label, "score": float(d.score)} for d in found]
-        )
+        self.cache.put("detections", key, [_stored(d) for d in found])
         return found
 
     def detect_many(self, rows: Sequence[Mapping[str, Any]], labels: Sequence[Sequence[str]]) -> list[list[Detection]]:
@@ -143,7 +149,9 @@ class MethodContext:
             if cached is None:
                 todo.append(i)
             else:
-                known[key] = [Detection(tuple(d["box"]), d["label"], float(d["score"])) for d in cached]
+                known[key] = [
+                    Detection(tuple(d["box"]), d["label"], float(d["score"]), d.get("phrase")) for d in cached
+                ]
         if todo:
             images = [self.images.load(rows[i]) for i in todo]
             asked = [list(labels[i]) for i in todo]
@@ -162,7 +170,7 @@ class MethodContext:
                 self.cache.put(
                     "detections",
                     keys[i],
-                    [{"box": list(d.box), "label": d.label, "score": float(d.score)} for d in found],
+                    [_stored(d) for d in found],
                 )
         return [list(known[key]) for key in keys]
 

@@ -4,8 +4,9 @@
 
 ``prompt = "official"`` (default) follows the official inference script (valeoai/LLM_wrapper,
 prompt version 32): the boxes the detector found for the expression (``candidates =
-"detector"``: Grounding DINO gets the whole expression) or the data's candidates, one line each
-with its detected phrase, xyxy pixel coordinates and score::
+"detector"``: Grounding DINO gets the whole expression; a box's phrase is the expression's words
+it matched) or the data's candidates (their category), one line each with its detected phrase,
+xyxy pixel coordinates and score::
 
     * In box 0: 'the white car' with xyxy coordinates '[412.0, 520.5, 611.0, 702.0]' with score 0.52,
 

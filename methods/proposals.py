@@ -13,7 +13,8 @@ The answer is read from the whole reply when it is that JSON (structured output)
 last non-empty line; nothing else is read, so an echoed few-shot block or free text is a
 ``parse_failure``. (B) Grounding DINO gets one phrase per object, its attributes before its type
 ("white car . tree ."), for all the rows' images in one batched call; a detection keeps the
-type as ``category`` and the phrase it was found for as ``phrase``.
+type as ``category`` and, as ``phrase``, the words of its phrase the detector matched (Grounding
+DINO's tokens above its text threshold; the whole phrase where the detector does not say).
 """
 
 from __future__ import annotations
@@ -139,7 +140,7 @@ def detect_candidates(
             {
                 "id": f"d{k}",
                 "category": names.get(d.label, d.label),
-                "phrase": d.label,
+                "phrase": d.phrase or d.label,
                 "box": [float(v) for v in d.box],
                 "score": float(d.score),
                 "source": "detection",

@@ -392,7 +392,7 @@ def test_hf_detector_decodes_each_image_of_a_batch_with_its_own_labels(tmp_path)
     logits[0, 0, :4] = torch.logit(torch.tensor([0.01, 0.9, 0.1, 0.01]))  # car
     logits[0, 1, :7] = torch.logit(torch.tensor([0.01, 0.1, 0.1, 0.01, 0.9, 0.9, 0.9]))  # only padding is high
     logits[1, 0, :7] = torch.logit(torch.tensor([0.01, 0.2, 0.1, 0.1, 0.7, 0.1, 0.01]))  # truck
-    logits[1, 1, :7] = torch.logit(torch.tensor([0.01, 0.6, 0.5, 0.1, 0.2, 0.1, 0.01]))  # traffic light
+    logits[1, 1, :7] = torch.logit(torch.tensor([0.01, 0.6, 0.2, 0.1, 0.2, 0.1, 0.01]))  # traffic (not light)
     boxes = torch.tensor([[[0.5, 0.5, 0.2, 0.4], [0.5, 0.5, 0.1, 0.1]], [[0.5, 0.5, 0.2, 0.4], [0.25, 0.25, 0.1, 0.1]]])
     detector.model = lambda **inputs: SimpleNamespace(logits=logits, pred_boxes=boxes)
     first, second = detector.detect_many(images, labels)
@@ -403,5 +403,7 @@ def test_hf_detector_decodes_each_image_of_a_batch_with_its_own_labels(tmp_path)
         ("truck", 0.7, (40.0, 15.0, 20.0, 20.0)),
         ("traffic light", 0.6, (20.0, 10.0, 10.0, 5.0)),
     ]
+    # The phrase is the label's words above the text threshold: Grounding DINO's own phrase.
+    assert [d.phrase for d in first] == ["car"] and [d.phrase for d in second] == ["truck", "traffic"]
     assert detector.detect_many(images, [[], []]) == [[], []]
     assert isinstance(first[0], Detection)

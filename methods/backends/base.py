@@ -26,11 +26,13 @@ Message = dict[str, Any]
 
 @dataclass(frozen=True)
 class Detection:
-    """One detector output: an xywh pixel box, its label and score."""
+    """One detector output: an xywh pixel box, the label it was found for, its score and, where the
+    detector reports it, the phrase of the label it matched (Grounding DINO's tokens above its text threshold)."""
 
     box: tuple[float, float, float, float]
     label: str
     score: float
+    phrase: str | None = None
 
 
 class BackendError(Exception):

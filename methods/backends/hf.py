@@ -592,11 +592,11 @@ class HFDetector:
         """Boxes for ``labels`` in ``image`` (a PIL image), best first; ``[]`` when no label is given."""
         return self.detect_many([image], [labels])[0]
 
-    def _label_tokens(self, labels: Sequence[str]) -> tuple[list[str], str, list[list[int]]]:
-        """The labels kept, the prompt text and each label's token positions (one label per span)."""
+    def _label_tokens(self, labels: Sequence[str]) -> tuple[list[str], str, list[list[int]], list[int]]:
+        """The labels kept, the prompt text, each label's token positions (one label per span) and the token ids."""
         cleaned, originals, text, spans = _label_prompt(labels)
         if not cleaned:
-            return originals, text, []
+            return originals, text, [], []
         encoded = self.processor.tokenizer(text, return_offsets_mapping=True, add_special_tokens=True)
         if len(encoded["input_ids"]) > self.max_text_len:
             raise ValueError(
@@ -607,14 +607,14 @@ class HFDetector:
             token_sets.append(
                 [i for i, (a, b) in enumerate(encoded["offset_mapping"]) if b > a and a < end and b > start]
             )
-        return originals, text, token_sets
+        return originals, text, token_sets, list(encoded["input_ids"])
 
     def detect_many(self, images: Sequence[Any], label_lists: Sequence[Sequence[str]]) -> list[list[Detection]]:
         """:meth:`detect` for several images in one forward pass (texts padded to the longest)."""
         import torch
 
         prompts = [self._label_tokens(labels) for labels in label_lists]
-        asked = [i for i, (_, _, token_sets) in enumerate(prompts) if token_sets]
+        asked = [i for i, prompt in enumerate(prompts) if prompt[2]]
         results: list[list[Detection]] = [[] for _ in images]
         if not asked:
             return results
@@ -638,12 +638,21 @@ class HFDetector:
         return results
 
     def _decode(
-        self, probs: Any, boxes: Any, valid: int, prompt: tuple[list[str], str, list[list[int]]], size: tuple[int, int]
+        self,
+        probs: Any,
+        boxes: Any,
+        valid: int,
+        prompt: tuple[list[str], str, list[list[int]], list[int]],
+        size: tuple[int, int],
     ) -> list[Detection]:
-        """One image's detections from its (queries, text_len) probabilities and (queries, 4) cxcywh boxes."""
+        """One image's detections from its (queries, text_len) probabilities and (queries, 4) cxcywh boxes.
+
+        A detection's ``phrase`` is the words of its label whose tokens score above ``text_threshold``
+        (Grounding DINO's own phrase: "white car" of the label "the white car on the left").
+        """
         import torch
 
-        originals, _, token_sets = prompt
+        originals, _, token_sets, ids = prompt
         width, height = size
         box_scores = probs[:, :valid].max(dim=1).values
         found: list[Detection] = []
@@ -663,7 +672,9 @@ class HFDetector:
             y2 = min(max((cy + h / 2) * height, 0.0), height)
             if x2 <= x1 or y2 <= y1:
                 continue
-            found.append(Detection((x1, y1, x2 - x1, y2 - y1), originals[best], float(box_scores[query])))
+            above = [ids[t] for t in token_sets[best] if float(probs[query, t]) > self.text_threshold]
+            phrase = self.processor.tokenizer.decode(above).strip() or originals[best]
+            found.append(Detection((x1, y1, x2 - x1, y2 - y1), originals[best], float(box_scores[query]), phrase))
         found.sort(key=lambda d: -d.score)
         return found
 
