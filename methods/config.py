@@ -59,6 +59,7 @@ ROLES = ("llm", "vlm", "captioner", "detector")
 CONFIGS_DIR = Path(__file__).resolve().parent / "configs"
 PLACEHOLDER = "FILL IN"  # how a shipped config marks a value the user must give
 RUN_OPERATIONAL = frozenset({"batch_size", "images", "cache_dir", "limit"})
+OPERATIONAL_OPTIONS = frozenset({"stage_batch"})  # method options that change speed, not answers
 
 
 def shipped_configs() -> dict[str, Path]:
@@ -219,6 +220,8 @@ def _check_filled(role: str, section: Mapping[str, Any], source: str) -> None:
 def comparable(config: Mapping[str, Any]) -> dict[str, Any]:
     """The part of a resolved config that decides the answers (operational keys dropped)."""
     result = {k: v for k, v in config.items() if k not in RUN_OPERATIONAL}
+    if isinstance(result.get("options"), Mapping):
+        result["options"] = {k: v for k, v in result["options"].items() if k not in OPERATIONAL_OPTIONS}
     for role in ROLES:
         if isinstance(result.get(role), Mapping):
             result[role] = {k: v for k, v in result[role].items() if k not in OPERATIONAL_KEYS}

@@ -407,3 +407,12 @@ def test_hf_detector_decodes_each_image_of_a_batch_with_its_own_labels(tmp_path)
     assert [d.phrase for d in first] == ["car"] and [d.phrase for d in second] == ["truck", "traffic"]
     assert detector.detect_many(images, [[], []]) == [[], []]
     assert isinstance(first[0], Detection)
+
+
+def test_stage_batch_is_a_speed_key_for_resume():
+    from methods.config import comparable
+
+    base = {"method": "llm-rg", "fallback": "none", "options": {"stage_batch": 4, "position_source": "lidar"}}
+    other = {**base, "options": {"stage_batch": 32, "position_source": "lidar"}}
+    assert comparable(base) == comparable(other)
+    assert comparable(base) != comparable({**base, "options": {"stage_batch": 4, "position_source": "gt"}})
