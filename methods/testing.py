@@ -257,6 +257,8 @@ class BusyMethod(Method):
             chosen = max(candidates, key=lambda c: c["box"][2] * c["box"][3]) if candidates else None
             predictions.append(self.choose(row, candidates, chosen, error="no_candidates"))
         return predictions
+
+
 class FixedLatencyDetector:
     """A detector for tests and benchmarks: one device that takes ``seconds_per_image`` per image.
 

@@ -333,8 +333,8 @@ def test_label_studio_file_names_and_boxes_touching_the_border(broken: Path, tmp
 
 
 def test_data_tags_and_category_groups_for_a_breakdown(tmp_path: Path, capture: Path) -> None:
-    from evaluators.data import load_ground_truth
     from evaluators.data_tags import data_category_groups, data_tags_of
+    from evaluators.ground_truth import load_ground_truth
 
     split = robot.prepare_robot(capture, tmp_path / "out", category_groups={"cup": "container"}).paths["test"]
     rows = read_table(split)[0].to_pylist()
