@@ -19,6 +19,7 @@ Every prediction carries a box (xywh pixels) or, only together with an error typ
 
 from __future__ import annotations
 
+import hashlib
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any, ClassVar
@@ -36,8 +37,23 @@ BACKEND_ERROR = "backend_error"
 NO_TARGET = "no_target"
 NO_CATEGORY_MATCH = "no_category_match"
 INVALID_BOX = "invalid_box"
+ECHO = "echo"  # the reply repeats the prompt or a few-shot example instead of answering (methods.parsing)
 
 FALLBACKS = ("none", "highest_score", "largest")
+# The optional keys a prediction row may carry, in the order they are written.
+RECORD_KEYS = (
+    "score",
+    "object_id",
+    "raw_output",
+    "reasoning",
+    "error",
+    "fallback",
+    "parse",
+    "prompt_sha256",
+    "categories",
+    "shown",
+    "caption_keys",
+)
 
 
 @dataclass
@@ -52,11 +68,17 @@ class Prediction:
     reasoning: str | None = None
     error: str | None = None
     fallback: str | None = None
+    # How the row came about (the scorer ignores these keys; they are for audits and re-parsing):
+    parse: str | None = None  # how the answer was read: "json", "answer_line" or "none"
+    prompt_sha256: str | None = None  # of the text of the conversation the model answered
+    categories: list[str] | None = None  # llm-rg: the categories the LLM extracted
+    shown: list[dict[str, Any]] | None = None  # the candidates the model saw, in order: {"id", "box"}
+    caption_keys: list[str] | None = None  # the cache keys of their captions, in the same order
 
     def to_dict(self) -> dict[str, Any]:
         """The JSON object: ``sample_id`` and ``box`` always, the other keys when set."""
         record: dict[str, Any] = {"sample_id": self.sample_id, "box": self.box}
-        for key in ("score", "object_id", "raw_output", "reasoning", "error", "fallback"):
+        for key in RECORD_KEYS:
             value = getattr(self, key)
             if value is not None:
                 record[key] = value
@@ -123,6 +145,12 @@ class Method:
         return ()
 
     @classmethod
+    def needs_candidates(cls, options: Mapping[str, Any]) -> bool:
+        """Whether the method chooses among the data's candidates with these options (the runner
+        refuses data without any before starting); override with False for methods that find boxes."""
+        return True
+
+    @classmethod
     def needs_images(cls, options: Mapping[str, Any]) -> bool:
         """Whether the method reads image pixels with these options."""
         return bool(cls.roles(options))
@@ -163,17 +191,32 @@ class Method:
         return self.context.apply_fallback(prediction, candidates)
 
     def choose_from_reply(
-        self, row: Mapping[str, Any], candidates: Sequence[Mapping[str, Any]], reply: str | BackendError
+        self,
+        row: Mapping[str, Any],
+        candidates: Sequence[Mapping[str, Any]],
+        reply: str | BackendError,
+        conversation: Sequence[Mapping[str, Any]] | None = None,
     ) -> Prediction:
-        """The prediction for a model's id answer over ``candidates`` (a backend error or an unreadable
-        id gets its error type and the declared fallback)."""
+        """The prediction for a model's id answer over ``candidates``: read from the reply only
+        (:func:`methods.parsing.parse_id`; ``conversation``, the messages the model answered, lets it
+        tell an echo from an answer). A backend error or an unreadable id gets its error type and the
+        declared fallback; the row records how the answer was read and what the model saw."""
         from methods.parsing import parse_id  # methods.parsing imports this module
 
+        prompt = conversation_text(conversation) if conversation is not None else None
         if isinstance(reply, BackendError):
-            return self.choose(row, candidates, None, error=BACKEND_ERROR, raw_output=str(reply))
-        parsed = parse_id(reply, len(candidates))
-        pick = candidates[parsed.index] if parsed.index is not None else None
-        return self.choose(row, candidates, pick, error=parsed.error, raw_output=reply, reasoning=parsed.reasoning)
+            prediction = self.choose(row, candidates, None, error=BACKEND_ERROR, raw_output=str(reply))
+        else:
+            parsed = parse_id(reply, len(candidates), prompt)
+            pick = candidates[parsed.index] if parsed.index is not None else None
+            prediction = self.choose(
+                row, candidates, pick, error=parsed.error, raw_output=reply, reasoning=parsed.reasoning
+            )
+            prediction.parse = parsed.how
+        prediction.shown = shown(candidates)
+        if prompt is not None:
+            prediction.prompt_sha256 = hashlib.sha256(prompt.encode("utf-8")).hexdigest()
+        return prediction
 
     def ask_ids(
         self,
@@ -182,20 +225,42 @@ class Method:
         chosen: Sequence[Sequence[Mapping[str, Any]]],
         asked: Sequence[int],
         conversations: Sequence[Any],
+        json_schema: dict[str, Any] | None = None,
     ) -> list[Prediction]:
         """Send ``role`` the id question of each row in ``asked`` (``conversations``, in that order;
         ``max_tokens`` option) and read each answer over the row's ``chosen`` candidates: one
-        prediction per row, ``no_candidates`` where a row has none."""
-        from methods.parsing import ID_SCHEMA
-
-        replies = self.context.chat(role, conversations, json_schema=ID_SCHEMA, max_tokens=self.opts["max_tokens"])
+        prediction per row, ``no_candidates`` where a row has none. ``json_schema`` only for prompts
+        that ask for the answer alone (``methods.parsing.ID_SCHEMA``); a prompt that asks the model
+        to reason first is sent without one, so the reasoning stays outside the JSON."""
+        replies = self.context.chat(role, conversations, json_schema=json_schema, max_tokens=self.opts["max_tokens"])
         answers = dict(zip(asked, replies))
+        asked_conversations = dict(zip(asked, conversations))
         return [
-            self.choose_from_reply(row, chosen[i], answers[i])
+            self.choose_from_reply(row, chosen[i], answers[i], asked_conversations[i])
             if chosen[i]
             else Prediction(row["sample_id"], None, error=NO_CANDIDATES)
             for i, row in enumerate(rows)
         ]
+
+
+def conversation_text(conversation: Sequence[Mapping[str, Any]]) -> str:
+    """The text of a conversation's messages (image parts left out), one message per paragraph."""
+    texts = []
+    for message in conversation:
+        content = message.get("content")
+        if isinstance(content, str):
+            texts.append(content)
+        elif isinstance(content, list):
+            texts.append("\n".join(str(p.get("text", "")) for p in content if p.get("type") == "text"))
+    return "\n\n".join(texts)
+
+
+def shown(candidates: Sequence[Mapping[str, Any]]) -> list[dict[str, Any]]:
+    """The candidates a model was shown, as the row records them: ``{"id", "box"}`` in order."""
+    return [
+        {"id": None if c.get("id") is None else str(c["id"]), "box": [round(float(v), 2) for v in c["box"]]}
+        for c in candidates
+    ]
 
 
 def _float_or_none(value: Any) -> float | None:

@@ -1,7 +1,8 @@
-"""A disk cache for captions and detections, keyed by (image, box, model, prompt).
+"""A disk cache for captions and detections, keyed by every input that changes the output.
 
     cache = DiskCache(".llmrg-cache")                       # one SQLite file in that folder
-    key = cache.key(image_sha, box, model_name, prompt_sha)
+    model = model_identity(vlm, max_tokens=48)              # name, weights sha256, dtype, ... + settings
+    key = cache.key(image_sha, box, model, prompt_sha)
     value = cache.get("caption", key)                       # None on a miss
     cache.put("caption", key, "a silver sedan facing left")
     cache.stats()                                           # {"caption": {"hits": 3, "misses": 5}}
@@ -20,6 +21,20 @@ import threading
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
+
+
+def model_identity(backend: Any, **settings: Any) -> dict[str, Any]:
+    """What a cache key must hold about a model: its ``identity()`` (name, weights sha256, dtype,
+    chat template, image encoding, ...) or just its name, plus the call's ``settings`` (max tokens).
+
+    Two checkpoints in folders of the same name differ in their weights hash, so they never share
+    cache entries; nor do two runs with another token limit or image encoding.
+    """
+    describe = getattr(backend, "identity", None)
+    identity = (
+        dict(describe()) if callable(describe) else {"name": str(getattr(backend, "name", type(backend).__name__))}
+    )
+    return {**identity, **settings}
 
 
 class DiskCache:

@@ -14,6 +14,7 @@ from typing import Any
 
 from methods.backends.base import BackendError
 from methods.base import Option
+from methods.cache import model_identity
 from methods.categories import display_name
 from methods.context import MethodContext
 
@@ -78,7 +79,8 @@ def caption_candidates(
 ) -> list[str]:
     """A caption per (row, candidate), from the disk cache or the VLM ('' where the call failed).
 
-    The cache key is (image sha256, box, VLM model, caption prompt sha256, crop margin, name).
+    The cache key is (image sha256, box, the VLM's identity and token limit, caption prompt
+    sha256, crop margin, name); see :func:`methods.cache.model_identity`.
     """
     if not items:
         return []
@@ -86,7 +88,8 @@ def caption_candidates(
         raise RuntimeError("captions need images")
     prompt = ctx.prompts.get("llm_rg_caption")
     pad = float(ctx.options.get("crop_pad", 0.1))
-    model = ctx.model_name("vlm")
+    max_tokens = int(ctx.options.get("caption_max_tokens", 48))
+    model = model_identity(ctx.backend("vlm"), max_tokens=max_tokens)
     keys = []
     for row, candidate in items:
         keys.append(
@@ -120,7 +123,7 @@ def caption_candidates(
             conversations.append(
                 [{"role": "user", "content": [{"type": "image", "image": crop}, {"type": "text", "text": text}]}]
             )
-        replies = ctx.chat("vlm", conversations, max_tokens=int(ctx.options.get("caption_max_tokens", 48)))
+        replies = ctx.chat("vlm", conversations, max_tokens=max_tokens)
         for key, reply in zip(todo, replies):
             if isinstance(reply, BackendError):
                 captions[key] = ""

@@ -15,7 +15,7 @@ from typing import Any
 
 from methods.backends.base import BackendError, CallCounter, Detection, chat_many_results
 from methods.base import FALLBACKS, Prediction
-from methods.cache import DiskCache
+from methods.cache import DiskCache, model_identity
 from methods.images import ImageStore
 from methods.prompting import PromptStore
 
@@ -89,9 +89,7 @@ class MethodContext:
         if self.images is None:
             raise RuntimeError("detect() needs images: the method must declare needs_images")
         settings = {k: getattr(detector, k) for k in ("box_threshold", "text_threshold") if hasattr(detector, k)}
-        key = self.cache.key(
-            "detect", self.images.sha256(row), sorted(set(labels)), self.model_name("detector"), settings
-        )
+        key = self.cache.key("detect", self.images.sha256(row), sorted(set(labels)), model_identity(detector), settings)
         cached = self.cache.get("detections", key)
         if cached is not None:
             return [Detection(tuple(d["box"]), d["label"], float(d["score"])) for d in cached]

@@ -22,7 +22,7 @@ from typing import Any
 
 from llmrg_data.boxes import iou_matrix_xywh
 from methods.backends.base import BackendError
-from methods.base import BACKEND_ERROR, NO_CANDIDATES, PARSE_FAILURE, Method, Option, Prediction
+from methods.base import BACKEND_ERROR, NO_CANDIDATES, Method, Option, Prediction
 from methods.categories import display_name
 from methods.common import (
     CANDIDATE_OPTIONS,
@@ -33,7 +33,7 @@ from methods.common import (
     quote,
     select_candidates,
 )
-from methods.parsing import CATEGORIES_SCHEMA, ID_SCHEMA, parse_categories
+from methods.parsing import CATEGORIES_SCHEMA, parse_categories
 
 
 def object_line(index: int, candidate: Mapping[str, Any], caption: str, use_3d: bool) -> str:
@@ -91,6 +91,10 @@ class LLMRG(Method):
         return tuple(roles)
 
     @classmethod
+    def needs_candidates(cls, options: Mapping[str, Any]) -> bool:
+        return options.get("candidates", "data") == "data"
+
+    @classmethod
     def needs_images(cls, options: Mapping[str, Any]) -> bool:
         return options.get("captions", "vlm") == "vlm" or options.get("candidates") == "detector"
 
@@ -107,17 +111,18 @@ class LLMRG(Method):
     def _extract(self, rows: Sequence[dict[str, Any]]) -> list[tuple[list[str], str | None, str | None]]:
         """(A): per row (categories, raw reply, error)."""
         prompt = self.context.prompts.get("llm_rg_extract")
-        conversations = [[{"role": "user", "content": prompt.render(expression=r["expression"])}] for r in rows]
+        texts = [prompt.render(expression=r["expression"]) for r in rows]
+        conversations = [[{"role": "user", "content": text}] for text in texts]
         replies = self.context.chat(
             "llm", conversations, json_schema=CATEGORIES_SCHEMA, max_tokens=self.opts["extract_max_tokens"]
         )
         results = []
-        for reply in replies:
+        for reply, text in zip(replies, texts):
             if isinstance(reply, BackendError):
                 results.append(([], str(reply), BACKEND_ERROR))
                 continue
-            categories = parse_categories(reply, self.opts["max_categories"])
-            results.append((categories, reply, None if categories else PARSE_FAILURE))
+            parsed = parse_categories(reply, self.opts["max_categories"], prompt=text)
+            results.append((parsed.categories, reply, parsed.error))
         return results
 
     def _detect(self, row: Mapping[str, Any], categories: list[str]) -> list[dict[str, Any]]:
@@ -170,9 +175,9 @@ class LLMRG(Method):
                 width=row["image_width"], height=row["image_height"], objects=lines, expression=row["expression"]
             )
             conversations.append([{"role": "user", "content": text}])
-        replies = dict(
-            zip(asked, self.context.chat("llm", conversations, json_schema=ID_SCHEMA, max_tokens=opts["max_tokens"]))
-        )
+        # The select prompt asks for reasoning first: no JSON schema, the answer is read from the last line.
+        replies = dict(zip(asked, self.context.chat("llm", conversations, max_tokens=opts["max_tokens"])))
+        asked_conversations = dict(zip(asked, conversations))
 
         predictions = []
         for i, row in enumerate(rows):
@@ -187,5 +192,8 @@ class LLMRG(Method):
             if not candidates:
                 predictions.append(self.choose(row, fallback_pool, None, error=NO_CANDIDATES))
                 continue
-            predictions.append(self.choose_from_reply(row, candidates, replies[i]))
+            prediction = self.choose_from_reply(row, candidates, replies[i], asked_conversations[i])
+            if opts["candidates"] == "detector":
+                prediction.categories = extracted[i][0]
+            predictions.append(prediction)
         return predictions

@@ -1,15 +1,38 @@
 """Reading model answers: an object id, a list of categories, or a box in a declared convention.
 
-    parse_id('{"reasoning": "...", "id": 3}', n=5)      # ParsedId(index=3, error=None, how="json")
-    parse_id("... so the answer: 2", n=5)                 # how="pattern" (the last "answer/id: N")
-    parse_id("I pick 7", n=5)                             # index=None, error="id_out_of_range"
-    parse_categories('["car", "tree"]')                   # ["car", "tree"]
+    parse_id('Objects 0 and 2 are cars ... so the referred object is 2.', n=5)  # index=2, how="answer_line"
+    parse_id('I looked.\n{"id": 3}', n=5)                                       # index=3, how="json"
+    parse_id("I pick 7", n=5)                                                   # parse_failure, how="none"
+    parse_id(reply, n=5, prompt=rendered_prompt)                                # error="echo" for a copied prompt
+    parse_categories('{"categories": ["car", "tree"]}', prompt=rendered_prompt) # ParsedCategories
     parse_box("(100,200),(300,400)", "qwen2-vl", (1600, 900))   # xywh pixels of the original image
 
-Id answers are tried as JSON first (an object with ``id``/``answer``/``index``/``object_id``, the
-last such object in the text), else the last ``answer: N`` / ``id: N`` / ``answer is N`` phrase,
-else the first integer; no integer at all is ``parse_failure``, an integer outside ``0..n-1`` is
-``id_out_of_range``.
+Only the model's own text is read: for a local causal model the generated tokens, for a chat
+server the reply (never the prompt). An answer is read in one documented order, nothing else:
+
+1. ``json``: a JSON object that closes the reply (on its last non-empty line; a pretty-printed
+   object may start on an earlier line; code fences and a final full stop are ignored). For ids
+   its ``id`` (or ``answer``, ``object_id``, ``index``, ...) key; for categories its
+   ``categories`` key, or a JSON list of strings.
+2. ``answer_line``: an explicit answer on the last non-empty line: ``answer: N``,
+   ``answer is N``, ``final answer: N``, ``"id": N`` / ``id: N``, the closing phrase
+   ``the referred object is N`` (also ``target``/``chosen``/``selected`` object or box), or a
+   line that is only the number (``2``, ``Box 2``, ``[2]``). The last such phrase on that line
+   counts. For categories: ``categories: car, tree`` or ``answer: car, tree`` on the last line.
+3. Anything else is ``parse_failure`` (``how="none"``): no first-integer rule, so an image width
+   or an example's id in free text never becomes an answer. An id outside ``0..n-1`` is
+   ``id_out_of_range``.
+
+Echo (``error="echo"``, its own failure type): a reply that repeats the prompt instead of
+answering. Given the rendered prompt, a reply is an echo when it contains, verbatim (whitespace
+collapsed), the prompt's opening line (its task statement, when at least 40 characters), two
+consecutive lines of the prompt's example block (each at least 16 characters), or an example
+answer line that carries the example's own text (at least five words besides numbers, such as
+an example's reasoning sentence or its ``{"reasoning": ..., "id": 0}``). A categories answer is
+also an echo when it equals an example's answer and none of its categories occurs in the
+prompt after the examples (the row's own command). The example block is found from the prompt
+itself: it ends at the last prompt line that is itself an answer by the rules above. Nothing is
+hard-coded, so rewritten prompts are covered as they are.
 
 Box conventions (``BOX_FORMATS``), declared per run, never guessed:
 
@@ -29,19 +52,23 @@ from __future__ import annotations
 import json
 import math
 import re
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
-from methods.base import ID_OUT_OF_RANGE, INVALID_BOX, PARSE_FAILURE
+from methods.base import ECHO, ID_OUT_OF_RANGE, INVALID_BOX, PARSE_FAILURE
 
 ID_KEYS = ("id", "answer", "object_id", "index", "final_id", "final_answer", "choice", "box_id", "object")
 REASONING_KEYS = ("reasoning", "reason", "thought", "thoughts", "explanation", "rationale", "analysis")
+CATEGORY_KEYS = ("categories", "objects", "labels", "names")
 BOX_FORMATS = ("qwen2-vl", "qwen2.5-vl", "gemini", "xyxy-pixels", "xyxy-normalized")
+PARSE_HOWS = ("json", "answer_line", "none")
 
+# The answer only: prompts that ask the model to reason first are sent without a schema (a schema
+# would make the whole reply JSON and squeeze the chain-of-thought into a string field).
 ID_SCHEMA: dict[str, Any] = {
     "type": "object",
-    "properties": {"reasoning": {"type": "string"}, "id": {"type": "integer"}},
-    "required": ["reasoning", "id"],
+    "properties": {"id": {"type": "integer"}},
+    "required": ["id"],
     "additionalProperties": False,
 }
 CATEGORIES_SCHEMA: dict[str, Any] = {
@@ -51,16 +78,24 @@ CATEGORIES_SCHEMA: dict[str, Any] = {
     "additionalProperties": False,
 }
 
-# Words that mark a free-text reply as a refusal or a sentence, not a list of categories.
-_NOT_A_CATEGORY = frozenset(
-    "i you we it is are was nothing none no not cannot can't sorry unknown unsure answer there this that".split()
-)
+ECHO_OPENING_CHARS = 40  # the prompt's opening line counts as echoed text from this length
+ECHO_BLOCK_CHARS = 16  # each of two consecutive example lines, to count as a copied block
+ECHO_TEXT_WORDS = 5  # an example answer line with this many words besides numbers carries example text
+
 _FENCE = re.compile(r"```(?:json|JSON)?")
-_PATTERN = re.compile(
-    r"(?:final\s+answer|answer|object\s+id|box\s+id|\bid|index)\s*(?:is|=|:|-)?\s*[\[\(#\"']*\s*(-?\d+)\b",
+_INT = r"(-?\d+)(?![\d.]*\d)"
+_ANSWER_LINE = re.compile(
+    r"\b(?:final\s+)?answer\s*(?:is\b|[:=])\s*(?:object|box|id)?\s*(?:number\s*)?[#\[\(\"']*\s*"
+    + _INT
+    + r"|[\"']?\bid[\"']?\s*[:=]\s*[\"']?"
+    + _INT
+    + r"|\b(?:referred|target|chosen|selected)\s+(?:object|box)\s+is\s+(?:object\s+|box\s+)?(?:number\s+)?#?"
+    + _INT,
     re.IGNORECASE,
 )
-_INTEGER = re.compile(r"(?<![\d.])-?\d+(?![\d.]*\d)")
+_ONLY_NUMBER = re.compile(r"\s*(?:(?:object|box|id)\s*)?[#\[\(]?\s*(-?\d+)\s*[\]\)]?\s*\.?\s*", re.IGNORECASE)
+_CATEGORY_LINE = re.compile(r"^\s*(?:final\s+)?(?:answer|categories)\s*:\s*(?P<body>.+)$", re.IGNORECASE)
+_LABEL = re.compile(r"^[A-Za-z][A-Za-z ]{0,20}:\s*")  # "Answer: ", "Reasoning: " before an example's answer
 _NUMBER = r"-?\d+(?:\.\d+)?"
 _FOUR = re.compile(rf"\[\s*({_NUMBER})\s*,\s*({_NUMBER})\s*,\s*({_NUMBER})\s*,\s*({_NUMBER})\s*\]")
 _CORNERS = re.compile(rf"\(\s*({_NUMBER})\s*,\s*({_NUMBER})\s*\)\s*,?\s*\(\s*({_NUMBER})\s*,\s*({_NUMBER})\s*\)")
@@ -72,13 +107,21 @@ class ParsedId:
 
     index: int | None
     error: str | None
-    how: str  # "json", "pattern", "integer" or "none"
+    how: str  # "json", "answer_line" or "none"
     reasoning: str | None = None
 
 
-def _json_values(text: str) -> list[Any]:
-    """Every JSON value embedded in ``text`` (objects and arrays), in order of their start."""
-    text = _FENCE.sub("", text)
+@dataclass(frozen=True)
+class ParsedCategories:
+    """The outcome of reading an extraction answer: the categories or an error type, and how."""
+
+    categories: list[str] = field(default_factory=list)
+    error: str | None = None
+    how: str = "none"  # "json", "answer_line" or "none"
+
+
+def _json_values(text: str) -> list[tuple[Any, int, int]]:
+    """Every JSON value embedded in ``text`` (objects and arrays) with its span, in order of start."""
     decoder = json.JSONDecoder()
     values = []
     index = 0
@@ -91,9 +134,27 @@ def _json_values(text: str) -> list[Any]:
         except ValueError:
             index = start + 1
             continue
-        values.append(value)
+        values.append((value, start, end))
         index = end
     return values
+
+
+def _body(text: str) -> str:
+    """The reply without code fences, trailing whitespace and a final full stop."""
+    return _FENCE.sub("", text).rstrip().rstrip(".").rstrip()
+
+
+def _closing_json(body: str) -> tuple[Any, int] | None:
+    """The JSON value that closes ``body`` (nothing but whitespace after it) and where it starts."""
+    for value, start, end in reversed(_json_values(body)):
+        if not body[end:].strip():
+            return value, start
+    return None
+
+
+def _last_line(body: str) -> str:
+    lines = [line for line in body.splitlines() if line.strip()]
+    return lines[-1] if lines else ""
 
 
 def _as_int(value: Any) -> int | None:
@@ -117,63 +178,147 @@ def _checked(index: int, n: int, how: str, reasoning: str | None) -> ParsedId:
     return ParsedId(None, ID_OUT_OF_RANGE, how, reasoning)
 
 
-def parse_id(text: str | None, n: int) -> ParsedId:
-    """Read a 0-based candidate index from a model's answer (see the module docstring)."""
+def _read_id(text: str | None) -> tuple[int | None, str, str | None, str | None]:
+    """``(index, how, reasoning, answer_text)`` by the documented order; ``(None, "none", ...)`` if none."""
     if not text or not text.strip():
-        return ParsedId(None, PARSE_FAILURE, "none")
-    for value in reversed(_json_values(text)):
+        return None, "none", None, None
+    body = _body(text)
+    closing = _closing_json(body)
+    if closing is not None and isinstance(closing[0], dict):
+        value, start = closing
+        lowered = {str(k).lower(): v for k, v in value.items()}
+        key = next((k for k in ID_KEYS if k in lowered), None)
+        if key is not None:
+            reasoning = next((str(lowered[k]) for k in REASONING_KEYS if lowered.get(k) is not None), None)
+            before = body[:start].strip()
+            if reasoning is None and before:
+                reasoning = before
+            return _as_int(lowered[key]), "json", reasoning, _last_line(body)
+    line = _last_line(body)
+    matches = list(_ANSWER_LINE.finditer(line))
+    if matches:
+        number = next(g for g in matches[-1].groups() if g is not None)
+        reasoning = body[: body.rfind(line)].strip() + (" " + line[: matches[-1].start()].strip())
+        return int(number), "answer_line", reasoning.strip() or None, line
+    only = _ONLY_NUMBER.fullmatch(line)
+    if only:
+        return int(only.group(1)), "answer_line", body[: body.rfind(line)].strip() or None, line
+    return None, "none", None, None
+
+
+def _read_categories(text: str | None, limit: int) -> tuple[list[str], str, str | None]:
+    """``(categories, how, answer_text)`` by the documented order."""
+    if not text or not text.strip():
+        return [], "none", None
+    body = _body(text)
+    closing = _closing_json(body)
+    if closing is not None:
+        value = closing[0]
         if isinstance(value, dict):
             lowered = {str(k).lower(): v for k, v in value.items()}
-            key = next((k for k in ID_KEYS if k in lowered), None)
-            if key is None:
-                continue
-            reasoning = next((str(lowered[k]) for k in REASONING_KEYS if lowered.get(k) is not None), None)
-            index = _as_int(lowered[key])
-            if index is None:
-                return ParsedId(None, PARSE_FAILURE, "json", reasoning)
-            return _checked(index, n, "json", reasoning)
-    matches = list(_PATTERN.finditer(text))
-    if matches:
-        last = matches[-1]
-        reasoning = text[: last.start()].strip() or None
-        return _checked(int(last.group(1)), n, "pattern", reasoning)
-    first = _INTEGER.search(text)
-    if first:
-        return _checked(int(first.group(0)), n, "integer", None)
-    return ParsedId(None, PARSE_FAILURE, "none")
-
-
-def parse_categories(text: str | None, limit: int = 8) -> list[str]:
-    """Object categories from an answer: a JSON list or ``{"categories": [...]}``, else comma/line separated."""
-    if not text:
-        return []
-    found: list[str] = []
-    for value in _json_values(text):
-        if isinstance(value, dict):
-            value = next((value[k] for k in ("categories", "objects", "labels", "names") if k in value), None)
+            value = next((lowered[k] for k in CATEGORY_KEYS if k in lowered), None)
         if isinstance(value, list) and all(isinstance(v, str) for v in value):
-            found = [v for v in value if v.strip()]
-            break
-    if not found:
-        body = _FENCE.sub("", text)
-        body = body.split(":", 1)[1] if ":" in body.splitlines()[0] else body
-        pieces = re.split(r"[,\n;]", body)
-        found = [re.sub(r"^[\s\-\*\d\.\)\"'\[]+|[\s\"'\]\.]+$", "", p) for p in pieces]
-        found = [re.sub(r"^(?:the|a|an)\s+", "", p, flags=re.IGNORECASE) for p in found]
-        found = [
-            p
-            for p in found
-            if p
-            and len(p.split()) <= 3
-            and re.fullmatch(r"[A-Za-z][A-Za-z \-]*", p)
-            and not _NOT_A_CATEGORY & set(p.lower().split())
-        ]
+            return _unique(value, limit), "json", _last_line(body)
+    line = _last_line(body)
+    match = _CATEGORY_LINE.match(line)
+    if match:
+        pieces = [re.sub(r"^[\s\-\*\"'\[]+|[\s\"'\]\.]+$", "", p) for p in re.split(r"[,;]", match["body"])]
+        pieces = [re.sub(r"^(?:the|a|an)\s+", "", p, flags=re.IGNORECASE) for p in pieces]
+        if pieces and all(re.fullmatch(r"[A-Za-z][A-Za-z \-]*", p) and len(p.split()) <= 3 for p in pieces):
+            return _unique(pieces, limit), "answer_line", line
+    return [], "none", None
+
+
+def _unique(names: list[str], limit: int) -> list[str]:
     unique: list[str] = []
-    for name in found:
-        clean = " ".join(name.lower().split())
+    for name in names:
+        clean = " ".join(str(name).lower().split())
         if clean and clean not in unique:
             unique.append(clean)
     return unique[:limit]
+
+
+# -- echo ------------------------------------------------------------------------------------
+def _squash(text: str) -> str:
+    return " ".join(text.split())
+
+
+@dataclass(frozen=True)
+class PromptParts:
+    """A rendered prompt split the way echo detection needs it."""
+
+    opening: str  # the first non-empty line
+    examples: list[str]  # non-empty lines up to the last line that is itself an answer
+    example_answers: list[str]  # those of them that are answers
+    own: str  # everything after the examples (the row's own content), squashed
+
+
+def prompt_parts(prompt: str) -> PromptParts:
+    """The prompt's opening line, its example block (ending at its last answer line) and the rest."""
+    lines = [_squash(line) for line in prompt.splitlines() if line.strip()]
+    answers = [
+        i for i, line in enumerate(lines) if _read_id(line)[1] != "none" or _read_categories(line, 100)[1] != "none"
+    ]
+    end = answers[-1] + 1 if answers else 0
+    return PromptParts(
+        opening=lines[0] if lines else "",
+        examples=lines[:end],
+        example_answers=[_LABEL.sub("", lines[i]) for i in answers],
+        own=" ".join(lines[end:]),
+    )
+
+
+def _words_besides_numbers(line: str) -> int:
+    return len(re.findall(r"[A-Za-z]{2,}", line))
+
+
+def is_echo(reply: str | None, prompt: str | None) -> bool:
+    """Whether ``reply`` repeats ``prompt`` (its opening, example block or an example's answer text)."""
+    if not reply or not prompt:
+        return False
+    text = _squash(reply)
+    parts = prompt_parts(prompt)
+    if len(parts.opening) >= ECHO_OPENING_CHARS and parts.opening in text:
+        return True
+    for first, second in zip(parts.examples, parts.examples[1:]):
+        if min(len(first), len(second)) >= ECHO_BLOCK_CHARS and f"{first} {second}" in text:
+            return True
+    return any(_words_besides_numbers(answer) >= ECHO_TEXT_WORDS and answer in text for answer in parts.example_answers)
+
+
+def _echoes_example_categories(categories: list[str], parts: PromptParts) -> bool:
+    own = parts.own.lower()
+    for answer in parts.example_answers:
+        example, how, _ = _read_categories(answer, 100)
+        if how != "none" and example == categories:
+            if not any(re.search(rf"\b{re.escape(name)}", own) for name in categories):
+                return True
+    return False
+
+
+# -- the public readers ----------------------------------------------------------------------
+def parse_id(text: str | None, n: int, prompt: str | None = None) -> ParsedId:
+    """Read a 0-based candidate index from a model's reply (order and echo rules: module docstring)."""
+    if is_echo(text, prompt):
+        return ParsedId(None, ECHO, "none")
+    index, how, reasoning, _ = _read_id(text)
+    if how == "none":
+        return ParsedId(None, PARSE_FAILURE, "none")
+    if index is None:
+        return ParsedId(None, PARSE_FAILURE, how, reasoning)
+    return _checked(index, n, how, reasoning)
+
+
+def parse_categories(text: str | None, limit: int = 8, prompt: str | None = None) -> ParsedCategories:
+    """Object categories from an extraction reply (order and echo rules: module docstring)."""
+    if is_echo(text, prompt):
+        return ParsedCategories([], ECHO, "none")
+    categories, how, _ = _read_categories(text, limit)
+    if how == "none" or not categories:
+        return ParsedCategories([], PARSE_FAILURE, how)
+    if prompt and _echoes_example_categories(categories, prompt_parts(prompt)):
+        return ParsedCategories([], ECHO, how)
+    return ParsedCategories(categories, None, how)
 
 
 def smart_resize(
@@ -194,7 +339,7 @@ def smart_resize(
 
 
 def _keyed_box(text: str, key: str) -> list[float] | None:
-    for value in _json_values(text):
+    for value, _, _ in _json_values(_FENCE.sub("", text)):
         items = value if isinstance(value, list) else [value]
         for item in items:
             if isinstance(item, dict) and key in item:

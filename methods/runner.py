@@ -6,27 +6,29 @@
                          config={"llm": {"backend": "openai", "base_url": url, "model": "gemma"}})
     summary.rows, summary.errors, summary.fallbacks, summary.cache, summary.calls
 
-Writes ``OUT`` (JSON Lines, one object per row: ``sample_id``, ``box`` and the optional keys of
-the predictions contract) and ``OUT.meta.json`` beside it (method, version, models, the resolved
-config, prompt hashes, date, toolkit version, data sha256, summary). Started again with the same
-arguments after a crash or kill -9, it continues where it stopped; a different method, data file
-or config is refused unless ``overwrite=True``.
+Writes ``OUT`` (JSON Lines, one object per row: ``sample_id``, ``box``, the optional keys of
+the predictions contract, and how the row came about: ``parse``, ``prompt_sha256``, the
+candidates ``shown``) and ``OUT.meta.json`` beside it (method, version, models, the resolved
+config, prompt hashes, each backend's record -- weights sha256, chat template, structured-output
+mode and downgrade, token counts, versions, device -- the environment, data sha256, summary).
+Started again with the same arguments after a crash or kill -9, it continues where it stopped; a
+different method, data file or config is refused unless ``overwrite=True`` (the message names
+each key that differs). A method that chooses among candidates is refused before any work on
+data that has none. Ctrl-C raises :class:`RunInterrupted` carrying the summary of what was saved.
 """
 
 from __future__ import annotations
 
-import datetime as _dt
 import time
-from collections import Counter, deque
+from collections import deque
 from collections.abc import Callable, Mapping
 from concurrent.futures import Future, ThreadPoolExecutor
-from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
 from llmrg_data import __version__
 from llmrg_data.errors import InputError
-from llmrg_data.fileio import sha256_file, write_json_atomic
+from llmrg_data.fileio import sha256_file
 from llmrg_data.schema import box_problem, read_table
 from methods.backends.base import BackendFatalError, CallCounter
 from methods.base import Method, Prediction
@@ -37,61 +39,41 @@ from methods.images import ImageStore, check_images, resolve_image_root
 from methods.output import PredictionLog, meta_path_for
 from methods.prompting import PromptStore
 from methods.registry import load_method
+from methods.run_summary import RunInterrupted, RunSummary, count_records  # noqa: F401 - re-exported
+from methods.runmeta import backend_records, config_differences, environment, now, token_totals, write_meta
 
 ProgressCallback = Callable[[int, int], None]
 
 
-@dataclass
-class RunSummary:
-    """What a run did: counts over the whole predictions file, plus this session's costs."""
-
-    method: str
-    out: Path
-    meta: Path
-    rows: int = 0  # rows in the predictions file now
-    total: int = 0  # rows the run covers (the data, or its first ``limit`` rows)
-    new_rows: int = 0  # written in this session
-    resumed_rows: int = 0  # already there when this session started
-    errors: dict[str, int] = field(default_factory=dict)  # error type -> rows (whole file)
-    fallbacks: dict[str, int] = field(default_factory=dict)  # fallback -> rows (whole file)
-    null_boxes: int = 0
-    cache: dict[str, dict[str, int]] = field(default_factory=dict)  # kind -> hits/misses (this session)
-    calls: dict[str, int] = field(default_factory=dict)  # role -> model calls (this session)
-    call_failures: dict[str, int] = field(default_factory=dict)
-    models: dict[str, str] = field(default_factory=dict)
-    seconds: float = 0.0
-    repaired_bytes: int = 0  # partial last line cut off on resume
-    complete: bool = False
-
-    @property
-    def parse_failures(self) -> int:
-        """Rows whose answer could not be read (``parse_failure``)."""
-        return self.errors.get("parse_failure", 0)
-
-    def to_dict(self) -> dict[str, Any]:
-        """JSON-ready counts (paths as strings)."""
-        record = asdict(self)
-        record["out"] = str(self.out)
-        record["meta"] = str(self.meta)
-        return record
+def write_rows(
+    log: PredictionLog, method: str, rows: list[dict[str, Any]], predictions: list[Prediction]
+) -> list[dict[str, Any]]:
+    """Check a batch's predictions against its rows, append them to ``log`` (one fsync'ed block) and
+    return the records written. Any engine that runs methods writes rows through this."""
+    if len(predictions) != len(rows):
+        raise RuntimeError(f"method {method} returned {len(predictions)} predictions for {len(rows)} rows")
+    for row, prediction in zip(rows, predictions):
+        _check_prediction(method, row, prediction)
+    records = [prediction.to_dict() for prediction in predictions]
+    log.append(records)
+    return records
 
 
-def _now() -> str:
-    return _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds")
+def check_candidates(method: type[Method], options: Mapping[str, Any], table: Any, total: int, data: Path) -> None:
+    """Refuse, before any work, a method that chooses among candidates on data that has none."""
+    if not method.needs_candidates(options) or total == 0:
+        return
+    import pyarrow.compute as pc
 
-
-def _count(records: list[Mapping[str, Any]]) -> tuple[Counter[str], Counter[str], int]:
-    errors: Counter[str] = Counter()
-    fallbacks: Counter[str] = Counter()
-    nulls = 0
-    for record in records:
-        if record.get("error"):
-            errors[str(record["error"])] += 1
-        if record.get("fallback"):
-            fallbacks[str(record["fallback"])] += 1
-        if record.get("box") is None:
-            nulls += 1
-    return errors, fallbacks, nulls
+    lengths = pc.list_value_length(table.column("candidates").slice(0, total))
+    if int(pc.sum(pc.fill_null(lengths, 0)).as_py() or 0) > 0:
+        return
+    raise InputError(
+        data,
+        f"no row has candidates, and {method.name} chooses among them: prepare the data with candidates "
+        "(`llmrg-data prepare talk2car --proposals FILE`, or ground-truth objects), or find boxes with a "
+        "detector config (llm-rg: --candidates detector --detector-path DIR)",
+    )
 
 
 def _check_prediction(method: str, row: Mapping[str, Any], prediction: Prediction) -> None:
@@ -183,9 +165,10 @@ def run_method(
             )
         if previous.get("data_sha256") != data_sha:
             raise InputError(out, f"was written for other data than {data}: pass --overwrite to replace it")
-        if comparable(previous.get("config") or {}) != comparable(resolved):
+        differences = config_differences(comparable(previous.get("config") or {}), comparable(resolved))
+        if differences:
             raise InputError(
-                out, "was written with another config (method options, models, prompts or fallback): pass --overwrite"
+                out, f"was written with another config ({'; '.join(differences)}): pass --overwrite to start over"
             )
     log = PredictionLog(out)
     existing = [] if overwrite else log.read_existing()
@@ -195,6 +178,7 @@ def run_method(
     if stray:
         raise InputError(out, f"has {len(stray)} rows not in {data} (e.g. {stray[0]!r}): pass --overwrite")
 
+    check_candidates(method_cls, resolved["options"], table, total, data)
     chosen_ids = all_ids[:total]
     pending_index = [i for i, sample_id in enumerate(chosen_ids) if sample_id not in done]
     resumed = len(chosen_ids) - len(pending_index)
@@ -253,18 +237,20 @@ def run_method(
         "config": resolved,
         "prompt_hashes": prompts.hashes(),
         "prompt_files": prompts.sources(),
-        "date": _now(),
-        "started": previous.get("started") or _now(),
+        "date": now(),
+        "started": previous.get("started") or now(),
         "sessions": int(previous.get("sessions") or 0) + 1,
         "toolkit_version": __version__,
         "data_sha256": data_sha,
         "data_file": str(data),
+        "environment": environment(),
+        "backends": previous.get("backends") or {},
         "status": "running",
         "summary": previous.get("summary"),
     }
     if overwrite:  # only now that everything is set up: a bad config leaves the old run in place
         out.unlink(missing_ok=True)
-    write_json_atomic(meta_path, meta)
+    write_meta(meta_path, meta)
     log.open()
 
     # -- the loop -----------------------------------------------------------------------------
@@ -285,12 +271,7 @@ def run_method(
         batch_size = resolved["batch_size"]
 
         def finish(rows: list[dict[str, Any]], predictions: list[Prediction]) -> None:
-            if len(predictions) != len(rows):
-                raise RuntimeError(f"method {name} returned {len(predictions)} predictions for {len(rows)} rows")
-            for row, prediction in zip(rows, predictions):
-                _check_prediction(name, row, prediction)
-            batch_records = [prediction.to_dict() for prediction in predictions]
-            log.append(batch_records)
+            batch_records = write_rows(log, name, rows, predictions)
             records.extend(batch_records)
             summary.new_rows += len(batch_records)
             if bar is not None and task is not None:
@@ -318,23 +299,29 @@ def run_method(
                 f"{name}: the backend stopped the run after {resumed + summary.new_rows} rows "
                 f"(run the same command again to resume): {error}",
             ) from None
+        except KeyboardInterrupt:
+            summary.interrupted = True
     finally:
         if pool is not None:
             for _, future in in_flight:
                 future.cancel()
-            pool.shutdown(wait=True)
+            # Interrupted: do not wait for the batch in flight (its rows are not written anyway).
+            pool.shutdown(wait=not summary.interrupted, cancel_futures=summary.interrupted)
         log.close()
         if bar is not None:
             bar.stop()
+        records_by_role = backend_records(built) if built else {}
         for backend in built.values():
             close = getattr(backend, "close", None)
             if callable(close) and not (backends and backend in backends.values()):
                 close()
-        errors, fallbacks, nulls = _count(records)
-        summary.rows = len(records)
-        summary.errors = dict(sorted(errors.items()))
-        summary.fallbacks = dict(sorted(fallbacks.items()))
-        summary.null_boxes = nulls
+        count_records(summary, records)
+        summary.tokens = token_totals(records_by_role)
+        summary.downgrades = {
+            role: f"HTTP {r['downgrade']['status']}: {r['downgrade']['message']}"
+            for role, r in records_by_role.items()
+            if isinstance(r.get("downgrade"), dict)
+        }
         summary.cache = cache.stats()
         summary.calls = dict(sorted(counter.calls.items()))
         summary.call_failures = dict(sorted(counter.failures.items()))
@@ -342,9 +329,19 @@ def run_method(
         cache.close()
         meta["prompt_hashes"] = prompts.hashes()
         meta["prompt_files"] = prompts.sources()
-        meta["date"] = _now()
+        meta["date"] = now()
+        if records_by_role:
+            meta["backends"] = records_by_role
+            meta["structured_output"] = {
+                role: r["structured_output"] for role, r in records_by_role.items() if "structured_output" in r
+            }
+            meta["chat_templates"] = {
+                role: r["chat_template"] for role, r in records_by_role.items() if "chat_template" in r
+            }
         meta["status"] = "complete" if resumed + summary.new_rows >= total else "incomplete"
         summary.complete = meta["status"] == "complete"
         meta["summary"] = summary.to_dict()
-        write_json_atomic(meta_path, meta)
+        write_meta(meta_path, meta)
+    if summary.interrupted:
+        raise RunInterrupted(summary)
     return summary

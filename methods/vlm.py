@@ -77,6 +77,10 @@ class NaiveVLM(_VLMMethod):
     }
 
     @classmethod
+    def needs_candidates(cls, options: Mapping[str, Any]) -> bool:
+        return False  # the VLM answers a box; candidates only serve the fallback
+
+    @classmethod
     def prompt_names(cls, options: Mapping[str, Any]) -> tuple[str, ...]:
         return (NAIVE_PROMPTS.get(options.get("box_format") or "", "naive_vlm_xyxy"),)
 

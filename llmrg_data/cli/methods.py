@@ -8,6 +8,10 @@ llmrg-data run llm-rg --data val.parquet --out runs/llm-rg.jsonl --config llm-rg
     --images /data/talk2car --set options.max_candidates=16
 
 Re-running the same command after a crash or kill -9 resumes; ``--overwrite`` starts over.
+Ctrl-C (SIGINT, also under a pipe or nohup) or SIGTERM stops the run with one line: the rows
+saved and the command that resumes (exit 130, or 143 for SIGTERM). The run's end says in lines
+that stand out when rows failed, most rows fell back, echoed or hit backend errors, or a server
+refused structured output; it exits 1 when every row failed.
 """
 
 from __future__ import annotations
@@ -134,6 +138,8 @@ def run_command(
     """Run METHOD over a prepared split; resumes an interrupted run of the same command."""
     import json
 
+    from rich.markup import escape
+
     from llmrg_data.cli.common import console, err_console, warn
     from llmrg_data.errors import InputError
     from methods.config import load_config, merge, parse_overrides
@@ -189,24 +195,75 @@ def run_command(
     if concurrency is not None and concurrency < 1:
         raise InputError(None, f"--concurrency must be at least 1, got {concurrency}")
 
-    from methods.runner import run_method
+    from methods.runner import RunInterrupted, run_method
 
-    summary = run_method(
-        method,
-        data,
-        out,
-        settings,
-        show_progress=not quiet and not json_out,
-        overwrite=overwrite,
-        warn=warn,
-        config_source=source,
-    )
+    stopped_by, restore = _stop_on_signals()
+    try:
+        summary = run_method(
+            method,
+            data,
+            out,
+            settings,
+            show_progress=not quiet and not json_out,
+            overwrite=overwrite,
+            warn=warn,
+            config_source=source,
+        )
+    except KeyboardInterrupt as interrupt:
+        saved = interrupt.summary.rows if isinstance(interrupt, RunInterrupted) else None
+        what = f"{saved:,} rows saved in {out}" if saved is not None else f"stopped before writing to {out}"
+        err_console().print(
+            f"[bold yellow]interrupted:[/bold yellow] {escape(what)}; resume with: {escape(resume_command())}",
+            highlight=False,
+            soft_wrap=True,
+        )
+        raise typer.Exit(143 if stopped_by.get("signal") == "SIGTERM" else 130) from None
+    finally:
+        restore()
     if json_out:
         typer.echo(json.dumps(summary.to_dict(), indent=2))
     else:
         print_run_summary(console(), summary)
     if summary.repaired_bytes:
         err_console().print(f"resumed: cut off a partial last line ({summary.repaired_bytes} bytes)", highlight=False)
+    for line in summary.alerts():
+        err_console().print(f"[bold red]attention:[/bold red] {escape(line)}", highlight=False, soft_wrap=True)
+    if summary.all_failed:
+        raise typer.Exit(1)
+
+
+def _stop_on_signals() -> tuple[dict[str, str], Any]:
+    """SIGINT and SIGTERM raise KeyboardInterrupt during the run, also where the shell started the
+    process with SIGINT ignored (``nohup ... &``). Returns a dict that will name the signal that
+    came, and a function that puts the previous handlers back."""
+    import signal
+    import threading
+
+    received: dict[str, str] = {}
+    if threading.current_thread() is not threading.main_thread():  # handlers can only be set there
+        return received, lambda: None
+
+    def stop(signum: int, frame: Any) -> None:
+        received["signal"] = signal.Signals(signum).name
+        raise KeyboardInterrupt
+
+    previous = {signum: signal.signal(signum, stop) for signum in (signal.SIGINT, signal.SIGTERM)}
+
+    def restore() -> None:
+        for signum, handler in previous.items():
+            signal.signal(signum, handler)
+
+    return received, restore
+
+
+def resume_command() -> str:
+    """The command line of this process without ``--overwrite``: what resumes the run."""
+    import shlex
+    import sys
+
+    program = Path(sys.argv[0]).name
+    head = ["llmrg-data"] if program in ("llmrg-data", "llmrg-data.exe") else [sys.executable, "-m", "llmrg_data"]
+    return shlex.join(head + [arg for arg in sys.argv[1:] if arg != "--overwrite"])
 
 
 def print_run_summary(console: Any, summary: Any) -> None:
@@ -219,10 +276,14 @@ def print_run_summary(console: Any, summary: Any) -> None:
     status = "complete" if summary.complete else f"incomplete ({summary.rows:,} of {summary.total:,})"
     table.add_row("rows", f"{summary.rows:,} ({status})")
     table.add_row("  new / resumed", f"{summary.new_rows:,} / {summary.resumed_rows:,}")
-    table.add_row("parse failures", f"{summary.parse_failures:,}")
+    table.add_row("failed rows", f"{summary.failed_rows:,}")
+    table.add_row("  parse failures", f"{summary.parse_failures:,}")
+    table.add_row("  echoes", f"{summary.echoes:,}")
     for error, count in summary.errors.items():
-        if error != "parse_failure":
+        if error not in ("parse_failure", "echo"):
             table.add_row(f"  error {error}", f"{count:,}")
+    for how, count in summary.parses.items():
+        table.add_row(f"answers read as {how}", f"{count:,}")
     table.add_row("fallbacks", f"{sum(summary.fallbacks.values()):,}")
     for name, count in summary.fallbacks.items():
         table.add_row(f"  {name}", f"{count:,}")
@@ -233,6 +294,8 @@ def print_run_summary(console: Any, summary: Any) -> None:
         failed = summary.call_failures.get(role, 0)
         model = summary.models.get(role, "")
         table.add_row(f"calls {role} ({model})", f"{calls:,}" + (f" ({failed:,} failed)" if failed else ""))
+    for role, tokens in summary.tokens.items():
+        table.add_row(f"tokens {role}", f"{tokens['prompt']:,} prompt / {tokens['completion']:,} completion")
     rate = summary.new_rows / summary.seconds if summary.seconds > 0 else 0.0
     table.add_row("time", f"{summary.seconds:,.1f} s ({rate:,.1f} rows/s)")
     console.print(table)

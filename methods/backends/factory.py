@@ -5,7 +5,7 @@
     base_url = "http://127.0.0.1:8000/v1"
     model = "qwen2.5-7b-instruct"
     api_key_env = "OPENAI_API_KEY"          # the variable's name, never the key
-    concurrency = 16
+    concurrency = 32                        # requests in flight (default; suits vLLM)
 
     [vlm]                                   # a local Hugging Face folder (the [hf] extra)
     backend = "hf"
@@ -31,7 +31,7 @@ OPENAI_KEYS: dict[str, Any] = {
     "base_url": None,
     "model": None,
     "api_key_env": None,
-    "concurrency": 8,
+    "concurrency": 32,
     "timeout": 120.0,
     "max_retries": 5,
     "json_mode": "auto",

@@ -46,6 +46,13 @@ from typing import Any
 from llmrg_data.errors import InputError
 from llmrg_data.fileio import sha256_file, write_json_atomic
 from methods.backends.base import Detection, Message
+from methods.backends.templates import (  # noqa: F401 - re-exported
+    BUILTIN_TEMPLATES,
+    FAMILY_TEMPLATES,
+    GEMMA_CHAT_TEMPLATE,
+    chat_template_source,
+    resolve_chat_template,
+)
 
 MODEL_CACHE_ENV = "LLMRG_DATA_MODEL_CACHE"
 KINDS = ("llm", "vlm")
@@ -62,53 +69,6 @@ DTYPES = {
 END_OF_TURN_TOKENS = ("<end_of_turn>", "<|im_end|>", "<|eot_id|>", "<|end|>", "<|endoftext|>")
 CONVERSION_INFO = "llmrg_gguf.json"
 EXTRA_HINT = "install the [models] extra: pip install 'llmrg-data[models]' (see docs/models.md)"
-
-# Gemma's chat template (as shipped with the Gemma 3 instruction-tuned tokenizers): the system
-# message is folded into the first user turn, the assistant role is called "model".
-GEMMA_CHAT_TEMPLATE = """{{ bos_token }}
-{%- if messages[0]['role'] == 'system' -%}
-    {%- if messages[0]['content'] is string -%}
-        {%- set first_user_prefix = messages[0]['content'] + '\n\n' -%}
-    {%- else -%}
-        {%- set first_user_prefix = messages[0]['content'][0]['text'] + '\n\n' -%}
-    {%- endif -%}
-    {%- set loop_messages = messages[1:] -%}
-{%- else -%}
-    {%- set first_user_prefix = "" -%}
-    {%- set loop_messages = messages -%}
-{%- endif -%}
-{%- for message in loop_messages -%}
-    {%- if (message['role'] == 'user') != (loop.index0 % 2 == 0) -%}
-        {{ raise_exception("Conversation roles must alternate user/assistant/user/assistant/...") }}
-    {%- endif -%}
-    {%- if (message['role'] == 'assistant') -%}
-        {%- set role = "model" -%}
-    {%- else -%}
-        {%- set role = message['role'] -%}
-    {%- endif -%}
-    {{ '<start_of_turn>' + role + '\n' + (first_user_prefix if loop.first else "") }}
-    {%- if message['content'] is string -%}
-        {{ message['content'] | trim }}
-    {%- elif message['content'] is iterable -%}
-        {%- for item in message['content'] -%}
-            {%- if item['type'] == 'image' -%}
-                {{ '<start_of_image>' }}
-            {%- elif item['type'] == 'text' -%}
-                {{ item['text'] | trim }}
-            {%- endif -%}
-        {%- endfor -%}
-    {%- else -%}
-        {{ raise_exception("Invalid content type") }}
-    {%- endif -%}
-    {{ '<end_of_turn>\n' }}
-{%- endfor -%}
-{%- if add_generation_prompt -%}
-    {{'<start_of_turn>model\n'}}
-{%- endif -%}
-"""
-BUILTIN_TEMPLATES = {"gemma": GEMMA_CHAT_TEMPLATE}
-# model_type -> built-in template, used when a model (a GGUF conversion) has none of its own.
-FAMILY_TEMPLATES = {"gemma": "gemma", "gemma2": "gemma", "gemma3": "gemma", "gemma3_text": "gemma"}
 
 
 # -- shared helpers ----------------------------------------------------------------------------
@@ -297,29 +257,7 @@ def convert_gguf(gguf_path: str | Path, cache_dir: str | Path | None = None) -> 
     return final
 
 
-# -- chat templates and messages -----------------------------------------------------------
-def resolve_chat_template(chat_template: str | None, own: str | None, model_type: str | None, where: Path) -> str:
-    """The template to render prompts with: the given one, else the model's own, else its family's built-in."""
-    if chat_template is not None:
-        text = str(chat_template)
-        if text in BUILTIN_TEMPLATES:
-            return BUILTIN_TEMPLATES[text]
-        if "{{" in text or "{%" in text:
-            return text
-        file = Path(text).expanduser()
-        if file.is_file():
-            return file.read_text(encoding="utf-8")
-        raise InputError(
-            file, f"chat_template is neither a Jinja template, a file, nor a built-in ({', '.join(BUILTIN_TEMPLATES)})"
-        )
-    if own:
-        return own
-    family = FAMILY_TEMPLATES.get(str(model_type))
-    if family:
-        return BUILTIN_TEMPLATES[family]
-    raise InputError(where, "the model has no chat template: pass chat_template (a Jinja string or file)")
-
-
+# -- messages --------------------------------------------------------------------------------
 def _text_only(messages: Sequence[Message], name: str) -> list[dict[str, str]]:
     """Messages with string content (text parts joined); an error for image parts."""
     converted = []
@@ -382,9 +320,14 @@ class HFChatModel:
         device: str,
         batch_size: int,
         source: Path,
+        dtype: str = "float32",
+        template_source: str = "model's own",
     ) -> None:
         self.name = name
         self.kind = kind
+        self.dtype = dtype
+        self.template_source = template_source
+        self._weights_sha256: str | None = None
         self.model = model
         self.tokenizer = tokenizer
         self.processor = processor
@@ -393,9 +336,59 @@ class HFChatModel:
         self.batch_size = batch_size
         self.source = source
         self.calls = 0
+        self.prompt_tokens = 0
+        self.completion_tokens = 0
         tokenizer.padding_side = "left"
         self.pad_token_id = tokenizer.pad_token_id if tokenizer.pad_token_id is not None else tokenizer.eos_token_id
         self.stop_token_ids = self._stop_tokens()
+
+    def weights_sha256(self) -> str | None:
+        """The sha256 of the weights this model was loaded from (a GGUF file, or the folder's files)."""
+        if self._weights_sha256 is None:
+            from methods.backends.weights import weights_sha256
+
+            self._weights_sha256 = weights_sha256(self.source)
+        return self._weights_sha256
+
+    def identity(self) -> dict[str, Any]:
+        """Everything about this model that changes its answers: part of every cache key."""
+        import hashlib
+
+        return {
+            "name": self.name,
+            "weights_sha256": self.weights_sha256(),
+            "dtype": self.dtype,
+            "chat_template_sha256": hashlib.sha256(self.chat_template.encode()).hexdigest(),
+        }
+
+    def describe(self) -> dict[str, Any]:
+        """What the run metadata records about this model."""
+        import torch
+        import transformers
+
+        from methods.backends.weights import revision_of
+
+        device = torch.device(self.device)
+        if device.type == "cuda":
+            device_name = torch.cuda.get_device_name(device)
+        else:
+            import platform
+
+            device_name = platform.processor() or platform.machine()
+        return {
+            "backend": "hf",
+            "kind": self.kind,
+            "source": str(self.source),
+            "revision": revision_of(self.source),
+            **self.identity(),
+            "chat_template": self.template_source,
+            "structured_output": "off (transformers has no constrained decoding)",
+            "device": self.device,
+            "device_name": device_name,
+            "torch": torch.__version__,
+            "transformers": transformers.__version__,
+            "tokens": {"prompt": self.prompt_tokens, "completion": self.completion_tokens},
+        }
 
     def _stop_tokens(self) -> list[int]:
         ids: list[int] = []
@@ -473,8 +466,12 @@ class HFChatModel:
                 pad_token_id=self.pad_token_id,
                 eos_token_id=self.stop_token_ids or None,
             )
+        # Only what the model wrote after the prompt is decoded (the reply never contains the prompt).
         new_tokens = output[:, inputs["input_ids"].shape[1] :]
         self.calls += len(texts)
+        self.prompt_tokens += int(inputs["attention_mask"].sum())
+        pad = self.pad_token_id
+        self.completion_tokens += int((new_tokens != pad).sum()) if pad is not None else int(new_tokens.numel())
         decoded = self.tokenizer.batch_decode(new_tokens, skip_special_tokens=True)
         return [text.strip() for text in decoded]
 
@@ -534,6 +531,7 @@ def load_chat_model(
         raise _load_error(source, "tokenizer/processor", error) from None
     own_template = getattr(processor if processor is not None else tokenizer, "chat_template", None)
     template = resolve_chat_template(chat_template, own_template, model_type, source)
+    template_label = chat_template_source(chat_template, own_template, model_type)
     auto_class = AutoModelForImageTextToText if kind == "vlm" else AutoModelForCausalLM
     try:
         model = auto_class.from_pretrained(folder, local_files_only=True, dtype=torch_dtype)
@@ -550,6 +548,8 @@ def load_chat_model(
         device=device,
         batch_size=batch_size,
         source=source,
+        dtype=str(model.dtype).replace("torch.", ""),
+        template_source=template_label,
     )
 
 
@@ -587,6 +587,40 @@ class HFDetector:
         self.text_threshold = float(text_threshold)
         self.max_text_len = int(getattr(model.config, "max_text_len", 256))
         self.calls = 0
+        self.source: Path | None = None
+
+    def identity(self) -> dict[str, Any]:
+        """What changes this detector's boxes: part of every detection cache key."""
+        from methods.backends.weights import weights_sha256
+
+        return {
+            "name": self.name,
+            "weights_sha256": None if self.source is None else weights_sha256(self.source),
+            "dtype": str(getattr(self.model, "dtype", "")).replace("torch.", ""),
+            "box_threshold": self.box_threshold,
+            "text_threshold": self.text_threshold,
+        }
+
+    def describe(self) -> dict[str, Any]:
+        """What the run metadata records about this detector."""
+        import torch
+        import transformers
+
+        from methods.backends.weights import revision_of
+
+        device = torch.device(self.device)
+        name = torch.cuda.get_device_name(device) if device.type == "cuda" else "cpu"
+        return {
+            "backend": "hf",
+            "kind": "detector",
+            "source": None if self.source is None else str(self.source),
+            "revision": None if self.source is None else revision_of(self.source),
+            **self.identity(),
+            "device": self.device,
+            "device_name": name,
+            "torch": torch.__version__,
+            "transformers": transformers.__version__,
+        }
 
     def detect(self, image: Any, labels: Sequence[str]) -> list[Detection]:
         """Boxes for ``labels`` in ``image`` (a PIL image), best first; ``[]`` when no label is given."""
@@ -661,7 +695,7 @@ def load_detector(
     if not getattr(processor, "tokenizer", None) or not getattr(processor.tokenizer, "is_fast", False):
         raise InputError(folder, "the detector's processor needs a fast tokenizer (tokenizer.json) for label spans")
     model = model.to(device).eval()
-    return HFDetector(
+    detector = HFDetector(
         name=folder.name,
         model=model,
         processor=processor,
@@ -669,3 +703,5 @@ def load_detector(
         box_threshold=box_threshold,
         text_threshold=text_threshold,
     )
+    detector.source = folder
+    return detector

@@ -12,15 +12,22 @@ retried with exponential backoff (``Retry-After`` honoured); 401/403/404 and a r
 connection stop the run (:class:`~methods.backends.base.BackendFatalError`).
 
 Structured output: with ``json_mode="auto"`` (the default) a call given a JSON schema asks for
-``response_format={"type": "json_schema", ...}``; when the server refuses it (HTTP 400/422 naming
-the field, or any 400 on such a request), the backend says so once, drops ``response_format``
-for the rest of the run and asks again in plain text (the prompts ask for JSON anyway).
+``response_format={"type": "json_schema", ...}``. Any refusal of it -- a 4xx other than
+401/403/404/408/429 on such a request, or a 5xx whose body names ``response_format``,
+``json_schema`` or ``grammar`` (llama.cpp's server answers 500 for a schema it cannot turn into
+a grammar), which is then not retried -- downgrades the backend once, for the rest of the run,
+to plain text: the backend warns, asks the same call again without ``response_format`` and
+records the downgrade (:meth:`OpenAIChatBackend.describe`, written to the run's ``meta.json``).
+With ``json_mode = "json_schema"`` or ``"json_object"`` a refusal stops the run instead (the
+mode was asked for explicitly). Methods send a schema only with prompts that ask for the answer
+alone; a prompt that asks for reasoning first is sent without one (the reasoning stays outside
+the JSON, the answer is read from the last line).
+
+The server's token usage (``usage`` of each completion) is summed in ``stats``.
 """
 
 from __future__ import annotations
 
-import base64
-import io
 import json
 import os
 import random
@@ -33,51 +40,25 @@ from typing import Any
 import httpx
 
 from methods.backends.base import BackendError, BackendFatalError, Message
+from methods.backends.wire import image_data_url, to_openai_messages  # noqa: F401 - re-exported
 
 RETRY_STATUS = frozenset({408, 409, 425, 429, 500, 502, 503, 504})
 JSON_MODES = ("auto", "json_schema", "json_object", "off")
+DEFAULT_CONCURRENCY = 32  # requests in flight: what a vLLM server batches well
+# 4xx answers that are not about the request's options (auth, route/model, timeouts, rate limits).
+_NOT_A_REFUSAL = frozenset({401, 403, 404, 408, 409, 425, 429})
+_STRUCTURED_WORDS = ("response_format", "json_schema", "grammar")
 
 
-def image_data_url(image: Any, image_format: str = "jpeg") -> str:
-    """A PIL image as a ``data:image/...;base64,`` URL (JPEG quality 95, or PNG)."""
-    buffer = io.BytesIO()
-    fmt = image_format.lower()
-    if fmt in ("jpg", "jpeg"):
-        rgb = image if image.mode == "RGB" else image.convert("RGB")
-        rgb.save(buffer, format="JPEG", quality=95)
-        mime = "image/jpeg"
-    elif fmt == "png":
-        image.save(buffer, format="PNG")
-        mime = "image/png"
-    else:
-        raise ValueError(f"image_format must be jpeg or png, got {image_format!r}")
-    return f"data:{mime};base64,{base64.b64encode(buffer.getvalue()).decode('ascii')}"
-
-
-def to_openai_messages(messages: Sequence[Message], image_format: str = "jpeg") -> list[dict[str, Any]]:
-    """Convert toolkit messages to the OpenAI wire format (image parts -> ``image_url`` data URLs)."""
-    converted = []
-    for message in messages:
-        content = message.get("content")
-        if isinstance(content, str) or content is None:
-            converted.append({"role": message["role"], "content": content or ""})
-            continue
-        parts = []
-        for part in content:
-            kind = part.get("type")
-            if kind == "text":
-                parts.append({"type": "text", "text": part["text"]})
-            elif kind == "image":
-                parts.append({"type": "image_url", "image_url": {"url": image_data_url(part["image"], image_format)}})
-            elif kind == "image_url":
-                parts.append(part)
-            else:
-                raise ValueError(f"unknown message part type {kind!r}")
-        if all(p["type"] == "text" for p in parts):
-            converted.append({"role": message["role"], "content": "\n".join(p["text"] for p in parts)})
-        else:
-            converted.append({"role": message["role"], "content": parts})
-    return converted
+def refuses_structured_output(response: httpx.Response) -> bool:
+    """Whether ``response`` (to a request with ``response_format``) refuses structured output."""
+    status = response.status_code
+    if 400 <= status < 500:
+        return status not in _NOT_A_REFUSAL
+    if status >= 500:
+        text = response.text.lower()
+        return any(word in text for word in _STRUCTURED_WORDS)
+    return False
 
 
 def _proxy_configured() -> bool:
@@ -107,7 +88,7 @@ class OpenAIChatBackend:
         model: str,
         *,
         api_key_env: str | None = None,
-        concurrency: int = 8,
+        concurrency: int = DEFAULT_CONCURRENCY,
         timeout: float = 120.0,
         max_retries: int = 5,
         backoff: float = 0.5,
@@ -157,6 +138,9 @@ class OpenAIChatBackend:
         self._pool: ThreadPoolExecutor | None = None
         self._lock = threading.Lock()
         self._json_refused = json_mode == "off"
+        self.downgrade: dict[str, Any] | None = None  # the refusal that switched to plain text
+        self.served_model: str | None = None  # the ``model`` the server names in its first completion
+        self.system_fingerprint: str | None = None
         self.stats = {"requests": 0, "retries": 0, "failures": 0, "prompt_tokens": 0, "completion_tokens": 0}
 
     @staticmethod
@@ -199,6 +183,7 @@ class OpenAIChatBackend:
 
     def _post(self, body: dict[str, Any]) -> httpx.Response:
         url = f"{self.base_url}/chat/completions"
+        structured = "response_format" in body
         attempt = 0
         while True:
             delay: float | None = None
@@ -220,6 +205,8 @@ class OpenAIChatBackend:
                     return response
                 if response.status_code not in RETRY_STATUS:
                     return response
+                if structured and refuses_structured_output(response):
+                    return response  # a refusal of response_format: no retry helps
                 if attempt >= self.max_retries:
                     raise BackendError(
                         f"HTTP {response.status_code} after {attempt + 1} attempts: {_server_message(response)}"
@@ -252,17 +239,8 @@ class OpenAIChatBackend:
         if response_format is not None:
             body["response_format"] = response_format
         response = self._post(body)
-        if response.status_code in (400, 422) and response_format is not None and self.json_mode == "auto":
-            with self._lock:
-                first = not self._json_refused
-                self._json_refused = True
-            if first:
-                self._warn(
-                    f"{self.base_url} refused response_format ({_server_message(response)}): "
-                    "asking in plain text for the rest of the run"
-                )
-            body.pop("response_format")
-            response = self._post(body)
+        if response_format is not None and refuses_structured_output(response):
+            response = self._downgrade(body, response)
         if response.status_code in (401, 403):
             raise BackendFatalError(
                 f"{self.base_url}: HTTP {response.status_code} (check the API key): {_server_message(response)}"
@@ -275,6 +253,86 @@ class OpenAIChatBackend:
             raise BackendError(f"HTTP {response.status_code}: {_server_message(response)}")
         return self._content(response)
 
+    def _downgrade(self, body: dict[str, Any], refusal: httpx.Response) -> httpx.Response:
+        """After a refusal of ``response_format``: plain text from now on (``auto``), or stop the run."""
+        message = f"HTTP {refusal.status_code}: {_server_message(refusal)}"
+        if self.json_mode != "auto":
+            raise BackendFatalError(
+                f"{self.base_url} refused response_format ({message}) although json_mode = {self.json_mode!r} "
+                "asks for it: set json_mode = 'auto' (downgrade to plain text) or 'off'"
+            )
+        with self._lock:
+            first = not self._json_refused
+            self._json_refused = True
+            if first:
+                self.downgrade = {
+                    "from": "json_schema",
+                    "to": "off",
+                    "status": refusal.status_code,
+                    "message": _server_message(refusal),
+                    "after_requests": self.stats["requests"],
+                }
+        if first:
+            self._warn(
+                f"{self.base_url} refused response_format ({message}): asking in plain text for the rest of the run"
+            )
+        body.pop("response_format", None)
+        return self._post(body)
+
+    def structured_output(self) -> str:
+        """The structured-output mode now in use: ``json_schema``, ``json_object`` or ``off``."""
+        if self._json_refused:
+            return "off"
+        return "json_object" if self.json_mode == "json_object" else "json_schema"
+
+    def identity(self) -> dict[str, Any]:
+        """What changes this model's answers, as far as a client can tell: part of every cache key
+        (the served model's ``root``, which vLLM reports as the checkpoint path, when known)."""
+        info = self.server_info() or {}
+        return {
+            "name": self.model,
+            "root": info.get("root") if isinstance(info, dict) else None,
+            "image_format": self.image_format,
+            "json_mode": self.json_mode,
+        }
+
+    def describe(self) -> dict[str, Any]:
+        """What the run metadata records about this backend (server, structured output, tokens)."""
+        with self._lock:
+            stats = dict(self.stats)
+        return {
+            "backend": "openai",
+            "base_url": self.base_url,
+            "model": self.model,
+            "served_model": self.served_model,
+            "system_fingerprint": self.system_fingerprint,
+            "server": self.server_info(),
+            "json_mode": self.json_mode,
+            "structured_output": self.structured_output(),
+            "downgrade": self.downgrade,
+            "concurrency": self.concurrency,
+            "tokens": {"prompt": stats["prompt_tokens"], "completion": stats["completion_tokens"]},
+            "requests": stats["requests"],
+            "retries": stats["retries"],
+            "failures": stats["failures"],
+        }
+
+    def server_info(self) -> dict[str, Any] | None:
+        """The server's ``/models`` entry for this model (``None`` if it does not say), asked once."""
+        if hasattr(self, "_server_info"):
+            return self._server_info
+        info: dict[str, Any] | None = None
+        try:
+            response = httpx.get(f"{self.base_url}/models", headers=self._headers, timeout=5.0)
+            if response.status_code == 200:
+                entries = response.json().get("data") or []
+                match = [e for e in entries if isinstance(e, dict) and e.get("id") == self.model]
+                info = (match or entries or [None])[0]
+        except (httpx.HTTPError, ValueError, AttributeError):
+            info = None
+        self._server_info = info
+        return info
+
     def _content(self, response: httpx.Response) -> str:
         try:
             payload = response.json()
@@ -284,6 +342,9 @@ class OpenAIChatBackend:
             raise BackendError(f"malformed chat completion from {self.base_url}: {response.text[:200]!r}") from None
         usage = payload.get("usage") or {}
         with self._lock:
+            if self.served_model is None and isinstance(payload, dict):
+                self.served_model = payload.get("model")
+                self.system_fingerprint = payload.get("system_fingerprint")
             self.stats["prompt_tokens"] += int(usage.get("prompt_tokens") or 0)
             self.stats["completion_tokens"] += int(usage.get("completion_tokens") or 0)
         if isinstance(content, list):  # some servers answer with content parts
