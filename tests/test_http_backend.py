@@ -70,13 +70,58 @@ def test_structured_output_and_plain_text_fallback():
     assert server.requests[0]["response_format"]["json_schema"]["schema"] == ID_SCHEMA
     # Refused once: asked again without it, and never sent again.
     assert ["response_format" in r for r in server.requests] == [True, False, False, False]
-    assert len(warnings) == 1 and "refused response_format (response_format is not supported" in warnings[0]
+    assert len(warnings) == 1 and "refused response_format (HTTP 400: response_format is not supported" in warnings[0]
+    assert backend.describe()["structured_output"] == "off"
+    assert backend.describe()["downgrade"]["status"] == 400
 
     with OpenAITestServer(lambda request: '{"id": 0}') as server:
         _backend(server, json_mode="off").chat([{"role": "user", "content": "q"}], json_schema=ID_SCHEMA)
         _backend(server, json_mode="json_object").chat([{"role": "user", "content": "q"}], json_schema=ID_SCHEMA)
     assert "response_format" not in server.requests[0]
     assert server.requests[1]["response_format"] == {"type": "json_object"}
+
+
+def test_a_5xx_that_names_response_format_downgrades_at_once():
+    """llama.cpp's server answers 500 for a schema it cannot turn into a grammar: no retries, plain text."""
+
+    def llama_like(request):
+        if "response_format" in request:
+            return 500, {"error": {"code": 500, "message": "Unrecognized schema: json_schema", "type": "server_error"}}
+        return '{"id": 1}'
+
+    warnings: list[str] = []
+    with OpenAITestServer(llama_like) as server:
+        backend = _backend(server, on_warning=warnings.append)
+        results = backend.chat_many_results(
+            [[{"role": "user", "content": f"q{i}"}] for i in range(4)], json_schema=ID_SCHEMA
+        )
+        record = backend.describe()
+    assert results == ['{"id": 1}'] * 4
+    assert backend.stats["retries"] == 0 and len(warnings) == 1
+    assert sum("response_format" in r for r in server.requests) <= backend.concurrency  # only those already sent
+    assert record["structured_output"] == "off" and record["json_mode"] == "auto"
+    assert record["downgrade"]["status"] == 500 and "json_schema" in record["downgrade"]["message"]
+    assert record["tokens"] == {"prompt": 4, "completion": 4}  # the server's usage, summed
+
+
+def test_a_5xx_that_does_not_name_it_is_retried_and_an_explicit_mode_stops_the_run():
+    script = iter([(500, {"error": {"message": "CUDA out of memory"}}), '{"id": 0}'])
+    with OpenAITestServer(lambda request: next(script)) as server:
+        backend = _backend(server)
+        assert backend.chat([{"role": "user", "content": "q"}], json_schema=ID_SCHEMA) == '{"id": 0}'
+    assert backend.stats["retries"] == 1 and backend.downgrade is None
+    assert all("response_format" in r for r in server.requests)
+
+    with OpenAITestServer(lambda request: (400, {"error": {"message": "unknown field response_format"}})) as server:
+        with pytest.raises(BackendFatalError, match="refused response_format .* json_mode = 'json_schema'"):
+            _backend(server, json_mode="json_schema").chat([{"role": "user", "content": "q"}], json_schema=ID_SCHEMA)
+
+
+def test_the_default_concurrency_suits_vllm():
+    from methods.backends.factory import OPENAI_KEYS
+
+    assert OPENAI_KEYS["concurrency"] == 32
+    assert OpenAIChatBackend("http://127.0.0.1:1/v1", "m").concurrency == 32
 
 
 def test_retries_on_429_and_5xx_then_succeeds():

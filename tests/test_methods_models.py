@@ -101,7 +101,7 @@ def test_llm_rg_with_data_candidates_captions_and_cache(data, tmp_path):
     assert "[2, 'truck', 'a 108px wide thing', [245, 85]]" in _object_lines(prompt)
     assert "Example 1" in prompt and "Example 2" in prompt and "step by step" in prompt
     assert prompt.rstrip().endswith('Command: "park behind the truck"\nReasoning:')
-    assert llm.schemas[0]["required"] == ["reasoning", "id"]
+    assert llm.schemas[0] is None  # the prompt asks for reasoning first: no JSON schema squeezes it
     # The caption crop carries the margin: the truck is 90 px wide, 10 % each side -> 108 px.
     assert vlm.seen and all(len(images) == 1 for _, images in vlm.seen)
     meta = json.loads((tmp_path / "rg.meta.json").read_text())
