@@ -29,8 +29,10 @@ collapsed), the prompt's opening line (its task statement, when at least 40 char
 consecutive lines of the prompt's example block (each at least 16 characters), or an example
 answer line that carries the example's own text (at least five words besides numbers, such as
 an example's reasoning sentence or its ``{"reasoning": ..., "id": 0}``). A categories answer is
-also an echo when it equals an example's answer and none of its categories occurs in the
-prompt after the examples (the row's own command). The example block is found from the prompt
+also an echo when it equals an example's answer of two or more categories and none of them
+occurs in the prompt after the examples (the row's own command); a one-word answer equal to an
+example's (``["truck"]`` for "follow the pickup") may be the model's own normalisation, so it is
+read as an answer. The example block is found from the prompt
 itself: it ends at the last prompt line that is itself an answer by the rules above. Nothing is
 hard-coded, so rewritten prompts are covered as they are.
 
@@ -290,7 +292,7 @@ def _echoes_example_categories(categories: list[str], parts: PromptParts) -> boo
     own = parts.own.lower()
     for answer in parts.example_answers:
         example, how, _ = _read_categories(answer, 100)
-        if how != "none" and example == categories:
+        if how != "none" and len(example) >= 2 and example == categories:
             if not any(re.search(rf"\b{re.escape(name)}", own) for name in categories):
                 return True
     return False

@@ -308,6 +308,9 @@ def run_method(
             # Interrupted: do not wait for the batch in flight (its rows are not written anyway).
             pool.shutdown(wait=not summary.interrupted, cancel_futures=summary.interrupted)
         log.close()
+        if summary.interrupted:  # the signal may have come between a block's write and its count
+            records = PredictionLog(out).read_existing()
+            summary.new_rows = len(records) - resumed
         if bar is not None:
             bar.stop()
         records_by_role = backend_records(built) if built else {}

@@ -8,6 +8,10 @@
         ...
     server.requests                                     # every request body received, in order
 
+Scripted in-process backends (no server): ``ScriptedChat(name, respond)`` answers each
+conversation with ``respond(text, images)`` and keeps what it saw; ``ScriptedDetector`` returns
+fixed detections. Give either ``identity=`` to stand for a particular checkpoint in cache keys.
+
 ``answer`` may also return ``(status, payload_dict)`` or ``(status, payload_dict, headers)`` to
 send an error or a custom body, which is how the tests script 429/500 retries (``Retry-After``)
 and a server that refuses ``response_format``. ``server.headers`` keeps each request's headers.
@@ -26,6 +30,61 @@ from pathlib import Path
 from typing import Any
 
 Responder = Callable[[dict[str, Any]], Any]  # -> str | (status, payload) | (status, payload, headers)
+
+
+class ScriptedChat:
+    """A ChatBackend answering ``respond(text, images)``; records each conversation's text and schema."""
+
+    def __init__(self, name: str, respond: Callable[[str, list[Any]], Any], identity: dict[str, Any] | None = None):
+        self.name = name
+        self.respond = respond
+        self.seen: list[tuple[str, list[Any]]] = []
+        self.schemas: list[dict[str, Any] | None] = []
+        self._identity = identity
+
+    def identity(self) -> dict[str, Any]:
+        """The model identity cache keys hold (``{"name": name}`` unless one was given)."""
+        return dict(self._identity or {"name": self.name})
+
+    def chat(self, messages: Any, *, max_tokens: int = 512, json_schema: dict[str, Any] | None = None) -> str:
+        """The scripted reply (an exception it returns is raised)."""
+        texts, images = [], []
+        for message in messages:
+            content = message["content"]
+            parts = [{"type": "text", "text": content}] if isinstance(content, str) else content
+            for part in parts:
+                if part["type"] == "text":
+                    texts.append(part["text"])
+                else:
+                    images.append(part["image"])
+        text = "\n".join(texts)
+        self.seen.append((text, images))
+        self.schemas.append(json_schema)
+        answer = self.respond(text, images)
+        if isinstance(answer, Exception):
+            raise answer
+        return str(answer)
+
+    def chat_many(self, conversations: Any, *, max_tokens: int = 512, json_schema: dict[str, Any] | None = None):
+        """One scripted reply per conversation, in order."""
+        return [self.chat(c, max_tokens=max_tokens, json_schema=json_schema) for c in conversations]
+
+
+class ScriptedDetector:
+    """A DetectorBackend that finds a truck and a car in every image (the test data's c2 and c0)."""
+
+    name = "fake-dino"
+    box_threshold = 0.35
+
+    def __init__(self) -> None:
+        self.calls: list[list[str]] = []
+
+    def detect(self, image: Any, labels: Any) -> list[Any]:
+        """The two fixed detections, best first."""
+        from methods.backends.base import Detection
+
+        self.calls.append(list(labels))
+        return [Detection((200.0, 50.0, 90.0, 70.0), "truck", 0.8), Detection((10.0, 60.0, 120.0, 90.0), "car", 0.6)]
 
 
 def completion(text: str, model: str = "test-model") -> dict[str, Any]:

@@ -149,7 +149,8 @@ def test_echoed_categories_are_echo(prompts):
     assert parse_categories('{"categories": ["bus", "woman"]}', prompt=extract).categories == ["bus", "woman"]
     truck = PromptStore().get("llm_rg_extract").render(expression="Pull up behind that truck.")
     assert parse_categories('{"categories": ["truck"]}', prompt=truck).categories == ["truck"]
-    assert parse_categories('{"categories": ["truck"]}', prompt=extract).error == "echo"
+    # one word equal to an example's answer may be the model's own normalisation ("pickup" -> truck)
+    assert parse_categories('{"categories": ["truck"]}', prompt=extract).categories == ["truck"]
 
 
 def test_smart_resize_matches_qwen():

@@ -262,7 +262,7 @@ def resume_command() -> str:
     import sys
 
     program = Path(sys.argv[0]).name
-    head = ["llmrg-data"] if program in ("llmrg-data", "llmrg-data.exe") else [sys.executable, "-m", "llmrg_data"]
+    head = ["llmrg-data"] if program in ("llmrg-data", "llmrg-data.exe") else [sys.executable, "-m", "llmrg_data.cli"]
     return shlex.join(head + [arg for arg in sys.argv[1:] if arg != "--overwrite"])
 
 
