@@ -140,8 +140,13 @@ def test_cli_runs_a_local_model_and_reports_a_missing_one_in_one_line(setup, tmp
         capture_output=True,
         text=True,
     )
-    assert done.returncode == 0, done.stderr
-    assert len(out.read_text().splitlines()) == 2
+    # A random tiny model answers nothing readable in 4 tokens: every row failed, said and exit 1.
+    rows = [json.loads(line) for line in out.read_text().splitlines()]
+    assert len(rows) == 2
+    if all(row.get("error") for row in rows):
+        assert done.returncode == 1 and "attention: every row failed (2 of 2)" in done.stderr
+    else:
+        assert done.returncode == 0, done.stderr
     missing = tmp_path / "no-such-model"
     failed = subprocess.run(
         [*base, "--out", str(tmp_path / "x.jsonl"), "--llm-path", str(missing), "-q"], capture_output=True, text=True
