@@ -25,10 +25,10 @@ gemma_package = pytest.importorskip(
 
 from llmrg_data.errors import InputError  # noqa: E402
 from methods.backends.hf import CONVERSION_INFO, convert_gguf, load_chat_model  # noqa: E402
-from methods.base import ID_OUT_OF_RANGE, PARSE_FAILURE  # noqa: E402
+from methods.base import ECHO, ID_OUT_OF_RANGE, PARSE_FAILURE, conversation_text  # noqa: E402
 from methods.common import select_candidates  # noqa: E402
 from methods.context import fallback_candidate  # noqa: E402
-from methods.parsing import parse_categories, parse_id  # noqa: E402
+from methods.parsing import parse_categories, parse_id, prompt_parts  # noqa: E402
 
 pytestmark = pytest.mark.models
 ROWS = 6  # rows of the demo val split each run covers
@@ -91,9 +91,30 @@ def _rows(data: Path) -> dict[str, dict]:
     return {row["sample_id"]: row for row in table.to_pylist()}
 
 
-def _check_accounting(record: dict, candidates: list[dict], summary_errors: Counter) -> None:
+class PromptsBySha:
+    """Every conversation an HF model was asked, by the sha256 its row records (``prompt_sha256``)."""
+
+    def __init__(self, monkeypatch) -> None:
+        import hashlib
+
+        from methods.backends.hf import HFChatModel
+
+        self.by_sha: dict[str, str] = {}
+        original = HFChatModel.chat_many
+
+        def chat_many(model, conversations, **kwargs):
+            for conversation in conversations:
+                text = conversation_text(conversation)
+                self.by_sha[hashlib.sha256(text.encode()).hexdigest()] = text
+            return original(model, conversations, **kwargs)
+
+        monkeypatch.setattr(HFChatModel, "chat_many", chat_many)
+
+
+def _check_accounting(record: dict, candidates: list[dict], summary_errors: Counter, prompt: str) -> None:
     """The row's error/fallback/box is what the parser and the declared fallback give for its raw reply."""
-    parsed = parse_id(record["raw_output"], len(candidates))
+    parsed = parse_id(record["raw_output"], len(candidates), prompt)
+    assert record["parse"] == parsed.how
     assert record.get("error") == parsed.error
     if parsed.error is None:
         chosen = candidates[parsed.index]
@@ -164,11 +185,12 @@ def test_gemma_prompts_use_gemmas_chat_format(gemma):
     assert "<end_of_turn>" not in "".join(replies) and "<bos>" not in "".join(replies)
 
 
-def test_llm_wrapper_end_to_end_through_the_run_config(gguf_path, converted, demo):
+def test_llm_wrapper_end_to_end_through_the_run_config(gguf_path, converted, demo, monkeypatch):
     """The [llm] table selects backend "hf" with the GGUF: the factory loads it, the runner writes and counts."""
     from evaluators import score_predictions
     from methods import run_method
 
+    prompts = PromptsBySha(monkeypatch)
     out = demo["root"] / "runs" / "llm-wrapper.jsonl"
     config = {
         "llm": {"backend": "hf", "path": str(gguf_path.parent), "gguf_file": gguf_path.name, "batch_size": 6},
@@ -184,14 +206,19 @@ def test_llm_wrapper_end_to_end_through_the_run_config(gguf_path, converted, dem
     for record in records:
         candidates = select_candidates(rows[record["sample_id"]]["candidates"])
         assert isinstance(record["raw_output"], str) and record["raw_output"]
-        _check_accounting(record, candidates, expected_errors)
+        _check_accounting(record, candidates, expected_errors, prompts.by_sha[record["prompt_sha256"]])
     assert summary.errors == dict(expected_errors)
-    assert set(summary.errors) <= {PARSE_FAILURE, ID_OUT_OF_RANGE}
+    assert set(summary.errors) <= {PARSE_FAILURE, ID_OUT_OF_RANGE, ECHO}
     assert summary.fallbacks == ({"highest_score": sum(expected_errors.values())} if expected_errors else {})
     meta = json.loads(out.with_suffix(".meta.json").read_text())
     assert meta["models"] == {"llm": "gemma-3-270m-q4_k_m"}
     assert meta["config"]["llm"]["gguf_file"] == gguf_path.name and meta["config"]["llm"]["backend"] == "hf"
     assert set(meta["prompt_hashes"]) == {"llm_wrapper.v1"}
+    llm = meta["backends"]["llm"]
+    assert llm["weights_sha256"] == gemma_package.EXPECTED_SHA256  # the GGUF file's own hash
+    assert llm["chat_template"].startswith("builtin:gemma") and meta["chat_templates"] == {"llm": llm["chat_template"]}
+    assert llm["torch"] == torch.__version__ and llm["device"] == "cpu" and llm["tokens"]["completion"] > 0
+    assert meta["environment"]["transformers"] and meta["summary"]["tokens"]["llm"] == llm["tokens"]
     report = score_predictions(out, demo["val"], missing_as_wrong=True)
     assert report.to_dict()["n"] > 0
 
@@ -231,10 +258,12 @@ def test_llm_rg_stages_a_and_d_with_gemma(gemma, demo, tmp_path_factory):
         (user, (prompt, reply)), *others = [item for item in extraction.items() if user_ends(item[0], command)]
         assert not others
         assert prompt.startswith("<bos><start_of_turn>user\n") and prompt.endswith("<start_of_turn>model\n")
-        categories = parse_categories(reply, 6)
-        if not categories:  # (A) failed: the extraction reply is the row's raw output, the data candidates the fallback
-            assert record["error"] == PARSE_FAILURE and record["raw_output"] == reply
-            expected_errors[PARSE_FAILURE] += 1
+        extracted = parse_categories(reply, 6, prompt=user)
+        if (
+            extracted.error
+        ):  # (A) failed: the extraction reply is the row's raw output, the data candidates the fallback
+            assert record["error"] == extracted.error and record["raw_output"] == reply
+            expected_errors[extracted.error] += 1
             pool = select_candidates(row["candidates"])
             assert record["box"] == [float(v) for v in fallback_candidate(pool, "highest_score")["box"]]
             continue
@@ -249,8 +278,8 @@ def test_llm_rg_stages_a_and_d_with_gemma(gemma, demo, tmp_path_factory):
         objects = user.split("Now the real command")[1].split("Objects:\n")[1].split("\nCommand:")[0].splitlines()
         assert objects and all(line.startswith(f"[{k}, '") for k, line in enumerate(objects))
         assert record["raw_output"] == reply
-        parsed = parse_id(reply, len(objects))
-        assert record.get("error") == parsed.error
+        parsed = parse_id(reply, len(objects), user)
+        assert record.get("error") == parsed.error and record["parse"] == parsed.how
         if parsed.error:
             expected_errors[parsed.error] += 1
             assert record["fallback"] == "highest_score"
@@ -258,6 +287,21 @@ def test_llm_rg_stages_a_and_d_with_gemma(gemma, demo, tmp_path_factory):
             assert record["object_id"] == f"d{parsed.index}"  # detections are listed as d0, d1, ... in order
     assert summary.errors == dict(expected_errors)
     assert summary.calls.get("detector", 0) + summary.cache["detections"]["hits"] >= len(selection)
+
+
+def test_an_echoing_reply_is_echo_not_the_examples_answer(gemma):
+    """Gemma 270M continues the prompt: with enough tokens it reproduces the first example's answer,
+    which the old first-JSON rule read as the row's categories. Only the reply is read, and it is echo."""
+    from methods.prompting import PromptStore
+
+    prompt = PromptStore().get("llm_rg_extract").render(expression="Turn left after the bus next to the woman.")
+    reply = gemma.chat([{"role": "user", "content": prompt}], max_tokens=120)
+    rendered, _ = gemma.render([{"role": "user", "content": prompt}])
+    assert not reply.startswith(rendered) and "<start_of_turn>" not in reply  # the generated tokens only
+    first_answer = prompt_parts(prompt).example_answers[0]
+    assert first_answer in " ".join(reply.split())  # the example's answer is in the reply ...
+    parsed = parse_categories(reply, 6, prompt=prompt)
+    assert (parsed.categories, parsed.error) == ([], ECHO)  # ... and it is not taken for the row's answer
 
 
 def user_ends(text: str, command: str) -> bool:
