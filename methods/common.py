@@ -75,12 +75,16 @@ def clean_caption(text: str, limit: int = 160) -> str:
 
 
 def caption_candidates(
-    ctx: MethodContext, items: Sequence[tuple[Mapping[str, Any], Mapping[str, Any]]], name_of: Any
+    ctx: MethodContext,
+    items: Sequence[tuple[Mapping[str, Any], Mapping[str, Any]]],
+    name_of: Any,
+    keys_out: list[str] | None = None,
 ) -> list[str]:
     """A caption per (row, candidate), from the disk cache or the VLM ('' where the call failed).
 
     The cache key is (image sha256, box, the VLM's identity and token limit, caption prompt
-    sha256, crop margin, name); see :func:`methods.cache.model_identity`.
+    sha256, crop margin, name); see :func:`methods.cache.model_identity`. ``keys_out``, when
+    given, receives each item's cache key (the rows record them).
     """
     if not items:
         return []
@@ -103,6 +107,8 @@ def caption_candidates(
                 name_of(candidate),
             )
         )
+    if keys_out is not None:
+        keys_out.extend(keys)
     captions: dict[str, str] = {}
     todo: dict[str, int] = {}
     for index, key in enumerate(keys):
@@ -138,17 +144,24 @@ def captions_by_row(
     rows: Sequence[Mapping[str, Any]],
     candidate_sets: Sequence[Sequence[Mapping[str, Any]]],
     skip: Container[int] = (),
+    keys_out: dict[int, list[str]] | None = None,
 ) -> dict[int, list[str]]:
     """Each row's candidate captions in candidate order, by row index (rows in ``skip`` left out).
 
     VLM captions of the candidate crops (:func:`caption_candidates`) with ``captions = "vlm"``,
-    else an empty caption per candidate.
+    else an empty caption per candidate. ``keys_out`` receives each row's caption cache keys.
     """
     pairs = [(i, c) for i, cs in enumerate(candidate_sets) if i not in skip for c in cs]
+    keys: list[str] = []
     if ctx.options["captions"] == "vlm":
-        captions = caption_candidates(ctx, [(rows[i], c) for i, c in pairs], lambda c: display_name(c.get("category")))
+        captions = caption_candidates(
+            ctx, [(rows[i], c) for i, c in pairs], lambda c: display_name(c.get("category")), keys
+        )
     else:
         captions = [""] * len(pairs)
+    if keys_out is not None:
+        for (i, _), key in zip(pairs, keys):
+            keys_out.setdefault(i, []).append(key)
     by_row: dict[int, list[str]] = {}
     for (i, _), caption in zip(pairs, captions):
         by_row.setdefault(i, []).append(caption)

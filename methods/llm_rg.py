@@ -160,7 +160,8 @@ class LLMRG(Method):
                 select_candidates(r.get("candidates"), opts["max_candidates"], opts["min_score"]) for r in rows
             ]
 
-        by_row = captions_by_row(self.context, rows, candidate_sets, skip=failed)
+        caption_keys: dict[int, list[str]] = {}
+        by_row = captions_by_row(self.context, rows, candidate_sets, skip=failed, keys_out=caption_keys)
 
         prompt = self.context.prompts.get("llm_rg_select_3d" if opts["use_3d"] else "llm_rg_select")
         asked = [i for i, cs in enumerate(candidate_sets) if cs and i not in failed]
@@ -195,5 +196,6 @@ class LLMRG(Method):
             prediction = self.choose_from_reply(row, candidates, replies[i], asked_conversations[i])
             if opts["candidates"] == "detector":
                 prediction.categories = extracted[i][0]
+            prediction.caption_keys = caption_keys.get(i)
             predictions.append(prediction)
         return predictions

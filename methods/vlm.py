@@ -179,7 +179,8 @@ class BoxesCaptionsVLM(_VLMMethod):
         opts = self.opts
         prompt = self.context.prompts.get("boxes_captions_vlm")
         chosen = [select_candidates(r.get("candidates"), opts["max_candidates"], opts["min_score"]) for r in rows]
-        by_row = captions_by_row(self.context, rows, chosen)
+        caption_keys: dict[int, list[str]] = {}
+        by_row = captions_by_row(self.context, rows, chosen, keys_out=caption_keys)
         asked = [i for i, cs in enumerate(chosen) if cs]
         conversations = []
         for i in asked:
@@ -193,4 +194,7 @@ class BoxesCaptionsVLM(_VLMMethod):
             conversations.append(
                 [{"role": "user", "content": [{"type": "image", "image": drawn}, {"type": "text", "text": text}]}]
             )
-        return self.ask_ids("vlm", rows, chosen, asked, conversations)
+        predictions = self.ask_ids("vlm", rows, chosen, asked, conversations)
+        for i, prediction in enumerate(predictions):
+            prediction.caption_keys = caption_keys.get(i)
+        return predictions

@@ -249,3 +249,19 @@ def test_ctrl_c_saves_says_how_to_resume_and_exits_130(tmp_path, how):
     assert len(out.read_text().splitlines()) == 40
     meta = json.loads(out.with_suffix(".meta.json").read_text())
     assert meta["status"] == "complete" and meta["summary"]["resumed_rows"] == saved
+
+
+def test_rows_record_their_captions_cache_keys(tmp_path):
+    import sqlite3
+
+    data = write_test_data(tmp_path, n_rows=2, images=True, frames=1)
+    vlm = ScriptedChat("vlm", lambda t, i: "a red truck")
+    llm = ScriptedChat("llm", lambda t, i: 'The truck.\n{"id": 2}')
+    out = tmp_path / "rg.jsonl"
+    run_method("llm-rg", data, out, {"cache_dir": str(tmp_path / "cache")}, backends={"llm": llm, "vlm": vlm})
+    rows = _lines(out)
+    stored = {key for (key,) in sqlite3.connect(tmp_path / "cache" / "cache.sqlite").execute("SELECT key FROM cache")}
+    for row in rows:
+        assert len(row["caption_keys"]) == len(row["shown"]) == 4
+        assert set(row["caption_keys"]) <= stored
+    assert rows[0]["caption_keys"] == rows[1]["caption_keys"]  # the same frame and boxes: the same captions
