@@ -26,26 +26,33 @@ later loads read safetensors in about a second instead of converting for a minut
 no chat template: give ``chat_template=`` (a Jinja string, a file, or ``"gemma"``), or the
 built-in one for the model's family (Gemma) is used.
 
-Grounding DINO: the labels are lower-cased and joined as ``"car. traffic light."``; a query box is
-kept when its best token probability exceeds ``box_threshold`` (Grounding DINO's box score), and
-it is labelled with the requested label whose tokens score highest among those above
-``text_threshold`` (no such token: the box is dropped). Boxes are clipped to the image.
+The detector lives in :mod:`methods.backends.hf_detector`, GGUF conversion in
+:mod:`methods.backends.gguf`, chat templates in :mod:`methods.backends.templates`; all are
+importable from here too.
 """
 
 from __future__ import annotations
 
-import json
-import os
-import shutil
-import tempfile
-import time
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
 from llmrg_data.errors import InputError
-from llmrg_data.fileio import sha256_file, write_json_atomic
-from methods.backends.base import Detection, Message
+from methods.backends.base import Message
+from methods.backends.gguf import convert_gguf, model_cache_dir, resolve_gguf  # noqa: F401 - re-exported
+from methods.backends.hf_common import (  # noqa: F401 - re-exported
+    CONVERSION_INFO,
+    DTYPES,
+    EXTRA_HINT,
+    MODEL_CACHE_ENV,
+    _check_architecture,
+    _check_device,
+    _load_error,
+    _model_folder,
+    _require_models_extra,
+    _torch_dtype,
+)
+from methods.backends.hf_detector import HFDetector, _label_prompt, load_detector  # noqa: F401 - re-exported
 from methods.backends.templates import (  # noqa: F401 - re-exported
     BUILTIN_TEMPLATES,
     FAMILY_TEMPLATES,
@@ -54,207 +61,9 @@ from methods.backends.templates import (  # noqa: F401 - re-exported
     resolve_chat_template,
 )
 
-MODEL_CACHE_ENV = "LLMRG_DATA_MODEL_CACHE"
 KINDS = ("llm", "vlm")
-DTYPES = {
-    "float32": "float32",
-    "fp32": "float32",
-    "float16": "float16",
-    "fp16": "float16",
-    "half": "float16",
-    "bfloat16": "bfloat16",
-    "bf16": "bfloat16",
-}
 # Tokens that end an assistant turn in common chat formats; those a tokenizer has are stop tokens.
 END_OF_TURN_TOKENS = ("<end_of_turn>", "<|im_end|>", "<|eot_id|>", "<|end|>", "<|endoftext|>")
-CONVERSION_INFO = "llmrg_gguf.json"
-EXTRA_HINT = "install the [models] extra: pip install 'llmrg-data[models]' (see docs/models.md)"
-
-
-# -- shared helpers ----------------------------------------------------------------------------
-def _require_models_extra(path: str | Path | None) -> tuple[Any, Any]:
-    """``(torch, transformers)``, or a one-line InputError saying which package is missing."""
-    try:
-        import torch
-        import transformers
-    except ImportError as error:
-        raise InputError(path, f"backend 'hf' needs torch and transformers ({error}): {EXTRA_HINT}") from None
-    return torch, transformers
-
-
-def _torch_dtype(torch: Any, dtype: str, device: str) -> Any:
-    """The torch dtype for the ``dtype`` option; ``auto`` is float32 on CPU and the checkpoint's own elsewhere."""
-    key = str(dtype).lower()
-    if key == "auto":
-        return torch.float32 if device == "cpu" else "auto"
-    if key not in DTYPES:
-        raise InputError(None, f"dtype must be auto or one of {', '.join(sorted(set(DTYPES.values())))}, got {dtype!r}")
-    return getattr(torch, DTYPES[key])
-
-
-def _check_device(torch: Any, device: str) -> str:
-    """``device`` normalised; an InputError when torch cannot use it."""
-    device = str(device).strip().lower()
-    try:
-        parsed = torch.device(device)
-    except (RuntimeError, ValueError):
-        raise InputError(None, f"device must be cpu, cuda, cuda:N or mps, got {device!r}") from None
-    if parsed.type == "cuda" and not torch.cuda.is_available():
-        raise InputError(None, f"device {device!r} requested but torch {torch.__version__} sees no CUDA device")
-    if parsed.type == "mps" and not torch.backends.mps.is_available():
-        raise InputError(None, f"device {device!r} requested but MPS is not available")
-    return device
-
-
-def _model_folder(path: str | Path) -> Path:
-    """The local model folder ``path``, or an InputError (models are never downloaded)."""
-    folder = Path(path).expanduser()
-    if not folder.exists():
-        raise InputError(folder, "model folder not found (models are never downloaded: point at a local folder)")
-    if not folder.is_dir():
-        raise InputError(folder, "not a folder (give a model folder, or a .gguf file with gguf_file)")
-    if not (folder / "config.json").is_file():
-        raise InputError(folder, "has no config.json: not a Hugging Face model folder (save_pretrained layout)")
-    return folder
-
-
-AUTO_CLASSES = {
-    "llm": ("MODEL_FOR_CAUSAL_LM_MAPPING_NAMES", "AutoModelForCausalLM"),
-    "vlm": ("MODEL_FOR_IMAGE_TEXT_TO_TEXT_MAPPING_NAMES", "AutoModelForImageTextToText"),
-    "detector": ("MODEL_FOR_ZERO_SHOT_OBJECT_DETECTION_MAPPING_NAMES", "AutoModelForZeroShotObjectDetection"),
-}
-
-
-def _check_architecture(folder: Path, role: str) -> str | None:
-    """The folder's ``model_type``; an InputError when the Auto class for ``role`` cannot load it."""
-    from transformers.models.auto import modeling_auto
-
-    model_type = _read_model_type(folder)
-    mapping_name, auto_name = AUTO_CLASSES[role]
-    known = getattr(modeling_auto, mapping_name, {})
-    if model_type is None:
-        raise InputError(folder / "config.json", "has no model_type: not a transformers model config")
-    if model_type not in known:
-        raise InputError(
-            folder,
-            f"model_type {model_type!r} cannot be loaded by {auto_name} (as {role}; "
-            f"transformers knows {len(known)} such types, e.g. {', '.join(sorted(known)[:4])})",
-        )
-    return model_type
-
-
-def _read_model_type(folder: Path) -> str | None:
-    try:
-        config = json.loads((folder / "config.json").read_text(encoding="utf-8"))
-    except (OSError, ValueError):
-        return None
-    return config.get("model_type") if isinstance(config, dict) else None
-
-
-def _load_error(folder: Path, what: str, error: BaseException) -> InputError:
-    first = str(error).strip().splitlines()[0] if str(error).strip() else type(error).__name__
-    if isinstance(error, ImportError) and "torchvision" in str(error).lower():
-        return InputError(
-            folder,
-            f"cannot load the {what}: its transformers processor needs torchvision; install the torch and "
-            "torchvision pair for your machine (docs/models.md)",
-        )
-    return InputError(folder, f"cannot load the {what}: {first}")
-
-
-# -- GGUF ------------------------------------------------------------------------------------
-def model_cache_dir() -> Path:
-    """Where GGUF conversions are kept: ``$LLMRG_DATA_MODEL_CACHE`` or ``~/.cache/llmrg-data/models``."""
-    configured = os.environ.get(MODEL_CACHE_ENV)
-    return Path(configured).expanduser() if configured else Path.home() / ".cache" / "llmrg-data" / "models"
-
-
-def resolve_gguf(path: str | Path, gguf_file: str | None) -> Path:
-    """The GGUF file meant by ``path`` (a folder) and ``gguf_file`` (a name in it, or a path), or ``path`` itself."""
-    base = Path(path).expanduser()
-    if gguf_file is None:
-        candidate = base
-    else:
-        candidate = base / gguf_file if base.is_dir() else Path(gguf_file).expanduser()
-        if not candidate.is_file() and Path(gguf_file).expanduser().is_file():
-            candidate = Path(gguf_file).expanduser()
-    if not candidate.is_file():
-        raise InputError(candidate, "GGUF file not found (models are never downloaded: point at a local file)")
-    with open(candidate, "rb") as handle:
-        magic = handle.read(4)
-    if magic != b"GGUF":
-        raise InputError(candidate, f"not a GGUF file (starts with {magic!r}, expected b'GGUF')")
-    return candidate
-
-
-def convert_gguf(gguf_path: str | Path, cache_dir: str | Path | None = None) -> Path:
-    """A Hugging Face folder (float32 safetensors + tokenizer) for a GGUF file, converted once and cached.
-
-    The folder is ``CACHE/gguf-<sha256[:16]>``; it is written under a temporary name and renamed
-    into place, so a killed conversion leaves nothing half-written and is simply redone.
-    """
-    gguf_path = resolve_gguf(gguf_path, None)
-    torch, transformers = _require_models_extra(gguf_path)
-    try:
-        import gguf  # noqa: F401 - transformers reads GGUF files with it
-    except ImportError:
-        raise InputError(gguf_path, f"reading GGUF needs the gguf package: {EXTRA_HINT}") from None
-    digest = sha256_file(gguf_path)
-    root = Path(cache_dir).expanduser() if cache_dir is not None else model_cache_dir()
-    final = root / f"gguf-{digest[:16]}"
-    info_path = final / CONVERSION_INFO
-    if info_path.is_file():
-        try:
-            if json.loads(info_path.read_text(encoding="utf-8")).get("sha256") == digest:
-                return final
-        except ValueError:
-            pass
-        raise InputError(final, "holds a conversion of another GGUF file: remove the folder and load again")
-    from transformers import AutoModelForCausalLM, AutoTokenizer, GgufConfig
-
-    root.mkdir(parents=True, exist_ok=True)
-    work = Path(tempfile.mkdtemp(prefix=f".{final.name}.", dir=root))
-    started = time.perf_counter()
-    try:
-        folder, name = str(gguf_path.parent), gguf_path.name
-        try:
-            tokenizer = AutoTokenizer.from_pretrained(folder, gguf_file=name, local_files_only=True)
-            model = AutoModelForCausalLM.from_pretrained(
-                folder,
-                gguf_file=name,
-                local_files_only=True,
-                dtype=torch.float32,
-                quantization_config=GgufConfig(dequantize=True),
-            )
-        except (OSError, ValueError, KeyError, RuntimeError) as error:
-            raise _load_error(gguf_path, "GGUF file", error) from None
-        # Dequantized weights are plain tensors: drop the quantizer so save_pretrained writes them.
-        model.hf_quantizer = None
-        if hasattr(model.config, "quantization_config"):
-            del model.config.quantization_config
-        model.save_pretrained(work)
-        tokenizer.save_pretrained(work)
-        write_json_atomic(
-            work / CONVERSION_INFO,
-            {
-                "source": str(gguf_path.resolve()),
-                "sha256": digest,
-                "architecture": model.config.model_type,
-                "dtype": "float32",
-                "transformers": transformers.__version__,
-                "seconds": round(time.perf_counter() - started, 1),
-            },
-        )
-        del model
-        try:
-            os.replace(work, final)
-        except OSError:  # another process finished the same conversion first
-            if not (final / CONVERSION_INFO).is_file():
-                raise
-    finally:
-        if work.exists():
-            shutil.rmtree(work, ignore_errors=True)
-    return final
 
 
 # -- messages --------------------------------------------------------------------------------
@@ -551,157 +360,3 @@ def load_chat_model(
         dtype=str(model.dtype).replace("torch.", ""),
         template_source=template_label,
     )
-
-
-# -- detector --------------------------------------------------------------------------------
-def _label_prompt(labels: Sequence[str]) -> tuple[list[str], list[str], str, list[tuple[int, int]]]:
-    """Unique cleaned labels, the originals they came from, the prompt text and each label's character span."""
-    cleaned: list[str] = []
-    originals: list[str] = []
-    for label in labels:
-        text = " ".join(str(label).replace(".", " ").split()).lower()
-        if text and text not in cleaned:
-            cleaned.append(text)
-            originals.append(str(label).strip())
-    spans = []
-    position = 0
-    for text in cleaned:
-        spans.append((position, position + len(text)))
-        position += len(text) + 2  # ". "
-    return cleaned, originals, ". ".join(cleaned) + "." if cleaned else "", spans
-
-
-class HFDetector:
-    """Grounding DINO (AutoModelForZeroShotObjectDetection) detecting named labels in one image."""
-
-    thread_safe = False
-
-    def __init__(
-        self, *, name: str, model: Any, processor: Any, device: str, box_threshold: float, text_threshold: float
-    ) -> None:
-        self.name = name
-        self.model = model
-        self.processor = processor
-        self.device = device
-        self.box_threshold = float(box_threshold)
-        self.text_threshold = float(text_threshold)
-        self.max_text_len = int(getattr(model.config, "max_text_len", 256))
-        self.calls = 0
-        self.source: Path | None = None
-
-    def identity(self) -> dict[str, Any]:
-        """What changes this detector's boxes: part of every detection cache key."""
-        from methods.backends.weights import weights_sha256
-
-        return {
-            "name": self.name,
-            "weights_sha256": None if self.source is None else weights_sha256(self.source),
-            "dtype": str(getattr(self.model, "dtype", "")).replace("torch.", ""),
-            "box_threshold": self.box_threshold,
-            "text_threshold": self.text_threshold,
-        }
-
-    def describe(self) -> dict[str, Any]:
-        """What the run metadata records about this detector."""
-        import torch
-        import transformers
-
-        from methods.backends.weights import revision_of
-
-        device = torch.device(self.device)
-        name = torch.cuda.get_device_name(device) if device.type == "cuda" else "cpu"
-        return {
-            "backend": "hf",
-            "kind": "detector",
-            "source": None if self.source is None else str(self.source),
-            "revision": None if self.source is None else revision_of(self.source),
-            **self.identity(),
-            "device": self.device,
-            "device_name": name,
-            "torch": torch.__version__,
-            "transformers": transformers.__version__,
-        }
-
-    def detect(self, image: Any, labels: Sequence[str]) -> list[Detection]:
-        """Boxes for ``labels`` in ``image`` (a PIL image), best first; ``[]`` when no label is given."""
-        import torch
-
-        cleaned, originals, text, spans = _label_prompt(labels)
-        if not cleaned:
-            return []
-        image = image.convert("RGB")
-        width, height = image.size
-        encoded = self.processor.tokenizer(text, return_offsets_mapping=True, add_special_tokens=True)
-        if len(encoded["input_ids"]) > self.max_text_len:
-            raise ValueError(
-                f"{len(cleaned)} labels take {len(encoded['input_ids'])} tokens; {self.name} reads at most {self.max_text_len}"
-            )
-        token_sets = []
-        for start, end in spans:
-            tokens = [i for i, (a, b) in enumerate(encoded["offset_mapping"]) if b > a and a < end and b > start]
-            token_sets.append(tokens)
-        inputs = self.processor(images=image, text=text, return_tensors="pt").to(self.device)
-        with torch.inference_mode():
-            outputs = self.model(**inputs)
-        self.calls += 1
-        probs = outputs.logits[0].sigmoid().float().cpu()  # (queries, max_text_len)
-        boxes = outputs.pred_boxes[0].float().cpu()  # (queries, 4) cx, cy, w, h in 0-1
-        valid = int(inputs["input_ids"].shape[1])
-        box_scores = probs[:, :valid].max(dim=1).values
-        found: list[Detection] = []
-        for query in torch.nonzero(box_scores > self.box_threshold).flatten().tolist():
-            best, best_prob = None, self.text_threshold
-            for j, tokens in enumerate(token_sets):
-                if tokens:
-                    prob = float(probs[query, tokens].max())
-                    if prob > best_prob:
-                        best, best_prob = j, prob
-            if best is None:
-                continue
-            cx, cy, w, h = (float(v) for v in boxes[query])
-            x1 = min(max((cx - w / 2) * width, 0.0), width)
-            y1 = min(max((cy - h / 2) * height, 0.0), height)
-            x2 = min(max((cx + w / 2) * width, 0.0), width)
-            y2 = min(max((cy + h / 2) * height, 0.0), height)
-            if x2 <= x1 or y2 <= y1:
-                continue
-            found.append(Detection((x1, y1, x2 - x1, y2 - y1), originals[best], float(box_scores[query])))
-        found.sort(key=lambda d: -d.score)
-        return found
-
-    def close(self) -> None:
-        """Release the model's memory."""
-        self.model = None
-
-
-def load_detector(
-    path: str, *, device: str = "cpu", box_threshold: float = 0.35, text_threshold: float = 0.25
-) -> HFDetector:
-    """A local Grounding DINO folder as a :class:`~methods.backends.base.DetectorBackend`."""
-    for key, value in (("box_threshold", box_threshold), ("text_threshold", text_threshold)):
-        if isinstance(value, bool) or not isinstance(value, (int, float)) or not 0.0 <= float(value) <= 1.0:
-            raise InputError(path, f"{key} must be a number in [0, 1], got {value!r}")
-    torch, _ = _require_models_extra(path)
-    device = _check_device(torch, device)
-    folder = _model_folder(path)
-    from transformers import AutoModelForZeroShotObjectDetection, AutoProcessor
-
-    _check_architecture(folder, "detector")
-    try:
-        processor = AutoProcessor.from_pretrained(folder, local_files_only=True)
-        model = AutoModelForZeroShotObjectDetection.from_pretrained(folder, local_files_only=True)
-    except (OSError, ValueError, KeyError, ImportError) as error:
-        raise _load_error(folder, "detector", error) from None
-    if not getattr(processor, "tokenizer", None) or not getattr(processor.tokenizer, "is_fast", False):
-        raise InputError(folder, "the detector's processor needs a fast tokenizer (tokenizer.json) for label spans")
-    model = model.to(device).eval()
-    detector = HFDetector(
-        name=folder.name,
-        model=model,
-        processor=processor,
-        device=device,
-        box_threshold=box_threshold,
-        text_threshold=text_threshold,
-    )
-    detector.source = folder
-    return detector

@@ -40,7 +40,12 @@ from typing import Any
 import httpx
 
 from methods.backends.base import BackendError, BackendFatalError, Message
-from methods.backends.wire import image_data_url, to_openai_messages  # noqa: F401 - re-exported
+from methods.backends.wire import (  # noqa: F401 - image_data_url re-exported
+    image_data_url,
+    proxy_configured,
+    server_message,
+    to_openai_messages,
+)
 
 RETRY_STATUS = frozenset({408, 409, 425, 429, 500, 502, 503, 504})
 JSON_MODES = ("auto", "json_schema", "json_object", "off")
@@ -59,24 +64,6 @@ def refuses_structured_output(response: httpx.Response) -> bool:
         text = response.text.lower()
         return any(word in text for word in _STRUCTURED_WORDS)
     return False
-
-
-def _proxy_configured() -> bool:
-    """Whether the environment names an HTTP proxy (then the full httpx Client handles requests)."""
-    names = ("http_proxy", "https_proxy", "all_proxy")
-    return any(os.environ.get(name) or os.environ.get(name.upper()) for name in names)
-
-
-def _server_message(response: httpx.Response) -> str:
-    """The server's error text, short and on one line."""
-    try:
-        payload = response.json()
-        error = payload.get("error", payload) if isinstance(payload, dict) else payload
-        text = error.get("message", str(error)) if isinstance(error, dict) else str(error)
-    except ValueError:
-        text = response.text
-    text = " ".join(str(text).split())
-    return text[:300] if text else response.reason_phrase
 
 
 class OpenAIChatBackend:
@@ -130,7 +117,7 @@ class OpenAIChatBackend:
         # uses TLS, so no CA bundle is loaded for it (that costs ~45 ms per SSL context).
         self._client: httpx.Client | None = None
         self._transport: httpx.HTTPTransport | None = None
-        if _proxy_configured():
+        if proxy_configured():
             self._client = httpx.Client(headers=headers, timeout=self._timeout, limits=limits)
         else:
             uses_tls = self.base_url.startswith("https://")
@@ -209,7 +196,7 @@ class OpenAIChatBackend:
                     return response  # a refusal of response_format: no retry helps
                 if attempt >= self.max_retries:
                     raise BackendError(
-                        f"HTTP {response.status_code} after {attempt + 1} attempts: {_server_message(response)}"
+                        f"HTTP {response.status_code} after {attempt + 1} attempts: {server_message(response)}"
                     )
                 retry_after = response.headers.get("retry-after")
                 if retry_after:
@@ -243,19 +230,19 @@ class OpenAIChatBackend:
             response = self._downgrade(body, response)
         if response.status_code in (401, 403):
             raise BackendFatalError(
-                f"{self.base_url}: HTTP {response.status_code} (check the API key): {_server_message(response)}"
+                f"{self.base_url}: HTTP {response.status_code} (check the API key): {server_message(response)}"
             )
         if response.status_code == 404:
             raise BackendFatalError(
-                f"{self.base_url}: HTTP 404 (wrong base URL or unknown model {self.model!r}): {_server_message(response)}"
+                f"{self.base_url}: HTTP 404 (wrong base URL or unknown model {self.model!r}): {server_message(response)}"
             )
         if response.status_code >= 400:
-            raise BackendError(f"HTTP {response.status_code}: {_server_message(response)}")
+            raise BackendError(f"HTTP {response.status_code}: {server_message(response)}")
         return self._content(response)
 
     def _downgrade(self, body: dict[str, Any], refusal: httpx.Response) -> httpx.Response:
         """After a refusal of ``response_format``: plain text from now on (``auto``), or stop the run."""
-        message = f"HTTP {refusal.status_code}: {_server_message(refusal)}"
+        message = f"HTTP {refusal.status_code}: {server_message(refusal)}"
         if self.json_mode != "auto":
             raise BackendFatalError(
                 f"{self.base_url} refused response_format ({message}) although json_mode = {self.json_mode!r} "
@@ -269,7 +256,7 @@ class OpenAIChatBackend:
                     "from": "json_schema",
                     "to": "off",
                     "status": refusal.status_code,
-                    "message": _server_message(refusal),
+                    "message": server_message(refusal),
                     "after_requests": self.stats["requests"],
                 }
         if first:

@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import hashlib
 import json
-import os
 from pathlib import Path
 
 from llmrg_data.fileio import sha256_file, write_json_atomic
@@ -22,9 +21,9 @@ MEMO_NAME = "weights-sha256.json"
 
 
 def _memo_path() -> Path:
-    configured = os.environ.get("LLMRG_DATA_MODEL_CACHE")
-    root = Path(configured).expanduser() if configured else Path.home() / ".cache" / "llmrg-data" / "models"
-    return root / MEMO_NAME
+    from methods.backends.gguf import model_cache_dir
+
+    return model_cache_dir() / MEMO_NAME
 
 
 def file_sha256(path: Path) -> str:

@@ -11,8 +11,11 @@ from __future__ import annotations
 
 import base64
 import io
+import os
 from collections.abc import Sequence
 from typing import Any
+
+import httpx
 
 from methods.backends.base import Message
 
@@ -59,3 +62,21 @@ def to_openai_messages(messages: Sequence[Message], image_format: str = "jpeg") 
         else:
             converted.append({"role": message["role"], "content": parts})
     return converted
+
+
+def proxy_configured() -> bool:
+    """Whether the environment names an HTTP proxy (then the full httpx Client handles requests)."""
+    names = ("http_proxy", "https_proxy", "all_proxy")
+    return any(os.environ.get(name) or os.environ.get(name.upper()) for name in names)
+
+
+def server_message(response: httpx.Response) -> str:
+    """The server's error text, short and on one line."""
+    try:
+        payload = response.json()
+        error = payload.get("error", payload) if isinstance(payload, dict) else payload
+        text = error.get("message", str(error)) if isinstance(error, dict) else str(error)
+    except ValueError:
+        text = response.text
+    text = " ".join(str(text).split())
+    return text[:300] if text else response.reason_phrase
