@@ -294,6 +294,7 @@ class OpenAIChatBackend:
             "served_model": self.served_model,
             "system_fingerprint": self.system_fingerprint,
             "server": self.server_info(),
+            "chat_template": "the server's own (applied server-side, not visible to the client)",
             "json_mode": self.json_mode,
             "structured_output": self.structured_output(),
             "downgrade": self.downgrade,
