@@ -25,7 +25,8 @@ server the reply (never the prompt). An answer is read in one documented order, 
 
 Echo (``error="echo"``, its own failure type): a reply that repeats the prompt instead of
 answering. Given the rendered prompt, a reply is an echo when it contains, verbatim (whitespace
-collapsed), the prompt's opening line (its task statement, when at least 40 characters), two
+collapsed), the first 40 characters of the prompt's opening line (its task statement; also when
+the token limit cut the echo short), two
 consecutive lines of the prompt's example block (each at least 16 characters), or an example
 answer line that carries the example's own text (at least five words besides numbers, such as
 an example's reasoning sentence or its ``{"reasoning": ..., "id": 0}``). A categories answer is
@@ -80,7 +81,7 @@ CATEGORIES_SCHEMA: dict[str, Any] = {
     "additionalProperties": False,
 }
 
-ECHO_OPENING_CHARS = 40  # the prompt's opening line counts as echoed text from this length
+ECHO_OPENING_CHARS = 40  # this many characters of the prompt's opening line, repeated, are an echo
 ECHO_BLOCK_CHARS = 16  # each of two consecutive example lines, to count as a copied block
 ECHO_TEXT_WORDS = 5  # an example answer line with this many words besides numbers carries example text
 
@@ -280,7 +281,7 @@ def is_echo(reply: str | None, prompt: str | None) -> bool:
         return False
     text = _squash(reply)
     parts = prompt_parts(prompt)
-    if len(parts.opening) >= ECHO_OPENING_CHARS and parts.opening in text:
+    if len(parts.opening) >= ECHO_OPENING_CHARS and parts.opening[:ECHO_OPENING_CHARS] in text:
         return True
     for first, second in zip(parts.examples, parts.examples[1:]):
         if min(len(first), len(second)) >= ECHO_BLOCK_CHARS and f"{first} {second}" in text:

@@ -286,7 +286,11 @@ def test_llm_rg_stages_a_and_d_with_gemma(gemma, demo, tmp_path_factory):
         else:
             assert record["object_id"] == f"d{parsed.index}"  # detections are listed as d0, d1, ... in order
     assert summary.errors == dict(expected_errors)
-    assert summary.calls.get("detector", 0) + summary.cache["detections"]["hits"] >= len(selection)
+    detections = summary.cache.get("detections", {"hits": 0})
+    assert summary.calls.get("detector", 0) + detections["hits"] >= len(selection)
+    # Gemma 270M repeats the extraction prompt with its worked examples: counted as echoes, never
+    # read as the first example's ["car", "tree"] (which the old parser took as every row's answer).
+    assert expected_errors[ECHO] >= 1 and summary.echoes == expected_errors[ECHO]
 
 
 def test_an_echoing_reply_is_echo_not_the_examples_answer(gemma):
