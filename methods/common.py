@@ -14,6 +14,7 @@ from typing import Any
 
 from methods.backends.base import BackendError
 from methods.base import Option
+from methods.cache import model_identity
 from methods.categories import display_name
 from methods.context import MethodContext
 
@@ -74,27 +75,37 @@ def clean_caption(text: str, limit: int = 160) -> str:
 
 
 def caption_key(ctx: MethodContext, role: str, row: Mapping[str, Any], candidate: Mapping[str, Any], name: str) -> str:
-    """The cache key of one crop's caption: (image sha256, box, captioner model, caption prompt sha256,
-    crop margin, object name, token limit). The role is not in it, so LLM-RG's ``vlm`` and
-    boxes-captions-vlm's ``captioner`` share captions when they are the same model on the same crops."""
+    """The cache key of one crop's caption: (image sha256, box, the captioner's identity with its token
+    limit, caption prompt sha256, crop margin, object name). The role is not in it, so LLM-RG's ``vlm``
+    and boxes-captions-vlm's ``captioner`` share captions when they are the same model on the same crops;
+    the identity holds the weights hash, dtype and image encoding (:func:`methods.cache.model_identity`)."""
     if ctx.images is None:
         raise RuntimeError("captions need images")
     return ctx.cache.key(
         "caption",
         ctx.images.sha256(row),
         ctx.cache.box_key(candidate["box"]),
-        ctx.model_name(role),
+        model_identity(ctx.backend(role), max_tokens=caption_max_tokens(ctx)),
         ctx.prompts.get("llm_rg_caption").sha256,
         float(ctx.options.get("crop_pad", 0.1)),
         name,
-        int(ctx.options.get("caption_max_tokens", 64)),
     )
 
 
+def caption_max_tokens(ctx: MethodContext) -> int:
+    """The caption token limit (the ``caption_max_tokens`` option)."""
+    return int(ctx.options.get("caption_max_tokens", 64))
+
+
 def caption_candidates(
-    ctx: MethodContext, items: Sequence[tuple[Mapping[str, Any], Mapping[str, Any]]], name_of: Any, role: str = "vlm"
+    ctx: MethodContext,
+    items: Sequence[tuple[Mapping[str, Any], Mapping[str, Any]]],
+    name_of: Any,
+    role: str = "vlm",
+    keys_out: list[str] | None = None,
 ) -> list[str]:
-    """A caption per (row, candidate), from the disk cache or ``role``'s model ('' where the call failed)."""
+    """A caption per (row, candidate), from the disk cache or ``role``'s model ('' where the call failed);
+    ``keys_out`` receives the caption cache keys in the same order."""
     if not items:
         return []
     if ctx.images is None:
@@ -102,6 +113,8 @@ def caption_candidates(
     prompt = ctx.prompts.get("llm_rg_caption")
     pad = float(ctx.options.get("crop_pad", 0.1))
     keys = [caption_key(ctx, role, row, candidate, name_of(candidate)) for row, candidate in items]
+    if keys_out is not None:
+        keys_out.extend(keys)
     captions: dict[str, str] = {}
     todo: dict[str, int] = {}
     for index, key in enumerate(keys):
@@ -122,7 +135,7 @@ def caption_candidates(
             conversations.append(
                 [{"role": "user", "content": [{"type": "image", "image": crop}, {"type": "text", "text": text}]}]
             )
-        replies = ctx.chat(role, conversations, max_tokens=int(ctx.options.get("caption_max_tokens", 64)))
+        replies = ctx.chat(role, conversations, max_tokens=caption_max_tokens(ctx))
         for key, reply in zip(todo, replies):
             if isinstance(reply, BackendError):
                 captions[key] = ""
@@ -138,19 +151,24 @@ def captions_by_row(
     candidate_sets: Sequence[Sequence[Mapping[str, Any]]],
     skip: Container[int] = (),
     role: str = "vlm",
+    keys_out: dict[int, list[str]] | None = None,
 ) -> dict[int, list[str]]:
     """Each row's candidate captions in candidate order, by row index (rows in ``skip`` left out).
 
     ``role``'s captions of the candidate crops (:func:`caption_candidates`) with ``captions = "vlm"``,
-    else an empty caption per candidate.
+    else an empty caption per candidate. ``keys_out`` receives each row's caption cache keys.
     """
     pairs = [(i, c) for i, cs in enumerate(candidate_sets) if i not in skip for c in cs]
+    keys: list[str] = []
     if ctx.options["captions"] == "vlm":
         captions = caption_candidates(
-            ctx, [(rows[i], c) for i, c in pairs], lambda c: display_name(c.get("category")), role
+            ctx, [(rows[i], c) for i, c in pairs], lambda c: display_name(c.get("category")), role, keys
         )
     else:
         captions = [""] * len(pairs)
+    if keys_out is not None:
+        for (i, _), key in zip(pairs, keys):
+            keys_out.setdefault(i, []).append(key)
     by_row: dict[int, list[str]] = {}
     for (i, _), caption in zip(pairs, captions):
         by_row.setdefault(i, []).append(caption)

@@ -284,10 +284,7 @@ class RayEngine:
                     written.add(prediction.sample_id)
                 write(predictions)
         except KeyboardInterrupt:
-            self.warn(
-                f"interrupted: the Ray workers are stopped; {len(written):,} rows of this session are written. "
-                "Run the same command again to resume."
-            )
+            self.warn(f"the Ray workers are stopped; {len(written):,} rows of this session are written")
             raise
         if len(written) != len(pending):
             self.warn(f"Ray returned {len(written):,} of {len(pending):,} rows: run the same command again to resume")

@@ -34,7 +34,6 @@ from methods.base import NO_CANDIDATES, Method, Option, Prediction
 from methods.categories import display_name
 from methods.common import CANDIDATE_OPTIONS, CAPTION_OPTIONS, captions_by_row, number, quote, select_candidates
 from methods.context import MethodContext
-from methods.parsing import ID_SCHEMA
 from methods.positions import POSITION_SOURCES, LidarFrames, check_lidar_candidates, position_of
 from methods.proposals import PROPOSAL_OPTIONS, detect_candidates, detector_labels, extract_objects
 from methods.stages import run_stages
@@ -69,6 +68,7 @@ class _Chunk:
     categories: list[dict[str, str]] = field(default_factory=list)
     candidates: list[list[dict[str, Any]]] = field(default_factory=list)
     captions: dict[int, list[str]] = field(default_factory=dict)
+    caption_keys: dict[int, list[str]] = field(default_factory=dict)
     predictions: list[Prediction] = field(default_factory=list)
 
 
@@ -98,6 +98,10 @@ class LLMRG(Method):
         if options.get("candidates") == "detector":
             roles.append("detector")
         return tuple(roles)
+
+    @classmethod
+    def needs_candidates(cls, options: Mapping[str, Any]) -> bool:
+        return options.get("candidates", "data") == "data"
 
     @classmethod
     def needs_images(cls, options: Mapping[str, Any]) -> bool:
@@ -153,7 +157,9 @@ class LLMRG(Method):
 
     def _caption(self, chunk: _Chunk) -> _Chunk:
         """(C): a caption per candidate crop (cached on disk)."""
-        chunk.captions = captions_by_row(self.context, chunk.rows, chunk.candidates, skip=chunk.failed)
+        chunk.captions = captions_by_row(
+            self.context, chunk.rows, chunk.candidates, skip=chunk.failed, keys_out=chunk.caption_keys
+        )
         return chunk
 
     def _select(self, chunk: _Chunk) -> _Chunk:
@@ -173,17 +179,23 @@ class LLMRG(Method):
                 values["position_text"] = POSITION_TEXT[source]
             text = prompt.render(expression=row["expression"], **values)
             conversations.append([{"role": "user", "content": text}])
-        replies = self.context.chat("llm", conversations, json_schema=ID_SCHEMA, max_tokens=self.opts["max_tokens"])
+        # The select prompt asks for reasoning first: no JSON schema, the answer is read from the last line.
+        replies = self.context.chat("llm", conversations, max_tokens=self.opts["max_tokens"])
         answers = dict(zip(asked, replies))
+        asked_conversations = dict(zip(asked, conversations))
         for i, row in enumerate(chunk.rows):
             candidates = chunk.candidates[i]
             if i in chunk.failed:
                 error, raw = chunk.failed[i]
-                chunk.predictions.append(self.choose(row, candidates, None, error=error, raw_output=raw))
+                prediction = self.choose(row, candidates, None, error=error, raw_output=raw)
             elif not candidates:
-                chunk.predictions.append(self.choose(row, candidates, None, error=NO_CANDIDATES))
+                prediction = self.choose(row, candidates, None, error=NO_CANDIDATES)
             else:
-                chunk.predictions.append(self.choose_from_reply(row, candidates, answers[i]))
+                prediction = self.choose_from_reply(row, candidates, answers[i], asked_conversations[i])
+                prediction.caption_keys = chunk.caption_keys.get(i)
+            if chunk.categories:  # the extraction stage ran
+                prediction.categories = list(dict.fromkeys(chunk.categories[i].values())) or None
+            chunk.predictions.append(prediction)
         return chunk
 
     def predict_batch(self, rows: Sequence[dict[str, Any]]) -> list[Prediction]:

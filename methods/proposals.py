@@ -20,12 +20,13 @@ DINO's tokens above its text threshold; the whole phrase where the detector does
 from __future__ import annotations
 
 import json
+import re
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
 from methods.backends.base import BackendError
-from methods.base import BACKEND_ERROR, PARSE_FAILURE, Option
+from methods.base import BACKEND_ERROR, ECHO, PARSE_FAILURE, Option
 from methods.common import select_candidates
 from methods.context import MethodContext
 
@@ -102,19 +103,41 @@ def parse_extraction(reply: str, limit: int) -> list[tuple[str, list[str]]]:
 
 def extract_objects(ctx: MethodContext, rows: Sequence[Mapping[str, Any]]) -> list[Extraction]:
     """(A) for each row: the objects the command names, read from the ``llm`` role's reply."""
+    from methods.parsing import is_echo
+
     prompt = ctx.prompts.get("llm_rg_extract")
-    conversations = [[{"role": "user", "content": prompt.render(expression=r["expression"])}] for r in rows]
+    texts = [prompt.render(expression=r["expression"]) for r in rows]
+    conversations = [[{"role": "user", "content": text}] for text in texts]
     replies = ctx.chat(
         "llm", conversations, json_schema=EXTRACTION_SCHEMA, max_tokens=int(ctx.options["extract_max_tokens"])
     )
     results = []
-    for reply in replies:
+    for row, text, reply in zip(rows, texts, replies):
         if isinstance(reply, BackendError):
             results.append(Extraction(raw=str(reply), error=BACKEND_ERROR))
             continue
+        if is_echo(reply, text):
+            results.append(Extraction(raw=reply, error=ECHO))
+            continue
         objects = parse_extraction(reply, int(ctx.options["max_categories"]))
+        if objects and _echoes_an_example(objects, text, str(row["expression"])):
+            results.append(Extraction(raw=reply, error=ECHO))
+            continue
         results.append(Extraction(objects, reply, None if objects else PARSE_FAILURE))
     return results
+
+
+def _echoes_an_example(objects: Sequence[tuple[str, Sequence[str]]], prompt: str, expression: str) -> bool:
+    """True when the answer's object types are those of one of the prompt's example answers and the
+    row's own command names none of them (the first example's answer, repeated, is no extraction)."""
+    names = [name for name, _ in objects]
+    own = expression.lower()
+    if any(re.search(rf"\b{re.escape(name)}", own) for name in names):
+        return False
+    for line in prompt.splitlines():
+        if line.strip().lower().startswith("answer:") and [n for n, _ in parse_extraction(line, 100)] == names:
+            return True
+    return False
 
 
 def detector_labels(objects: Sequence[tuple[str, Sequence[str]]], use_attributes: bool = True) -> list[str]:

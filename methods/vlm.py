@@ -84,6 +84,10 @@ class NaiveVLM(_VLMMethod):
     }
 
     @classmethod
+    def needs_candidates(cls, options: Mapping[str, Any]) -> bool:
+        return False  # the VLM answers a box; candidates only serve the fallback
+
+    @classmethod
     def prompt_names(cls, options: Mapping[str, Any]) -> tuple[str, ...]:
         return (NAIVE_PROMPTS.get(options.get("box_format") or "", "naive_vlm_xyxy"),)
 
@@ -197,7 +201,8 @@ class BoxesCaptionsVLM(_VLMMethod):
     def predict_batch(self, rows: Sequence[dict[str, Any]]) -> list[Prediction]:
         prompt = self.context.prompts.get("boxes_captions_vlm")
         chosen, failed = row_candidates(self.context, rows)
-        by_row = captions_by_row(self.context, rows, chosen, skip=failed, role="captioner")
+        caption_keys: dict[int, list[str]] = {}
+        by_row = captions_by_row(self.context, rows, chosen, skip=failed, role="captioner", keys_out=caption_keys)
         asked = [i for i, cs in enumerate(chosen) if cs and i not in failed]
         conversations = []
         for i in asked:
@@ -211,4 +216,7 @@ class BoxesCaptionsVLM(_VLMMethod):
             conversations.append(
                 [{"role": "user", "content": [{"type": "image", "image": drawn}, {"type": "text", "text": text}]}]
             )
-        return self.ask_ids("vlm", rows, chosen, asked, conversations, failed)
+        predictions = self.ask_ids("vlm", rows, chosen, asked, conversations, failed)
+        for i, prediction in enumerate(predictions):
+            prediction.caption_keys = caption_keys.get(i)
+        return predictions

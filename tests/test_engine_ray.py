@@ -220,7 +220,8 @@ def test_ctrl_c_and_kill_9_of_the_driver_then_resume(cluster: str, tmp_path: Pat
         process.send_signal(signal.SIGINT)
         _, stderr = process.communicate(timeout=60)
         assert process.returncode == 130, stderr
-        assert "run the same command again to resume" in stderr.lower(), stderr
+        assert "the ray workers are stopped" in stderr.lower() and "resume with: " in stderr, stderr
+        assert stderr.count("interrupted:") == 1, stderr  # one line says how to resume, not two
         assert _meta(out)["status"] == "incomplete"
         after_interrupt = out.read_text().splitlines()
         # kill -9: complete lines stay, the same command resumes.
