@@ -17,6 +17,7 @@ from evaluators.bootstrap import cluster_ci
 from llmrg_data.boxes import iou_xywh as iou_official
 from llmrg_data.cli.main import app
 from llmrg_data.errors import InputError
+from llmrg_data.schema import SCHEMA_VERSION
 
 runner = CliRunner()
 
@@ -229,7 +230,7 @@ def test_breakdowns_buckets_and_small_n(tmp_path: Path) -> None:
     assert b["same_category_candidates"] == {"unknown": b["same_category_candidates"]["unknown"]}
     assert b["category"]["car"]["acc@0.5"] == 1.0 and 0.8 < b["category"]["car"]["ci95"][0] < 1.0  # never zero width
     assert b["category"]["car"]["ci95"][1] == 1.0
-    assert result["taxonomy_version"] == "1.0"
+    assert result["taxonomy_version"] == "driving-v2"  # the default vocabulary for driving data
 
 
 def test_same_category_candidates(tmp_path: Path) -> None:
@@ -460,7 +461,7 @@ def test_cli_score_writes_json_and_per_sample(tie: tuple[Path, Path], tmp_path: 
     payload = json.loads(out.read_text())
     for key in ("n", "acc@0.5", "mean_iou", "ci95", "rule", "taxonomy_version", "breakdowns", "provenance"):
         assert key in payload
-    assert payload["provenance"]["predictions_sha256"] and payload["provenance"]["schema_version"] == "1.0"
+    assert payload["provenance"]["predictions_sha256"] and payload["provenance"]["schema_version"] == SCHEMA_VERSION
     assert pq.read_table(per).num_rows == 2
 
 
