@@ -12,6 +12,8 @@ box sizes ``w, l, h``, camera frame x right / y down / z forward, row-vector poi
     boxes = project_boxes_2d(corners, intrinsic, w, h)      # (M, 4) xywh, NaN rows where not visible
     inside = points_in_boxes_2d(uv, boxes)                  # (M, N) bool
     centroids, counts = lidar_cues(points_cam, uv, boxes)   # (M, 3) medians, (M,) counts
+    q = quaternion_slerp(q0, q1, amount)                    # pyquaternion's Quaternion.slerp, as get_boxes uses it
+    keep = in_image_mask(uv, w, h, margin=IMAGE_MARGIN)     # the devkit's 1 < u < W - 1, 1 < v < H - 1
 
 The 2D-box rule (:func:`box_2d_from_corners`) is the nuScenes devkit's own rule from
 ``export_2d_annotations_as_json``: project the box corners that lie in front of the camera
@@ -28,6 +30,8 @@ import numpy as np
 import numpy.typing as npt
 
 FloatArray = npt.NDArray[np.float64]
+
+IMAGE_MARGIN = 1.0  # pixels: map_pointcloud_to_image keeps 1 < u < W - 1 and 1 < v < H - 1
 
 # Corner order of nuscenes.utils.data_classes.Box.corners(): x along the length, y along the
 # width, z up; the first four corners face forward (+x), the last four backward.
@@ -83,6 +87,66 @@ def quaternion_conjugate(quaternion: npt.ArrayLike) -> FloatArray:
     q = np.array(quaternion, dtype=np.float64)
     q[..., 1:] *= -1.0
     return q
+
+
+def _fast_normalise(q: FloatArray) -> FloatArray:
+    """pyquaternion's ``Quaternion._fast_normalise`` (a Pade step for norms within 2e-8 of 1)."""
+    squared = float(np.dot(q, q))
+    if abs(1.0 - squared) < 1e-14 or squared == 0:
+        return q
+    return q / ((1.0 + squared) / 2.0 if abs(1.0 - squared) < 2.107342e-08 else np.sqrt(squared))
+
+
+def quaternion_slerp(q0: npt.ArrayLike, q1: npt.ArrayLike, amount: float) -> FloatArray:
+    """Spherical interpolation ``w, x, y, z`` from ``q0`` (amount 0) to ``q1`` (amount 1).
+
+    Step for step pyquaternion's ``Quaternion.slerp``, which the devkit's ``get_boxes`` uses for
+    non-key frames: both ends normalised, the shorter arc (``q0`` negated when the dot product is
+    negative), a linear blend when the ends are closer than ``dot > 0.9995``.
+    """
+    a = _fast_normalise(np.array(q0, dtype=np.float64))
+    b = _fast_normalise(np.array(q1, dtype=np.float64))
+    amount = float(np.clip(amount, 0, 1))
+    dot = float(np.dot(a, b))
+    if dot < 0.0:
+        a = -a
+        dot = -dot
+    if dot > 0.9995:
+        return _fast_normalise(a + amount * (b - a))
+    theta_0 = np.arccos(dot)
+    sin_theta_0 = np.sin(theta_0)
+    theta = theta_0 * amount
+    sin_theta = np.sin(theta)
+    s0 = np.cos(theta) - dot * sin_theta / sin_theta_0
+    s1 = sin_theta / sin_theta_0
+    return _fast_normalise(s0 * a + s1 * b)
+
+
+def matrix_to_quaternion(matrix: npt.ArrayLike) -> npt.NDArray[np.float64]:
+    """Unit quaternion ``w, x, y, z`` of a 3x3 rotation matrix (Shepperd's method)."""
+    m = np.asarray(matrix, dtype=np.float64)
+    trace = np.trace(m)
+    if trace > 0:
+        s = 2.0 * np.sqrt(1.0 + trace)
+        q = [0.25 * s, (m[2, 1] - m[1, 2]) / s, (m[0, 2] - m[2, 0]) / s, (m[1, 0] - m[0, 1]) / s]
+    elif m[0, 0] > m[1, 1] and m[0, 0] > m[2, 2]:
+        s = 2.0 * np.sqrt(1.0 + m[0, 0] - m[1, 1] - m[2, 2])
+        q = [(m[2, 1] - m[1, 2]) / s, 0.25 * s, (m[0, 1] + m[1, 0]) / s, (m[0, 2] + m[2, 0]) / s]
+    elif m[1, 1] > m[2, 2]:
+        s = 2.0 * np.sqrt(1.0 + m[1, 1] - m[0, 0] - m[2, 2])
+        q = [(m[0, 2] - m[2, 0]) / s, (m[0, 1] + m[1, 0]) / s, 0.25 * s, (m[1, 2] + m[2, 1]) / s]
+    else:
+        s = 2.0 * np.sqrt(1.0 + m[2, 2] - m[0, 0] - m[1, 1])
+        q = [(m[1, 0] - m[0, 1]) / s, (m[0, 2] + m[2, 0]) / s, (m[1, 2] + m[2, 1]) / s, 0.25 * s]
+    out = np.array(q)
+    out /= np.linalg.norm(out)
+    return -out if out[0] < 0 else out
+
+
+def positive_w(quaternions: npt.ArrayLike) -> FloatArray:
+    """The same rotations with the sign chosen so that ``w >= 0`` (q and -q are one rotation)."""
+    q = np.array(quaternions, dtype=np.float64)
+    return np.where(q[..., :1] < 0, -q, q)
 
 
 def pose_matrix(translation: npt.ArrayLike, rotation: npt.ArrayLike, inverse: bool = False) -> FloatArray:
@@ -165,8 +229,7 @@ def transform_boxes(
     """
     new_centers = transform_points(matrix, np.asarray(centers, dtype=np.float64).reshape(-1, 3))
     q = quaternion_multiply(np.asarray(rotation, dtype=np.float64), np.asarray(rotations, dtype=np.float64))
-    q = q / np.linalg.norm(q, axis=-1, keepdims=True)
-    q = np.where(q[:, :1] < 0, -q, q)
+    q = positive_w(q / np.linalg.norm(q, axis=-1, keepdims=True))
     return new_centers, q.reshape(-1, 4)
 
 
@@ -246,13 +309,37 @@ def box_2d_from_corners(
 
 
 def project_boxes_2d(corners: npt.ArrayLike, intrinsic: npt.ArrayLike, width: float, height: float) -> FloatArray:
-    """2D boxes (M, 4) xywh of M boxes' camera-frame corners (M, 8, 3); NaN rows where not visible."""
+    """2D boxes (M, 4) xywh of M boxes' camera-frame corners (M, 8, 3); NaN rows where not visible.
+
+    The same rule as :func:`box_2d_from_corners`, box by box, but the two common cases are decided
+    for all boxes at once: every corner in front and inside the image (the corners' bounds), and no
+    box at all (fewer than three corners in front, or all projected front corners beyond one side of
+    the image, so the hull cannot meet it). Only boxes that straddle an image side are clipped one by one.
+    """
     c = np.asarray(corners, dtype=np.float64).reshape(-1, 8, 3)
     out = np.full((len(c), 4), np.nan)
-    for index, box_corners_ in enumerate(c):
-        box = box_2d_from_corners(box_corners_, intrinsic, width, height)
-        if box is not None:
-            out[index] = box
+    if len(c) == 0:
+        return out
+    k = np.asarray(intrinsic, dtype=np.float64)
+    front = c[:, :, 2] > 0
+    homogeneous = c @ k.T
+    with np.errstate(divide="ignore", invalid="ignore"):
+        uv = homogeneous[:, :, :2] / homogeneous[:, :, 2:3]
+    big = np.inf
+    u_min = np.where(front, uv[:, :, 0], big).min(axis=1)
+    u_max = np.where(front, uv[:, :, 0], -big).max(axis=1)
+    v_min = np.where(front, uv[:, :, 1], big).min(axis=1)
+    v_max = np.where(front, uv[:, :, 1], -big).max(axis=1)
+    enough = front.sum(axis=1) >= 3
+    inside = enough & front.all(axis=1) & (u_min >= 0) & (v_min >= 0) & (u_max <= width) & (v_max <= height)
+    misses = ~enough | (u_max <= 0) | (v_max <= 0) | (u_min >= width) | (v_min >= height)
+    box = np.column_stack([u_min, v_min, u_max - u_min, v_max - v_min])
+    has_area = (box[:, 2] > 0) & (box[:, 3] > 0)
+    out[inside & has_area] = box[inside & has_area]
+    for index in np.flatnonzero(~inside & ~misses):
+        clipped = box_2d_from_corners(c[index], k, width, height)
+        if clipped is not None:
+            out[index] = clipped
     return out
 
 

@@ -1,4 +1,4 @@
-"""``prepare nuscenes`` on a tiny nuScenes built here, checked against the devkit itself.
+"""``prepare nuscenes`` on a tiny nuScenes built here (the devkit comparisons: test_nuscenes_oracle.py).
 
 2D-box rule per object of the test scene (see llmrg_data.geometry): ``car_ahead`` and
 ``pedestrian`` lie wholly in the image (bounds of the projected corners); ``border_car`` is cut
@@ -23,12 +23,8 @@ from llmrg_data.cli.main import app, main
 from llmrg_data.errors import InputError
 from llmrg_data.loaders import nuscenes as loader
 from llmrg_data.loaders.nuscenes_synthetic import SyntheticNuScenes, write_synthetic_nuscenes
+from llmrg_data.loaders.nuscenes_tables import NuScenesTables
 from llmrg_data.schema import read_table
-
-devkit = pytest.importorskip("nuscenes.nuscenes")
-pyquaternion = pytest.importorskip("pyquaternion")
-from nuscenes.scripts.export_2d_annotations_as_json import post_process_coords  # noqa: E402
-from nuscenes.utils.geometry_utils import BoxVisibility, transform_matrix, view_points  # noqa: E402
 
 runner = CliRunner()
 
@@ -39,8 +35,9 @@ def scene(tmp_path_factory: pytest.TempPathFactory) -> SyntheticNuScenes:
 
 
 @pytest.fixture(scope="module")
-def nusc(scene: SyntheticNuScenes):  # type: ignore[no-untyped-def]
-    return devkit.NuScenes(version=scene.version, dataroot=str(scene.root), verbose=False)
+def nusc(scene: SyntheticNuScenes) -> NuScenesTables:
+    tokens = [scene.camera_token, scene.previous_camera_token, *scene.non_key_camera_tokens]
+    return NuScenesTables.read(scene.root, scene.version, tokens, lidar=True)
 
 
 def write_commands(folder: Path, scene: SyntheticNuScenes, nusc, **overrides) -> Path:  # type: ignore[no-untyped-def]
@@ -73,87 +70,19 @@ def write_commands(folder: Path, scene: SyntheticNuScenes, nusc, **overrides) ->
     return folder
 
 
-def camera_boxes(nusc, scene: SyntheticNuScenes) -> dict[str, object]:  # type: ignore[no-untyped-def]
-    _, boxes, _ = nusc.get_sample_data(scene.camera_token, box_vis_level=BoxVisibility.NONE)
-    names = {token: name for name, token in scene.annotation_tokens.items()}
-    return {names[box.token]: box for box in boxes}
-
-
-def test_devkit_loads_the_tiny_nuscenes(nusc, scene: SyntheticNuScenes) -> None:  # type: ignore[no-untyped-def]
-    assert len(nusc.sample) == 1 and len(nusc.scene) == 1 and len(nusc.map) == 1
-    sample = nusc.get("sample", scene.sample_token)
-    assert set(sample["data"]) == {"CAM_FRONT", "LIDAR_TOP"}
-    assert len(sample["anns"]) == 6
-
-
-def test_box_projections_equal_devkit_view_points(nusc, scene: SyntheticNuScenes) -> None:  # type: ignore[no-untyped-def]
-    frame = loader.camera_frame(nusc, scene.camera_token)
-    boxes = camera_boxes(nusc, scene)
-    intrinsic = np.array(
-        nusc.get("calibrated_sensor", nusc.get("sample_data", scene.camera_token)["calibrated_sensor_token"])[
-            "camera_intrinsic"
-        ]
-    )
-    corners = geometry.box_corners(frame.centers, frame.sizes, frame.rotations)
-    for index, token in enumerate(frame.annotation_tokens):
-        name = next(n for n, t in scene.annotation_tokens.items() if t == token)
-        box = boxes[name]
-        np.testing.assert_allclose(frame.centers[index], box.center, atol=1e-9)
-        np.testing.assert_allclose(corners[index], box.corners().T, atol=1e-9)
-        front = box.corners()[:, box.corners()[2] > 0]
-        if front.shape[1] == 0:
-            continue
-        expected_uv = view_points(front, intrinsic, normalize=True)[:2].T
-        ours_uv = geometry.project_to_image(corners[index][corners[index][:, 2] > 0], intrinsic)
-        np.testing.assert_allclose(ours_uv, expected_uv, atol=1e-6)
-        expected = post_process_coords(expected_uv.tolist(), (1600, 900))
-        if expected is None:
-            assert np.isnan(frame.boxes[index]).all(), name
-        else:
-            x1, y1, x2, y2 = expected
-            np.testing.assert_allclose(frame.boxes[index], [x1, y1, x2 - x1, y2 - y1], atol=1e-6)
-
-
 def test_the_rule_for_each_kind_of_object(nusc, scene: SyntheticNuScenes) -> None:  # type: ignore[no-untyped-def]
     frame = loader.camera_frame(nusc, scene.camera_token)
     by_name = {n: frame.boxes[frame.annotation_tokens.index(t)] for n, t in scene.annotation_tokens.items()}
     assert by_name["border_car"][0] == 0.0  # cut by the left border
     truck = by_name["crossing_truck"]
     assert truck[0] + truck[2] == pytest.approx(1600) and truck[1] + truck[3] == pytest.approx(900)
-    box = camera_boxes(nusc, scene)["crossing_truck"]
-    assert (box.corners()[2] < 0).sum() == 4  # really crosses the image plane
+    index = frame.annotation_tokens.index(scene.annotation_tokens["crossing_truck"])
+    corners = geometry.box_corners(frame.centers[index], frame.sizes[index], frame.rotations[index])[0]
+    assert (corners[:, 2] < 0).sum() == 4  # really crosses the image plane
     assert np.isnan(by_name["behind_car"]).all() and np.isnan(by_name["off_to_the_side"]).all()
     for name in ("car_ahead", "pedestrian"):
         x, y, w, h = by_name[name]
         assert x > 0 and y > 0 and x + w < 1600 and y + h < 900
-
-
-def test_lidar_projection_selects_the_devkit_points(nusc, scene: SyntheticNuScenes) -> None:  # type: ignore[no-untyped-def]
-    points_cam, uv = loader.frame_lidar_points(nusc, scene.camera_token)
-    ours = (points_cam[:, 2] > 1.0) & geometry.in_image_mask(uv, 1600, 900, margin=1.0)
-    explorer = devkit.NuScenesExplorer(nusc)
-    devkit_points, depths, _ = explorer.map_pointcloud_to_image(scene.lidar_token, scene.camera_token)
-    assert ours.sum() == devkit_points.shape[1] > 50
-    # The devkit keeps the sweep's order; it computes in float32, so pixels agree to ~0.05 px.
-    np.testing.assert_allclose(uv[ours], devkit_points[:2].T, atol=0.05)
-    np.testing.assert_allclose(points_cam[ours, 2], depths, atol=1e-3)
-    # The float64 reference chain (pyquaternion matrices, one point at a time) agrees to 1e-6 px.
-    lidar_sd = nusc.get("sample_data", scene.lidar_token)
-    camera_sd = nusc.get("sample_data", scene.camera_token)
-    chain = np.eye(4)
-    for record, inverse in (
-        (nusc.get("calibrated_sensor", lidar_sd["calibrated_sensor_token"]), False),
-        (nusc.get("ego_pose", lidar_sd["ego_pose_token"]), False),
-        (nusc.get("ego_pose", camera_sd["ego_pose_token"]), True),
-        (nusc.get("calibrated_sensor", camera_sd["calibrated_sensor_token"]), True),
-    ):
-        chain = transform_matrix(record["translation"], pyquaternion.Quaternion(record["rotation"]), inverse) @ chain
-    raw = np.fromfile(scene.lidar_file, dtype=np.float32).reshape(-1, 5)[:, :3].astype(np.float64)
-    reference = (chain[:3, :3] @ raw.T + chain[:3, 3:4]).T
-    intrinsic = np.array(nusc.get("calibrated_sensor", camera_sd["calibrated_sensor_token"])["camera_intrinsic"])
-    ref_uv = view_points(reference.T, intrinsic, normalize=True)[:2].T
-    np.testing.assert_allclose(uv[ours], ref_uv[ours], atol=1e-6)
-    np.testing.assert_allclose(points_cam, reference, atol=1e-9)
 
 
 def test_lidar_centroid_is_the_median_of_the_placed_points(nusc, scene: SyntheticNuScenes) -> None:  # type: ignore[no-untyped-def]
@@ -164,10 +93,16 @@ def test_lidar_centroid_is_the_median_of_the_placed_points(nusc, scene: Syntheti
     intrinsic = frame.intrinsic
     for name, centroid, count in zip(names, centroids, counts):
         placed = scene.placed_points[name]
-        if name == "border_car":  # some of its points project left of the image, outside its (clipped) box
+        if name == "border_car":  # some of its points project left of the image (or into the 1 px margin)
             u = geometry.project_to_image(placed, intrinsic)[:, 0]
-            placed = placed[u >= 0]
+            placed = placed[u > 1]
             assert 0 < len(placed) < len(scene.placed_points[name])
+        margin = scene.margin_points  # the ones that lie in this box and outside the 1 px margin count too
+        margin_uv = geometry.project_to_image(margin, intrinsic)
+        kept = geometry.in_image_mask(margin_uv, 1600, 900, margin=1.0)
+        placed = np.concatenate(
+            [placed, margin[kept & geometry.points_in_boxes_2d(margin_uv, boxes[names.index(name)])[0]]]
+        )
         assert count == len(placed), name
         if count:
             # placed points were stored as float32 in the lidar frame: agreement to 0.1 mm
@@ -215,7 +150,8 @@ def test_prepare_nuscenes_writes_gt_candidates_and_lidar_cues(tmp_path: Path, nu
     assert target[0]["visibility"] == "v80-100" and target[0]["lidar_points"] == 41
     assert target[0]["lidar_centroid"] == pytest.approx(np.median(scene.placed_points["car_ahead"], axis=0), abs=1e-4)
     truck = next(c for c in first["candidates"] if c["category"] == "vehicle.truck")
-    assert truck["lidar_points"] == 0 and truck["lidar_centroid"] is None
+    # only the two margin-test points just inside 1 < u < W - 1, v < H - 1; the three within 1 px are dropped
+    assert truck["lidar_points"] == 2 and truck["lidar_centroid"] is not None
     assert first["target_box_3d"]["frame"] == "camera"
     assert first["target_box_3d"]["center"] == pytest.approx([2.0, 0.9, 15.0])
     # a command without 2d_box gets the projection of its box_token
@@ -267,15 +203,67 @@ def test_missing_table_is_one_clear_error(tmp_path: Path, nusc, scene, monkeypat
         loader.check_tables(root, "v1.0-trainval")
 
 
-def test_empty_map_table_is_one_clear_error(tmp_path: Path, scene: SyntheticNuScenes) -> None:
+def broken_root(tmp_path: Path, scene: SyntheticNuScenes, table: str, content: str) -> Path:
     root = tmp_path / "nusc"
     shutil.copytree(scene.root, root)
-    (root / scene.version / "map.json").write_text("[]")
-    with pytest.raises(InputError, match="map.json: is empty"):
-        loader.load_nuscenes(root, scene.version)
-    (root / scene.version / "sample.json").write_text("{not json")
-    with pytest.raises(InputError, match="sample.json: not a readable JSON table"):
-        loader.load_nuscenes(root, scene.version)
+    (root / scene.version / f"{table}.json").write_text(content)
+    return root
+
+
+@pytest.mark.parametrize(
+    ("table", "content", "message"),
+    [
+        ("sample", "{not json", "sample.json: not a readable JSON table"),
+        (
+            "sample_data",
+            '[{"token": "a", "timestamp": 1}, {"token": "b", "timest',
+            "sample_data.json: not a readable JSON",
+        ),
+        ("ego_pose", '{"token": "x"}', "ego_pose.json: expected a list of records, got object"),
+        ("category", "[1, 2]", "category.json: expected a list of records, got a list of int64"),
+        ("instance", '[{"token": "a"}, {"category_token": "b"}]', "instance.json: record 1: record has no token"),
+    ],
+)
+def test_bad_tables_are_one_clear_error(
+    tmp_path: Path, nusc, scene, table, content, message, monkeypatch, capsys
+) -> None:  # type: ignore[no-untyped-def]
+    root = broken_root(tmp_path, scene, table, content)
+    commands = write_commands(tmp_path / "commands", scene, nusc)
+    args = ["prepare", "nuscenes", "--root", str(root), "--version", scene.version, "--commands", str(commands)]
+    expect_error([*args, "--out", str(tmp_path / "out")], message, tmp_path / "out", monkeypatch, capsys)
+
+
+def test_dangling_reference_is_one_clear_error(tmp_path: Path, nusc, scene, monkeypatch, capsys) -> None:  # type: ignore[no-untyped-def]
+    records = json.loads((scene.root / scene.version / "ego_pose.json").read_text())
+    camera_pose = nusc.get("sample_data", scene.camera_token)["ego_pose_token"]
+    kept = [r for r in records if r["token"] != camera_pose]
+    root = broken_root(tmp_path, scene, "ego_pose", json.dumps(kept))
+    commands = write_commands(tmp_path / "commands", scene, nusc)
+    args = ["prepare", "nuscenes", "--root", str(root), "--version", scene.version, "--commands", str(commands)]
+    message = f"sample_data.json: sample_data {scene.camera_token}: ego_pose_token {camera_pose} is in no record of ego_pose.json"
+    expect_error([*args, "--out", str(tmp_path / "out")], message, tmp_path / "out", monkeypatch, capsys)
+
+
+def test_non_key_frames_get_interpolated_candidates(tmp_path: Path, nusc, scene: SyntheticNuScenes) -> None:
+    commands = write_commands(tmp_path / "commands", scene, nusc, sample_token=scene.non_key_camera_tokens[1])
+    result = loader.prepare_nuscenes(scene.root, tmp_path / "out", commands, version=scene.version)
+    assert result.summaries["val"].non_key_frames == 1
+    row = read_table(result.paths["val"])[0].to_pylist()[0]
+    frame = loader.camera_frame(nusc, scene.non_key_camera_tokens[1])
+    car = frame.annotation_tokens.index(scene.annotation_tokens["car_ahead"])
+    candidate = next(c for c in row["candidates"] if c["id"] == scene.annotation_tokens["car_ahead"])
+    assert candidate["center_3d"] == pytest.approx(frame.centers[car].tolist())
+    assert row["target_box_3d"]["rotation"] == candidate["rotation_3d"] and candidate["rotation_3d"][0] >= 0
+
+
+def test_command_rotation_takes_the_candidates_sign(tmp_path: Path, nusc, scene: SyntheticNuScenes) -> None:
+    rotation = [-0.5, 0.5, -0.5, 0.5]
+    commands = write_commands(
+        tmp_path / "commands", scene, nusc, translation=[2.0, 0.9, 15.0], size=[1.9, 4.6, 1.6], rotation=rotation
+    )
+    result = loader.prepare_nuscenes(scene.root, tmp_path / "out", commands, version=scene.version)
+    row = read_table(result.paths["val"])[0].to_pylist()[0]
+    assert row["target_box_3d"]["rotation"] == [0.5, -0.5, 0.5, -0.5]
 
 
 def test_command_frame_not_in_tables(tmp_path: Path, nusc, scene: SyntheticNuScenes) -> None:  # type: ignore[no-untyped-def]
@@ -291,6 +279,10 @@ def test_command_frame_not_in_tables(tmp_path: Path, nusc, scene: SyntheticNuSce
         loader.prepare_nuscenes(scene.root, tmp_path / "out", commands, version=scene.version)
     commands = write_commands(tmp_path / "commands3", scene, nusc, box_token="e" * 32)
     with pytest.raises(InputError, match=f"box_token {'e' * 32} is not an annotation of sample"):
+        loader.prepare_nuscenes(scene.root, tmp_path / "out", commands, version=scene.version)
+    other = scene.previous_annotation_tokens["car_ahead"]  # the same car, annotated in the sample before
+    commands = write_commands(tmp_path / "commands4", scene, nusc, box_token=other)
+    with pytest.raises(InputError, match=f"box_token {other} is not an annotation of sample {scene.sample_token}"):
         loader.prepare_nuscenes(scene.root, tmp_path / "out", commands, version=scene.version)
     assert not (tmp_path / "out").exists()
 
@@ -319,12 +311,6 @@ def test_unreadable_point_cloud(tmp_path: Path, nusc, scene, monkeypatch, capsys
     )
     # without --lidar the sweep is never read
     assert run_cli([*args, "--out", str(tmp_path / "out")], monkeypatch, capsys)[0] == 0
-
-
-def test_missing_devkit_names_the_extra(monkeypatch: pytest.MonkeyPatch, tmp_path: Path) -> None:
-    monkeypatch.setitem(sys.modules, "nuscenes.nuscenes", None)
-    with pytest.raises(InputError, match=r"nuscenes-devkit is not installed: pip install 'llmrg-data\[nuscenes\]'"):
-        loader.load_nuscenes(tmp_path, "v1.0-mini")
 
 
 def test_proposals_replace_gt_candidates_and_get_lidar_cues(tmp_path: Path, nusc, scene: SyntheticNuScenes) -> None:  # type: ignore[no-untyped-def]

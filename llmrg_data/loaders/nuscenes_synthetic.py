@@ -1,14 +1,25 @@
 """A tiny but complete nuScenes dataroot, written from objects placed in the camera frame.
 
-Used by the tests and the LiDAR benchmark: all 13 tables (a non-empty ``map.json`` whose
-``log_tokens`` cover the log, and its map PNG), one scene with one sample, a CAM_FRONT JPEG and
-a LIDAR_TOP ``.pcd.bin`` (float32 rows ``x, y, z, intensity, ring``), loadable with
-``NuScenes(version=..., dataroot=...)``. The camera and LiDAR have different ego poses (the
-sensors fire at different times), so the LiDAR -> camera chain is exercised in full.
+Used by the tests, the devkit oracle (tests/nuscenes_oracle/) and the LiDAR benchmark: all 13
+tables (a non-empty ``map.json`` whose ``log_tokens`` cover the log, and its map PNG), one scene
+with two samples, CAM_FRONT JPEGs and a LIDAR_TOP ``.pcd.bin`` (float32 rows ``x, y, z,
+intensity, ring``), loadable with ``NuScenes(version=..., dataroot=...)``. The camera and LiDAR
+have different ego poses (the sensors fire at different times), so the LiDAR -> camera chain is
+exercised in full.
+
+The first sample (``previous_sample_token``) holds the objects half a second earlier, moved and
+turned (one with its quaternion stored negated, one turned by more than slerp's linear threshold;
+``pedestrian`` is not in it). Between the two samples lie non-key CAM_FRONT frames
+(``non_key_camera_tokens``: at 25 % and 70 % of the interval, and one stamped after the second
+sample, which the devkit clamps), for which ``get_boxes`` interpolates. The sweep also holds
+points whose pixels lie within 1 px of the image border, inside the boxes of ``border_car`` and
+``crossing_truck`` (``margin_points``), which ``map_pointcloud_to_image`` drops.
 
     scene = write_synthetic_nuscenes(root, objects=default_objects())
     scene.camera_token, scene.lidar_token, scene.annotation_tokens["car_ahead"]
     scene.placed_points["car_ahead"]     # camera-frame points written inside that object
+
+    python -m llmrg_data.loaders.nuscenes_synthetic ROOT    # writes the default scene under ROOT
 """
 
 from __future__ import annotations
@@ -21,7 +32,8 @@ from pathlib import Path
 import numpy as np
 import numpy.typing as npt
 
-from llmrg_data.geometry import pose_matrix, quaternion_multiply, transform_points
+from llmrg_data.geometry import backproject, matrix_to_quaternion, pose_matrix, quaternion_multiply, transform_points
+from llmrg_data.loaders.nuscenes_clutter import background_points as clutter_points
 
 VERSION = "v1.0-mini"
 IMAGE_SIZE = (1600, 900)
@@ -33,6 +45,20 @@ CAMERA_EGO_POSE = ([411.4199, 1181.1975, 0.0], [0.5721, -0.0014, 0.0114, -0.8201
 LIDAR_EGO_POSE = ([411.3039, 1180.8903, 0.0], [0.5720, -0.0016, 0.0116, -0.8202])
 CAMERA_TIMESTAMP = 1532402927612460
 LIDAR_TIMESTAMP = 1532402927647951
+PREVIOUS_TIMESTAMP = CAMERA_TIMESTAMP - 500_000  # the first sample, half a second before
+NON_KEY_FRACTIONS = (0.25, 0.7, 1.2)  # of the interval; 1.2 lies after the second sample (clamped)
+# how each object moved from the first sample (global metres) and turned (radians about global z)
+PREVIOUS_MOTION = {
+    "car_ahead": ((-1.5, 0.4, 0.0), 0.05),
+    "border_car": ((0.8, -0.6, 0.0), -0.04),
+    "crossing_truck": ((-2.0, 0.0, 0.1), 0.5),  # more than slerp's linear threshold (dot < 0.9995)
+    "behind_car": ((0.0, 1.0, 0.0), 0.0),
+    "off_to_the_side": ((0.3, 0.3, 0.0), 0.02),
+}
+NEGATED_IN_PREVIOUS = "border_car"  # its first-sample quaternion is stored as -q (slerp flips it back)
+# pixels within 1 px of the border (dropped by the devkit) and just inside it (kept), at 6 m depth
+MARGIN_PIXELS = [(0.3, 634.0), (0.6, 640.0), (0.95, 650.0), (1.05, 660.0), (1200.0, 899.4), (1599.3, 700.0)]
+MARGIN_PIXELS += [(1200.0, 898.5), (1598.5, 705.0)]
 
 VISIBILITY = [("1", "v0-40"), ("2", "v40-60"), ("3", "v60-80"), ("4", "v80-100")]
 
@@ -60,8 +86,13 @@ class SyntheticNuScenes:
     sample_token: str
     camera_token: str
     lidar_token: str
+    previous_sample_token: str = ""
+    previous_camera_token: str = ""
+    non_key_camera_tokens: list[str] = field(default_factory=list)
     annotation_tokens: dict[str, str] = field(default_factory=dict)
+    previous_annotation_tokens: dict[str, str] = field(default_factory=dict)
     placed_points: dict[str, npt.NDArray[np.float64]] = field(default_factory=dict)
+    margin_points: npt.NDArray[np.float64] = field(default_factory=lambda: np.zeros((0, 3)))
     lidar_file: Path | None = None
 
 
@@ -103,27 +134,6 @@ def _yaw_quaternion(yaw: float) -> npt.NDArray[np.float64]:
     return matrix_to_quaternion(turn @ base_matrix)
 
 
-def matrix_to_quaternion(matrix: npt.ArrayLike) -> npt.NDArray[np.float64]:
-    """Unit quaternion ``w, x, y, z`` of a 3x3 rotation matrix (Shepperd's method)."""
-    m = np.asarray(matrix, dtype=np.float64)
-    trace = np.trace(m)
-    if trace > 0:
-        s = 2.0 * np.sqrt(1.0 + trace)
-        q = [0.25 * s, (m[2, 1] - m[1, 2]) / s, (m[0, 2] - m[2, 0]) / s, (m[1, 0] - m[0, 1]) / s]
-    elif m[0, 0] > m[1, 1] and m[0, 0] > m[2, 2]:
-        s = 2.0 * np.sqrt(1.0 + m[0, 0] - m[1, 1] - m[2, 2])
-        q = [(m[2, 1] - m[1, 2]) / s, 0.25 * s, (m[0, 1] + m[1, 0]) / s, (m[0, 2] + m[2, 0]) / s]
-    elif m[1, 1] > m[2, 2]:
-        s = 2.0 * np.sqrt(1.0 + m[1, 1] - m[0, 0] - m[2, 2])
-        q = [(m[0, 2] - m[2, 0]) / s, (m[0, 1] + m[1, 0]) / s, 0.25 * s, (m[1, 2] + m[2, 1]) / s]
-    else:
-        s = 2.0 * np.sqrt(1.0 + m[2, 2] - m[0, 0] - m[1, 1])
-        q = [(m[1, 0] - m[0, 1]) / s, (m[0, 2] + m[2, 0]) / s, (m[1, 2] + m[2, 1]) / s, 0.25 * s]
-    out = np.array(q)
-    out /= np.linalg.norm(out)
-    return -out if out[0] < 0 else out
-
-
 def _points_inside(obj: PlacedObject, rng: np.random.Generator) -> npt.NDArray[np.float64]:
     """``obj.lidar_points`` camera-frame points strictly inside the object (box shrunk to 70 %)."""
     w, length, h = obj.size
@@ -132,29 +142,39 @@ def _points_inside(obj: PlacedObject, rng: np.random.Generator) -> npt.NDArray[n
     return transform_points(rotation, local)
 
 
-def _background_points(count: int, rng: np.random.Generator) -> npt.NDArray[np.float64]:
-    """Camera-frame clutter that no 2D box of :func:`default_objects` contains.
+def _sample_data(token: str, sample: str, pose: str, calib: str, stamp: int, file: str, key: bool) -> dict[str, object]:
+    camera = file.endswith(".jpg")
+    return {
+        "token": token,
+        "sample_token": sample,
+        "ego_pose_token": pose,
+        "calibrated_sensor_token": calib,
+        "timestamp": stamp,
+        "fileformat": "jpg" if camera else "pcd",
+        "is_key_frame": key,
+        "height": IMAGE_SIZE[1] if camera else 0,
+        "width": IMAGE_SIZE[0] if camera else 0,
+        "filename": file,
+        "prev": "",
+        "next": "",
+    }
 
-    Far points high above the horizon (inside the image, above every box), points behind the
-    camera, points closer than 1 m and points left and right of the image.
-    """
-    if count <= 0:
-        return np.zeros((0, 3))
-    kinds = rng.integers(0, 4, size=count)
-    points = np.empty((count, 3))
-    z = rng.uniform(30.0, 60.0, size=count)
-    points[:, 0] = rng.uniform(-0.5, 0.5, size=count) * z
-    points[:, 1] = -rng.uniform(0.30, 0.37, size=count) * z  # v about 20-110 px: above every box
-    points[:, 2] = z
-    behind = kinds == 1
-    points[behind, 2] = -rng.uniform(1.0, 30.0, size=behind.sum())
-    near = kinds == 2
-    points[near, 2] = rng.uniform(0.2, 0.9, size=near.sum())
-    points[near, 0] = rng.uniform(-0.1, 0.1, size=near.sum())
-    points[near, 1] = rng.uniform(-0.1, 0.1, size=near.sum())
-    side = kinds == 3
-    points[side, 0] = np.sign(rng.uniform(-1, 1, size=side.sum())) * 2.0 * points[side, 2]  # |u - cx| ~ 2.5 fx
-    return points
+
+def _annotation(token: str, sample: str, instance: str, obj: PlacedObject, center: list[float], rotation: list[float]):  # type: ignore[no-untyped-def]
+    return {
+        "token": token,
+        "sample_token": sample,
+        "instance_token": instance,
+        "visibility_token": obj.visibility,
+        "attribute_tokens": [],
+        "translation": center,
+        "size": list(obj.size),
+        "rotation": rotation,
+        "prev": "",
+        "next": "",
+        "num_lidar_pts": obj.lidar_points,
+        "num_radar_pts": 0,
+    }
 
 
 def write_synthetic_nuscenes(
@@ -165,7 +185,7 @@ def write_synthetic_nuscenes(
     seed: int = 0,
     write_lidar: bool = True,
 ) -> SyntheticNuScenes:
-    """Write the tables, the map, the image and the point cloud under ``root``; return the tokens."""
+    """Write the tables, the map, the images and the point cloud under ``root``; return the tokens."""
     from PIL import Image
 
     root = Path(root)
@@ -175,6 +195,7 @@ def write_synthetic_nuscenes(
     tables_dir.mkdir(parents=True, exist_ok=True)
 
     log_token, scene_token, sample_token = _token("log"), _token("scene"), _token("sample")
+    previous_sample = _token("sample", "previous")
     camera_sensor, lidar_sensor = _token("sensor", "CAM_FRONT"), _token("sensor", "LIDAR_TOP")
     camera_calib, lidar_calib = _token("calib", "CAM_FRONT"), _token("calib", "LIDAR_TOP")
     camera_pose, lidar_pose = _token("pose", "camera"), _token("pose", "lidar")
@@ -189,38 +210,76 @@ def write_synthetic_nuscenes(
     camera_to_global = _camera_to_global()
     camera_rotation_global = quaternion_multiply(CAMERA_EGO_POSE[1], CAMERA_CALIBRATION[1])
 
-    instances, annotations = [], []
+    instances, annotations, previous_annotations = [], [], []
     result = SyntheticNuScenes(root, version, scene_token, sample_token, camera_token, lidar_token)
+    result.previous_sample_token = previous_sample
     for obj in objects:
         instance_token, annotation_token = _token("instance", obj.name), _token("ann", obj.name)
         result.annotation_tokens[obj.name] = annotation_token
         center_global = transform_points(camera_to_global, np.array([obj.center]))[0]
         rotation_global = quaternion_multiply(camera_rotation_global, _yaw_quaternion(obj.yaw))
+        current = _annotation(
+            annotation_token, sample_token, instance_token, obj, center_global.tolist(), rotation_global.tolist()
+        )
+        first = last = annotation_token
+        if obj.name in PREVIOUS_MOTION:
+            shift, turn = PREVIOUS_MOTION[obj.name]
+            turned = quaternion_multiply([np.cos(turn / 2), 0.0, 0.0, np.sin(turn / 2)], rotation_global)
+            if obj.name == NEGATED_IN_PREVIOUS:
+                turned = -turned
+            first = _token("ann", obj.name, "previous")
+            result.previous_annotation_tokens[obj.name] = first
+            before = _annotation(
+                first, previous_sample, instance_token, obj, (center_global - shift).tolist(), turned.tolist()
+            )
+            before["next"], current["prev"] = annotation_token, first
+            previous_annotations.append(before)
+        annotations.append(current)
         instances.append(
             {
                 "token": instance_token,
                 "category_token": category_tokens[obj.category],
-                "nbr_annotations": 1,
-                "first_annotation_token": annotation_token,
-                "last_annotation_token": annotation_token,
+                "nbr_annotations": 2 if first != last else 1,
+                "first_annotation_token": first,
+                "last_annotation_token": last,
             }
         )
-        annotations.append(
-            {
-                "token": annotation_token,
-                "sample_token": sample_token,
-                "instance_token": instance_token,
-                "visibility_token": obj.visibility,
-                "attribute_tokens": [],
-                "translation": center_global.tolist(),
-                "size": list(obj.size),
-                "rotation": rotation_global.tolist(),
-                "prev": "",
-                "next": "",
-                "num_lidar_pts": obj.lidar_points,
-                "num_radar_pts": 0,
-            }
-        )
+
+    def pose(token: str, stamp: int, translation: list[float], rotation: list[float]) -> dict[str, object]:
+        return {"token": token, "timestamp": stamp, "translation": translation, "rotation": rotation}
+
+    previous_camera = _token("sd", "CAM_FRONT", "previous")
+    result.previous_camera_token = previous_camera
+    previous_file = f"samples/CAM_FRONT/n000-synthetic__CAM_FRONT__{PREVIOUS_TIMESTAMP}.jpg"
+    ego_t, ego_r = CAMERA_EGO_POSE
+    sample_data = [
+        _sample_data(camera_token, sample_token, camera_pose, camera_calib, CAMERA_TIMESTAMP, camera_file, True),
+        _sample_data(lidar_token, sample_token, lidar_pose, lidar_calib, LIDAR_TIMESTAMP, lidar_file, True),
+        _sample_data(
+            previous_camera,
+            previous_sample,
+            _token("pose", "previous"),
+            camera_calib,
+            PREVIOUS_TIMESTAMP,
+            previous_file,
+            True,
+        ),
+    ]
+    poses = [
+        pose(camera_pose, CAMERA_TIMESTAMP, *CAMERA_EGO_POSE),
+        pose(lidar_pose, LIDAR_TIMESTAMP, *LIDAR_EGO_POSE),
+        pose(_token("pose", "previous"), PREVIOUS_TIMESTAMP, [ego_t[0] - 4.0, ego_t[1] - 2.0, 0.0], list(ego_r)),
+    ]
+    image_files = [camera_file, previous_file]
+    for fraction in NON_KEY_FRACTIONS:
+        stamp = PREVIOUS_TIMESTAMP + int(fraction * (CAMERA_TIMESTAMP - PREVIOUS_TIMESTAMP))
+        token, pose_token = _token("sd", "CAM_FRONT", fraction), _token("pose", "camera", fraction)
+        file = f"sweeps/CAM_FRONT/n000-synthetic__CAM_FRONT__{stamp}.jpg"
+        sample_data.append(_sample_data(token, sample_token, pose_token, camera_calib, stamp, file, False))
+        back = (1.0 - min(fraction, 1.0)) * np.array([4.0, 2.0, 0.0])
+        poses.append(pose(pose_token, stamp, (np.array(ego_t) - back).tolist(), list(ego_r)))
+        result.non_key_camera_tokens.append(token)
+        image_files.append(file)
 
     tables: dict[str, list[dict[str, object]]] = {
         "category": [{"token": category_tokens[n], "name": n, "description": n} for n in categories],
@@ -247,20 +306,7 @@ def write_synthetic_nuscenes(
                 "camera_intrinsic": [],
             },
         ],
-        "ego_pose": [
-            {
-                "token": camera_pose,
-                "timestamp": CAMERA_TIMESTAMP,
-                "translation": CAMERA_EGO_POSE[0],
-                "rotation": CAMERA_EGO_POSE[1],
-            },
-            {
-                "token": lidar_pose,
-                "timestamp": LIDAR_TIMESTAMP,
-                "translation": LIDAR_EGO_POSE[0],
-                "rotation": LIDAR_EGO_POSE[1],
-            },
-        ],
+        "ego_pose": poses,
         "log": [
             {
                 "token": log_token,
@@ -274,47 +320,31 @@ def write_synthetic_nuscenes(
             {
                 "token": scene_token,
                 "log_token": log_token,
-                "nbr_samples": 1,
-                "first_sample_token": sample_token,
+                "nbr_samples": 2,
+                "first_sample_token": previous_sample,
                 "last_sample_token": sample_token,
                 "name": "scene-0001",
                 "description": "synthetic scene for tests",
             }
         ],
         "sample": [
-            {"token": sample_token, "timestamp": CAMERA_TIMESTAMP, "prev": "", "next": "", "scene_token": scene_token}
-        ],
-        "sample_data": [
             {
-                "token": camera_token,
-                "sample_token": sample_token,
-                "ego_pose_token": camera_pose,
-                "calibrated_sensor_token": camera_calib,
+                "token": previous_sample,
+                "timestamp": PREVIOUS_TIMESTAMP,
+                "prev": "",
+                "next": sample_token,
+                "scene_token": scene_token,
+            },
+            {
+                "token": sample_token,
                 "timestamp": CAMERA_TIMESTAMP,
-                "fileformat": "jpg",
-                "is_key_frame": True,
-                "height": IMAGE_SIZE[1],
-                "width": IMAGE_SIZE[0],
-                "filename": camera_file,
-                "prev": "",
+                "prev": previous_sample,
                 "next": "",
-            },
-            {
-                "token": lidar_token,
-                "sample_token": sample_token,
-                "ego_pose_token": lidar_pose,
-                "calibrated_sensor_token": lidar_calib,
-                "timestamp": LIDAR_TIMESTAMP,
-                "fileformat": "pcd",
-                "is_key_frame": True,
-                "height": 0,
-                "width": 0,
-                "filename": lidar_file,
-                "prev": "",
-                "next": "",
+                "scene_token": scene_token,
             },
         ],
-        "sample_annotation": annotations,
+        "sample_data": sample_data,
+        "sample_annotation": previous_annotations + annotations,
         "map": [{"category": "semantic_prior", "token": map_token, "filename": map_file, "log_tokens": [log_token]}],
     }
     for name, records in tables.items():
@@ -322,15 +352,17 @@ def write_synthetic_nuscenes(
 
     (root / "maps").mkdir(parents=True, exist_ok=True)
     Image.new("L", (20, 20), 255).save(root / map_file)
-    (root / camera_file).parent.mkdir(parents=True, exist_ok=True)
-    Image.new("RGB", IMAGE_SIZE, (90, 110, 120)).save(root / camera_file, quality=70)
+    for file in image_files:
+        (root / file).parent.mkdir(parents=True, exist_ok=True)
+        Image.new("RGB", IMAGE_SIZE, (90, 110, 120)).save(root / file, quality=70)
 
     placed = []
     for obj in objects:
         points = _points_inside(obj, rng) if obj.lidar_points else np.zeros((0, 3))
         result.placed_points[obj.name] = points
         placed.append(points)
-    placed.append(_background_points(background_points, rng))
+    result.margin_points = backproject(MARGIN_PIXELS, np.full(len(MARGIN_PIXELS), 6.0), INTRINSIC)
+    placed += [result.margin_points, clutter_points(background_points, rng)]
     camera_points = np.concatenate(placed)
     lidar_points = transform_points(_camera_to_lidar(), camera_points)
     rows = np.zeros((len(lidar_points), 5), dtype=np.float32)
@@ -342,3 +374,10 @@ def write_synthetic_nuscenes(
         result.lidar_file.parent.mkdir(parents=True, exist_ok=True)
         rows.tofile(result.lidar_file)
     return result
+
+
+if __name__ == "__main__":
+    import sys
+
+    written = write_synthetic_nuscenes(sys.argv[1])
+    print(f"synthetic nuScenes {written.version} under {written.root}")

@@ -1,0 +1,304 @@
+"""The nuScenes tables that ``prepare nuscenes`` needs, read by the project itself (no devkit).
+
+    tables = NuScenesTables.read(root, "v1.0-trainval", camera_tokens, lidar=True)
+    tables.get("sample_data", token)          # a record, as the devkit's nusc.get(...)
+    boxes = tables.boxes(camera_token)        # the devkit's get_boxes: global frame, non-key frames interpolated
+    tables.lidar_token(camera_token)          # the sample's key-frame LIDAR_TOP sample_data token
+
+Each JSON table is parsed by pyarrow's JSON reader (the array is read as the one value of an
+object, so the records become one columnar struct array; no Python object per record), and only
+the records that the named camera frames reach are kept as dicts: their sample_data, calibrated
+sensors, ego poses, samples (and the previous sample of a non-key frame), the annotations of those
+samples, their instances, categories and visibility levels; with ``lidar`` also the key-frame
+LIDAR_TOP sample_data of those samples and their poses. The ``log``, ``scene``, ``map`` and
+``attribute`` tables are not read.
+
+Memory: one table is parsed at a time; the peak is about 2.4x the size of the largest table
+(``sample_data.json``, about 1.2 GiB in v1.0-trainval), plus the kept records.
+
+Every reference that is followed is checked: a token that is in no record of its table is an
+InputError naming the referring table and record (the devkit would fail with a KeyError).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import numpy.typing as npt
+
+from llmrg_data import geometry
+from llmrg_data.errors import InputError
+
+# The tables read, in the order they are read (sample_data first: it names what the others must hold).
+TABLES = (
+    "sensor",
+    "calibrated_sensor",
+    "sample_data",
+    "ego_pose",
+    "sample",
+    "sample_annotation",
+    "instance",
+    "category",
+    "visibility",
+)
+MAX_TABLE_BYTES = 2**31 - 64  # pyarrow's JSON reader takes the whole array as one block (an int32 size)
+
+
+@dataclass
+class Boxes:
+    """The boxes of one sample_data in the global frame, in the devkit's ``get_boxes`` order."""
+
+    tokens: list[str]
+    categories: list[str]
+    centers: npt.NDArray[np.float64]  # (M, 3)
+    sizes: npt.NDArray[np.float64]  # (M, 3) w, l, h
+    rotations: npt.NDArray[np.float64]  # (M, 4) w, x, y, z, as stored (or interpolated) in the table
+
+
+def check_tables(root: str | Path, version: str, names: Iterable[str] = TABLES) -> Path:
+    """The tables folder ``ROOT/VERSION``; InputError when it or any of the tables read is missing."""
+    root = Path(root)
+    if not root.is_dir():
+        raise InputError(root, "nuScenes root not found" if not root.exists() else "is not a folder")
+    tables_dir = root / version
+    if not tables_dir.is_dir():
+        present = sorted(p.name for p in root.iterdir() if p.is_dir() and p.name.startswith("v1.0"))
+        hint = f" (found {', '.join(present)})" if present else ""
+        raise InputError(tables_dir, f"tables folder for version {version!r} not found{hint}")
+    missing = [f"{name}.json" for name in names if not (tables_dir / f"{name}.json").is_file()]
+    if missing:
+        raise InputError(tables_dir, f"missing nuScenes tables: {', '.join(missing)}")
+    return tables_dir
+
+
+def read_struct_table(path: Path) -> Any:
+    """One JSON table as a pyarrow StructArray (one entry per record); InputError for anything else."""
+    import pyarrow as pa
+    import pyarrow.json as pa_json
+
+    size = path.stat().st_size
+    if size > MAX_TABLE_BYTES:
+        raise InputError(path, f"table of {size:,} bytes is larger than the 2 GiB this reader takes in one block")
+    # The array becomes the value "r" of one object: one block for pyarrow's reader, read in place.
+    buffer = bytearray(size + 6)
+    buffer[:5] = b'{"r":'
+    with path.open("rb") as file:
+        file.readinto(memoryview(buffer)[5 : 5 + size])
+    buffer[-1:] = b"}"
+    try:
+        table = pa_json.read_json(
+            pa.BufferReader(pa.py_buffer(buffer)),
+            read_options=pa_json.ReadOptions(block_size=len(buffer)),
+            parse_options=pa_json.ParseOptions(newlines_in_values=True),
+        )
+    except (pa.ArrowInvalid, pa.ArrowNotImplementedError) as error:
+        reason = str(error).splitlines()[0]
+        raise InputError(path, f"not a readable JSON table ({reason})") from None
+    del buffer
+    column = table.column("r")
+    kind = column.type
+    if not pa.types.is_list(kind):
+        name = "object" if pa.types.is_struct(kind) else str(kind)
+        raise InputError(path, f"expected a list of records, got {name}")
+    values = column.chunk(0).values if column.num_chunks else pa.array([], pa.struct([]))
+    if pa.types.is_null(values.type) and len(values) == 0:
+        return pa.array([], pa.struct([("token", pa.string())]))
+    if not pa.types.is_struct(values.type):
+        raise InputError(path, f"expected a list of records, got a list of {values.type}")
+    if values.null_count:
+        first = int(np.flatnonzero(values.is_null().to_numpy(zero_copy_only=False))[0])
+        raise InputError(path, "record is not an object", f"record {first}")
+    names = {values.type.field(i).name for i in range(values.type.num_fields)}
+    if "token" not in names or not pa.types.is_string(values.type.field("token").type):
+        raise InputError(path, "record has no token", "record 0")
+    tokens = values.field("token")
+    if tokens.null_count:
+        first = int(np.flatnonzero(tokens.is_null().to_numpy(zero_copy_only=False))[0])
+        raise InputError(path, "record has no token", f"record {first}")
+    return values
+
+
+def _select(values: Any, column: str, wanted: Iterable[str]) -> list[dict[str, Any]]:
+    """The records (dicts, in table order) whose ``column`` is one of ``wanted``."""
+    import pyarrow as pa
+    import pyarrow.compute as pc
+
+    wanted = sorted(set(wanted))
+    if not wanted or len(values) == 0:
+        return []
+    names = {values.type.field(i).name for i in range(values.type.num_fields)}
+    if column not in names:
+        return []
+    mask = pc.is_in(values.field(column), value_set=pa.array(wanted, pa.string()))
+    return values.filter(pc.fill_null(mask, False)).to_pylist()
+
+
+class NuScenesTables:
+    """The records of the named camera frames, looked up by token like the devkit's ``NuScenes.get``."""
+
+    def __init__(self, tables_dir: Path, version: str, records: dict[str, dict[str, dict[str, Any]]]) -> None:
+        self.tables_dir = tables_dir
+        self.version = version
+        self.dataroot = tables_dir.parent
+        self.records = records
+        self.anns: dict[str, list[str]] = {}  # sample token -> its annotation tokens, in table order
+        for token, record in records["sample_annotation"].items():
+            self.anns.setdefault(record["sample_token"], []).append(token)
+        self.lidar_of_sample: dict[str, str] = {}
+        for token, record in records["sample_data"].items():
+            if record.get("is_key_frame") and record.get("channel") == "LIDAR_TOP":
+                self.lidar_of_sample[record["sample_token"]] = token
+
+    def path(self, table: str) -> Path:
+        return self.tables_dir / f"{table}.json"
+
+    def get(self, table: str, token: str) -> dict[str, Any]:
+        """The record ``token`` of ``table``; KeyError when it was not read (or is not there)."""
+        return self.records[table][token]
+
+    def _follow(self, table: str, token: Any, source: str, record: dict[str, Any], field: str) -> dict[str, Any]:
+        found = self.records[table].get(token) if isinstance(token, str) else None
+        if found is None:
+            raise InputError(
+                self.path(source), f"{field} {token} is in no record of {table}.json", f"{source} {record['token']}"
+            )
+        return found
+
+    @classmethod
+    def read(cls, root: str | Path, version: str, camera_tokens: Iterable[str], lidar: bool = False) -> NuScenesTables:
+        """Read what the camera frames ``camera_tokens`` need (see the module docstring)."""
+        tables_dir = check_tables(root, version)
+        path = {name: tables_dir / f"{name}.json" for name in TABLES}
+        records: dict[str, dict[str, dict[str, Any]]] = {name: {} for name in TABLES}
+        keep = records
+
+        def index(name: str, rows: list[dict[str, Any]]) -> None:
+            keep[name].update((row["token"], row) for row in rows)
+
+        for name in ("sensor", "calibrated_sensor", "category", "visibility"):  # small: every record
+            index(name, read_struct_table(path[name]).to_pylist())
+        tables = cls(tables_dir, version, records)
+        for calibration in records["calibrated_sensor"].values():
+            sensor = tables._follow(
+                "sensor", calibration.get("sensor_token"), "calibrated_sensor", calibration, "sensor_token"
+            )
+            calibration["channel"], calibration["modality"] = sensor.get("channel"), sensor.get("modality")
+
+        sample_data = read_struct_table(path["sample_data"])
+        frames = _select(sample_data, "token", camera_tokens)
+        index("sample_data", frames)
+        for record in frames:
+            tables._decorate(record)
+        samples = read_struct_table(path["sample"])
+        index("sample", _select(samples, "token", [r.get("sample_token") for r in frames]))
+        previous = []
+        for record in frames:
+            sample = tables._follow("sample", record.get("sample_token"), "sample_data", record, "sample_token")
+            if not record.get("is_key_frame") and sample.get("prev"):
+                previous.append(sample)
+        index("sample", _select(samples, "token", [sample["prev"] for sample in previous]))
+        for sample in previous:
+            tables._follow("sample", sample["prev"], "sample", sample, "prev")
+        if lidar:
+            lidar_calibrations = [t for t, c in records["calibrated_sensor"].items() if c["channel"] == "LIDAR_TOP"]
+            sample_tokens = {record["sample_token"] for record in frames}
+            for record in _select(sample_data, "calibrated_sensor_token", lidar_calibrations):
+                if record.get("is_key_frame") and record.get("sample_token") in sample_tokens:
+                    tables._decorate(record)
+                    records["sample_data"][record["token"]] = record
+        del sample_data, samples
+
+        poses = read_struct_table(path["ego_pose"])
+        index("ego_pose", _select(poses, "token", [r.get("ego_pose_token") for r in records["sample_data"].values()]))
+        del poses
+        for record in records["sample_data"].values():
+            tables._follow("ego_pose", record.get("ego_pose_token"), "sample_data", record, "ego_pose_token")
+
+        annotations = _select(read_struct_table(path["sample_annotation"]), "sample_token", records["sample"])
+        index("sample_annotation", annotations)
+        index(
+            "instance",
+            _select(read_struct_table(path["instance"]), "token", [a.get("instance_token") for a in annotations]),
+        )
+        for annotation in annotations:
+            instance = tables._follow(
+                "instance", annotation.get("instance_token"), "sample_annotation", annotation, "instance_token"
+            )
+            category = tables._follow(
+                "category", instance.get("category_token"), "instance", instance, "category_token"
+            )
+            annotation["category_name"] = category.get("name")
+            visibility = annotation.get("visibility_token")
+            if visibility:
+                tables._follow("visibility", visibility, "sample_annotation", annotation, "visibility_token")
+        return cls(tables_dir, version, records)
+
+    def _decorate(self, record: dict[str, Any]) -> None:
+        """Add ``channel`` and ``sensor_modality`` from its calibrated sensor, as the devkit's reverse index does."""
+        calibration = self._follow(
+            "calibrated_sensor", record.get("calibrated_sensor_token"), "sample_data", record, "calibrated_sensor_token"
+        )
+        record["channel"], record["sensor_modality"] = calibration["channel"], calibration["modality"]
+
+    def lidar_token(self, camera_token: str) -> str | None:
+        """The key-frame LIDAR_TOP sample_data token of the camera frame's sample (None where it has none)."""
+        return self.lidar_of_sample.get(self.get("sample_data", camera_token)["sample_token"])
+
+    def boxes(self, sample_data_token: str) -> Boxes:
+        """The devkit's ``get_boxes``: the sample's annotations; for a non-key frame, centres linearly
+        interpolated (``np.interp``) and rotations slerped (pyquaternion) from the previous sample's
+        annotation of the same instance to the current one, at the frame's timestamp."""
+        record = self.get("sample_data", sample_data_token)
+        sample = self.get("sample", record["sample_token"])
+        current = [self.get("sample_annotation", token) for token in self.anns.get(sample["token"], [])]
+        for annotation in current:
+            for name, length in (("translation", 3), ("size", 3), ("rotation", 4)):
+                self.vector(annotation, name, length, "sample_annotation")
+        centers = [list(map(float, a["translation"])) for a in current]
+        rotations = [list(map(float, a["rotation"])) for a in current]
+        if sample.get("prev") and not record.get("is_key_frame"):
+            previous = self.get("sample", sample["prev"])
+            by_instance = {}
+            for token in self.anns.get(previous["token"], []):
+                annotation = self.get("sample_annotation", token)
+                by_instance[annotation["instance_token"]] = annotation
+            t0, t1 = previous["timestamp"], sample["timestamp"]
+            t = max(t0, min(t1, record["timestamp"]))
+            for index, annotation in enumerate(current):
+                before = by_instance.get(annotation["instance_token"])
+                if before is None:
+                    continue
+                centers[index] = [
+                    float(np.interp(t, [t0, t1], [c0, c1]))
+                    for c0, c1 in zip(before["translation"], annotation["translation"])
+                ]
+                rotations[index] = geometry.quaternion_slerp(
+                    before["rotation"], annotation["rotation"], (t - t0) / (t1 - t0)
+                ).tolist()
+        return Boxes(
+            tokens=[a["token"] for a in current],
+            categories=[a["category_name"] for a in current],
+            centers=np.array(centers, dtype=np.float64).reshape(-1, 3),
+            sizes=np.array([a["size"] for a in current], dtype=np.float64).reshape(-1, 3),
+            rotations=np.array(rotations, dtype=np.float64).reshape(-1, 4),
+        )
+
+    def vector(self, record: dict[str, Any], name: str, length: int, table: str) -> list[float]:
+        """``record[name]`` as ``length`` finite floats; InputError naming the table and record otherwise."""
+        value = record.get(name)
+        if (
+            not isinstance(value, list)
+            or len(value) != length
+            or not all(isinstance(v, (int, float)) and np.isfinite(v) for v in value)
+        ):
+            raise InputError(self.path(table), f"{name} is not {length} finite numbers", f"{table} {record['token']}")
+        return [float(v) for v in value]
+
+    def visibility_level(self, annotation_token: str) -> str | None:
+        """The annotation's visibility level (``v0-40`` ... ``v80-100``), None where it has none."""
+        token = self.get("sample_annotation", annotation_token).get("visibility_token")
+        return self.records["visibility"][token].get("level") if token else None
