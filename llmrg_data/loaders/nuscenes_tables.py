@@ -255,9 +255,15 @@ class NuScenesTables:
         record = self.get("sample_data", sample_data_token)
         sample = self.get("sample", record["sample_token"])
         current = [self.get("sample_annotation", token) for token in self.anns.get(sample["token"], [])]
-        for annotation in current:
-            for name, length in (("translation", 3), ("size", 3), ("rotation", 4)):
-                self.vector(annotation, name, length, "sample_annotation")
+        for name, length in (("translation", 3), ("size", 3), ("rotation", 4)):
+            try:  # one array per field; a record at a time only to name a bad one
+                values = np.array([a[name] for a in current], dtype=np.float64).reshape(len(current), length)
+                good = bool(np.all(np.isfinite(values)))
+            except (TypeError, ValueError, KeyError):
+                good = False
+            if not good:
+                for annotation in current:
+                    self.vector(annotation, name, length, "sample_annotation")
         centers = [list(map(float, a["translation"])) for a in current]
         rotations = [list(map(float, a["rotation"])) for a in current]
         if sample.get("prev") and not record.get("is_key_frame"):
