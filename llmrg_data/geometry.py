@@ -26,6 +26,8 @@ in-front corners only. A box with no in-front corners, or whose hull misses the 
 
 from __future__ import annotations
 
+import warnings
+
 import numpy as np
 import numpy.typing as npt
 
@@ -50,18 +52,21 @@ def quaternion_to_matrix(quaternion: npt.ArrayLike) -> FloatArray:
     q = np.asarray(quaternion, dtype=np.float64)
     if q.shape[-1] != 4:
         raise ValueError(f"expected quaternions of shape (..., 4), got {q.shape}")
-    norm = np.linalg.norm(q, axis=-1, keepdims=True)
+    norm = np.sqrt((q * q).sum(axis=-1, keepdims=True))
     if np.any(norm == 0) or not np.all(np.isfinite(norm)):
         raise ValueError("quaternion has zero or non-finite norm")
-    w, x, y, z = np.moveaxis(q / norm, -1, 0)
-    matrix = np.stack(
-        [
-            np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)], axis=-1),
-            np.stack([2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)], axis=-1),
-            np.stack([2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)], axis=-1),
-        ],
-        axis=-2,
-    )
+    q = q / norm
+    w, x, y, z = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
+    matrix = np.empty(q.shape[:-1] + (3, 3))
+    matrix[..., 0, 0] = 1 - 2 * (y * y + z * z)
+    matrix[..., 0, 1] = 2 * (x * y - w * z)
+    matrix[..., 0, 2] = 2 * (x * z + w * y)
+    matrix[..., 1, 0] = 2 * (x * y + w * z)
+    matrix[..., 1, 1] = 1 - 2 * (x * x + z * z)
+    matrix[..., 1, 2] = 2 * (y * z - w * x)
+    matrix[..., 2, 0] = 2 * (x * z - w * y)
+    matrix[..., 2, 1] = 2 * (y * z + w * x)
+    matrix[..., 2, 2] = 1 - 2 * (x * x + y * y)
     return matrix
 
 
@@ -69,17 +74,14 @@ def quaternion_multiply(a: npt.ArrayLike, b: npt.ArrayLike) -> FloatArray:
     """Hamilton product ``a * b`` of quaternions ``w, x, y, z`` (broadcast over leading axes)."""
     qa = np.asarray(a, dtype=np.float64)
     qb = np.asarray(b, dtype=np.float64)
-    aw, ax, ay, az = np.moveaxis(qa, -1, 0)
-    bw, bx, by, bz = np.moveaxis(qb, -1, 0)
-    return np.stack(
-        [
-            aw * bw - ax * bx - ay * by - az * bz,
-            aw * bx + ax * bw + ay * bz - az * by,
-            aw * by - ax * bz + ay * bw + az * bx,
-            aw * bz + ax * by - ay * bx + az * bw,
-        ],
-        axis=-1,
-    )
+    aw, ax, ay, az = qa[..., 0], qa[..., 1], qa[..., 2], qa[..., 3]
+    bw, bx, by, bz = qb[..., 0], qb[..., 1], qb[..., 2], qb[..., 3]
+    out = np.empty(np.broadcast_shapes(qa.shape, qb.shape))
+    out[..., 0] = aw * bw - ax * bx - ay * by - az * bz
+    out[..., 1] = aw * bx + ax * bw + ay * bz - az * by
+    out[..., 2] = aw * by - ax * bz + ay * bw + az * bx
+    out[..., 3] = aw * bz + ax * by - ay * bx + az * bw
+    return out
 
 
 def quaternion_conjugate(quaternion: npt.ArrayLike) -> FloatArray:
@@ -233,47 +235,62 @@ def transform_boxes(
     return new_centers, q.reshape(-1, 4)
 
 
-def _convex_hull(points: FloatArray) -> FloatArray:
-    """Counter-clockwise convex hull of (N, 2) points (Andrew's monotone chain)."""
-    unique = np.unique(points, axis=0)
+Point = tuple[float, float]
+
+
+def _convex_hull(points: list[Point]) -> list[Point]:
+    """Counter-clockwise convex hull of at most a few points (Andrew's monotone chain, plain floats)."""
+    unique = sorted(set(points))
     if len(unique) <= 2:
         return unique
 
-    def cross(o: FloatArray, a: FloatArray, b: FloatArray) -> float:
-        return float((a[0] - o[0]) * (b[1] - o[1]) - (a[1] - o[1]) * (b[0] - o[0]))
+    def cross(o: Point, a: Point, b: Point) -> float:
+        return (a[0] - o[0]) * (b[1] - o[1]) - (a[1] - o[1]) * (b[0] - o[0])
 
-    lower: list[FloatArray] = []
+    lower: list[Point] = []
     for p in unique:
         while len(lower) >= 2 and cross(lower[-2], lower[-1], p) <= 0:
             lower.pop()
         lower.append(p)
-    upper: list[FloatArray] = []
-    for p in unique[::-1]:
+    upper: list[Point] = []
+    for p in reversed(unique):
         while len(upper) >= 2 and cross(upper[-2], upper[-1], p) <= 0:
             upper.pop()
         upper.append(p)
-    return np.array(lower[:-1] + upper[:-1])
+    return lower[:-1] + upper[:-1]
 
 
-def _clip_polygon(polygon: FloatArray, width: float, height: float) -> FloatArray:
-    """Sutherland-Hodgman clip of a convex polygon (K, 2) to ``[0, width] x [0, height]``."""
+def _clip_polygon(polygon: list[Point], width: float, height: float) -> list[Point]:
+    """Sutherland-Hodgman clip of a convex polygon to ``[0, width] x [0, height]`` (plain floats)."""
     # Each edge of the rectangle as (axis, bound, keep_greater).
     for axis, bound, greater in ((0, 0.0, True), (0, width, False), (1, 0.0, True), (1, height, False)):
-        if len(polygon) == 0:
+        if not polygon:
             break
-        values = polygon[:, axis] - bound
-        inside = values >= 0 if greater else values <= 0
-        out: list[FloatArray] = []
-        count = len(polygon)
-        for i in range(count):
-            j = (i + 1) % count
+        values = [p[axis] - bound for p in polygon]
+        inside = [value >= 0 if greater else value <= 0 for value in values]
+        out: list[Point] = []
+        for i in range(len(polygon)):
+            j = (i + 1) % len(polygon)
             if inside[i]:
                 out.append(polygon[i])
             if inside[i] != inside[j]:
                 t = values[i] / (values[i] - values[j])
-                out.append(polygon[i] + t * (polygon[j] - polygon[i]))
-        polygon = np.array(out) if out else np.zeros((0, 2))
+                (xi, yi), (xj, yj) = polygon[i], polygon[j]
+                out.append((xi + t * (xj - xi), yi + t * (yj - yi)))
+        polygon = out
     return polygon
+
+
+def _clipped_bounds(uv: FloatArray, width: float, height: float) -> FloatArray | None:
+    """Bounds ``x1, y1, x2, y2`` of the convex hull of pixels (K, 2) intersected with the image, or None."""
+    hull = _convex_hull([(float(u), float(v)) for u, v in uv])
+    if len(hull) < 3:
+        return None
+    polygon = _clip_polygon(hull, width, height)
+    if len(polygon) < 3:
+        return None
+    xs, ys = [p[0] for p in polygon], [p[1] for p in polygon]
+    return np.array([min(xs), min(ys), max(xs), max(ys)])
 
 
 def box_2d_from_corners(
@@ -282,39 +299,19 @@ def box_2d_from_corners(
     """The 2D box ``[x, y, w, h]`` of one 3D box's camera-frame corners (8, 3), or None.
 
     The devkit's rule (see the module docstring): convex hull of the projected corners with
-    ``z > 0``, intersected with the image, bounded. None when no corner is in front of the
-    camera or the intersection has no area.
+    ``z > 0``, intersected with the image, bounded. None when fewer than three corners are in
+    front of the camera or the intersection has no area.
     """
-    c = np.asarray(corners, dtype=np.float64).reshape(-1, 3)
-    front = c[c[:, 2] > 0]
-    if len(front) < 3:
-        return None
-    uv = project_to_image(front, intrinsic)
-    x1, y1 = uv.min(axis=0)
-    x2, y2 = uv.max(axis=0)
-    if x1 >= 0 and y1 >= 0 and x2 <= width and y2 <= height:
-        polygon = uv  # wholly inside: the hull's bounds are the points' bounds
-    else:
-        hull = _convex_hull(uv)
-        if len(hull) < 3:
-            return None
-        polygon = _clip_polygon(hull, float(width), float(height))
-        if len(polygon) < 3:
-            return None
-    x1, y1 = polygon.min(axis=0)
-    x2, y2 = polygon.max(axis=0)
-    if x2 - x1 <= 0 or y2 - y1 <= 0:
-        return None
-    return np.array([x1, y1, x2 - x1, y2 - y1])
+    box = project_boxes_2d(np.asarray(corners, dtype=np.float64).reshape(1, 8, 3), intrinsic, width, height)[0]
+    return None if np.isnan(box[0]) else box
 
 
 def project_boxes_2d(corners: npt.ArrayLike, intrinsic: npt.ArrayLike, width: float, height: float) -> FloatArray:
     """2D boxes (M, 4) xywh of M boxes' camera-frame corners (M, 8, 3); NaN rows where not visible.
 
-    The same rule as :func:`box_2d_from_corners`, box by box, but the two common cases are decided
-    for all boxes at once: every corner in front and inside the image (the corners' bounds), and no
-    box at all (fewer than three corners in front, or all projected front corners beyond one side of
-    the image, so the hull cannot meet it). Only boxes that straddle an image side are clipped one by one.
+    All boxes at once: the bounds of the front corners where they all lie inside the image, no box
+    where they all lie beyond one side of it (or fewer than three are in front), and otherwise the
+    bounds of their convex hull clipped to the image, box by box (a few per frame).
     """
     c = np.asarray(corners, dtype=np.float64).reshape(-1, 8, 3)
     out = np.full((len(c), 4), np.nan)
@@ -325,21 +322,23 @@ def project_boxes_2d(corners: npt.ArrayLike, intrinsic: npt.ArrayLike, width: fl
     homogeneous = c @ k.T
     with np.errstate(divide="ignore", invalid="ignore"):
         uv = homogeneous[:, :, :2] / homogeneous[:, :, 2:3]
-    big = np.inf
-    u_min = np.where(front, uv[:, :, 0], big).min(axis=1)
-    u_max = np.where(front, uv[:, :, 0], -big).max(axis=1)
-    v_min = np.where(front, uv[:, :, 1], big).min(axis=1)
-    v_max = np.where(front, uv[:, :, 1], -big).max(axis=1)
     enough = front.sum(axis=1) >= 3
-    inside = enough & front.all(axis=1) & (u_min >= 0) & (v_min >= 0) & (u_max <= width) & (v_max <= height)
-    misses = ~enough | (u_max <= 0) | (v_max <= 0) | (u_min >= width) | (v_min >= height)
-    box = np.column_stack([u_min, v_min, u_max - u_min, v_max - v_min])
-    has_area = (box[:, 2] > 0) & (box[:, 3] > 0)
-    out[inside & has_area] = box[inside & has_area]
-    for index in np.flatnonzero(~inside & ~misses):
-        clipped = box_2d_from_corners(c[index], k, width, height)
+    u = np.where(front, uv[:, :, 0], np.nan)
+    v = np.where(front, uv[:, :, 1], np.nan)
+    with np.errstate(invalid="ignore"), warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)  # all-NaN rows (no corner in front) stay NaN
+        bounds = np.column_stack([np.nanmin(u, 1), np.nanmin(v, 1), np.nanmax(u, 1), np.nanmax(v, 1)])
+    inside = enough & (bounds[:, 0] >= 0) & (bounds[:, 1] >= 0) & (bounds[:, 2] <= width) & (bounds[:, 3] <= height)
+    # every front corner beyond one side: the hull cannot meet the image with any area
+    misses = ~enough | (bounds[:, 2] <= 0) | (bounds[:, 3] <= 0) | (bounds[:, 0] >= width) | (bounds[:, 1] >= height)
+    bounds[~inside] = np.nan
+    straddle = ~inside & ~misses
+    for index in np.flatnonzero(straddle):
+        clipped = _clipped_bounds(uv[index][front[index]], float(width), float(height))
         if clipped is not None:
-            out[index] = clipped
+            bounds[index] = clipped
+    has_area = (bounds[:, 2] - bounds[:, 0] > 0) & (bounds[:, 3] - bounds[:, 1] > 0)
+    out[has_area] = np.column_stack([bounds[:, :2], bounds[:, 2:] - bounds[:, :2]])[has_area]
     return out
 
 

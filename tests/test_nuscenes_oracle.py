@@ -145,3 +145,20 @@ def test_points_inside_the_margin_are_dropped_as_the_devkit_does(oracle: dict, s
         kept = np.any(np.all(np.abs(uv - pixel) < 1e-3, axis=1))
         assert kept != dropped, pixel
     assert len(uv) == len(oracle["frames"][scene.camera_token]["lidar"]["devkit_uv"])
+
+
+def test_export_rule_on_random_boxes(oracle: dict) -> None:
+    """The export script's rule on 2,000 random boxes: wholly inside, cut by a border, crossing the image plane."""
+    data = oracle["random_boxes"]
+    corners = np.array(data["corners"])
+    ours = geometry.project_boxes_2d(corners, data["intrinsic"], *data["size"])
+    kinds = {"inside": 0, "clipped": 0, "crossing": 0, "none": 0}
+    for box, expected, box_corners in zip(ours, data["box_2d"], corners):
+        if expected is None or expected[2] <= expected[0] or expected[3] <= expected[1]:
+            assert np.isnan(box).all(), expected
+            kinds["none"] += 1
+            continue
+        x1, y1, x2, y2 = expected
+        np.testing.assert_allclose(box, [x1, y1, x2 - x1, y2 - y1], atol=1e-6, rtol=0)
+        kinds["crossing" if (box_corners[:, 2] <= 0).any() else "clipped" if x1 == 0 or y1 == 0 else "inside"] += 1
+    assert min(kinds.values()) > 50, kinds

@@ -46,6 +46,8 @@ from llmrg_data.loaders.nuscenes_frames import (
     camera_frame,
     frame_lidar_points,
     lidar_cues_for_boxes,
+    lidar_to_camera_matrix,
+    lidar_token_of,
     read_point_cloud,
 )
 from llmrg_data.loaders.nuscenes_tables import TABLES, NuScenesTables, check_tables
@@ -68,6 +70,8 @@ __all__ = [
     "check_tables",
     "frame_lidar_points",
     "lidar_cues_for_boxes",
+    "lidar_to_camera_matrix",
+    "lidar_token_of",
     "prepare_nuscenes",
     "read_point_cloud",
 ]

@@ -32,6 +32,7 @@ import numpy.typing as npt
 
 from llmrg_data import geometry
 from llmrg_data.errors import InputError
+from llmrg_data.loaders.nuscenes_annotations import Annotations
 
 # The tables read, in the order they are read (sample_data first: it names what the others must hold).
 TABLES = (
@@ -122,32 +123,39 @@ def read_struct_table(path: Path) -> Any:
     return values
 
 
-def _select(values: Any, column: str, wanted: Iterable[str]) -> list[dict[str, Any]]:
-    """The records (dicts, in table order) whose ``column`` is one of ``wanted``."""
+def _filter(values: Any, column: str, wanted: Iterable[Any]) -> Any:
+    """The entries of the StructArray ``values`` (in table order) whose ``column`` is one of ``wanted``."""
     import pyarrow as pa
     import pyarrow.compute as pc
 
-    wanted = sorted(set(wanted))
-    if not wanted or len(values) == 0:
-        return []
+    wanted = sorted(w for w in set(wanted) if isinstance(w, str))
     names = {values.type.field(i).name for i in range(values.type.num_fields)}
-    if column not in names:
-        return []
+    if not wanted or column not in names or not pa.types.is_string(values.type.field(column).type):
+        return values.slice(0, 0)
     mask = pc.is_in(values.field(column), value_set=pa.array(wanted, pa.string()))
-    return values.filter(pc.fill_null(mask, False)).to_pylist()
+    return values.filter(pc.fill_null(mask, False))
+
+
+def _select(values: Any, column: str, wanted: Iterable[Any]) -> list[dict[str, Any]]:
+    """The records (dicts, in table order) whose ``column`` is one of ``wanted``."""
+    return _filter(values, column, wanted).to_pylist()
 
 
 class NuScenesTables:
     """The records of the named camera frames, looked up by token like the devkit's ``NuScenes.get``."""
 
-    def __init__(self, tables_dir: Path, version: str, records: dict[str, dict[str, dict[str, Any]]]) -> None:
+    def __init__(
+        self,
+        tables_dir: Path,
+        version: str,
+        records: dict[str, dict[str, dict[str, Any]]],
+        annotations: Annotations | None = None,
+    ) -> None:
         self.tables_dir = tables_dir
         self.version = version
         self.dataroot = tables_dir.parent
         self.records = records
-        self.anns: dict[str, list[str]] = {}  # sample token -> its annotation tokens, in table order
-        for token, record in records["sample_annotation"].items():
-            self.anns.setdefault(record["sample_token"], []).append(token)
+        self.annotations = annotations
         self.lidar_of_sample: dict[str, str] = {}
         for token, record in records["sample_data"].items():
             if record.get("is_key_frame") and record.get("channel") == "LIDAR_TOP":
@@ -158,6 +166,10 @@ class NuScenesTables:
 
     def get(self, table: str, token: str) -> dict[str, Any]:
         """The record ``token`` of ``table``; KeyError when it was not read (or is not there)."""
+        if table == "sample_annotation":
+            if self.annotations is None:
+                raise KeyError(token)
+            return self.annotations.record(token)
         return self.records[table][token]
 
     def _follow(self, table: str, token: Any, source: str, record: dict[str, Any], field: str) -> dict[str, Any]:
@@ -218,24 +230,26 @@ class NuScenesTables:
         for record in records["sample_data"].values():
             tables._follow("ego_pose", record.get("ego_pose_token"), "sample_data", record, "ego_pose_token")
 
-        annotations = _select(read_struct_table(path["sample_annotation"]), "sample_token", records["sample"])
-        index("sample_annotation", annotations)
-        index(
-            "instance",
-            _select(read_struct_table(path["instance"]), "token", [a.get("instance_token") for a in annotations]),
+        annotations = Annotations.from_struct(
+            _filter(read_struct_table(path["sample_annotation"]), "sample_token", records["sample"]),
+            path["sample_annotation"],
         )
-        for annotation in annotations:
-            instance = tables._follow(
-                "instance", annotation.get("instance_token"), "sample_annotation", annotation, "instance_token"
-            )
-            category = tables._follow(
-                "category", instance.get("category_token"), "instance", instance, "category_token"
-            )
-            annotation["category_name"] = category.get("name")
-            visibility = annotation.get("visibility_token")
-            if visibility:
-                tables._follow("visibility", visibility, "sample_annotation", annotation, "visibility_token")
-        return cls(tables_dir, version, records)
+        index("instance", _select(read_struct_table(path["instance"]), "token", annotations.instance_token))
+        category_of: dict[str, str] = {}
+        for row, instance_token in enumerate(annotations.instance_token):
+            if instance_token not in category_of:
+                source = {"token": annotations.token[row]}
+                instance = tables._follow("instance", instance_token, "sample_annotation", source, "instance_token")
+                category = tables._follow(
+                    "category", instance.get("category_token"), "instance", instance, "category_token"
+                )
+                category_of[instance_token] = category.get("name")
+        annotations.category_name = [category_of[token] for token in annotations.instance_token]
+        for row, visibility in enumerate(annotations.visibility_token):
+            if visibility and visibility not in records["visibility"]:
+                source = {"token": annotations.token[row]}
+                tables._follow("visibility", visibility, "sample_annotation", source, "visibility_token")
+        return cls(tables_dir, version, records, annotations)
 
     def _decorate(self, record: dict[str, Any]) -> None:
         """Add ``channel`` and ``sensor_modality`` from its calibrated sensor, as the devkit's reverse index does."""
@@ -254,43 +268,32 @@ class NuScenesTables:
         annotation of the same instance to the current one, at the frame's timestamp."""
         record = self.get("sample_data", sample_data_token)
         sample = self.get("sample", record["sample_token"])
-        current = [self.get("sample_annotation", token) for token in self.anns.get(sample["token"], [])]
-        for name, length in (("translation", 3), ("size", 3), ("rotation", 4)):
-            try:  # one array per field; a record at a time only to name a bad one
-                values = np.array([a[name] for a in current], dtype=np.float64).reshape(len(current), length)
-                good = bool(np.all(np.isfinite(values)))
-            except (TypeError, ValueError, KeyError):
-                good = False
-            if not good:
-                for annotation in current:
-                    self.vector(annotation, name, length, "sample_annotation")
-        centers = [list(map(float, a["translation"])) for a in current]
-        rotations = [list(map(float, a["rotation"])) for a in current]
+        ann = self.annotations
+        assert ann is not None  # read() always sets it
+        rows = ann.by_sample.get(sample["token"], np.zeros(0, dtype=np.int64))
+        centers, rotations = ann.translation[rows].copy(), ann.rotation[rows].copy()
         if sample.get("prev") and not record.get("is_key_frame"):
             previous = self.get("sample", sample["prev"])
-            by_instance = {}
-            for token in self.anns.get(previous["token"], []):
-                annotation = self.get("sample_annotation", token)
-                by_instance[annotation["instance_token"]] = annotation
+            before_rows = ann.by_sample.get(previous["token"], [])
+            by_instance = {ann.instance_token[row]: row for row in before_rows}
             t0, t1 = previous["timestamp"], sample["timestamp"]
             t = max(t0, min(t1, record["timestamp"]))
-            for index, annotation in enumerate(current):
-                before = by_instance.get(annotation["instance_token"])
+            for index, row in enumerate(rows):
+                before = by_instance.get(ann.instance_token[row])
                 if before is None:
                     continue
                 centers[index] = [
-                    float(np.interp(t, [t0, t1], [c0, c1]))
-                    for c0, c1 in zip(before["translation"], annotation["translation"])
+                    np.interp(t, [t0, t1], [c0, c1]) for c0, c1 in zip(ann.translation[before], ann.translation[row])
                 ]
                 rotations[index] = geometry.quaternion_slerp(
-                    before["rotation"], annotation["rotation"], (t - t0) / (t1 - t0)
-                ).tolist()
+                    ann.rotation[before], ann.rotation[row], (t - t0) / (t1 - t0)
+                )
         return Boxes(
-            tokens=[a["token"] for a in current],
-            categories=[a["category_name"] for a in current],
-            centers=np.array(centers, dtype=np.float64).reshape(-1, 3),
-            sizes=np.array([a["size"] for a in current], dtype=np.float64).reshape(-1, 3),
-            rotations=np.array(rotations, dtype=np.float64).reshape(-1, 4),
+            tokens=[ann.token[row] for row in rows],
+            categories=[ann.category_name[row] for row in rows],
+            centers=centers,
+            sizes=ann.size[rows],
+            rotations=rotations,
         )
 
     def vector(self, record: dict[str, Any], name: str, length: int, table: str) -> list[float]:
@@ -306,5 +309,6 @@ class NuScenesTables:
 
     def visibility_level(self, annotation_token: str) -> str | None:
         """The annotation's visibility level (``v0-40`` ... ``v80-100``), None where it has none."""
-        token = self.get("sample_annotation", annotation_token).get("visibility_token")
+        assert self.annotations is not None
+        token = self.annotations.visibility_token[self.annotations.row_of[annotation_token]]
         return self.records["visibility"][token].get("level") if token else None

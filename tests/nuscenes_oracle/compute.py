@@ -27,6 +27,7 @@ from pathlib import Path
 import numpy as np
 from nuscenes.nuscenes import NuScenes, NuScenesExplorer
 from nuscenes.scripts import export_2d_annotations_as_json as export
+from nuscenes.utils.data_classes import Box
 from nuscenes.utils.geometry_utils import BoxVisibility, transform_matrix, view_points
 from pyquaternion import Quaternion
 
@@ -82,6 +83,25 @@ def lidar_record(nusc: NuScenes, lidar_token: str, camera_token: str) -> dict:
     }
 
 
+def random_boxes(count: int = 2000, seed: int = 6) -> dict:
+    """The export rule on random camera-frame boxes (many cut by the border or crossing the image plane)."""
+    rng = np.random.default_rng(seed)
+    intrinsic = np.array([[1266.417, 0.0, 816.267], [0.0, 1266.417, 491.507], [0.0, 0.0, 1.0]])
+    corners, boxes = [], []
+    for _ in range(count):
+        q = rng.normal(size=4)
+        box = Box(
+            [rng.uniform(-15, 15), rng.uniform(-2, 3), rng.uniform(-4, 20)], rng.uniform(0.5, 6, 3), Quaternion(q)
+        )
+        try:
+            expected = export_rule(box, intrinsic, (1600, 900))
+        except AttributeError:  # shapely's intersection degenerated to a line or point: the devkit itself fails
+            continue
+        corners.append(box.corners().T.tolist())
+        boxes.append(expected)
+    return {"intrinsic": intrinsic.tolist(), "size": [1600, 900], "corners": corners, "box_2d": boxes}
+
+
 def main() -> None:
     root, out = Path(sys.argv[1]), Path(sys.argv[2])
     version = next(p.name for p in root.iterdir() if p.is_dir() and p.name.startswith("v1.0"))
@@ -94,6 +114,7 @@ def main() -> None:
         "version": version,
         "sha256": {str(p.relative_to(root)): hashlib.sha256(p.read_bytes()).hexdigest() for p in files},
         "frames": {},
+        "random_boxes": random_boxes(),
     }
     for sd in nusc.sample_data:
         if sd["channel"] != "CAM_FRONT":
