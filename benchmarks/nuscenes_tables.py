@@ -83,24 +83,48 @@ def write_tables(root: Path, fraction: float, seed: int = 0) -> dict[str, list[s
     anns_per_sample = ANNOTATIONS / SAMPLES
     life = ANNOTATIONS / INSTANCES  # annotations per instance
 
-    sensors = [{"token": f"s{i:031d}", "channel": c, "modality": c.split("_")[0].lower().replace("cam", "camera")}
-               for i, c in enumerate(SWEEPS)]
+    sensors = [
+        {"token": f"s{i:031d}", "channel": c, "modality": c.split("_")[0].lower().replace("cam", "camera")}
+        for i, c in enumerate(SWEEPS)
+    ]
     categories = [{"token": f"c{i:031d}", "name": n, "description": n} for i, n in enumerate(CATEGORIES)]
-    logs = [{"token": f"l{i:031d}", "logfile": f"n015-log-{i}", "vehicle": "n015", "date_captured": "2018-07-24",
-             "location": "singapore-onenorth"} for i in range(max(1, round(68 * fraction)))]
-    maps = [{"category": "semantic_prior", "token": f"m{i:031d}", "filename": f"maps/m{i}.png",
-             "log_tokens": [log["token"] for log in logs[i::4]]} for i in range(min(4, len(logs)))]
+    logs = [
+        {
+            "token": f"l{i:031d}",
+            "logfile": f"n015-log-{i}",
+            "vehicle": "n015",
+            "date_captured": "2018-07-24",
+            "location": "singapore-onenorth",
+        }
+        for i in range(max(1, round(68 * fraction)))
+    ]
+    maps = [
+        {
+            "category": "semantic_prior",
+            "token": f"m{i:031d}",
+            "filename": f"maps/m{i}.png",
+            "log_tokens": [log["token"] for log in logs[i::4]],
+        }
+        for i in range(min(4, len(logs)))
+    ]
     (root / "maps").mkdir()
     for record in maps:
         Image.new("L", (20, 20), 255).save(root / record["filename"])
     small = {
-        "sensor": sensors, "category": categories, "log": logs, "map": maps,
+        "sensor": sensors,
+        "category": categories,
+        "log": logs,
+        "map": maps,
         "attribute": [{"token": f"a{i:031d}", "name": f"attr.{i}", "description": ""} for i in range(8)],
-        "visibility": [{"token": str(i + 1), "level": lv, "description": lv}
-                       for i, lv in enumerate(("v0-40", "v40-60", "v60-80", "v80-100"))],
+        "visibility": [
+            {"token": str(i + 1), "level": lv, "description": lv}
+            for i, lv in enumerate(("v0-40", "v40-60", "v60-80", "v80-100"))
+        ],
     }
-    writers = {name: _ArrayWriter(tables / f"{name}.json") for name in
-               ("scene", "sample", "sample_data", "ego_pose", "sample_annotation", "instance", "calibrated_sensor")}
+    writers = {
+        name: _ArrayWriter(tables / f"{name}.json")
+        for name in ("scene", "sample", "sample_data", "ego_pose", "sample_annotation", "instance", "calibrated_sensor")
+    }
     frames: dict[str, list[str]] = {"key": [], "non_key": []}
     time_us = 1_532_402_927_000_000
     for scene_index, count in enumerate(samples_per_scene):
@@ -108,22 +132,44 @@ def write_tables(root: Path, fraction: float, seed: int = 0) -> dict[str, list[s
         scene_token = _token(rng, 1)[0]
         calibrations = []
         for sensor in sensors:
-            calibration = {"token": _token(rng, 1)[0], "sensor_token": sensor["token"],
-                           "translation": rng.uniform(-2, 2, 3).tolist(), "rotation": rng.normal(size=4).tolist(),
-                           "camera_intrinsic": INTRINSIC if sensor["modality"] == "camera" else []}
+            calibration = {
+                "token": _token(rng, 1)[0],
+                "sensor_token": sensor["token"],
+                "translation": rng.uniform(-2, 2, 3).tolist(),
+                "rotation": rng.normal(size=4).tolist(),
+                "camera_intrinsic": INTRINSIC if sensor["modality"] == "camera" else [],
+            }
             if sensor["channel"] == "CAM_FRONT":
                 calibration["translation"], calibration["rotation"] = CAMERA_CALIBRATION
             calibrations.append(calibration)
         writers["calibrated_sensor"].write(calibrations)
-        writers["scene"].write([{"token": scene_token, "log_token": logs[scene_index % len(logs)]["token"],
-                                 "nbr_samples": int(count), "first_sample_token": sample_tokens[0],
-                                 "last_sample_token": sample_tokens[-1], "name": f"scene-{scene_index:04d}",
-                                 "description": "Wait at intersection, peds, trucks"}])
+        writers["scene"].write(
+            [
+                {
+                    "token": scene_token,
+                    "log_token": logs[scene_index % len(logs)]["token"],
+                    "nbr_samples": int(count),
+                    "first_sample_token": sample_tokens[0],
+                    "last_sample_token": sample_tokens[-1],
+                    "name": f"scene-{scene_index:04d}",
+                    "description": "Wait at intersection, peds, trucks",
+                }
+            ]
+        )
         stamps = [time_us + 500_000 * i for i in range(int(count))]
         time_us += 500_000 * int(count) + 10_000_000
-        writers["sample"].write([{"token": t, "timestamp": s, "prev": sample_tokens[i - 1] if i else "",
-                                  "next": sample_tokens[i + 1] if i + 1 < count else "", "scene_token": scene_token}
-                                 for i, (t, s) in enumerate(zip(sample_tokens, stamps))])
+        writers["sample"].write(
+            [
+                {
+                    "token": t,
+                    "timestamp": s,
+                    "prev": sample_tokens[i - 1] if i else "",
+                    "next": sample_tokens[i + 1] if i + 1 < count else "",
+                    "scene_token": scene_token,
+                }
+                for i, (t, s) in enumerate(zip(sample_tokens, stamps))
+            ]
+        )
         ego_xy = np.cumsum(rng.normal(0, 2.0, size=(int(count), 2)), axis=0) + rng.uniform(0, 2000, 2)
         # instances live for `life` consecutive samples; each sample has about anns_per_sample of them
         # instances live for about `life` consecutive samples, until the scene has its share of annotations
@@ -145,19 +191,42 @@ def write_tables(root: Path, fraction: float, seed: int = 0) -> dict[str, list[s
             if not alive:
                 continue
             tokens = _token(rng, len(alive))
-            instances.append({"token": instance_tokens[j], "category_token": categories[j % len(categories)]["token"],
-                              "nbr_annotations": len(alive), "first_annotation_token": tokens[0],
-                              "last_annotation_token": tokens[-1]})
+            instances.append(
+                {
+                    "token": instance_tokens[j],
+                    "category_token": categories[j % len(categories)]["token"],
+                    "nbr_annotations": len(alive),
+                    "first_annotation_token": tokens[0],
+                    "last_annotation_token": tokens[-1],
+                }
+            )
             yaw = rng.uniform(-np.pi, np.pi)
             for k, i in enumerate(alive):
                 centre = [*(ego_xy[i] + offsets[j, :2] + 0.3 * k).tolist(), float(offsets[j, 2])]
-                annotations.append((i, {
-                    "token": tokens[k], "sample_token": sample_tokens[i], "instance_token": instance_tokens[j],
-                    "visibility_token": str(1 + j % 4), "attribute_tokens": [small["attribute"][j % 8]["token"]],
-                    "translation": centre, "size": [1.9, 4.6, 1.6],
-                    "rotation": [float(np.cos((yaw + 0.01 * k) / 2)), 0.0, 0.0, float(np.sin((yaw + 0.01 * k) / 2))],
-                    "prev": tokens[k - 1] if k else "", "next": tokens[k + 1] if k + 1 < len(alive) else "",
-                    "num_lidar_pts": int(rng.integers(0, 200)), "num_radar_pts": int(rng.integers(0, 5))}))
+                annotations.append(
+                    (
+                        i,
+                        {
+                            "token": tokens[k],
+                            "sample_token": sample_tokens[i],
+                            "instance_token": instance_tokens[j],
+                            "visibility_token": str(1 + j % 4),
+                            "attribute_tokens": [small["attribute"][j % 8]["token"]],
+                            "translation": centre,
+                            "size": [1.9, 4.6, 1.6],
+                            "rotation": [
+                                float(np.cos((yaw + 0.01 * k) / 2)),
+                                0.0,
+                                0.0,
+                                float(np.sin((yaw + 0.01 * k) / 2)),
+                            ],
+                            "prev": tokens[k - 1] if k else "",
+                            "next": tokens[k + 1] if k + 1 < len(alive) else "",
+                            "num_lidar_pts": int(rng.integers(0, 200)),
+                            "num_radar_pts": int(rng.integers(0, 5)),
+                        },
+                    )
+                )
         annotations.sort(key=lambda item: item[0])
         writers["sample_annotation"].write([record for _, record in annotations])
         writers["instance"].write(instances)
@@ -166,6 +235,7 @@ def write_tables(root: Path, fraction: float, seed: int = 0) -> dict[str, list[s
             n = int(count) * sweeps
             sd_tokens, pose_tokens = _token(rng, n), _token(rng, n)
             records, poses = [], []
+            heading = float(rng.uniform(-np.pi, np.pi))
             for index in range(n):
                 i, sweep = divmod(index, sweeps)
                 key = sweep == 0
@@ -173,17 +243,30 @@ def write_tables(root: Path, fraction: float, seed: int = 0) -> dict[str, list[s
                 owner = i  # a non-key sweep belongs to the sample after it (the devkit interpolates towards it)
                 folder = "samples" if key else "sweeps"
                 ext = "jpg" if sensor["modality"] == "camera" else "pcd"
-                records.append({"token": sd_tokens[index], "sample_token": sample_tokens[owner],
-                                "ego_pose_token": pose_tokens[index], "calibrated_sensor_token": calibration["token"],
-                                "timestamp": stamp, "fileformat": ext, "is_key_frame": key,
-                                "height": 900 if ext == "jpg" else 0, "width": 1600 if ext == "jpg" else 0,
-                                "filename": f"{folder}/{sensor['channel']}/n015-2018__{sensor['channel']}__{stamp}.{ext}",
-                                "prev": sd_tokens[index - 1] if index else "",
-                                "next": sd_tokens[index + 1] if index + 1 < n else ""})
-                heading = float(rng.uniform(-np.pi, np.pi)) if index == 0 else heading
-                poses.append({"token": pose_tokens[index], "timestamp": stamp,
-                              "rotation": [float(np.cos(heading / 2)), 0.0, 0.0, float(np.sin(heading / 2))],
-                              "translation": [*ego_xy[i].tolist(), 0.0]})
+                records.append(
+                    {
+                        "token": sd_tokens[index],
+                        "sample_token": sample_tokens[owner],
+                        "ego_pose_token": pose_tokens[index],
+                        "calibrated_sensor_token": calibration["token"],
+                        "timestamp": stamp,
+                        "fileformat": ext,
+                        "is_key_frame": key,
+                        "height": 900 if ext == "jpg" else 0,
+                        "width": 1600 if ext == "jpg" else 0,
+                        "filename": f"{folder}/{sensor['channel']}/n015-2018__{sensor['channel']}__{stamp}.{ext}",
+                        "prev": sd_tokens[index - 1] if index else "",
+                        "next": sd_tokens[index + 1] if index + 1 < n else "",
+                    }
+                )
+                poses.append(
+                    {
+                        "token": pose_tokens[index],
+                        "timestamp": stamp,
+                        "rotation": [float(np.cos(heading / 2)), 0.0, 0.0, float(np.sin(heading / 2))],
+                        "translation": [*ego_xy[i].tolist(), 0.0],
+                    }
+                )
                 if sensor["channel"] == "CAM_FRONT" and (key or sweep == 3) and i > 0:
                     frames["key" if key else "non_key"].append(sd_tokens[index])
             writers["sample_data"].write(records)
@@ -202,8 +285,11 @@ def write_commands(folder: Path, root: Path, frames: dict[str, list[str]], seed:
     for record in orjson.loads((root / VERSION / "sample_annotation.json").read_bytes()):
         anns_by_sample.setdefault(record["sample_token"], []).append(record["token"])
     wanted = set(frames["key"]) | set(frames["non_key"])
-    owner = {r["token"]: r["sample_token"] for r in orjson.loads((root / VERSION / "sample_data.json").read_bytes())
-             if r["token"] in wanted}
+    owner = {
+        r["token"]: r["sample_token"]
+        for r in orjson.loads((root / VERSION / "sample_data.json").read_bytes())
+        if r["token"] in wanted
+    }
     folder.mkdir(parents=True)
     counter = 0
     for split, size in SPLITS.items():
@@ -212,9 +298,15 @@ def write_commands(folder: Path, root: Path, frames: dict[str, list[str]], seed:
             pool = frames["non_key"] if rng.random() < 0.1 else frames["key"]
             frame = pool[int(rng.integers(len(pool)))]
             anns = anns_by_sample.get(owner[frame], [])
-            commands.append({"command_token": f"{counter:032x}", "command": "park behind the silver car on the left",
-                             "sample_token": frame, "box_token": anns[int(rng.integers(len(anns)))] if anns else None,
-                             "obj_name": None})
+            commands.append(
+                {
+                    "command_token": f"{counter:032x}",
+                    "command": "park behind the silver car on the left",
+                    "sample_token": frame,
+                    "box_token": anns[int(rng.integers(len(anns)))] if anns else None,
+                    "obj_name": None,
+                }
+            )
             counter += 1
         (folder / f"{split}_commands.json").write_bytes(orjson.dumps({"commands": commands}))
 
@@ -248,19 +340,38 @@ def main() -> None:
         write_commands(work / "commands", root, frames)
         print(f"generated in {time.perf_counter() - start:.1f} s")
     sizes = {p.stem: p.stat().st_size for p in (root / VERSION).glob("*.json")}
-    print(f"tables: {sum(sizes.values()) / 2**30:.2f} GiB of JSON at fraction {args.fraction:g} of v1.0-trainval "
-          f"(sample_data.json {sizes['sample_data'] / 2**20:,.0f} MiB, "
-          f"sample_annotation.json {sizes['sample_annotation'] / 2**20:,.0f} MiB); "
-          f"{sum(SPLITS.values()):,} commands")
-    load = f"from nuscenes.nuscenes import NuScenes; NuScenes(version={VERSION!r}, dataroot={str(root)!r}, verbose=False)"
+    print(
+        f"tables: {sum(sizes.values()) / 2**30:.2f} GiB of JSON at fraction {args.fraction:g} of v1.0-trainval "
+        f"(sample_data.json {sizes['sample_data'] / 2**20:,.0f} MiB, "
+        f"sample_annotation.json {sizes['sample_annotation'] / 2**20:,.0f} MiB); "
+        f"{sum(SPLITS.values()):,} commands"
+    )
+    load = (
+        f"from nuscenes.nuscenes import NuScenes; NuScenes(version={VERSION!r}, dataroot={str(root)!r}, verbose=False)"
+    )
     devkit_s, devkit_gib, _ = _timed([args.devkit_python, "-c", load])
     out = work / "prepared"
-    cli = [sys.executable, "-m", "llmrg_data.cli", "prepare", "nuscenes", "--root", str(root), "--version", VERSION,
-           "--commands", str(work / "commands"), "--out", str(out)]
+    cli = [
+        sys.executable,
+        "-m",
+        "llmrg_data.cli",
+        "prepare",
+        "nuscenes",
+        "--root",
+        str(root),
+        "--version",
+        VERSION,
+        "--commands",
+        str(work / "commands"),
+        "--out",
+        str(out),
+    ]
     ours_s, ours_gib, output = _timed(cli)
     print(f"devkit NuScenes(...) load alone:        {devkit_s:7.1f} s  peak RSS {devkit_gib:5.2f} GiB")
     print(f"llmrg-data prepare nuscenes (no LiDAR): {ours_s:7.1f} s  peak RSS {ours_gib:5.2f} GiB")
-    print(f"time ratio {ours_s / devkit_s:.2f} (target <= 0.5), peak-RSS ratio {ours_gib / devkit_gib:.2f} (target <= 0.5)")
+    print(
+        f"time ratio {ours_s / devkit_s:.2f} (target <= 0.5), peak-RSS ratio {ours_gib / devkit_gib:.2f} (target <= 0.5)"
+    )
     print(output.strip().splitlines()[-1] if output.strip() else "")
 
 

@@ -156,7 +156,12 @@ def prepare_nuscenes(
     proposals_path = Path(proposals) if proposals is not None else None
     proposal_table = read_proposals(proposals_path) if proposals_path is not None else None
     camera_tokens = {record["sample_token"] for records in command_sets.values() for record in records}
-    tables = NuScenesTables.read(root, version, camera_tokens, lidar=lidar)
+
+    def on_table(done: int, total: int) -> None:
+        if on_progress is not None:
+            on_progress("tables", done, total)
+
+    tables = NuScenesTables.read(root, version, camera_tokens, lidar=lidar, on_table=on_table)
     table_sources = [{"name": f"{version}/{n}.json", "sha256": sha256_file(tables.path(n))} for n in TABLES]
 
     frames: dict[str, Frame] = {}

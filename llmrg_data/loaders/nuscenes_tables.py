@@ -22,7 +22,7 @@ InputError naming the referring table and record (the devkit would fail with a K
 
 from __future__ import annotations
 
-from collections.abc import Iterable
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -76,7 +76,7 @@ def check_tables(root: str | Path, version: str, names: Iterable[str] = TABLES) 
     return tables_dir
 
 
-def read_struct_table(path: Path) -> Any:
+def read_table_file(path: Path) -> Any:
     """One JSON table as a pyarrow StructArray (one entry per record); InputError for anything else."""
     import pyarrow as pa
     import pyarrow.json as pa_json
@@ -181,10 +181,29 @@ class NuScenesTables:
         return found
 
     @classmethod
-    def read(cls, root: str | Path, version: str, camera_tokens: Iterable[str], lidar: bool = False) -> NuScenesTables:
-        """Read what the camera frames ``camera_tokens`` need (see the module docstring)."""
+    def read(
+        cls,
+        root: str | Path,
+        version: str,
+        camera_tokens: Iterable[str],
+        lidar: bool = False,
+        on_table: Callable[[int, int], None] | None = None,
+    ) -> NuScenesTables:
+        """Read what the camera frames ``camera_tokens`` need (see the module docstring).
+
+        ``on_table(done, total)`` is called after each table is parsed (for a progress bar).
+        """
         tables_dir = check_tables(root, version)
         path = {name: tables_dir / f"{name}.json" for name in TABLES}
+        done = [0]
+
+        def read_struct_table(file: Path) -> Any:
+            values = read_table_file(file)
+            done[0] += 1
+            if on_table is not None:
+                on_table(done[0], len(TABLES))
+            return values
+
         records: dict[str, dict[str, dict[str, Any]]] = {name: {} for name in TABLES}
         keep = records
 
