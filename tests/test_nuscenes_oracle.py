@@ -162,3 +162,18 @@ def test_export_rule_on_random_boxes(oracle: dict) -> None:
         np.testing.assert_allclose(box, [x1, y1, x2 - x1, y2 - y1], atol=1e-6, rtol=0)
         kinds["crossing" if (box_corners[:, 2] <= 0).any() else "clipped" if x1 == 0 or y1 == 0 else "inside"] += 1
     assert min(kinds.values()) > 50, kinds
+
+
+def test_geometry_equals_pyquaternion_and_the_devkit_helpers(oracle: dict) -> None:
+    """Rotation matrices, products, slerp (pyquaternion), transform_matrix, view_points, Box.corners."""
+    g = {k: np.array(v) if k != "amounts" else v for k, v in oracle["geometry"].items()}
+    np.testing.assert_allclose(geometry.quaternion_to_matrix(g["quaternions"]), g["rotation_matrix"], atol=1e-12)
+    np.testing.assert_allclose(geometry.quaternion_multiply(g["quaternions"], g["others"]), g["product"], atol=1e-12)
+    for t, q, forward, inverse in zip(g["translations"], g["quaternions"], g["transform"], g["transform_inverse"]):
+        np.testing.assert_allclose(geometry.pose_matrix(t, q), forward, atol=1e-9)
+        np.testing.assert_allclose(geometry.pose_matrix(t, q, inverse=True), inverse, atol=1e-9)
+    np.testing.assert_allclose(geometry.view_points(g["points"], g["view"], True), g["view_points"], atol=1e-9)
+    corners = geometry.box_corners(g["translations"], g["sizes"], g["quaternions"])
+    np.testing.assert_allclose(corners, g["corners"], atol=1e-9)
+    for a, b, amount, expected in zip(g["quaternions"], g["others"], g["amounts"], g["slerp"]):
+        np.testing.assert_allclose(geometry.quaternion_slerp(a, b, amount), expected, atol=1e-12)

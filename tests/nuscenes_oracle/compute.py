@@ -102,6 +102,39 @@ def random_boxes(count: int = 2000, seed: int = 6) -> dict:
     return {"intrinsic": intrinsic.tolist(), "size": [1600, 900], "corners": corners, "box_2d": boxes}
 
 
+def geometry_cases(seed: int = 3) -> dict:
+    """pyquaternion and the devkit's geometry helpers on random inputs (for llmrg_data.geometry)."""
+    rng = np.random.default_rng(seed)
+    quaternions = rng.normal(size=(50, 4))
+    others = rng.normal(size=(50, 4))
+    translations = rng.uniform(-100, 100, size=(50, 3))
+    points = rng.uniform(-20, 20, size=(3, 40)) + np.array([[0], [0], [25]])
+    view = np.array([[1266.417, 0.0, 816.267], [0.0, 1266.417, 491.507], [0.0, 0.0, 1.0]])
+    sizes = rng.uniform(0.5, 6, size=(50, 3))
+    amounts = rng.uniform(0, 1, size=50)
+    return {
+        "quaternions": quaternions.tolist(),
+        "others": others.tolist(),
+        "translations": translations.tolist(),
+        "sizes": sizes.tolist(),
+        "amounts": amounts.tolist(),
+        "points": points.tolist(),
+        "view": view.tolist(),
+        "rotation_matrix": [Quaternion(q).rotation_matrix.tolist() for q in quaternions],
+        "product": [(Quaternion(a) * Quaternion(b)).elements.tolist() for a, b in zip(quaternions, others)],
+        "transform": [transform_matrix(t, Quaternion(q)).tolist() for t, q in zip(translations, quaternions)],
+        "transform_inverse": [
+            transform_matrix(t, Quaternion(q), inverse=True).tolist() for t, q in zip(translations, quaternions)
+        ],
+        "view_points": view_points(points, view, normalize=True).tolist(),
+        "corners": [Box(t, s, Quaternion(q)).corners().T.tolist() for t, s, q in zip(translations, sizes, quaternions)],
+        "slerp": [
+            Quaternion.slerp(Quaternion(a), Quaternion(b), amount=float(u)).elements.tolist()
+            for a, b, u in zip(quaternions, others, amounts)
+        ],
+    }
+
+
 def main() -> None:
     root, out = Path(sys.argv[1]), Path(sys.argv[2])
     version = next(p.name for p in root.iterdir() if p.is_dir() and p.name.startswith("v1.0"))
@@ -115,6 +148,7 @@ def main() -> None:
         "sha256": {str(p.relative_to(root)): hashlib.sha256(p.read_bytes()).hexdigest() for p in files},
         "frames": {},
         "random_boxes": random_boxes(),
+        "geometry": geometry_cases(),
     }
     for sd in nusc.sample_data:
         if sd["channel"] != "CAM_FRONT":
