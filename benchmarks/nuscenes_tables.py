@@ -57,6 +57,7 @@ class _ArrayWriter:
         self.file = path.open("wb")
         self.file.write(b"[")
         self.first = True
+        self.count = 0
 
     def write(self, records: list[dict[str, object]]) -> None:
         if not records:
@@ -64,6 +65,7 @@ class _ArrayWriter:
         body = orjson.dumps(records, option=orjson.OPT_INDENT_2 | orjson.OPT_SERIALIZE_NUMPY)[1:-1]
         self.file.write(body if self.first else b"," + body)
         self.first = False
+        self.count += len(records)
 
     def close(self) -> None:
         self.file.write(b"\n]")
@@ -273,6 +275,7 @@ def write_tables(root: Path, fraction: float, seed: int = 0) -> dict[str, list[s
             writers["ego_pose"].write(poses)
     for writer in writers.values():
         writer.close()
+    print("generated: " + ", ".join(f"{writer.count:,} {name}" for name, writer in writers.items()))
     for name, records in small.items():
         (tables / f"{name}.json").write_bytes(orjson.dumps(records, option=orjson.OPT_INDENT_2))
     return frames
@@ -372,7 +375,7 @@ def main() -> None:
     print(
         f"time ratio {ours_s / devkit_s:.2f} (target <= 0.5), peak-RSS ratio {ours_gib / devkit_gib:.2f} (target <= 0.5)"
     )
-    print(output.strip().splitlines()[-1] if output.strip() else "")
+    print("\n".join(output.strip().splitlines()[-6:]))
 
 
 if __name__ == "__main__":
