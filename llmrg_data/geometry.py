@@ -92,36 +92,48 @@ def quaternion_conjugate(quaternion: npt.ArrayLike) -> FloatArray:
 
 
 def _fast_normalise(q: FloatArray) -> FloatArray:
-    """pyquaternion's ``Quaternion._fast_normalise`` (a Pade step for norms within 2e-8 of 1)."""
-    squared = float(np.dot(q, q))
-    if abs(1.0 - squared) < 1e-14 or squared == 0:
-        return q
-    return q / ((1.0 + squared) / 2.0 if abs(1.0 - squared) < 2.107342e-08 else np.sqrt(squared))
+    """pyquaternion's ``Quaternion._fast_normalise`` on (..., 4): unchanged within 1e-14 of unit
+    length, a Pade step ``(1 + |q|^2) / 2`` within 2.1e-8, else divided by the norm."""
+    squared = (q * q).sum(axis=-1, keepdims=True)
+    off = np.abs(1.0 - squared)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        scaled = q / np.where(off < 2.107342e-08, (1.0 + squared) / 2.0, np.sqrt(squared))
+    return np.where((off < 1e-14) | (squared == 0), q, scaled)
 
 
-def quaternion_slerp(q0: npt.ArrayLike, q1: npt.ArrayLike, amount: float) -> FloatArray:
-    """Spherical interpolation ``w, x, y, z`` from ``q0`` (amount 0) to ``q1`` (amount 1).
+def quaternion_slerp(q0: npt.ArrayLike, q1: npt.ArrayLike, amount: npt.ArrayLike) -> FloatArray:
+    """Spherical interpolation ``w, x, y, z`` from ``q0`` (amount 0) to ``q1`` (amount 1), on (..., 4).
 
     Step for step pyquaternion's ``Quaternion.slerp``, which the devkit's ``get_boxes`` uses for
     non-key frames: both ends normalised, the shorter arc (``q0`` negated when the dot product is
     negative), a linear blend when the ends are closer than ``dot > 0.9995``.
     """
-    a = _fast_normalise(np.array(q0, dtype=np.float64))
-    b = _fast_normalise(np.array(q1, dtype=np.float64))
-    amount = float(np.clip(amount, 0, 1))
-    dot = float(np.dot(a, b))
-    if dot < 0.0:
-        a = -a
-        dot = -dot
-    if dot > 0.9995:
-        return _fast_normalise(a + amount * (b - a))
-    theta_0 = np.arccos(dot)
-    sin_theta_0 = np.sin(theta_0)
-    theta = theta_0 * amount
-    sin_theta = np.sin(theta)
-    s0 = np.cos(theta) - dot * sin_theta / sin_theta_0
-    s1 = sin_theta / sin_theta_0
-    return _fast_normalise(s0 * a + s1 * b)
+    a = _fast_normalise(np.asarray(q0, dtype=np.float64))
+    b = _fast_normalise(np.asarray(q1, dtype=np.float64))
+    amount = np.clip(np.asarray(amount, dtype=np.float64), 0, 1)[..., None]
+    dot = (a * b).sum(axis=-1, keepdims=True)
+    a = np.where(dot < 0.0, -a, a)
+    dot = np.abs(dot)
+    linear = _fast_normalise(a + amount * (b - a))
+    with np.errstate(divide="ignore", invalid="ignore"):  # the rows blended linearly need no angle
+        theta_0 = np.arccos(np.minimum(dot, 1.0))
+        sin_theta_0 = np.sin(theta_0)
+        theta = theta_0 * amount
+        sin_theta = np.sin(theta)
+        s0 = np.cos(theta) - dot * sin_theta / sin_theta_0
+        s1 = sin_theta / sin_theta_0
+        arc = _fast_normalise(s0 * a + s1 * b)
+    return np.where(dot > 0.9995, linear, arc)
+
+
+def interpolate_linear(t: float, t0: float, t1: float, v0: npt.ArrayLike, v1: npt.ArrayLike) -> FloatArray:
+    """``np.interp(t, [t0, t1], [v0, v1])`` element by element over arrays ``v0``, ``v1`` (same formula)."""
+    start, end = np.asarray(v0, dtype=np.float64), np.asarray(v1, dtype=np.float64)
+    if t <= t0:
+        return start.copy()
+    if t >= t1:
+        return end.copy()
+    return (end - start) / (t1 - t0) * (t - t0) + start
 
 
 def matrix_to_quaternion(matrix: npt.ArrayLike) -> npt.NDArray[np.float64]:

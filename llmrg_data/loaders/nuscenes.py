@@ -99,28 +99,29 @@ class NuScenesSplitSummary(SplitSummary):
 
 
 def _gt_candidates(frame: Frame, target_token: str | None, fallback_box: list[float] | None) -> list[dict[str, Any]]:
+    """The frame's objects with a 2D box (and the target without one, on the command's box)."""
+    boxes, centers = frame.boxes.tolist(), frame.centers.tolist()
+    sizes, rotations = frame.sizes.tolist(), frame.rotations.tolist()  # w >= 0, as target_box_3d
+    distances = np.linalg.norm(frame.centers, axis=1).tolist() if len(frame.centers) else []
     candidates = []
     for index, token in enumerate(frame.annotation_tokens):
-        box = frame.boxes[index]
+        box = boxes[index]
         is_target = token == target_token
-        if np.isnan(box[0]):
+        if box[0] != box[0]:  # NaN: no 2D box
             if not (is_target and fallback_box is not None):
                 continue
-            box_list = list(fallback_box)
-        else:
-            box_list = [float(v) for v in box]
-        center = frame.centers[index]
+            box = list(fallback_box)
         candidates.append(
             {
                 "id": token,
                 "category": frame.categories[index],
-                "box": box_list,
+                "box": box,
                 "score": None,
                 "source": "gt",
-                "center_3d": center.tolist(),
-                "size_3d": frame.sizes[index].tolist(),
-                "rotation_3d": frame.rotations[index].tolist(),  # w >= 0, as target_box_3d
-                "distance": float(np.linalg.norm(center)),
+                "center_3d": centers[index],
+                "size_3d": sizes[index],
+                "rotation_3d": rotations[index],
+                "distance": distances[index],
                 "visibility": frame.visibility[index],
                 "is_target": is_target if target_token is not None else None,
             }

@@ -297,15 +297,17 @@ class NuScenesTables:
             by_instance = {ann.instance_token[row]: row for row in before_rows}
             t0, t1 = previous["timestamp"], sample["timestamp"]
             t = max(t0, min(t1, record["timestamp"]))
-            for index, row in enumerate(rows):
-                before = by_instance.get(ann.instance_token[row])
-                if before is None:
-                    continue
-                centers[index] = [
-                    np.interp(t, [t0, t1], [c0, c1]) for c0, c1 in zip(ann.translation[before], ann.translation[row])
-                ]
-                rotations[index] = geometry.quaternion_slerp(
-                    ann.rotation[before], ann.rotation[row], (t - t0) / (t1 - t0)
+            pairs = [
+                (i, by_instance[ann.instance_token[row]])
+                for i, row in enumerate(rows)
+                if ann.instance_token[row] in by_instance
+            ]
+            if pairs:
+                moved, before = (np.array(column, dtype=np.int64) for column in zip(*pairs))
+                now = rows[moved]
+                centers[moved] = geometry.interpolate_linear(t, t0, t1, ann.translation[before], ann.translation[now])
+                rotations[moved] = geometry.quaternion_slerp(
+                    ann.rotation[before], ann.rotation[now], (t - t0) / (t1 - t0)
                 )
         return Boxes(
             tokens=[ann.token[row] for row in rows],
