@@ -100,9 +100,7 @@ class NuScenesSplitSummary(SplitSummary):
 
 def _gt_candidates(frame: Frame, target_token: str | None, fallback_box: list[float] | None) -> list[dict[str, Any]]:
     """The frame's objects with a 2D box (and the target without one, on the command's box)."""
-    boxes, centers = frame.boxes.tolist(), frame.centers.tolist()
-    sizes, rotations = frame.sizes.tolist(), frame.rotations.tolist()  # w >= 0, as target_box_3d
-    distances = np.linalg.norm(frame.centers, axis=1).tolist() if len(frame.centers) else []
+    boxes, centers, sizes, rotations, distances = frame.columns  # rotations w >= 0, as target_box_3d
     candidates = []
     for index, token in enumerate(frame.annotation_tokens):
         box = boxes[index]

@@ -18,6 +18,7 @@ sweep mapped lidar -> ego (sweep time) -> global -> ego (image time) -> camera w
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 from pathlib import Path
 from typing import Any
 
@@ -53,6 +54,12 @@ class Frame:
     sizes: npt.NDArray[np.float64]
     rotations: npt.NDArray[np.float64]
     boxes: npt.NDArray[np.float64]  # (M, 4) xywh, NaN where not visible
+
+    @cached_property
+    def columns(self) -> tuple[list[Any], list[Any], list[Any], list[Any], list[float]]:
+        """Boxes, centres, sizes, rotations and distances as lists, made once for all the frame's rows."""
+        distances = np.linalg.norm(self.centers, axis=1).tolist() if len(self.centers) else []
+        return self.boxes.tolist(), self.centers.tolist(), self.sizes.tolist(), self.rotations.tolist(), distances
 
 
 def _pose(tables: NuScenesTables, table: str, record: dict[str, Any]) -> tuple[list[float], list[float]]:
