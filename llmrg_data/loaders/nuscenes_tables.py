@@ -205,10 +205,9 @@ class NuScenesTables:
             return values
 
         records: dict[str, dict[str, dict[str, Any]]] = {name: {} for name in TABLES}
-        keep = records
 
         def index(name: str, rows: list[dict[str, Any]]) -> None:
-            keep[name].update((row["token"], row) for row in rows)
+            records[name].update((row["token"], row) for row in rows)
 
         for name in ("sensor", "calibrated_sensor", "category", "visibility"):  # small: every record
             index(name, read_struct_table(path[name]).to_pylist())
@@ -236,9 +235,13 @@ class NuScenesTables:
             tables._follow("sample", sample["prev"], "sample", sample, "prev")
         if lidar:
             lidar_calibrations = [t for t, c in records["calibrated_sensor"].items() if c["channel"] == "LIDAR_TOP"]
-            sample_tokens = {record["sample_token"] for record in frames}
-            for record in _select(sample_data, "calibrated_sensor_token", lidar_calibrations):
-                if record.get("is_key_frame") and record.get("sample_token") in sample_tokens:
+            sweeps = _filter(
+                _filter(sample_data, "calibrated_sensor_token", lidar_calibrations),
+                "sample_token",
+                [r["sample_token"] for r in frames],
+            )
+            for record in sweeps.to_pylist():
+                if record.get("is_key_frame"):
                     tables._decorate(record)
                     records["sample_data"][record["token"]] = record
         del sample_data, samples
