@@ -222,6 +222,7 @@ def broken_root(tmp_path: Path, scene: SyntheticNuScenes, table: str, content: s
         ("ego_pose", '{"token": "x"}', "ego_pose.json: expected a list of records, got object"),
         ("category", "[1, 2]", "category.json: expected a list of records, got a list of int64"),
         ("instance", '[{"token": "a"}, {"category_token": "b"}]', "instance.json: record 1: record has no token"),
+        ("sample", '[{"token": "a", "timestamp": "noon"}]', "sample.json: field 'timestamp' holds string values"),
     ],
 )
 def test_bad_tables_are_one_clear_error(

@@ -34,18 +34,45 @@ from llmrg_data import geometry
 from llmrg_data.errors import InputError
 from llmrg_data.loaders.nuscenes_annotations import Annotations
 
-# The tables read, in the order they are read (sample_data first: it names what the others must hold).
-TABLES = (
-    "sensor",
-    "calibrated_sensor",
-    "sample_data",
-    "ego_pose",
-    "sample",
-    "sample_annotation",
-    "instance",
-    "category",
-    "visibility",
-)
+# The tables read, in the order they are read (sample_data first: it names what the others must
+# hold), each with the fields kept and their JSON types: str, int, float list, bool. The parser
+# builds only these columns (others are skipped; about 1.8x faster on sample_data.json).
+FIELDS: dict[str, dict[str, str]] = {
+    "sensor": {"token": "str", "channel": "str", "modality": "str"},
+    "calibrated_sensor": {
+        "token": "str",
+        "sensor_token": "str",
+        "translation": "floats",
+        "rotation": "floats",
+        "camera_intrinsic": "matrix",
+    },
+    "sample_data": {
+        "token": "str",
+        "sample_token": "str",
+        "ego_pose_token": "str",
+        "calibrated_sensor_token": "str",
+        "timestamp": "int",
+        "is_key_frame": "bool",
+        "width": "int",
+        "height": "int",
+        "filename": "str",
+    },
+    "ego_pose": {"token": "str", "timestamp": "int", "translation": "floats", "rotation": "floats"},
+    "sample": {"token": "str", "timestamp": "int", "prev": "str", "scene_token": "str"},
+    "sample_annotation": {
+        "token": "str",
+        "sample_token": "str",
+        "instance_token": "str",
+        "visibility_token": "str",
+        "translation": "floats",
+        "size": "floats",
+        "rotation": "floats",
+    },
+    "instance": {"token": "str", "category_token": "str"},
+    "category": {"token": "str", "name": "str"},
+    "visibility": {"token": "str", "level": "str"},
+}
+TABLES = tuple(FIELDS)
 MAX_TABLE_BYTES = 2**31 - 64  # pyarrow's JSON reader takes the whole array as one block (an int32 size)
 
 
@@ -76,8 +103,22 @@ def check_tables(root: str | Path, version: str, names: Iterable[str] = TABLES) 
     return tables_dir
 
 
-def read_table_file(path: Path) -> Any:
-    """One JSON table as a pyarrow StructArray (one entry per record); InputError for anything else."""
+def _arrow_schema(fields: dict[str, str]) -> Any:
+    import pyarrow as pa
+
+    kinds = {
+        "str": pa.string(),
+        "int": pa.int64(),
+        "bool": pa.bool_(),
+        "floats": pa.list_(pa.float64()),
+        "matrix": pa.list_(pa.list_(pa.float64())),
+    }
+    return pa.schema([("r", pa.list_(pa.struct([(name, kinds[kind]) for name, kind in fields.items()])))])
+
+
+def read_table_file(path: Path, fields: dict[str, str] | None = None) -> Any:
+    """One JSON table as a pyarrow StructArray (one entry per record, the ``fields`` given or all);
+    InputError for anything that is not a list of records with a string ``token`` each."""
     import pyarrow as pa
     import pyarrow.json as pa_json
 
@@ -90,15 +131,36 @@ def read_table_file(path: Path) -> Any:
     with path.open("rb") as file:
         file.readinto(memoryview(buffer)[5 : 5 + size])
     buffer[-1:] = b"}"
-    try:
-        table = pa_json.read_json(
+
+    def parse(buffer: bytearray, schema: Any) -> Any:
+        options = pa_json.ParseOptions(
+            newlines_in_values=True,
+            explicit_schema=schema,
+            unexpected_field_behavior="ignore" if schema is not None else "infer",
+        )
+        return pa_json.read_json(
             pa.BufferReader(pa.py_buffer(buffer)),
             read_options=pa_json.ReadOptions(block_size=len(buffer)),
-            parse_options=pa_json.ParseOptions(newlines_in_values=True),
+            parse_options=options,
         )
+
+    try:
+        table = parse(buffer, None if fields is None else _arrow_schema(fields))
     except (pa.ArrowInvalid, pa.ArrowNotImplementedError) as error:
-        reason = str(error).splitlines()[0]
-        raise InputError(path, f"not a readable JSON table ({reason})") from None
+        if fields is None:
+            raise InputError(path, f"not a readable JSON table ({str(error).splitlines()[0]})") from None
+        values = read_table_file(path)  # as written, to say what differs from the fields expected
+        for name, kind in fields.items():
+            if values.type.get_field_index(name) >= 0:
+                found = values.type.field(name).type
+                expected = _arrow_schema({name: kind}).field("r").type.value_type.field(name).type
+                if (
+                    found != expected
+                    and not pa.types.is_null(found)
+                    and not (pa.types.is_integer(found) and kind == "floats")
+                ):
+                    raise InputError(path, f"field {name!r} holds {found} values, expected {expected}") from None
+        raise InputError(path, f"not a readable JSON table ({str(error).splitlines()[0]})") from None
     del buffer
     column = table.column("r")
     kind = column.type
@@ -113,8 +175,7 @@ def read_table_file(path: Path) -> Any:
     if values.null_count:
         first = int(np.flatnonzero(values.is_null().to_numpy(zero_copy_only=False))[0])
         raise InputError(path, "record is not an object", f"record {first}")
-    names = {values.type.field(i).name for i in range(values.type.num_fields)}
-    if "token" not in names or not pa.types.is_string(values.type.field("token").type):
+    if values.type.get_field_index("token") < 0 or not pa.types.is_string(values.type.field("token").type):
         raise InputError(path, "record has no token", "record 0")
     tokens = values.field("token")
     if tokens.null_count:
@@ -198,7 +259,7 @@ class NuScenesTables:
         done = [0]
 
         def read_struct_table(file: Path) -> Any:
-            values = read_table_file(file)
+            values = read_table_file(file, FIELDS[file.stem])
             done[0] += 1
             if on_table is not None:
                 on_table(done[0], len(TABLES))
