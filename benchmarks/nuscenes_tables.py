@@ -15,7 +15,8 @@ each in its own fresh process, one after the other:
   commands, tables, geometry, three Parquet files).
 
 Wall time is measured around each process; peak RSS is that process's ``ru_maxrss`` from
-``os.wait4``. Prints both and the two ratios (targets: both <= 0.5).
+``os.wait4``. The two sides alternate for ``--rounds`` rounds (default 2); prints each round, then
+the best time and the highest peak of each side and the two ratios (targets: both <= 0.5).
 """
 
 from __future__ import annotations
@@ -332,6 +333,7 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--devkit-python", required=True, help="a Python with nuscenes-devkit 1.2.0 (numpy < 2)")
     parser.add_argument("--fraction", type=float, default=1.0, help="scale of v1.0-trainval's counts (default 1)")
+    parser.add_argument("--rounds", type=int, default=2, help="interleaved runs of each side (best time kept)")
     parser.add_argument("--keep", type=Path, help="generate into this folder and keep it (default: a temp folder)")
     args = parser.parse_args()
     compile_packages()
@@ -352,26 +354,26 @@ def main() -> None:
     load = (
         f"from nuscenes.nuscenes import NuScenes; NuScenes(version={VERSION!r}, dataroot={str(root)!r}, verbose=False)"
     )
-    devkit_s, devkit_gib, _ = _timed([args.devkit_python, "-c", load])
-    out = work / "prepared"
-    cli = [
-        sys.executable,
-        "-m",
-        "llmrg_data.cli",
-        "prepare",
-        "nuscenes",
-        "--root",
-        str(root),
-        "--version",
-        VERSION,
-        "--commands",
-        str(work / "commands"),
-        "--out",
-        str(out),
-    ]
-    ours_s, ours_gib, output = _timed(cli)
-    print(f"devkit NuScenes(...) load alone:        {devkit_s:7.1f} s  peak RSS {devkit_gib:5.2f} GiB")
-    print(f"llmrg-data prepare nuscenes (no LiDAR): {ours_s:7.1f} s  peak RSS {ours_gib:5.2f} GiB")
+    cli = [sys.executable, "-m", "llmrg_data.cli", "prepare", "nuscenes", "--root", str(root)]
+    cli += ["--version", VERSION, "--commands", str(work / "commands"), "--out", str(work / "prepared")]
+    devkit_runs, our_runs = [], []
+    output = ""
+    for round_ in range(args.rounds):  # interleaved, so a change in the machine's load hits both sides
+        devkit_runs.append(_timed([args.devkit_python, "-c", load])[:2])
+        *ours, output = _timed(cli)
+        our_runs.append(tuple(ours))
+        print(
+            f"round {round_ + 1}: devkit {devkit_runs[-1][0]:6.1f} s {devkit_runs[-1][1]:5.2f} GiB | "
+            f"ours {our_runs[-1][0]:6.1f} s {our_runs[-1][1]:5.2f} GiB | time ratio {our_runs[-1][0] / devkit_runs[-1][0]:.2f}"
+        )
+    devkit_s, devkit_gib = min(r[0] for r in devkit_runs), max(r[1] for r in devkit_runs)
+    ours_s, ours_gib = min(r[0] for r in our_runs), max(r[1] for r in our_runs)
+    print(
+        f"devkit NuScenes(...) load alone, best of {args.rounds}:        {devkit_s:7.1f} s  peak RSS {devkit_gib:5.2f} GiB"
+    )
+    print(
+        f"llmrg-data prepare nuscenes (no LiDAR), best of {args.rounds}: {ours_s:7.1f} s  peak RSS {ours_gib:5.2f} GiB"
+    )
     print(
         f"time ratio {ours_s / devkit_s:.2f} (target <= 0.5), peak-RSS ratio {ours_gib / devkit_gib:.2f} (target <= 0.5)"
     )
