@@ -9,6 +9,7 @@ by the left border (hull of its corners intersected with the image: x starts at 
 
 from __future__ import annotations
 
+import hashlib
 import json
 import shutil
 import sys
@@ -158,6 +159,10 @@ def test_prepare_nuscenes_writes_gt_candidates_and_lidar_cues(tmp_path: Path, nu
     assert second["target_box"] == pytest.approx(truck["box"])
     names = [s["name"] for s in meta["sources"]]
     assert "val_commands.json" in names and f"{scene.version}/sample_annotation.json" in names
+    digests = {s["name"]: s["sha256"] for s in meta["sources"]}
+    for table in ("sample_data", "sample_annotation", "ego_pose"):
+        data = (scene.root / scene.version / f"{table}.json").read_bytes()
+        assert digests[f"{scene.version}/{table}.json"] == hashlib.sha256(data).hexdigest()
     assert meta["options"]["lidar"] is True and "hull" in meta["options"]["box_rule"]
     assert "disagree" not in result.output
 

@@ -161,7 +161,7 @@ def prepare_nuscenes(
             on_progress("tables", done, total)
 
     tables = NuScenesTables.read(root, version, camera_tokens, lidar=lidar, on_table=on_table)
-    table_sources = [{"name": f"{version}/{n}.json", "sha256": sha256_file(tables.path(n))} for n in TABLES]
+    table_sources = [{"name": f"{version}/{n}.json", "sha256": tables.sha256[n]} for n in TABLES]
 
     frames: dict[str, Frame] = {}
     lidar_cache: dict[str, tuple[npt.NDArray[np.float64], npt.NDArray[np.float64]]] = {}

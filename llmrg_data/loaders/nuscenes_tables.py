@@ -22,6 +22,7 @@ InputError naming the referring table and record (the devkit would fail with a K
 
 from __future__ import annotations
 
+import hashlib
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 from pathlib import Path
@@ -116,9 +117,10 @@ def _arrow_schema(fields: dict[str, str]) -> Any:
     return pa.schema([("r", pa.list_(pa.struct([(name, kinds[kind]) for name, kind in fields.items()])))])
 
 
-def read_table_file(path: Path, fields: dict[str, str] | None = None) -> Any:
-    """One JSON table as a pyarrow StructArray (one entry per record, the ``fields`` given or all);
-    InputError for anything that is not a list of records with a string ``token`` each."""
+def read_table_file(path: Path, fields: dict[str, str] | None = None) -> tuple[Any, str]:
+    """One JSON table as a pyarrow StructArray (one entry per record, the ``fields`` given or all)
+    and the sha256 of the bytes parsed; InputError for anything that is not a list of records with
+    a string ``token`` each."""
     import pyarrow as pa
     import pyarrow.json as pa_json
 
@@ -131,6 +133,7 @@ def read_table_file(path: Path, fields: dict[str, str] | None = None) -> Any:
     with path.open("rb") as file:
         file.readinto(memoryview(buffer)[5 : 5 + size])
     buffer[-1:] = b"}"
+    digest = hashlib.sha256(memoryview(buffer)[5:-1]).hexdigest()
 
     def parse(buffer: bytearray, schema: Any) -> Any:
         options = pa_json.ParseOptions(
@@ -149,7 +152,7 @@ def read_table_file(path: Path, fields: dict[str, str] | None = None) -> Any:
     except (pa.ArrowInvalid, pa.ArrowNotImplementedError) as error:
         if fields is None:
             raise InputError(path, f"not a readable JSON table ({str(error).splitlines()[0]})") from None
-        values = read_table_file(path)  # as written, to say what differs from the fields expected
+        values = read_table_file(path)[0]  # as written, to say what differs from the fields expected
         for name, kind in fields.items():
             if values.type.get_field_index(name) >= 0:
                 found = values.type.field(name).type
@@ -169,7 +172,7 @@ def read_table_file(path: Path, fields: dict[str, str] | None = None) -> Any:
         raise InputError(path, f"expected a list of records, got {name}")
     values = column.chunk(0).values if column.num_chunks else pa.array([], pa.struct([]))
     if pa.types.is_null(values.type) and len(values) == 0:
-        return pa.array([], pa.struct([("token", pa.string())]))
+        return pa.array([], pa.struct([("token", pa.string())])), digest
     if not pa.types.is_struct(values.type):
         raise InputError(path, f"expected a list of records, got a list of {values.type}")
     if values.null_count:
@@ -181,7 +184,7 @@ def read_table_file(path: Path, fields: dict[str, str] | None = None) -> Any:
     if tokens.null_count:
         first = int(np.flatnonzero(tokens.is_null().to_numpy(zero_copy_only=False))[0])
         raise InputError(path, "record has no token", f"record {first}")
-    return values
+    return values, digest
 
 
 def _filter(values: Any, column: str, wanted: Iterable[Any]) -> Any:
@@ -217,6 +220,7 @@ class NuScenesTables:
         self.dataroot = tables_dir.parent
         self.records = records
         self.annotations = annotations
+        self.sha256: dict[str, str] = {}  # table name -> sha256 of the bytes read
         self.lidar_of_sample: dict[str, str] = {}
         for token, record in records["sample_data"].items():
             if record.get("is_key_frame") and record.get("channel") == "LIDAR_TOP":
@@ -257,9 +261,10 @@ class NuScenesTables:
         tables_dir = check_tables(root, version)
         path = {name: tables_dir / f"{name}.json" for name in TABLES}
         done = [0]
+        digests: dict[str, str] = {}
 
         def read_struct_table(file: Path) -> Any:
-            values = read_table_file(file, FIELDS[file.stem])
+            values, digests[file.stem] = read_table_file(file, FIELDS[file.stem])
             done[0] += 1
             if on_table is not None:
                 on_table(done[0], len(TABLES))
@@ -332,7 +337,9 @@ class NuScenesTables:
             if visibility and visibility not in records["visibility"]:
                 source = {"token": annotations.token[row]}
                 tables._follow("visibility", visibility, "sample_annotation", source, "visibility_token")
-        return cls(tables_dir, version, records, annotations)
+        tables = cls(tables_dir, version, records, annotations)
+        tables.sha256 = digests
+        return tables
 
     def _decorate(self, record: dict[str, Any]) -> None:
         """Add ``channel`` and ``sensor_modality`` from its calibrated sensor, as the devkit's reverse index does."""
