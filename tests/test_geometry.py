@@ -7,9 +7,16 @@ import pytest
 
 from llmrg_data import geometry
 
-pyquaternion = pytest.importorskip("pyquaternion")
-geometry_utils = pytest.importorskip("nuscenes.utils.geometry_utils")
-data_classes = pytest.importorskip("nuscenes.utils.data_classes")
+# The devkit is no dependency (it pins numpy < 2): where it is importable these tests also compare
+# with it directly; everywhere its numbers come from the oracle file (tests/test_nuscenes_oracle.py).
+try:
+    import pyquaternion
+    from nuscenes.utils import data_classes, geometry_utils
+except ImportError:
+    pyquaternion = geometry_utils = data_classes = None
+needs_devkit = pytest.mark.skipif(
+    geometry_utils is None, reason="nuscenes-devkit not importable here (the oracle tests cover it)"
+)
 
 K = np.array([[1266.417, 0.0, 816.267], [0.0, 1266.417, 491.507], [0.0, 0.0, 1.0]])
 W, H = 1600, 900
@@ -20,6 +27,7 @@ def random_quaternions(rng: np.random.Generator, n: int) -> np.ndarray:
     return q / np.linalg.norm(q, axis=1, keepdims=True)
 
 
+@needs_devkit
 def test_quaternion_to_matrix_matches_pyquaternion() -> None:
     rng = np.random.default_rng(1)
     quats = random_quaternions(rng, 20)
@@ -32,6 +40,7 @@ def test_quaternion_to_matrix_matches_pyquaternion() -> None:
         geometry.quaternion_to_matrix([0, 0, 0, 0])
 
 
+@needs_devkit
 def test_quaternion_product_matches_pyquaternion() -> None:
     rng = np.random.default_rng(2)
     a, b = random_quaternions(rng, 2)
@@ -40,6 +49,7 @@ def test_quaternion_product_matches_pyquaternion() -> None:
     np.testing.assert_allclose(geometry.quaternion_conjugate(a), pyquaternion.Quaternion(a).inverse.elements)
 
 
+@needs_devkit
 @pytest.mark.parametrize("inverse", [False, True])
 def test_pose_matrix_matches_devkit_transform_matrix(inverse: bool) -> None:
     rng = np.random.default_rng(3)
@@ -49,6 +59,7 @@ def test_pose_matrix_matches_devkit_transform_matrix(inverse: bool) -> None:
     np.testing.assert_allclose(geometry.pose_matrix(t, q, inverse=inverse), expected, atol=1e-10)
 
 
+@needs_devkit
 def test_view_points_matches_devkit() -> None:
     rng = np.random.default_rng(4)
     points = rng.uniform(-20, 20, size=(3, 50))
@@ -61,6 +72,7 @@ def test_view_points_matches_devkit() -> None:
     np.testing.assert_allclose(geometry.backproject(uv, points[2], K), points.T, atol=1e-9)
 
 
+@needs_devkit
 def test_box_corners_and_transform_match_devkit_box() -> None:
     rng = np.random.default_rng(5)
     centers = rng.normal(size=(6, 3)) * 10
@@ -95,6 +107,7 @@ def _devkit_rule(corners: np.ndarray) -> np.ndarray | None:
     return np.array([x1, y1, x2 - x1, y2 - y1])
 
 
+@needs_devkit
 def test_2d_box_rule_equals_the_devkit_export_rule_on_random_boxes() -> None:
     rng = np.random.default_rng(6)
     checked = clipped = crossing = 0

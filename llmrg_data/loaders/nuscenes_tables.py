@@ -13,7 +13,7 @@ samples, their instances, categories and visibility levels; with ``lidar`` also 
 LIDAR_TOP sample_data of those samples and their poses. The ``log``, ``scene``, ``map`` and
 ``attribute`` tables are not read.
 
-Memory: one table is parsed at a time; the peak is about 2.4x the size of the largest table
+Memory: one table is parsed at a time; the peak is about 2x the size of the largest table
 (``sample_data.json``, about 1.2 GiB in v1.0-trainval), plus the kept records.
 
 Every reference that is followed is checked: a token that is in no record of its table is an
