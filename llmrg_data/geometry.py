@@ -26,8 +26,6 @@ in-front corners only. A box with no in-front corners, or whose hull misses the 
 
 from __future__ import annotations
 
-import warnings
-
 import numpy as np
 import numpy.typing as npt
 
@@ -335,11 +333,9 @@ def project_boxes_2d(corners: npt.ArrayLike, intrinsic: npt.ArrayLike, width: fl
     with np.errstate(divide="ignore", invalid="ignore"):
         uv = homogeneous[:, :, :2] / homogeneous[:, :, 2:3]
     enough = front.sum(axis=1) >= 3
-    u = np.where(front, uv[:, :, 0], np.nan)
-    v = np.where(front, uv[:, :, 1], np.nan)
-    with np.errstate(invalid="ignore"), warnings.catch_warnings():
-        warnings.simplefilter("ignore", RuntimeWarning)  # all-NaN rows (no corner in front) stay NaN
-        bounds = np.column_stack([np.nanmin(u, 1), np.nanmin(v, 1), np.nanmax(u, 1), np.nanmax(v, 1)])
+    low = np.where(front[..., None], uv, np.inf).min(axis=1)  # (M, 2); +-inf where no corner is in front
+    high = np.where(front[..., None], uv, -np.inf).max(axis=1)
+    bounds = np.concatenate([low, high], axis=1)
     inside = enough & (bounds[:, 0] >= 0) & (bounds[:, 1] >= 0) & (bounds[:, 2] <= width) & (bounds[:, 3] <= height)
     # every front corner beyond one side: the hull cannot meet the image with any area
     misses = ~enough | (bounds[:, 2] <= 0) | (bounds[:, 3] <= 0) | (bounds[:, 0] >= width) | (bounds[:, 1] >= height)

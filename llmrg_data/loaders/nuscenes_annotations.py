@@ -35,6 +35,7 @@ class Annotations:
     size: npt.NDArray[np.float64]
     rotation: npt.NDArray[np.float64]
     category_name: list[str] = field(default_factory=list)
+    visibility_level: list[str | None] = field(default_factory=list)
     by_sample: dict[str, npt.NDArray[np.int64]] = field(default_factory=dict)
     row_of: dict[str, int] = field(default_factory=dict)
 

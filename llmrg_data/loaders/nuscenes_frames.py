@@ -107,7 +107,7 @@ def camera_frame(tables: NuScenesTables, camera_token: str) -> Frame:
         ego_pose={"translation": ego_t, "rotation": ego_r},
         annotation_tokens=boxes.tokens,
         categories=boxes.categories,
-        visibility=[tables.visibility_level(token) for token in boxes.tokens],
+        visibility=boxes.visibility,
         centers=centers,
         sizes=boxes.sizes,
         rotations=rotations,

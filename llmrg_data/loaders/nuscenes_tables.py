@@ -58,7 +58,7 @@ FIELDS: dict[str, dict[str, str]] = {
         "height": "int",
         "filename": "str",
     },
-    "ego_pose": {"token": "str", "timestamp": "int", "translation": "floats", "rotation": "floats"},
+    "ego_pose": {"token": "str", "translation": "floats", "rotation": "floats"},
     "sample": {"token": "str", "timestamp": "int", "prev": "str", "scene_token": "str"},
     "sample_annotation": {
         "token": "str",
@@ -85,6 +85,7 @@ class Boxes:
     centers: npt.NDArray[np.float64]  # (M, 3)
     sizes: npt.NDArray[np.float64]  # (M, 3) w, l, h
     rotations: npt.NDArray[np.float64]  # (M, 4) w, x, y, z, as stored (or interpolated) in the table
+    visibility: list[str | None]  # levels v0-40 ... v80-100, None where the annotation has none
 
 
 def check_tables(root: str | Path, version: str, names: Iterable[str] = TABLES) -> Path:
@@ -253,6 +254,8 @@ class NuScenesTables:
             if visibility and visibility not in records["visibility"]:
                 source = {"token": annotations.token[row]}
                 tables._follow("visibility", visibility, "sample_annotation", source, "visibility_token")
+        levels = {token: record.get("level") for token, record in records["visibility"].items()}
+        annotations.visibility_level = [levels[t] if t else None for t in annotations.visibility_token]
         tables = cls(tables_dir, version, records, annotations)
         tables.sha256 = digests
         return tables
@@ -299,6 +302,7 @@ class NuScenesTables:
         return Boxes(
             tokens=[ann.token[row] for row in rows],
             categories=[ann.category_name[row] for row in rows],
+            visibility=[ann.visibility_level[row] for row in rows],
             centers=centers,
             sizes=ann.size[rows],
             rotations=rotations,
@@ -317,6 +321,6 @@ class NuScenesTables:
 
     def visibility_level(self, annotation_token: str) -> str | None:
         """The annotation's visibility level (``v0-40`` ... ``v80-100``), None where it has none."""
-        assert self.annotations is not None
-        token = self.annotations.visibility_token[self.annotations.row_of[annotation_token]]
-        return self.records["visibility"][token].get("level") if token else None
+        if self.annotations is None:
+            raise KeyError(annotation_token)
+        return self.annotations.visibility_level[self.annotations.row_of[annotation_token]]
