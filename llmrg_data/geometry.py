@@ -13,6 +13,8 @@ box sizes ``w, l, h``, camera frame x right / y down / z forward, row-vector poi
     inside = points_in_boxes_2d(uv, boxes)                  # (M, N) bool
     centroids, counts = lidar_cues(points_cam, uv, boxes)   # (M, 3) medians, (M,) counts
     centroids, counts = lidar_cues_for_boxes(points_cam, intrinsic, boxes)  # projects the points itself
+    q = quaternion_slerp(q0, q1, amount)                    # pyquaternion's Quaternion.slerp, as get_boxes uses it
+    keep = in_image_mask(uv, w, h, margin=IMAGE_MARGIN)     # the devkit's 1 < u < W - 1, 1 < v < H - 1
 
 The 2D-box rule (:func:`box_2d_from_corners`) is the nuScenes devkit's own rule from
 ``export_2d_annotations_as_json``: project the box corners that lie in front of the camera
@@ -29,6 +31,8 @@ import numpy as np
 import numpy.typing as npt
 
 FloatArray = npt.NDArray[np.float64]
+
+IMAGE_MARGIN = 1.0  # pixels: map_pointcloud_to_image keeps 1 < u < W - 1 and 1 < v < H - 1
 
 # Corner order of nuscenes.utils.data_classes.Box.corners(): x along the length, y along the
 # width, z up; the first four corners face forward (+x), the last four backward.
@@ -47,18 +51,21 @@ def quaternion_to_matrix(quaternion: npt.ArrayLike) -> FloatArray:
     q = np.asarray(quaternion, dtype=np.float64)
     if q.shape[-1] != 4:
         raise ValueError(f"expected quaternions of shape (..., 4), got {q.shape}")
-    norm = np.linalg.norm(q, axis=-1, keepdims=True)
+    norm = np.sqrt((q * q).sum(axis=-1, keepdims=True))
     if np.any(norm == 0) or not np.all(np.isfinite(norm)):
         raise ValueError("quaternion has zero or non-finite norm")
-    w, x, y, z = np.moveaxis(q / norm, -1, 0)
-    matrix = np.stack(
-        [
-            np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)], axis=-1),
-            np.stack([2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)], axis=-1),
-            np.stack([2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)], axis=-1),
-        ],
-        axis=-2,
-    )
+    q = q / norm
+    w, x, y, z = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
+    matrix = np.empty(q.shape[:-1] + (3, 3))
+    matrix[..., 0, 0] = 1 - 2 * (y * y + z * z)
+    matrix[..., 0, 1] = 2 * (x * y - w * z)
+    matrix[..., 0, 2] = 2 * (x * z + w * y)
+    matrix[..., 1, 0] = 2 * (x * y + w * z)
+    matrix[..., 1, 1] = 1 - 2 * (x * x + z * z)
+    matrix[..., 1, 2] = 2 * (y * z - w * x)
+    matrix[..., 2, 0] = 2 * (x * z - w * y)
+    matrix[..., 2, 1] = 2 * (y * z + w * x)
+    matrix[..., 2, 2] = 1 - 2 * (x * x + y * y)
     return matrix
 
 
@@ -66,17 +73,14 @@ def quaternion_multiply(a: npt.ArrayLike, b: npt.ArrayLike) -> FloatArray:
     """Hamilton product ``a * b`` of quaternions ``w, x, y, z`` (broadcast over leading axes)."""
     qa = np.asarray(a, dtype=np.float64)
     qb = np.asarray(b, dtype=np.float64)
-    aw, ax, ay, az = np.moveaxis(qa, -1, 0)
-    bw, bx, by, bz = np.moveaxis(qb, -1, 0)
-    return np.stack(
-        [
-            aw * bw - ax * bx - ay * by - az * bz,
-            aw * bx + ax * bw + ay * bz - az * by,
-            aw * by - ax * bz + ay * bw + az * bx,
-            aw * bz + ax * by - ay * bx + az * bw,
-        ],
-        axis=-1,
-    )
+    aw, ax, ay, az = qa[..., 0], qa[..., 1], qa[..., 2], qa[..., 3]
+    bw, bx, by, bz = qb[..., 0], qb[..., 1], qb[..., 2], qb[..., 3]
+    out = np.empty(np.broadcast_shapes(qa.shape, qb.shape))
+    out[..., 0] = aw * bw - ax * bx - ay * by - az * bz
+    out[..., 1] = aw * bx + ax * bw + ay * bz - az * by
+    out[..., 2] = aw * by - ax * bz + ay * bw + az * bx
+    out[..., 3] = aw * bz + ax * by - ay * bx + az * bw
+    return out
 
 
 def quaternion_conjugate(quaternion: npt.ArrayLike) -> FloatArray:
@@ -84,6 +88,78 @@ def quaternion_conjugate(quaternion: npt.ArrayLike) -> FloatArray:
     q = np.array(quaternion, dtype=np.float64)
     q[..., 1:] *= -1.0
     return q
+
+
+def _fast_normalise(q: FloatArray) -> FloatArray:
+    """pyquaternion's ``Quaternion._fast_normalise`` on (..., 4): unchanged within 1e-14 of unit
+    length, a Pade step ``(1 + |q|^2) / 2`` within 2.1e-8, else divided by the norm."""
+    squared = (q * q).sum(axis=-1, keepdims=True)
+    off = np.abs(1.0 - squared)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        scaled = q / np.where(off < 2.107342e-08, (1.0 + squared) / 2.0, np.sqrt(squared))
+    return np.where((off < 1e-14) | (squared == 0), q, scaled)
+
+
+def quaternion_slerp(q0: npt.ArrayLike, q1: npt.ArrayLike, amount: npt.ArrayLike) -> FloatArray:
+    """Spherical interpolation ``w, x, y, z`` from ``q0`` (amount 0) to ``q1`` (amount 1), on (..., 4).
+
+    Step for step pyquaternion's ``Quaternion.slerp``, which the devkit's ``get_boxes`` uses for
+    non-key frames: both ends normalised, the shorter arc (``q0`` negated when the dot product is
+    negative), a linear blend when the ends are closer than ``dot > 0.9995``.
+    """
+    a = _fast_normalise(np.asarray(q0, dtype=np.float64))
+    b = _fast_normalise(np.asarray(q1, dtype=np.float64))
+    amount = np.clip(np.asarray(amount, dtype=np.float64), 0, 1)[..., None]
+    dot = (a * b).sum(axis=-1, keepdims=True)
+    a = np.where(dot < 0.0, -a, a)
+    dot = np.abs(dot)
+    linear = _fast_normalise(a + amount * (b - a))
+    with np.errstate(divide="ignore", invalid="ignore"):  # the rows blended linearly need no angle
+        theta_0 = np.arccos(np.minimum(dot, 1.0))
+        sin_theta_0 = np.sin(theta_0)
+        theta = theta_0 * amount
+        sin_theta = np.sin(theta)
+        s0 = np.cos(theta) - dot * sin_theta / sin_theta_0
+        s1 = sin_theta / sin_theta_0
+        arc = _fast_normalise(s0 * a + s1 * b)
+    return np.where(dot > 0.9995, linear, arc)
+
+
+def interpolate_linear(t: float, t0: float, t1: float, v0: npt.ArrayLike, v1: npt.ArrayLike) -> FloatArray:
+    """``np.interp(t, [t0, t1], [v0, v1])`` element by element over arrays ``v0``, ``v1`` (same formula)."""
+    start, end = np.asarray(v0, dtype=np.float64), np.asarray(v1, dtype=np.float64)
+    if t <= t0:
+        return start.copy()
+    if t >= t1:
+        return end.copy()
+    return (end - start) / (t1 - t0) * (t - t0) + start
+
+
+def matrix_to_quaternion(matrix: npt.ArrayLike) -> npt.NDArray[np.float64]:
+    """Unit quaternion ``w, x, y, z`` of a 3x3 rotation matrix (Shepperd's method)."""
+    m = np.asarray(matrix, dtype=np.float64)
+    trace = np.trace(m)
+    if trace > 0:
+        s = 2.0 * np.sqrt(1.0 + trace)
+        q = [0.25 * s, (m[2, 1] - m[1, 2]) / s, (m[0, 2] - m[2, 0]) / s, (m[1, 0] - m[0, 1]) / s]
+    elif m[0, 0] > m[1, 1] and m[0, 0] > m[2, 2]:
+        s = 2.0 * np.sqrt(1.0 + m[0, 0] - m[1, 1] - m[2, 2])
+        q = [(m[2, 1] - m[1, 2]) / s, 0.25 * s, (m[0, 1] + m[1, 0]) / s, (m[0, 2] + m[2, 0]) / s]
+    elif m[1, 1] > m[2, 2]:
+        s = 2.0 * np.sqrt(1.0 + m[1, 1] - m[0, 0] - m[2, 2])
+        q = [(m[0, 2] - m[2, 0]) / s, (m[0, 1] + m[1, 0]) / s, 0.25 * s, (m[1, 2] + m[2, 1]) / s]
+    else:
+        s = 2.0 * np.sqrt(1.0 + m[2, 2] - m[0, 0] - m[1, 1])
+        q = [(m[1, 0] - m[0, 1]) / s, (m[0, 2] + m[2, 0]) / s, (m[1, 2] + m[2, 1]) / s, 0.25 * s]
+    out = np.array(q)
+    out /= np.linalg.norm(out)
+    return -out if out[0] < 0 else out
+
+
+def positive_w(quaternions: npt.ArrayLike) -> FloatArray:
+    """The same rotations with the sign chosen so that ``w >= 0`` (q and -q are one rotation)."""
+    q = np.array(quaternions, dtype=np.float64)
+    return np.where(q[..., :1] < 0, -q, q)
 
 
 def pose_matrix(translation: npt.ArrayLike, rotation: npt.ArrayLike, inverse: bool = False) -> FloatArray:
@@ -166,52 +242,66 @@ def transform_boxes(
     """
     new_centers = transform_points(matrix, np.asarray(centers, dtype=np.float64).reshape(-1, 3))
     q = quaternion_multiply(np.asarray(rotation, dtype=np.float64), np.asarray(rotations, dtype=np.float64))
-    q = q / np.linalg.norm(q, axis=-1, keepdims=True)
-    q = np.where(q[:, :1] < 0, -q, q)
+    q = positive_w(q / np.linalg.norm(q, axis=-1, keepdims=True))
     return new_centers, q.reshape(-1, 4)
 
 
-def _convex_hull(points: FloatArray) -> FloatArray:
-    """Counter-clockwise convex hull of (N, 2) points (Andrew's monotone chain)."""
-    unique = np.unique(points, axis=0)
+Point = tuple[float, float]
+
+
+def _convex_hull(points: list[Point]) -> list[Point]:
+    """Counter-clockwise convex hull of at most a few points (Andrew's monotone chain, plain floats)."""
+    unique = sorted(set(points))
     if len(unique) <= 2:
         return unique
 
-    def cross(o: FloatArray, a: FloatArray, b: FloatArray) -> float:
-        return float((a[0] - o[0]) * (b[1] - o[1]) - (a[1] - o[1]) * (b[0] - o[0]))
+    def cross(o: Point, a: Point, b: Point) -> float:
+        return (a[0] - o[0]) * (b[1] - o[1]) - (a[1] - o[1]) * (b[0] - o[0])
 
-    lower: list[FloatArray] = []
+    lower: list[Point] = []
     for p in unique:
         while len(lower) >= 2 and cross(lower[-2], lower[-1], p) <= 0:
             lower.pop()
         lower.append(p)
-    upper: list[FloatArray] = []
-    for p in unique[::-1]:
+    upper: list[Point] = []
+    for p in reversed(unique):
         while len(upper) >= 2 and cross(upper[-2], upper[-1], p) <= 0:
             upper.pop()
         upper.append(p)
-    return np.array(lower[:-1] + upper[:-1])
+    return lower[:-1] + upper[:-1]
 
 
-def _clip_polygon(polygon: FloatArray, width: float, height: float) -> FloatArray:
-    """Sutherland-Hodgman clip of a convex polygon (K, 2) to ``[0, width] x [0, height]``."""
+def _clip_polygon(polygon: list[Point], width: float, height: float) -> list[Point]:
+    """Sutherland-Hodgman clip of a convex polygon to ``[0, width] x [0, height]`` (plain floats)."""
     # Each edge of the rectangle as (axis, bound, keep_greater).
     for axis, bound, greater in ((0, 0.0, True), (0, width, False), (1, 0.0, True), (1, height, False)):
-        if len(polygon) == 0:
+        if not polygon:
             break
-        values = polygon[:, axis] - bound
-        inside = values >= 0 if greater else values <= 0
-        out: list[FloatArray] = []
-        count = len(polygon)
-        for i in range(count):
-            j = (i + 1) % count
+        values = [p[axis] - bound for p in polygon]
+        inside = [value >= 0 if greater else value <= 0 for value in values]
+        out: list[Point] = []
+        for i in range(len(polygon)):
+            j = (i + 1) % len(polygon)
             if inside[i]:
                 out.append(polygon[i])
             if inside[i] != inside[j]:
                 t = values[i] / (values[i] - values[j])
-                out.append(polygon[i] + t * (polygon[j] - polygon[i]))
-        polygon = np.array(out) if out else np.zeros((0, 2))
+                (xi, yi), (xj, yj) = polygon[i], polygon[j]
+                out.append((xi + t * (xj - xi), yi + t * (yj - yi)))
+        polygon = out
     return polygon
+
+
+def _clipped_bounds(uv: FloatArray, width: float, height: float) -> FloatArray | None:
+    """Bounds ``x1, y1, x2, y2`` of the convex hull of pixels (K, 2) intersected with the image, or None."""
+    hull = _convex_hull([(float(u), float(v)) for u, v in uv])
+    if len(hull) < 3:
+        return None
+    polygon = _clip_polygon(hull, width, height)
+    if len(polygon) < 3:
+        return None
+    xs, ys = [p[0] for p in polygon], [p[1] for p in polygon]
+    return np.array([min(xs), min(ys), max(xs), max(ys)])
 
 
 def box_2d_from_corners(
@@ -220,40 +310,44 @@ def box_2d_from_corners(
     """The 2D box ``[x, y, w, h]`` of one 3D box's camera-frame corners (8, 3), or None.
 
     The devkit's rule (see the module docstring): convex hull of the projected corners with
-    ``z > 0``, intersected with the image, bounded. None when no corner is in front of the
-    camera or the intersection has no area.
+    ``z > 0``, intersected with the image, bounded. None when fewer than three corners are in
+    front of the camera or the intersection has no area.
     """
-    c = np.asarray(corners, dtype=np.float64).reshape(-1, 3)
-    front = c[c[:, 2] > 0]
-    if len(front) < 3:
-        return None
-    uv = project_to_image(front, intrinsic)
-    x1, y1 = uv.min(axis=0)
-    x2, y2 = uv.max(axis=0)
-    if x1 >= 0 and y1 >= 0 and x2 <= width and y2 <= height:
-        polygon = uv  # wholly inside: the hull's bounds are the points' bounds
-    else:
-        hull = _convex_hull(uv)
-        if len(hull) < 3:
-            return None
-        polygon = _clip_polygon(hull, float(width), float(height))
-        if len(polygon) < 3:
-            return None
-    x1, y1 = polygon.min(axis=0)
-    x2, y2 = polygon.max(axis=0)
-    if x2 - x1 <= 0 or y2 - y1 <= 0:
-        return None
-    return np.array([x1, y1, x2 - x1, y2 - y1])
+    box = project_boxes_2d(np.asarray(corners, dtype=np.float64).reshape(1, 8, 3), intrinsic, width, height)[0]
+    return None if np.isnan(box[0]) else box
 
 
 def project_boxes_2d(corners: npt.ArrayLike, intrinsic: npt.ArrayLike, width: float, height: float) -> FloatArray:
-    """2D boxes (M, 4) xywh of M boxes' camera-frame corners (M, 8, 3); NaN rows where not visible."""
+    """2D boxes (M, 4) xywh of M boxes' camera-frame corners (M, 8, 3); NaN rows where not visible.
+
+    All boxes at once: the bounds of the front corners where they all lie inside the image, no box
+    where they all lie beyond one side of it (or fewer than three are in front), and otherwise the
+    bounds of their convex hull clipped to the image, box by box (a few per frame).
+    """
     c = np.asarray(corners, dtype=np.float64).reshape(-1, 8, 3)
     out = np.full((len(c), 4), np.nan)
-    for index, box_corners_ in enumerate(c):
-        box = box_2d_from_corners(box_corners_, intrinsic, width, height)
-        if box is not None:
-            out[index] = box
+    if len(c) == 0:
+        return out
+    k = np.asarray(intrinsic, dtype=np.float64)
+    front = c[:, :, 2] > 0
+    homogeneous = c @ k.T
+    with np.errstate(divide="ignore", invalid="ignore"):
+        uv = homogeneous[:, :, :2] / homogeneous[:, :, 2:3]
+    enough = front.sum(axis=1) >= 3
+    low = np.where(front[..., None], uv, np.inf).min(axis=1)  # (M, 2); +-inf where no corner is in front
+    high = np.where(front[..., None], uv, -np.inf).max(axis=1)
+    bounds = np.concatenate([low, high], axis=1)
+    inside = enough & (bounds[:, 0] >= 0) & (bounds[:, 1] >= 0) & (bounds[:, 2] <= width) & (bounds[:, 3] <= height)
+    # every front corner beyond one side: the hull cannot meet the image with any area
+    misses = ~enough | (bounds[:, 2] <= 0) | (bounds[:, 3] <= 0) | (bounds[:, 0] >= width) | (bounds[:, 1] >= height)
+    bounds[~inside] = np.nan
+    straddle = ~inside & ~misses
+    for index in np.flatnonzero(straddle):
+        clipped = _clipped_bounds(uv[index][front[index]], float(width), float(height))
+        if clipped is not None:
+            bounds[index] = clipped
+    has_area = (bounds[:, 2] - bounds[:, 0] > 0) & (bounds[:, 3] - bounds[:, 1] > 0)
+    out[has_area] = np.column_stack([bounds[:, :2], bounds[:, 2:] - bounds[:, :2]])[has_area]
     return out
 
 
@@ -301,8 +395,13 @@ def lidar_cues_for_boxes(
     intrinsic: npt.ArrayLike,
     boxes: npt.ArrayLike,
     min_depth: float = 1.0,
+    image_size: tuple[float, float] | None = None,
 ) -> tuple[FloatArray, npt.NDArray[np.int64]]:
     """:func:`lidar_cues` for any xywh boxes (M, 4) on an image, from camera-frame points (N, 3) alone.
+
+    With ``image_size`` (width, height) only the points whose pixel lies inside the image shrunk by
+    :data:`IMAGE_MARGIN` count, as ``map_pointcloud_to_image`` keeps them, so a detection's cue is
+    the one ``prepare nuscenes --lidar`` gives the same box.
 
     The points deeper than ``min_depth`` are projected with the 3x3 ``intrinsic`` first, so a
     caller needs no pixels of its own (a detector's boxes at run time, say). The cue of a box is
@@ -313,4 +412,8 @@ def lidar_cues_for_boxes(
     p = np.asarray(points_cam, dtype=np.float64).reshape(-1, 3)
     b = np.asarray(boxes, dtype=np.float64).reshape(-1, 4)
     p = p[p[:, 2] > min_depth]
-    return lidar_cues(p, project_to_image(p, intrinsic), b, min_depth)
+    uv = project_to_image(p, intrinsic)
+    if image_size is not None:
+        keep = in_image_mask(uv, image_size[0], image_size[1], margin=IMAGE_MARGIN)
+        p, uv = p[keep], uv[keep]
+    return lidar_cues(p, uv, b, min_depth)

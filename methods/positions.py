@@ -112,6 +112,7 @@ class LidarFrames:
             np.asarray(row["camera_intrinsic"], dtype=np.float64),
             np.array([c["box"] for c in candidates], dtype=np.float64),
             MIN_LIDAR_DEPTH,
+            image_size=(float(row["image_width"]), float(row["image_height"])),
         )
         for candidate, centroid, count in zip(candidates, centroids, counts):
             candidate["lidar_points"] = int(count)
