@@ -51,7 +51,6 @@ import pyarrow as pa  # noqa: E402
 
 from evaluators.aggregate import accumulate  # noqa: E402
 from evaluators.bootstrap import cluster_ci  # noqa: E402
-from evaluators.buckets import DIMENSIONS  # noqa: E402
 from evaluators.ground_truth import GroundTruth  # noqa: E402
 from evaluators.intervals import paired_difference_interval  # noqa: E402
 from evaluators.params import ScoreParams  # noqa: E402
@@ -135,9 +134,8 @@ def simulated_table(hits: np.ndarray, frame_codes: np.ndarray, dataset: np.ndarr
         pred_box=np.zeros((n, 4)),
         outside_image=no,
         fully_outside=no,
-        codes={dimension.name: np.zeros(n, dtype=np.int8) for dimension in DIMENSIONS},
-        tag_codes=dataset.astype(np.int64),
-        tag_sets=[(f"d{d}",) for d in range(n_datasets)],
+        codes={"expression_type": dataset.astype(np.int64)},  # one "expression type" per simulated data set
+        labels={"expression_type": [(f"d{d}",) for d in range(n_datasets)]},
     )
 
 

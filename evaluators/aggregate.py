@@ -8,9 +8,11 @@ Metrics (fractions 0..1): ``acc@0.5`` (the headline: the mean of the table's ``h
 0.95) and ``mean_iou``. Under the official rule the same keys use ``IoU > t`` and ``official``
 holds eval.py's ``AP50``..``AP95``, ``AP50..95`` and ``mIoU``.
 
-Breakdowns: dimension -> bucket -> ``{"n", "hits", "acc@0.5", "mean_iou", "ci95", "small_n"}``
-where ``small_n`` flags buckets with fewer than :data:`~evaluators.params.SMALL_N` samples.
-Expression types are multi-label, so an expression counts in each of its tags' buckets. The 95 %
+Breakdowns: dimension -> bucket -> ``{"n", "hits", "acc@0.5", "mean_iou", "ci95", "small_n",
+"frames"}`` where ``small_n`` flags buckets with fewer than :data:`~evaluators.params.SMALL_N`
+samples and ``frames`` counts the bucket's frames (its interval is rough below ``MIN_CLUSTERS``).
+Expression types and the data's own tags are multi-label: an expression counts in each of its
+tags' buckets. The 95 %
 intervals of accuracies are :func:`evaluators.intervals.proportion_interval` (a Wilson interval
 with the frames' design effect); those of mean IoU and Acc@[0.5:0.95] the frame bootstrap of
 :mod:`evaluators.bootstrap`. All come from the table's hits and frames alone; intervals from fewer
@@ -102,35 +104,43 @@ def _bucket(table: SampleTable, mask: np.ndarray, few: list[str], key: str) -> d
         "mean_iou": float(table.iou[mask].sum()) / n if n else None,
         "ci95": interval.pair(),
         "small_n": n < SMALL_N,
+        "frames": interval.n_clusters,
     }
 
 
-def tag_masks(table: SampleTable) -> dict[str, np.ndarray]:
-    """Expression type -> its rows (``(none)``: rows without a tag), in the taxonomy's order."""
-    present = {tag for tags in table.tag_sets for tag in tags} | ({"(none)"} if () in table.tag_sets else set())
-    order = [t for t in TAGS if t in present] + sorted(t for t in present if t not in TAGS)
-    carriers = {
-        tag: np.array([tag in tags or (tag == "(none)" and not tags) for tags in table.tag_sets]) for tag in order
-    }
-    return {tag: carriers[tag][table.tag_codes] for tag in order if carriers[tag][table.tag_codes].any()}
+def tag_masks(table: SampleTable, name: str = "expression_type") -> dict[str, np.ndarray]:
+    """Tag -> its rows (``(none)``: rows without a tag) of a multi-label dimension (expression
+    types in the taxonomy's order, other tags sorted)."""
+    codes, sets = table.codes[name], table.labels[name]
+    present = {tag for tags in sets for tag in tags} | ({"(none)"} if () in sets else set())
+    known = TAGS if name == "expression_type" else ()
+    order = [t for t in known if t in present] + sorted(t for t in present if t not in known)
+    carriers = {tag: np.array([tag in tags or (tag == "(none)" and not tags) for tags in sets]) for tag in order}
+    return {tag: carriers[tag][codes] for tag in order if carriers[tag][codes].any()}
+
+
+def bucket_masks(table: SampleTable) -> dict[str, dict[str, np.ndarray]]:
+    """Every breakdown dimension of the table -> bucket -> its rows, in the registry's order."""
+    out: dict[str, dict[str, np.ndarray]] = {}
+    for dimension in DIMENSIONS:
+        if dimension.name not in table.codes:
+            continue
+        if dimension.multi_label:
+            out[dimension.name] = tag_masks(table, dimension.name)
+            continue
+        codes, labels = table.codes[dimension.name], table.labels[dimension.name]
+        present = np.flatnonzero(np.bincount(codes, minlength=len(labels)))
+        out[dimension.name] = {labels[code]: codes == code for code in present}
+    return out
 
 
 def breakdowns(table: SampleTable, few: list[str]) -> dict[str, Any]:
-    """Every breakdown dimension -> bucket -> counts, accuracy, interval (buckets whose interval
-    comes from fewer than MIN_CLUSTERS frames are added to ``few``)."""
-    out: dict[str, Any] = {
-        "expression_type": {
-            tag: _bucket(table, mask, few, f"expression_type/{tag}") for tag, mask in tag_masks(table).items()
-        }
+    """Every breakdown dimension -> bucket -> counts, accuracy, interval, frames (buckets whose
+    interval comes from fewer than MIN_CLUSTERS frames are added to ``few``)."""
+    return {
+        name: {bucket: _bucket(table, mask, few, f"{name}/{bucket}") for bucket, mask in buckets.items()}
+        for name, buckets in bucket_masks(table).items()
     }
-    for dimension in DIMENSIONS:
-        codes = table.codes[dimension.name]
-        present = np.flatnonzero(np.bincount(codes, minlength=len(dimension.labels)))
-        out[dimension.name] = {
-            dimension.labels[code]: _bucket(table, codes == code, few, f"{dimension.name}/{dimension.labels[code]}")
-            for code in present
-        }
-    return out
 
 
 def failures(table: SampleTable) -> dict[str, Any]:

@@ -1,13 +1,16 @@
 """The breakdown dimensions: one registry entry per dimension (adding one is one entry).
 
     for dim in DIMENSIONS:
-        codes = dim.codes(gt)            # int per row, an index into dim.labels
-    tag_codes, tag_sets = expression_tags_of(gt)   # expression types (multi-label)
+        found = dim.buckets(gt, params)    # None: the data has nothing of the kind
+        codes, labels = found              # int per row, an index into labels (multi-label: into tag sets)
 
-Each dimension names its breakdown key, its per-sample column of labels, the labels, and a
-function of the ground truth: a numeric value binned by the edges of
-:data:`evaluators.params.BUCKET_EDGES` (``unknown`` where the value is NaN or negative), or codes
-computed directly (the target's category group).
+Each dimension names its breakdown key, its per-sample column of labels and a function of the
+ground truth and the (resolved) parameters that gives per row an index into its labels: a numeric
+value binned by the edges of :func:`evaluators.params.bucket_edges` in the parameters' domain
+(``unknown`` where the value is NaN or negative), codes computed directly (the target's category
+group: the capture's own groups when its metadata has them), or, for a ``multi_label``
+dimension, an index into the distinct tag sets (an expression counts in each of its tags'
+buckets): the taxonomy's expression types, and the data's own tags where it carries them.
 """
 
 from __future__ import annotations
@@ -19,8 +22,10 @@ import numpy as np
 import pyarrow as pa
 
 from evaluators.ground_truth import GroundTruth
-from evaluators.params import BUCKET_EDGES
+from evaluators.params import ScoreParams, bucket_edges
 from llmrg_data.arrow import integers
+
+Found = tuple[np.ndarray, tuple[str, ...]] | tuple[np.ndarray, list[tuple[str, ...]]] | None
 
 
 @dataclass(frozen=True)
@@ -29,16 +34,8 @@ class Dimension:
 
     name: str  # the key under ``breakdowns``
     column: str  # the per-sample column of its labels
-    labels: tuple[str, ...]
-    codes: Callable[[GroundTruth], np.ndarray]
-
-
-def word_counts(gt: GroundTruth) -> np.ndarray:
-    """Words per expression (whitespace-separated), counted once per distinct text."""
-
-    encoded = _encoded(gt.expressions)
-    counts = np.array([len(text.split()) for text in encoded.dictionary.to_pylist()] or [0], dtype=np.int64)
-    return counts[integers(encoded.indices, fill=0)]
+    buckets: Callable[[GroundTruth, ScoreParams], Found]
+    multi_label: bool = False  # buckets gives (index per row into tag sets, the sets)
 
 
 def _encoded(texts: pa.Array) -> pa.DictionaryArray:
@@ -47,59 +44,77 @@ def _encoded(texts: pa.Array) -> pa.DictionaryArray:
     return texts if pa.types.is_dictionary(texts.type) else pc.dictionary_encode(texts)
 
 
+def per_text(texts: pa.Array, function: Callable[[str], object]) -> tuple[list[object], np.ndarray]:
+    """``function`` of each distinct text, and per row the index of its text's value."""
+    encoded = _encoded(texts)
+    values = [function(text) for text in encoded.dictionary.to_pylist()]
+    return values, integers(encoded.indices, fill=0)
+
+
+def word_counts(gt: GroundTruth) -> np.ndarray:
+    """Words per expression (whitespace-separated), counted once per distinct text."""
+    counts, rows = per_text(gt.expressions, lambda text: len(text.split()))
+    return np.array(counts or [0], dtype=np.int64)[rows]
+
+
 def target_area(gt: GroundTruth) -> np.ndarray:
     """The target box's area ``w * h`` in pixels."""
     return gt.boxes[:, 2] * gt.boxes[:, 3]
 
 
-def _binned(name: str, value: Callable[[GroundTruth], np.ndarray]) -> Callable[[GroundTruth], np.ndarray]:
-    edges, labels = BUCKET_EDGES[name]
+def binned(name: str, value: Callable[[GroundTruth], np.ndarray]) -> Callable[[GroundTruth, ScoreParams], Found]:
+    """A dimension's codes: ``value`` binned by the edges of dimension ``name`` in the parameters' domain."""
 
-    def codes(gt: GroundTruth) -> np.ndarray:
+    def codes(gt: GroundTruth, params: ScoreParams) -> Found:
+        edges, labels = bucket_edges(params.domain or "driving")[name]
         values = np.asarray(value(gt), dtype=np.float64)
         out = np.digitize(values, edges).astype(np.int8)
         if len(labels) > len(edges) + 1:  # a last "unknown" label
             out[np.isnan(values) | (values < 0)] = len(labels) - 1
-        return out
+        return out, labels
 
     return codes
 
 
-def _category_codes(gt: GroundTruth) -> np.ndarray:
-    from llmrg_data.categories import group_codes
+def category_codes(gt: GroundTruth, params: ScoreParams | None = None) -> tuple[np.ndarray, tuple[str, ...]]:
+    """The target's category group: the capture's own groups (metadata ``category_groups``), else
+    the shared vocabulary's (:data:`llmrg_data.categories.BREAKDOWN_GROUPS`)."""
+    from evaluators.data_tags import data_category_groups
+    from llmrg_data.categories import BREAKDOWN_GROUPS, group_codes
 
-    return group_codes(gt.categories)
-
-
-def _dimensions() -> tuple[Dimension, ...]:
-    from llmrg_data.categories import BREAKDOWN_GROUPS
-
-    def binned(name: str, column: str, value: Callable[[GroundTruth], np.ndarray]) -> Dimension:
-        return Dimension(name, column, BUCKET_EDGES[name][1], _binned(name, value))
-
-    return (
-        Dimension("category", "category_group", BREAKDOWN_GROUPS, _category_codes),
-        binned("distance", "distance_bucket", lambda gt: gt.distance),
-        binned("size", "size_bucket", target_area),
-        binned("length", "length_bucket", word_counts),
-        binned("same_category_candidates", "same_category_bucket", lambda gt: gt.same_category),
-    )
+    return data_category_groups(gt) or (group_codes(gt.categories), BREAKDOWN_GROUPS)
 
 
-DIMENSIONS = _dimensions()
-
-
-def expression_tags_of(gt: GroundTruth) -> tuple[np.ndarray, list[tuple[str, ...]]]:
+def expression_tags_of(gt: GroundTruth, params: ScoreParams | None = None) -> Found:
     """Per row: an index into the distinct tag sets, and those sets (from the data's tags column
-    when asked, else from :func:`evaluators.taxonomy.expression_tags`, once per distinct text)."""
-
+    when asked, else from :func:`evaluators.taxonomy.expression_tags` in the parameters'
+    vocabulary, once per distinct text)."""
     from evaluators.taxonomy import expression_tags
 
     sets: dict[tuple[str, ...], int] = {}
     if gt.tags is not None:
         return np.array([sets.setdefault(tuple(t), len(sets)) for t in gt.tags], dtype=np.int64), list(sets)
-    encoded = _encoded(gt.expressions)
-    texts = encoded.dictionary.to_pylist()
-    per_text = np.array([sets.setdefault(tuple(expression_tags(t)), len(sets)) for t in texts], dtype=np.int64)
-    indices = integers(encoded.indices, fill=0)
-    return (per_text[indices] if len(texts) else np.zeros(len(indices), dtype=np.int64)), list(sets)
+    taxonomy = params.taxonomy if params else None
+    per_set, rows = per_text(gt.expressions, lambda t: sets.setdefault(tuple(expression_tags(t, taxonomy)), len(sets)))
+    return np.array(per_set or [0], dtype=np.int64)[rows], list(sets)
+
+
+def _data_tags(gt: GroundTruth, params: ScoreParams) -> Found:
+    from evaluators.data_tags import data_tags_of
+
+    return data_tags_of(gt)
+
+
+DIMENSIONS = (
+    Dimension("expression_type", "tags", expression_tags_of, multi_label=True),
+    Dimension("data_tags", "data_tags", _data_tags, multi_label=True),
+    Dimension("category", "category_group", category_codes),
+    Dimension("distance", "distance_bucket", binned("distance", lambda gt: gt.distance)),
+    Dimension("size", "size_bucket", binned("size", target_area)),
+    Dimension("length", "length_bucket", binned("length", word_counts)),
+    Dimension(
+        "same_category_candidates",
+        "same_category_bucket",
+        binned("same_category_candidates", lambda gt: gt.same_category),
+    ),
+)

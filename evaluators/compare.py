@@ -121,6 +121,7 @@ def compare_predictions(
     dataset: str | None = None,
     alpha: float = 0.05,
     tags_column: str | None = None,
+    taxonomy: str | None = None,
 ) -> Comparison:
     """Score every file on the same data rows and compare every pair (see the module docstring)."""
     from evaluators.ground_truth import load_ground_truth
@@ -129,7 +130,7 @@ def compare_predictions(
 
     if not 0 < alpha < 1:
         raise InputError(None, f"alpha must be between 0 and 1, got {alpha}")
-    params = ScoreParams(rule, box_format, missing_as_wrong, n_boot, seed, tags_column)
+    params = ScoreParams(rule, box_format, missing_as_wrong, n_boot, seed, tags_column, taxonomy)
     named = _names(preds)
     gt = load_ground_truth(data_path, split=split, dataset=dataset, tags_column=tags_column)
     reports = {name: score_loaded(load_predictions(path, box_format), gt, params) for name, path in named.items()}

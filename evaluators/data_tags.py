@@ -38,10 +38,10 @@ def data_tags_of(gt: Any) -> tuple[np.ndarray, list[tuple[str, ...]]] | None:
     column, and those sets; None when the file has no such column or no row carries tags."""
     import pyarrow.parquet as pq
 
-    schema = pq.read_schema(gt.path)
-    if "expression_tags" not in schema.names:
-        return None
-    table = pq.read_table(gt.path, columns=["sample_id", "expression_tags"])
+    with pq.ParquetFile(gt.path) as handle:  # (not pq.read_table: it imports pyarrow.dataset and pandas)
+        if "expression_tags" not in handle.schema_arrow.names:
+            return None
+        table = handle.read(columns=["sample_id", "expression_tags"])
     if table.column("expression_tags").null_count == table.num_rows:
         return None
     by_id = dict(zip(table.column("sample_id").to_pylist(), table.column("expression_tags").to_pylist()))
@@ -57,12 +57,17 @@ def data_category_groups(gt: Any, categories: Any = None) -> tuple[np.ndarray, t
     """Codes per scored row into (sorted groups..., ``unknown``) from the metadata's
     ``category_groups``, or None when the metadata has none. ``categories``: the rows'
     ``target_category`` values (default ``gt.categories``)."""
-    groups = (gt.meta or {}).get("category_groups")
+    return category_groups_in(gt.meta, gt.categories if categories is None else categories)
+
+
+def category_groups_in(meta: Any, values: Any) -> tuple[np.ndarray, tuple[str, ...]] | None:
+    """Codes of category names ``values`` into the groups of the metadata's ``category_groups``
+    (sorted, plus ``unknown``), or None when the metadata has none."""
+    groups = (meta or {}).get("category_groups")
     if not isinstance(groups, dict) or not groups:
         return None
     labels = (*sorted(set(groups.values())), UNKNOWN)
     index = {name: labels.index(group) for name, group in groups.items()}
-    values = gt.categories if categories is None else categories
     values = values.to_pylist() if hasattr(values, "to_pylist") else list(values)
     codes = np.array([index.get(v, len(labels) - 1) for v in values], dtype=np.int64)
     return codes, labels

@@ -85,7 +85,7 @@ def resolve_data_path(data: str | Path, split: str | None = None, dataset: str |
             str(p.relative_to(path).with_suffix("")) for p in [*path.glob("*.parquet"), *path.glob("*/*.parquet")]
         )
         listing = f" (found: {', '.join(found)})" if found else " (it holds no prepared .parquet files)"
-        raise InputError(path, f"is a folder: pass --split to choose the split{listing}")
+        raise InputError(path, f"is a folder: pass split= to choose the split{listing}")
     return resolve_split_path(path, split, dataset)
 
 
@@ -162,11 +162,19 @@ def target_distance(table: pa.Table) -> np.ndarray:
     return out
 
 
-def same_category_counts(table: pa.Table, target_groups: np.ndarray) -> np.ndarray:
+def category_group_codes(meta: dict[str, Any], categories: pa.Array) -> np.ndarray:
+    """Breakdown group codes of category names: the capture's own groups (metadata
+    ``category_groups``) when it has them, else the shared vocabulary's."""
+    from evaluators.data_tags import category_groups_in
+    from llmrg_data.categories import group_codes
+
+    found = category_groups_in(meta, categories)
+    return group_codes(categories) if found is None else found[0]
+
+
+def same_category_counts(table: pa.Table, target_groups: np.ndarray, meta: dict[str, Any] | None = None) -> np.ndarray:
     """Per row: candidates whose breakdown group equals the target's (-1 where candidates are unknown)."""
     import pyarrow.compute as pc
-
-    from llmrg_data.categories import group_codes
 
     n = table.num_rows
     out = np.full(n, -1, dtype=np.int64)
@@ -175,7 +183,7 @@ def same_category_counts(table: pa.Table, target_groups: np.ndarray) -> np.ndarr
     candidates = one_array(table.column("candidates"))
     known = valid_mask(candidates)
     parents = integers(pc.list_parent_indices(candidates))
-    groups = group_codes(pc.struct_field(pc.list_flatten(candidates), "category"))
+    groups = category_group_codes(meta or {}, pc.struct_field(pc.list_flatten(candidates), "category"))
     counts = np.bincount(parents[groups == target_groups[parents]], minlength=n)
     out[known] = counts[known]
     return out
@@ -183,7 +191,7 @@ def same_category_counts(table: pa.Table, target_groups: np.ndarray) -> np.ndarr
 
 def _column_tags(table: pa.Table, name: str, path: Path) -> list[list[str]]:
     if name not in table.column_names:
-        raise InputError(path, f"has no column {name!r} for the expression tags (--tags-column)")
+        raise InputError(path, f"has no column {name!r} for the expression tags (tags_column=)")
     column = table.column(name)
     kind = column.type
     if pa.types.is_dictionary(kind):  # dictionary-encoded strings (pandas' category) are strings
@@ -262,7 +270,6 @@ def load_ground_truth(
     """Read and check a prepared split for scoring (see the module docstring)."""
     import pyarrow.compute as pc
 
-    from llmrg_data.categories import group_codes
     from llmrg_data.fileio import sha256_file
 
     path = resolve_data_path(data, split, dataset)
@@ -333,7 +340,7 @@ def load_ground_truth(
         height=height,
         categories=categories,
         distance=target_distance(table),
-        same_category=same_category_counts(table, group_codes(categories)),
+        same_category=same_category_counts(table, category_group_codes(meta, categories), meta),
         tags=_column_tags(table, tags_column, path) if tags_column else None,
         tags_column=tags_column,
         dropped_null_targets=dropped,

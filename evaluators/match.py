@@ -63,7 +63,7 @@ def match_predictions(preds: Predictions, gt: GroundTruth, missing_as_wrong: boo
         ids = gt.sample_ids.filter(bool_array(~present)).slice(0, 3).to_pylist()
         overlap = int(in_data.sum())
         hint = _split_hint(preds, gt, overlap) or _id_format_hint(preds, gt, overlap)
-        advice = "; pass --missing-as-wrong to score them as misses" if overlap and not hint else ""
+        advice = "; pass missing_as_wrong=True to score them as misses" if overlap and not hint else ""
         raise InputError(
             preds.path,
             f"{missing:,} of the {n:,} sample ids in {where} have no prediction "
@@ -123,7 +123,7 @@ def _split_hint(preds: Predictions, gt: GroundTruth, overlap: int) -> str:
         return (
             f"; {best[0]:,} of the {len(preds):,} predictions are sample ids of split {best[1]!r} "
             f"({best[1]}.parquet beside it) and only {overlap:,} of this one: wrong split? "
-            f"Score them with --data {best[2]}"
+            f"Score them with data_path={best[2]}"
         )
     if overlap == 0:
         return f"; none of the {len(preds):,} prediction ids is in this data: predictions for another split or dataset?"

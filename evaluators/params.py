@@ -24,8 +24,11 @@ from llmrg_data.errors import InputError
 # Results carry it; the leaderboard flags results of another version as stale. 1.2: accuracy and
 # paired-difference intervals from evaluators.intervals (frame-adjusted Wilson, Agresti-Min); plain
 # category words grouped by the shared vocabulary (llmrg_data.categories). Hits, IoUs, accuracies,
-# the mean-IoU and Acc@[0.5:0.95] intervals are computed as in 1.1.
-SCORER_VERSION = "1.2"
+# the mean-IoU and Acc@[0.5:0.95] intervals are computed as in 1.1. 1.3: the vocabulary and the
+# bucket edges by the data's domain (robot data: tabletop-v1, distance <2m / 2-3m / >=3m), the
+# data's own tags and category groups as breakdowns, each bucket's frame count; driving results
+# are those of 1.2 plus the new keys.
+SCORER_VERSION = "1.3"
 RULES = ("paper", "official")
 BOX_FORMATS = ("xywh", "xyxy")
 THRESHOLDS = tuple(round(0.5 + 0.05 * i, 2) for i in range(10))  # 0.50 .. 0.95, exact decimals
@@ -34,13 +37,27 @@ METRICS = ("acc@0.5", "acc@0.25", "acc@0.75", "acc@[0.5:0.95]", "mean_iou")
 SMALL_N = 30  # a bucket with fewer samples is flagged ``small_n``
 
 # dimension -> (edges, labels): value < edges[0] is labels[0], ..., and a last "unknown" label
-# where the value is not known (NaN, or a negative count)
-BUCKET_EDGES: dict[str, tuple[tuple[float, ...], tuple[str, ...]]] = {
+# where the value is not known (NaN, or a negative count). These are the driving domain's.
+Edges = tuple[tuple[float, ...], tuple[str, ...]]
+BUCKET_EDGES: dict[str, Edges] = {
     "distance": ((15.0, 30.0), ("<15m", "15-30m", ">=30m", "unknown")),  # metres from the camera
     "size": ((32.0**2, 96.0**2), ("small", "medium", "large")),  # COCO, on the target box area
     "length": ((6, 11, 16, 21), ("1-5", "6-10", "11-15", "16-20", "21+")),  # words
     "same_category_candidates": ((1, 2, 3, 5), ("0", "1", "2", "3-4", "5+", "unknown")),
 }
+# domain -> the edges that differ from the driving ones. The domain is the expression-type
+# vocabulary's (chosen by the data's dataset, or taxonomy=): a robot arm's objects lie 1-4 m away.
+DOMAIN_EDGES: dict[str, dict[str, Edges]] = {
+    "driving": {},
+    "tabletop": {"distance": ((2.0, 3.0), ("<2m", "2-3m", ">=3m", "unknown"))},
+}
+
+
+def bucket_edges(domain: str) -> dict[str, Edges]:
+    """Every binned dimension's (edges, labels) in ``domain``."""
+    if domain not in DOMAIN_EDGES:
+        raise InputError(None, f"unknown bucket domain {domain!r} (expected {' or '.join(DOMAIN_EDGES)})")
+    return BUCKET_EDGES | DOMAIN_EDGES[domain]
 
 
 def rule_text(rule: str, threshold: float | None = None) -> str:
@@ -64,6 +81,8 @@ class ScoreParams:
     n_boot: int = 1000
     seed: int = 0
     tags_column: str | None = None
+    taxonomy: str | None = None  # the expression-type vocabulary; None: the data's (see report.score_loaded)
+    domain: str | None = None  # the bucket edges' domain; None: the vocabulary's
 
     def __post_init__(self) -> None:
         if self.rule not in RULES:

@@ -19,7 +19,7 @@ from typing import Any
 import numpy as np
 import pyarrow as pa
 
-from evaluators.buckets import DIMENSIONS, expression_tags_of, target_area, word_counts
+from evaluators.buckets import DIMENSIONS, target_area, word_counts
 from evaluators.ground_truth import GroundTruth
 from evaluators.match import Matched
 from evaluators.params import ScoreParams, hits_at
@@ -45,31 +45,43 @@ class SampleTable:
     pred_box: np.ndarray  # NaN rows where there is no box
     outside_image: np.ndarray
     fully_outside: np.ndarray
-    codes: dict[str, np.ndarray]  # dimension -> bucket code per row
-    tag_codes: np.ndarray  # per row: index into tag_sets
-    tag_sets: list[tuple[str, ...]]
+    codes: dict[str, np.ndarray]  # dimension -> per row an index into its labels (multi-label: its tag sets)
+    labels: dict[str, Any]  # dimension -> its labels (multi-label: its distinct tag sets), in this data
     fields: dict[str, pa.Array] = field(default_factory=dict)  # error, fallback, score, ... (null where absent)
+    params: ScoreParams = field(default_factory=ScoreParams)  # resolved: taxonomy and domain set
 
     def __len__(self) -> int:
         return len(self.iou)
 
-    def to_arrow(self) -> pa.Table:
-        """The per-sample table as pyarrow (what ``--per-sample`` writes)."""
+    @property
+    def tag_codes(self) -> np.ndarray:
+        """Per row: its index into :attr:`tag_sets` (the expression types)."""
+        return self.codes["expression_type"]
+
+    @property
+    def tag_sets(self) -> list[tuple[str, ...]]:
+        """The distinct expression-type tag sets."""
+        return self.labels["expression_type"]
+
+    def _column(self, name: str) -> pa.Array:
+        """A dimension's labels per row: a string per row, or a list of tags (multi-label)."""
         import pyarrow.compute as pc
 
-        gt, n = self.gt, len(self)
-        set_sizes = np.array([len(tags) for tags in self.tag_sets], dtype=np.int64)
+        codes, labels = self.codes[name], self.labels[name]
+        if not next(d.multi_label for d in DIMENSIONS if d.name == name):
+            return pc.take(string_array(list(labels)), int_array(codes))
+        set_sizes = np.array([len(tags) for tags in labels], dtype=np.int64)
         set_starts = np.concatenate([[0], np.cumsum(set_sizes)])[:-1]
-        sizes = set_sizes[self.tag_codes]
+        sizes = set_sizes[codes]
         offsets = np.concatenate([[0], np.cumsum(sizes)]).astype(np.int32)
-        flat = np.repeat(set_starts[self.tag_codes] - offsets[:-1], sizes) + np.arange(offsets[-1])  # row i's k-th tag
-        tag_values = pc.take(string_array([tag for tags in self.tag_sets for tag in tags]), int_array(flat))
-        tags = pa.ListArray.from_arrays(int_array(offsets).cast(pa.int32()), tag_values)
+        flat = np.repeat(set_starts[codes] - offsets[:-1], sizes) + np.arange(offsets[-1])  # row i's k-th tag
+        values = pc.take(string_array([tag for tags in labels for tag in tags]), int_array(flat))
+        return pa.ListArray.from_arrays(int_array(offsets).cast(pa.int32()), values)
 
-        def labels(name: str, names: tuple[str, ...]) -> pa.Array:
-            return pc.take(string_array(list(names)), int_array(self.codes[name]))
-
-        buckets = {d.name: labels(d.name, d.labels) for d in DIMENSIONS}
+    def to_arrow(self) -> pa.Table:
+        """The per-sample table as pyarrow (what ``--per-sample`` writes)."""
+        gt, n = self.gt, len(self)
+        buckets = {d.name: self._column(d.name) for d in DIMENSIONS if d.name in self.codes}
         same, distance = gt.same_category, gt.distance
         columns: dict[str, Any] = {
             "sample_id": gt.sample_ids,
@@ -81,7 +93,8 @@ class SampleTable:
             "target_box": box_array(gt.boxes),
             "has_prediction": bool_array(self.has_prediction),
             "outside_image": bool_array(self.outside_image),
-            "tags": tags,
+            "tags": buckets["expression_type"],
+            **({"data_tags": buckets["data_tags"]} if "data_tags" in buckets else {}),
             "target_category": _plain(gt.categories),
             "category_group": buckets["category"],
             "distance": float_array(np.nan_to_num(distance), ~np.isnan(distance)),
@@ -140,7 +153,8 @@ def per_sample(preds: Predictions, gt: GroundTruth, matched: Matched, params: Sc
     outside, fully = _outside(pred_box, has_box, gt)
     take = int_array(safe, valid=has_prediction)
     fields = {name: pc.take(array, take) for name, array in preds.fields.items()}
-    tag_codes, tag_sets = expression_tags_of(gt)
+    found = {d.name: d.buckets(gt, params) for d in DIMENSIONS}
+    found = {name: value for name, value in found.items() if value is not None}
     return SampleTable(
         rule=params.rule,
         gt=gt,
@@ -153,8 +167,8 @@ def per_sample(preds: Predictions, gt: GroundTruth, matched: Matched, params: Sc
         pred_box=pred_box,
         outside_image=outside,
         fully_outside=fully,
-        codes={d.name: d.codes(gt) for d in DIMENSIONS},
-        tag_codes=tag_codes,
-        tag_sets=tag_sets,
+        codes={name: value[0] for name, value in found.items()},
+        labels={name: value[1] for name, value in found.items()},
         fields=fields,
+        params=params,
     )

@@ -14,8 +14,11 @@ from rich.markup import escape
 from rich.table import Table
 from rich.text import Text
 
+from evaluators.intervals import MIN_CLUSTERS
+
 _DIMENSION_TITLES = {
     "expression_type": "expression type",
+    "data_tags": "expression tags given by the data",
     "category": "target category",
     "distance": "target distance",
     "size": "target size (COCO)",
@@ -79,6 +82,8 @@ def print_report(console: Console, result: dict[str, Any]) -> None:
         table.add_column("mean IoU", justify="right")
         for bucket, row in buckets.items():
             flag = " [yellow](n<30)[/yellow]" if row.get("small_n") else ""
+            if row.get("frames") is not None and row["frames"] < MIN_CLUSTERS:
+                flag += f" [yellow]({row['frames']} frames)[/yellow]"
             table.add_row(
                 f"{bucket}{flag}",
                 f"{row['n']:,}",
@@ -112,7 +117,8 @@ def print_report(console: Console, result: dict[str, Any]) -> None:
         parts = [str(run.get(k)) for k in ("method", "method_version") if run.get(k)]
         console.print(f"[bold]run[/bold]  {' '.join(parts)} {model_text}".rstrip(), highlight=False)
     console.print(
-        f"[dim]taxonomy {result.get('taxonomy_version')}; predictions sha256 "
+        f"[dim]taxonomy {result.get('taxonomy_version')}; buckets {(result.get('buckets') or {}).get('domain')}; "
+        f"predictions sha256 "
         f"{str(prov.get('predictions_sha256', ''))[:12]}; data sha256 {str(prov.get('data_sha256', ''))[:12]}; "
         f"scorer {prov.get('scorer_version')}[/dim]",
         highlight=False,

@@ -126,20 +126,40 @@ def score_predictions(
     tags_column: str | None = None,
     split: str | None = None,
     dataset: str | None = None,
+    taxonomy: str | None = None,
 ) -> Report:
     """Score a predictions file against a prepared split (a file, or a prepare folder + ``split``).
 
     ``rule="paper"``: hit when IoU >= 0.5; ``rule="official"``: Talk2Car eval.py (IoU > t).
+    ``taxonomy``: the expression-type vocabulary (default: the data's, see
+    :func:`evaluators.taxonomy.vocabulary_for_dataset`); the bucket edges follow its domain.
     Raises :class:`~llmrg_data.errors.InputError` for any problem in either file (the
     predictions' first).
     """
     from evaluators.ground_truth import load_ground_truth, resolve_data_path
     from evaluators.predictions import load_predictions
 
-    params = ScoreParams(rule, box_format, missing_as_wrong, n_boot, seed, tags_column)
+    params = ScoreParams(rule, box_format, missing_as_wrong, n_boot, seed, tags_column, taxonomy)
     data_file = resolve_data_path(data_path, split, dataset)
     preds = load_predictions(pred_path, box_format=box_format)
     return score_loaded(preds, load_ground_truth(data_file, tags_column=tags_column), params)
+
+
+def resolve_params(params: ScoreParams, gt: GroundTruth) -> ScoreParams:
+    """``params`` with the vocabulary (``taxonomy``, else the data's) and the bucket domain (else the
+    vocabulary's) filled in; an unknown vocabulary raises InputError."""
+    import dataclasses
+
+    from evaluators.taxonomy import load_vocabulary, vocabulary_for_dataset
+
+    name = params.taxonomy or vocabulary_for_dataset(gt.dataset, gt.meta)
+    try:
+        vocabulary = load_vocabulary(name)
+    except KeyError as error:
+        if params.taxonomy:
+            raise InputError(None, f"taxonomy=: {error.args[0]}") from None
+        raise InputError(gt.path, f"its metadata names an {error.args[0]}") from None
+    return dataclasses.replace(params, taxonomy=vocabulary.name, domain=params.domain or vocabulary.domain)
 
 
 def score_loaded(preds: Predictions, gt: GroundTruth, params: ScoreParams) -> Report:
@@ -148,12 +168,13 @@ def score_loaded(preds: Predictions, gt: GroundTruth, params: ScoreParams) -> Re
     from evaluators.match import match_predictions
     from evaluators.per_sample import per_sample
 
+    params = resolve_params(params, gt)
     matched = match_predictions(preds, gt, missing_as_wrong=params.missing_as_wrong)
     table = per_sample(preds, gt, matched, params)
     summary = accumulate(table, params)
     warnings, run = _run_warnings(preds, gt, table, matched)
     intervals = summary.pop("interval_warnings")
-    report = _report(preds, gt, table, matched, summary, warnings + intervals, run, params.rule)
+    report = _report(preds, gt, table, matched, summary, warnings + intervals, run, params)
     report.interval_warnings = intervals
     return report
 
@@ -171,7 +192,7 @@ def _run_warnings(preds: Any, gt: Any, table: SampleTable, matched: Any) -> tupl
         warnings.append(
             f"every predicted box has w > x and h > y, and read as [x1, y1, x2, y2] the boxes would have "
             f"mean IoU {corners[1]:.3f} instead of {corners[0]:.3f}: were they written as xyxy? Pass "
-            "--box-format xyxy if so (this score reads them as [x, y, w, h], as given)"
+            'box_format="xyxy" if so (this score reads them as [x, y, w, h], as given)'
         )
     run = preds.meta or {}
     data_sha = gt.sha256
@@ -194,10 +215,10 @@ def _report(
     summary: dict[str, Any],
     warnings: list[str],
     run: dict[str, Any],
-    rule: str,
+    params: ScoreParams,
 ) -> Report:
     """The :class:`Report`: the summary's keys in their documented order, with provenance."""
-    from evaluators.taxonomy import TAXONOMY_VERSION
+    from evaluators.params import bucket_edges
     from llmrg_data import __version__
     from llmrg_data.schema import SCHEMA_VERSION
 
@@ -206,10 +227,12 @@ def _report(
         key: summary[key] for key in ("n", "hits", "acc@0.5", "acc@0.25", "acc@0.75", "acc@[0.5:0.95]", "mean_iou")
     }
     ordered["ci95"] = summary["ci95"]
-    ordered["rule"] = rule_text(rule)
+    ordered["rule"] = rule_text(params.rule)
     if "official" in summary:
         ordered["official"] = summary["official"]
-    ordered["taxonomy_version"] = f"column:{gt.tags_column}" if getattr(gt, "tags_column", None) else TAXONOMY_VERSION
+    ordered["taxonomy_version"] = f"column:{gt.tags_column}" if gt.tags_column else params.taxonomy
+    edges = {name: list(values[0]) for name, values in bucket_edges(str(params.domain)).items()}
+    ordered["buckets"] = {"domain": params.domain, "edges": edges}
     ordered["breakdowns"] = summary["breakdowns"]
     ordered["failures"] = {**summary["failures"], "ignored_not_in_data": matched.extra}
     ordered["failures"]["data_rows_without_target"] = gt.dropped_null_targets

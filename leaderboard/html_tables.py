@@ -187,6 +187,8 @@ def breakdown_table(item: Breakdown) -> str:
             text = _marked(format_value(cell.value, digits=2), cell.bold, cell.underline)
             if cell.small_n and cell.value is not None:
                 text += '<span class="small" title="few samples: read with care">*</span>'
+            if cell.few_frames:
+                text += f'<span class="small" title="interval from only {cell.frames} frames: rough">†</span>'
             title = "" if cell.ci is None else f' title="95 % CI [{cell.ci[0]:.2f}, {cell.ci[1]:.2f}], n={cell.n}"'
             parts.append(f'<td data-sort="{_num(cell.value)}"{title}>{text}</td>')
         out.append(f"<tr>{''.join(parts)}</tr>")

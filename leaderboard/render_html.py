@@ -14,6 +14,7 @@ import hashlib
 import re
 from collections.abc import Iterable, Sequence
 
+from evaluators.intervals import MIN_CLUSTERS
 from leaderboard.board import Entry
 from leaderboard.escape import html_text as h
 from leaderboard.escape import safe_url
@@ -227,6 +228,8 @@ def _legend(view: BoardView) -> str:
             parts.append("Bold in their block marks the best reported value.")
     if any(c.small_n and c.value is not None for c in cells):
         parts.append("* marks buckets with few samples.")
+    if any(c.few_frames for c in cells):
+        parts.append(f"† marks buckets whose interval comes from fewer than {MIN_CLUSTERS} frames: treat it as rough.")
     return f'<p class="legend">{" ".join(parts)}</p>' if parts else ""
 
 

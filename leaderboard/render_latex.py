@@ -15,12 +15,14 @@ the caption explains only the marks the table shows.
 
 from __future__ import annotations
 
+from evaluators.intervals import MIN_CLUSTERS
 from leaderboard.escape import latex_text
 from leaderboard.formatting import DIMENSION_LABELS, column_digits, dataset_name, format_value, short_rule
 from leaderboard.tables import BoardView, Breakdown, Cell, MethodRow, MethodTable
 
 DAGGER = r"$^\dagger$"
 CI_STYLES = ("pm", "brackets")
+FEW_FRAMES = r"$^\ddagger$"  # a value whose interval comes from fewer than MIN_CLUSTERS frames
 
 
 def check_ci_style(ci: str | None) -> str | None:
@@ -56,7 +58,7 @@ def _cell(cell: Cell | None, digits: int | None = None, ci: str | None = None) -
         lo, hi = cell.ci
         interval = f"$\\pm${(hi - lo) / 2:.{d}f}" if ci == "pm" else f"[{lo:.{d}f}, {hi:.{d}f}]"
         text += rf" {{\scriptsize {interval}}}"
-    return text
+    return text + (FEW_FRAMES if cell.few_frames else "")
 
 
 def _marks(cells: list[Cell]) -> tuple[bool, bool]:
@@ -130,6 +132,8 @@ def _method_caption(table: MethodTable, name: str, ci: str | None) -> str:
     if ci and any(c.ci is not None for c in rescored):
         what = r"$\pm$ half the width of" if ci == "pm" else "in brackets:"
         parts.append(f"Small numbers: {what} the 95\\% bootstrap confidence interval.")
+    if any(c.few_frames for c in rescored):
+        parts.append(rf"{FEW_FRAMES}Interval from fewer than {MIN_CLUSTERS} frames: rough.")
     if reported:
         parts.append(rf"{DAGGER}Reported: numbers as published, without confidence intervals or significance tests.")
         if any(c.bold for c in reported):
@@ -182,6 +186,8 @@ def _breakdown_table(item: Breakdown, ci: str | None = None) -> str:
         parts.append(f"Small numbers: {what} the 95\\% bootstrap confidence interval.")
     if any(c.small_n and c.value is not None for c in cells_all):
         parts.append("* marks buckets with few samples.")
+    if any(c.few_frames for c in cells_all):
+        parts.append(rf"{FEW_FRAMES}Interval from fewer than {MIN_CLUSTERS} frames: rough.")
     lines.append(rf"\caption{{{' '.join(parts)}}}")
     lines.append(rf"\label{{{_label(item.dataset, item.split, item.dimension)}}}")
     lines.append(r"\end{table}")

@@ -11,6 +11,7 @@ with their rule, never with a CI or a rank. Every entry text goes through :func:
 
 from __future__ import annotations
 
+from evaluators.intervals import MIN_CLUSTERS
 from leaderboard.escape import markdown_text as md
 from leaderboard.formatting import DIMENSION_LABELS, column_digits, dataset_name, format_value, short_rule
 from leaderboard.render_latex import check_ci_style
@@ -98,6 +99,7 @@ def render_markdown(view: BoardView, versions: dict[str, str], ci: str | None = 
                 ["Rank", "Method", "Acc@0.5", "95 % CI", "n", "Rule", "Kind"], rows, ["r", "l", "r", "r", "r", "l", "l"]
             )
             lines.append("")
+            lines += [*(f"Note: {md(note)}" for note in split_table.notes), *([""] if split_table.notes else [])]
             item = view.breakdowns.get((ds, split, "expression_type"))
             if item is not None and item.rows:
                 label = DIMENSION_LABELS["expression_type"]
@@ -107,11 +109,15 @@ def render_markdown(view: BoardView, versions: dict[str, str], ci: str | None = 
                     rows.append(
                         [md(entry.name)]
                         + [
-                            _cell(cells[b]) + ("\\*" if cells[b].small_n and cells[b].value is not None else "")
+                            _cell(cells[b])
+                            + ("\\*" if cells[b].small_n and cells[b].value is not None else "")
+                            + ("†" if cells[b].few_frames else "")
                             for b in item.buckets
                         ]
                     )
                 header = ["Method", *(f"{md(b)} (n={item.bucket_n[b]})" for b in item.buckets)]
                 lines += _table(header, rows, ["l", *"r" * len(item.buckets)])
+                if any(cells[b].few_frames for _, cells in item.rows for b in item.buckets):
+                    lines += ["", f"† interval from fewer than {MIN_CLUSTERS} frames: rough."]
                 lines.append("")
     return "\n".join(lines).rstrip() + "\n"

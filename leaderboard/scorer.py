@@ -34,16 +34,13 @@ def score(predictions: Path, data: Path, config: BoardConfig) -> dict[str, Any]:
 
 
 def _bucket_rows(table: Any) -> dict[str, dict[str, np.ndarray]]:
-    """Rows of each bucket, per dimension, as masks, from the scorer's per-sample table
-    (expression types from each row's tags, categories from its category group)."""
-    from evaluators.buckets import DIMENSIONS
+    """Rows of each bucket of the board's breakdown dimensions, as masks, from the scorer's
+    per-sample table (the scorer's own :func:`evaluators.aggregate.bucket_masks`)."""
+    from evaluators.aggregate import bucket_masks
+    from leaderboard.formatting import BREAKDOWN_DIMENSIONS
 
-    tags = sorted({tag for tags in table.tag_sets for tag in tags})
-    carried = {tag: np.array([tag in tags for tags in table.tag_sets])[table.tag_codes] for tag in tags}
-    codes = table.codes["category"]
-    labels = next(d.labels for d in DIMENSIONS if d.name == "category")
-    categories = {labels[code]: codes == code for code in sorted(set(codes.tolist()))}
-    return {"expression_type": carried, "category": dict(sorted(categories.items()))}
+    masks = bucket_masks(table)
+    return {name: dict(sorted(masks[name].items())) for name in BREAKDOWN_DIMENSIONS if name in masks}
 
 
 def compare(paths: Mapping[str, Path], data: Path, config: BoardConfig, buckets: bool = True) -> dict[str, Any]:
@@ -72,9 +69,18 @@ def compare(paths: Mapping[str, Path], data: Path, config: BoardConfig, buckets:
 
 
 def current_versions() -> dict[str, str]:
-    """The versions a stored result must match to be current."""
+    """The versions a stored result must match to be current (the taxonomy: the driving default;
+    a dataset's own is :func:`current_taxonomy`)."""
     from evaluators.params import SCORER_VERSION
     from evaluators.taxonomy import TAXONOMY_VERSION
     from llmrg_data import __version__
 
     return {"scorer_version": SCORER_VERSION, "taxonomy_version": TAXONOMY_VERSION, "toolkit_version": __version__}
+
+
+def current_taxonomy(dataset: str | None, data_file: Path | None = None) -> str:
+    """The vocabulary the scorer tags a dataset's expressions with today: the data file's (its
+    metadata) when it is at hand, else the dataset's default."""
+    from evaluators.taxonomy import vocabulary_for_data, vocabulary_for_dataset
+
+    return vocabulary_for_data(data_file) if data_file is not None else vocabulary_for_dataset(dataset)

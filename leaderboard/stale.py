@@ -18,7 +18,7 @@ def find_stale(board: Board, check_data_files: bool = True) -> tuple[dict[str, l
     on different data, or (``check_data_files``) when the recorded data file now has another sha256.
     A split's comparison is stale when it is missing or covers other entries or file versions.
     """
-    from leaderboard.scorer import current_versions
+    from leaderboard.scorer import current_taxonomy, current_versions
 
     versions = current_versions()
     by_entry: dict[str, list[str]] = {}
@@ -45,14 +45,14 @@ def find_stale(board: Board, check_data_files: bool = True) -> tuple[dict[str, l
             scorer = str(prov.get("scorer_version"))
             if scorer != versions["scorer_version"]:
                 flag(entry.id, f"{where} scored by scorer {scorer}, installed {versions['scorer_version']}")
-            taxonomy = str(result.get("taxonomy_version"))
-            if taxonomy != versions["taxonomy_version"]:
-                flag(entry.id, f"{where} tagged with taxonomy {taxonomy}, installed {versions['taxonomy_version']}")
+            file = recorded_data_file(board.path, result) if check_data_files else None
+            taxonomy, installed = str(result.get("taxonomy_version")), current_taxonomy(pair[0], file)
+            if taxonomy != installed:
+                flag(entry.id, f"{where} tagged with taxonomy {taxonomy}, installed {installed}")
             if prov.get("predictions_sha256") and prov.get("predictions_sha256") != entry.predictions_sha256:
                 flag(entry.id, f"{where} result was computed from other predictions")
             sha = str(prov.get("data_sha256"))
             data_sha.setdefault(pair, {}).setdefault(sha, []).append(entry.id)
-            file = recorded_data_file(board.path, result) if check_data_files else None
             if file is not None:
                 current = hashed.get(str(file)) or sha256_file(file)
                 hashed[str(file)] = current

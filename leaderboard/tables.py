@@ -41,6 +41,7 @@ class Row:
     source: str = ""
     note: str = ""
     stale: list[str] = field(default_factory=list)
+    frames: int | None = None  # frames of the split (the clusters of its interval)
 
 
 @dataclass
@@ -76,6 +77,14 @@ class Cell:
     underline: bool = False
     reported: bool = False
     rule: str = ""
+    frames: int | None = None  # frames of the bucket: its interval is rough below MIN_CLUSTERS
+
+    @property
+    def few_frames(self) -> bool:
+        """Whether the cell's interval comes from fewer than MIN_CLUSTERS frames (the scorer's warning)."""
+        from evaluators.intervals import MIN_CLUSTERS
+
+        return self.value is not None and self.frames is not None and self.frames < MIN_CLUSTERS
 
 
 @dataclass
@@ -201,6 +210,7 @@ def split_table(board: Board, dataset: str, split: str, stale: dict[str, list[st
                 rule=str(result.get("rule", "")),
                 failures=_failures(result),
                 stale=stale.get(entry.id, []),
+                frames=(result.get("bootstrap") or {}).get("clusters"),
             )
         )
     rescored.sort(key=lambda r: (-(r.value or 0.0), r.entry.name.lower(), r.entry.id))
@@ -233,7 +243,22 @@ def split_table(board: Board, dataset: str, split: str, stale: dict[str, list[st
             if not row.bold and row.entry.id in tied:
                 row.underline = True
     _mark_best(reported)
+    notes += few_frames_notes(rescored)
     return SplitTable(dataset, split, rescored + reported, compared, notes)
+
+
+def few_frames_notes(rows: list[Row]) -> list[str]:
+    """The scorer's few-frames warning for rows whose interval comes from fewer than MIN_CLUSTERS frames."""
+    from evaluators.intervals import FEW_CLUSTERS_WARNING, MIN_CLUSTERS
+
+    by_frames: dict[int, list[str]] = {}
+    for row in rows:
+        if row.frames is not None and 0 < row.frames < MIN_CLUSTERS:
+            by_frames.setdefault(row.frames, []).append(row.entry.name)
+    return [
+        f"{', '.join(names)}: 95 % {FEW_CLUSTERS_WARNING.format(k=k, min=MIN_CLUSTERS)}"
+        for k, names in sorted(by_frames.items())
+    ]
 
 
 def method_table(board: Board, dataset: str, tables: dict[tuple[str, str], SplitTable]) -> MethodTable:
@@ -254,6 +279,7 @@ def method_table(board: Board, dataset: str, tables: dict[tuple[str, str], Split
                 underline=row.underline,
                 reported=row.reported,
                 rule=row.rule,
+                frames=row.frames,
             )
     position = {split: index for index, split in enumerate(splits)}
     for row in rows.values():
@@ -307,7 +333,11 @@ def breakdown(board: Board, dataset: str, split: str, dimension: str) -> Breakdo
             if interval and len(interval) == 2 and interval[0] is not None:
                 ci = (100.0 * interval[0], 100.0 * interval[1])
             cells[bucket] = Cell(
-                value=percent(stats.get("acc@0.5")), ci=ci, n=stats.get("n"), small_n=bool(stats.get("small_n"))
+                value=percent(stats.get("acc@0.5")),
+                ci=ci,
+                n=stats.get("n"),
+                small_n=bool(stats.get("small_n")),
+                frames=stats.get("frames"),
             )
         rows.append((entry, cells))
     significance = bool(per_bucket)

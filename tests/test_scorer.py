@@ -304,7 +304,7 @@ def test_missing_ids_error_and_missing_as_wrong(tmp_path: Path) -> None:
         score_predictions(preds, data)
     assert "4 of the 10 sample ids in the data (demo test, test.parquet) have no prediction" in str(error.value)
     assert "e.g. s00006, s00007, s00008, ..." in str(error.value)
-    assert "--missing-as-wrong" in str(error.value)
+    assert "pass missing_as_wrong=True to score them as misses" in str(error.value)
     result = score_predictions(preds, data, missing_as_wrong=True, n_boot=0).to_dict()
     assert result["acc@0.5"] == 0.6 and result["failures"]["missing_scored_as_wrong"] == 4
 
@@ -321,8 +321,8 @@ def test_wrong_split_is_named(tmp_path: Path) -> None:
     message = str(error.value)
     assert "5 of the 5 sample ids in the data (demo test, test.parquet) have no prediction" in message
     assert "5 of the 5 predictions are sample ids of split 'val'" in message and "wrong split?" in message
-    assert f"Score them with --data {tmp_path / 'demo' / 'val.parquet'}" in message
-    assert "--missing-as-wrong" not in message  # scoring them all as misses is never what is wanted here
+    assert f"Score them with data_path={tmp_path / 'demo' / 'val.parquet'}" in message
+    assert "missing_as_wrong" not in message  # scoring them all as misses is never what is wanted here
 
 
 def test_ids_that_differ_only_in_case_or_spaces_are_pointed_out(tmp_path: Path) -> None:
@@ -336,14 +336,14 @@ def test_ids_that_differ_only_in_case_or_spaces_are_pointed_out(tmp_path: Path) 
     message = str(error.value)
     assert "2 of the 4 sample ids in the data (demo test, test.parquet) have no prediction" in message
     assert "4 of the 4 prediction ids would match with spaces trimmed and case ignored" in message
-    assert "--missing-as-wrong" not in message
+    assert "missing_as_wrong" not in message
 
 
 def test_a_folder_needs_a_split(tmp_path: Path) -> None:
     rows = make_rows(3)
     write_split(tmp_path, rows)
     preds = write_jsonl(tmp_path / "p.jsonl", perfect(rows))
-    with pytest.raises(InputError, match=r"is a folder: pass --split .*found: demo/test"):
+    with pytest.raises(InputError, match=r"is a folder: pass split= .*found: demo/test"):
         score_predictions(preds, tmp_path)
     assert score_predictions(preds, tmp_path, split="test", n_boot=0).to_dict()["acc@0.5"] == 1.0
 

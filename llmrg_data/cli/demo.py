@@ -38,15 +38,22 @@ def demo_command(
         table = Table(title="demo scores (Acc@0.5, paper rule IoU ≥ 0.5)", title_justify="left")
         for column in ("method / split", "n", "Acc@0.5", "95% CI", "mean IoU"):
             table.add_column(column, justify="left" if column.startswith("method") else "right")
+        from evaluators.intervals import MIN_CLUSTERS
+
+        few = False
         for key, result in outputs.scores.items():
             low, high = result["ci95"]["acc@0.5"]  # type: ignore[index]
+            frames = result["bootstrap"]["clusters"]  # type: ignore[index]
+            few = few or frames < MIN_CLUSTERS
             table.add_row(
                 key,
                 str(result["n"]),
                 f"{100 * result['acc@0.5']:.2f}",  # type: ignore[operator]
-                f"[{100 * low:.1f}, {100 * high:.1f}]",
+                f"[{100 * low:.1f}, {100 * high:.1f}]" + (f" † {frames} frames" if frames < MIN_CLUSTERS else ""),
                 f"{result['mean_iou']:.3f}",
             )
+        if few:
+            table.caption = f"† interval from fewer than {MIN_CLUSTERS} frames: rough"
         console().print(table)
     console().print(
         f"Open {outputs.site} in a browser to see the leaderboard.", highlight=False, markup=False, soft_wrap=True

@@ -41,17 +41,22 @@ _TAXONOMY_HELP = (
 )
 
 
-def _taxonomy(name: Optional[str], data_file: Path) -> str:
-    """The vocabulary to tag with: ``--taxonomy`` checked, else the data's default."""
-    from evaluators.taxonomy import load_vocabulary, vocabulary_for_data
-    from llmrg_data.errors import InputError
+# The library's messages name its Python arguments; this command's users type these flags.
+FLAGS = {
+    "split=": "--split",
+    "tags_column=": "--tags-column",
+    "taxonomy=": "--taxonomy",
+    "missing_as_wrong=True": "--missing-as-wrong",
+    "data_path=": "--data ",
+    'box_format="xyxy"': "--box-format xyxy",
+}
 
-    if name is None:
-        return vocabulary_for_data(data_file)
-    try:
-        return load_vocabulary(name).name
-    except KeyError as error:
-        raise InputError(None, f"--taxonomy: {error.args[0]}") from None
+
+def _as_flags(message: str) -> str:
+    """A library warning with its Python argument names as this command's flags."""
+    for python_name, flag in FLAGS.items():
+        message = message.replace(python_name, flag)
+    return message
 
 
 def _data_file(data: Path, split: Optional[str], dataset: Optional[str]) -> Path:
@@ -98,9 +103,9 @@ def score_command(
     check_output_path(per_sample_out, "--per-sample")
     outputs = {"--json": json_out, "--per-sample": per_sample_out}
     check_outputs_apart(outputs, [("predictions file", predictions), ("data file", _data_file(data, split, dataset))])
-    from evaluators.taxonomy import use_vocabulary
+    from llmrg_data.cli.common import cli_flags
 
-    with use_vocabulary(_taxonomy(taxonomy, _data_file(data, split, dataset))):
+    with cli_flags(FLAGS):
         report = score_predictions(
             predictions,
             data,
@@ -112,12 +117,13 @@ def score_command(
             tags_column=tags_column,
             split=split,
             dataset=dataset,
+            taxonomy=taxonomy,
         )
     from evaluators.render import print_report
 
     report.write(json_path=json_out, per_sample_path=per_sample_out)
     for message in report.warnings:
-        warn(message)
+        warn(_as_flags(message))
     result = report.to_dict()
     if quiet:
         console().print(
@@ -167,20 +173,23 @@ def compare_command(
             raise InputError(None, "--label names must be distinct")
     else:
         named = list(predictions)
-    comparison = compare_predictions(
-        named,
-        data,
-        n_boot=n_boot,
-        seed=seed,
-        rule="official" if official else "paper",
-        box_format=box_format,
-        missing_as_wrong=missing_as_wrong,
-        split=split,
-        dataset=dataset,
-        alpha=alpha,
-    )
+    from llmrg_data.cli.common import cli_flags
+
+    with cli_flags(FLAGS):
+        comparison = compare_predictions(
+            named,
+            data,
+            n_boot=n_boot,
+            seed=seed,
+            rule="official" if official else "paper",
+            box_format=box_format,
+            missing_as_wrong=missing_as_wrong,
+            split=split,
+            dataset=dataset,
+            alpha=alpha,
+        )
     if json_out is not None:
         write_json_atomic(json_out, comparison.to_dict())
     for message in comparison.warnings:
-        warn(message)
+        warn(_as_flags(message))
     print_comparison(console(), comparison.to_dict())
