@@ -232,12 +232,22 @@ def _cli(command: str, *args: str) -> None:
 
 def median(fn: Callable[[], object], repeat: int = 5) -> float:
     """The median of ``repeat`` wall-clock timings of ``fn()``, in seconds."""
-    times = []
+    return median_wall_cpu(fn, repeat)[0]
+
+
+def median_wall_cpu(fn: Callable[[], object], repeat: int = 5) -> tuple[float, float]:
+    """Medians of the wall-clock time and of the child processes' CPU time (user + system) of ``fn()``."""
+    import resource
+
+    walls, cpus = [], []
     for _ in range(repeat):
+        before = resource.getrusage(resource.RUSAGE_CHILDREN)
         start = time.perf_counter()
         fn()
-        times.append(time.perf_counter() - start)
-    return float(np.median(times))
+        walls.append(time.perf_counter() - start)
+        after = resource.getrusage(resource.RUSAGE_CHILDREN)
+        cpus.append(after.ru_utime - before.ru_utime + after.ru_stime - before.ru_stime)
+    return float(np.median(walls)), float(np.median(cpus))
 
 
 def _perturbed(c4av: Path, folder: Path, k: int) -> Path:
@@ -263,7 +273,13 @@ def talk2car_figures(tmp: Path) -> dict[str, float] | None:
     c4av = SHARED / "predictions" / "c4av_baseline.json"
     split = str(tmp / "prepared" / "talk2car" / "test.parquet")
     entries = [c4av] + [_perturbed(c4av, tmp, k) for k in range(1, 10)]
-    out = {"score": median(lambda: _cli("score", str(c4av), "--data", split))}
+    out: dict[str, float] = {}
+    out["score"], out["score_cpu"] = median_wall_cpu(lambda: _cli("score", str(c4av), "--data", split))
+    imports = "import llmrg_data.cli.main, evaluators.report, evaluators.render, evaluators.aggregate"
+    out["imports"], out["imports_cpu"] = median_wall_cpu(
+        lambda: subprocess.run([sys.executable, "-c", imports], check=True), repeat=5
+    )
+    out["python"] = median(lambda: subprocess.run([sys.executable, "-c", "pass"], check=True))
     out["compare"] = median(lambda: _cli("compare", *map(str, entries[:4]), "--data", split), repeat=3)
     board = str(tmp / "board")
     for k, path in enumerate(entries[:9]):
@@ -280,8 +296,16 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--rows", type=int, default=1_000_000)
     parser.add_argument("--skip-loop", action="store_true", help="Time the eval.py loop on 100,000 rows and scale.")
+    parser.add_argument("--talk2car-only", action="store_true", help="Only the real Talk2Car test split figures.")
     args = parser.parse_args()
     compile_packages()
+    if args.talk2car_only:
+        with tempfile.TemporaryDirectory(prefix="bench_score_") as folder:
+            figures = talk2car_figures(Path(folder))
+        if figures is None:
+            raise SystemExit(f"no real Talk2Car data at {SHARED}")
+        _print_talk2car(figures)
+        return
     n = args.rows
     tmp = Path(tempfile.mkdtemp(prefix="bench_score_"))
     try:
@@ -322,10 +346,21 @@ def main() -> None:
     print(f"  result: {check}")
     print(f"python -c pass                 {empty:8.3f} s")
     if talk2car is not None:
-        print(f"Talk2Car test (2,447 rows): score {talk2car['score']:.3f} s wall, median of 5 (target <= 0.5 s)")
-        print(f"  compare of 4 files          {talk2car['compare']:.3f} s (target <= 1 s)")
-        print(f"  leaderboard build, 10 entries {talk2car['build']:.3f} s (target <= 2 s)")
-        print(f"  leaderboard add of the 10th entry {talk2car['add']:.3f} s (scores it, recomputes 45 comparisons)")
+        _print_talk2car(talk2car)
+
+
+def _print_talk2car(talk2car: dict[str, float]) -> None:
+    print(
+        f"Talk2Car test (2,447 rows): score {talk2car['score']:.3f} s wall, {talk2car['score_cpu']:.3f} s CPU, "
+        "medians of 5 (target <= 0.5 s wall)"
+    )
+    print(
+        f"  of which start-up: python -c pass {talk2car['python']:.3f} s; the imports of score "
+        f"{talk2car['imports']:.3f} s wall, {talk2car['imports_cpu']:.3f} s CPU (python's start included)"
+    )
+    print(f"  compare of 4 files          {talk2car['compare']:.3f} s (target <= 1 s)")
+    print(f"  leaderboard build, 10 entries {talk2car['build']:.3f} s (target <= 2 s)")
+    print(f"  leaderboard add of the 10th entry {talk2car['add']:.3f} s (scores it, recomputes 45 comparisons)")
 
 
 if __name__ == "__main__":

@@ -81,9 +81,9 @@ class SampleTable:
     def to_arrow(self) -> pa.Table:
         """The per-sample table as pyarrow (what ``--per-sample`` writes)."""
         gt, n = self.gt, len(self)
-        buckets = {d.name: self._column(d.name) for d in DIMENSIONS if d.name in self.codes}
+        buckets = {d.column: self._column(d.name) for d in DIMENSIONS if d.name in self.codes}
         same, distance = gt.same_category, gt.distance
-        columns: dict[str, Any] = {
+        columns: dict[str, Any] = {  # each dimension's value beside its labels; a new dimension's labels go last
             "sample_id": gt.sample_ids,
             "frame_id": gt.frame_ids,
             "expression": _plain(gt.expressions),
@@ -93,18 +93,19 @@ class SampleTable:
             "target_box": box_array(gt.boxes),
             "has_prediction": bool_array(self.has_prediction),
             "outside_image": bool_array(self.outside_image),
-            "tags": buckets["expression_type"],
-            **({"data_tags": buckets["data_tags"]} if "data_tags" in buckets else {}),
+            "tags": buckets.pop("tags"),
+            **({"data_tags": buckets.pop("data_tags")} if "data_tags" in buckets else {}),
             "target_category": _plain(gt.categories),
-            "category_group": buckets["category"],
+            "category_group": buckets.pop("category_group"),
             "distance": float_array(np.nan_to_num(distance), ~np.isnan(distance)),
-            "distance_bucket": buckets["distance"],
+            "distance_bucket": buckets.pop("distance_bucket"),
             "area": float_array(target_area(gt)),
-            "size_bucket": buckets["size"],
+            "size_bucket": buckets.pop("size_bucket"),
             "n_words": int_array(word_counts(gt)),
-            "length_bucket": buckets["length"],
+            "length_bucket": buckets.pop("length_bucket"),
             "same_category_candidates": int_array(np.maximum(same, 0), same >= 0),
-            "same_category_bucket": buckets["same_category_candidates"],
+            "same_category_bucket": buckets.pop("same_category_bucket"),
+            **buckets,
         }
         for name, kind in FIELD_TYPES.items():
             columns[name] = self.fields.get(name, pa.nulls(n, kind))

@@ -142,3 +142,23 @@ def test_few_frames_reach_the_board_tables_and_page(robot_split, tmp_path: Path)
     markdown = render_markdown(view, versions)
     assert "Note: Oracle, Two in three: 95 % interval from only 6 frame(s)" in markdown and "†" in markdown
     assert "Interval from fewer than 10 frames: rough." in render_latex(view, versions)
+
+
+def test_a_new_dimension_is_one_registry_entry(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    import numpy as np
+
+    from evaluators import aggregate, buckets, per_sample
+
+    parity = buckets.Dimension(
+        "frame_parity", "parity_bucket", lambda gt, params: (gt.frame_codes % 2, ("even", "odd"))
+    )
+    for module in (buckets, per_sample, aggregate):
+        monkeypatch.setattr(module, "DIMENSIONS", (*buckets.DIMENSIONS, parity))
+    rows = make_rows(20, frames=20)
+    data = write_split(tmp_path, rows)
+    report = score_predictions(write_jsonl(tmp_path / "p.jsonl", perfect(rows)), data, n_boot=0)
+    assert {k: v["n"] for k, v in report.to_dict()["breakdowns"]["frame_parity"].items()} == {"even": 10, "odd": 10}
+    table = report.per_sample_table()
+    assert "parity_bucket" in table.column_names
+    assert table.column("parity_bucket").to_pylist() == ["even", "odd"] * 10
+    assert np.all(table.column("hit").to_numpy())
