@@ -102,7 +102,7 @@ def expression_tags_of(gt: GroundTruth, params: ScoreParams | None = None) -> Fo
 def _data_tags(gt: GroundTruth, params: ScoreParams) -> Found:
     from evaluators.data_tags import data_tags_of
 
-    return data_tags_of(gt)
+    return None if gt.tags_column == "expression_tags" else data_tags_of(gt)  # (already the expression types)
 
 
 DIMENSIONS = (

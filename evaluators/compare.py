@@ -35,6 +35,8 @@ from evaluators.intervals import holm, mcnemar_exact, paired_difference_interval
 from evaluators.params import ScoreParams, rule_text
 from llmrg_data.errors import InputError
 
+PROVENANCE_KEYS = ("data_file", "data_sha256", "dataset", "split", "scorer_version", "toolkit_version")
+
 
 @dataclass
 class Comparison:
@@ -161,6 +163,7 @@ def compare_predictions(
         for name in sorted(names, key=lambda x: (-acc[x], x))
     ]
     warnings = [f"{name}: {w}" for name in names for w in reports[name].warnings] + interval_warnings[:1]
+    first = reports[names[0]].summary["provenance"]
     summary = {
         "n": n,
         "rule": rule_text(rule),
@@ -171,13 +174,6 @@ def compare_predictions(
         "pairs": pairs,
         "tied_groups": groups,
         "warnings": warnings,
-        "provenance": {
-            "data_file": str(gt.path),
-            "data_sha256": gt.sha256,
-            "dataset": gt.dataset,
-            "split": gt.split,
-            "scorer_version": reports[names[0]].summary["provenance"]["scorer_version"],
-            "toolkit_version": reports[names[0]].summary["provenance"]["toolkit_version"],
-        },
+        "provenance": {key: first[key] for key in PROVENANCE_KEYS},
     }
     return Comparison(summary=summary, reports=reports, warnings=warnings)
