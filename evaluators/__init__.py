@@ -3,15 +3,17 @@
     from evaluators import score_predictions, compare_predictions, load_predictions
     report = score_predictions("runs/llm-rg.jsonl", "prepared/", split="test")   # or .json/.csv/.parquet
     report.to_dict()      # n, hits, acc@0.5, acc@0.25, acc@0.75, acc@[0.5:0.95], mean_iou, ci95, rule,
-                          # taxonomy_version, breakdowns, failures, warnings, bootstrap, provenance, run
+                          # taxonomy_version, buckets, breakdowns, failures, warnings, bootstrap, provenance, run
     report.per_sample     # pandas DataFrame: sample_id, frame_id, iou, hit, pred_box, target_box, tags, ...
     cmp = compare_predictions({"A": path_a, "B": path_b}, "prepared/", split="test")
     cmp.to_dict()         # {"methods": [...], "pairs": [{a, b, diff, ci95, p_value, p_holm, tied, ...}], "tied_groups"}
 
 Parameters and their defaults (:class:`evaluators.params.ScoreParams`): ``rule="paper"`` (IoU >= t;
 ``"official"``: Talk2Car eval.py, IoU > t), ``box_format="xywh"`` (or ``"xyxy"``),
-``missing_as_wrong=False``, ``n_boot=1000``, ``seed=0``, ``tags_column=None``; ``split``/``dataset``
-pick the file in a prepare folder; ``compare_predictions`` also takes ``alpha=0.05``.
+``missing_as_wrong=False``, ``n_boot=1000``, ``seed=0``, ``tags_column=None``, ``taxonomy=None``
+(the expression-type vocabulary: by default the data's, robot -> tabletop-v1, else driving-v2;
+the bucket edges follow its domain); ``split``/``dataset`` pick the file in a prepare folder;
+``compare_predictions`` also takes ``alpha=0.05``.
 
 The steps follow pycocotools' COCOeval, each reading only what the one before produced:
 

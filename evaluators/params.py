@@ -9,8 +9,10 @@ Rules: ``paper`` counts a hit when IoU >= t (the default); ``official`` reproduc
 ``eval.py``: IoU > t, the ground truth truncated to integers, thresholds ``np.arange(0.5, 1.0,
 0.05)`` as floats, exactly as eval.py builds them.
 
-The breakdown buckets (edges and labels) are declared in :data:`BUCKET_EDGES`; the functions that
-compute each dimension's values from the data are in :mod:`evaluators.buckets`.
+The breakdown buckets (edges and labels) are declared in :data:`BUCKET_EDGES` (driving) and
+:data:`DOMAIN_EDGES` (what differs per domain: tabletop distances); ``bucket_edges("tabletop")``
+gives a domain's. The functions that compute each dimension's values from the data are in
+:mod:`evaluators.buckets`.
 """
 
 from __future__ import annotations
