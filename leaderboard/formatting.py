@@ -24,9 +24,10 @@ METRIC_LABELS = {
 # Dataset names as their authors write them (captions, headings); other names are shown as they are.
 DATASET_NAMES = {"talk2car": "Talk2Car", "talk2car-nuscenes": "Talk2Car on nuScenes", "robot": "Robot capture"}
 FRACTION_METRICS = ("mean_iou",)  # shown as fractions, 3 decimals
-BREAKDOWN_DIMENSIONS = ("expression_type", "category")
+BREAKDOWN_DIMENSIONS = ("expression_type", "data_tags", "category")  # data_tags: only where the data has its own
 DIMENSION_LABELS = {
     "expression_type": "expression type",
+    "data_tags": "the data's own expression tags",
     "category": "category",
     "distance": "distance",
     "size": "box size",

@@ -18,7 +18,14 @@ from evaluators.intervals import MIN_CLUSTERS
 from leaderboard.board import Entry
 from leaderboard.escape import html_text as h
 from leaderboard.escape import safe_url
-from leaderboard.formatting import DIMENSION_LABELS, METRIC_LABELS, dataset_name, format_value, short_rule
+from leaderboard.formatting import (
+    BREAKDOWN_DIMENSIONS,
+    DIMENSION_LABELS,
+    METRIC_LABELS,
+    dataset_name,
+    format_value,
+    short_rule,
+)
 from leaderboard.html_tables import anchor, breakdown_table, split_tables
 from leaderboard.render_charts import PALETTE, breakdown_chart, split_chart
 from leaderboard.tables import BoardView
@@ -298,7 +305,7 @@ def render_html(view: BoardView, versions: dict[str, str], extra_links: Sequence
             body.extend(f'<p class="small">{h(note)}</p>' for note in table.notes)
             body.append(split_tables(table, lambda row: _badges(row.entry, row.stale, same.get(row.entry.id))))
             body.append(split_chart(table, colors))
-            for dimension in ("expression_type", "category"):
+            for dimension in BREAKDOWN_DIMENSIONS:
                 item = view.breakdowns.get((ds, split, dimension))
                 if item is None:
                     continue
