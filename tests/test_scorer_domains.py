@@ -140,9 +140,7 @@ def test_few_frames_reach_the_board_tables_and_page(robot_split, tmp_path: Path)
     page = render_html(view, versions)
     assert "interval from only 6 frame(s)" in page and "† marks buckets whose interval" in page
     assert ("robot", "test", "data_tags") in view.breakdowns  # the data's own tags beside the computed ones
-    assert (
-        "Acc@0.5 by the data&#x27;s own expression tags" in page or "Acc@0.5 by the data's own expression tags" in page
-    )
+    assert "Acc@0.5 by the data&#x27;s own expression tags" in page
     markdown = render_markdown(view, versions)
     assert "Note: Oracle, Two in three: 95 % interval from only 6 frame(s)" in markdown and "†" in markdown
     assert "Interval from fewer than 10 frames: rough." in render_latex(view, versions)
