@@ -146,13 +146,14 @@ def score_predictions(
 
 
 def resolve_params(params: ScoreParams, gt: GroundTruth) -> ScoreParams:
-    """``params`` with the vocabulary (``taxonomy``, else the data's) and the bucket domain (else the
-    vocabulary's) filled in; an unknown vocabulary raises InputError."""
+    """``params`` with the vocabulary (``taxonomy``, else that of an enclosing ``use_vocabulary``
+    block, else the data's) and the bucket domain (else the vocabulary's) filled in; an unknown
+    vocabulary raises InputError."""
     import dataclasses
 
-    from evaluators.taxonomy import load_vocabulary, vocabulary_for_dataset
+    from evaluators.taxonomy import chosen_vocabulary, load_vocabulary, vocabulary_for_dataset
 
-    name = params.taxonomy or vocabulary_for_dataset(gt.dataset, gt.meta)
+    name = params.taxonomy or chosen_vocabulary() or vocabulary_for_dataset(gt.dataset, gt.meta)
     try:
         vocabulary = load_vocabulary(name)
     except KeyError as error:

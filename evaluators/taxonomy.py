@@ -171,6 +171,11 @@ def active_vocabulary() -> str:
     return _ACTIVE[-1] if _ACTIVE else DEFAULT_VOCABULARIES["driving"]
 
 
+def chosen_vocabulary() -> str | None:
+    """The vocabulary of the innermost :func:`use_vocabulary` block, or None outside any."""
+    return _ACTIVE[-1] if _ACTIVE else None
+
+
 @contextlib.contextmanager
 def use_vocabulary(name: str) -> Iterator[Vocabulary]:
     """Make ``name`` the vocabulary of every call without ``vocabulary=`` inside the block (threads
