@@ -35,6 +35,8 @@ from evaluators.intervals import holm, mcnemar_exact, paired_difference_interval
 from evaluators.params import ScoreParams, rule_text
 from llmrg_data.errors import InputError
 
+PROVENANCE_KEYS = ("data_file", "data_sha256", "dataset", "split", "scorer_version", "toolkit_version")
+
 
 @dataclass
 class Comparison:
@@ -121,6 +123,7 @@ def compare_predictions(
     dataset: str | None = None,
     alpha: float = 0.05,
     tags_column: str | None = None,
+    taxonomy: str | None = None,
 ) -> Comparison:
     """Score every file on the same data rows and compare every pair (see the module docstring)."""
     from evaluators.ground_truth import load_ground_truth
@@ -129,7 +132,7 @@ def compare_predictions(
 
     if not 0 < alpha < 1:
         raise InputError(None, f"alpha must be between 0 and 1, got {alpha}")
-    params = ScoreParams(rule, box_format, missing_as_wrong, n_boot, seed, tags_column)
+    params = ScoreParams(rule, box_format, missing_as_wrong, n_boot, seed, tags_column, taxonomy)
     named = _names(preds)
     gt = load_ground_truth(data_path, split=split, dataset=dataset, tags_column=tags_column)
     reports = {name: score_loaded(load_predictions(path, box_format), gt, params) for name, path in named.items()}
@@ -160,6 +163,7 @@ def compare_predictions(
         for name in sorted(names, key=lambda x: (-acc[x], x))
     ]
     warnings = [f"{name}: {w}" for name in names for w in reports[name].warnings] + interval_warnings[:1]
+    first = reports[names[0]].summary["provenance"]
     summary = {
         "n": n,
         "rule": rule_text(rule),
@@ -170,13 +174,6 @@ def compare_predictions(
         "pairs": pairs,
         "tied_groups": groups,
         "warnings": warnings,
-        "provenance": {
-            "data_file": str(gt.path),
-            "data_sha256": gt.sha256,
-            "dataset": gt.dataset,
-            "split": gt.split,
-            "scorer_version": reports[names[0]].summary["provenance"]["scorer_version"],
-            "toolkit_version": reports[names[0]].summary["provenance"]["toolkit_version"],
-        },
+        "provenance": {key: first[key] for key in PROVENANCE_KEYS},
     }
     return Comparison(summary=summary, reports=reports, warnings=warnings)
