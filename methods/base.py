@@ -56,6 +56,17 @@ RECORD_KEYS = (
 )
 
 
+@dataclass(frozen=True)
+class StageFailure:
+    """A row's failed model answer in an earlier stage (llm-rg's extraction): its error type, the raw
+    reply, how it was read (``parse``) and the sha256 of the prompt the model answered."""
+
+    error: str
+    raw: str | None = None
+    parse: str | None = None
+    prompt_sha256: str | None = None
+
+
 @dataclass
 class Prediction:
     """One prediction row of a predictions file (JSON Lines)."""
@@ -69,7 +80,7 @@ class Prediction:
     error: str | None = None
     fallback: str | None = None
     # How the row came about (the scorer ignores these keys; they are for audits and re-parsing):
-    parse: str | None = None  # how the answer was read: "json", "answer_line" or "none"
+    parse: str | None = None  # how the answer was read: "json", "answer_line" or "none" ("box_text" for boxes)
     prompt_sha256: str | None = None  # of the text of the conversation the model answered
     categories: list[str] | None = None  # llm-rg: the categories the LLM extracted
     shown: list[dict[str, Any]] | None = None  # the candidates the model saw, in order: {"id", "box"}
@@ -190,6 +201,14 @@ class Method:
         )
         return self.context.apply_fallback(prediction, candidates)
 
+    def choose_failed(
+        self, row: Mapping[str, Any], candidates: Sequence[Mapping[str, Any]], failure: StageFailure
+    ) -> Prediction:
+        """The prediction of a row whose earlier stage failed: its error, raw reply, parse and prompt hash."""
+        prediction = self.choose(row, candidates, None, error=failure.error, raw_output=failure.raw)
+        prediction.parse, prediction.prompt_sha256 = failure.parse, failure.prompt_sha256
+        return prediction
+
     def choose_from_reply(
         self,
         row: Mapping[str, Any],
@@ -225,13 +244,13 @@ class Method:
         chosen: Sequence[Sequence[Mapping[str, Any]]],
         asked: Sequence[int],
         conversations: Sequence[Any],
-        failed: Mapping[int, tuple[str, str | None]] | None = None,
+        failed: Mapping[int, StageFailure] | None = None,
         json_schema: dict[str, Any] | None = None,
     ) -> list[Prediction]:
         """Send ``role`` the id question of each row in ``asked`` (``conversations``, in that order;
         ``max_tokens`` option) and read each answer over the row's ``chosen`` candidates: one
         prediction per row, ``no_candidates`` where a row has none, and for a row in ``failed``
-        (an earlier stage's error type and raw reply) that error. ``json_schema`` only for prompts
+        (an earlier stage's :class:`StageFailure`) that failure. ``json_schema`` only for prompts
         that ask for the answer alone (``methods.parsing.ID_SCHEMA``); a prompt that asks the model
         to reason first is sent without one, so the reasoning stays outside the JSON."""
         replies = self.context.chat(role, conversations, json_schema=json_schema, max_tokens=self.opts["max_tokens"])
@@ -240,8 +259,7 @@ class Method:
         predictions = []
         for i, row in enumerate(rows):
             if failed and i in failed:
-                error, raw = failed[i]
-                predictions.append(self.choose(row, chosen[i], None, error=error, raw_output=raw))
+                predictions.append(self.choose_failed(row, chosen[i], failed[i]))
             elif chosen[i]:
                 predictions.append(self.choose_from_reply(row, chosen[i], answers[i], asked_conversations[i]))
             else:

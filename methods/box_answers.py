@@ -1,6 +1,7 @@
 """Reading a box a VLM answers, in the convention declared for the run (never guessed).
 
     parse_box("(100,200),(300,400)", "qwen2-vl", (1600, 900))   # ([160.0, 180.0, 320.0, 180.0], None)
+    parse_box_answer('{"box_2d": [100, 250, 500, 750]}', "gemini", (1600, 900)).how   # "json"
     smart_resize(900, 1600)                                     # (896, 1596): Qwen's input size
 
 Box conventions (``BOX_FORMATS``), declared per run, never guessed:
@@ -14,6 +15,13 @@ Box conventions (``BOX_FORMATS``), declared per run, never guessed:
 - ``gemini``: ``{"box_2d": [ymin, xmin, ymax, xmax]}`` normalised to 0-1000.
 - ``xyxy-pixels``: ``[x1, y1, x2, y2]`` pixels of the image as sent.
 - ``xyxy-normalized``: ``[x1, y1, x2, y2]`` as fractions 0-1.
+
+How a box was read (``ParsedBox.how``, the row's ``parse``; ``BOX_HOWS``): ``json`` when it came
+from the format's keyed JSON object (``bbox_2d`` for qwen2.5-vl, ``box_2d`` for gemini),
+``box_text`` when from the format's text convention anywhere in the reply (qwen2-vl's corner
+pairs, or the first ``[x1, y1, x2, y2]`` list), ``none`` when no box was found
+(``parse_failure``). A box read but empty after clipping to the image is ``invalid_box`` with
+the ``how`` it was read by.
 """
 
 from __future__ import annotations
@@ -21,11 +29,13 @@ from __future__ import annotations
 import json
 import math
 import re
+from dataclasses import dataclass
 from typing import Any
 
 from methods.base import INVALID_BOX, PARSE_FAILURE
 
 BOX_FORMATS = ("qwen2-vl", "qwen2.5-vl", "gemini", "xyxy-pixels", "xyxy-normalized")
+BOX_HOWS = ("json", "box_text", "none")
 _FENCE = re.compile(r"```(?:json|JSON)?")
 _NUMBER = r"-?\d+(?:\.\d+)?"
 _FOUR = re.compile(rf"\[\s*({_NUMBER})\s*,\s*({_NUMBER})\s*,\s*({_NUMBER})\s*,\s*({_NUMBER})\s*\]")
@@ -84,6 +94,15 @@ def _four(text: str) -> list[float] | None:
     return [float(v) for v in match.groups()] if match else None
 
 
+@dataclass(frozen=True)
+class ParsedBox:
+    """A box answer: the xywh box in original-image pixels or an error type, and how it was read."""
+
+    box: list[float] | None
+    error: str | None
+    how: str  # "json", "box_text" or "none"
+
+
 def parse_box(
     text: str | None,
     box_format: str,
@@ -94,7 +113,30 @@ def parse_box(
     max_pixels: int = 12845056,
     factor: int = 28,
 ) -> tuple[list[float] | None, str | None]:
-    """An xywh box in original-image pixels from a VLM answer in ``box_format``, or ``(None, error)``.
+    """``(box, error)`` of :func:`parse_box_answer` (the same arguments)."""
+    parsed = parse_box_answer(
+        text,
+        box_format,
+        image_size,
+        sent_size=sent_size,
+        min_pixels=min_pixels,
+        max_pixels=max_pixels,
+        factor=factor,
+    )
+    return parsed.box, parsed.error
+
+
+def parse_box_answer(
+    text: str | None,
+    box_format: str,
+    image_size: tuple[int, int],
+    *,
+    sent_size: tuple[int, int] | None = None,
+    min_pixels: int = 56 * 56,
+    max_pixels: int = 12845056,
+    factor: int = 28,
+) -> ParsedBox:
+    """An xywh box in original-image pixels from a VLM answer in ``box_format``, and how it was read.
 
     ``image_size`` is the original ``(width, height)``; ``sent_size`` the size of the image the
     model was given when it was downscaled before sending (default: the original).
@@ -102,8 +144,9 @@ def parse_box(
     if box_format not in BOX_FORMATS:
         raise ValueError(f"box_format must be one of {', '.join(BOX_FORMATS)}, got {box_format!r}")
     if not text or not text.strip():
-        return None, PARSE_FAILURE
+        return ParsedBox(None, PARSE_FAILURE, "none")
     width, height = image_size
+    how = "box_text"
     sent_w, sent_h = sent_size or image_size
     corners: list[float] | None
     if box_format == "qwen2-vl":
@@ -117,13 +160,17 @@ def parse_box(
                 corners[3] * height / 1000,
             ]
     elif box_format == "qwen2.5-vl":
-        corners = _keyed_box(text, "bbox_2d") or _four(text)
+        keyed = _keyed_box(text, "bbox_2d")
+        how = "json" if keyed else how
+        corners = keyed or _four(text)
         if corners is not None:
             resized_h, resized_w = smart_resize(sent_h, sent_w, factor, min_pixels, max_pixels)
             sx, sy = width / resized_w, height / resized_h
             corners = [corners[0] * sx, corners[1] * sy, corners[2] * sx, corners[3] * sy]
     elif box_format == "gemini":
-        raw = _keyed_box(text, "box_2d") or _four(text)
+        keyed = _keyed_box(text, "box_2d")
+        how = "json" if keyed else how
+        raw = keyed or _four(text)
         corners = None
         if raw is not None:
             ymin, xmin, ymax, xmax = raw
@@ -138,9 +185,9 @@ def parse_box(
         if corners is not None:
             corners = [corners[0] * width, corners[1] * height, corners[2] * width, corners[3] * height]
     if corners is None:
-        return None, PARSE_FAILURE
+        return ParsedBox(None, PARSE_FAILURE, "none")
     x1, x2 = sorted((min(max(corners[0], 0.0), width), min(max(corners[2], 0.0), width)))
     y1, y2 = sorted((min(max(corners[1], 0.0), height), min(max(corners[3], 0.0), height)))
     if x2 - x1 <= 0 or y2 - y1 <= 0:
-        return None, INVALID_BOX
-    return [x1, y1, x2 - x1, y2 - y1], None
+        return ParsedBox(None, INVALID_BOX, how)
+    return ParsedBox([x1, y1, x2 - x1, y2 - y1], None, how)

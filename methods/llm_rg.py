@@ -30,7 +30,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from llmrg_data.errors import InputError
-from methods.base import NO_CANDIDATES, Method, Option, Prediction
+from methods.base import NO_CANDIDATES, Method, Option, Prediction, StageFailure
 from methods.categories import display_name
 from methods.common import CANDIDATE_OPTIONS, CAPTION_OPTIONS, captions_by_row, number, quote, select_candidates
 from methods.context import MethodContext
@@ -63,7 +63,7 @@ class _Chunk:
     """One chunk of rows on its way through the stages."""
 
     rows: Sequence[dict[str, Any]]
-    failed: dict[int, tuple[str, str | None]] = field(default_factory=dict)  # row -> (error, raw reply)
+    failed: dict[int, StageFailure] = field(default_factory=dict)  # row -> its extraction's failure
     labels: list[list[str]] = field(default_factory=list)
     categories: list[dict[str, str]] = field(default_factory=list)
     candidates: list[list[dict[str, Any]]] = field(default_factory=list)
@@ -132,7 +132,7 @@ class LLMRG(Method):
         """(A): the objects each command names; rows whose answer failed are set aside."""
         for i, extraction in enumerate(extract_objects(self.context, chunk.rows)):
             if extraction.error:
-                chunk.failed[i] = (extraction.error, extraction.raw)
+                chunk.failed[i] = extraction.failure()
             labels = detector_labels(extraction.objects, self.opts["detector_attributes"])
             chunk.labels.append([] if extraction.error else labels)
             chunk.categories.append(dict(zip(labels, extraction.categories)))
@@ -186,8 +186,7 @@ class LLMRG(Method):
         for i, row in enumerate(chunk.rows):
             candidates = chunk.candidates[i]
             if i in chunk.failed:
-                error, raw = chunk.failed[i]
-                prediction = self.choose(row, candidates, None, error=error, raw_output=raw)
+                prediction = self.choose_failed(row, candidates, chunk.failed[i])
             elif not candidates:
                 prediction = self.choose(row, candidates, None, error=NO_CANDIDATES)
             else:

@@ -11,26 +11,23 @@ xyxy pixel coordinates and score::
     * In box 0: 'the white car' with xyxy coordinates '[412.0, 520.5, 611.0, 702.0]' with score 0.52,
 
 then "Which box is best matching '<expression>' ? Answer with just the index of the best box.
-No explanation." and ``Answer:``. The reply is that index: a reply that is only an integer is
-read as ``answer: N``; anything else goes through the project's answer parser (JSON on the last
-line, then an explicit ``answer: N``). No JSON schema is sent, since the prompt asks for a bare
-index. ``prompt = "labels"`` is the class-label variant: ``Box i: <label>, [x1, y1, x2, y2]``
+No explanation." and ``Answer:``. The reply is read by the project's answer parser
+(:func:`methods.parsing.parse_id`, with the rendered prompt for echo detection): a JSON object
+closing the reply, then an explicit answer on the last line, which includes a line that is only
+the index (`` 1.`` is ``answer_line``). The official prompt is zero-shot: it has no example
+block, so an echo is the prompt's opening line (or two consecutive lines of it) repeated. No
+JSON schema is sent, since the prompt asks for a bare index. ``prompt = "labels"`` is the class-label variant: ``Box i: <label>, [x1, y1, x2, y2]``
 per candidate and the JSON answer with reasoning on the last line.
 """
 
 from __future__ import annotations
 
-import re
 from collections.abc import Mapping, Sequence
 from typing import Any
 
-from methods.backends.base import BackendError
-from methods.base import BACKEND_ERROR, NO_CANDIDATES, Method, Option, Prediction
+from methods.base import Method, Option, Prediction
 from methods.categories import display_name
 from methods.common import CANDIDATE_OPTIONS, select_candidates
-from methods.parsing import parse_id
-
-_BARE_INDEX = re.compile(r"\s*[\[\(]?\s*(\d+)\s*[\]\)]?\s*\.?\s*")
 
 
 def box_lines(candidates: Sequence[Mapping[str, Any]]) -> str:
@@ -54,12 +51,6 @@ def official_box_lines(candidates: Sequence[Mapping[str, Any]]) -> str:
         score = "" if candidate.get("score") is None else f" with score {round(float(candidate['score']), 2)}"
         lines.append(f"* In box {index}: '{phrase}' with xyxy coordinates '{corners}'{score},")
     return ("\n".join(lines)).rstrip(",") + "."
-
-
-def index_reply(reply: str) -> str:
-    """The reply as the parser reads it: a bare integer (what the official prompt asks for) becomes ``answer: N``."""
-    match = _BARE_INDEX.fullmatch(reply)
-    return f"answer: {match.group(1)}" if match else reply
 
 
 class LLMWrapper(Method):
@@ -122,22 +113,6 @@ class LLMWrapper(Method):
                     expression=row["expression"],
                 )
             conversations.append([{"role": "user", "content": text}])
-        if not official:
-            return self.ask_ids("llm", rows, chosen, asked, conversations)
-        replies = dict(zip(asked, self.context.chat("llm", conversations, max_tokens=self.opts["max_tokens"])))
-        predictions = []
-        for i, row in enumerate(rows):
-            candidates = chosen[i]
-            if not candidates:
-                predictions.append(self.choose(row, candidates, None, error=NO_CANDIDATES))
-                continue
-            reply = replies[i]
-            if isinstance(reply, BackendError):
-                predictions.append(self.choose(row, candidates, None, error=BACKEND_ERROR, raw_output=str(reply)))
-                continue
-            parsed = parse_id(index_reply(reply), len(candidates))
-            pick = candidates[parsed.index] if parsed.index is not None else None
-            predictions.append(
-                self.choose(row, candidates, pick, error=parsed.error, raw_output=reply, reasoning=parsed.reasoning)
-            )
-        return predictions
+        # Both prompts are read the same way; neither is sent with a JSON schema (the official one asks
+        # for a bare index, the label variant for reasoning before its JSON answer).
+        return self.ask_ids("llm", rows, chosen, asked, conversations)

@@ -4,7 +4,8 @@
   ``box_format`` (``qwen2-vl``, ``qwen2.5-vl``, ``gemini``, ``xyxy-pixels``, ``xyxy-normalized``;
   see :mod:`methods.parsing`). ``max_side`` downscales the image before sending; boxes are mapped
   back to the original pixels. An unreadable box gets its error type and the declared fallback
-  over the row's candidates.
+  over the row's candidates; each row records how its box was read (``parse``: ``json``,
+  ``box_text`` or ``none``, see :mod:`methods.box_answers`) and the prompt's sha256.
 - ``crops-vlm``: one message with each candidate crop after ``Object i:``; the VLM answers an id.
 - ``boxes-captions-vlm``: the whole image with numbered boxes drawn on it (Pillow) plus one line
   per box (name and, with ``captions = "vlm"``, a caption of its crop by the separate
@@ -22,11 +23,12 @@ a baseline sees exactly LLM-RG's candidates.
 
 from __future__ import annotations
 
+import hashlib
 from collections.abc import Mapping, Sequence
 from typing import Any
 
 from methods.backends.base import BackendError
-from methods.base import BACKEND_ERROR, Method, Option, Prediction
+from methods.base import BACKEND_ERROR, Method, Option, Prediction, conversation_text
 from methods.categories import display_name
 from methods.common import (
     CANDIDATE_OPTIONS,
@@ -36,7 +38,7 @@ from methods.common import (
     draw_numbered_boxes,
     select_candidates,
 )
-from methods.parsing import BOX_FORMATS, parse_box
+from methods.parsing import BOX_FORMATS, parse_box_answer
 from methods.proposals import PROPOSAL_OPTIONS, proposal_roles, row_candidates
 
 NAIVE_PROMPTS = {
@@ -111,12 +113,15 @@ class NaiveVLM(_VLMMethod):
             )
         replies = self.context.chat("vlm", conversations, max_tokens=opts["max_tokens"])
         predictions = []
-        for row, reply, sent in zip(rows, replies, sent_sizes):
+        for row, reply, sent, conversation in zip(rows, replies, sent_sizes, conversations):
             candidates = select_candidates(row.get("candidates"), opts["max_candidates"], opts["min_score"])
+            prompt_sha256 = hashlib.sha256(conversation_text(conversation).encode("utf-8")).hexdigest()
             if isinstance(reply, BackendError):
-                predictions.append(self.choose(row, candidates, None, error=BACKEND_ERROR, raw_output=str(reply)))
+                prediction = self.choose(row, candidates, None, error=BACKEND_ERROR, raw_output=str(reply))
+                prediction.prompt_sha256 = prompt_sha256
+                predictions.append(prediction)
                 continue
-            box, error = parse_box(
+            parsed = parse_box_answer(
                 reply,
                 fmt,
                 (row["image_width"], row["image_height"]),
@@ -125,10 +130,12 @@ class NaiveVLM(_VLMMethod):
                 max_pixels=opts["max_pixels"],
                 factor=opts["patch_factor"],
             )
-            if box is None:
-                predictions.append(self.choose(row, candidates, None, error=error, raw_output=reply))
+            if parsed.box is None:
+                prediction = self.choose(row, candidates, None, error=parsed.error, raw_output=reply)
             else:
-                predictions.append(Prediction(row["sample_id"], box, raw_output=reply))
+                prediction = Prediction(row["sample_id"], parsed.box, raw_output=reply)
+            prediction.parse, prediction.prompt_sha256 = parsed.how, prompt_sha256
+            predictions.append(prediction)
         return predictions
 
 

@@ -15,7 +15,7 @@ from llmrg_data.errors import InputError
 from llmrg_data.schema import read_table, rows_to_table, write_table
 from methods import run_method
 from methods.positions import position_of
-from methods.proposals import detector_labels, parse_extraction
+from methods.proposals import detector_labels
 from methods.stages import run_stages
 from methods.testing import FixedLatencyDetector, write_test_data
 
@@ -200,14 +200,8 @@ def test_gt_positions_need_data_candidates(data, tmp_path):
 
 
 # -- extraction -----------------------------------------------------------------------------------
-def test_extraction_reads_types_and_attributes_from_the_last_line_only():
-    reply = 'Reasoning: the car.\n{"objects": [{"type": "Car", "attributes": ["white", "parked"]}, {"type": "tree", "attributes": []}]}'
-    assert parse_extraction(reply, 6) == [("car", ["white", "parked"]), ("tree", [])]
-    assert parse_extraction('{"objects": [{"type": "truck", "attributes": []}]}', 6) == [("truck", [])]
-    assert parse_extraction('Answer: {"objects": [{"type": "bus", "attributes": ["red"]}]}', 1) == [("bus", ["red"])]
-    # An example block echoed above free text, or a bare list, is not an answer.
-    assert parse_extraction('Answer: {"objects": [{"type": "car", "attributes": []}]}\nI think so.', 6) == []
-    assert parse_extraction('["car", "tree"]', 6) == []
+def test_detector_phrases_carry_the_attributes():
+    # how the extraction answer is read: tests/test_parse.py (parse_extraction)
     assert detector_labels([("car", ["white"]), ("tree", [])]) == ["white car", "tree"]
     assert detector_labels([("car", ["white"])], use_attributes=False) == ["car"]
 

@@ -1,11 +1,19 @@
 """Answer parsing: the documented order (JSON closing the reply, then an explicit answer line,
-nothing else), echo detection from the rendered prompt, categories, boxes in every convention."""
+nothing else), echo detection from the rendered prompt, extraction answers, boxes in every convention."""
 
 from __future__ import annotations
 
 import pytest
 
-from methods.parsing import is_echo, parse_box, parse_categories, parse_id, prompt_parts, smart_resize
+from methods.parsing import (
+    is_echo,
+    parse_box,
+    parse_box_answer,
+    parse_extraction,
+    parse_id,
+    prompt_parts,
+    smart_resize,
+)
 from methods.prompting import PromptStore
 
 
@@ -75,6 +83,12 @@ def prompts():
         "wrapper": store.get("llm_wrapper").render(
             width=1600, height=900, objects="Box 0: bus, [300, 400, 500, 600]", expression=expression
         ),
+        "official": store.get("llm_wrapper_official").render(
+            n=2,
+            objects="* In box 0: 'bus' with xyxy coordinates '[300.0, 400.0, 500.0, 600.0]' with score 0.9,\n"
+            "* In box 1: 'woman' with xyxy coordinates '[880.0, 450.0, 920.0, 590.0]' with score 0.62.",
+            expression=expression,
+        ),
     }
 
 
@@ -83,8 +97,20 @@ def test_the_example_block_is_found_from_the_prompt_itself(prompts):
     # the examples end at the prompt's last line that is itself an answer (the second example's JSON)
     assert parts.examples[-1].startswith('Answer: {"reasoning": "Object 2 is the man next to the traffic cone."')
     assert parts.own.startswith("Now the real command.") and "Turn left at the bus stop" in parts.own
-    assert '{"categories": ["car", "tree"]}' in prompt_parts(prompts["extract"]).example_answers
+    extract = prompt_parts(prompts["extract"])
+    first = '{"objects": [{"type": "car", "attributes": ["white"]}, {"type": "tree", "attributes": []}]}'
+    assert extract.example_answers[0] == first and len(extract.example_answers) == 3
+    # each example answer comes with its example's own lines (command, reasoning), labels left out
+    assert extract.example_texts[0] == [
+        '"Park near the white car under the tree."',
+        "The referred object is a white car; the tree is a landmark.",
+    ]
+    assert extract.own == 'Command: "Turn left at the bus stop next to the woman." Reasoning:'
     assert prompt_parts(prompts["wrapper"]).examples == []  # zero-shot: no example block
+    # the official LLM-Wrapper prompt ends in a bare "Answer:" cue: a cue, not an example's answer
+    official = prompt_parts(prompts["official"])
+    assert official.examples == [] and official.example_answers == []
+    assert official.own.endswith("No explanation. Answer:")
 
 
 def test_an_echoed_prompt_is_echo_not_an_answer(prompts):
@@ -117,40 +143,94 @@ def test_an_own_answer_is_not_echo(prompts):
     assert not is_echo("anything", None) and not is_echo(None, select)
 
 
+def test_the_official_wrapper_prompt_reads_a_bare_index_and_counts_echoes(prompts):
+    official = prompts["official"]
+    for reply, index in ((" 1.", 1), ("0", 0), ("Answer: 1", 1), ("[1]", 1), ('{"id": 0}', 0)):
+        parsed = parse_id(reply, 2, official)
+        assert (parsed.index, parsed.error) == (index, None) and parsed.how in ("answer_line", "json")
+    assert parse_id("box two", 2, official).error == "parse_failure"
+    assert parse_id("7", 2, official).error == "id_out_of_range"
+    # a base model continuing the prompt: its opening line repeated, its box lines with their numbers
+    assert parse_id(official + " 0\n" + official, 2, official).error == "echo"
+    box_lines = "\n".join(line for line in official.splitlines() if line.startswith("* In box"))
+    assert parse_id(official.splitlines()[0] + "\n1", 2, official).error == "echo"  # cut short by the limit
+    # the row's own boxes restated, then the index: the model's own answer (no example block to copy)
+    assert parse_id(box_lines + "\nSo the answer is 1.", 2, official).index == 1
+
+
+WHITE_CAR = '{"objects": [{"type": "car", "attributes": ["white"]}, {"type": "tree", "attributes": []}]}'
+
+
 @pytest.mark.parametrize(
     ("text", "expected", "how"),
     [
-        ('{"categories": ["car", "tree"]}', ["car", "tree"], "json"),
-        ('["Car", "car", "traffic cone"]', ["car", "traffic cone"], "json"),
-        ('I see a bus.\nAnswer: {"categories": ["bus"]}', ["bus"], "json"),
-        ("Categories: truck, the man", ["truck", "man"], "answer_line"),
-        ("Answer: bus, woman.", ["bus", "woman"], "answer_line"),
+        # 1. a JSON object that closes the reply
+        (WHITE_CAR, [("car", ["white"]), ("tree", [])], "json"),
+        (
+            'Reasoning: the car.\n{"objects": [{"type": "Car", "attributes": ["White", "parked"]}, {"type": "car"}]}',
+            [("car", ["white", "parked"])],  # lower-cased, each type once
+            "json",
+        ),
+        ('I see a bus.\nAnswer: {"objects": [{"type": "bus", "attributes": ["red"]}]}', [("bus", ["red"])], "json"),
+        ('```json\n{"objects": [\n  {"type": "truck", "attributes": []}\n]}\n```', [("truck", [])], "json"),
+        (
+            '{"reasoning": "r", "objects": [{"attributes": ["red"]}, {"type": "bus", "attributes": "red"}]}',
+            [("bus", [])],
+            "json",
+        ),
+        ('{"objects": []}', [], "json"),
+        # 2. an explicit answer on the last non-empty line: types only
+        ("Objects: truck, the man", [("truck", []), ("man", [])], "answer_line"),
+        ("Answer: bus, woman.", [("bus", []), ("woman", [])], "answer_line"),
+        # 3. nothing else
+        ('Answer: {"objects": [{"type": "car", "attributes": []}]}\nI think so.', [], "none"),  # not the last line
+        ('["car", "tree"]', [], "none"),  # a bare list is no extraction
+        ('{"categories": ["car", "tree"]}', [], "none"),  # another format than the prompt's
         ("car, tree", [], "none"),  # no label: not an explicit answer
-        ("nothing useful", [], "none"),
         ("Answer: I cannot say which.", [], "none"),
+        ("nothing useful", [], "none"),
         ("", [], "none"),
+        (None, [], "none"),
         ("{}", [], "none"),
-        ('{"categories": []}', [], "json"),
     ],
 )
-def test_parse_categories_order(text, expected, how):
-    parsed = parse_categories(text)
-    assert (parsed.categories, parsed.how) == (expected, how)
+def test_parse_extraction_order(text, expected, how):
+    parsed = parse_extraction(text, 6)
+    assert (parsed.objects, parsed.how) == (expected, how)
     assert parsed.error == (None if expected else "parse_failure")
+    assert parsed.categories == [name for name, _ in expected]
 
 
-def test_echoed_categories_are_echo(prompts):
-    extract = prompts["extract"]
+def test_parse_extraction_keeps_at_most_limit_objects():
+    assert parse_extraction(WHITE_CAR, 1).objects == [("car", ["white"])]
+
+
+def test_echoed_extractions_are_echo(prompts):
+    extract = prompts["extract"]  # the row's command: "Turn left at the bus stop next to the woman."
     # the first example's answer for a command that names neither a car nor a tree
-    assert parse_categories('{"categories": ["car", "tree"]}', prompt=extract).error == "echo"
+    assert parse_extraction(WHITE_CAR, 6, prompt=extract).error == "echo"
+    # ... also with other attributes or written without spaces: its types are the example's
+    assert parse_extraction('{"objects":[{"type":"car","attributes":[]},{"type":"tree"}]}', 6, extract).error == "echo"
     # the prompt continued from its first line
-    assert parse_categories(extract[:400], prompt=extract).error == "echo"
+    assert parse_extraction(extract[:400], 6, prompt=extract).error == "echo"
+    # an example's answer with its example's reasoning, even a one-object one
+    truck = "Only a big truck is named, it is the referred object.\n"
+    third = '{"objects": [{"type": "truck", "attributes": ["big"]}]}'
+    reply = "The referred object is a white car; the tree is a landmark.\n" + WHITE_CAR
+    assert parse_extraction(reply, 6, prompt=extract).error == "echo"
+    pull_over = PromptStore().get("llm_rg_extract").render(expression="Pull up behind the big truck.")
+    assert parse_extraction("Only a big truck is named.\n" + third, 6, prompt=pull_over).error == "echo"
     # the row's own answer, and an example's answer that the row's command does name
-    assert parse_categories('{"categories": ["bus", "woman"]}', prompt=extract).categories == ["bus", "woman"]
-    truck = PromptStore().get("llm_rg_extract").render(expression="Pull up behind that truck.")
-    assert parse_categories('{"categories": ["truck"]}', prompt=truck).categories == ["truck"]
-    # one word equal to an example's answer may be the model's own normalisation ("pickup" -> truck)
-    assert parse_categories('{"categories": ["truck"]}', prompt=extract).categories == ["truck"]
+    own = '{"objects": [{"type": "bus stop", "attributes": []}, {"type": "woman", "attributes": []}]}'
+    assert parse_extraction(own, 6, prompt=extract).categories == ["bus stop", "woman"]
+    car_tree = PromptStore().get("llm_rg_extract").render(expression="Stop next to the car by the tree.")
+    assert parse_extraction(WHITE_CAR, 6, prompt=car_tree).objects == [("car", ["white"]), ("tree", [])]
+    # one object equal to an example's may be the model's own normalisation ("pickup" -> truck), with
+    # its own reasoning; the example's answer alone is no echo (its words are the answer, not text)
+    assert parse_extraction(third, 6, prompt=pull_over).objects == [("truck", ["big"])]
+    assert parse_extraction(truck + third, 6, prompt=pull_over).objects == [("truck", ["big"])]
+    pickup = PromptStore().get("llm_rg_extract").render(expression="Follow the pickup.")
+    assert parse_extraction('{"objects": [{"type": "truck", "attributes": []}]}', 6, pickup).categories == ["truck"]
 
 
 def test_smart_resize_matches_qwen():
@@ -205,3 +285,16 @@ def test_parse_box_failures():
     assert parse_box("[-10, -10, 50, 50]", "xyxy-pixels", (1600, 900))[0] == [0.0, 0.0, 50.0, 50.0]
     with pytest.raises(ValueError, match="box_format must be one of"):
         parse_box("[1, 2, 3, 4]", "yolo", (1600, 900))
+
+
+def test_box_answers_record_how_they_were_read():
+    gemini = parse_box_answer('```json\n{"box_2d": [100, 250, 500, 750]}\n```', "gemini", (1600, 900))
+    assert (gemini.how, gemini.error) == ("json", None) and gemini.box == pytest.approx([400.0, 90.0, 800.0, 360.0])
+    assert parse_box_answer("the car at [100, 250, 500, 750]", "gemini", (1600, 900)).how == "box_text"
+    assert parse_box_answer('{"bbox_2d": [1, 2, 30, 40]}', "qwen2.5-vl", (1600, 900)).how == "json"
+    assert parse_box_answer("<|box_start|>(100,200),(300,500)<|box_end|>", "qwen2-vl", (1600, 900)).how == "box_text"
+    assert parse_box_answer("[10, 20, 110, 220]", "xyxy-pixels", (1600, 900)).how == "box_text"
+    empty = parse_box_answer("[10, 20, 10, 220]", "xyxy-pixels", (1600, 900))
+    assert (empty.box, empty.error, empty.how) == (None, "invalid_box", "box_text")
+    assert parse_box_answer("no box here", "gemini", (1600, 900)) == parse_box_answer(None, "gemini", (1600, 900))
+    assert parse_box_answer("no box here", "gemini", (1600, 900)).how == "none"

@@ -52,7 +52,7 @@ def test_echoes_are_counted_apart_and_some_failed_rows_are_said(tmp_path):
 
     def half_echo(request):  # rows about the truck get an answer, the others the prompt back
         text = request_text(request)
-        return '{"id": 2}' if "truck" in text.split("Command:")[-1] else text + '\n{"id": 0}'
+        return '{"id": 2}' if "truck" in text.split("best matching")[-1] else text + '\n{"id": 0}'
 
     with OpenAITestServer(half_echo) as server:
         result = _run_cli(data, out, server.base_url)
@@ -74,8 +74,9 @@ def test_structured_output_refused_by_the_server_is_recorded_and_said(tmp_path):
         if "response_format" in request:
             return 500, {"error": {"message": "Failed to parse grammar from json_schema"}}
         text = request_text(request)
-        if "List the kinds of objects" in text:  # the command's last word: "park behind the truck" -> truck
-            return json.dumps({"categories": [text.rsplit('"', 2)[-2].split()[-1]]})
+        if "List the objects the command names" in text:  # the command's last word: "park behind the truck"
+            kind = text.rsplit('"', 2)[-2].split()[-1]
+            return "Reasoning: one object.\n" + json.dumps({"objects": [{"type": kind, "attributes": []}]})
         return 'Object 0 is the truck.\n{"id": 0}'
 
     out = tmp_path / "rg.jsonl"
@@ -152,8 +153,14 @@ def test_a_method_that_needs_candidates_is_refused_before_any_work(tmp_path):
     assert len(lines) == 1 and lines[0].startswith(f"error: {data}: no row has candidates")
     assert "`llmrg-data prepare talk2car --proposals FILE`" in lines[0] and "--candidates detector" in lines[0]
     assert not out.exists() and not out.with_suffix(".meta.json").exists()
+
     # methods that find their own boxes are not refused
-    llm = ScriptedChat("fake", lambda text, images: '{"categories": ["truck"]}\n' if "List" in text else '{"id": 0}')
+    def answer(text, images):
+        if "List the objects the command names" in text:
+            return '{"objects": [{"type": "truck", "attributes": []}]}\n'
+        return '{"id": 0}'
+
+    llm = ScriptedChat("fake", answer)
     summary = run_method(
         "llm-rg",
         data,
@@ -265,3 +272,36 @@ def test_rows_record_their_captions_cache_keys(tmp_path):
         assert len(row["caption_keys"]) == len(row["shown"]) == 4
         assert set(row["caption_keys"]) <= stored
     assert rows[0]["caption_keys"] == rows[1]["caption_keys"]  # the same frame and boxes: the same captions
+
+
+def test_rows_whose_extraction_failed_and_box_answers_record_parse_and_prompt(tmp_path):
+    import hashlib
+
+    data = write_test_data(tmp_path, n_rows=3, images=True)
+
+    def answer(text, images):  # "park behind the truck": its answer; "follow that car": the prompt back
+        if "List the objects the command names" in text:
+            own = text.rsplit("Command:", 1)[1]
+            if "truck" in own:
+                return '{"objects": [{"type": "truck", "attributes": []}]}'
+            return text if "car" in own else "I do not know."
+        return '{"id": 0}'
+
+    llm = ScriptedChat("llm", answer)
+    out = tmp_path / "rg.jsonl"
+    options = {"candidates": "detector", "captions": "none"}
+    run_method("llm-rg", data, out, {"options": options}, backends={"llm": llm, "detector": ScriptedDetector()})
+    extraction = [text for text, _ in llm.seen if "List the objects" in text]  # one per row, in row order
+    rows = _lines(out)
+    assert [(r.get("error"), r["parse"]) for r in rows] == [(None, "json"), ("echo", "none"), ("parse_failure", "none")]
+    for row, prompt in list(zip(rows, extraction))[1:]:  # the failed rows: the extraction prompt's hash, the reply
+        assert row["prompt_sha256"] == hashlib.sha256(prompt.encode()).hexdigest() and row["raw_output"]
+        assert row["box"] is None and "categories" not in row
+    # naive-vlm's box answers: how each box was read, and the prompt's hash
+    replies = iter(['{"box_2d": [100, 250, 500, 750]}', "a box at [100, 250, 500, 750]", "no box"])
+    vlm = ScriptedChat("vlm", lambda text, images: next(replies))
+    naive = tmp_path / "naive.jsonl"
+    run_method("naive-vlm", data, naive, {"options": {"box_format": "gemini"}, "batch_size": 3}, backends={"vlm": vlm})
+    rows = _lines(naive)
+    assert [r["parse"] for r in rows] == ["json", "box_text", "none"] and rows[2]["error"] == "parse_failure"
+    assert [r["prompt_sha256"] for r in rows] == [hashlib.sha256(t.encode()).hexdigest() for t, _ in vlm.seen]
