@@ -56,33 +56,33 @@ def engine_for(
 ) -> RayEngine | None:
     """The scale-out engine for these arguments (None: the local runner); one-line InputError when they are wrong."""
     if engine not in ENGINES:
-        raise InputError(None, f"--engine must be one of {', '.join(ENGINES)}, got {engine!r}")
+        raise InputError(None, f"engine={engine!r}: must be one of {', '.join(ENGINES)}")
     flags = (
-        ("--address", address),
-        ("--workers", workers),
-        ("--gpus-per-worker", gpus_per_worker),
-        ("--cpus-per-worker", cpus_per_worker),
+        ("address=", address),
+        ("workers=", workers),
+        ("gpus_per_worker=", gpus_per_worker),
+        ("cpus_per_worker=", cpus_per_worker),
     )
     if engine == "local":
-        given = [flag for flag, value in flags if value is not None]
+        given = [f"{flag}{value!r}" for flag, value in flags if value is not None]
         if given:
-            raise InputError(None, f"{given[0]} is an option of --engine ray (this run uses --engine local)")
+            raise InputError(None, f"{given[0]} is an option of engine='ray' (this run uses engine='local')")
         return None
     if backends:
         raise InputError(
-            None, "--engine ray builds each worker's backends from the config: backends= needs engine='local'"
+            None, "engine='ray' builds each worker's backends from the config: backends= needs engine='local'"
         )
     if workers is not None and (isinstance(workers, bool) or not isinstance(workers, int) or workers < 1):
-        raise InputError(None, f"--workers must be a positive integer, got {workers!r}")
+        raise InputError(None, f"workers={workers!r}: must be a positive integer")
     if gpus_per_worker is not None and not gpus_per_worker >= 0:
-        raise InputError(None, f"--gpus-per-worker must be 0 or more, got {gpus_per_worker!r}")
+        raise InputError(None, f"gpus_per_worker={gpus_per_worker!r}: must be 0 or more")
     if cpus_per_worker is not None and not cpus_per_worker > 0:
-        raise InputError(None, f"--cpus-per-worker must be more than 0, got {cpus_per_worker!r}")
+        raise InputError(None, f"cpus_per_worker={cpus_per_worker!r}: must be more than 0")
     try:
         import ray
         import ray.data  # noqa: F401 - Ray Data's own dependencies
     except ImportError as error:
-        raise InputError(None, f"--engine ray needs the [ray] extra: {EXTRA_HINT} ({error})") from None
+        raise InputError(None, f"engine='ray' needs the [ray] extra: {EXTRA_HINT} ({error})") from None
     return RayEngine(address, workers, float(gpus_per_worker or 0), float(cpus_per_worker or 1), warn, ray.__version__)
 
 
@@ -96,19 +96,19 @@ def probe_address(address: str) -> str:
             target = canonicalize_bootstrap_address("auto")
         except Exception as error:  # noqa: BLE001 - Ray's own message, on one line
             raise InputError(
-                None, f"--address auto: no running Ray cluster found ({' '.join(str(error).split())})"
+                None, f"address='auto': no running Ray cluster found ({' '.join(str(error).split())})"
             ) from None
         if target is None:
-            raise InputError(None, "--address auto: no running Ray cluster found (start one with `ray start --head`)")
+            raise InputError(None, "address='auto': no running Ray cluster found (start one with `ray start --head`)")
     target = target.removeprefix("ray://")
     host, _, port = target.rpartition(":")
     if not host or not port.isdigit():
-        raise InputError(None, f"--address {address!r}: expected HOST:PORT (the head's GCS port, 6379) or auto")
+        raise InputError(None, f"address={address!r}: expected HOST:PORT (the head's GCS port, 6379) or auto")
     try:
         socket.create_connection((host.strip("[]"), int(port)), timeout=PROBE_SECONDS).close()
     except OSError as error:
         reason = error.strerror or type(error).__name__
-        raise InputError(None, f"--address {address}: no Ray cluster answers at {target} ({reason})") from None
+        raise InputError(None, f"address={address!r}: no Ray cluster answers at {target} ({reason})") from None
     return target
 
 
@@ -150,7 +150,7 @@ class RayEngine:
             probe_address(self.address)
         if ray.is_initialized():
             if self.address is not None:
-                raise InputError(None, "this process is already connected to Ray: leave out --address")
+                raise InputError(None, "this process is already connected to Ray: leave out address=")
             self.connection = "this process's ray.init()"
         else:
             try:
@@ -161,7 +161,7 @@ class RayEngine:
                     configure_logging=True,
                 )
             except (ConnectionError, RuntimeError, ValueError) as error:  # e.g. another Ray version at the head
-                where = f"--address {self.address}" if self.address else "a local Ray"
+                where = f"address={self.address!r}" if self.address else "a local Ray"
                 raise InputError(
                     None, f"{where}: Ray could not start or join ({' '.join(str(error).split())[:300]})"
                 ) from None
@@ -173,7 +173,7 @@ class RayEngine:
         self.cluster = {"nodes": len(nodes), "CPU": cpus, "GPU": gpus}
         where = f"the Ray cluster ({len(nodes)} node{'s' if len(nodes) != 1 else ''}, {cpus:g} CPUs, {gpus:g} GPUs)"
         if self.gpus and not gpus:
-            raise InputError(None, f"--gpus-per-worker {self.gpus:g}: {where} has no GPU")
+            raise InputError(None, f"gpus_per_worker={self.gpus:g}: {where} has no GPU")
         largest_gpus = max((float(n.get("Resources", {}).get("GPU", 0)) for n in nodes), default=0.0)
         largest_cpus = max((float(n.get("Resources", {}).get("CPU", 0)) for n in nodes), default=0.0)
         if self.gpus > largest_gpus or self.cpus > largest_cpus:
@@ -186,7 +186,7 @@ class RayEngine:
         elif self.workers > fit:
             raise InputError(
                 None,
-                f"--workers {self.workers} x ({self.gpus:g} GPUs, {self.cpus:g} CPUs) per worker: {where} holds {fit}",
+                f"workers={self.workers} x ({self.gpus:g} GPUs, {self.cpus:g} CPUs) per worker: {where} holds {fit}",
             )
         if resolved.get("cache_dir"):
             folder = Path(resolved["cache_dir"]).resolve()

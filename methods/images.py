@@ -51,7 +51,7 @@ def resolve_image_root(
             raise InputError(root, "image root folder not found")
         if not (root / first["image_path"]).is_file():
             raise InputError(
-                root / first["image_path"], f"image of sample {first['sample_id']} not found under --images {root}"
+                root / first["image_path"], f"image of sample {first['sample_id']} not found under images={root}"
             )
         return root
     tried = []
@@ -62,7 +62,7 @@ def resolve_image_root(
     raise InputError(
         data_path,
         f"image {first['image_path']!r} of sample {first['sample_id']} not found under {', '.join(tried)}: "
-        "pass --images ROOT (the folder image_path is relative to)",
+        "set images=ROOT (the folder image_path is relative to)",
     )
 
 

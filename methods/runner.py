@@ -58,7 +58,7 @@ def check_candidates(method: type[Method], options: Mapping[str, Any], table: An
         data,
         f"no row has candidates, and {method.name} chooses among them: prepare the data with candidates "
         "(`llmrg-data prepare talk2car --proposals FILE`, or ground-truth objects), or find boxes with a "
-        "detector config (llm-rg: --candidates detector --detector-path DIR)",
+        "detector (llm-rg: options.candidates='detector' with a [detector] backend)",
     )
 
 
@@ -154,25 +154,27 @@ def run_method(
     previous: dict[str, Any] = {}
     if not overwrite and out.exists():
         if not meta_path.is_file():
-            raise InputError(out, f"exists without its run metadata {meta_path.name}: pass --overwrite to start over")
+            raise InputError(
+                out, f"exists without its run metadata {meta_path.name}: pass overwrite=True to start over"
+            )
         import json
 
         try:
             previous = json.loads(meta_path.read_text(encoding="utf-8"))
         except ValueError:
-            raise InputError(meta_path, "not valid JSON: pass --overwrite to start over") from None
+            raise InputError(meta_path, "not valid JSON: pass overwrite=True to start over") from None
         if not isinstance(previous, dict):
-            raise InputError(meta_path, "is not a JSON object: pass --overwrite to start over")
+            raise InputError(meta_path, "is not a JSON object: pass overwrite=True to start over")
         if previous.get("method") != name:
             raise InputError(
-                out, f"holds a run of {previous.get('method')!r}, not {name!r}: pass --overwrite to replace it"
+                out, f"holds a run of {previous.get('method')!r}, not {name!r}: pass overwrite=True to replace it"
             )
         if previous.get("data_sha256") != data_sha:
-            raise InputError(out, f"was written for other data than {data}: pass --overwrite to replace it")
+            raise InputError(out, f"was written for other data than {data}: pass overwrite=True to replace it")
         differences = config_differences(comparable(previous.get("config") or {}), comparable(resolved))
         if differences:
             raise InputError(
-                out, f"was written with another config ({'; '.join(differences)}): pass --overwrite to start over"
+                out, f"was written with another config ({'; '.join(differences)}): pass overwrite=True to start over"
             )
     log = PredictionLog(out)
     existing = [] if overwrite else log.read_existing()
@@ -180,7 +182,7 @@ def run_method(
     known = set(all_ids)
     stray = sorted(done - known)
     if stray:
-        raise InputError(out, f"has {len(stray)} rows not in {data} (e.g. {stray[0]!r}): pass --overwrite")
+        raise InputError(out, f"has {len(stray)} rows not in {data} (e.g. {stray[0]!r}): pass overwrite=True")
 
     check_candidates(method_cls, resolved["options"], table, total, data)
     chosen_ids = all_ids[:total]
@@ -348,6 +350,7 @@ def run_method(
             meta["chat_templates"] = {
                 role: r["chat_template"] for role, r in records_by_role.items() if "chat_template" in r
             }
+        summary.engine = {k: meta["engine"][k] for k in ("name", "workers", "hosts", "address") if k in meta["engine"]}
         meta["status"] = "complete" if resumed + summary.new_rows >= total else "incomplete"
         summary.complete = meta["status"] == "complete"
         meta["summary"] = summary.to_dict()

@@ -285,21 +285,21 @@ def test_workers_put_local_models_on_their_gpu_and_choose_their_cache(tmp_path: 
 def test_bad_arguments_stop_before_any_work(cluster: str, tmp_path: Path, monkeypatch: pytest.MonkeyPatch):
     data = write_test_data(tmp_path, n_rows=4, images=False)
     out = tmp_path / "p.jsonl"
-    with pytest.raises(InputError, match=r"--gpus-per-worker 1: the Ray cluster \(1 node, 2 CPUs, 0 GPUs\) has no GPU"):
+    with pytest.raises(InputError, match=r"gpus_per_worker=1: the Ray cluster \(1 node, 2 CPUs, 0 GPUs\) has no GPU"):
         run_method("largest", data, out, engine="ray", gpus_per_worker=1)
-    with pytest.raises(InputError, match=r"--workers 3 x \(0 GPUs, 1 CPUs\) per worker: the Ray cluster .* holds 2"):
+    with pytest.raises(InputError, match=r"workers=3 x \(0 GPUs, 1 CPUs\) per worker: the Ray cluster .* holds 2"):
         run_method("largest", data, out, engine="ray", workers=3)
-    with pytest.raises(InputError, match="--address 127.0.0.1:9: no Ray cluster answers at 127.0.0.1:9"):
+    with pytest.raises(InputError, match="address='127.0.0.1:9': no Ray cluster answers at 127.0.0.1:9"):
         run_method("largest", data, out, engine="ray", address="127.0.0.1:9")
-    with pytest.raises(InputError, match="--workers is an option of --engine ray"):
+    with pytest.raises(InputError, match="workers=2 is an option of engine='ray'"):
         run_method("largest", data, out, workers=2)
-    with pytest.raises(InputError, match="--engine must be one of local, ray, got 'spark'"):
+    with pytest.raises(InputError, match="engine='spark': must be one of local, ray"):
         run_method("largest", data, out, engine="spark")
-    with pytest.raises(InputError, match="--engine ray builds each worker's backends from the config"):
+    with pytest.raises(InputError, match="engine='ray' builds each worker's backends from the config"):
         run_method("llm-wrapper", data, out, engine="ray", backends={"llm": object()})
     assert not out.exists() and not out.with_suffix(".meta.json").exists()
     monkeypatch.setitem(sys.modules, "ray", None)  # as without the [ray] extra
-    with pytest.raises(InputError, match=r"--engine ray needs the \[ray\] extra: pip install 'llmrg-data\[ray\]'"):
+    with pytest.raises(InputError, match=r"engine='ray' needs the \[ray\] extra: pip install 'llmrg-data\[ray\]'"):
         run_method("largest", data, out, engine="ray")
     assert not out.exists()
 

@@ -273,7 +273,7 @@ def test_image_root_resolution_and_missing_images(tmp_path):
     moved = tmp_path / "elsewhere"
     (tmp_path / "d" / "images").rename(moved)
     with pytest.raises(
-        InputError, match="image 'images/frame_0.png' of sample s000 not found under .*: pass --images ROOT"
+        InputError, match="image 'images/frame_0.png' of sample s000 not found under .*: set images=ROOT"
     ):
         run_method("crops-vlm", data, tmp_path / "c.jsonl", backends={"vlm": vlm})
     moved_root = tmp_path / "root"
@@ -290,6 +290,6 @@ def test_image_root_resolution_and_missing_images(tmp_path):
     assert not (tmp_path / "c3.jsonl").exists()
     (moved_root / "images" / "frame_0.png").unlink()
     with pytest.raises(
-        InputError, match="root/images/frame_0.png: image of sample s000 not found under --images .*root$"
+        InputError, match="root/images/frame_0.png: image of sample s000 not found under images=.*root$"
     ):
         run_method("crops-vlm", data, tmp_path / "c2.jsonl", {"images": str(moved_root)}, backends={"vlm": vlm})

@@ -131,7 +131,7 @@ def test_a_changed_config_is_refused_naming_each_key(tmp_path):
     with pytest.raises(InputError) as caught:
         run_method("llm-wrapper", data, out, {"options": {"max_tokens": 96}, "fallback": "none"}, backends={"llm": llm})
     message = caught.value.message
-    assert "was written with another config (" in message and "pass --overwrite" in message
+    assert "was written with another config (" in message and "pass overwrite=True" in message
     assert "options.max_tokens: 48 -> 96" in message and "fallback: 'highest_score' -> 'none'" in message
 
 

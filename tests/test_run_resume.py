@@ -118,7 +118,7 @@ def test_resume_refuses_another_run_and_overwrite_starts_over(tmp_path: Path):
     # Same method and answers-deciding config: a larger limit continues the run.
     summary = run_method("largest", data, out)
     assert summary.resumed_rows == 3 and summary.new_rows == 3 and len(_records(out)) == 6
-    with pytest.raises(InputError, match="holds a run of 'largest', not 'center': pass --overwrite"):
+    with pytest.raises(InputError, match="holds a run of 'largest', not 'center': pass overwrite=True"):
         run_method("center", data, out)
     with pytest.raises(InputError, match="was written with another config"):
         run_method("largest", data, out, {"fallback": "none"})
@@ -132,13 +132,13 @@ def test_resume_refuses_another_run_and_overwrite_starts_over(tmp_path: Path):
     summary = run_method("center", data, out, overwrite=True)
     assert summary.resumed_rows == 0 and {r["object_id"] for r in _records(out)} == {"c3"}
     out.with_suffix(".meta.json").unlink()
-    with pytest.raises(InputError, match="exists without its run metadata r.meta.json: pass --overwrite"):
+    with pytest.raises(InputError, match="exists without its run metadata r.meta.json: pass overwrite=True"):
         run_method("center", data, out)
     out.with_suffix(".meta.json").write_text("{oops")
-    with pytest.raises(InputError, match="r.meta.json: not valid JSON: pass --overwrite to start over"):
+    with pytest.raises(InputError, match="r.meta.json: not valid JSON: pass overwrite=True to start over"):
         run_method("center", data, out)
     out.with_suffix(".meta.json").write_text("[]")
-    with pytest.raises(InputError, match="r.meta.json: is not a JSON object: pass --overwrite to start over"):
+    with pytest.raises(InputError, match="r.meta.json: is not a JSON object: pass overwrite=True to start over"):
         run_method("center", data, out)
 
 

@@ -23,6 +23,22 @@ from typing import Any, Optional
 
 import typer
 
+# The library's messages name run_method's Python arguments; `run` says its own flags instead.
+RUN_FLAGS = {
+    "overwrite=True": "--overwrite",
+    "options.candidates='detector' with a [detector] backend": "--candidates detector --detector-path DIR",
+    "set images=ROOT": "pass --images ROOT",
+    "images=": "--images ",
+    "engine='ray'": "--engine ray",
+    "engine='local'": "--engine local",
+    "engine=": "--engine ",
+    "leave out address=": "leave out --address",
+    "address=": "--address ",
+    "workers=": "--workers ",
+    "gpus_per_worker=": "--gpus-per-worker ",
+    "cpus_per_worker=": "--cpus-per-worker ",
+}
+
 
 def register(app: typer.Typer) -> None:
     """Add ``methods`` and ``run`` to the main app."""
@@ -58,11 +74,17 @@ def merge_command(
     out: Path = typer.Option(..., "--out", help="The merged predictions file (JSONL); its .meta.json lists the parts."),
 ) -> None:
     """Merge one method's runs on several splits into one submission file (e.g. for the leaderboard)."""
+    from rich.text import Text
+
     from llmrg_data.cli.common import console
     from methods.output import merge_predictions
 
     path = merge_predictions(parts, out)
-    console().print(f"merged {len(parts)} run{'s' if len(parts) != 1 else ''} into {path}", highlight=False)
+    shown = console()
+    shown.print(f"merged {len(parts)} run{'s' if len(parts) != 1 else ''}:", highlight=False)
+    for part in parts:  # each path whole on its own line (80 columns, a CI log)
+        shown.print(Text.assemble(("  from ", "dim"), str(part)), soft_wrap=True)
+    shown.print(Text.assemble(("  wrote ", "dim"), str(path)), soft_wrap=True)
 
 
 def methods_command(
@@ -228,25 +250,27 @@ def run_command(
     if concurrency is not None and concurrency < 1:
         raise InputError(None, f"--concurrency must be at least 1, got {concurrency}")
 
+    from llmrg_data.cli.common import cli_flags
     from methods.runner import RunInterrupted, run_method
 
     stopped_by, restore = _stop_on_signals()
     try:
-        summary = run_method(
-            method,
-            data,
-            out,
-            settings,
-            show_progress=not quiet and not json_out,
-            overwrite=overwrite,
-            warn=warn,
-            config_source=source,
-            engine=engine,
-            address=address,
-            workers=workers,
-            gpus_per_worker=gpus_per_worker,
-            cpus_per_worker=cpus_per_worker,
-        )
+        with cli_flags(RUN_FLAGS):
+            summary = run_method(
+                method,
+                data,
+                out,
+                settings,
+                show_progress=not quiet and not json_out,
+                overwrite=overwrite,
+                warn=warn,
+                config_source=source,
+                engine=engine,
+                address=address,
+                workers=workers,
+                gpus_per_worker=gpus_per_worker,
+                cpus_per_worker=cpus_per_worker,
+            )
     except KeyboardInterrupt as interrupt:
         saved = interrupt.summary.rows if isinstance(interrupt, RunInterrupted) else None
         what = f"{saved:,} rows saved in {out}" if saved is not None else f"stopped before writing to {out}"
@@ -261,6 +285,8 @@ def run_command(
     if json_out:
         typer.echo(json.dumps(summary.to_dict(), indent=2))
     else:
+        from llmrg_data.cli.summary import print_run_summary
+
         print_run_summary(console(), summary)
     if summary.repaired_bytes:
         err_console().print(f"resumed: cut off a partial last line ({summary.repaired_bytes} bytes)", highlight=False)
@@ -302,38 +328,3 @@ def resume_command() -> str:
     program = Path(sys.argv[0]).name
     head = ["llmrg-data"] if program in ("llmrg-data", "llmrg-data.exe") else [sys.executable, "-m", "llmrg_data.cli"]
     return shlex.join(head + [arg for arg in sys.argv[1:] if arg != "--overwrite"])
-
-
-def print_run_summary(console: Any, summary: Any) -> None:
-    """The closing table: rows, parse failures, fallbacks, cache hits, time, calls per backend."""
-    from rich.table import Table
-
-    table = Table(title=f"{summary.method} -> {summary.out}", title_justify="left", show_header=False)
-    table.add_column("what")
-    table.add_column("value", justify="right")
-    status = "complete" if summary.complete else f"incomplete ({summary.rows:,} of {summary.total:,})"
-    table.add_row("rows", f"{summary.rows:,} ({status})")
-    table.add_row("  new / resumed", f"{summary.new_rows:,} / {summary.resumed_rows:,}")
-    table.add_row("failed rows", f"{summary.failed_rows:,}")
-    table.add_row("  parse failures", f"{summary.parse_failures:,}")
-    table.add_row("  echoes", f"{summary.echoes:,}")
-    for error, count in summary.errors.items():
-        if error not in ("parse_failure", "echo"):
-            table.add_row(f"  error {error}", f"{count:,}")
-    for how, count in summary.parses.items():
-        table.add_row(f"answers read as {how}", f"{count:,}")
-    table.add_row("fallbacks", f"{sum(summary.fallbacks.values()):,}")
-    for name, count in summary.fallbacks.items():
-        table.add_row(f"  {name}", f"{count:,}")
-    table.add_row("null boxes", f"{summary.null_boxes:,}")
-    for kind, counts in summary.cache.items():
-        table.add_row(f"cache {kind}", f"{counts['hits']:,} hits / {counts['misses']:,} misses")
-    for role, calls in summary.calls.items():
-        failed = summary.call_failures.get(role, 0)
-        model = summary.models.get(role, "")
-        table.add_row(f"calls {role} ({model})", f"{calls:,}" + (f" ({failed:,} failed)" if failed else ""))
-    for role, tokens in summary.tokens.items():
-        table.add_row(f"tokens {role}", f"{tokens['prompt']:,} prompt / {tokens['completion']:,} completion")
-    rate = summary.new_rows / summary.seconds if summary.seconds > 0 else 0.0
-    table.add_row("time", f"{summary.seconds:,.1f} s ({rate:,.1f} rows/s)")
-    console.print(table)
