@@ -39,6 +39,8 @@ class RunSummary:
     failed_rows: int = 0  # rows with an error (whole file), fallback box or not
     tokens: dict[str, dict[str, int]] = field(default_factory=dict)  # role -> prompt/completion (this session)
     downgrades: dict[str, str] = field(default_factory=dict)  # role -> why structured output was dropped
+    # where the batches ran: {"name": "local", "workers": 1} or Ray's name, workers, hosts and address
+    engine: dict[str, Any] = field(default_factory=lambda: {"name": "local", "workers": 1})
     seconds: float = 0.0
     repaired_bytes: int = 0  # partial last line cut off on resume
     complete: bool = False

@@ -215,7 +215,7 @@ def test_run_through_the_cli_against_the_server(tmp_path: Path, monkeypatch):
             ],
         )
     assert result.exit_code == 0, result.output
-    assert "calls llm (served-model)" in result.output
+    assert "model llm: served-model" in result.output and "calls llm" in result.output  # the model on its own line
     rows = [json.loads(line) for line in out.read_text().splitlines()]
     assert {r["object_id"] for r in rows} == {"c2"} and len(rows) == 6
     meta = json.loads((tmp_path / "runs" / "w.meta.json").read_text())

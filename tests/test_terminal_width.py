@@ -151,3 +151,23 @@ def test_demo_at_80_columns(tmp_path: Path) -> None:
     assert_readable(result.stdout, whole=[str(out)])  # each step's line ends with the path it wrote, whole
     steps = [line for line in result.stdout.splitlines() if line.startswith("✓")]
     assert len(steps) > 10 and all(line.split(": ")[-1].startswith(str(out)) for line in steps), steps
+
+
+def test_run_and_merge_at_80_columns(project: Path, prepared: Path) -> None:
+    folder = project / "runs-with-a-long-folder-name-as-experiments-get" / "category-match-on-val-split"
+    out = folder / "category-match-predictions.jsonl"
+    assert len(str(out)) > WIDTH
+    result = run("run", "category-match", "--data", prepared, "--out", out, cwd=project)
+    assert result.returncode == 0, result.stderr
+    text = result.stdout
+    assert_readable(text, whole=[str(out), str(out.with_suffix(".meta.json"))])
+    assert "run category-match" in text and str(out) not in text.split("wrote ")[0]  # the title holds no path
+    assert [line.strip("│ ").split()[-1] for line in text.splitlines() if "engine" in line] == ["local"]
+    other = folder / "category-match-predictions-on-the-test-split.jsonl"
+    test_split = prepared.with_name("test.parquet")
+    assert run("run", "category-match", "--data", test_split, "--out", other, "--quiet", cwd=project).returncode == 0
+    merged = folder / "category-match-val-and-test-merged-submission.jsonl"
+    result = run("merge", out, other, "--out", merged, cwd=project)
+    assert result.returncode == 0, result.stderr
+    assert_readable(result.stdout, whole=[str(out), str(other), str(merged)])
+    assert result.stdout.startswith("merged 2 runs:")
