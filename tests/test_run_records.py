@@ -133,6 +133,12 @@ def test_a_changed_config_is_refused_naming_each_key(tmp_path):
     message = caught.value.message
     assert "was written with another config (" in message and "pass overwrite=True" in message
     assert "options.max_tokens: 48 -> 96" in message and "fallback: 'highest_score' -> 'none'" in message
+    # the command names its own flag, not the Python argument
+    with OpenAITestServer(lambda request: '{"id": 2}') as server:
+        result = _run_cli(data, out, server.base_url, "--fallback", "none")
+    assert isinstance(result.exception, InputError)  # printed as one line, exit 2, by the console script
+    assert "pass --overwrite to start over" in result.exception.message
+    assert "overwrite=True" not in result.exception.message
 
 
 def _without_candidates(tmp_path: Path) -> Path:
