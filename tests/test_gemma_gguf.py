@@ -10,6 +10,7 @@ replies (error types, fallbacks, summary counts), never accuracy.
 
 from __future__ import annotations
 
+import hashlib
 import json
 from collections import Counter
 from pathlib import Path
@@ -28,8 +29,7 @@ from methods.backends.hf import CONVERSION_INFO, convert_gguf, load_chat_model  
 from methods.base import ECHO, ID_OUT_OF_RANGE, PARSE_FAILURE, conversation_text  # noqa: E402
 from methods.common import select_candidates  # noqa: E402
 from methods.context import fallback_candidate  # noqa: E402
-from methods.parsing import is_echo, parse_categories, parse_id, prompt_parts  # noqa: E402
-from methods.proposals import parse_extraction  # noqa: E402
+from methods.parsing import is_echo, parse_extraction, parse_id, prompt_parts  # noqa: E402
 
 pytestmark = pytest.mark.models
 ROWS = 6  # rows of the demo val split each run covers
@@ -259,8 +259,11 @@ def test_llm_rg_stages_a_and_d_with_gemma(gemma, demo, tmp_path_factory):
         (user, (prompt, reply)), *others = [item for item in extraction.items() if user_ends(item[0], command)]
         assert not others
         assert prompt.startswith("<bos><start_of_turn>user\n") and prompt.endswith("<start_of_turn>model\n")
-        objects = parse_extraction(reply, 6)
+        objects = parse_extraction(reply, 6).objects  # read without the prompt: no echo rule applied
         if record.get("error") in (ECHO, PARSE_FAILURE) and record.get("raw_output") == reply:
+            # how the row's answer was read, and the extraction prompt it answered
+            assert record["parse"] == parse_extraction(reply, 6, prompt=user).how
+            assert record["prompt_sha256"] == hashlib.sha256(user.encode()).hexdigest()
             # (A) failed: the reply is the row's raw output; no detection to fall back on
             if record["error"] == PARSE_FAILURE:
                 assert not objects
@@ -300,14 +303,16 @@ def test_an_echoing_reply_is_echo_not_the_examples_answer(gemma):
     which the old first-JSON rule read as the row's categories. Only the reply is read, and it is echo."""
     from methods.prompting import PromptStore
 
-    prompt = PromptStore().get("llm_rg_extract").render(expression="Turn left after the bus next to the woman.")
-    reply = gemma.chat([{"role": "user", "content": prompt}], max_tokens=120)
+    prompt = PromptStore().get("llm_rg_extract").render(expression="Follow the van.")
+    reply = gemma.chat([{"role": "user", "content": prompt}], max_tokens=200)
     rendered, _ = gemma.render([{"role": "user", "content": prompt}])
     assert not reply.startswith(rendered) and "<start_of_turn>" not in reply  # the generated tokens only
     first_answer = prompt_parts(prompt).example_answers[0]
     assert first_answer in " ".join(reply.split())  # the example's answer is in the reply ...
-    parsed = parse_categories(reply, 6, prompt=prompt)
-    assert (parsed.categories, parsed.error) == ([], ECHO)  # ... and it is not taken for the row's answer
+    parsed = parse_extraction(reply, 6, prompt=prompt)
+    assert (parsed.objects, parsed.error) == ([], ECHO)  # ... and it is not taken for the row's answer
+    # the example's answer alone (car, tree) is no extraction of "Follow the van." either
+    assert parse_extraction(first_answer, 6, prompt=prompt).error == ECHO
 
 
 def user_ends(text: str, command: str) -> bool:
