@@ -84,6 +84,13 @@ def test_model_free_rows_are_byte_identical_to_local(cluster: str, tmp_path: Pat
     assert engine["name"] == "ray" and engine["workers"] == 2 and engine["resources_per_worker"] == {"CPU": 1, "GPU": 0}
     assert engine["cluster"] == {"nodes": 1, "CPU": 2, "GPU": 0} and engine["caches"] == {"shared": 2}
     assert _meta(tmp_path / "local.jsonl")["engine"] == {"name": "local", "workers": 1}
+    # the closing summary says where the batches ran
+    from llmrg_data.cli.summary import engine_text
+
+    assert engine_text(remote.engine) == "ray: 2 workers on 1 host" + (
+        f" ({engine['address']})" if engine["address"] else ""
+    )
+    assert engine_text(local.engine) == "local"
     reports = [score_predictions(tmp_path / name, data) for name in ("local.jsonl", "ray.jsonl")]
     assert reports[0].to_dict()["acc@0.5"] == reports[1].to_dict()["acc@0.5"]
     tables = [r.per_sample.sort_values("sample_id").reset_index(drop=True) for r in reports]
