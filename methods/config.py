@@ -194,11 +194,9 @@ def resolve_config(method: type[Method], config: Mapping[str, Any] | None, sourc
         section = config.get(role)
         if role in roles:
             if not section:
-                flag = {"detector": "--detector-path", "captioner": "--set captioner.path=FOLDER"}.get(
-                    role, f"--{role}-url/--{role}-model or --{role}-path"
-                )
                 raise InputError(
-                    source, f"method {method.name!r} needs a {role} backend: give {flag} or a [{role}] table"
+                    source,
+                    f"method {method.name!r} needs a {role} backend: give a [{role}] table or backends={{{role!r}: ...}}",
                 )
             _check_filled(role, section, source)
             if role == "captioner" and section.get("backend", "openai" if "base_url" in section else "hf") == "hf":

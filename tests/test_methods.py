@@ -258,9 +258,15 @@ def test_bad_config_is_one_line(config, message, data, tmp_path):
 
 def test_model_methods_need_their_backends(data, tmp_path):
     with pytest.raises(
-        InputError, match="method 'llm-wrapper' needs a llm backend: give --llm-url/--llm-model or --llm-path"
+        InputError, match="method 'llm-wrapper' needs a llm backend: give a \\[llm\\] table or backends={'llm': ...}"
     ):
         run_method("llm-wrapper", data, tmp_path / "p.jsonl")
+    # the command names its flags instead
+    result = CliRunner().invoke(app, ["run", "llm-wrapper", "--data", str(data), "--out", str(tmp_path / "c.jsonl")])
+    assert isinstance(result.exception, InputError)
+    assert result.exception.message.endswith(
+        "needs a llm backend: give --llm-url/--llm-model or --llm-path or a [llm] table"
+    )
     with pytest.raises(
         InputError, match="method 'naive-vlm' needs options.box_format \\(one of qwen2-vl, qwen2.5-vl, gemini"
     ):

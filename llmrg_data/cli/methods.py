@@ -37,6 +37,15 @@ RUN_FLAGS = {
     "workers=": "--workers ",
     "gpus_per_worker=": "--gpus-per-worker ",
     "cpus_per_worker=": "--cpus-per-worker ",
+    **{
+        f"give a [{role}] table or backends={{{role!r}: ...}}": f"give {flag} or a [{role}] table"
+        for role, flag in (
+            ("llm", "--llm-url/--llm-model or --llm-path"),
+            ("vlm", "--vlm-url/--vlm-model or --vlm-path"),
+            ("detector", "--detector-path"),
+            ("captioner", "--set captioner.path=FOLDER"),
+        )
+    },
 }
 
 
