@@ -47,7 +47,7 @@ def busy_method(monkeypatch: pytest.MonkeyPatch) -> str:
 
 
 def _answer(request: dict) -> object:
-    number = int(re.search(r'"command (\d+)"', request_text(request)).group(1))
+    number = int(re.search(r"""["']command (\d+)["']""", request_text(request)).group(1))  # either prompt's quotes
     if number % 13 == 7:  # a call that fails (no retries): backend_error and the fallback
         return 500, {"error": {"message": "overloaded"}}
     if number % 11 == 5:  # an answer with no id: parse_failure
@@ -127,8 +127,8 @@ def _scripted(request: dict) -> str:
     text = request_text(request)
     if "Describe it in one short phrase" in text:
         return "a grey car parked facing away"
-    if "List the kinds of objects" in text:
-        return '{"categories": ["car", "truck"]}'
+    if "List the objects the command names" in text:
+        return '{"objects": [{"type": "car", "attributes": []}, {"type": "truck", "attributes": []}]}'
     return '{"reasoning": "first", "id": 0}'
 
 
