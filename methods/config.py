@@ -211,7 +211,7 @@ def _check_filled(role: str, section: Mapping[str, Any], source: str) -> None:
         if isinstance(value, str) and value.startswith(PLACEHOLDER):
             raise InputError(
                 source,
-                f"[{role}] {key} is not filled in ({value}): set it in a copy of the config or --set {role}.{key}=...",
+                f"[{role}] {key} is not filled in ({value}): set it in a copy of the config, or set {role}.{key} in config=",
             )
 
 

@@ -166,6 +166,7 @@ def test_the_cli_names_the_unfilled_key_and_exits_2(talk2car, tmp_path, monkeypa
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1 and "Traceback" not in err
     assert re.match(r"error: paper/llm-rg: \[llm\] path is not filled in \(FILL IN: .*Mistral-7B-Instruct", err)
+    assert err.endswith("set it in a copy of the config, or set llm.path=... with --set")  # the flag, not config=
     assert not (tmp_path / "o.jsonl").exists()
 
 

@@ -26,6 +26,7 @@ import typer
 # The library's messages name run_method's Python arguments; `run` says its own flags instead.
 RUN_FLAGS = {
     "overwrite=True": "--overwrite",
+    " in config=": "=... with --set",
     "options.candidates='detector' with a [detector] backend": "--candidates detector --detector-path DIR",
     "set images=ROOT": "pass --images ROOT",
     "images=": "--images ",
