@@ -35,7 +35,7 @@ from methods.categories import display_name
 from methods.common import CANDIDATE_OPTIONS, CAPTION_OPTIONS, captions_by_row, number, quote, select_candidates
 from methods.context import MethodContext
 from methods.positions import POSITION_SOURCES, LidarFrames, check_lidar_candidates, position_of
-from methods.proposals import PROPOSAL_OPTIONS, detect_candidates, detector_labels, extract_objects
+from methods.proposals import PROPOSAL_OPTIONS, Extraction, detect_candidates, detector_labels, extract_objects
 from methods.stages import run_stages
 
 POSITION_TEXT = {
@@ -66,6 +66,7 @@ class _Chunk:
     failed: dict[int, StageFailure] = field(default_factory=dict)  # row -> its extraction's failure
     labels: list[list[str]] = field(default_factory=list)
     categories: list[dict[str, str]] = field(default_factory=list)
+    extractions: list[Extraction] = field(default_factory=list)  # (A)'s reading of each row, when it ran
     candidates: list[list[dict[str, Any]]] = field(default_factory=list)
     captions: dict[int, list[str]] = field(default_factory=dict)
     caption_keys: dict[int, list[str]] = field(default_factory=dict)
@@ -136,6 +137,7 @@ class LLMRG(Method):
             labels = detector_labels(extraction.objects, self.opts["detector_attributes"])
             chunk.labels.append([] if extraction.error else labels)
             chunk.categories.append(dict(zip(labels, extraction.categories)))
+            chunk.extractions.append(extraction)
         return chunk
 
     def _detect(self, chunk: _Chunk) -> _Chunk:
@@ -189,6 +191,9 @@ class LLMRG(Method):
                 prediction = self.choose_failed(row, candidates, chunk.failed[i])
             elif not candidates:
                 prediction = self.choose(row, candidates, None, error=NO_CANDIDATES)
+                if chunk.extractions:  # the detector found nothing: the row's answer is (A)'s
+                    prediction.parse = chunk.extractions[i].parse
+                    prediction.prompt_sha256 = chunk.extractions[i].prompt_sha256
             else:
                 prediction = self.choose_from_reply(row, candidates, answers[i], asked_conversations[i])
                 prediction.caption_keys = chunk.caption_keys.get(i)

@@ -311,3 +311,23 @@ def test_rows_whose_extraction_failed_and_box_answers_record_parse_and_prompt(tm
     rows = _lines(naive)
     assert [r["parse"] for r in rows] == ["json", "box_text", "none"] and rows[2]["error"] == "parse_failure"
     assert [r["prompt_sha256"] for r in rows] == [hashlib.sha256(t.encode()).hexdigest() for t, _ in vlm.seen]
+
+
+def test_a_row_the_detector_found_nothing_for_records_its_extraction(tmp_path):
+    import hashlib
+
+    class FindsNothing(ScriptedDetector):
+        def detect(self, image, labels):
+            self.calls.append(list(labels))
+            return []
+
+    data = write_test_data(tmp_path, n_rows=2, images=True)
+    llm = ScriptedChat("llm", lambda text, images: 'One bus.\n{"objects": [{"type": "bus", "attributes": []}]}')
+    out = tmp_path / "rg.jsonl"
+    options = {"candidates": "detector", "captions": "none"}
+    detector = FindsNothing()
+    run_method("llm-rg", data, out, {"options": options}, backends={"llm": llm, "detector": detector})
+    rows = _lines(out)
+    assert [r["error"] for r in rows] == ["no_candidates"] * 2 and [r["categories"] for r in rows] == [["bus"]] * 2
+    assert [r["parse"] for r in rows] == ["json"] * 2
+    assert [r["prompt_sha256"] for r in rows] == [hashlib.sha256(t.encode()).hexdigest() for t, _ in llm.seen]
