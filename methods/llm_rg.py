@@ -30,12 +30,12 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from llmrg_data.errors import InputError
-from methods.base import NO_CANDIDATES, Method, Option, Prediction
+from methods.base import NO_CANDIDATES, Method, Option, Prediction, StageFailure
 from methods.categories import display_name
 from methods.common import CANDIDATE_OPTIONS, CAPTION_OPTIONS, captions_by_row, number, quote, select_candidates
 from methods.context import MethodContext
 from methods.positions import POSITION_SOURCES, LidarFrames, check_lidar_candidates, position_of
-from methods.proposals import PROPOSAL_OPTIONS, detect_candidates, detector_labels, extract_objects
+from methods.proposals import PROPOSAL_OPTIONS, Extraction, detect_candidates, detector_labels, extract_objects
 from methods.stages import run_stages
 
 POSITION_TEXT = {
@@ -63,9 +63,10 @@ class _Chunk:
     """One chunk of rows on its way through the stages."""
 
     rows: Sequence[dict[str, Any]]
-    failed: dict[int, tuple[str, str | None]] = field(default_factory=dict)  # row -> (error, raw reply)
+    failed: dict[int, StageFailure] = field(default_factory=dict)  # row -> its extraction's failure
     labels: list[list[str]] = field(default_factory=list)
     categories: list[dict[str, str]] = field(default_factory=list)
+    extractions: list[Extraction] = field(default_factory=list)  # (A)'s reading of each row, when it ran
     candidates: list[list[dict[str, Any]]] = field(default_factory=list)
     captions: dict[int, list[str]] = field(default_factory=dict)
     caption_keys: dict[int, list[str]] = field(default_factory=dict)
@@ -132,10 +133,11 @@ class LLMRG(Method):
         """(A): the objects each command names; rows whose answer failed are set aside."""
         for i, extraction in enumerate(extract_objects(self.context, chunk.rows)):
             if extraction.error:
-                chunk.failed[i] = (extraction.error, extraction.raw)
+                chunk.failed[i] = extraction.failure()
             labels = detector_labels(extraction.objects, self.opts["detector_attributes"])
             chunk.labels.append([] if extraction.error else labels)
             chunk.categories.append(dict(zip(labels, extraction.categories)))
+            chunk.extractions.append(extraction)
         return chunk
 
     def _detect(self, chunk: _Chunk) -> _Chunk:
@@ -186,10 +188,12 @@ class LLMRG(Method):
         for i, row in enumerate(chunk.rows):
             candidates = chunk.candidates[i]
             if i in chunk.failed:
-                error, raw = chunk.failed[i]
-                prediction = self.choose(row, candidates, None, error=error, raw_output=raw)
+                prediction = self.choose_failed(row, candidates, chunk.failed[i])
             elif not candidates:
                 prediction = self.choose(row, candidates, None, error=NO_CANDIDATES)
+                if chunk.extractions:  # the detector found nothing: the row's answer is (A)'s
+                    prediction.parse = chunk.extractions[i].parse
+                    prediction.prompt_sha256 = chunk.extractions[i].prompt_sha256
             else:
                 prediction = self.choose_from_reply(row, candidates, answers[i], asked_conversations[i])
                 prediction.caption_keys = chunk.caption_keys.get(i)

@@ -47,7 +47,7 @@ def busy_method(monkeypatch: pytest.MonkeyPatch) -> str:
 
 
 def _answer(request: dict) -> object:
-    number = int(re.search(r'"command (\d+)"', request_text(request)).group(1))
+    number = int(re.search(r"""["']command (\d+)["']""", request_text(request)).group(1))  # either prompt's quotes
     if number % 13 == 7:  # a call that fails (no retries): backend_error and the fallback
         return 500, {"error": {"message": "overloaded"}}
     if number % 11 == 5:  # an answer with no id: parse_failure
@@ -84,6 +84,13 @@ def test_model_free_rows_are_byte_identical_to_local(cluster: str, tmp_path: Pat
     assert engine["name"] == "ray" and engine["workers"] == 2 and engine["resources_per_worker"] == {"CPU": 1, "GPU": 0}
     assert engine["cluster"] == {"nodes": 1, "CPU": 2, "GPU": 0} and engine["caches"] == {"shared": 2}
     assert _meta(tmp_path / "local.jsonl")["engine"] == {"name": "local", "workers": 1}
+    # the closing summary says where the batches ran
+    from llmrg_data.cli.summary import engine_text
+
+    assert engine_text(remote.engine) == "ray: 2 workers on 1 host" + (
+        f" ({engine['address']})" if engine["address"] else ""
+    )
+    assert engine_text(local.engine) == "local"
     reports = [score_predictions(tmp_path / name, data) for name in ("local.jsonl", "ray.jsonl")]
     assert reports[0].to_dict()["acc@0.5"] == reports[1].to_dict()["acc@0.5"]
     tables = [r.per_sample.sort_values("sample_id").reset_index(drop=True) for r in reports]
@@ -120,8 +127,8 @@ def _scripted(request: dict) -> str:
     text = request_text(request)
     if "Describe it in one short phrase" in text:
         return "a grey car parked facing away"
-    if "List the kinds of objects" in text:
-        return '{"categories": ["car", "truck"]}'
+    if "List the objects the command names" in text:
+        return '{"objects": [{"type": "car", "attributes": []}, {"type": "truck", "attributes": []}]}'
     return '{"reasoning": "first", "id": 0}'
 
 
@@ -285,21 +292,21 @@ def test_workers_put_local_models_on_their_gpu_and_choose_their_cache(tmp_path: 
 def test_bad_arguments_stop_before_any_work(cluster: str, tmp_path: Path, monkeypatch: pytest.MonkeyPatch):
     data = write_test_data(tmp_path, n_rows=4, images=False)
     out = tmp_path / "p.jsonl"
-    with pytest.raises(InputError, match=r"--gpus-per-worker 1: the Ray cluster \(1 node, 2 CPUs, 0 GPUs\) has no GPU"):
+    with pytest.raises(InputError, match=r"gpus_per_worker=1: the Ray cluster \(1 node, 2 CPUs, 0 GPUs\) has no GPU"):
         run_method("largest", data, out, engine="ray", gpus_per_worker=1)
-    with pytest.raises(InputError, match=r"--workers 3 x \(0 GPUs, 1 CPUs\) per worker: the Ray cluster .* holds 2"):
+    with pytest.raises(InputError, match=r"workers=3 x \(0 GPUs, 1 CPUs\) per worker: the Ray cluster .* holds 2"):
         run_method("largest", data, out, engine="ray", workers=3)
-    with pytest.raises(InputError, match="--address 127.0.0.1:9: no Ray cluster answers at 127.0.0.1:9"):
+    with pytest.raises(InputError, match="address='127.0.0.1:9': no Ray cluster answers at 127.0.0.1:9"):
         run_method("largest", data, out, engine="ray", address="127.0.0.1:9")
-    with pytest.raises(InputError, match="--workers is an option of --engine ray"):
+    with pytest.raises(InputError, match="workers=2 is an option of engine='ray'"):
         run_method("largest", data, out, workers=2)
-    with pytest.raises(InputError, match="--engine must be one of local, ray, got 'spark'"):
+    with pytest.raises(InputError, match="engine='spark': must be one of local, ray"):
         run_method("largest", data, out, engine="spark")
-    with pytest.raises(InputError, match="--engine ray builds each worker's backends from the config"):
+    with pytest.raises(InputError, match="engine='ray' builds each worker's backends from the config"):
         run_method("llm-wrapper", data, out, engine="ray", backends={"llm": object()})
     assert not out.exists() and not out.with_suffix(".meta.json").exists()
     monkeypatch.setitem(sys.modules, "ray", None)  # as without the [ray] extra
-    with pytest.raises(InputError, match=r"--engine ray needs the \[ray\] extra: pip install 'llmrg-data\[ray\]'"):
+    with pytest.raises(InputError, match=r"engine='ray' needs the \[ray\] extra: pip install 'llmrg-data\[ray\]'"):
         run_method("largest", data, out, engine="ray")
     assert not out.exists()
 
