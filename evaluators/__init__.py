@@ -23,7 +23,7 @@ The steps follow pycocotools' COCOeval, each reading only what the one before pr
    table (IoU, hits, bucket codes from :mod:`~evaluators.buckets`, tags from
    :mod:`~evaluators.taxonomy`, failure flags);
 2. accumulate: :mod:`~evaluators.aggregate` computes metrics, breakdowns and intervals
-   (:mod:`~evaluators.bootstrap`) from that table alone; :mod:`~evaluators.compare` the paired tests;
+   (:mod:`~evaluators.intervals`; :mod:`~evaluators.bootstrap` for mean IoU) from that table alone; :mod:`~evaluators.compare` the paired tests;
 3. summarize: :mod:`~evaluators.report` assembles the result with its provenance, and
    :mod:`~evaluators.render` prints it; neither recomputes anything.
 
