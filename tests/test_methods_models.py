@@ -9,54 +9,8 @@ from pathlib import Path
 import pytest
 
 from methods import run_method
-from methods.backends.base import BackendError, ChatBackend, Detection, DetectorBackend
-from methods.testing import write_test_data
-
-
-class ScriptedChat:
-    """A ChatBackend answering with ``respond(text, images)``; records every conversation."""
-
-    def __init__(self, name: str, respond) -> None:
-        self.name = name
-        self.respond = respond
-        self.seen: list[tuple[str, list]] = []
-        self.schemas: list = []
-
-    def chat(self, messages, *, max_tokens=512, json_schema=None):
-        texts, images = [], []
-        for message in messages:
-            content = message["content"]
-            parts = [{"type": "text", "text": content}] if isinstance(content, str) else content
-            for part in parts:
-                if part["type"] == "text":
-                    texts.append(part["text"])
-                else:
-                    images.append(part["image"])
-        text = "\n".join(texts)
-        self.seen.append((text, images))
-        self.schemas.append(json_schema)
-        answer = self.respond(text, images)
-        if isinstance(answer, Exception):
-            raise answer
-        return answer
-
-    def chat_many(self, conversations, *, max_tokens=512, json_schema=None):
-        return [self.chat(c, max_tokens=max_tokens, json_schema=json_schema) for c in conversations]
-
-
-class ScriptedDetector:
-    name = "fake-dino"
-    box_threshold = 0.35
-
-    def __init__(self) -> None:
-        self.calls: list[list[str]] = []
-
-    def detect(self, image, labels):
-        self.calls.append(list(labels))
-        return [
-            Detection((200.0, 50.0, 90.0, 70.0), "truck", 0.8),
-            Detection((10.0, 60.0, 120.0, 90.0), "car", 0.6),
-        ]
+from methods.backends.base import BackendError, ChatBackend, DetectorBackend
+from methods.testing import ScriptedChat, ScriptedDetector, write_test_data
 
 
 @pytest.fixture()
