@@ -128,6 +128,20 @@ def _clean_meta(values: Mapping[str, Any]) -> dict[str, Any]:
     return out
 
 
+def _entry_head(
+    entry_id: str, name: str, kind: str, described: Mapping[str, Any], baseline: bool, models: Mapping[str, str]
+) -> dict[str, Any]:
+    """The fields every new entry's metadata starts with: id, name, kind, its description, baseline, models."""
+    return {
+        "id": entry_id,
+        "name": name.strip(),
+        "kind": kind,
+        **described,
+        "baseline": bool(baseline),
+        "models": dict(models),
+    }
+
+
 def _is_date(value: str) -> bool:
     """YYYY, YYYY-MM or YYYY-MM-DD naming a real month and day (2026-02-30 is not one)."""
     import datetime
@@ -295,9 +309,7 @@ def add(
         data_path = data_paths[list(reports).index((dataset, split))]
         payload = compare_split(board, dataset, split, members, data_path)
         comparisons[(dataset, split)] = payload
-    meta: dict[str, Any] = {"id": chosen, "name": name.strip(), "kind": "rescored", **described}
-    meta["baseline"] = bool(baseline)
-    meta["models"] = dict(models) if models else dict(run.get("models") or {})
+    meta = _entry_head(chosen, name, "rescored", described, baseline, models or run.get("models") or {})
     if run.get("method_version"):
         meta["method_version"] = str(run["method_version"])
     if run.get("method"):

@@ -8,10 +8,17 @@ from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
 from pathlib import Path
-from typing import Any
 
 from leaderboard.board import RULES, Entry, ReportedResult, check_name
-from leaderboard.registry import _choose_id, _clean_meta, _ensure_config, _open_or_new, _today, _write_entry
+from leaderboard.registry import (
+    _choose_id,
+    _clean_meta,
+    _ensure_config,
+    _entry_head,
+    _open_or_new,
+    _today,
+    _write_entry,
+)
 from llmrg_data.errors import InputError
 
 
@@ -36,21 +43,17 @@ def add_reported(
     chosen = _choose_id(board, name, entry_id, replace)
     if not results:
         raise InputError(None, "a reported entry needs at least one --result SPLIT=VALUE")
-    meta: dict[str, Any] = {"id": chosen, "name": name.strip(), "kind": "reported"}
-    meta.update(
-        _clean_meta(
-            {
-                "authors": authors,
-                "team": team,
-                "paper_url": paper_url,
-                "code_url": code_url,
-                "date": date,
-                "description": description,
-            }
-        )
+    described = _clean_meta(
+        {
+            "authors": authors,
+            "team": team,
+            "paper_url": paper_url,
+            "code_url": code_url,
+            "date": date,
+            "description": description,
+        }
     )
-    meta["baseline"] = bool(baseline)
-    meta["models"] = dict(models or {})
+    meta = _entry_head(chosen, name, "reported", described, baseline, models or {})
     meta["added"] = _today()
     meta["reported"] = [r.to_dict() for r in results]
     _ensure_config(board)
