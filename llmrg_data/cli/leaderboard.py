@@ -54,6 +54,16 @@ COPY = typer.Option(
     "Talk2Car predictions are licensed data).",
 )
 
+# Options add and add-reported share.
+ENTRY_ID = typer.Option(None, "--id", help="Entry id (folder name); default: from the name.")
+AUTHORS = typer.Option(None, "--authors", help="Authors.")
+TEAM = typer.Option(None, "--team", help="Team or lab.")
+PAPER_URL = typer.Option(None, "--paper-url", help="Link to the paper (http/https).")
+CODE_URL = typer.Option(None, "--code-url", help="Link to the code (http/https).")
+DESCRIPTION = typer.Option(None, "--description", help="One or two sentences.")
+BASELINE = typer.Option(False, "--baseline", help="Mark the entry as a baseline.")
+REPLACE = typer.Option(False, "--replace", help="Replace an entry with the same id.")
+
 
 def register(app: typer.Typer) -> None:
     """Add the ``leaderboard`` group to the main app."""
@@ -124,16 +134,16 @@ def add_command(
     board: Path = BOARD,
     data: list[Path] = typer.Option(..., "--data", help="Prepared split to score on (repeatable: val and test)."),
     name: str = typer.Option(..., "--name", help="Method name as shown on the board."),
-    entry_id: Optional[str] = typer.Option(None, "--id", help="Entry id (folder name); default: from the name."),
-    authors: Optional[str] = typer.Option(None, "--authors", help="Authors."),
-    team: Optional[str] = typer.Option(None, "--team", help="Team or lab."),
-    paper_url: Optional[str] = typer.Option(None, "--paper-url", help="Link to the paper (http/https)."),
-    code_url: Optional[str] = typer.Option(None, "--code-url", help="Link to the code (http/https)."),
+    entry_id: Optional[str] = ENTRY_ID,
+    authors: Optional[str] = AUTHORS,
+    team: Optional[str] = TEAM,
+    paper_url: Optional[str] = PAPER_URL,
+    code_url: Optional[str] = CODE_URL,
     date: Optional[str] = typer.Option(None, "--date", help="Date of the submission (default: from the run metadata)."),
-    description: Optional[str] = typer.Option(None, "--description", help="One or two sentences."),
-    baseline: bool = typer.Option(False, "--baseline", help="Mark the entry as a baseline."),
+    description: Optional[str] = DESCRIPTION,
+    baseline: bool = BASELINE,
     model: Optional[list[str]] = typer.Option(None, "--model", help="ROLE=MODEL (repeatable; default: run metadata)."),
-    replace: bool = typer.Option(False, "--replace", help="Replace an entry with the same id."),
+    replace: bool = REPLACE,
     copy_predictions: bool = COPY,
 ) -> None:
     """Score a predictions file on each --data split and record it as an entry (the board is created if absent)."""
@@ -189,16 +199,16 @@ def add_reported_command(
     metric: str = typer.Option("acc@0.5", "--metric", help="Metric of the numbers (acc@0.5, acc@0.25, ...)."),
     source: str = typer.Option("", "--source", help="Where the numbers come from (paper table, leaderboard)."),
     note: str = typer.Option("", "--note", help="A remark shown with the numbers, e.g. 'published as AP50'."),
-    entry_id: Optional[str] = typer.Option(None, "--id", help="Entry id (folder name); default: from the name."),
-    authors: Optional[str] = typer.Option(None, "--authors", help="Authors."),
-    team: Optional[str] = typer.Option(None, "--team", help="Team or lab."),
-    paper_url: Optional[str] = typer.Option(None, "--paper-url", help="Link to the paper (http/https)."),
-    code_url: Optional[str] = typer.Option(None, "--code-url", help="Link to the code (http/https)."),
+    entry_id: Optional[str] = ENTRY_ID,
+    authors: Optional[str] = AUTHORS,
+    team: Optional[str] = TEAM,
+    paper_url: Optional[str] = PAPER_URL,
+    code_url: Optional[str] = CODE_URL,
     date: Optional[str] = typer.Option(None, "--date", help="Publication date."),
-    description: Optional[str] = typer.Option(None, "--description", help="One or two sentences."),
-    baseline: bool = typer.Option(False, "--baseline", help="Mark the entry as a baseline."),
+    description: Optional[str] = DESCRIPTION,
+    baseline: bool = BASELINE,
     model: Optional[list[str]] = typer.Option(None, "--model", help="ROLE=MODEL (repeatable)."),
-    replace: bool = typer.Option(False, "--replace", help="Replace an entry with the same id."),
+    replace: bool = REPLACE,
 ) -> None:
     """Record a paper's published numbers (no predictions: shown apart, no CI, no significance)."""
     from leaderboard.reported import add_reported, parse_reported
