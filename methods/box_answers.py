@@ -36,6 +36,10 @@ from methods.base import INVALID_BOX, PARSE_FAILURE
 
 BOX_FORMATS = ("qwen2-vl", "qwen2.5-vl", "gemini", "xyxy-pixels", "xyxy-normalized")
 BOX_HOWS = ("json", "box_text", "none")
+# Qwen2-VL/Qwen2.5-VL processor defaults for smart_resize: patch size x merge size, area bounds in pixels.
+QWEN_FACTOR = 28
+QWEN_MIN_PIXELS = 56 * 56
+QWEN_MAX_PIXELS = 12845056
 _FENCE = re.compile(r"```(?:json|JSON)?")
 _NUMBER = r"-?\d+(?:\.\d+)?"
 _FOUR = re.compile(rf"\[\s*({_NUMBER})\s*,\s*({_NUMBER})\s*,\s*({_NUMBER})\s*,\s*({_NUMBER})\s*\]")
@@ -62,7 +66,11 @@ def json_values(text: str) -> list[tuple[Any, int, int]]:
 
 
 def smart_resize(
-    height: int, width: int, factor: int = 28, min_pixels: int = 56 * 56, max_pixels: int = 12845056
+    height: int,
+    width: int,
+    factor: int = QWEN_FACTOR,
+    min_pixels: int = QWEN_MIN_PIXELS,
+    max_pixels: int = QWEN_MAX_PIXELS,
 ) -> tuple[int, int]:
     """Qwen2-VL/Qwen2.5-VL's input size ``(height, width)`` for an image (their ``smart_resize``)."""
     h_bar = max(factor, round(height / factor) * factor)
@@ -109,9 +117,9 @@ def parse_box(
     image_size: tuple[int, int],
     *,
     sent_size: tuple[int, int] | None = None,
-    min_pixels: int = 56 * 56,
-    max_pixels: int = 12845056,
-    factor: int = 28,
+    min_pixels: int = QWEN_MIN_PIXELS,
+    max_pixels: int = QWEN_MAX_PIXELS,
+    factor: int = QWEN_FACTOR,
 ) -> tuple[list[float] | None, str | None]:
     """``(box, error)`` of :func:`parse_box_answer` (the same arguments)."""
     parsed = parse_box_answer(
@@ -132,9 +140,9 @@ def parse_box_answer(
     image_size: tuple[int, int],
     *,
     sent_size: tuple[int, int] | None = None,
-    min_pixels: int = 56 * 56,
-    max_pixels: int = 12845056,
-    factor: int = 28,
+    min_pixels: int = QWEN_MIN_PIXELS,
+    max_pixels: int = QWEN_MAX_PIXELS,
+    factor: int = QWEN_FACTOR,
 ) -> ParsedBox:
     """An xywh box in original-image pixels from a VLM answer in ``box_format``, and how it was read.
 

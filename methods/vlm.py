@@ -29,6 +29,7 @@ from typing import Any
 
 from methods.backends.base import BackendError
 from methods.base import BACKEND_ERROR, Method, Option, Prediction, conversation_text
+from methods.box_answers import QWEN_FACTOR, QWEN_MAX_PIXELS, QWEN_MIN_PIXELS
 from methods.categories import display_name
 from methods.common import (
     CANDIDATE_OPTIONS,
@@ -78,9 +79,9 @@ class NaiveVLM(_VLMMethod):
     options = {
         "box_format": Option(None, "how the model writes boxes", str, BOX_FORMATS, required=True),
         "max_side": Option(None, "downscale the image so its longer side is at most this (pixels)", int),
-        "min_pixels": Option(3136, "qwen2.5-vl: the processor's min_pixels (smart_resize)", int),
-        "max_pixels": Option(12845056, "qwen2.5-vl: the processor's max_pixels (smart_resize)", int),
-        "patch_factor": Option(28, "qwen2.5-vl: patch size x merge size (smart_resize factor)", int),
+        "min_pixels": Option(QWEN_MIN_PIXELS, "qwen2.5-vl: the processor's min_pixels (smart_resize)", int),
+        "max_pixels": Option(QWEN_MAX_PIXELS, "qwen2.5-vl: the processor's max_pixels (smart_resize)", int),
+        "patch_factor": Option(QWEN_FACTOR, "qwen2.5-vl: patch size x merge size (smart_resize factor)", int),
         "max_tokens": Option(128, "token limit of the answer", int),
         **CANDIDATE_OPTIONS,
     }
