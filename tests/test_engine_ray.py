@@ -19,6 +19,7 @@ import time
 from pathlib import Path
 
 import pytest
+from run_args import CLI, llm_wrapper_args
 
 from llmrg_data.errors import InputError
 from methods import registry, run_method
@@ -177,19 +178,8 @@ def test_a_killed_worker_has_its_batch_retried(cluster: str, tmp_path: Path, bus
 
 def _cli(data: Path, out: Path, base_url: str, address: str) -> list[str]:
     return [
-        sys.executable,
-        "-m",
-        "llmrg_data.cli.main",
-        "run",
-        "llm-wrapper",
-        "--data",
-        str(data),
-        "--out",
-        str(out),
-        "--llm-url",
-        base_url,
-        "--llm-model",
-        "m",
+        *CLI,
+        *llm_wrapper_args(data, out, base_url, "m"),
         "--batch-size",
         "2",
         "--concurrency",
@@ -314,7 +304,7 @@ def test_bad_arguments_stop_before_any_work(cluster: str, tmp_path: Path, monkey
 def test_cli_bad_address_is_one_line_and_exit_2(tmp_path: Path):
     data = write_test_data(tmp_path, n_rows=4, images=False)
     out = tmp_path / "p.jsonl"
-    command = [sys.executable, "-m", "llmrg_data.cli.main", "run", "largest", "--data", str(data), "--out", str(out)]
+    command = [*CLI, "run", "largest", "--data", str(data), "--out", str(out)]
     result = subprocess.run([*command, "--engine", "ray", "--address", "127.0.0.1:9"], capture_output=True, text=True)
     assert result.returncode == 2 and result.stderr.count("\n") == 1 and "Traceback" not in result.stderr
     assert "no Ray cluster answers at 127.0.0.1:9" in result.stderr

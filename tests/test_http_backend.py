@@ -9,6 +9,7 @@ from pathlib import Path
 
 import pytest
 from PIL import Image
+from run_args import llm_wrapper_args
 from typer.testing import CliRunner
 
 from llmrg_data.errors import InputError
@@ -199,16 +200,7 @@ def test_run_through_the_cli_against_the_server(tmp_path: Path, monkeypatch):
         result = CliRunner().invoke(
             __import__("llmrg_data.cli.main", fromlist=["app"]).app,
             [
-                "run",
-                "llm-wrapper",
-                "--data",
-                str(data),
-                "--out",
-                str(out),
-                "--llm-url",
-                server.base_url,
-                "--llm-model",
-                "served-model",
+                *llm_wrapper_args(data, out, server.base_url, "served-model"),
                 "--concurrency",
                 "3",
                 "--quiet",

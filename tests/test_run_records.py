@@ -15,6 +15,7 @@ from pathlib import Path
 
 import pyarrow as pa
 import pytest
+from run_args import llm_wrapper_args
 from typer.testing import CliRunner
 
 from llmrg_data.cli.main import app
@@ -30,8 +31,7 @@ def _lines(path: Path) -> list[dict]:
 
 
 def _run_cli(data: Path, out: Path, url: str, *extra: str):
-    args = ["run", "llm-wrapper", "--data", str(data), "--out", str(out), "--llm-url", url, "--llm-model", "m"]
-    return CliRunner().invoke(app, [*args, "--quiet", *extra])
+    return CliRunner().invoke(app, [*llm_wrapper_args(data, out, url, "m"), "--quiet", *extra])
 
 
 def test_a_run_where_every_row_failed_says_so_and_exits_1(tmp_path):

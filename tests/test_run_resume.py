@@ -7,11 +7,11 @@ import os
 import re
 import signal
 import subprocess
-import sys
 import time
 from pathlib import Path
 
 import pytest
+from run_args import CLI, llm_wrapper_args
 
 from llmrg_data.errors import InputError
 from methods import run_method
@@ -32,19 +32,8 @@ def _records(path: Path) -> list[dict]:
 
 def _command(data: Path, out: Path, base_url: str) -> list[str]:
     return [
-        sys.executable,
-        "-m",
-        "llmrg_data.cli.main",
-        "run",
-        "llm-wrapper",
-        "--data",
-        str(data),
-        "--out",
-        str(out),
-        "--llm-url",
-        base_url,
-        "--llm-model",
-        "m",
+        *CLI,
+        *llm_wrapper_args(data, out, base_url, "m"),
         "--batch-size",
         "2",
         "--concurrency",
