@@ -10,6 +10,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from synthetic_data import lidar_nuscenes
 
 from llmrg_data.errors import InputError
 from llmrg_data.schema import read_table, rows_to_table, write_table
@@ -130,24 +131,8 @@ def test_lidar_source_on_data_candidates_never_shows_the_gt_centre(data, tmp_pat
 
 
 def test_detections_get_their_own_lidar_cue_from_the_sweep(tmp_path):
-    from llmrg_data.loaders.nuscenes import prepare_nuscenes
-    from llmrg_data.loaders.nuscenes_synthetic import write_synthetic_nuscenes
-
-    scene = write_synthetic_nuscenes(tmp_path / "root")
-    command = {
-        "command_token": "a" * 32,
-        "command": "follow the car in front of us",
-        "sample_token": scene.camera_token,
-        "scene_token": scene.scene_token,
-        "box_token": scene.annotation_tokens["car_ahead"],
-        "obj_name": "vehicle.car",
-    }
-    (tmp_path / "commands").mkdir()
-    (tmp_path / "commands" / "val_commands.json").write_text(
-        json.dumps({"commands": [command], "scene_tokens": [scene.scene_token]})
-    )
-    prepared = prepare_nuscenes(scene.root, tmp_path / "out", tmp_path / "commands", version=scene.version, lidar=True)
-    row = read_table(prepared.paths["val"])[0].to_pylist()[0]
+    val, scene = lidar_nuscenes(tmp_path)
+    row = read_table(val)[0].to_pylist()[0]
     assert row["lidar_path"].startswith("samples/LIDAR_TOP/") and np.asarray(row["lidar_to_camera"]).shape == (4, 4)
     car = next(c for c in row["candidates"] if c["id"] == scene.annotation_tokens["car_ahead"])
     # The detector finds the car's box: the cue comes from the sweep (the median of the points placed in the
@@ -164,7 +149,7 @@ def test_detections_get_their_own_lidar_cue_from_the_sweep(tmp_path):
     options = {"candidates": "detector", "position_source": "lidar", "captions": "none"}
     run_method(
         "llm-rg",
-        prepared.paths["val"],
+        val,
         tmp_path / "d.jsonl",
         {"options": options},
         backends={"llm": llm, "detector": detector},
@@ -175,7 +160,7 @@ def test_detections_get_their_own_lidar_cue_from_the_sweep(tmp_path):
     line = _objects(_select_prompts(llm)[0])[0]
     assert line.endswith(f"[{right:.1f}, {ahead:.1f}, {distance:.1f}]]") and "15.0" not in line.split("]")[-3]
     # Without the sweep in the row (data prepared without --lidar) the run stops with one line.
-    table, meta = read_table(prepared.paths["val"])
+    table, meta = read_table(val)
     bare = table.to_pylist()
     bare[0]["lidar_path"] = None
     path = write_table(rows_to_table(bare), tmp_path / "bare.parquet", meta)

@@ -8,6 +8,7 @@ import sys
 from pathlib import Path
 
 import pytest
+from synthetic_data import demo_talk2car
 
 from methods import run_method
 from methods.testing import OpenAITestServer, request_text
@@ -28,13 +29,7 @@ def _respond(request: dict) -> str:
 
 @pytest.fixture(scope="module")
 def demo(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path]:
-    from llmrg_data.demo.synthetic import generate_demo_talk2car
-    from llmrg_data.loaders.talk2car import prepare_talk2car
-
-    folder = tmp_path_factory.mktemp("demo")
-    root = generate_demo_talk2car(folder / "talk2car", n_frames=6, seed=3)
-    prepared = prepare_talk2car(root, folder / "prepared", proposals=root / "talk2car_w_rpn_no_duplicates.json")
-    return prepared.paths["val"], root
+    return demo_talk2car(tmp_path_factory.mktemp("demo"), n_frames=6, seed=3)
 
 
 MODEL_CONFIGS = {

@@ -12,6 +12,7 @@ import re
 from pathlib import Path
 
 import pytest
+from synthetic_data import demo_talk2car, lidar_nuscenes
 
 from llmrg_data.errors import InputError
 from methods import run_method
@@ -84,39 +85,13 @@ class BoxDetector:
 
 @pytest.fixture(scope="module")
 def talk2car(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path]:
-    from llmrg_data.demo.synthetic import generate_demo_talk2car
-    from llmrg_data.loaders.talk2car import prepare_talk2car
-
-    folder = tmp_path_factory.mktemp("demo")
-    root = generate_demo_talk2car(folder / "talk2car", n_frames=4, seed=5)
-    prepared = prepare_talk2car(root, folder / "prepared", proposals=root / "talk2car_w_rpn_no_duplicates.json")
-    return prepared.paths["val"], root
+    return demo_talk2car(tmp_path_factory.mktemp("demo"), n_frames=4, seed=5)
 
 
 @pytest.fixture(scope="module")
 def nuscenes_lidar(tmp_path_factory: pytest.TempPathFactory):  # type: ignore[no-untyped-def]
     """The synthetic nuScenes prepared with --lidar (GT candidates with LiDAR cues, rows with their sweep)."""
-    from llmrg_data.loaders.nuscenes import prepare_nuscenes
-    from llmrg_data.loaders.nuscenes_synthetic import write_synthetic_nuscenes
-
-    folder = tmp_path_factory.mktemp("nusc")
-    scene = write_synthetic_nuscenes(folder / "root")
-    commands = [
-        {
-            "command_token": "a" * 32,
-            "command": "follow the car in front of us",
-            "sample_token": scene.camera_token,
-            "scene_token": scene.scene_token,
-            "box_token": scene.annotation_tokens["car_ahead"],
-            "obj_name": "vehicle.car",
-        }
-    ]
-    (folder / "commands").mkdir()
-    (folder / "commands" / "val_commands.json").write_text(
-        json.dumps({"commands": commands, "scene_tokens": [scene.scene_token]})
-    )
-    result = prepare_nuscenes(scene.root, folder / "out", folder / "commands", version=scene.version, lidar=True)
-    return result.paths["val"], scene
+    return lidar_nuscenes(tmp_path_factory.mktemp("nusc"))
 
 
 def _fakes(config: dict) -> tuple[dict, dict]:
