@@ -13,46 +13,12 @@ the data, writing the predictions and the metadata included) against the ideal
 from __future__ import annotations
 
 import argparse
-import multiprocessing
 import sys
 import tempfile
 import time
 from pathlib import Path
 
-
-def _serve(port_queue: multiprocessing.Queue, delay: float) -> None:  # type: ignore[type-arg]
-    """A minimal OpenAI-compatible server (asyncio, keep-alive) answering every request after ``delay``."""
-    import asyncio
-    import json
-
-    from methods.testing import completion
-
-    body = json.dumps(completion('{"reasoning": "benchmark", "id": 0}')).encode()
-    response = b"HTTP/1.1 200 OK\r\nContent-Type: application/json\r\nContent-Length: %d\r\n\r\n%s" % (len(body), body)
-
-    async def handle(reader: asyncio.StreamReader, writer: asyncio.StreamWriter) -> None:
-        try:
-            while True:
-                head = await reader.readuntil(b"\r\n\r\n")
-                length = 0
-                for line in head.split(b"\r\n"):
-                    if line.lower().startswith(b"content-length:"):
-                        length = int(line.split(b":", 1)[1])
-                await reader.readexactly(length)
-                await asyncio.sleep(delay)
-                writer.write(response)
-                await writer.drain()
-        except (asyncio.IncompleteReadError, ConnectionError):
-            writer.close()
-
-    async def main() -> None:
-        server = await asyncio.start_server(handle, "127.0.0.1", 0)
-        port = server.sockets[0].getsockname()[1]
-        port_queue.put(f"http://127.0.0.1:{port}/v1")
-        async with server:
-            await server.serve_forever()
-
-    asyncio.run(main())
+ANSWER = '{"reasoning": "benchmark", "id": 0}'  # every call's reply
 
 
 def _data(path: Path, samples: int) -> Path:
@@ -93,14 +59,11 @@ def main() -> int:
     parser.add_argument("--delay", type=float, default=0.05)
     args = parser.parse_args()
 
+    from _chat_server import chat_server
+
     from methods import run_method
 
-    context = multiprocessing.get_context("spawn")
-    queue = context.Queue()
-    server = context.Process(target=_serve, args=(queue, args.delay), daemon=True)
-    server.start()
-    base_url = queue.get(timeout=30)
-    try:
+    with chat_server(args.delay, ANSWER) as base_url:
         with tempfile.TemporaryDirectory() as tmp:
             data = _data(Path(tmp) / "bench.parquet", args.samples)
             config = {
@@ -122,9 +85,6 @@ def main() -> int:
             backend.chat_many(conversations)
             backend_elapsed = time.perf_counter() - start
             backend.close()
-    finally:
-        server.terminate()
-        server.join()
     calls = summary.calls.get("llm", 0)
     ideal = calls * args.delay / args.concurrency
     ratio = elapsed / ideal

@@ -36,48 +36,10 @@ DETECTOR_S, VLM_S, LLM_S = 0.040, 0.030, 0.200
 BOXES_PER_IMAGE = 4
 
 
-def _serve(port_queue: multiprocessing.Queue, delay: float) -> None:  # type: ignore[type-arg]
-    """An OpenAI-compatible server (asyncio, keep-alive) answering each request after ``delay``, by prompt kind."""
-    import asyncio
-    import json
-
-    from methods.testing import completion
-
-    def response(text: str) -> bytes:
-        body = json.dumps(completion(text)).encode()
-        return b"HTTP/1.1 200 OK\r\nContent-Type: application/json\r\nContent-Length: %d\r\n\r\n%s" % (len(body), body)
-
-    caption = response("a white box truck parked facing left")
-    extraction = response('Reasoning: a truck.\n{"objects": [{"type": "truck", "attributes": []}]}')
-    selection = response('Object 0 is the truck.\n{"reasoning": "the truck", "id": 0}')
-
-    async def handle(reader: asyncio.StreamReader, writer: asyncio.StreamWriter) -> None:
-        try:
-            while True:
-                head = await reader.readuntil(b"\r\n\r\n")
-                length = 0
-                for line in head.split(b"\r\n"):
-                    if line.lower().startswith(b"content-length:"):
-                        length = int(line.split(b":", 1)[1])
-                body = await reader.readexactly(length)
-                await asyncio.sleep(delay)
-                if b"Describe it in one short phrase" in body:
-                    writer.write(caption)
-                elif b"List the objects the command names" in body:
-                    writer.write(extraction)
-                else:
-                    writer.write(selection)
-                await writer.drain()
-        except (asyncio.IncompleteReadError, ConnectionError):
-            writer.close()
-
-    async def main() -> None:
-        server = await asyncio.start_server(handle, "127.0.0.1", 0)
-        port_queue.put(f"http://127.0.0.1:{server.sockets[0].getsockname()[1]}/v1")
-        async with server:
-            await server.serve_forever()
-
-    asyncio.run(main())
+CAPTION = "a white box truck parked facing left"
+EXTRACTION = 'Reasoning: a truck.\n{"objects": [{"type": "truck", "attributes": []}]}'
+SELECTION = 'Object 0 is the truck.\n{"reasoning": "the truck", "id": 0}'
+ANSWERS = (("Describe it in one short phrase", CAPTION), ("List the objects the command names", EXTRACTION))
 
 
 def ideal_seconds(rows: int, concurrency: int) -> tuple[float, str]:
@@ -103,13 +65,15 @@ def main() -> int:
     parser.add_argument("--concurrency", type=int, default=32)
     args = parser.parse_args()
 
+    from _chat_server import serve
+
     from methods import run_method
     from methods.testing import FixedLatencyDetector, write_test_data
 
     queue: multiprocessing.Queue = multiprocessing.Queue()  # type: ignore[type-arg]
     servers = []
     for delay in (VLM_S, LLM_S):
-        process = multiprocessing.Process(target=_serve, args=(queue, delay), daemon=True)
+        process = multiprocessing.Process(target=serve, args=(queue, delay, SELECTION, ANSWERS), daemon=True)
         process.start()
         servers.append((process, queue.get(timeout=30)))
     try:

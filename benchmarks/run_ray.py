@@ -2,7 +2,7 @@
 
     python benchmarks/run_ray.py [--samples 1000] [--delay 0.05] [--cpu-rows 200] [--cpu-ms 20]
 
-1. The fake OpenAI-compatible server of ``run_http.py`` (its own process) answers every call
+1. The fake OpenAI-compatible server (``_chat_server.py``, its own process) answers every call
    after ``--delay``. ``llm-wrapper`` (one call per row) over ``--samples`` rows: the local engine
    at concurrency 16, and Ray with 2 actors x 8 concurrent calls each, both against the ideal
    ``calls x delay / 16``. Ray's start-up (``ray.init``, a local 2-CPU Ray) is timed apart; each
@@ -90,18 +90,15 @@ def main() -> int:
     args = parser.parse_args()
 
     import ray
-    from run_http import _data, _serve
+    from _chat_server import chat_server
+    from run_http import ANSWER, _data
 
     from methods import registry, run_method
 
     registry.BUILTINS["test-busy"] = "methods.testing:BusyMethod"  # this process only; workers get the class
     print(f"machine: {os.cpu_count()} CPUs, {_load()}")
     context = multiprocessing.get_context("spawn")
-    queue = context.Queue()
-    server = context.Process(target=_serve, args=(queue, args.delay), daemon=True)
-    server.start()
-    base_url = queue.get(timeout=30)
-    try:
+    with chat_server(args.delay, ANSWER) as base_url:
         with tempfile.TemporaryDirectory() as tmp:
             folder = Path(tmp)
             data = _data(folder / "bench.parquet", args.samples)
@@ -137,9 +134,6 @@ def main() -> int:
             finally:
                 ray.shutdown()
             machine = _machine_scaling(context, args.cpu_rows * args.cpu_ms / 1000 / 2)
-    finally:
-        server.terminate()
-        server.join()
 
     calls = local.calls.get("llm", 0)  # type: ignore[attr-defined]
     per_call = args.delay / 16
