@@ -13,7 +13,7 @@ import contextlib
 import io
 import json
 import math
-from collections.abc import Mapping
+from collections.abc import Container, Mapping
 from pathlib import Path
 from typing import Any
 
@@ -101,6 +101,16 @@ def read_pose(value: Any, path: Path, record: str, name: str) -> dict[str, list[
     return out
 
 
+def _checked_id(path: Path, key: str, kind: str, index: int, record: Any, seen: Container[int]) -> str:
+    """Where ``payload[key][index]`` (a ``kind``) is, once it is an object with an integer id not in ``seen``."""
+    if not isinstance(record, dict) or not isinstance(record.get("id"), int):
+        raise InputError(path, f"{kind} has no integer id", f"{key}[{index}]")
+    where = f"{key}[{index}] (id {record['id']})"
+    if record["id"] in seen:
+        raise InputError(path, f"duplicate {kind} id {record['id']}", where)
+    return where
+
+
 def read_coco(path: Path) -> Any:
     """The COCO file checked for broken references, as a pycocotools ``COCO`` object."""
     from pycocotools.coco import COCO
@@ -114,12 +124,7 @@ def read_coco(path: Path) -> Any:
     images: dict[int, dict[str, Any]] = {}
     names: set[str] = set()
     for index, image in enumerate(payload["images"]):
-        where = f"images[{index}]"
-        if not isinstance(image, dict) or not isinstance(image.get("id"), int):
-            raise InputError(path, "image has no integer id", where)
-        where = f"images[{index}] (id {image['id']})"
-        if image["id"] in images:
-            raise InputError(path, f"duplicate image id {image['id']}", where)
+        where = _checked_id(path, "images", "image", index, image, images)
         if not isinstance(image.get("file_name"), str) or not image["file_name"]:
             raise InputError(path, "image has no file_name", where)
         if image["file_name"] in names:
@@ -136,12 +141,7 @@ def read_coco(path: Path) -> Any:
         categories.add(category["id"])
     seen: set[int] = set()
     for index, annotation in enumerate(payload["annotations"]):
-        where = f"annotations[{index}]"
-        if not isinstance(annotation, dict) or not isinstance(annotation.get("id"), int):
-            raise InputError(path, "annotation has no integer id", where)
-        where = f"annotations[{index}] (id {annotation['id']})"
-        if annotation["id"] in seen:
-            raise InputError(path, f"duplicate annotation id {annotation['id']}", where)
+        where = _checked_id(path, "annotations", "annotation", index, annotation, seen)
         seen.add(annotation["id"])
         image = images.get(annotation.get("image_id"))  # type: ignore[arg-type]
         if image is None:
