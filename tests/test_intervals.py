@@ -5,7 +5,6 @@ scipy and statsmodels (the ``[test]`` extra) are oracles here only; the scorer n
 
 from __future__ import annotations
 
-import importlib.util
 import json
 import math
 from pathlib import Path
@@ -15,6 +14,7 @@ import pytest
 import scipy.stats as stats
 import statsmodels.stats.multitest as multitest
 import statsmodels.stats.proportion as proportion
+from benchmark_scripts import benchmark_module
 
 from evaluators.intervals import (
     DIFFERENCE_METHOD,
@@ -300,11 +300,7 @@ def test_few_frames_warning_reaches_compare(tmp_path: Path) -> None:
 
 
 def _coverage_module():
-    path = Path(__file__).resolve().parents[1] / "benchmarks" / "ci_coverage.py"
-    spec = importlib.util.spec_from_file_location("ci_coverage", path)
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+    return benchmark_module("ci_coverage")
 
 
 def test_coverage_simulation_is_deterministic_for_a_seed() -> None:

@@ -5,11 +5,11 @@ selection by data and the measured agreement with the hand labels of real Talk2C
 from __future__ import annotations
 
 import hashlib
-import importlib.util
 import json
 from pathlib import Path
 
 import pytest
+from benchmark_scripts import benchmark_module
 
 from evaluators.taxonomy import (
     DEFAULT_VOCABULARIES,
@@ -280,11 +280,7 @@ def test_driving_v1_reproduces_taxonomy_1_0_on_every_talk2car_command(shared_dat
 
 
 def _benchmark():
-    path = Path(__file__).resolve().parents[1] / "benchmarks" / "taxonomy_f1.py"
-    spec = importlib.util.spec_from_file_location("taxonomy_f1", path)
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+    return benchmark_module("taxonomy_f1")
 
 
 def test_hand_labels_fixture_holds_tokens_and_tags_only() -> None:
