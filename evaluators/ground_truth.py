@@ -216,12 +216,9 @@ def read_prepared(path: Path, columns: tuple[str, ...]) -> tuple[pa.Table, dict[
     ``candidates`` the category (the rest of them is most of the file)."""
     import pyarrow.parquet as pq
 
-    from llmrg_data.schema import SCHEMA, SCHEMA_VERSION, provenance_in
+    from llmrg_data.schema import SCHEMA, check_parquet_path, check_schema_version, provenance_in
 
-    if not path.exists():
-        raise InputError(path, "file not found")
-    if path.is_dir():
-        raise InputError(path, "is a directory, expected a .parquet file")
+    check_parquet_path(path)
     try:
         handle = pq.ParquetFile(path)
         meta = provenance_in(handle.schema_arrow.metadata)
@@ -229,11 +226,7 @@ def read_prepared(path: Path, columns: tuple[str, ...]) -> tuple[pa.Table, dict[
         raise InputError(path, f"not a readable Parquet file ({error})") from None
     except ValueError:
         raise InputError(path, "has unreadable llmrg_data metadata") from None
-    version = meta.get("schema_version")
-    if version is None:
-        raise InputError(path, "has no llmrg_data metadata: not a file written by llmrg-data prepare")
-    if str(version).split(".")[0] != SCHEMA_VERSION.split(".")[0]:
-        raise InputError(path, f"schema version {version} is not compatible with {SCHEMA_VERSION}")
+    check_schema_version(path, meta)
     schema = handle.schema_arrow
     wanted = [c for c in columns if c in schema.names]
     for name in wanted:

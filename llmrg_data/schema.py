@@ -327,23 +327,33 @@ def provenance_in(metadata: Mapping[bytes, bytes] | None) -> dict[str, Any]:
     return json.loads(raw) if raw else {}
 
 
-def read_table(path: str | Path, validate: bool = True) -> tuple[pa.Table, dict[str, Any]]:
-    """Read a prepared Parquet file; check its schema version and (optionally) its rows."""
-    path = Path(path)
+def check_parquet_path(path: Path) -> None:
+    """InputError unless ``path`` exists and is a file (not a folder)."""
     if not path.exists():
         raise InputError(path, "file not found")
     if path.is_dir():
         raise InputError(path, "is a directory, expected a .parquet file")
+
+
+def check_schema_version(path: Path, meta: Mapping[str, Any]) -> None:
+    """InputError unless ``meta`` (a prepared file's provenance) has a schema version compatible with ours."""
+    version = meta.get("schema_version")
+    if version is None:
+        raise InputError(path, "has no llmrg_data metadata: not a file written by llmrg-data prepare")
+    if str(version).split(".")[0] != SCHEMA_VERSION.split(".")[0]:
+        raise InputError(path, f"schema version {version} is not compatible with {SCHEMA_VERSION}")
+
+
+def read_table(path: str | Path, validate: bool = True) -> tuple[pa.Table, dict[str, Any]]:
+    """Read a prepared Parquet file; check its schema version and (optionally) its rows."""
+    path = Path(path)
+    check_parquet_path(path)
     try:
         table = pq.read_table(path)
     except (pa.ArrowException, OSError) as error:
         raise InputError(path, f"not a readable Parquet file ({error})") from None
     meta = read_metadata(path)
-    version = meta.get("schema_version")
-    if version is None:
-        raise InputError(path, "has no llmrg_data metadata: not a file written by llmrg-data prepare")
-    if version.split(".")[0] != SCHEMA_VERSION.split(".")[0]:
-        raise InputError(path, f"schema version {version} is not compatible with {SCHEMA_VERSION}")
+    check_schema_version(path, meta)
     table = _with_added_columns(table)
     if validate:
         validate_table(table.select(COLUMN_NAMES) if set(COLUMN_NAMES) <= set(table.column_names) else table, path)
