@@ -35,6 +35,20 @@ from methods.base import Method, Option, Prediction
 Responder = Callable[[dict[str, Any]], Any]  # -> str | (status, payload) | (status, payload, headers)
 
 
+def conversation_parts(messages: Any) -> tuple[str, list[Any]]:
+    """A conversation's text parts joined by newlines, and its images in order (what a scripted backend sees)."""
+    texts, images = [], []
+    for message in messages:
+        content = message["content"]
+        parts = [{"type": "text", "text": content}] if isinstance(content, str) else content
+        for part in parts:
+            if part["type"] == "text":
+                texts.append(part["text"])
+            else:
+                images.append(part["image"])
+    return "\n".join(texts), images
+
+
 class ScriptedChat:
     """A ChatBackend answering ``respond(text, images)``; records each conversation's text and schema."""
 
@@ -51,16 +65,7 @@ class ScriptedChat:
 
     def chat(self, messages: Any, *, max_tokens: int = 512, json_schema: dict[str, Any] | None = None) -> str:
         """The scripted reply (an exception it returns is raised)."""
-        texts, images = [], []
-        for message in messages:
-            content = message["content"]
-            parts = [{"type": "text", "text": content}] if isinstance(content, str) else content
-            for part in parts:
-                if part["type"] == "text":
-                    texts.append(part["text"])
-                else:
-                    images.append(part["image"])
-        text = "\n".join(texts)
+        text, images = conversation_parts(messages)
         self.seen.append((text, images))
         self.schemas.append(json_schema)
         answer = self.respond(text, images)

@@ -18,7 +18,7 @@ from methods import run_method
 from methods.positions import position_of
 from methods.proposals import detector_labels
 from methods.stages import run_stages
-from methods.testing import FixedLatencyDetector, write_test_data
+from methods.testing import FixedLatencyDetector, conversation_parts, write_test_data
 
 
 class Chat:
@@ -34,12 +34,7 @@ class Chat:
         self._lock = threading.Lock()
 
     def chat(self, messages, *, max_tokens=512, json_schema=None):
-        texts, images = [], []
-        for message in messages:
-            content = message["content"]
-            for part in [{"type": "text", "text": content}] if isinstance(content, str) else content:
-                (texts if part["type"] == "text" else images).append(part.get("text", part.get("image")))
-        text = "\n".join(texts)
+        text, images = conversation_parts(messages)
         with self._lock:
             self.seen.append((text, images))
             self.schemas.append(json_schema)

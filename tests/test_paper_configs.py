@@ -19,6 +19,7 @@ from methods import run_method
 from methods.backends.base import Detection
 from methods.config import load_config, resolve_config, shipped_configs
 from methods.registry import load_method
+from methods.testing import conversation_parts
 
 PAPER_ROWS = {
     "paper/llm-rg": "llm-rg",
@@ -53,12 +54,7 @@ class Scripted:
         return 'Object 0 fits.\n{"reasoning": "first", "id": 0}'
 
     def chat(self, messages, *, max_tokens=512, json_schema=None):
-        texts, images = [], []
-        for message in messages:
-            content = message["content"]
-            for part in [{"type": "text", "text": content}] if isinstance(content, str) else content:
-                (texts if part["type"] == "text" else images).append(part.get("text", part.get("image")))
-        text = "\n".join(texts)
+        text, images = conversation_parts(messages)
         self.seen.append((text, images))
         self.schemas.append(json_schema)
         return self.reply(text, images)
