@@ -220,8 +220,8 @@ def _legend(view: BoardView) -> str:
         parts.append("<b>Bold</b>: best re-scored value.")
     if any(r.underline for r in rows) or any(c.underline for c in cells):
         parts.append(
-            '<span class="tied">Underlined</span>: not significantly worse than it (paired bootstrap over the same '
-            "samples, Holm-corrected, 95 %)."
+            '<span class="tied">Underlined</span>: not significantly worse than it (exact McNemar test on the same '
+            "samples, Holm-corrected, 5 % level)."
         )
     if sum(1 for r in rows if not r.reported) > len(view.splits):
         parts.append("Methods with the same rank are statistically tied with each other.")
@@ -278,7 +278,7 @@ def render_html(view: BoardView, versions: dict[str, str], extra_links: Sequence
     body.append(
         f'<p class="meta">Re-scored entries: llmrg-data {h(versions.get("toolkit_version", "?"))}, scorer '
         f"{h(versions.get('scorer_version', '?'))}, taxonomy {h(versions.get('taxonomy_version', '?'))}, rule "
-        f"{h(rescore_rule)}, {config.n_boot} bootstrap resamples (seed {config.seed}). "
+        f"{h(rescore_rule)}, accuracy intervals frame-adjusted Wilson, mean IoU {config.n_boot} frame-bootstrap resamples (seed {config.seed}). "
         f"{sum(1 for e in board.entries if not e.is_reported)} re-scored and "
         f"{sum(1 for e in board.entries if e.is_reported)} reported entries.</p></header>"
     )

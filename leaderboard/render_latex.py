@@ -126,7 +126,7 @@ def _method_caption(table: MethodTable, name: str, ci: str | None) -> str:
             marks.append(r"\textbf{bold} is the best value")
         if underline:
             marks.append(
-                r"\underline{underlined} values are not significantly worse (paired bootstrap, Holm-corrected, 95\%)"
+                r"\underline{underlined} values are not significantly worse (exact McNemar test on the same samples, Holm-corrected, 5\% level)"
             )
         parts.append("Re-scored rows: " + ", ".join(marks) + ".")
     if ci and any(c.ci is not None for c in rescored):
@@ -178,7 +178,9 @@ def _breakdown_table(item: Breakdown, ci: str | None = None) -> str:
     if bold:
         parts.append(r"\textbf{Bold}: best per column.")
     if underline:
-        parts.append(r"\underline{Underlined}: not significantly worse (paired bootstrap, Holm-corrected, 95\%).")
+        parts.append(
+            r"\underline{Underlined}: not significantly worse (exact McNemar test on the same samples, Holm-corrected, 5\% level)."
+        )
     elif bold and not item.significance:
         parts.append("No per-bucket significance test was stored.")
     if ci and any(c.ci is not None and c.value is not None for c in cells_all):

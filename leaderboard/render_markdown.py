@@ -51,7 +51,7 @@ def render_markdown(view: BoardView, versions: dict[str, str], ci: str | None = 
         f"Re-scored with llmrg-data {md(versions.get('toolkit_version', '?'))} (scorer "
         f"{md(versions.get('scorer_version', '?'))}, taxonomy {md(versions.get('taxonomy_version', '?'))}). "
         "Acc@0.5 in %. **Bold**: best re-scored value; <ins>underlined</ins>: not significantly worse "
-        "(paired bootstrap, Holm-corrected, 95 %); equal ranks are statistically tied. "
+        "(exact McNemar test on the same samples, Holm-corrected, 5 % level); equal ranks are statistically tied. "
         "*Reported* rows are published numbers, not re-scored: no CI, rank or test, and their rule may differ.",
         "",
     ]
