@@ -112,7 +112,7 @@ def _boxes(column: pa.ChunkedArray, path: Path, ids: pa.Array, name: str) -> np.
 
 def _to_camera(center: list[float], frame: str, extrinsic: Any, ego_pose: Any) -> np.ndarray | None:
     """A 3D point in ``frame`` moved into the camera frame, or None when the poses are missing."""
-    from llmrg_data.geometry import quaternion_to_matrix
+    from llmrg_data.quaternions import quaternion_to_matrix
 
     point = np.asarray(center, dtype=np.float64)
     for pose, pose_frame in ((ego_pose, "global"), (extrinsic, "ego")):

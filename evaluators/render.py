@@ -15,6 +15,7 @@ from rich.table import Table
 from rich.text import Text
 
 from evaluators.intervals import MIN_CLUSTERS
+from llmrg_data.cli.common import fits
 
 _DIMENSION_TITLES = {
     "expression_type": "expression type",
@@ -37,12 +38,6 @@ def interval(pair: list[float | None] | None, scale: float = 100.0, digits: int 
     if not pair or pair[0] is None or pair[1] is None:
         return "-"
     return f"{scale * pair[0]:.{digits}f}–{scale * pair[1]:.{digits}f}"
-
-
-def fits(console: Console, table: Table) -> bool:
-    """Whether ``table`` renders at the console's width with no cell wrapped or cut."""
-    natural = console.measure(table, options=console.options.update_width(100_000)).maximum
-    return natural <= console.width
 
 
 def title_line(console: Console, text: str) -> None:

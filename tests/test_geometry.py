@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from llmrg_data import geometry
+from llmrg_data import geometry, quaternions
 
 # The devkit is no dependency (it pins numpy < 2): where it is importable these tests also compare
 # with it directly; everywhere its numbers come from the oracle file (tests/test_nuscenes_oracle.py).
@@ -31,13 +31,13 @@ def random_quaternions(rng: np.random.Generator, n: int) -> np.ndarray:
 def test_quaternion_to_matrix_matches_pyquaternion() -> None:
     rng = np.random.default_rng(1)
     quats = random_quaternions(rng, 20)
-    ours = geometry.quaternion_to_matrix(quats)
+    ours = quaternions.quaternion_to_matrix(quats)
     for q, matrix in zip(quats, ours):
         np.testing.assert_allclose(matrix, pyquaternion.Quaternion(q).rotation_matrix, atol=1e-12)
     # unnormalised input is normalised first
-    np.testing.assert_allclose(geometry.quaternion_to_matrix(quats[0] * 3.0), ours[0], atol=1e-12)
+    np.testing.assert_allclose(quaternions.quaternion_to_matrix(quats[0] * 3.0), ours[0], atol=1e-12)
     with pytest.raises(ValueError, match="zero or non-finite"):
-        geometry.quaternion_to_matrix([0, 0, 0, 0])
+        quaternions.quaternion_to_matrix([0, 0, 0, 0])
 
 
 @needs_devkit
@@ -45,8 +45,8 @@ def test_quaternion_product_matches_pyquaternion() -> None:
     rng = np.random.default_rng(2)
     a, b = random_quaternions(rng, 2)
     expected = (pyquaternion.Quaternion(a) * pyquaternion.Quaternion(b)).elements
-    np.testing.assert_allclose(geometry.quaternion_multiply(a, b), expected, atol=1e-12)
-    np.testing.assert_allclose(geometry.quaternion_conjugate(a), pyquaternion.Quaternion(a).inverse.elements)
+    np.testing.assert_allclose(quaternions.quaternion_multiply(a, b), expected, atol=1e-12)
+    np.testing.assert_allclose(quaternions.quaternion_conjugate(a), pyquaternion.Quaternion(a).inverse.elements)
 
 
 @needs_devkit
@@ -81,7 +81,7 @@ def test_box_corners_and_transform_match_devkit_box() -> None:
     ours = geometry.box_corners(centers, sizes, quats)
     pose_t, pose_q = rng.normal(size=3) * 50, random_quaternions(rng, 1)[0]
     matrix = geometry.pose_matrix(pose_t, pose_q, inverse=True)
-    moved_c, moved_q = geometry.transform_boxes(matrix, geometry.quaternion_conjugate(pose_q), centers, quats)
+    moved_c, moved_q = geometry.transform_boxes(matrix, quaternions.quaternion_conjugate(pose_q), centers, quats)
     for i in range(6):
         box = data_classes.Box(centers[i], sizes[i], pyquaternion.Quaternion(quats[i]))
         np.testing.assert_allclose(ours[i], box.corners().T, atol=1e-10)
@@ -89,7 +89,7 @@ def test_box_corners_and_transform_match_devkit_box() -> None:
         box.rotate(pyquaternion.Quaternion(pose_q).inverse)
         np.testing.assert_allclose(moved_c[i], box.center, atol=1e-9)
         np.testing.assert_allclose(
-            geometry.quaternion_to_matrix(moved_q[i]), box.orientation.rotation_matrix, atol=1e-10
+            quaternions.quaternion_to_matrix(moved_q[i]), box.orientation.rotation_matrix, atol=1e-10
         )
         assert moved_q[i][0] >= 0
 

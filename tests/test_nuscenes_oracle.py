@@ -17,7 +17,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from llmrg_data import geometry
+from llmrg_data import geometry, quaternions
 from llmrg_data.loaders.nuscenes_frames import camera_frame, frame_lidar_points
 from llmrg_data.loaders.nuscenes_synthetic import SyntheticNuScenes, write_synthetic_nuscenes
 from llmrg_data.loaders.nuscenes_tables import NuScenesTables
@@ -78,7 +78,7 @@ def test_camera_frame_equals_get_sample_data(oracle: dict, tables: NuScenesTable
             box = by_token[annotation]
             np.testing.assert_allclose(frame.centers[index], box["center"], atol=1e-6, rtol=0)
             # one sign convention (w >= 0); the devkit's quaternion is the same rotation up to sign
-            devkit_q = geometry.positive_w(box["rotation"])
+            devkit_q = quaternions.positive_w(box["rotation"])
             np.testing.assert_allclose(frame.rotations[index], devkit_q, atol=1e-9)
             assert frame.rotations[index][0] >= 0
             corners = geometry.box_corners(frame.centers[index], frame.sizes[index], frame.rotations[index])[0]
@@ -167,8 +167,8 @@ def test_export_rule_on_random_boxes(oracle: dict) -> None:
 def test_geometry_equals_pyquaternion_and_the_devkit_helpers(oracle: dict) -> None:
     """Rotation matrices, products, slerp (pyquaternion), transform_matrix, view_points, Box.corners."""
     g = {k: np.array(v) if k != "amounts" else v for k, v in oracle["geometry"].items()}
-    np.testing.assert_allclose(geometry.quaternion_to_matrix(g["quaternions"]), g["rotation_matrix"], atol=1e-12)
-    np.testing.assert_allclose(geometry.quaternion_multiply(g["quaternions"], g["others"]), g["product"], atol=1e-12)
+    np.testing.assert_allclose(quaternions.quaternion_to_matrix(g["quaternions"]), g["rotation_matrix"], atol=1e-12)
+    np.testing.assert_allclose(quaternions.quaternion_multiply(g["quaternions"], g["others"]), g["product"], atol=1e-12)
     for t, q, forward, inverse in zip(g["translations"], g["quaternions"], g["transform"], g["transform_inverse"]):
         np.testing.assert_allclose(geometry.pose_matrix(t, q), forward, atol=1e-9)
         np.testing.assert_allclose(geometry.pose_matrix(t, q, inverse=True), inverse, atol=1e-9)
@@ -176,4 +176,4 @@ def test_geometry_equals_pyquaternion_and_the_devkit_helpers(oracle: dict) -> No
     corners = geometry.box_corners(g["translations"], g["sizes"], g["quaternions"])
     np.testing.assert_allclose(corners, g["corners"], atol=1e-9)
     for a, b, amount, expected in zip(g["quaternions"], g["others"], g["amounts"], g["slerp"]):
-        np.testing.assert_allclose(geometry.quaternion_slerp(a, b, amount), expected, atol=1e-12)
+        np.testing.assert_allclose(quaternions.quaternion_slerp(a, b, amount), expected, atol=1e-12)

@@ -39,7 +39,7 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
-from llmrg_data import geometry
+from llmrg_data import geometry, quaternions
 from llmrg_data.boxes import iou_xywh
 from llmrg_data.errors import InputError
 from llmrg_data.fileio import sha256_file
@@ -242,7 +242,7 @@ def prepare_nuscenes(
             size = _float_list(record.get("size"), commands_path, where, "size", 3)
             rotation = _float_list(record.get("rotation"), commands_path, where, "rotation", 4)
             if translation is not None and size is not None and rotation is not None:
-                rotation = geometry.positive_w(rotation).tolist()  # one sign convention with the candidates
+                rotation = quaternions.positive_w(rotation).tolist()  # one sign convention with the candidates
                 target_box_3d = {"center": translation, "size": size, "rotation": rotation, "frame": "camera"}
             if target_box is None:
                 summary.null_targets += 1

@@ -25,7 +25,7 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
-from llmrg_data import geometry
+from llmrg_data import geometry, quaternions
 from llmrg_data.errors import InputError
 from llmrg_data.loaders.nuscenes_tables import NuScenesTables
 
@@ -80,8 +80,8 @@ def camera_frame(tables: NuScenesTables, camera_token: str) -> Frame:
     cs_t, cs_r = _pose(tables, "calibrated_sensor", calibration)
     ego_t, ego_r = _pose(tables, "ego_pose", ego)
     global_to_camera = geometry.pose_matrix(cs_t, cs_r, inverse=True) @ geometry.pose_matrix(ego_t, ego_r, inverse=True)
-    rotation_to_camera = geometry.quaternion_multiply(
-        geometry.quaternion_conjugate(cs_r), geometry.quaternion_conjugate(ego_r)
+    rotation_to_camera = quaternions.quaternion_multiply(
+        quaternions.quaternion_conjugate(cs_r), quaternions.quaternion_conjugate(ego_r)
     )
     boxes = tables.boxes(camera_token)
     if boxes.tokens:

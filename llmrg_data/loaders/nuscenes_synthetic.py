@@ -32,8 +32,9 @@ from pathlib import Path
 import numpy as np
 import numpy.typing as npt
 
-from llmrg_data.geometry import backproject, matrix_to_quaternion, pose_matrix, quaternion_multiply, transform_points
+from llmrg_data.geometry import backproject, pose_matrix, transform_points
 from llmrg_data.loaders.nuscenes_clutter import background_points as clutter_points
+from llmrg_data.quaternions import matrix_to_quaternion, quaternion_multiply
 
 VERSION = "v1.0-mini"
 IMAGE_SIZE = (1600, 900)

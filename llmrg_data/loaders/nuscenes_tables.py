@@ -30,7 +30,7 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
-from llmrg_data import geometry
+from llmrg_data import geometry, quaternions
 from llmrg_data.errors import InputError
 from llmrg_data.loaders.nuscenes_annotations import Annotations
 from llmrg_data.loaders.nuscenes_json import read_table_file
@@ -296,7 +296,7 @@ class NuScenesTables:
                 moved, before = (np.array(column, dtype=np.int64) for column in zip(*pairs))
                 now = rows[moved]
                 centers[moved] = geometry.interpolate_linear(t, t0, t1, ann.translation[before], ann.translation[now])
-                rotations[moved] = geometry.quaternion_slerp(
+                rotations[moved] = quaternions.quaternion_slerp(
                     ann.rotation[before], ann.rotation[now], (t - t0) / (t1 - t0)
                 )
         return Boxes(

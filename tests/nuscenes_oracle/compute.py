@@ -103,7 +103,7 @@ def random_boxes(count: int = 2000, seed: int = 6) -> dict:
 
 
 def geometry_cases(seed: int = 3) -> dict:
-    """pyquaternion and the devkit's geometry helpers on random inputs (for llmrg_data.geometry)."""
+    """pyquaternion and the devkit's geometry helpers on random inputs (for llmrg_data.geometry and llmrg_data.quaternions)."""
     rng = np.random.default_rng(seed)
     quaternions = rng.normal(size=(50, 4))
     others = rng.normal(size=(50, 4))
