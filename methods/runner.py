@@ -262,7 +262,11 @@ def run_method(
         task = bar.add_task(name, total=total, completed=resumed)
     records = list(existing)
     pipeline = 2 if method_cls.thread_safe and all(getattr(b, "thread_safe", False) for b in built.values()) else 1
-    pool = ThreadPoolExecutor(max_workers=pipeline, thread_name_prefix="llmrg-batch") if pipeline > 1 else None
+    pool = (
+        ThreadPoolExecutor(max_workers=pipeline, thread_name_prefix="llmrg-batch")
+        if pipeline > 1 and not scale_out
+        else None
+    )
     in_flight: deque[tuple[list[dict[str, Any]], Future[list[Prediction]]]] = deque()
     try:
         method = method_cls(context) if not scale_out else None
@@ -283,18 +287,20 @@ def run_method(
             write(predictions)
 
         try:
-            if scale_out and pending_index:
-                scale_out.run(method_cls, table, pending_index, context, write)
-            for start in range(0, 0 if scale_out else len(pending_index), batch_size):  # Ray: written above
-                rows = table.take(pending_index[start : start + batch_size]).to_pylist()
-                if pool is None:
-                    finish(rows, method.predict_batch(rows))
-                    continue
-                # Up to `pipeline` batches in flight (thread-safe method and backends), written in order.
-                in_flight.append((rows, pool.submit(method.predict_batch, rows)))
-                while len(in_flight) >= pipeline or (in_flight and in_flight[0][1].done()):
-                    done_rows, future = in_flight.popleft()
-                    finish(done_rows, future.result())
+            if scale_out:
+                if pending_index:
+                    scale_out.run(method_cls, table, pending_index, context, write)
+            else:
+                for start in range(0, len(pending_index), batch_size):
+                    rows = table.take(pending_index[start : start + batch_size]).to_pylist()
+                    if pool is None:
+                        finish(rows, method.predict_batch(rows))
+                        continue
+                    # Up to `pipeline` batches in flight (thread-safe method and backends), written in order.
+                    in_flight.append((rows, pool.submit(method.predict_batch, rows)))
+                    while len(in_flight) >= pipeline or (in_flight and in_flight[0][1].done()):
+                        done_rows, future = in_flight.popleft()
+                        finish(done_rows, future.result())
             while in_flight:
                 done_rows, future = in_flight.popleft()
                 finish(done_rows, future.result())
