@@ -53,16 +53,6 @@ class SampleTable:
     def __len__(self) -> int:
         return len(self.iou)
 
-    @property
-    def tag_codes(self) -> np.ndarray:
-        """Per row: its index into :attr:`tag_sets` (the expression types)."""
-        return self.codes["expression_type"]
-
-    @property
-    def tag_sets(self) -> list[tuple[str, ...]]:
-        """The distinct expression-type tag sets."""
-        return self.labels["expression_type"]
-
     def _column(self, name: str) -> pa.Array:
         """A dimension's labels per row: a string per row, or a list of tags (multi-label)."""
         import pyarrow.compute as pc

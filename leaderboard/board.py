@@ -137,11 +137,6 @@ class Entry:
         return self.path.parent.parent
 
     @property
-    def predictions_copied(self) -> bool:
-        """Whether the predictions file was copied into the entry folder."""
-        return bool((self.meta.get("predictions") or {}).get("file"))
-
-    @property
     def predictions_path(self) -> Path | None:
         """The predictions file: the entry's copy, else the recorded source if it still exists (else ``None``)."""
         from leaderboard.sources import resolve_ref
