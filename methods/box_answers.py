@@ -1,6 +1,6 @@
 """Reading a box a VLM answers, in the convention declared for the run (never guessed).
 
-    parse_box("(100,200),(300,400)", "qwen2-vl", (1600, 900))   # ([160.0, 180.0, 320.0, 180.0], None)
+    parse_box_answer("(100,200),(300,400)", "qwen2-vl", (1600, 900))   # box [160.0, 180.0, 320.0, 180.0], how "box_text"
     parse_box_answer('{"box_2d": [100, 250, 500, 750]}', "gemini", (1600, 900)).how   # "json"
     smart_resize(900, 1600)                                     # (896, 1596): Qwen's input size
 
@@ -109,29 +109,6 @@ class ParsedBox:
     box: list[float] | None
     error: str | None
     how: str  # "json", "box_text" or "none"
-
-
-def parse_box(
-    text: str | None,
-    box_format: str,
-    image_size: tuple[int, int],
-    *,
-    sent_size: tuple[int, int] | None = None,
-    min_pixels: int = QWEN_MIN_PIXELS,
-    max_pixels: int = QWEN_MAX_PIXELS,
-    factor: int = QWEN_FACTOR,
-) -> tuple[list[float] | None, str | None]:
-    """``(box, error)`` of :func:`parse_box_answer` (the same arguments)."""
-    parsed = parse_box_answer(
-        text,
-        box_format,
-        image_size,
-        sent_size=sent_size,
-        min_pixels=min_pixels,
-        max_pixels=max_pixels,
-        factor=factor,
-    )
-    return parsed.box, parsed.error
 
 
 def parse_box_answer(

@@ -42,7 +42,7 @@ at the last prompt line that is itself an answer by the rules above (a bare ``An
 with nothing after it is no answer, so a zero-shot prompt has no example block). Nothing is
 hard-coded, so rewritten prompts are covered as they are.
 
-Boxes (``parse_box``, ``parse_box_answer``, ``smart_resize``, ``BOX_FORMATS``) are read by
+Boxes (``parse_box_answer``, ``smart_resize``, ``BOX_FORMATS``) are read by
 :mod:`methods.box_answers`, re-exported here; a box answer's ``how`` is ``json`` (the format's
 keyed JSON object), ``box_text`` (the format's corners or ``[x1, y1, x2, y2]`` in the text) or
 ``none``.
@@ -60,7 +60,6 @@ from methods.box_answers import (  # noqa: F401 - re-exported
     BOX_HOWS,
     ParsedBox,
     json_values,
-    parse_box,
     parse_box_answer,
     smart_resize,
 )

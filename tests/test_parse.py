@@ -7,7 +7,6 @@ import pytest
 
 from methods.parsing import (
     is_echo,
-    parse_box,
     parse_box_answer,
     parse_extraction,
     parse_id,
@@ -54,6 +53,12 @@ from methods.prompting import PromptStore
 def test_parse_id_order(text, n, index, error, how):
     parsed = parse_id(text, n)
     assert (parsed.index, parsed.error, parsed.how) == (index, error, how)
+
+
+def parse_box(*args, **kwargs):
+    """``(box, error)`` of :func:`methods.parsing.parse_box_answer`, as these cases read them."""
+    parsed = parse_box_answer(*args, **kwargs)
+    return parsed.box, parsed.error
 
 
 def test_objects_0_and_2_so_2_is_2_not_0():
