@@ -22,6 +22,7 @@ the best time and the highest peak of each side and the two ratios (targets: bot
 from __future__ import annotations
 
 import argparse
+import multiprocessing
 import os
 import subprocess
 import sys
@@ -315,6 +316,12 @@ def write_commands(folder: Path, root: Path, frames: dict[str, list[str]], seed:
         (folder / f"{split}_commands.json").write_bytes(orjson.dumps({"commands": commands}))
 
 
+def generate(work: Path, fraction: float) -> None:
+    """The tables and the commands under ``work``."""
+    frames = write_tables(work / "nuscenes", fraction)
+    write_commands(work / "commands", work / "nuscenes", frames)
+
+
 def _timed(argv: list[str]) -> tuple[float, float, str]:
     """Wall seconds and peak RSS (GiB) of one fresh process; its output for the record."""
     start = time.perf_counter()
@@ -340,9 +347,14 @@ def main() -> None:
     work = args.keep or Path(tempfile.mkdtemp(prefix="nusc-bench-"))
     root = work / "nuscenes"
     if not (root / VERSION / "sample_data.json").is_file():
+        # In a process of its own: a child's peak RSS counts the parent's memory at fork time, so
+        # generating here would inflate both sides' figures.
         start = time.perf_counter()
-        frames = write_tables(root, args.fraction)
-        write_commands(work / "commands", root, frames)
+        generator = multiprocessing.get_context("spawn").Process(target=generate, args=(work, args.fraction))
+        generator.start()
+        generator.join()
+        if generator.exitcode:
+            sys.exit(f"generating the tables failed ({generator.exitcode})")
         print(f"generated in {time.perf_counter() - start:.1f} s")
     sizes = {p.stem: p.stat().st_size for p in (root / VERSION).glob("*.json")}
     print(

@@ -224,10 +224,16 @@ def broken_root(tmp_path: Path, scene: SyntheticNuScenes, table: str, content: s
             '[{"token": "a", "timestamp": 1}, {"token": "b", "timest',
             "sample_data.json: not a readable JSON",
         ),
-        ("ego_pose", '{"token": "x"}', "ego_pose.json: expected a list of records, got object"),
-        ("category", "[1, 2]", "category.json: expected a list of records, got a list of int64"),
+        ("ego_pose", '{"token": "x"}', "ego_pose.json: expected a list of records, got an object"),
+        ("category", "[1, 2]", "category.json: record 0: expected a list of records, got an integer as a record"),
         ("instance", '[{"token": "a"}, {"category_token": "b"}]', "instance.json: record 1: record has no token"),
-        ("sample", '[{"token": "a", "timestamp": "noon"}]', "sample.json: field 'timestamp' holds string values"),
+        ("sample", '[{"token": "a", "timestamp": "noon"}]', "sample.json: record 0: field 'timestamp' holds a string"),
+        ("sensor", '[{"token": "a", "channel": ["CAM_FRONT"]}]', "sensor.json: record 0: field 'channel' holds a list"),
+        (
+            "calibrated_sensor",
+            '[{"token": "a", "rotation": [1, "0"]}]',
+            "record 0: field 'rotation' holds a list, expected a list of numbers",
+        ),
     ],
 )
 def test_bad_tables_are_one_clear_error(
@@ -247,6 +253,36 @@ def test_dangling_reference_is_one_clear_error(tmp_path: Path, nusc, scene, monk
     commands = write_commands(tmp_path / "commands", scene, nusc)
     args = ["prepare", "nuscenes", "--root", str(root), "--version", scene.version, "--commands", str(commands)]
     message = f"sample_data.json: sample_data {scene.camera_token}: ego_pose_token {camera_pose} is in no record of ego_pose.json"
+    expect_error([*args, "--out", str(tmp_path / "out")], message, tmp_path / "out", monkeypatch, capsys)
+
+
+@pytest.mark.parametrize(
+    ("table", "field", "value", "problem"),
+    [
+        ("sample_annotation", "translation", ["1", 2, 3], "translation is not 3 numbers"),
+        ("sample_annotation", "rotation", [1, 0, 0], "rotation is not 4 numbers"),
+        ("sample_annotation", "size", None, "size is not 3 numbers"),
+        ("ego_pose", "translation", [1, 2], "translation is not 3 finite numbers"),
+        ("ego_pose", "rotation", "north", "rotation is not 4 finite numbers"),
+    ],
+)
+def test_bad_vectors_of_the_records_kept_are_named(
+    tmp_path: Path, nusc, scene, table, field, value, problem, monkeypatch, capsys
+) -> None:  # type: ignore[no-untyped-def]
+    """The poses and boxes are decoded only for the records kept: a bad one is still named, with its record."""
+    sample_data = nusc.get("sample_data", scene.camera_token)
+    if table == "ego_pose":
+        token = sample_data["ego_pose_token"]
+    else:
+        token = scene.annotation_tokens["car_ahead"]
+    records = json.loads((scene.root / scene.version / f"{table}.json").read_text())
+    for record in records:
+        if record["token"] == token:
+            record[field] = value
+    root = broken_root(tmp_path, scene, table, json.dumps(records))
+    commands = write_commands(tmp_path / "commands", scene, nusc)
+    args = ["prepare", "nuscenes", "--root", str(root), "--version", scene.version, "--commands", str(commands)]
+    message = f"{table}.json: {table} {token}: {problem}"
     expect_error([*args, "--out", str(tmp_path / "out")], message, tmp_path / "out", monkeypatch, capsys)
 
 

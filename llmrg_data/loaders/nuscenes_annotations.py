@@ -1,6 +1,6 @@
 """The sample_annotation records of the frames read, kept as columns (numpy arrays and token lists).
 
-    annotations = Annotations.from_struct(struct_array, path)   # the selected records, table order
+    annotations = Annotations.from_records(kept, path)          # the kept records, table order
     rows = annotations.by_sample[sample_token]                  # their row numbers, table order
     annotations.translation[rows], annotations.record(token)    # (n, 3) floats; one record as a dict
 
@@ -10,14 +10,17 @@ instead of a dict per record, and a frame's boxes are one fancy index.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+import msgspec
 import numpy as np
 import numpy.typing as npt
 
 from llmrg_data.errors import InputError
+from llmrg_data.loaders.nuscenes_json import decode_raw
 
 VECTORS = (("translation", 3), ("size", 3), ("rotation", 4))
 STRINGS = ("token", "sample_token", "instance_token", "visibility_token")
@@ -40,31 +43,23 @@ class Annotations:
     row_of: dict[str, int] = field(default_factory=dict)
 
     @classmethod
-    def from_struct(cls, values: Any, path: Path) -> Annotations:
-        """The columns of a pyarrow StructArray of annotation records; InputError for a malformed one."""
-        import pyarrow.compute as pc
-
-        names = {values.type.field(i).name for i in range(values.type.num_fields)}
-        count = len(values)
-        strings: dict[str, list[Any]] = {}
-        for name in STRINGS:
-            strings[name] = values.field(name).to_pylist() if name in names else [None] * count
+    def from_records(cls, records: Sequence[Any], path: Path) -> Annotations:
+        """The columns of the kept sample_annotation records (structs with raw JSON vectors);
+        InputError naming the first malformed one."""
+        strings = {name: [getattr(record, name) for record in records] for name in STRINGS}
         vectors = {}
         for name, length in VECTORS:
-            column = values.field(name) if name in names else None
-            good = np.zeros(count, dtype=bool)
-            if column is not None and count:
-                lengths = pc.fill_null(pc.list_value_length(column), -1).to_numpy(zero_copy_only=False)
-                good = lengths == length
-            if not good.all():
-                bad = int(np.flatnonzero(~good)[0])
-                raise InputError(path, f"{name} is not {length} numbers", f"sample_annotation {strings['token'][bad]}")
-            flat = column.flatten() if count else None
-            array = (
-                np.zeros((0, length))
-                if flat is None
-                else np.asarray(flat.to_numpy(zero_copy_only=False), dtype=np.float64).reshape(count, length)
-            )
+            if not records:
+                vectors[name] = np.zeros((0, length))
+                continue
+            raw = [getattr(record, name) for record in records]
+            try:  # (decoded as tuples of `length` floats: about 4x faster than lists, and their length checked)
+                array = np.array(decode_raw(raw, tuple[(float,) * length]), dtype=np.float64)
+            except msgspec.ValidationError:  # not `length` numbers somewhere: name the first such record
+                bad = next((row for row, value in enumerate(decode_raw(raw)) if not _numbers(value, length)), 0)
+                raise InputError(
+                    path, f"{name} is not {length} numbers", f"sample_annotation {strings['token'][bad]}"
+                ) from None
             finite = np.isfinite(array).all(axis=1)
             if not finite.all():
                 bad = int(np.flatnonzero(~finite)[0])
@@ -91,3 +86,12 @@ class Annotations:
             "rotation": self.rotation[row].tolist(),
             "category_name": self.category_name[row] if self.category_name else None,
         }
+
+
+def _numbers(value: Any, length: int) -> bool:
+    """True for a list of ``length`` numbers (booleans are not numbers)."""
+    return (
+        isinstance(value, list)
+        and len(value) == length
+        and all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in value)
+    )

@@ -57,9 +57,13 @@ class Frame:
 
     @cached_property
     def columns(self) -> tuple[list[Any], list[Any], list[Any], list[Any], list[float]]:
-        """Boxes, centres, sizes, rotations and distances as lists, made once for all the frame's rows."""
+        """Boxes, centres, sizes, rotations (a tuple of floats each) and distances, made once for all
+        the frame's rows. Tuples, not lists: the garbage collector stops tracking a tuple of floats
+        after its first pass, where the ~1.5 M lists of a full nuScenes prepare made every later
+        pass walk them all (2 s of 20; measured in benchmarks/nuscenes_tables.py)."""
         distances = np.linalg.norm(self.centers, axis=1).tolist() if len(self.centers) else []
-        return self.boxes.tolist(), self.centers.tolist(), self.sizes.tolist(), self.rotations.tolist(), distances
+        arrays = (self.boxes, self.centers, self.sizes, self.rotations)
+        return (*(list(map(tuple, array.tolist())) for array in arrays), distances)  # type: ignore[return-value]
 
 
 def _pose(tables: NuScenesTables, table: str, record: dict[str, Any]) -> tuple[list[float], list[float]]:

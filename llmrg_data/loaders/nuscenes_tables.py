@@ -5,16 +5,16 @@
     boxes = tables.boxes(camera_token)        # the devkit's get_boxes: global frame, non-key frames interpolated
     tables.lidar_token(camera_token)          # the sample's key-frame LIDAR_TOP sample_data token
 
-Each JSON table is parsed by pyarrow's JSON reader (the array is read as the one value of an
-object, so the records become one columnar struct array; no Python object per record), and only
-the records that the named camera frames reach are kept as dicts: their sample_data, calibrated
-sensors, ego poses, samples (and the previous sample of a non-key frame), the annotations of those
-samples, their instances, categories and visibility levels; with ``lidar`` also the key-frame
-LIDAR_TOP sample_data of those samples and their poses. The ``log``, ``scene``, ``map`` and
-``attribute`` tables are not read.
+Each JSON table is decoded by msgspec into typed records (:data:`RECORD_TYPES`: only the fields
+kept are built; the poses and boxes of ``ego_pose`` and ``sample_annotation`` stay raw JSON until
+their few records are kept), and only the records that the named camera frames reach are kept as
+dicts: their sample_data, calibrated sensors, ego poses, samples (and the previous sample of a
+non-key frame), the annotations of those samples, their instances, categories and visibility
+levels; with ``lidar`` also the key-frame LIDAR_TOP sample_data of those samples and their poses.
+The ``log``, ``scene``, ``map`` and ``attribute`` tables are not read.
 
-Memory: one table is parsed at a time; the peak is about 2x the size of the largest table
-(``sample_data.json``, about 1.2 GiB in v1.0-trainval), plus the kept records.
+Memory: one table is decoded at a time; the peak is the largest table's bytes (``sample_data.json``,
+1.3 GiB at v1.0-trainval's size) plus its 2.6 M records (about as much again), plus the kept ones.
 
 Every reference that is followed is checked: a token that is in no record of its table is an
 InputError naming the referring table and record (the devkit would fail with a KeyError).
@@ -27,53 +27,94 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+import msgspec
 import numpy as np
 import numpy.typing as npt
 
 from llmrg_data import geometry, quaternions
 from llmrg_data.errors import InputError
 from llmrg_data.loaders.nuscenes_annotations import Annotations
-from llmrg_data.loaders.nuscenes_json import read_table_file
+from llmrg_data.loaders.nuscenes_json import decode_raw, raw_field, read_table_file
 
-# The tables read, in the order they are read (sample_data first: it names what the others must
-# hold), each with the fields kept and their JSON types: str, int, float list, bool. The parser
-# builds only these columns (others are skipped; about 1.8x faster on sample_data.json).
-FIELDS: dict[str, dict[str, str]] = {
-    "sensor": {"token": "str", "channel": "str", "modality": "str"},
-    "calibrated_sensor": {
-        "token": "str",
-        "sensor_token": "str",
-        "translation": "floats",
-        "rotation": "floats",
-        "camera_intrinsic": "matrix",
-    },
-    "sample_data": {
-        "token": "str",
-        "sample_token": "str",
-        "ego_pose_token": "str",
-        "calibrated_sensor_token": "str",
-        "timestamp": "int",
-        "is_key_frame": "bool",
-        "width": "int",
-        "height": "int",
-        "filename": "str",
-    },
-    "ego_pose": {"token": "str", "translation": "floats", "rotation": "floats"},
-    "sample": {"token": "str", "timestamp": "int", "prev": "str", "scene_token": "str"},
-    "sample_annotation": {
-        "token": "str",
-        "sample_token": "str",
-        "instance_token": "str",
-        "visibility_token": "str",
-        "translation": "floats",
-        "size": "floats",
-        "rotation": "floats",
-    },
-    "instance": {"token": "str", "category_token": "str"},
-    "category": {"token": "str", "name": "str"},
-    "visibility": {"token": "str", "level": "str"},
+
+class Sensor(msgspec.Struct, gc=False):
+    token: str
+    channel: str | None = None
+    modality: str | None = None
+
+
+class CalibratedSensor(msgspec.Struct, gc=False):
+    token: str
+    sensor_token: str | None = None
+    translation: list[float] | None = None
+    rotation: list[float] | None = None
+    camera_intrinsic: list[list[float]] | None = None
+
+
+class SampleData(msgspec.Struct, gc=False):
+    token: str
+    sample_token: str | None = None
+    ego_pose_token: str | None = None
+    calibrated_sensor_token: str | None = None
+    timestamp: int | None = None
+    is_key_frame: bool | None = None
+    width: int | None = None
+    height: int | None = None
+    filename: str | None = None
+
+
+class EgoPose(msgspec.Struct, gc=False):
+    token: str
+    translation: msgspec.Raw = raw_field()
+    rotation: msgspec.Raw = raw_field()
+
+
+class Sample(msgspec.Struct, gc=False):
+    token: str
+    timestamp: int | None = None
+    prev: str | None = None
+    scene_token: str | None = None
+
+
+class SampleAnnotation(msgspec.Struct, gc=False):
+    token: str
+    sample_token: str | None = None
+    instance_token: str | None = None
+    visibility_token: str | None = None
+    translation: msgspec.Raw = raw_field()
+    size: msgspec.Raw = raw_field()
+    rotation: msgspec.Raw = raw_field()
+
+
+class Instance(msgspec.Struct, gc=False):
+    token: str
+    category_token: str | None = None
+
+
+class Category(msgspec.Struct, gc=False):
+    token: str
+    name: str | None = None
+
+
+class Visibility(msgspec.Struct, gc=False):
+    token: str
+    level: str | None = None
+
+
+# The tables read, each with the fields kept (the record types above; the parser skips the other
+# fields). The poses and boxes of the two big tables stay raw JSON until their few records are kept.
+RECORD_TYPES: dict[str, type[msgspec.Struct]] = {
+    "sensor": Sensor,
+    "calibrated_sensor": CalibratedSensor,
+    "sample_data": SampleData,
+    "ego_pose": EgoPose,
+    "sample": Sample,
+    "sample_annotation": SampleAnnotation,
+    "instance": Instance,
+    "category": Category,
+    "visibility": Visibility,
 }
-TABLES = tuple(FIELDS)
+TABLES = tuple(RECORD_TYPES)
 
 
 @dataclass
@@ -104,22 +145,13 @@ def check_tables(root: str | Path, version: str, names: Iterable[str] = TABLES) 
     return tables_dir
 
 
-def _filter(values: Any, column: str, wanted: Iterable[Any]) -> Any:
-    """The entries of the StructArray ``values`` (in table order) whose ``column`` is one of ``wanted``."""
-    import pyarrow as pa
-    import pyarrow.compute as pc
-
-    wanted = sorted(w for w in set(wanted) if isinstance(w, str))
-    names = {values.type.field(i).name for i in range(values.type.num_fields)}
-    if not wanted or column not in names or not pa.types.is_string(values.type.field(column).type):
-        return values.slice(0, 0)
-    mask = pc.is_in(values.field(column), value_set=pa.array(wanted, pa.string()))
-    return values.filter(pc.fill_null(mask, False))
-
-
-def _select(values: Any, column: str, wanted: Iterable[Any]) -> list[dict[str, Any]]:
-    """The records (dicts, in table order) whose ``column`` is one of ``wanted``."""
-    return _filter(values, column, wanted).to_pylist()
+def _dicts(records: Iterable[msgspec.Struct]) -> list[dict[str, Any]]:
+    """Kept records as the devkit's dicts, their raw JSON fields decoded (values checked where used)."""
+    rows = [msgspec.structs.asdict(record) for record in records]
+    for name in {k for row in rows[:1] for k, v in row.items() if isinstance(v, msgspec.Raw)}:
+        for row, value in zip(rows, decode_raw([row[name] for row in rows])):
+            row[name] = value
+    return rows
 
 
 class NuScenesTables:
@@ -176,24 +208,21 @@ class NuScenesTables:
         ``on_table(done, total)`` is called after each table is parsed (for a progress bar).
         """
         tables_dir = check_tables(root, version)
-        path = {name: tables_dir / f"{name}.json" for name in TABLES}
-        done = [0]
         digests: dict[str, str] = {}
 
-        def read_struct_table(file: Path) -> Any:
-            values, digests[file.stem] = read_table_file(file, FIELDS[file.stem])
-            done[0] += 1
+        def load(name: str) -> list[Any]:
+            records, digests[name] = read_table_file(tables_dir / f"{name}.json", RECORD_TYPES[name])
             if on_table is not None:
-                on_table(done[0], len(TABLES))
-            return values
+                on_table(len(digests), len(TABLES))
+            return records
 
         records: dict[str, dict[str, dict[str, Any]]] = {name: {} for name in TABLES}
 
-        def index(name: str, rows: list[dict[str, Any]]) -> None:
-            records[name].update((row["token"], row) for row in rows)
+        def index(name: str, rows: Iterable[msgspec.Struct]) -> None:
+            records[name].update((row["token"], row) for row in _dicts(rows))
 
         for name in ("sensor", "calibrated_sensor", "category", "visibility"):  # small: every record
-            index(name, read_struct_table(path[name]).to_pylist())
+            index(name, load(name))
         tables = cls(tables_dir, version, records)
         for calibration in records["calibrated_sensor"].values():
             sensor = tables._follow(
@@ -201,45 +230,50 @@ class NuScenesTables:
             )
             calibration["channel"], calibration["modality"] = sensor.get("channel"), sensor.get("modality")
 
-        sample_data = read_struct_table(path["sample_data"])
-        frames = _select(sample_data, "token", camera_tokens)
-        index("sample_data", frames)
+        sample_data = load("sample_data")
+        wanted = set(camera_tokens)
+        index("sample_data", (record for record in sample_data if record.token in wanted))
+        frames = list(records["sample_data"].values())
         for record in frames:
             tables._decorate(record)
-        samples = read_struct_table(path["sample"])
-        index("sample", _select(samples, "token", [r.get("sample_token") for r in frames]))
+        samples = load("sample")
+        frame_samples = {record.get("sample_token") for record in frames}
+        index("sample", (sample for sample in samples if sample.token in frame_samples))
         previous = []
         for record in frames:
             sample = tables._follow("sample", record.get("sample_token"), "sample_data", record, "sample_token")
             if not record.get("is_key_frame") and sample.get("prev"):
                 previous.append(sample)
-        index("sample", _select(samples, "token", [sample["prev"] for sample in previous]))
+        previous_tokens = {sample["prev"] for sample in previous}
+        index("sample", (sample for sample in samples if sample.token in previous_tokens))
         for sample in previous:
             tables._follow("sample", sample["prev"], "sample", sample, "prev")
         if lidar:
-            lidar_calibrations = [t for t, c in records["calibrated_sensor"].items() if c["channel"] == "LIDAR_TOP"]
-            sweeps = _filter(
-                _filter(sample_data, "calibrated_sensor_token", lidar_calibrations),
-                "sample_token",
-                [r["sample_token"] for r in frames],
+            lidar_calibrations = {t for t, c in records["calibrated_sensor"].items() if c["channel"] == "LIDAR_TOP"}
+            sweeps = _dicts(
+                record
+                for record in sample_data
+                if record.is_key_frame
+                and record.calibrated_sensor_token in lidar_calibrations
+                and record.sample_token in frame_samples
             )
-            for record in sweeps.to_pylist():
-                if record.get("is_key_frame"):
-                    tables._decorate(record)
-                    records["sample_data"][record["token"]] = record
+            for record in sweeps:
+                tables._decorate(record)
+                records["sample_data"][record["token"]] = record
         del sample_data, samples
 
-        poses = read_struct_table(path["ego_pose"])
-        index("ego_pose", _select(poses, "token", [r.get("ego_pose_token") for r in records["sample_data"].values()]))
-        del poses
+        pose_tokens = {record.get("ego_pose_token") for record in records["sample_data"].values()}
+        index("ego_pose", (pose for pose in load("ego_pose") if pose.token in pose_tokens))
         for record in records["sample_data"].values():
             tables._follow("ego_pose", record.get("ego_pose_token"), "sample_data", record, "ego_pose_token")
 
-        annotations = Annotations.from_struct(
-            _filter(read_struct_table(path["sample_annotation"]), "sample_token", records["sample"]),
-            path["sample_annotation"],
+        kept_samples = records["sample"]
+        annotations = Annotations.from_records(
+            [row for row in load("sample_annotation") if row.sample_token in kept_samples],
+            tables_dir / "sample_annotation.json",
         )
-        index("instance", _select(read_struct_table(path["instance"]), "token", annotations.instance_token))
+        instance_tokens = set(annotations.instance_token)
+        index("instance", (instance for instance in load("instance") if instance.token in instance_tokens))
         category_of: dict[str, str] = {}
         for row, instance_token in enumerate(annotations.instance_token):
             if instance_token not in category_of:
