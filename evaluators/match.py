@@ -21,6 +21,8 @@ from evaluators.predictions import Predictions
 from llmrg_data.arrow import bool_array, integers, one_array
 from llmrg_data.errors import InputError
 
+MISSING_ADVICE = "; pass missing_as_wrong=True to score them as misses"  # (the leaderboard says its own)
+
 
 @dataclass
 class Matched:
@@ -63,7 +65,7 @@ def match_predictions(preds: Predictions, gt: GroundTruth, missing_as_wrong: boo
         ids = gt.sample_ids.filter(bool_array(~present)).slice(0, 3).to_pylist()
         overlap = int(in_data.sum())
         hint = _split_hint(preds, gt, overlap) or _id_format_hint(preds, gt, overlap)
-        advice = "; pass missing_as_wrong=True to score them as misses" if overlap and not hint else ""
+        advice = MISSING_ADVICE if overlap and not hint else ""
         raise InputError(
             preds.path,
             f"{missing:,} of the {n:,} sample ids in {where} have no prediction "

@@ -22,14 +22,25 @@ import numpy as np
 
 from leaderboard.board import BoardConfig
 
+BOARD_ADVICE = (
+    "; a board ranks complete predictions only: predict every sample id of the split "
+    "(llmrg-data score --missing-as-wrong scores a partial file on its own)"
+)
 PAIR_KEYS = ("a", "b", "acc_a", "acc_b", "diff", "p_value", "p_holm", "tied", "n", "a_only", "b_only")
 
 
 def score(predictions: Path, data: Path, config: BoardConfig) -> dict[str, Any]:
     """Score one predictions file on one prepared split under the board's rule; bad input raises InputError."""
     from evaluators import score_predictions
+    from evaluators.match import MISSING_ADVICE
+    from llmrg_data.errors import InputError
 
-    report = score_predictions(predictions, data, rule=config.rule, n_boot=config.n_boot, seed=config.seed)
+    try:
+        report = score_predictions(predictions, data, rule=config.rule, n_boot=config.n_boot, seed=config.seed)
+    except InputError as error:  # a board has no missing_as_wrong: say what it takes instead
+        if MISSING_ADVICE not in error.message:
+            raise
+        raise InputError(error.path, error.message.replace(MISSING_ADVICE, BOARD_ADVICE), error.record) from None
     return report.to_dict()
 
 

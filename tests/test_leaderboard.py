@@ -178,6 +178,20 @@ def test_bad_predictions_are_refused_and_board_unchanged(
     assert not fresh.exists()
 
 
+def test_partial_predictions_are_refused_with_the_boards_advice(
+    tmp_path: Path, data: dict[str, Path], board: Path, cli
+) -> None:
+    """A board has no missing_as_wrong: its refusal of a partial file says what it takes, not an option it lacks."""
+    partial = write_predictions(tmp_path, "partial", {"val": 50})
+    partial.write_text("\n".join(partial.read_text().splitlines()[:70]) + "\n")
+    result = cli("leaderboard", "add", partial, "--board", board, "--data", data["val"], "--name", "Partial")
+    assert result.code == 2 and "Traceback" not in result.stderr
+    assert "10 of the 80 sample ids in the data (toy val, val.parquet) have no prediction" in result.stderr
+    assert "a board ranks complete predictions only" in result.stderr and "missing_as_wrong" not in result.stderr
+    with pytest.raises(InputError, match="a board ranks complete predictions only"):
+        leaderboard.add(board, partial, [data["val"]], name="Partial")
+
+
 def test_duplicate_id_refused_and_replace(tmp_path: Path, data: dict[str, Path], board: Path) -> None:
     first = write_predictions(tmp_path, "first", {"val": 40})
     leaderboard.add(board, first, [data["val"]], name="Method A")
