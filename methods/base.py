@@ -246,24 +246,33 @@ class Method:
         conversations: Sequence[Any],
         failed: Mapping[int, StageFailure] | None = None,
         json_schema: dict[str, Any] | None = None,
+        extractions: Sequence[Any] = (),
     ) -> list[Prediction]:
         """Send ``role`` the id question of each row in ``asked`` (``conversations``, in that order;
         ``max_tokens`` option) and read each answer over the row's ``chosen`` candidates: one
         prediction per row, ``no_candidates`` where a row has none, and for a row in ``failed``
         (an earlier stage's :class:`StageFailure`) that failure. ``json_schema`` only for prompts
         that ask for the answer alone (``methods.parsing.ID_SCHEMA``); a prompt that asks the model
-        to reason first is sent without one, so the reasoning stays outside the JSON."""
+        to reason first is sent without one, so the reasoning stays outside the JSON.
+        ``extractions`` (one :class:`methods.proposals.Extraction` per row, when the candidates
+        are detections): each row records the categories extracted, and a row the detector found
+        nothing for records how the extraction was read and its prompt's hash."""
         replies = self.context.chat(role, conversations, json_schema=json_schema, max_tokens=self.opts["max_tokens"])
         answers = dict(zip(asked, replies))
         asked_conversations = dict(zip(asked, conversations))
         predictions = []
         for i, row in enumerate(rows):
             if failed and i in failed:
-                predictions.append(self.choose_failed(row, chosen[i], failed[i]))
+                prediction = self.choose_failed(row, chosen[i], failed[i])
             elif chosen[i]:
-                predictions.append(self.choose_from_reply(row, chosen[i], answers[i], asked_conversations[i]))
+                prediction = self.choose_from_reply(row, chosen[i], answers[i], asked_conversations[i])
             else:
-                predictions.append(Prediction(row["sample_id"], None, error=NO_CANDIDATES))
+                prediction = Prediction(row["sample_id"], None, error=NO_CANDIDATES)
+                if extractions:  # the detector found nothing: the row's answer is the extraction's
+                    prediction.parse, prediction.prompt_sha256 = extractions[i].parse, extractions[i].prompt_sha256
+            if extractions and not extractions[i].error:
+                prediction.categories = list(dict.fromkeys(extractions[i].categories)) or None
+            predictions.append(prediction)
         return predictions
 
 

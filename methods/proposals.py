@@ -118,25 +118,27 @@ def detect_candidates(
 
 def row_candidates(
     ctx: MethodContext, rows: Sequence[Mapping[str, Any]]
-) -> tuple[list[list[dict[str, Any]]], dict[int, StageFailure]]:
-    """(A) + (B) for a method with the ``candidates`` option: each row's candidates, and the rows whose
-    extraction failed (row index -> its failure). ``candidates = "data"``: the data's own."""
+) -> tuple[list[list[dict[str, Any]]], dict[int, StageFailure], list[Extraction]]:
+    """(A) + (B) for a method with the ``candidates`` option: each row's candidates, the rows whose
+    extraction failed (row index -> its failure) and every row's extraction (none with
+    ``candidates = "data"``: the data's own candidates)."""
     options = ctx.options
     if options.get("candidates", "data") == "data":
         chosen = [
             select_candidates(r.get("candidates"), options.get("max_candidates"), options.get("min_score"))
             for r in rows
         ]
-        return chosen, {}
+        return chosen, {}, []
     failed: dict[int, StageFailure] = {}
     labels, categories = [], []
-    for i, extraction in enumerate(extract_objects(ctx, rows)):
+    extractions = extract_objects(ctx, rows)
+    for i, extraction in enumerate(extractions):
         if extraction.error:
             failed[i] = extraction.failure()
         phrases = detector_labels(extraction.objects, bool(options.get("detector_attributes", True)))
         labels.append([] if extraction.error else phrases)
         categories.append(dict(zip(phrases, extraction.categories)))
-    return detect_candidates(ctx, rows, labels, categories), failed
+    return detect_candidates(ctx, rows, labels, categories), failed, extractions
 
 
 def proposal_roles(options: Mapping[str, Any]) -> tuple[str, ...]:

@@ -164,7 +164,7 @@ class CropsVLM(_VLMMethod):
     def predict_batch(self, rows: Sequence[dict[str, Any]]) -> list[Prediction]:
         opts = self.opts
         prompt = self.context.prompts.get("crops_vlm")
-        chosen, failed = row_candidates(self.context, rows)
+        chosen, failed, extractions = row_candidates(self.context, rows)
         asked = [i for i, cs in enumerate(chosen) if cs and i not in failed]
         conversations = []
         for i in asked:
@@ -176,7 +176,7 @@ class CropsVLM(_VLMMethod):
                 parts.append({"type": "image", "image": crop_box(image, candidate["box"], opts["crop_pad"])})
             parts.append({"type": "text", "text": prompt.render(n=len(chosen[i]), expression=row["expression"])})
             conversations.append([{"role": "user", "content": parts}])
-        return self.ask_ids("vlm", rows, chosen, asked, conversations, failed)
+        return self.ask_ids("vlm", rows, chosen, asked, conversations, failed, extractions=extractions)
 
 
 class BoxesCaptionsVLM(_VLMMethod):
@@ -208,7 +208,7 @@ class BoxesCaptionsVLM(_VLMMethod):
 
     def predict_batch(self, rows: Sequence[dict[str, Any]]) -> list[Prediction]:
         prompt = self.context.prompts.get("boxes_captions_vlm")
-        chosen, failed = row_candidates(self.context, rows)
+        chosen, failed, extractions = row_candidates(self.context, rows)
         caption_keys: dict[int, list[str]] = {}
         by_row = captions_by_row(self.context, rows, chosen, skip=failed, role="captioner", keys_out=caption_keys)
         asked = [i for i, cs in enumerate(chosen) if cs and i not in failed]
@@ -224,7 +224,7 @@ class BoxesCaptionsVLM(_VLMMethod):
             conversations.append(
                 [{"role": "user", "content": [{"type": "image", "image": drawn}, {"type": "text", "text": text}]}]
             )
-        predictions = self.ask_ids("vlm", rows, chosen, asked, conversations, failed)
+        predictions = self.ask_ids("vlm", rows, chosen, asked, conversations, failed, extractions=extractions)
         for i, prediction in enumerate(predictions):
             prediction.caption_keys = caption_keys.get(i)
         return predictions

@@ -331,3 +331,33 @@ def test_a_row_the_detector_found_nothing_for_records_its_extraction(tmp_path):
     assert [r["error"] for r in rows] == ["no_candidates"] * 2 and [r["categories"] for r in rows] == [["bus"]] * 2
     assert [r["parse"] for r in rows] == ["json"] * 2
     assert [r["prompt_sha256"] for r in rows] == [hashlib.sha256(t.encode()).hexdigest() for t, _ in llm.seen]
+
+
+@pytest.mark.parametrize("method", ["crops-vlm", "boxes-captions-vlm"])
+def test_a_baseline_row_the_detector_found_nothing_for_records_its_extraction(tmp_path, method):
+    """The detection baselines record (A) as llm-rg does: the categories on every row, and on a row
+    without detections how the extraction was read and its prompt's hash (no VLM was asked)."""
+    import hashlib
+
+    class FindsOnlyTrucks(ScriptedDetector):
+        def detect(self, image, labels):
+            self.calls.append(list(labels))
+            return [] if any("bus" in label for label in labels) else super().detect(image, labels)
+
+    data = write_test_data(tmp_path, n_rows=2, images=True)
+    kinds = iter(["bus", "truck"])
+    llm = ScriptedChat("llm", lambda text, images: f'{{"objects": [{{"type": "{next(kinds)}", "attributes": []}}]}}')
+    vlm = ScriptedChat("vlm", lambda text, images: '{"id": 0}')
+    out = tmp_path / "b.jsonl"
+    options = (
+        {"candidates": "detector", "captions": "none"} if method == "boxes-captions-vlm" else {"candidates": "detector"}
+    )
+    backends = {"llm": llm, "vlm": vlm, "detector": FindsOnlyTrucks()}
+    run_method(method, data, out, {"options": options, "batch_size": 2}, backends=backends)
+    rows = _lines(out)
+    assert [r.get("error") for r in rows] == ["no_candidates", None]
+    assert [r["categories"] for r in rows] == [["bus"], ["truck"]]
+    assert (
+        rows[0]["parse"] == "json" and rows[0]["prompt_sha256"] == hashlib.sha256(llm.seen[0][0].encode()).hexdigest()
+    )
+    assert len(vlm.seen) == 1  # only the row with a detection was asked
