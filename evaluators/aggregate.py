@@ -41,10 +41,9 @@ def _bootstrap(table: SampleTable, values: np.ndarray, params: ScoreParams, key:
     return bootstrap_totals(weights, sums, params.n_boot, rng_for(params.seed, key), integer)
 
 
-def _proportion(table: SampleTable, hits: np.ndarray, mask: Any = None) -> Interval:
+def _proportion(table: SampleTable, hits: np.ndarray) -> Interval:
     """The frame-adjusted Wilson interval of an accuracy (:func:`evaluators.intervals.proportion_interval`)."""
-    frames = table.gt.frame_codes
-    return proportion_interval(hits, frames) if mask is None else proportion_interval(hits[mask], frames[mask])
+    return proportion_interval(hits, table.gt.frame_codes)
 
 
 def headline(table: SampleTable, params: ScoreParams) -> dict[str, Any]:
@@ -92,16 +91,18 @@ def official_metrics(table: SampleTable) -> dict[str, float]:
 
 def _bucket(table: SampleTable, mask: np.ndarray, few: list[str], key: str) -> dict[str, Any]:
     """One bucket's entry; a bucket whose interval comes from few frames is added to ``few``."""
-    n = int(np.count_nonzero(mask))
-    n_hit = int(np.count_nonzero(table.hit[mask]))
-    interval = _proportion(table, table.hit, mask)
+    rows = np.flatnonzero(mask)  # (taking by index is several times faster than by a boolean mask)
+    n = len(rows)
+    hits = table.hit.take(rows)
+    n_hit = int(np.count_nonzero(hits))
+    interval = proportion_interval(hits, table.gt.frame_codes.take(rows))
     if interval.warning:
         few.append(f"{key} ({interval.n_clusters})")
     return {
         "n": n,
         "hits": n_hit,
         "acc@0.5": n_hit / n if n else None,
-        "mean_iou": float(table.iou[mask].sum()) / n if n else None,
+        "mean_iou": float(table.iou.take(rows).sum()) / n if n else None,
         "ci95": interval.pair(),
         "small_n": n < SMALL_N,
         "frames": interval.n_clusters,

@@ -41,10 +41,11 @@ def data_tags_of(gt: Any) -> tuple[np.ndarray, list[tuple[str, ...]]] | None:
     with pq.ParquetFile(gt.path) as handle:  # (not pq.read_table: it imports pyarrow.dataset and pandas)
         if "expression_tags" not in handle.schema_arrow.names:
             return None
-        table = handle.read(columns=["sample_id", "expression_tags"])
-    if table.column("expression_tags").null_count == table.num_rows:
-        return None
-    by_id = dict(zip(table.column("sample_id").to_pylist(), table.column("expression_tags").to_pylist()))
+        column = handle.read(columns=["expression_tags"]).column("expression_tags")
+        if column.null_count == len(column):  # (the ids are read only where some row has tags)
+            return None
+        ids = handle.read(columns=["sample_id"]).column("sample_id")
+    by_id = dict(zip(ids.to_pylist(), column.to_pylist()))
     sets: dict[tuple[str, ...], int] = {}
     codes = np.empty(len(gt.sample_ids), dtype=np.int64)
     for row, sample_id in enumerate(_sample_ids(gt)):

@@ -122,7 +122,7 @@ def jsonl_table(data: bytes) -> pa.Table | None:
         return None
     if table.num_rows != _line_count(data) or "box" not in table.column_names:
         return None
-    return table
+    return table.combine_chunks()  # (read in blocks: one chunk per block, joined once here)
 
 
 def _json_error(error: Exception) -> str:

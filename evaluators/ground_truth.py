@@ -25,7 +25,7 @@ from typing import Any
 import numpy as np
 import pyarrow as pa
 
-from llmrg_data.arrow import bool_array, integers, numbers, one_array, valid_mask
+from llmrg_data.arrow import bool_array, box_values, integers, numbers, one_array, valid_mask
 from llmrg_data.errors import InputError
 
 USED_COLUMNS = (
@@ -102,8 +102,7 @@ def _boxes(column: pa.ChunkedArray, path: Path, ids: pa.Array, name: str) -> np.
     lengths = numbers(pc.list_value_length(array), fill=4.0)
     if np.any(lengths != 4):
         raise InputError(path, f"{name} must have 4 numbers", _row(ids, int(np.flatnonzero(lengths != 4)[0])))
-    values = np.full((len(array), 4), np.nan)
-    values[valid] = numbers(pc.list_flatten(array)).reshape(-1, 4)
+    values = box_values(array)
     broken = valid & ~np.isfinite(values).all(axis=1)
     if broken.any():
         raise InputError(path, f"{name} must be 4 finite numbers", _row(ids, int(np.flatnonzero(broken)[0])))

@@ -103,7 +103,7 @@ def _frame_totals(
     (``binary``: the values are 0/1, so ``q`` is ``s``)."""
     codes = _cluster_codes(clusters, len(values))
     rows = np.bincount(codes)
-    occupied = np.flatnonzero(rows)
+    occupied = np.flatnonzero(rows > 0)  # (a boolean array: several times faster than the counts)
     s = np.bincount(codes, weights=values).take(occupied)
     q = s if binary else np.bincount(codes, weights=values * values).take(occupied)
     return rows.take(occupied).astype(np.float64), s, q

@@ -116,12 +116,12 @@ def _count_thresholds(iou: np.ndarray, thresholds: tuple[float, ...], rule: str)
 
 
 def _outside(boxes: np.ndarray, has_box: np.ndarray, gt: GroundTruth) -> tuple[np.ndarray, np.ndarray]:
-    """Boxes partly outside the image, and wholly outside it."""
+    """Boxes partly outside the image, and wholly outside it (``boxes``: finite in every row)."""
     from llmrg_data.boxes import outside_image_xywh
 
-    x, y, w, h = np.where(has_box[:, None], boxes, 0.0).T
+    x, y, w, h = boxes.T
     fully = (x >= gt.width) | (y >= gt.height) | (x + w <= 0) | (y + h <= 0)
-    partly = outside_image_xywh(np.column_stack([x, y, w, h]), gt.width, gt.height)
+    partly = outside_image_xywh(boxes, gt.width, gt.height)
     return partly & has_box, fully & has_box
 
 
@@ -138,10 +138,11 @@ def per_sample(preds: Predictions, gt: GroundTruth, matched: Matched, params: Sc
     pred_box = preds.boxes[safe]
     pred_box[~has_box] = np.nan
     target = np.trunc(gt.boxes) if params.rule == "official" else gt.boxes
-    iou = iou_xywh(np.where(has_box[:, None], pred_box, (-2.0, -2.0, 1.0, 1.0)), target)  # any finite box
+    finite = np.where(has_box[:, None], pred_box, (-2.0, -2.0, 1.0, 1.0))  # any finite box where there is none
+    iou = iou_xywh(finite, target)
     iou[~has_box] = 0.0
     thresholds_hit = _count_thresholds(iou, params.thresholds, params.rule)
-    outside, fully = _outside(pred_box, has_box, gt)
+    outside, fully = _outside(finite, has_box, gt)
     take = int_array(safe, valid=has_prediction)
     fields = {name: pc.take(array, take) for name, array in preds.fields.items()}
     found = {d.name: d.buckets(gt, params) for d in DIMENSIONS}

@@ -46,7 +46,7 @@ import pyarrow as pa
 
 from evaluators import formats
 from evaluators.formats import NUMBER_FIELDS, OPTIONAL_FIELDS, Record, describe
-from llmrg_data.arrow import float_list_array, numbers, one_array, optional_floats, string_array, valid_mask
+from llmrg_data.arrow import box_values, float_list_array, numbers, one_array, optional_floats, string_array, valid_mask
 from llmrg_data.errors import InputError
 
 ABSURD_PX = 1e5  # no camera image is 100,000 px wide: a larger coordinate is a unit or scale bug
@@ -269,8 +269,6 @@ def _read_sidecar(path: Path) -> dict[str, Any] | None:
 
 def load_predictions(path: str | Path, box_format: str = "xywh") -> Predictions:
     """Read and validate a predictions file (see the module docstring); raise InputError on any problem."""
-    import pyarrow.compute as pc
-
     from llmrg_data.fileio import sha256_file, sidecar_path
 
     path = Path(path)
@@ -300,9 +298,8 @@ def load_predictions(path: str | Path, box_format: str = "xywh") -> Predictions:
     if side is not None:
         meta, meta_source = side, sidecar_path(path).name
     box = one_array(table.column("box"))
-    boxes = np.full((table.num_rows, 4), np.nan)
+    boxes = box_values(box)
     has_box = valid_mask(box)
-    boxes[has_box] = numbers(pc.list_flatten(box)).reshape(-1, 4)
     if box_format == "xyxy":
         boxes[:, 2:] -= boxes[:, :2]
     fields = {n: one_array(table.column(n)) for n in OPTIONAL_FIELDS if n in table.column_names}

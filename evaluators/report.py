@@ -95,8 +95,8 @@ def write_outputs(
 
 
 def _looks_normalised(preds: Predictions) -> bool:
-    boxes = preds.boxes[preds.has_box]
-    return bool(len(boxes) >= 5 and np.nanmax(boxes) <= 1.5 and np.nanmin(boxes) >= -1.5)
+    boxes = preds.boxes  # (NaN rows where there is no box: the NaN-ignoring max and min skip them)
+    return bool(np.count_nonzero(preds.has_box) >= 5 and np.nanmax(boxes) <= 1.5 and np.nanmin(boxes) >= -1.5)
 
 
 def _xyxy_reading(preds: Predictions, table: SampleTable) -> tuple[float, float] | None:
@@ -105,9 +105,11 @@ def _xyxy_reading(preds: Predictions, table: SampleTable) -> tuple[float, float]
     warning: the score is always the box format the user gave."""
     from llmrg_data.boxes import iou_xywh
 
-    rows = table.has_box
-    boxes = table.pred_box[rows]
-    if preds.box_format != "xywh" or len(boxes) < 20 or not (boxes[:, 2:] > boxes[:, :2]).all():
+    if preds.box_format != "xywh":
+        return None
+    rows = np.flatnonzero(table.has_box)
+    boxes = table.pred_box.take(rows, axis=0)
+    if len(boxes) < 20 or not (boxes[:, 2:] > boxes[:, :2]).all():
         return None  # (a real xywh file fails the last: some box lies right of or below its own size)
     corners = boxes.copy()
     corners[:, 2:] -= boxes[:, :2]

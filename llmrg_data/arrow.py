@@ -12,6 +12,7 @@ from buffers instead, so ``llmrg-data score`` never imports pandas; only ``Repor
     string_array(["a", None, "b"])        # Python strings -> pa.StringArray
     box_array(boxes, valid)               # (n, 4) float -> list<float64>
     numbers(array), integers(array)       # arrow -> numpy float64 (NaN where null) / int64 (-1 where null)
+    box_values(array)                     # list<number> of 4-boxes -> (n, 4) float64 (NaN rows where null)
 """
 
 from __future__ import annotations
@@ -180,3 +181,16 @@ def integers(array: pa.Array | pa.ChunkedArray, fill: int = -1) -> np.ndarray:
     if array.null_count:
         values[~valid_mask(array)] = fill
     return values
+
+
+def box_values(array: pa.Array | pa.ChunkedArray) -> np.ndarray:
+    """A list array of 4-boxes (every non-null list holds 4 numbers) as (n, 4) float64, NaN rows where null."""
+    import pyarrow.compute as pc
+
+    array = _one(array)
+    flat = numbers(pc.list_flatten(array)).reshape(-1, 4)  # the non-null rows
+    if not array.null_count:
+        return flat
+    boxes = np.full((len(array), 4), np.nan)
+    boxes[valid_mask(array)] = flat
+    return boxes
