@@ -117,7 +117,8 @@ def tag_masks(table: SampleTable, name: str = "expression_type") -> dict[str, np
     known = TAGS if name == "expression_type" else ()
     order = [t for t in known if t in present] + sorted(t for t in present if t not in known)
     carriers = {tag: np.array([tag in tags or (tag == "(none)" and not tags) for tags in sets]) for tag in order}
-    return {tag: carriers[tag][codes] for tag in order if carriers[tag][codes].any()}
+    masks = {tag: carriers[tag][codes] for tag in order}
+    return {tag: mask for tag, mask in masks.items() if mask.any()}
 
 
 def bucket_masks(table: SampleTable) -> dict[str, dict[str, np.ndarray]]:

@@ -84,7 +84,7 @@ def _ratio(num: np.ndarray, den: np.ndarray) -> np.ndarray:
 def _integer_profiles(weights: np.ndarray, sums: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Distinct integer (weight, sum) pairs of the occupied clusters, by weight then sum, and how
     many clusters have each; the empty clusters are one last profile (0, 0)."""
-    occupied = np.flatnonzero(weights)
+    occupied = np.flatnonzero(weights > 0)  # (a boolean array: several times faster than the weights)
     empty = len(weights) - len(occupied)
     if len(occupied) == 0:
         return np.zeros(1), np.zeros(1), np.array([empty], dtype=np.int64)

@@ -103,9 +103,10 @@ def _boxes(column: pa.ChunkedArray, path: Path, ids: pa.Array, name: str) -> np.
     if np.any(lengths != 4):
         raise InputError(path, f"{name} must have 4 numbers", _row(ids, int(np.flatnonzero(lengths != 4)[0])))
     values = box_values(array)
-    broken = valid & ~np.isfinite(values).all(axis=1)
-    if broken.any():
-        raise InputError(path, f"{name} must be 4 finite numbers", _row(ids, int(np.flatnonzero(broken)[0])))
+    if not np.isfinite(values).all():  # (a null row is NaN too: only then are the rows looked at)
+        broken = valid & ~np.isfinite(values).all(axis=1)
+        if broken.any():
+            raise InputError(path, f"{name} must be 4 finite numbers", _row(ids, int(np.flatnonzero(broken)[0])))
     return values
 
 
@@ -142,7 +143,8 @@ def target_distance(table: pa.Table) -> np.ndarray:
     in_camera = all(frame in (None, "camera") for frame in frames)  # a null frame is the camera
     every_row = not box3d.null_count and not centers.null_count
     if in_camera and every_row and np.all(numbers(pc.list_value_length(centers)) == 3):  # no loop over rows
-        return np.sqrt((numbers(pc.list_flatten(centers)).reshape(-1, 3) ** 2).sum(axis=1))
+        x, y, z = numbers(pc.list_flatten(centers)).reshape(-1, 3).T
+        return np.sqrt(x**2 + y**2 + z**2)  # (= the sum over axis 1 to the last digit, without its slow 3-wide rows)
     boxes = box3d.to_pylist()
     extrinsics = table.column("camera_extrinsic").to_pylist() if "camera_extrinsic" in table.column_names else None
     poses = table.column("ego_pose").to_pylist() if "ego_pose" in table.column_names else None
