@@ -25,7 +25,7 @@ from typing import Any
 import numpy as np
 import pyarrow as pa
 
-from llmrg_data.arrow import bool_array, box_values, integers, numbers, one_array, valid_mask
+from llmrg_data.arrow import bool_array, box_values, float_view, integers, numbers, one_array, valid_mask
 from llmrg_data.errors import InputError
 
 USED_COLUMNS = (
@@ -143,7 +143,7 @@ def target_distance(table: pa.Table) -> np.ndarray:
     in_camera = all(frame in (None, "camera") for frame in frames)  # a null frame is the camera
     every_row = not box3d.null_count and not centers.null_count
     if in_camera and every_row and np.all(numbers(pc.list_value_length(centers)) == 3):  # no loop over rows
-        x, y, z = numbers(pc.list_flatten(centers)).reshape(-1, 3).T
+        x, y, z = float_view(pc.list_flatten(centers)).reshape(-1, 3).T
         return np.sqrt(x**2 + y**2 + z**2)  # (= the sum over axis 1 to the last digit, without its slow 3-wide rows)
     boxes = box3d.to_pylist()
     extrinsics = table.column("camera_extrinsic").to_pylist() if "camera_extrinsic" in table.column_names else None

@@ -138,7 +138,8 @@ def per_sample(preds: Predictions, gt: GroundTruth, matched: Matched, params: Sc
     pred_box = preds.boxes[safe]
     pred_box[~has_box] = np.nan
     target = np.trunc(gt.boxes) if params.rule == "official" else gt.boxes
-    finite = np.where(has_box[:, None], pred_box, (-2.0, -2.0, 1.0, 1.0))  # any finite box where there is none
+    # IoU and the outside-image flags want a finite box in every row: any one where there is none
+    finite = pred_box if has_box.all() else np.where(has_box[:, None], pred_box, (-2.0, -2.0, 1.0, 1.0))
     iou = iou_xywh(finite, target)
     iou[~has_box] = 0.0
     thresholds_hit = _count_thresholds(iou, params.thresholds, params.rule)

@@ -46,7 +46,16 @@ import pyarrow as pa
 
 from evaluators import formats
 from evaluators.formats import NUMBER_FIELDS, OPTIONAL_FIELDS, Record, describe
-from llmrg_data.arrow import box_values, float_list_array, numbers, one_array, optional_floats, string_array, valid_mask
+from llmrg_data.arrow import (
+    box_values,
+    float_list_array,
+    float_view,
+    numbers,
+    one_array,
+    optional_floats,
+    string_array,
+    valid_mask,
+)
 from llmrg_data.errors import InputError
 
 ABSURD_PX = 1e5  # no camera image is 100,000 px wide: a larger coordinate is a unit or scale bug
@@ -210,7 +219,7 @@ def validate(table: pa.Table, box_format: str) -> bool:
     if not np.all(numbers(pc.list_value_length(box), fill=4.0) == 4):
         return False
     flat = pc.list_flatten(box)
-    values = numbers(flat)
+    values = float_view(flat)  # (read only here: no copy)
     if flat.null_count or (len(values) and not (values.min() >= -ABSURD_PX and values.max() <= ABSURD_PX)):
         return False
     boxes = values.reshape(-1, 4)

@@ -7,6 +7,7 @@ from buffers instead, so ``llmrg-data score`` never imports pandas; only ``Repor
 (a DataFrame) does.
 
     bool_array(mask)                      # numpy bool -> pa.BooleanArray
+    float_view(array)                     # float64 arrow without nulls -> read-only numpy, no copy
     float_array(values, valid=None)       # numpy float -> pa.DoubleArray (nulls where ~valid)
     int_array(values, valid=None)         # numpy int -> pa.Int64Array
     string_array(["a", None, "b"])        # Python strings -> pa.StringArray
@@ -168,6 +169,14 @@ def numbers(array: pa.Array | pa.ChunkedArray, fill: float = np.nan) -> np.ndarr
     if array.null_count:
         values[~valid_mask(array)] = fill
     return values
+
+
+def float_view(array: pa.Array | pa.ChunkedArray) -> np.ndarray:
+    """A float64 arrow array without nulls as a read-only numpy view (no copy); else :func:`numbers`."""
+    array = _one(array)
+    if array.type == pa.float64() and array.null_count == 0:
+        return np.frombuffer(array.buffers()[1], dtype=np.float64, count=array.offset + len(array))[array.offset :]
+    return numbers(array)
 
 
 def integers(array: pa.Array | pa.ChunkedArray, fill: int = -1) -> np.ndarray:
