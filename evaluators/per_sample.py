@@ -135,7 +135,7 @@ def per_sample(preds: Predictions, gt: GroundTruth, matched: Matched, params: Sc
     has_prediction = index >= 0
     safe = np.where(has_prediction, index, 0)
     has_box = preds.has_box[safe] & has_prediction
-    pred_box = preds.boxes[safe]
+    pred_box = preds.boxes.take(safe, axis=0)  # (a row gather: several times faster than boxes[safe])
     pred_box[~has_box] = np.nan
     target = np.trunc(gt.boxes) if params.rule == "official" else gt.boxes
     # IoU and the outside-image flags want a finite box in every row: any one where there is none
