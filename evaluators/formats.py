@@ -122,7 +122,9 @@ def jsonl_table(data: bytes) -> pa.Table | None:
         return None
     if table.num_rows != _line_count(data) or "box" not in table.column_names:
         return None
-    return table.combine_chunks()  # (read in blocks: one chunk per block, joined once here)
+    # the optional fields that no line has are left out, and the blocks' chunks are joined once
+    used = [n for n in table.column_names if n in ("sample_id", "box") or table.column(n).null_count < table.num_rows]
+    return table.select(used).combine_chunks()
 
 
 def _json_error(error: Exception) -> str:

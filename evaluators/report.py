@@ -105,12 +105,13 @@ def _xyxy_reading(preds: Predictions, table: SampleTable) -> tuple[float, float]
     warning: the score is always the box format the user gave."""
     from llmrg_data.boxes import iou_xywh
 
-    if preds.box_format != "xywh":
+    box, has_box = table.pred_box, table.has_box
+    if preds.box_format != "xywh" or np.count_nonzero(has_box) < 20:
         return None
-    rows = np.flatnonzero(table.has_box)
-    boxes = table.pred_box.take(rows, axis=0)
-    if len(boxes) < 20 or not (boxes[:, 2:] > boxes[:, :2]).all():
-        return None  # (a real xywh file fails the last: some box lies right of or below its own size)
+    if not (((box[:, 2] > box[:, 0]) & (box[:, 3] > box[:, 1])) | ~has_box).all():
+        return None  # (a real xywh file fails this: some box lies right of or below its own size)
+    rows = np.flatnonzero(has_box)
+    boxes = box.take(rows, axis=0)
     corners = boxes.copy()
     corners[:, 2:] -= boxes[:, :2]
     as_given, as_corners = float(table.iou[rows].mean()), float(iou_xywh(corners, table.gt.boxes[rows]).mean())
