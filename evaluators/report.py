@@ -95,8 +95,8 @@ def write_outputs(
 
 
 def _looks_normalised(preds: Predictions) -> bool:
-    boxes = preds.boxes[preds.has_box]
-    return bool(len(boxes) >= 5 and np.nanmax(boxes) <= 1.5 and np.nanmin(boxes) >= -1.5)
+    boxes = preds.boxes  # (NaN rows where there is no box: the NaN-ignoring max and min skip them)
+    return bool(np.count_nonzero(preds.has_box) >= 5 and np.nanmax(boxes) <= 1.5 and np.nanmin(boxes) >= -1.5)
 
 
 def _xyxy_reading(preds: Predictions, table: SampleTable) -> tuple[float, float] | None:
@@ -105,10 +105,13 @@ def _xyxy_reading(preds: Predictions, table: SampleTable) -> tuple[float, float]
     warning: the score is always the box format the user gave."""
     from llmrg_data.boxes import iou_xywh
 
-    rows = table.has_box
-    boxes = table.pred_box[rows]
-    if preds.box_format != "xywh" or len(boxes) < 20 or not (boxes[:, 2:] > boxes[:, :2]).all():
-        return None  # (a real xywh file fails the last: some box lies right of or below its own size)
+    box, has_box = table.pred_box, table.has_box
+    if preds.box_format != "xywh" or np.count_nonzero(has_box) < 20:
+        return None
+    if not (((box[:, 2] > box[:, 0]) & (box[:, 3] > box[:, 1])) | ~has_box).all():
+        return None  # (a real xywh file fails this: some box lies right of or below its own size)
+    rows = np.flatnonzero(has_box)
+    boxes = box.take(rows, axis=0)
     corners = boxes.copy()
     corners[:, 2:] -= boxes[:, :2]
     as_given, as_corners = float(table.iou[rows].mean()), float(iou_xywh(corners, table.gt.boxes[rows]).mean())

@@ -7,11 +7,13 @@ from buffers instead, so ``llmrg-data score`` never imports pandas; only ``Repor
 (a DataFrame) does.
 
     bool_array(mask)                      # numpy bool -> pa.BooleanArray
+    float_view(array)                     # float64 arrow without nulls -> read-only numpy, no copy
     float_array(values, valid=None)       # numpy float -> pa.DoubleArray (nulls where ~valid)
     int_array(values, valid=None)         # numpy int -> pa.Int64Array
     string_array(["a", None, "b"])        # Python strings -> pa.StringArray
     box_array(boxes, valid)               # (n, 4) float -> list<float64>
     numbers(array), integers(array)       # arrow -> numpy float64 (NaN where null) / int64 (-1 where null)
+    box_values(array)                     # list<number> of 4-boxes -> (n, 4) float64 (NaN rows where null)
 """
 
 from __future__ import annotations
@@ -169,6 +171,14 @@ def numbers(array: pa.Array | pa.ChunkedArray, fill: float = np.nan) -> np.ndarr
     return values
 
 
+def float_view(array: pa.Array | pa.ChunkedArray) -> np.ndarray:
+    """A float64 arrow array without nulls as a read-only numpy view (no copy); else :func:`numbers`."""
+    array = _one(array)
+    if array.type == pa.float64() and array.null_count == 0:
+        return np.frombuffer(array.buffers()[1], dtype=np.float64, count=array.offset + len(array))[array.offset :]
+    return numbers(array)
+
+
 def integers(array: pa.Array | pa.ChunkedArray, fill: int = -1) -> np.ndarray:
     """An integer arrow array as int64 numpy, ``fill`` where null (buffers, no pandas)."""
     array = _one(array)
@@ -180,3 +190,16 @@ def integers(array: pa.Array | pa.ChunkedArray, fill: int = -1) -> np.ndarray:
     if array.null_count:
         values[~valid_mask(array)] = fill
     return values
+
+
+def box_values(array: pa.Array | pa.ChunkedArray) -> np.ndarray:
+    """A list array of 4-boxes (every non-null list holds 4 numbers) as (n, 4) float64, NaN rows where null."""
+    import pyarrow.compute as pc
+
+    array = _one(array)
+    flat = numbers(pc.list_flatten(array)).reshape(-1, 4)  # the non-null rows
+    if not array.null_count:
+        return flat
+    boxes = np.full((len(array), 4), np.nan)
+    boxes[valid_mask(array)] = flat
+    return boxes
