@@ -18,12 +18,18 @@ PACKAGES = ("llmrg_data", "methods", "evaluators", "leaderboard")
 
 def best(fn: Callable[[], Any], repeat: int = 3) -> float:
     """The shortest of ``repeat`` wall-clock timings of ``fn()``, in seconds."""
+    return min(timings(fn, repeat))
+
+
+def timings(fn: Callable[[], Any], repeat: int = 4) -> list[float]:
+    """Every one of ``repeat`` wall-clock timings of ``fn()``, in seconds, in order (the first of a
+    fresh process after a large free is the slow one on this project's VMs: print it beside the best)."""
     times = []
     for _ in range(repeat):
         start = time.perf_counter()
         fn()
         times.append(time.perf_counter() - start)
-    return min(times)
+    return times
 
 
 def compile_packages() -> None:

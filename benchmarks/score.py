@@ -13,7 +13,9 @@ Measured in the same run, on the same boxes (ratios only count within one run):
   on the same arrays (target: <= 2x the bare IoU);
 - ``llmrg-data score`` end to end as a subprocess on 1M rows of JSON Lines and of Parquet
   predictions (start-up, parsing, validation, join, every breakdown, every interval), and on
-  Parquet predictions in another order than the data (targets: >= 8x and >= 12x the loop);
+  Parquet predictions in another order than the data (targets: >= 8x and >= 12x the loop),
+  best of 4 runs with the first beside it: on this project's VMs the first process after a
+  large free (the loop's inputs, ~3 GB) faults its fresh memory in far more slowly;
 - the scorer on inputs already loaded (:func:`evaluators.report.score_loaded`), which is what
   the loop is timed on; printed for comparison;
 - when ``../shared/data`` is present, on the real Talk2Car test split (2,447 rows):
@@ -41,7 +43,7 @@ from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
-from _timing import best, compile_packages
+from _timing import best, compile_packages, timings
 
 REPO = Path(__file__).resolve().parents[1]
 SHARED = REPO.parent / "shared" / "data" / "talk2car"
@@ -318,10 +320,11 @@ def main() -> None:
         loop_note = f"(timed on {m:,} rows, scaled)" if args.skip_loop else ""
         bare = best(lambda: bare_iou(pred, target), repeat=5)
         core = best(lambda: metric_core(pred, target), repeat=5)
-        e2e_jsonl = best(lambda: _cli("score", str(jsonl), "--data", str(data), "-q"), repeat=2)
-        e2e_parquet = best(lambda: _cli("score", str(parquet), "--data", str(data), "-q"), repeat=2)
         shuffled = tmp / "preds_shuffled.parquet"
-        e2e_shuffled = best(lambda: _cli("score", str(shuffled), "--data", str(data), "-q"), repeat=2)
+        e2e = {  # each: the first run, then three more (best of the four is the figure)
+            name: timings(lambda path=path: _cli("score", str(path), "--data", str(data), "-q"), repeat=4)
+            for name, path in (("jsonl", jsonl), ("parquet", parquet), ("shuffled", shuffled))
+        }
         loaded = scorer_on_loaded(data, parquet)
         command = [sys.executable, "-m", "llmrg_data.cli", "score", str(jsonl), "--data", str(data), "-q"]
         check = subprocess.run(command, capture_output=True, text=True, check=True).stdout.strip()
@@ -333,16 +336,18 @@ def main() -> None:
     print(f"eval.py evaluate() loop        {loop:8.3f} s {loop_note}")
     print(f"bare numpy IoU                 {bare:8.3f} s")
     print(f"metric core (IoU + thresholds) {core:8.3f} s   {core / bare:6.2f}x bare numpy IoU   (target <= 2x)")
-    for label, seconds, target_ratio in (
-        ("llmrg-data score, JSONL       ", e2e_jsonl, ">= 8x"),
-        ("llmrg-data score, Parquet     ", e2e_parquet, ">= 12x"),
-        ("  predictions in another order", e2e_shuffled, ""),
-        ("scorer on loaded inputs       ", loaded, "as the loop is timed"),
+    for label, times, target_ratio in (
+        ("llmrg-data score, JSONL       ", e2e["jsonl"], ">= 8x"),
+        ("llmrg-data score, Parquet     ", e2e["parquet"], ">= 12x"),
+        ("  predictions in another order", e2e["shuffled"], ""),
+        ("scorer on loaded inputs       ", [loaded], "as the loop is timed"),
     ):
+        seconds = min(times)
         note = (
             f"(target {target_ratio})" if target_ratio.startswith(">") else f"({target_ratio})" if target_ratio else ""
         )
-        print(f"{label} {seconds:8.3f} s   {loop / seconds:6.1f}x faster than the loop {note}")
+        first = f"; first of {len(times)} runs {times[0]:.3f} s, {loop / times[0]:.1f}x" if len(times) > 1 else ""
+        print(f"{label} {seconds:8.3f} s   {loop / seconds:6.1f}x faster than the loop {note}{first}")
     print(f"  result: {check}")
     print(f"python -c pass                 {empty:8.3f} s")
     if talk2car is not None:

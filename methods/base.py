@@ -268,10 +268,8 @@ class Method:
                 prediction = self.choose_from_reply(row, chosen[i], answers[i], asked_conversations[i])
             else:
                 prediction = Prediction(row["sample_id"], None, error=NO_CANDIDATES)
-                if extractions:  # the detector found nothing: the row's answer is the extraction's
-                    prediction.parse, prediction.prompt_sha256 = extractions[i].parse, extractions[i].prompt_sha256
-            if extractions and not extractions[i].error:
-                prediction.categories = list(dict.fromkeys(extractions[i].categories)) or None
+            if extractions:
+                extractions[i].record(prediction, detected_nothing=not chosen[i])
             predictions.append(prediction)
         return predictions
 

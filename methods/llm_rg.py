@@ -35,7 +35,7 @@ from methods.categories import display_name
 from methods.common import CANDIDATE_OPTIONS, CAPTION_OPTIONS, captions_by_row, number, quote, select_candidates
 from methods.context import MethodContext
 from methods.positions import POSITION_SOURCES, LidarFrames, check_lidar_candidates, position_of
-from methods.proposals import PROPOSAL_OPTIONS, Extraction, detect_candidates, detector_labels, extract_objects
+from methods.proposals import PROPOSAL_OPTIONS, Extraction, detect_candidates, detection_inputs, extract_objects
 from methods.stages import run_stages
 
 POSITION_TEXT = {
@@ -131,13 +131,10 @@ class LLMRG(Method):
     # -- stages, each over one chunk ------------------------------------------------------------
     def _extract(self, chunk: _Chunk) -> _Chunk:
         """(A): the objects each command names; rows whose answer failed are set aside."""
-        for i, extraction in enumerate(extract_objects(self.context, chunk.rows)):
-            if extraction.error:
-                chunk.failed[i] = extraction.failure()
-            labels = detector_labels(extraction.objects, self.opts["detector_attributes"])
-            chunk.labels.append([] if extraction.error else labels)
-            chunk.categories.append(dict(zip(labels, extraction.categories)))
-            chunk.extractions.append(extraction)
+        chunk.extractions = extract_objects(self.context, chunk.rows)
+        chunk.labels, chunk.categories, chunk.failed = detection_inputs(
+            chunk.extractions, self.opts["detector_attributes"]
+        )
         return chunk
 
     def _detect(self, chunk: _Chunk) -> _Chunk:
@@ -191,14 +188,11 @@ class LLMRG(Method):
                 prediction = self.choose_failed(row, candidates, chunk.failed[i])
             elif not candidates:
                 prediction = self.choose(row, candidates, None, error=NO_CANDIDATES)
-                if chunk.extractions:  # the detector found nothing: the row's answer is (A)'s
-                    prediction.parse = chunk.extractions[i].parse
-                    prediction.prompt_sha256 = chunk.extractions[i].prompt_sha256
             else:
                 prediction = self.choose_from_reply(row, candidates, answers[i], asked_conversations[i])
                 prediction.caption_keys = chunk.caption_keys.get(i)
-            if chunk.categories:  # the extraction stage ran
-                prediction.categories = list(dict.fromkeys(chunk.categories[i].values())) or None
+            if chunk.extractions:  # the extraction stage ran
+                chunk.extractions[i].record(prediction, detected_nothing=not candidates)
             chunk.predictions.append(prediction)
         return chunk
 

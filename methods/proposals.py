@@ -26,7 +26,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from methods.backends.base import BackendError
-from methods.base import BACKEND_ERROR, Option, StageFailure
+from methods.base import BACKEND_ERROR, Option, Prediction, StageFailure
 from methods.common import select_candidates
 from methods.context import MethodContext
 from methods.parsing import EXTRACTION_SCHEMA, parse_extraction
@@ -61,6 +61,16 @@ class Extraction:
         """The row's record when the extraction failed."""
         return StageFailure(self.error or BACKEND_ERROR, self.raw, self.parse, self.prompt_sha256)
 
+    def record(self, prediction: Prediction, detected_nothing: bool) -> None:
+        """Write (A) on a row's prediction: the categories extracted and, where the detector found
+        nothing (so the extraction is the row's last answer), how it was read and its prompt's hash.
+        A failed extraction writes nothing here: :meth:`failure` is the row's record."""
+        if self.error:
+            return
+        if detected_nothing:
+            prediction.parse, prediction.prompt_sha256 = self.parse, self.prompt_sha256
+        prediction.categories = list(dict.fromkeys(self.categories)) or None
+
 
 def extract_objects(ctx: MethodContext, rows: Sequence[Mapping[str, Any]]) -> list[Extraction]:
     """(A) for each row: the objects the command names, read from the ``llm`` role's reply."""
@@ -79,6 +89,23 @@ def extract_objects(ctx: MethodContext, rows: Sequence[Mapping[str, Any]]) -> li
         parsed = parse_extraction(reply, int(ctx.options["max_categories"]), prompt=text)
         results.append(Extraction(parsed.objects, reply, parsed.error, parsed.how, digest))
     return results
+
+
+def detection_inputs(
+    extractions: Sequence[Extraction], use_attributes: bool
+) -> tuple[list[list[str]], list[dict[str, str]], dict[int, StageFailure]]:
+    """What (B) needs from (A), per row: the detector phrases (none where the extraction failed),
+    each phrase's category, and the rows whose extraction failed (row index -> its failure)."""
+    labels: list[list[str]] = []
+    categories: list[dict[str, str]] = []
+    failed: dict[int, StageFailure] = {}
+    for i, extraction in enumerate(extractions):
+        if extraction.error:
+            failed[i] = extraction.failure()
+        phrases = detector_labels(extraction.objects, use_attributes)
+        labels.append([] if extraction.error else phrases)
+        categories.append(dict(zip(phrases, extraction.categories)))
+    return labels, categories, failed
 
 
 def detector_labels(objects: Sequence[tuple[str, Sequence[str]]], use_attributes: bool = True) -> list[str]:
@@ -129,15 +156,8 @@ def row_candidates(
             for r in rows
         ]
         return chosen, {}, []
-    failed: dict[int, StageFailure] = {}
-    labels, categories = [], []
     extractions = extract_objects(ctx, rows)
-    for i, extraction in enumerate(extractions):
-        if extraction.error:
-            failed[i] = extraction.failure()
-        phrases = detector_labels(extraction.objects, bool(options.get("detector_attributes", True)))
-        labels.append([] if extraction.error else phrases)
-        categories.append(dict(zip(phrases, extraction.categories)))
+    labels, categories, failed = detection_inputs(extractions, bool(options.get("detector_attributes", True)))
     return detect_candidates(ctx, rows, labels, categories), failed, extractions
 
 

@@ -361,3 +361,18 @@ def test_a_baseline_row_the_detector_found_nothing_for_records_its_extraction(tm
         rows[0]["parse"] == "json" and rows[0]["prompt_sha256"] == hashlib.sha256(llm.seen[0][0].encode()).hexdigest()
     )
     assert len(vlm.seen) == 1  # only the row with a detection was asked
+
+
+@pytest.mark.parametrize("method", ["llm-rg", "crops-vlm", "boxes-captions-vlm"])
+def test_every_detection_method_records_each_extracted_category(tmp_path, method):
+    """(A)'s record is one helper for all three methods: every type the extraction named, in order,
+    even when two objects make the same detector phrase ("big car" from a big car and a "big car")."""
+    data = write_test_data(tmp_path, n_rows=1, images=True)
+    reply = '{"objects": [{"type": "car", "attributes": ["big"]}, {"type": "big car", "attributes": []}]}'
+    llm = ScriptedChat("llm", lambda text, images: reply if "List the objects" in text else '{"id": 0}')
+    vlm = ScriptedChat("vlm", lambda text, images: '{"id": 0}')
+    options = {"candidates": "detector"} if method == "crops-vlm" else {"candidates": "detector", "captions": "none"}
+    backends = {"llm": llm, "vlm": vlm, "detector": ScriptedDetector()}
+    out = tmp_path / "m.jsonl"
+    run_method(method, data, out, {"options": options}, backends=backends)
+    assert [r["categories"] for r in _lines(out)] == [["car", "big car"]]
