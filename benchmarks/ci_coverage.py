@@ -1,6 +1,6 @@
 """Coverage of the scorer's 95 % intervals on simulated clustered hits.
 
-    python benchmarks/ci_coverage.py                      # both frame-size laws, 4,000 data sets per cell
+    python benchmarks/ci_coverage.py                      # both frame-size laws, 16,000 data sets per cell
     python benchmarks/ci_coverage.py --reps 1000 --sizes uniform --seed 1
     python benchmarks/ci_coverage.py --reps 1000 --baseline   # + the frame bootstrap's coverage (slower)
 
@@ -240,7 +240,7 @@ def table(law: str, reps: int, seed: int, baseline: bool = False) -> tuple[list[
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--reps", type=int, default=4000, help="simulated data sets per cell (default 4000)")
+    parser.add_argument("--reps", type=int, default=16000, help="simulated data sets per cell (default 16000)")
     parser.add_argument("--sizes", choices=[*SIZE_LAWS, "both"], default="both", help="frame-size law")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--baseline", action="store_true", help="also the frame bootstrap's accuracy coverage")
