@@ -151,6 +151,9 @@ def test_demo_at_80_columns(tmp_path: Path) -> None:
     assert_readable(result.stdout, whole=[str(out)])  # each step's line ends with the path it wrote, whole
     steps = [line for line in result.stdout.splitlines() if line.startswith("✓")]
     assert len(steps) > 10 and all(line.split(": ")[-1].startswith(str(out)) for line in steps), steps
+    marked = [line for line in result.stdout.splitlines() if "†" in line and line.startswith("│")]
+    assert len(marked) >= 2 and all("]" in line for line in marked), marked  # each mark beside its interval
+    assert "† interval from fewer than 10 frames (" in result.stdout  # the caption names the frame counts
 
 
 def test_run_and_merge_at_80_columns(project: Path, prepared: Path) -> None:

@@ -40,20 +40,22 @@ def demo_command(
             table.add_column(column, justify="left" if column.startswith("method") else "right")
         from evaluators.intervals import MIN_CLUSTERS
 
-        few = False
+        few: set[int] = set()  # the frame counts of the intervals marked †
         for key, result in outputs.scores.items():
             low, high = result["ci95"]["acc@0.5"]  # type: ignore[index]
             frames = result["bootstrap"]["clusters"]  # type: ignore[index]
-            few = few or frames < MIN_CLUSTERS
+            if frames < MIN_CLUSTERS:
+                few.add(frames)
             table.add_row(
                 key,
                 str(result["n"]),
                 f"{100 * result['acc@0.5']:.2f}",  # type: ignore[operator]
-                f"[{100 * low:.1f}, {100 * high:.1f}]" + (f" † {frames} frames" if frames < MIN_CLUSTERS else ""),
+                f"[{100 * low:.1f}, {100 * high:.1f}]" + (" †" if frames < MIN_CLUSTERS else ""),
                 f"{result['mean_iou']:.3f}",
             )
         if few:
-            table.caption = f"† interval from fewer than {MIN_CLUSTERS} frames: rough"
+            counts = ", ".join(str(k) for k in sorted(few))
+            table.caption = f"† interval from fewer than {MIN_CLUSTERS} frames ({counts}): rough"
         console().print(table)
     console().print(
         f"Open {outputs.site} in a browser to see the leaderboard.", highlight=False, markup=False, soft_wrap=True
