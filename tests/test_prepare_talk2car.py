@@ -30,7 +30,8 @@ def test_real_val_and_test_match_the_files(prepared_talk2car: Path, shared_data:
             assert row["scene_id"] == command["scene_token"]
             assert row["target_id"] == command["box_token"]
             assert row["target_category"] == command["obj_name"]
-            assert row["target_box_3d"]["rotation"] == [float(v) for v in command["rotation"]]
+            rotation = [float(v) for v in command["rotation"]]
+            assert row["target_box_3d"]["rotation"] == (rotation if rotation[0] >= 0 else [-v for v in rotation])
             assert row["target_box_3d"]["frame"] == "camera"
             assert (row["image_width"], row["image_height"]) == (1600, 900)
             assert row["image_path"] == f"images/{command['t2c_img']}"
@@ -59,6 +60,30 @@ def test_real_expr_attributes(talk2car_root: Path, shared_data: Path, tmp_path: 
     assert row["target_attributes"]["color"] == "gray"
     names = [source["name"] for source in read_metadata(result.paths["val"])["sources"]]
     assert names == ["val_commands.json", "talk2car_expr_val.json"]
+
+
+def test_real_rotations_follow_the_w_convention(prepared_talk2car: Path, shared_data: Path) -> None:
+    """Every row of both real splits: ``target_box_3d.rotation`` has w >= 0 and is the file's rotation or its
+    negation (one rotation); the files store w < 0 for 657 val and 1,362 test commands."""
+    for split, flipped_in_file in (("val", 657), ("test", 1362)):
+        rows = read_table(prepared_talk2car / "talk2car" / f"{split}.parquet")[0].to_pylist()
+        commands = json.loads((shared_data / "talk2car" / f"{split}_commands.json").read_text())["commands"]
+        negative_in_file = 0
+        for row, command in zip(rows, commands, strict=True):
+            stored = row["target_box_3d"]["rotation"]
+            given = [float(v) for v in command["rotation"]]
+            assert stored[0] >= 0, (split, row["sample_id"], stored)
+            assert stored in (given, [-v for v in given]), (split, row["sample_id"])
+            negative_in_file += given[0] < 0
+        assert negative_in_file == flipped_in_file
+
+
+def test_commands_files_directly_in_root(shared_data: Path, tmp_path: Path) -> None:
+    """The layout the commands ship in (``*_commands.json`` directly in the folder, as ../shared/data has them)."""
+    result = prepare_talk2car(shared_data / "talk2car", tmp_path / "out")
+    assert list(result.paths) == ["val", "test"]
+    assert read_table(result.paths["val"])[0].num_rows == 1163
+    assert read_metadata(result.paths["test"])["sources"][0]["name"] == "test_commands.json"
 
 
 def test_repository_layout_and_split_choice(talk2car_root: Path, tmp_path: Path) -> None:
@@ -225,7 +250,10 @@ def test_missing_folder_unknown_split_and_missing_split(cli, tmp_path: Path) -> 
     assert result.code == 2 and f"{tmp_path / 'nope'}: folder not found" in result.stderr
     (tmp_path / "empty").mkdir()
     result = cli("prepare", "talk2car", "--root", tmp_path / "empty", "--out", tmp_path / "out")
-    assert result.code == 2 and "has no commands/ or data/commands/ folder" in result.stderr
+    assert result.code == 2 and "has no train/val/test_commands.json in it, in commands/ or in data/commands/" in (
+        result.stderr
+    )
+    assert "give the folder that holds them (Talk2Car's data/commands/) or a Talk2Car checkout" in result.stderr
     root = _root(tmp_path, {"val": {"commands": [_full(0)]}})
     result = cli("prepare", "talk2car", "--root", root, "--out", tmp_path / "out", "--split", "dev")
     assert result.code == 2 and "unknown split 'dev' (expected one of train, val, test)" in result.stderr

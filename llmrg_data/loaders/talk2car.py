@@ -8,8 +8,8 @@
 
 Inputs (``root`` is a Talk2Car checkout or a Talk2Car-Slim folder):
 
-- ``ROOT/commands/{split}_commands.json`` or ``ROOT/data/commands/{split}_commands.json``:
-  ``{"commands": [...], "scene_tokens": [...]}``. Every released variant is read: v1.1+ with
+- ``ROOT/{split}_commands.json``, ``ROOT/commands/{split}_commands.json`` or
+  ``ROOT/data/commands/{split}_commands.json``: ``{"commands": [...], "scene_tokens": [...]}``. Every released variant is read: v1.1+ with
   ``2d_box`` and ``t2c_img``; the 2022 test file with ground truth; the older test file without
   boxes (rows get a null target); v1.0 files without ``2d_box`` (null target box, counted).
 - ``ROOT/images/{t2c_img}`` (Talk2Car-Slim, one image per command), optional: sizes come from
@@ -20,7 +20,9 @@ Inputs (``root`` is a Talk2Car checkout or a Talk2Car-Slim folder):
 - ``expr_dir``: Talk2Car-Expr ``talk2car_expr_{split}.json`` files, stored in ``target_attributes``.
 
 Boxes stay as the files give them: ``2d_box`` is ``[x, y, w, h]`` integer pixels, top-left
-origin, and becomes float ``target_box`` unchanged.
+origin, and becomes float ``target_box`` unchanged. ``target_box_3d.rotation`` is the command's
+``rotation`` with the schema's sign convention applied (``w >= 0``, :func:`quaternions.positive_w`,
+as the nuScenes loader does): q and -q are one rotation.
 """
 
 from __future__ import annotations
@@ -31,6 +33,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from llmrg_data import quaternions
 from llmrg_data.errors import InputError
 from llmrg_data.fileio import sha256_file
 from llmrg_data.loaders.images import image_size
@@ -75,15 +78,19 @@ class PrepareResult:
 
 
 def find_commands_dir(root: Path) -> Path:
-    """``ROOT/commands`` or ``ROOT/data/commands`` (the repository layout)."""
+    """The folder holding ``{split}_commands.json``: ``ROOT`` itself, ``ROOT/commands`` or ``ROOT/data/commands``."""
     if not root.exists():
         raise InputError(root, "folder not found")
     if not root.is_dir():
         raise InputError(root, "is not a folder (expected the Talk2Car root)")
-    for candidate in (root / "commands", root / "data" / "commands"):
-        if candidate.is_dir():
+    for candidate in (root, root / "commands", root / "data" / "commands"):
+        if any((candidate / f"{split}_commands.json").is_file() for split in KNOWN_SPLITS):
             return candidate
-    raise InputError(root, "has no commands/ or data/commands/ folder with {split}_commands.json files")
+    raise InputError(
+        root,
+        "has no train/val/test_commands.json in it, in commands/ or in data/commands/: give the folder that holds "
+        "them (Talk2Car's data/commands/) or a Talk2Car checkout",
+    )
 
 
 def resolve_splits(commands_dir: Path, splits: Sequence[str] | None) -> list[str]:
@@ -269,6 +276,7 @@ def build_rows(
         rotation = _float_list(record.get("rotation"), commands_path, where, "rotation", 4)
         box_3d = None
         if translation is not None and size is not None and rotation is not None:
+            rotation = quaternions.positive_w(rotation).tolist()  # the schema's sign convention, w >= 0
             box_3d = {"center": translation, "size": size, "rotation": rotation, "frame": "camera"}
         if target_box is None:
             summary.null_targets += 1
