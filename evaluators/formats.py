@@ -127,11 +127,18 @@ def jsonl_table(data: bytes) -> pa.Table | None:
     return table.select(used).combine_chunks()
 
 
+def _decode_problem(error: json.JSONDecodeError, where: str) -> str:
+    """``json``'s message with its position: "Unterminated string starting at line 1 column 9" (the message
+    may already end in "at")."""
+    message = error.msg.removesuffix(" at")
+    return f"not valid JSON ({message} at {where})"
+
+
 def _json_error(error: Exception) -> str:
     if isinstance(error, DuplicateKey):
         return f"key {error.key!r} appears twice in one object"
     if isinstance(error, json.JSONDecodeError):
-        return f"not valid JSON ({error.msg} at column {error.colno})"
+        return _decode_problem(error, f"column {error.colno}")
     if isinstance(error, UnicodeDecodeError):
         return "not valid UTF-8 text"
     return f"not valid JSON ({error})"
@@ -166,7 +173,7 @@ def talk2car_records(path: Path, data: bytes) -> list[Record] | None:
     except json.JSONDecodeError as error:
         if error.msg == "Extra data":  # several JSON values: JSON Lines in a .json file
             return None
-        raise InputError(path, f"not valid JSON ({error.msg} at line {error.lineno} column {error.colno})") from None
+        raise InputError(path, _decode_problem(error, f"line {error.lineno} column {error.colno}")) from None
     except DuplicateKey as error:
         raise InputError(path, f"duplicate sample_id (key {error.key!r} appears twice)") from None
     except UnicodeDecodeError:

@@ -67,6 +67,7 @@ JSONL_CASES = [
     ('{"box": [1, 2, 3, 4]}', "line 2: has no sample_id"),
     ('{"sample_id": "b"}', "line 2 (sample_id b): has no 'box' key"),
     ('{"sample_id": "b", "box": [1, 2, 3, 4]', "line 2: not valid JSON"),
+    ('{"sample_id": "b', "line 2: not valid JSON (Unterminated string starting at column 15)"),  # not "at at"
     ("[1, 2, 3, 4]", 'line 2: expected an object {"sample_id": ..., "box": [x, y, w, h]}, got an array'),
     (
         '{"sample_id": "b", "box": [1, 2, 3, 4]} {"sample_id": "c", "box": [1, 2, 3, 4]}',
@@ -169,6 +170,7 @@ def test_unknown_format(tmp_path: Path) -> None:
         ('{"tok": [1, 2, 3]}', "key 'tok' (sample_id tok): box must be exactly 4 numbers"),
         ('{"tok": [1, 2, 3, 4], "tok": [1, 2, 3, 4]}', "duplicate sample_id (key 'tok' appears twice)"),
         ('{"tok": [1, 2, 3, 4],', "not valid JSON"),
+        ('{"tok": [1, 2, 3, 4], "to', "not valid JSON (Unterminated string starting at line 1 column 23)"),
     ],
 )
 def test_talk2car_dict_errors(tmp_path: Path, payload: str, message: str) -> None:
