@@ -19,6 +19,11 @@ each pair is paired sample by sample. For each pair (A, B):
 ``tied_groups`` are the connected components of the "tied" graph, best accuracy first, each
 listed best first (a method tied with nobody is a group of one); ``methods[i]["group"]`` is
 the 1-based index of its group. These are the leaderboard's rank groups.
+
+``warnings`` holds what the comparison shows: each report's warnings about its files and ids, one
+line when the accuracies' intervals come from few frames, and the first such paired interval. The
+reports' warnings about breakdown buckets (which a comparison does not show) stay in
+``reports[name].warnings``.
 """
 
 from __future__ import annotations
@@ -31,7 +36,7 @@ from typing import Any
 
 import numpy as np
 
-from evaluators.intervals import holm, mcnemar_exact, paired_difference_interval
+from evaluators.intervals import few_clusters_warning, holm, mcnemar_exact, paired_difference_interval
 from evaluators.params import ScoreParams, rule_text
 from llmrg_data.errors import InputError
 
@@ -162,7 +167,12 @@ def compare_predictions(
         }
         for name in sorted(names, key=lambda x: (-acc[x], x))
     ]
-    warnings = [f"{name}: {w}" for name in names for w in reports[name].warnings] + interval_warnings[:1]
+    warnings = [
+        f"{name}: {w}" for name in names for w in reports[name].warnings if w not in reports[name].interval_warnings
+    ]
+    accuracy_interval = few_clusters_warning(len(np.unique(gt.frame_codes)))
+    warnings += [f"accuracies: {accuracy_interval}"] if accuracy_interval else []
+    warnings += interval_warnings[:1]
     first = reports[names[0]].summary["provenance"]
     summary = {
         "n": n,

@@ -105,3 +105,40 @@ def test_cli_compare(three: tuple[dict[str, Path], Path], tmp_path: Path) -> Non
     assert len(payload["pairs"]) == 3 and payload["alpha"] == 0.05
     labelled = CliRunner().invoke(app, ["compare", *map(str, files.values()), "--data", str(data), "--label", "A"])
     assert labelled.exit_code != 0
+
+
+def test_compare_leaves_out_warnings_about_buckets_it_never_shows(tmp_path: Path) -> None:
+    """A pedestrian bucket of 4 rows on 2 frames: each report warns about its rough interval, and the
+    comparison (which shows no breakdown) neither returns nor prints those warnings."""
+    rows = make_rows(60, frames=30)
+    for row in rows[:4]:
+        row["target_category"] = "human.pedestrian.adult"
+        row["frame_id"] = "f00000" if row is rows[0] else "f00001"
+    data = write_split(tmp_path, rows)
+    files = {}
+    for step in (2, 3, 4):
+        records = perfect(rows)
+        for index in range(0, len(records), step):
+            records[index]["box"] = [600.0, 600.0, 10.0, 10.0]
+        files[f"m{step}"] = write_jsonl(tmp_path / f"m{step}.jsonl", records)
+    comparison = compare_predictions(files, data, n_boot=50)
+    for name in files:
+        assert any("breakdown bucket(s)" in w for w in comparison.reports[name].warnings), name
+    assert not any("breakdown bucket" in w for w in comparison.warnings), comparison.warnings
+    result = CliRunner().invoke(app, ["compare", *map(str, files.values()), "--data", str(data), "--n-boot", "50"])
+    assert result.exit_code == 0, result.output
+    assert "breakdown bucket" not in result.output and "warning:" not in result.output
+
+
+def test_compare_warns_once_when_the_accuracies_come_from_few_frames(tmp_path: Path) -> None:
+    rows = make_rows(40, frames=5)
+    data = write_split(tmp_path, rows)
+    records = perfect(rows)
+    records[0]["box"] = [600.0, 600.0, 10.0, 10.0]
+    files = {"a": write_jsonl(tmp_path / "a.jsonl", perfect(rows)), "b": write_jsonl(tmp_path / "b.jsonl", records)}
+    warnings = compare_predictions(files, data, n_boot=50).warnings
+    assert warnings[0] == (
+        "accuracies: interval from only 5 frame(s) (fewer than 10): the frames' correlation is estimated from too "
+        "few of them, so treat it as rough"
+    )
+    assert warnings[1].startswith("a - b: interval from only 5 frame(s)") and len(warnings) == 2
