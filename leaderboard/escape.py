@@ -50,6 +50,7 @@ _LATEX_UNICODE = {
 _CONTROL_RE = re.compile(r"[\x00-\x08\x0b\x0c\x0e-\x1f\x7f]")
 _WHITESPACE_RE = re.compile(r"\s+")
 _MARKDOWN_SPECIAL = re.compile(r"([\\`*_\[\]|~$])")
+_MARKDOWN_AUTOLINK = re.compile(r"(?i):(?=//)|(?<=\bwww)\.")  # what GitHub's autolink extension turns into links
 
 
 def one_line(text: object) -> str:
@@ -80,11 +81,15 @@ def latex_text(text: object) -> str:
 def markdown_text(text: object) -> str:
     """Escape ``text`` for a GitHub-flavoured Markdown table cell: one line, no markup, no HTML, no pipes.
 
-    ``\\ ` * _ [ ] | ~ $`` get a backslash (``$`` starts math on GitHub), ``& < >`` become entities.
+    ``\\ ` * _ [ ] | ~ $`` get a backslash (``$`` starts math on GitHub), ``& < >`` become entities;
+    the ``:`` of ``://`` and the ``.`` of ``www.`` get a backslash too, so that no URL in a name becomes a link
+    (e-mail addresses still do: GitHub links them whatever the escaping). Checked with cmarkgfm,
+    GitHub's own renderer (tests/test_leaderboard_markdown.py).
     """
     line = one_line(text)
     line = line.replace("&", "&amp;").replace("<", "&lt;").replace(">", "&gt;")
-    return _MARKDOWN_SPECIAL.sub(r"\\\1", line)
+    line = _MARKDOWN_SPECIAL.sub(r"\\\1", line)
+    return _MARKDOWN_AUTOLINK.sub(lambda match: "\\" + match.group(0), line)
 
 
 def safe_url(url: object) -> str | None:

@@ -250,7 +250,7 @@ def test_split_table_ranks_flags_and_reported_rows(fake_board: Path) -> None:
 
 def test_markdown_marks_reported_and_escapes(fake_board: Path, tmp_path: Path) -> None:
     text = build(fake_board, tmp_path / "site").files["leaderboard.md"].read_text()
-    assert r"x \| y \*bold\* \[link\](http://e.com)" in text
+    assert r"x \| y \*bold\* \[link\](http\://e.com)" in text
     assert "&lt;script&gt;alert(1)&lt;/script&gt;" in text and "<script>" not in text
     assert "| Published &amp; Co *(reported)* | 70.25 | **71.00** | IoU &gt; 0.5 |" in text
     assert "| – | Paper\\_method | 38.70 | – | – | IoU &gt;= 0.5 | reported (A paper) |" in text
