@@ -4,6 +4,7 @@
     cmp.to_dict()["pairs"][0]    # {"a", "b", "acc_a", "acc_b", "diff", "ci95", "p_value", "n", "a_only",
                                  #  "b_only", "p_holm", "tied"}
     cmp.to_dict()["tied_groups"] # [["llm-rg", "c4av"], ...] connected groups of tied methods
+    cmp.pairs()                  # the pairs as a DataFrame (diff, ci_low, ci_high, p_value, p_holm, ...)
     pairs, groups = paired_tests({"a": hits_a, "b": hits_b}, {"a": acc_a, "b": acc_b})   # from hit arrays
 
 Every file is scored against the same data rows (the same strict validation as ``score``), so
@@ -32,13 +33,16 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from itertools import combinations
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from evaluators.intervals import few_clusters_warning, holm, mcnemar_exact, paired_difference_interval
 from evaluators.params import ScoreParams, rule_text
 from llmrg_data.errors import InputError
+
+if TYPE_CHECKING:
+    import pandas as pd
 
 PROVENANCE_KEYS = ("data_file", "data_sha256", "dataset", "split", "scorer_version", "toolkit_version")
 
@@ -56,6 +60,31 @@ class Comparison:
         import copy
 
         return copy.deepcopy(self.summary)
+
+    def _interval_method(self) -> str:
+        from evaluators.notebook import interval_method
+
+        return interval_method(next(iter(self.reports.values())).summary) if self.reports else "?"
+
+    def __repr__(self) -> str:
+        """One line: split, n, each method's Acc@0.5 with its interval (the first few), rule."""
+        from evaluators.notebook import comparison_line
+
+        return comparison_line(self.summary, self._interval_method())
+
+    def _repr_html_(self) -> str:
+        """The methods table (a notebook's display of the comparison)."""
+        from evaluators.notebook import comparison_html
+
+        return comparison_html(self.summary, self._interval_method())
+
+    def pairs(self) -> pd.DataFrame:
+        """The paired comparisons as a DataFrame, one row per pair: ``a``, ``b``, numeric ``acc_a``,
+        ``acc_b``, ``diff``, ``ci_low``, ``ci_high``, ``p_value``, ``p_holm``, ``tied``, ``n``,
+        ``a_only``, ``b_only``."""
+        from evaluators.notebook import pairs_frame
+
+        return pairs_frame(self.summary)
 
 
 def _names(preds: Mapping[str, str | Path] | Sequence[str | Path]) -> dict[str, Path]:
@@ -186,4 +215,7 @@ def compare_predictions(
         "warnings": warnings,
         "provenance": {key: first[key] for key in PROVENANCE_KEYS},
     }
+    from evaluators.notebook import warn_all
+
+    warn_all(warnings)
     return Comparison(summary=summary, reports=reports, warnings=warnings)

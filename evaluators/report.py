@@ -10,6 +10,11 @@ report.per_sample                    # pandas DataFrame, one row per scored expr
 report.per_sample_table()            # the same as a pyarrow Table
 report.write(json_path=..., per_sample_path=...)   # both written atomically, or neither
 report.warnings                      # ids not in the data, normalised-looking boxes, ...
+report.breakdown("expression_type")  # DataFrame: one row per bucket (acc, ci_low, ci_high, n, frames, ...)
+report                               # one line in a notebook; the headline table as HTML (_repr_html_)
+
+score_predictions raises each warning with ``warnings.warn`` (:class:`llmrg_data.errors.ScoreWarning`)
+as well, so a notebook shows it.
 """
 
 from __future__ import annotations
@@ -59,6 +64,30 @@ class Report:
     def write(self, json_path: str | Path | None = None, per_sample_path: str | Path | None = None) -> None:
         """Write the JSON result and/or the per-sample Parquet, each atomically."""
         write_outputs(self.summary, self.per_sample_table if per_sample_path else None, json_path, per_sample_path)
+
+    def __repr__(self) -> str:
+        """One line: split, n, Acc@0.5 with its interval and the interval's method, rule."""
+        from evaluators.notebook import report_line
+
+        return report_line(self.summary)
+
+    def _repr_html_(self) -> str:
+        """The headline table (a notebook's display of the report)."""
+        from evaluators.notebook import report_html
+
+        return report_html(self.summary)
+
+    @property
+    def dimensions(self) -> list[str]:
+        """The breakdown dimensions this report has (each a valid argument of :meth:`breakdown`)."""
+        return list(self.summary.get("breakdowns", {}))
+
+    def breakdown(self, dimension: str) -> pd.DataFrame:
+        """One breakdown as a DataFrame, one row per bucket: numeric ``acc``, ``ci_low``, ``ci_high``
+        (fractions), ``n``, ``hits``, ``frames``, ``mean_iou`` and ``small_n``."""
+        from evaluators.notebook import breakdown_frame
+
+        return breakdown_frame(self.summary, dimension)
 
 
 def check_output_path(path: str | Path | None, what: str) -> None:
@@ -145,7 +174,11 @@ def score_predictions(
     params = ScoreParams(rule, box_format, missing_as_wrong, n_boot, seed, tags_column, taxonomy)
     data_file = resolve_data_path(data_path, split, dataset)
     preds = load_predictions(pred_path, box_format=box_format)
-    return score_loaded(preds, load_ground_truth(data_file, tags_column=tags_column), params)
+    report = score_loaded(preds, load_ground_truth(data_file, tags_column=tags_column), params)
+    from evaluators.notebook import warn_all
+
+    warn_all(report.warnings)
+    return report
 
 
 def resolve_params(params: ScoreParams, gt: GroundTruth) -> ScoreParams:

@@ -2,6 +2,8 @@
 
 Every loader, validator and scorer raises :class:`InputError` for problems in the user's
 files; the CLI prints ``error: <file>: <record>: <message>`` and exits with status 2.
+:class:`ScoreWarning` is what the scorer's public functions raise with :func:`warnings.warn` for
+each of a result's warnings, so that a notebook shows them; the CLI prints them as its own lines.
 """
 
 from __future__ import annotations
@@ -28,3 +30,7 @@ class InputError(Exception):
         """The one-line rendering: ``file: record: message``."""
         parts = [p for p in (self.path, self.record) if p]
         return ": ".join([*parts, self.message])
+
+
+class ScoreWarning(UserWarning):
+    """A warning of a scored result (ids ignored, boxes that look normalised, rough intervals, ...)."""

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import re
+import warnings
 from pathlib import Path
 
 import pandas as pd
@@ -95,3 +96,107 @@ def test_readme_examples_write_nothing_git_would_take(tmp_path: Path) -> None:
     assert Path(out).is_absolute() or out.strip("/").split("/")[0] in ignored, out
     for folder in re.findall(r'"(board|site|runs|prepared)[/"]', _python_cell()):
         assert folder in ignored, folder
+
+
+# --------------------------------------------------------------------------- reports and comparisons in a notebook
+
+
+def _toy_files(tmp_path: Path) -> tuple[dict[str, Path], Path]:
+    """A toy split (60 rows on 30 frames) and three predictions files, one named with HTML in it."""
+    from test_scorer_support import make_rows, perfect, write_jsonl, write_split
+
+    rows = make_rows(60, frames=30)
+    data = write_split(tmp_path, rows)
+    files = {}
+    for name, step in (("<b>bold</b> & co", 2), ("three", 3), ("four", 4)):
+        records = perfect(rows)
+        for index in range(0, len(records), step):
+            records[index]["box"] = [600.0, 600.0, 10.0, 10.0]
+        files[name] = write_jsonl(tmp_path / f"m{step}.jsonl", records)
+    return files, data
+
+
+def test_report_repr_is_one_line_and_the_html_is_the_headline(prepared_talk2car: Path, c4av_predictions: Path) -> None:
+    from evaluators import score_predictions
+
+    report = score_predictions(c4av_predictions, prepared_talk2car, split="test", n_boot=50)
+    line = repr(report)
+    assert "\n" not in line and len(line) < 160, line
+    assert line == (
+        "Report(talk2car test, n=2,447: Acc@0.5 44.05 % [41.87, 46.26] (95 % cluster-wilson), rule paper: IoU >= t)"
+    )
+    page = report._repr_html_()
+    assert page.startswith("<table>") and page.count("<tr>") == 6  # header + five headline metrics
+    assert "<td>44.05 %</td><td>[41.87, 46.26]</td><td>cluster-wilson</td>" in page
+    assert "rule paper: IoU &gt;= t" in page and "IoU >=" not in page
+
+
+def test_breakdown_dataframes_for_every_dimension(prepared_talk2car: Path, c4av_predictions: Path) -> None:
+    from evaluators import score_predictions
+    from llmrg_data.errors import InputError
+
+    report = score_predictions(c4av_predictions, prepared_talk2car, split="val", n_boot=50)
+    stored = report.to_dict()["breakdowns"]
+    assert report.dimensions == list(stored) and "expression_type" in report.dimensions
+    for dimension in report.dimensions:
+        frame = report.breakdown(dimension)
+        assert list(frame.index) == list(stored[dimension]), dimension
+        for column in ("acc", "ci_low", "ci_high", "mean_iou"):
+            assert str(frame[column].dtype) == "float64", (dimension, column)
+        for column in ("n", "hits", "frames"):
+            assert str(frame[column].dtype) == "int64", (dimension, column)
+        for bucket, values in stored[dimension].items():
+            row = frame.loc[bucket]
+            assert (row["n"], row["hits"], row["frames"]) == (values["n"], values["hits"], values["frames"])
+            assert row["acc"] == values["acc@0.5"] and [row["ci_low"], row["ci_high"]] == values["ci95"]
+            assert row["ci_low"] <= row["acc"] <= row["ci_high"]
+    types = report.breakdown("expression_type")
+    assert types.loc["color", "n"] == stored["expression_type"]["color"]["n"]
+    with pytest.raises(InputError, match=r"breakdown 'colour': this report has no such breakdown \(it has: expr"):
+        report.breakdown("colour")
+
+
+def test_comparison_repr_html_and_pairs(tmp_path: Path) -> None:
+    from evaluators import compare_predictions
+
+    files, data = _toy_files(tmp_path)
+    comparison = compare_predictions(files, data, n_boot=50)
+    line = repr(comparison)
+    assert "\n" not in line and len(line) < 300 and "array" not in line, line
+    assert line.startswith("Comparison(demo test, n=60, 3 methods, Acc@0.5 (95 % cluster-wilson): four 75.00 % [")
+    assert line.endswith("; rule paper: IoU >= t)")
+    page = comparison._repr_html_()
+    assert "<td>&lt;b&gt;bold&lt;/b&gt; &amp; co</td><td>50.00</td>" in page and "<b>" not in page
+    pairs = comparison.pairs()
+    stored = comparison.to_dict()["pairs"]
+    assert len(pairs) == len(stored) == 3
+    for column in ("acc_a", "acc_b", "diff", "ci_low", "ci_high", "p_value", "p_holm"):
+        assert str(pairs[column].dtype) == "float64", column
+    assert str(pairs["tied"].dtype) == "bool" and str(pairs["a_only"].dtype) == "int64"
+    for row, pair in zip(pairs.to_dict("records"), stored, strict=True):
+        assert (row["a"], row["b"], row["diff"], row["p_holm"]) == (pair["a"], pair["b"], pair["diff"], pair["p_holm"])
+        assert [row["ci_low"], row["ci_high"]] == pair["ci95"] and row["n"] == 60
+
+
+def test_warnings_are_raised_for_a_notebook_and_printed_once_by_the_cli(tmp_path: Path, cli) -> None:
+    from test_scorer_support import make_rows, perfect, write_jsonl, write_split
+
+    from evaluators import compare_predictions, score_predictions
+    from llmrg_data.errors import ScoreWarning
+
+    rows = make_rows(30, frames=30)
+    data = write_split(tmp_path, rows)
+    extra = write_jsonl(tmp_path / "extra.jsonl", [*perfect(rows), {"sample_id": "elsewhere", "box": [1, 2, 3, 4]}])
+    with pytest.warns(ScoreWarning, match="1 of 31 predictions have sample ids not in the data") as caught:
+        report = score_predictions(extra, data)
+    assert [str(w.message) for w in caught] == report.warnings  # still kept on the report
+    assert caught[0].filename == __file__  # shown at the notebook's own line
+    plain = write_jsonl(tmp_path / "plain.jsonl", perfect(rows))
+    with pytest.warns(ScoreWarning, match="^extra: 1 of 31 predictions") as caught:
+        comparison = compare_predictions({"extra": extra, "plain": plain}, data, n_boot=50)
+    assert [str(w.message) for w in caught] == comparison.warnings
+    with warnings.catch_warnings(record=True) as raised:
+        warnings.simplefilter("always")
+        result = cli("score", extra, "--data", data)
+    assert result.code == 0 and result.stderr.count("1 of 31 predictions") == 1, result.stderr
+    assert not [w for w in raised if issubclass(w.category, ScoreWarning)]  # the command prints its own line

@@ -9,11 +9,12 @@ from __future__ import annotations
 
 import importlib
 import sys
+import warnings
 
 import typer
 
 from llmrg_data import __version__
-from llmrg_data.errors import EXIT_BAD_INPUT, InputError
+from llmrg_data.errors import EXIT_BAD_INPUT, InputError, ScoreWarning
 
 app = typer.Typer(
     name="llmrg-data",
@@ -42,6 +43,8 @@ def _root(
     ),
 ) -> None:
     """Referring-expression grounding for driving scenes."""
+    # The library raises a result's warnings with warnings.warn for notebooks; commands print them as their own lines.
+    warnings.simplefilter("ignore", ScoreWarning)
 
 
 for _name in COMMAND_MODULES:
