@@ -7,7 +7,9 @@ Each block of a split is its own table with its own columns, and a column empty 
 its block (no CI for published numbers, no AP for a re-scored run that has none) is not drawn. Each
 column is printed with one precision (:func:`leaderboard.formatting.column_digits`); mean IoU is a
 fraction with three decimals, as the terminal prints it. Each table sits in its own horizontally
-scrolling box, so a narrow window scrolls the table, never the page.
+scrolling box (``div.scroll-box > div.scroll``), so a narrow window scrolls the table, never the page;
+the page's script marks a box whose table does not fit, and its CSS then shows a line saying so and
+a shade at the edge that has more columns.
 """
 
 from __future__ import annotations
@@ -140,7 +142,8 @@ def _block_table(table: SplitTable, block: str, rows: list[Row], badges: Badges)
     columns = [c for c in _columns(rows, badges) if any(cell is not None for cell in c.cells)]
     out = [  # the caption outside the scrolling box, so that it wraps to the window, not to the table
         f'<p class="block">{h(caption)}</p>',
-        f'<div class="scroll"><table class="board sortable {block}" id="{anchor(prefix, table.dataset, table.split)}">',
+        f'<div class="scroll-box"><div class="scroll"><table class="board sortable {block}" '
+        f'id="{anchor(prefix, table.dataset, table.split)}">',
         f"<thead><tr>{''.join(c.head for c in columns)}</tr></thead>",
         f'<tbody class="{block}">',
     ]
@@ -154,7 +157,7 @@ def _block_table(table: SplitTable, block: str, rows: list[Row], badges: Badges)
             sort, text, css = cell
             cells.append(f'<td{f" class={chr(34)}{css}{chr(34)}" if css else ""} data-sort="{sort}">{text}</td>')
         out.append(f'<tr data-entry="{h(row.entry.id)}">{"".join(cells)}</tr>')
-    out.append("</tbody></table></div>")
+    out.append("</tbody></table></div></div>")
     return "\n".join(out)
 
 
@@ -177,7 +180,8 @@ def breakdown_table(item: Breakdown) -> str:
             f'<span class="ci">n={item.bucket_n[bucket]}</span></th>'
         )
     out = [
-        f'<div class="scroll"><table class="breakdown sortable" id="{anchor("b", item.dataset, item.split, item.dimension)}">',
+        f'<div class="scroll-box"><div class="scroll"><table class="breakdown sortable" '
+        f'id="{anchor("b", item.dataset, item.split, item.dimension)}">',
         f"<thead><tr>{''.join(heads)}</tr></thead><tbody>",
     ]
     for entry, cells in item.rows:
@@ -192,5 +196,5 @@ def breakdown_table(item: Breakdown) -> str:
             title = "" if cell.ci is None else f' title="95 % CI [{cell.ci[0]:.2f}, {cell.ci[1]:.2f}], n={cell.n}"'
             parts.append(f'<td data-sort="{_num(cell.value)}"{title}>{text}</td>')
         out.append(f"<tr>{''.join(parts)}</tr>")
-    out.append("</tbody></table></div>")
+    out.append("</tbody></table></div></div>")
     return "\n".join(out)

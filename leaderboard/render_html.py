@@ -27,7 +27,7 @@ from leaderboard.formatting import (
     short_rule,
 )
 from leaderboard.html_tables import anchor, breakdown_table, split_tables
-from leaderboard.render_charts import PALETTE, breakdown_chart, split_chart
+from leaderboard.render_charts import PALETTE, breakdown_chart, charts, split_chart
 from leaderboard.tables import BoardView
 
 CSS = """
@@ -42,6 +42,12 @@ h3 { margin-top: 28px; } h4 { margin: 22px 0 6px; }
 p.lead { color: var(--muted); margin-top: 0; } .meta { color: var(--muted); font-size: 0.86em; }
 nav a { margin-right: 14px; } a { color: var(--accent); }
 .scroll { overflow-x: auto; max-width: 100%; -webkit-overflow-scrolling: touch; }
+.scroll-box { position: relative; }
+.scroll-box.overflows::before { content: "\\2194  wider than the window: scroll the table sideways"; display: block;
+  height: 1.5em; line-height: 1.5em; font-size: 0.8em; color: var(--muted); }
+.scroll-box.overflows:not(.at-end)::after { content: ""; position: absolute; top: 1.2em; right: 0; bottom: 0;
+  width: 28px; pointer-events: none; background: linear-gradient(to right, rgba(27, 31, 36, 0), rgba(27, 31, 36, 0.2)); }
+.scroll-box.overflows:not(.at-start) > .scroll { box-shadow: inset 10px 0 8px -8px rgba(27, 31, 36, 0.25); }
 p.block { color: var(--muted); font-size: 0.86em; margin: 14px 0 0; }
 table { border-collapse: collapse; margin: 8px 0 4px; font-variant-numeric: tabular-nums; }
 th, td { padding: 5px 10px; border-bottom: 1px solid var(--line); text-align: right; white-space: nowrap; }
@@ -68,10 +74,12 @@ td.method { min-width: 10em; max-width: 18em; } th, td { padding: 5px 5px; }
 .entries { display: grid; grid-template-columns: repeat(auto-fill, minmax(340px, 1fr)); gap: 12px; }
 .card { border: 1px solid var(--line); border-radius: 6px; padding: 10px 14px; overflow-wrap: anywhere; }
 .card.reported { background: var(--rep); border-color: var(--rep-line); }
-.card h4 { margin: 0 0 6px; } .card dl { margin: 0; display: grid; grid-template-columns: max-content 1fr; gap: 2px 10px; }
+.card h3 { margin: 0 0 6px; font-size: 1em; } .card dl { margin: 0; display: grid; grid-template-columns: max-content 1fr; gap: 2px 10px; }
 .card dt { color: var(--muted); } .card dd { margin: 0; } code { font-size: 0.85em; }
 svg { max-width: 100%; height: auto; } svg text { font: 12px system-ui, sans-serif; fill: var(--fg); }
 svg .axis { stroke: var(--line); } svg .tick { fill: var(--muted); font-size: 11px; }
+.chart.narrow { display: none; }
+@media (max-width: 900px) { .chart.wide { display: none; } .chart.narrow { display: block; } }
 """
 
 SCRIPT = """(function () {
@@ -106,6 +114,19 @@ SCRIPT = """(function () {
       rows.forEach(function (pair) { body.appendChild(pair[0]); });
     }
   }
+  function cue(box) {  // the scroll cue: the box's table is wider than the box (and where it is scrolled to)
+    var inner = box.firstElementChild;
+    var over = inner.scrollWidth > inner.clientWidth + 1;
+    box.classList.toggle("overflows", over);
+    box.classList.toggle("at-start", inner.scrollLeft <= 1);
+    box.classList.toggle("at-end", inner.scrollLeft + inner.clientWidth >= inner.scrollWidth - 1);
+  }
+  var boxes = document.querySelectorAll(".scroll-box");
+  Array.prototype.forEach.call(boxes, function (box) {
+    cue(box);
+    box.firstElementChild.addEventListener("scroll", function () { cue(box); }, {passive: true});
+  });
+  window.addEventListener("resize", function () { Array.prototype.forEach.call(boxes, cue); });
   var tables = document.querySelectorAll("table.sortable");
   Array.prototype.forEach.call(tables, function (table) {
     Array.prototype.forEach.call(table.tHead.rows[0].cells, function (th, column) {
@@ -169,7 +190,7 @@ def _entry_card(entry: Entry, stale: list[str], same: list[str] | None = None) -
     classes = "card reported" if entry.is_reported else "card"
     out = [
         f'<article class="{classes}" id="{anchor("e", entry.id)}">',
-        f"<h4>{h(entry.name)}{_badges(entry, stale, same)}</h4>",
+        f"<h3>{h(entry.name)}{_badges(entry, stale, same)}</h3>",  # under the h2 "Entries" (axe: heading-order)
     ]
     if meta.get("description"):
         out.append(f"<p>{h(meta['description'])}</p>")
@@ -304,7 +325,7 @@ def render_html(view: BoardView, versions: dict[str, str], extra_links: Sequence
             body.append(f'<section id="{anchor("s", ds, split)}"><h3>{h(dataset_name(ds))} · {h(split)}</h3>')
             body.extend(f'<p class="small">{h(note)}</p>' for note in table.notes)
             body.append(split_tables(table, lambda row: _badges(row.entry, row.stale, same.get(row.entry.id))))
-            body.append(split_chart(table, colors))
+            body.append(charts(lambda layout, table=table: split_chart(table, colors, layout)))
             for dimension in BREAKDOWN_DIMENSIONS:
                 item = view.breakdowns.get((ds, split, dimension))
                 if item is None:
@@ -320,7 +341,7 @@ def render_html(view: BoardView, versions: dict[str, str], extra_links: Sequence
                     )
                 body.append(breakdown_table(item))
                 if dimension == "expression_type":
-                    body.append(breakdown_chart(item, colors))
+                    body.append(charts(lambda layout, item=item: breakdown_chart(item, colors, layout)))
             body.append("</section>")
     body.append('<h2 id="entries">Entries</h2><div class="entries">')
     body.extend(
