@@ -2,7 +2,7 @@
 
     svg = split_chart(table, colors)         # one row per method: a dot (re-scored) or a hollow diamond (reported)
     svg = breakdown_chart(item, colors)      # one group per bucket, one row per re-scored method
-    html = charts(lambda layout: split_chart(table, colors, layout))   # both layouts, for the page
+    html = charts(partial(split_chart, table, colors))   # both layouts, each in its box, for the page
 
 Plain inline SVG (no script, no network); every text goes through :func:`leaderboard.escape.html_text`.
 Each chart is drawn twice: ``WIDE`` (labels beside the rows, 930 units wide) and ``NARROW`` (labels on

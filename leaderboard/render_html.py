@@ -13,6 +13,7 @@ import base64
 import hashlib
 import re
 from collections.abc import Iterable, Sequence
+from functools import partial
 
 from evaluators.intervals import MIN_CLUSTERS
 from leaderboard.board import Entry
@@ -325,7 +326,7 @@ def render_html(view: BoardView, versions: dict[str, str], extra_links: Sequence
             body.append(f'<section id="{anchor("s", ds, split)}"><h3>{h(dataset_name(ds))} · {h(split)}</h3>')
             body.extend(f'<p class="small">{h(note)}</p>' for note in table.notes)
             body.append(split_tables(table, lambda row: _badges(row.entry, row.stale, same.get(row.entry.id))))
-            body.append(charts(lambda layout, table=table: split_chart(table, colors, layout)))
+            body.append(charts(partial(split_chart, table, colors)))
             for dimension in BREAKDOWN_DIMENSIONS:
                 item = view.breakdowns.get((ds, split, dimension))
                 if item is None:
@@ -341,7 +342,7 @@ def render_html(view: BoardView, versions: dict[str, str], extra_links: Sequence
                     )
                 body.append(breakdown_table(item))
                 if dimension == "expression_type":
-                    body.append(charts(lambda layout, item=item: breakdown_chart(item, colors, layout)))
+                    body.append(charts(partial(breakdown_chart, item, colors)))
             body.append("</section>")
     body.append('<h2 id="entries">Entries</h2><div class="entries">')
     body.extend(
