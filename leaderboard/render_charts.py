@@ -16,7 +16,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 from leaderboard.escape import html_text as h
-from leaderboard.formatting import DIMENSION_LABELS, format_value
+from leaderboard.formatting import DIMENSION_LABELS, column_digits, format_value
 from leaderboard.tables import Breakdown, SplitTable
 
 PALETTE = ("#1f77b4", "#d62728", "#2ca02c", "#9467bd", "#ff7f0e", "#17becf", "#8c564b", "#e377c2", "#7f7f7f", "#bcbd22")
@@ -98,6 +98,7 @@ def split_chart(table: SplitTable, colors: dict[str, str], layout: Layout = WIDE
     x0, x1 = layout.x0, layout.x1
     height = top + row_h * len(rows) + 30
     scale = (x1 - x0) / 100.0
+    digits = column_digits([(r.value, r.reported) for r in rows])  # one precision, as in the split's table
     title = f"Acc@0.5 with 95 % CI, {table.dataset} {table.split}"
     out = _svg_open(title, layout.width, height)
     out += _axis(x0, x1, top, top + row_h * len(rows), 0, 100)
@@ -105,7 +106,7 @@ def split_chart(table: SplitTable, colors: dict[str, str], layout: Layout = WIDE
         y = top + row_h * index + layout.label_h + (row_h - layout.label_h) / 2
         color = colors.get(row.entry.id, PALETTE[0])
         label = _cut(row.entry.name + (" (reported)" if row.reported else ""), layout.max_label)
-        value_text = format_value(row.value, row.reported)
+        value_text = format_value(row.value, row.reported, digits)
         detail = value_text if row.ci is None else f"{value_text} [{row.ci[0]:.2f}, {row.ci[1]:.2f}]"
         out.append(f"<g><title>{h(row.entry.name)}: {h(detail)}</title>")
         if layout.label_h:
