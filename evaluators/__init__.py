@@ -5,8 +5,10 @@
     report.to_dict()      # n, hits, acc@0.5, acc@0.25, acc@0.75, acc@[0.5:0.95], mean_iou, ci95, rule,
                           # taxonomy_version, buckets, breakdowns, failures, warnings, bootstrap, provenance, run
     report.per_sample     # pandas DataFrame: sample_id, frame_id, iou, hit, pred_box, target_box, tags, ...
+    report.breakdown("expression_type")   # DataFrame, one row per bucket: acc, ci_low, ci_high, n, frames, ...
     cmp = compare_predictions({"A": path_a, "B": path_b}, "prepared/", split="test")
     cmp.to_dict()         # {"methods": [...], "pairs": [{a, b, diff, ci95, p_value, p_holm, tied, ...}], "tied_groups"}
+    cmp.pairs()           # the pairs as a DataFrame; repr(report), repr(cmp): one line each (notebook.py)
 
 Parameters and their defaults (:class:`evaluators.params.ScoreParams`): ``rule="paper"`` (IoU >= t;
 ``"official"``: Talk2Car eval.py, IoU > t), ``box_format="xywh"`` (or ``"xyxy"``),

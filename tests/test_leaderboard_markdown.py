@@ -124,3 +124,16 @@ def test_escaped_text_round_trips_through_the_renderer() -> None:
     parser = Tables()
     parser.feed(cmarkgfm.github_flavored_markdown_to_html(f"| h |\n| --- |\n| {markdown_text('a_b@c.org')} |\n"))
     assert parser.tables[0][1][0][1:] == ("a_b@c.org", ["a"])
+
+
+def test_real_talk2car_board_markdown(tmp_path: Path, shared_data: Path) -> None:
+    from leaderboard import build_talk2car
+
+    markdown = build_talk2car(tmp_path / "site", shared_data=shared_data, n_boot=50).files["leaderboard.md"].read_text()
+    blocks = [b for b in markdown.split("\n\n") if b.lstrip().startswith("| ")]
+    tables = _rendered(markdown).tables
+    assert len(tables) == len(blocks) >= 5
+    for table in tables:
+        assert all(len(row) == len(table[0]) for row in table), table[0]
+    names = {row[0][1] for table in tables if table[0][0][1] == "Method" for row in table[1:]}
+    assert "C4AV baseline" in names and "LLM-RG + GT boxes from nuScenes (reported)" in names
