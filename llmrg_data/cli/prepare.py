@@ -34,7 +34,9 @@ def register(app: typer.Typer) -> None:
 )
 def prepare_talk2car_command(
     root: Path = typer.Option(
-        ..., "--root", help="Talk2Car root: holds commands/ (or data/commands/), optionally images/."
+        ...,
+        "--root",
+        help="Talk2Car root: holds commands/ (or data/commands/, or the {split}_commands.json files themselves), optionally images/.",
     ),
     out: Path = typer.Option(..., "--out", help="Output folder; files go to OUT/talk2car/{split}.parquet."),
     split: Optional[list[str]] = typer.Option(
