@@ -1,15 +1,24 @@
 """A disk cache for captions and detections, keyed by every input that changes the output.
 
     cache = DiskCache(".llmrg-cache")                       # one SQLite file in that folder
-    model = model_identity(vlm, max_tokens=48)              # name, weights sha256, dtype, ... + settings
+    model = ctx.identity("vlm")                             # methods.identity.role_identity: weights sha256 ...
     key = cache.key(image_sha, box, model, prompt_sha)
-    value = cache.get("caption", key)                       # None on a miss
-    cache.put("caption", key, "a silver sedan facing left")
-    cache.stats()                                           # {"caption": {"hits": 3, "misses": 5}}
+    value = cache.get("captions", key)                      # None on a miss
+    cache.put("captions", key, "a silver sedan facing left", role="vlm", identity=model)
+    cache.stats()                                           # {"captions": {"hits": 3, "misses": 5}}
+
+    cache_listing(".llmrg-cache")     # entries by role and identity: count, bytes, last used (``cache ls``)
+    prune_cache(".llmrg-cache", role="detector", older_than_days=30)    # ``cache prune``
 
 The SQLite file is created on first use. Values are JSON. SQLite commits each write, so a run killed at any point leaves a usable cache;
 several processes may share one folder. ``DiskCache(None)`` keeps nothing (every get misses) but
 still counts, so the summary reports the calls a cache would have saved.
+
+Each entry records the role that wrote it and the short key of the model identity in its cache
+key (:func:`methods.identity.identity_key`); the ``identities`` table keeps each identity's record,
+so the cache can be listed and pruned by model. A cache written before entries carried their
+identity (table ``cache``, keyed by the detector's name alone) is never read: ``cache ls`` counts
+it and ``cache prune --all`` removes it.
 """
 
 from __future__ import annotations
@@ -18,23 +27,21 @@ import hashlib
 import json
 import sqlite3
 import threading
-from collections.abc import Sequence
+import time
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
+from llmrg_data.errors import InputError
+from methods.identity import identity_key
 
-def model_identity(backend: Any, **settings: Any) -> dict[str, Any]:
-    """What a cache key must hold about a model: its ``identity()`` (name, weights sha256, dtype,
-    chat template, image encoding, ...) or just its name, plus the call's ``settings`` (max tokens).
-
-    Two checkpoints in folders of the same name differ in their weights hash, so they never share
-    cache entries; nor do two runs with another token limit or image encoding.
-    """
-    describe = getattr(backend, "identity", None)
-    identity = (
-        dict(describe()) if callable(describe) else {"name": str(getattr(backend, "name", type(backend).__name__))}
-    )
-    return {**identity, **settings}
+DB_NAME = "cache.sqlite"
+OLD_TABLE = "cache"  # entries keyed without the model identity (before identity records): never read
+SCHEMA = (
+    "CREATE TABLE IF NOT EXISTS entries (kind TEXT, key TEXT, value TEXT, role TEXT, identity TEXT, "
+    "size INTEGER, created REAL, last_used REAL, PRIMARY KEY (kind, key))",
+    "CREATE TABLE IF NOT EXISTS identities (identity TEXT PRIMARY KEY, role TEXT, record TEXT)",
+)
 
 
 class DiskCache:
@@ -45,16 +52,14 @@ class DiskCache:
         self._lock = threading.Lock()
         self._counts: dict[str, dict[str, int]] = {}
         self._db: sqlite3.Connection | None = None
+        self._known_identities: set[str] = set()
+        self._touched: set[tuple[str, str]] = set()  # hits whose last_used is not yet written
 
     def _connect(self) -> sqlite3.Connection | None:
         """The database, opened (and the folder created) on first use, so unused caches leave no trace."""
         if self._db is None and self.folder is not None:
             self.folder.mkdir(parents=True, exist_ok=True)
-            db = sqlite3.connect(self.folder / "cache.sqlite", check_same_thread=False, timeout=30)
-            db.execute("PRAGMA journal_mode=WAL")
-            db.execute("CREATE TABLE IF NOT EXISTS cache (kind TEXT, key TEXT, value TEXT, PRIMARY KEY (kind, key))")
-            db.commit()
-            self._db = db
+            self._db = _open(self.folder / DB_NAME)
         return self._db
 
     @staticmethod
@@ -82,22 +87,48 @@ class DiskCache:
             row = None
             db = self._connect()
             if db is not None:
-                row = db.execute("SELECT value FROM cache WHERE kind = ? AND key = ?", (kind, key)).fetchone()
+                row = db.execute("SELECT value FROM entries WHERE kind = ? AND key = ?", (kind, key)).fetchone()
             self._count(kind, row is not None)
-            return None if row is None else json.loads(row[0])
+            if row is None:
+                return None
+            self._touched.add((kind, key))
+            return json.loads(row[0])
 
-    def put(self, kind: str, key: str, value: Any) -> None:
-        """Store ``value`` (JSON-serialisable) and commit."""
+    def put(
+        self, kind: str, key: str, value: Any, *, role: str | None = None, identity: Mapping[str, Any] | None = None
+    ) -> None:
+        """Store ``value`` (JSON-serialisable), noting the ``role`` and model ``identity`` it came from, and commit."""
         if self.folder is None:
             return
+        text = json.dumps(value)
+        ident = None if identity is None else identity_key(identity)
         with self._lock:
             db = self._connect()
             if db is None:  # pragma: no cover - folder is set, so _connect opened it
                 return
+            stamp = time.time()
+            if ident is not None and ident not in self._known_identities:
+                db.execute(
+                    "INSERT OR IGNORE INTO identities (identity, role, record) VALUES (?, ?, ?)",
+                    (ident, role, json.dumps(dict(identity or {}), sort_keys=True, default=str)),
+                )
+                self._known_identities.add(ident)
             db.execute(
-                "INSERT OR REPLACE INTO cache (kind, key, value) VALUES (?, ?, ?)", (kind, key, json.dumps(value))
+                "INSERT OR REPLACE INTO entries (kind, key, value, role, identity, size, created, last_used) "
+                "VALUES (?, ?, ?, ?, ?, ?, ?, ?)",
+                (kind, key, text, role, ident, len(text.encode()), stamp, stamp),
             )
+            self._write_touched(db, stamp)
             db.commit()
+
+    def _write_touched(self, db: sqlite3.Connection, stamp: float) -> None:
+        """Write the hits' ``last_used`` (with the next commit: one write per batch, not per hit)."""
+        if self._touched:
+            db.executemany(
+                "UPDATE entries SET last_used = ? WHERE kind = ? AND key = ?",
+                [(stamp, kind, key) for kind, key in self._touched],
+            )
+            self._touched.clear()
 
     def stats(self) -> dict[str, dict[str, int]]:
         """``{kind: {"hits": n, "misses": m}}`` for this process."""
@@ -113,8 +144,116 @@ class DiskCache:
                 mine["misses"] += int(counts.get("misses", 0))
 
     def close(self) -> None:
-        """Close the database."""
+        """Write the hits' last-used times and close the database."""
         with self._lock:
             if self._db is not None:
+                if self._touched:
+                    self._write_touched(self._db, time.time())
+                    self._db.commit()
                 self._db.close()
                 self._db = None
+
+
+def _open(path: Path) -> sqlite3.Connection:
+    db = sqlite3.connect(path, check_same_thread=False, timeout=30)
+    db.execute("PRAGMA journal_mode=WAL")
+    for statement in SCHEMA:
+        db.execute(statement)
+    db.commit()
+    return db
+
+
+def _existing(folder: str | Path) -> sqlite3.Connection:
+    """The cache database of ``folder`` (one line if there is none)."""
+    path = Path(folder) / DB_NAME
+    if not path.is_file():
+        raise InputError(folder, f"no cache here ({DB_NAME} not found): give the folder with --cache-dir")
+    try:
+        return _open(path)
+    except sqlite3.DatabaseError as error:
+        raise InputError(path, f"not a cache database ({error})") from None
+
+
+def _old_entries(db: sqlite3.Connection) -> int:
+    found = db.execute("SELECT 1 FROM sqlite_master WHERE type = 'table' AND name = ?", (OLD_TABLE,)).fetchone()
+    return 0 if found is None else int(db.execute(f"SELECT COUNT(*) FROM {OLD_TABLE}").fetchone()[0])
+
+
+def cache_listing(folder: str | Path) -> dict[str, Any]:
+    """The entries of the cache in ``folder``, one group per (role, kind, identity): ``{"groups": [{"role",
+    "kind", "identity", "model" (the identity record), "entries", "bytes", "last_used" (ISO UTC)}, ...],
+    "old_format_entries": n}`` (entries of a cache written before entries carried their identity)."""
+    db = _existing(folder)
+    try:
+        records = {ident: (role, record) for ident, role, record in db.execute("SELECT * FROM identities")}
+        rows = db.execute(
+            "SELECT role, kind, identity, COUNT(*), SUM(size), MAX(last_used) FROM entries "
+            "GROUP BY role, kind, identity ORDER BY role, kind, MAX(last_used) DESC"
+        ).fetchall()
+        old = _old_entries(db)
+    finally:
+        db.close()
+    groups = []
+    for role, kind, ident, count, size, last_used in rows:
+        record = records.get(ident, (None, None))[1]
+        groups.append(
+            {
+                "role": role,
+                "kind": kind,
+                "identity": ident,
+                "model": None if record is None else json.loads(record),
+                "entries": int(count),
+                "bytes": int(size or 0),
+                "last_used": _iso(last_used),
+            }
+        )
+    return {"folder": str(folder), "groups": groups, "old_format_entries": old}
+
+
+def prune_cache(
+    folder: str | Path,
+    *,
+    role: str | None = None,
+    older_than_days: float | None = None,
+    identity: str | None = None,
+    everything: bool = False,
+) -> dict[str, int]:
+    """Delete the entries that match every filter given (``role``, last used more than
+    ``older_than_days`` ago, ``identity`` key), or all of them (and the old-format table) with
+    ``everything=True``. Returns ``{"entries": removed, "bytes": their size}``."""
+    if everything == any(value is not None for value in (role, older_than_days, identity)):
+        raise InputError(None, "cache prune: give --all, or at least one of --role, --older-than, --identity")
+    if older_than_days is not None and older_than_days < 0:
+        raise InputError(None, f"cache prune: --older-than must be >= 0 days, got {older_than_days:g}")
+    where, params = [], []
+    if role is not None:
+        where.append("role = ?")
+        params.append(role)
+    if identity is not None:
+        where.append("identity = ?")
+        params.append(identity)
+    if older_than_days is not None:
+        where.append("last_used < ?")
+        params.append(time.time() - older_than_days * 86400.0)
+    condition = " WHERE " + " AND ".join(where) if where else ""
+    db = _existing(folder)
+    try:
+        count, size = db.execute(f"SELECT COUNT(*), SUM(size) FROM entries{condition}", params).fetchone()  # noqa: S608
+        old = _old_entries(db) if everything else 0
+        db.execute(f"DELETE FROM entries{condition}", params)  # noqa: S608 - the conditions are fixed strings
+        db.execute("DELETE FROM identities WHERE identity NOT IN (SELECT DISTINCT identity FROM entries)")
+        if everything:
+            db.execute(f"DROP TABLE IF EXISTS {OLD_TABLE}")
+        db.commit()
+        db.execute("VACUUM")
+    finally:
+        db.close()
+    return {"entries": int(count) + old, "bytes": int(size or 0)}
+
+
+def _iso(stamp: float | None) -> str | None:
+    if stamp is None:
+        return None
+    import datetime as _dt
+
+    return _dt.datetime.fromtimestamp(float(stamp), _dt.timezone.utc).isoformat(timespec="seconds")

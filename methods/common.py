@@ -14,7 +14,6 @@ from typing import Any
 
 from methods.backends.base import BackendError
 from methods.base import Option
-from methods.cache import model_identity
 from methods.categories import display_name
 from methods.context import MethodContext
 
@@ -78,18 +77,24 @@ def caption_key(ctx: MethodContext, role: str, row: Mapping[str, Any], candidate
     """The cache key of one crop's caption: (image sha256, box, the captioner's identity with its token
     limit, caption prompt sha256, crop margin, object name). The role is not in it, so LLM-RG's ``vlm``
     and boxes-captions-vlm's ``captioner`` share captions when they are the same model on the same crops;
-    the identity holds the weights hash, dtype and image encoding (:func:`methods.cache.model_identity`)."""
+    the identity holds the weights hash (or served model and fingerprint), dtype and image encoding
+    (:meth:`MethodContext.identity`)."""
     if ctx.images is None:
         raise RuntimeError("captions need images")
     return ctx.cache.key(
         "caption",
         ctx.images.sha256(row),
         ctx.cache.box_key(candidate["box"]),
-        model_identity(ctx.backend(role), max_tokens=caption_max_tokens(ctx)),
+        caption_identity(ctx, role),
         ctx.prompts.get("llm_rg_caption").sha256,
         float(ctx.options.get("crop_pad", 0.1)),
         name,
     )
+
+
+def caption_identity(ctx: MethodContext, role: str) -> dict[str, Any]:
+    """The captioner's identity record with the caption token limit in place of the role's."""
+    return {**ctx.identity(role), "max_tokens": caption_max_tokens(ctx)}
 
 
 def caption_max_tokens(ctx: MethodContext) -> int:
@@ -141,7 +146,7 @@ def caption_candidates(
                 captions[key] = ""
                 continue
             captions[key] = clean_caption(reply)
-            ctx.cache.put("captions", key, captions[key])
+            ctx.cache.put("captions", key, captions[key], role=role, identity=caption_identity(ctx, role))
     return [captions[key] for key in keys]
 
 

@@ -3,6 +3,7 @@
 ctx.chat("llm", conversations, json_schema=ANSWER_SCHEMA)   # list[str | BackendError], counted
 ctx.detect(row, ["car", "tree"])                            # list[Detection], cached on disk
 ctx.detect_many(rows, [["car"], ["truck", "cone"]])         # the misses in one batched detector call
+ctx.identity("detector")                                    # the role's identity record (cache keys, meta.json)
 ctx.images.load(row)                                        # PIL image
 ctx.prompts.get("llm_rg_select").render(...)
 ctx.apply_fallback(prediction, candidates)                  # the declared fallback
@@ -19,7 +20,8 @@ from typing import Any
 
 from methods.backends.base import BackendError, CallCounter, Detection, chat_many_results
 from methods.base import FALLBACKS, Prediction
-from methods.cache import DiskCache, model_identity
+from methods.cache import DiskCache
+from methods.identity import role_identity
 from methods.images import ImageStore
 from methods.prompting import PromptStore
 
@@ -66,6 +68,8 @@ class MethodContext:
     max_tokens: dict[str, int] = field(default_factory=dict)
     warn: Callable[[str], None] = lambda message: None
     _locks: dict[int, threading.Lock] = field(default_factory=dict, repr=False)
+    _identities: dict[str, dict[str, Any]] = field(default_factory=dict, repr=False)
+    _identity_lock: threading.Lock = field(default_factory=threading.Lock, repr=False)
 
     def _guard(self, backend: Any) -> Any:
         """A lock for a backend that is not thread-safe (two pipeline stages may share it), else a no-op."""
@@ -78,6 +82,18 @@ class MethodContext:
         if role not in self.backends:
             raise KeyError(f"no {role} backend configured")
         return self.backends[role]
+
+    def identity(self, role: str) -> dict[str, Any]:
+        """``role``'s identity record (:func:`methods.identity.role_identity` with the role's ``max_tokens``),
+        built once per run: what its cache keys hold and what the run metadata records for each session."""
+        with self._identity_lock:
+            if role not in self._identities:
+                self._identities[role] = role_identity(self.backend(role), max_tokens=self.max_tokens.get(role))
+            return dict(self._identities[role])
+
+    def identities(self) -> dict[str, dict[str, Any]]:
+        """``{role: identity record}`` for every backend of the run."""
+        return {role: self.identity(role) for role in sorted(self.backends)}
 
     def model_name(self, role: str) -> str:
         """The model identifier of ``role``'s backend."""
@@ -109,15 +125,15 @@ class MethodContext:
         detector = self.backend("detector")
         if self.images is None:
             raise RuntimeError("detect() needs images: the method must declare needs_images")
-        settings = {k: getattr(detector, k) for k in ("box_threshold", "text_threshold") if hasattr(detector, k)}
-        key = self.cache.key("detect", self.images.sha256(row), sorted(set(labels)), model_identity(detector), settings)
+        model = self.identity("detector")
+        key = self.cache.key("detect", self.images.sha256(row), sorted(set(labels)), model)
         cached = self.cache.get("detections", key)
         if cached is not None:
             return [Detection(tuple(d["box"]), d["label"], float(d["score"]), d.get("phrase")) for d in cached]
         with self._guard(detector):
             found = list(detector.detect(self.images.load(row), list(labels)))
         self.counter.add("detector", 1)
-        self.cache.put("detections", key, [_stored(d) for d in found])
+        self.cache.put("detections", key, [_stored(d) for d in found], role="detector", identity=model)
         return found
 
     def detect_many(self, rows: Sequence[Mapping[str, Any]], labels: Sequence[Sequence[str]]) -> list[list[Detection]]:
@@ -129,10 +145,9 @@ class MethodContext:
         detector = self.backend("detector")
         if self.images is None:
             raise RuntimeError("detect() needs images: the method must declare needs_images")
-        settings = {k: getattr(detector, k) for k in ("box_threshold", "text_threshold") if hasattr(detector, k)}
-        model = self.model_name("detector")
+        model = self.identity("detector")  # weights sha256, revision, dtype, thresholds: never the name alone
         keys = [
-            self.cache.key("detect", self.images.sha256(row), sorted(set(row_labels)), model, settings)
+            self.cache.key("detect", self.images.sha256(row), sorted(set(row_labels)), model)
             for row, row_labels in zip(rows, labels)
         ]
         known: dict[str, list[Detection]] = {}
@@ -166,11 +181,7 @@ class MethodContext:
             self.counter.add("detector", len(todo))
             for i, found in zip(todo, found_lists):
                 known[keys[i]] = list(found)
-                self.cache.put(
-                    "detections",
-                    keys[i],
-                    [_stored(d) for d in found],
-                )
+                self.cache.put("detections", keys[i], [_stored(d) for d in found], role="detector", identity=model)
         return [list(known[key]) for key in keys]
 
     def apply_fallback(self, prediction: Prediction, candidates: Sequence[Mapping[str, Any]]) -> Prediction:

@@ -131,6 +131,7 @@ class RayEngine:
         self.warn = warn
         self.version = version
         self.models: dict[str, str] = {}
+        self._identity: dict[str, Any] = {}  # the first worker's {role: identity record}
         self.cluster: dict[str, Any] = {}
         self.processes: dict[str, dict[str, Any]] = {}  # "host:pid" -> what the worker reported
         self.owns_connection = False  # this engine called ray.init (and so calls ray.shutdown)
@@ -307,6 +308,22 @@ class RayEngine:
             info = stats["worker"]
             self.processes[f"{info['host']}:{info['pid']}"] = info
             self.models.update(stats.get("models") or {})
+            self._check_identity(stats.get("identity") or {})
+
+    def _check_identity(self, identity: dict[str, Any]) -> None:
+        """Keep the first worker's model identities; a worker with others stops the run before its rows are written."""
+        from methods.identity import MixedModelsError, identity_differences
+
+        if not self._identity:
+            self._identity = dict(identity)
+            return
+        differences = identity_differences(self._identity, identity)
+        if differences:
+            raise MixedModelsError(None, f"two Ray workers answer with different models: {'; '.join(differences)}")
+
+    def identity(self) -> dict[str, Any]:
+        """``{role: identity record}`` of the workers (from the first that reported)."""
+        return dict(self._identity)
 
     def close(self) -> None:
         """Remove the cache token; stop the local Ray this engine started (joined clusters: disconnect)."""

@@ -102,6 +102,7 @@ class PredictWorker:
         self.failure: tuple[str, str] | None = None  # (kind, one line)
         started = time.time()
         self.models: dict[str, str] = {}
+        self.identity: dict[str, dict[str, Any]] = {}
         self.info: dict[str, Any] = {"pid": os.getpid(), "host": socket.gethostname(), "cache": "off"}
         self._sent: dict[str, Any] = {"calls": {}, "failures": {}, "cache": {}, "warnings": 0}
         self._first = True
@@ -130,6 +131,7 @@ class PredictWorker:
         built = _build_backends(spec.method_cls, resolved, None, self.warnings.append)
         context = make_context(resolved, built, images, self.cache, spec.prompts, self.counter, self.warnings.append)
         self.models = {role: context.model_name(role) for role in built}
+        self.identity = context.identities()
         self.method = spec.method_cls(context)
 
     def _stats(self) -> dict[str, Any]:
@@ -147,6 +149,7 @@ class PredictWorker:
         if self._first:
             stats["worker"] = self.info
             stats["models"] = self.models
+            stats["identity"] = self.identity
             self._first = False
         return stats
 

@@ -5,6 +5,14 @@
     meta["environment"] = environment()           # toolkit version and git commit, Python, torch, ...
     write_meta(meta_path, meta)                   # atomically (temporary file, then rename)
     config_differences(old_config, new_config)    # ["options.max_tokens: 48 -> 96", ...]
+    resume_differences(previous, identity, hashes)  # ["llm.served_model 'a' -> 'b'", ...]: a resume refused
+    sessions = earlier_sessions(previous, rows_in_file) + [open_session()]   # meta["sessions"]
+    close_session(sessions[-1], rows_written, backend_records(built))               # at the end
+
+``sessions`` keeps one object per invocation that wrote rows, oldest first: ``started``,
+``ended`` (null when it was killed), ``identity`` ({role: record}, :mod:`methods.identity`),
+``rows_written``, ``tokens`` (``{"prompt", "completion"}`` of that session, null when it was
+killed before it could count) and ``backends`` (that session's backend records, each with its ``role``).
 
 The metadata is a plain JSON object; another engine (Ray) writes the same keys through these
 functions, so a predictions file reads the same whichever engine wrote it.
@@ -107,6 +115,80 @@ def config_differences(old: Mapping[str, Any], new: Mapping[str, Any]) -> list[s
         if a != b:
             lines.append(f"{key}: {a if a is _MISSING else repr(a)} -> {b if b is _MISSING else repr(b)}")
     return lines
+
+
+def resume_differences(
+    previous: Mapping[str, Any], identity: Mapping[str, Mapping[str, Any]], prompt_hashes: Mapping[str, str]
+) -> list[str]:
+    """What differs between the model identities (and prompt template hashes) a file was written with and
+    this run's: ``role.key 'old' -> 'new'`` each. Metadata written before sessions were kept is compared
+    on the identity keys its ``backends`` records hold."""
+    from methods.identity import identity_differences, last_identity
+
+    old, exact = last_identity(previous)
+    lines = identity_differences(old, identity, exact=exact) if old or exact else []
+    before = previous.get("prompt_hashes")
+    if isinstance(before, Mapping):
+        for name in sorted(set(before) & set(prompt_hashes)):
+            if before[name] != prompt_hashes[name]:
+                lines.append(f"prompts.{name} {before[name][:12]!r} -> {prompt_hashes[name][:12]!r}")
+    return lines
+
+
+def earlier_sessions(previous: Mapping[str, Any], rows_in_file: int) -> list[dict[str, Any]]:
+    """The sessions of a file being resumed, oldest first. A session killed before it ended (``ended``
+    null) is given the rows it left in the file and ``tokens: null``; one that wrote nothing is dropped.
+    Metadata of an older version (``sessions`` a count) becomes one session from its top-level fields,
+    with ``merged_sessions`` (the count) and ``tokens: null`` (they covered only its last session)."""
+    kept = previous.get("sessions")
+    if isinstance(kept, list):
+        sessions = [dict(session) for session in kept if isinstance(session, Mapping)]
+    elif rows_in_file:
+        backends = previous.get("backends") if isinstance(previous.get("backends"), Mapping) else {}
+        sessions = [
+            {
+                "started": previous.get("started"),
+                "ended": previous.get("date"),
+                "identity": None,
+                "rows_written": rows_in_file,
+                "tokens": None,
+                "backends": [{"role": role, **dict(record)} for role, record in backends.items()],
+                "merged_sessions": int(kept or 1),
+            }
+        ]
+    else:
+        sessions = []
+    for session in sessions:
+        if session.get("ended") is None:
+            others = sum(int(s.get("rows_written") or 0) for s in sessions if s is not session)
+            session["rows_written"] = max(0, rows_in_file - others)
+            session["tokens"] = None
+    return [session for session in sessions if session.get("rows_written")]
+
+
+def open_session() -> dict[str, Any]:
+    """This invocation's session record, as written at its start (``ended`` null until it ends; the
+    ``identity`` is filled in before its first row is written)."""
+    return {
+        "started": now(),
+        "ended": None,
+        "identity": {},
+        "rows_written": 0,
+        "tokens": {"prompt": 0, "completion": 0},
+        "backends": [],
+    }
+
+
+def close_session(session: dict[str, Any], rows_written: int, records: Mapping[str, Any]) -> None:
+    """Fill in the session's end, rows and, from this session's backend records, tokens and backends."""
+    totals = token_totals(records)
+    session["ended"] = now()
+    session["rows_written"] = int(rows_written)
+    session["tokens"] = {
+        "prompt": sum(t["prompt"] for t in totals.values()),
+        "completion": sum(t["completion"] for t in totals.values()),
+    }
+    session["backends"] = [{"role": role, **dict(record)} for role, record in records.items()]
 
 
 def write_meta(path: str | Path, meta: Mapping[str, Any]) -> None:

@@ -35,12 +35,24 @@ from methods.base import Method, Prediction
 from methods.cache import DiskCache
 from methods.config import ROLES, comparable, resolve_config
 from methods.context import make_context
+from methods.identity import MixedModelsError
 from methods.images import ImageStore, check_images, resolve_image_root
 from methods.output import PredictionLog, meta_path_for
 from methods.prompting import PromptStore
 from methods.registry import load_method
 from methods.run_summary import RunInterrupted, RunSummary, count_records  # noqa: F401 - re-exported
-from methods.runmeta import backend_records, config_differences, environment, now, token_totals, write_meta
+from methods.runmeta import (
+    backend_records,
+    close_session,
+    config_differences,
+    earlier_sessions,
+    environment,
+    now,
+    open_session,
+    resume_differences,
+    token_totals,
+    write_meta,
+)
 
 ProgressCallback = Callable[[int, int], None]
 
@@ -81,6 +93,25 @@ def check_batch(method: str, rows: list[dict[str, Any]], predictions: list[Predi
         raise RuntimeError(f"method {method} returned {len(predictions)} predictions for {len(rows)} rows")
     for row, prediction in zip(rows, predictions):
         _check_prediction(method, row, prediction)
+
+
+def check_same_models(
+    out: Path, previous: Mapping[str, Any], identity: Mapping[str, Mapping[str, Any]], prompt_hashes: Mapping[str, str]
+) -> None:
+    """Refuse a resume whose models or prompt templates differ from the file's, naming each difference."""
+    differences = resume_differences(previous, identity, prompt_hashes)
+    if differences:
+        raise MixedModelsError(
+            out, f"resume with a different model: {'; '.join(differences)} (pass overwrite=True to start over)"
+        )
+
+
+def close_backends(built: Mapping[str, Any], given: Mapping[str, Any] | None) -> None:
+    """Close the backends this run built (not those handed in)."""
+    for backend in built.values():
+        close = getattr(backend, "close", None)
+        if callable(close) and not (given and backend in given.values()):
+            close()
 
 
 def _build_backends(
@@ -236,7 +267,7 @@ def run_method(
         "prompt_files": prompts.sources(),
         "date": now(),
         "started": previous.get("started") or now(),
-        "sessions": int(previous.get("sessions") or 0) + 1,
+        "sessions": [*earlier_sessions(previous, len(existing)), open_session()],
         "toolkit_version": __version__,
         "data_sha256": data_sha,
         "data_file": str(data),
@@ -248,8 +279,10 @@ def run_method(
     }
     if overwrite:  # only now that everything is set up: a bad config leaves the old run in place
         out.unlink(missing_ok=True)
+    session = meta["sessions"][-1]
     write_meta(meta_path, meta)
     log.open()
+    refused: MixedModelsError | None = None
 
     # -- the loop -----------------------------------------------------------------------------
     bar = None
@@ -273,6 +306,13 @@ def run_method(
         batch_size = resolved["batch_size"]
 
         def write(predictions: list[Prediction]) -> None:
+            if not summary.new_rows:
+                # The models' identities, known now (an HTTP server's served model and fingerprint come with
+                # its first reply, Ray workers' with their first batch), compared with the file's before a row is written.
+                session["identity"] = scale_out.identity() if scale_out else context.identities()
+                if previous:
+                    check_same_models(out, previous, session["identity"], prompts.hashes())
+                write_meta(meta_path, meta)  # so a session killed from here on is still known by its models
             batch_records = [prediction.to_dict() for prediction in predictions]
             log.append(batch_records)
             records.extend(batch_records)
@@ -312,6 +352,8 @@ def run_method(
             ) from None
         except KeyboardInterrupt:
             summary.interrupted = True
+        except MixedModelsError as error:  # found at the first batch, before it was written
+            refused = error
     finally:
         if pool is not None:
             for _, future in in_flight:
@@ -329,10 +371,7 @@ def run_method(
         if bar is not None:
             bar.stop()
         records_by_role = backend_records(built) if built else {}
-        for backend in built.values():
-            close = getattr(backend, "close", None)
-            if callable(close) and not (backends and backend in backends.values()):
-                close()
+        close_backends(built, backends)
         count_records(summary, records)
         summary.tokens = token_totals(records_by_role)
         summary.downgrades = {
@@ -360,7 +399,13 @@ def run_method(
         meta["status"] = "complete" if resumed + summary.new_rows >= total else "incomplete"
         summary.complete = meta["status"] == "complete"
         meta["summary"] = summary.to_dict()
-        write_meta(meta_path, meta)
+        close_session(session, summary.new_rows, records_by_role)
+        if not summary.new_rows:  # a session is kept only where it wrote rows
+            meta["sessions"].remove(session)
+        # refused before this session wrote a row: the file's metadata stays as it was
+        write_meta(meta_path, previous if refused is not None and previous and not summary.new_rows else meta)
+    if refused is not None:
+        raise refused
     if summary.interrupted:
         raise RunInterrupted(summary)
     return summary

@@ -235,7 +235,7 @@ def test_ctrl_c_and_kill_9_of_the_driver_then_resume(cluster: str, tmp_path: Pat
     assert len(ids) == len(set(ids)) == N_ROWS and set(ids) == expected  # 0 lost, 0 duplicated
     assert final[: len(written)] == written
     meta = _meta(out)
-    assert meta["status"] == "complete" and meta["sessions"] == 3
+    assert meta["status"] == "complete" and len(meta["sessions"]) == 3
     assert meta["summary"]["resumed_rows"] == len(written) and meta["engine"]["address"] == cluster
     asked = {int(re.search(r"command (\d+)", request_text(r)).group(1)) for r in server.requests}
     assert asked == set(range(N_ROWS))

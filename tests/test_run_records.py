@@ -22,7 +22,7 @@ from llmrg_data.cli.main import app
 from llmrg_data.errors import InputError
 from llmrg_data.schema import read_table, write_table
 from methods import run_method
-from methods.cache import model_identity
+from methods.identity import role_identity as model_identity
 from methods.testing import OpenAITestServer, ScriptedChat, ScriptedDetector, request_text, write_test_data
 
 
@@ -201,6 +201,7 @@ def test_cache_keys_hold_weights_token_limit_and_image_encoding(tmp_path):
     jpeg = OpenAIChatBackend("http://127.0.0.1:9/v1", "m", image_format="jpeg")
     png = OpenAIChatBackend("http://127.0.0.1:9/v1", "m", image_format="png")
     jpeg._server_info = png._server_info = None  # no server to ask
+    jpeg._identified = png._identified = True  # nor a first reply to read the served model from
     assert model_identity(jpeg, max_tokens=8) != model_identity(png, max_tokens=8)
     assert model_identity(jpeg, max_tokens=8) != model_identity(jpeg, max_tokens=16)
 
@@ -273,7 +274,7 @@ def test_rows_record_their_captions_cache_keys(tmp_path):
     out = tmp_path / "rg.jsonl"
     run_method("llm-rg", data, out, {"cache_dir": str(tmp_path / "cache")}, backends={"llm": llm, "vlm": vlm})
     rows = _lines(out)
-    stored = {key for (key,) in sqlite3.connect(tmp_path / "cache" / "cache.sqlite").execute("SELECT key FROM cache")}
+    stored = {key for (key,) in sqlite3.connect(tmp_path / "cache" / "cache.sqlite").execute("SELECT key FROM entries")}
     for row in rows:
         assert len(row["caption_keys"]) == len(row["shown"]) == 4
         assert set(row["caption_keys"]) <= stored

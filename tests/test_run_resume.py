@@ -72,7 +72,7 @@ def test_kill_9_then_resume(tmp_path: Path):
     assert final[: len(written)] == written  # completed rows kept as they were
     assert {r["sample_id"]: r["object_id"] for r in final} == expected
     meta = json.loads(out.with_suffix(".meta.json").read_text())
-    assert meta["status"] == "complete" and meta["sessions"] == 2
+    assert meta["status"] == "complete" and len(meta["sessions"]) == 2
     assert meta["summary"]["rows"] == N_ROWS and meta["summary"]["resumed_rows"] == len(written)
     assert meta["summary"]["new_rows"] == N_ROWS - len(written) and meta["summary"]["repaired_bytes"] == 17
     # Nothing was asked twice beyond the batches in flight when the process died (pipeline of 2 x 2 rows).

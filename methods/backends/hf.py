@@ -163,9 +163,12 @@ class HFChatModel:
         """Everything about this model that changes its answers: part of every cache key."""
         import hashlib
 
+        from methods.backends.weights import revision_of
+
         return {
             "name": self.name,
             "weights_sha256": self.weights_sha256(),
+            "revision": revision_of(self.source),
             "dtype": self.dtype,
             "chat_template_sha256": hashlib.sha256(self.chat_template.encode()).hexdigest(),
         }
@@ -174,8 +177,6 @@ class HFChatModel:
         """What the run metadata records about this model."""
         import torch
         import transformers
-
-        from methods.backends.weights import revision_of
 
         device = torch.device(self.device)
         if device.type == "cuda":
@@ -188,7 +189,6 @@ class HFChatModel:
             "backend": "hf",
             "kind": self.kind,
             "source": str(self.source),
-            "revision": revision_of(self.source),
             **self.identity(),
             "chat_template": self.template_source,
             "structured_output": "off (transformers has no constrained decoding)",

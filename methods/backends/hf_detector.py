@@ -60,14 +60,24 @@ class HFDetector:
         self.max_text_len = int(getattr(model.config, "max_text_len", 256))
         self.calls = 0
         self.source: Path | None = None
+        self._weights_sha256: str | None = None
+
+    def weights_sha256(self) -> str | None:
+        """The sha256 of the weights this detector was loaded from (hashed once per detector)."""
+        if self._weights_sha256 is None and self.source is not None:
+            from methods.backends.weights import weights_sha256
+
+            self._weights_sha256 = weights_sha256(self.source)
+        return self._weights_sha256
 
     def identity(self) -> dict[str, Any]:
-        """What changes this detector's boxes: part of every detection cache key."""
-        from methods.backends.weights import weights_sha256
+        """What changes this detector's boxes: part of every detection cache key and of the run metadata."""
+        from methods.backends.weights import revision_of
 
         return {
             "name": self.name,
-            "weights_sha256": None if self.source is None else weights_sha256(self.source),
+            "weights_sha256": self.weights_sha256(),
+            "revision": None if self.source is None else revision_of(self.source),
             "dtype": str(getattr(self.model, "dtype", "")).replace("torch.", ""),
             "box_threshold": self.box_threshold,
             "text_threshold": self.text_threshold,
@@ -78,15 +88,12 @@ class HFDetector:
         import torch
         import transformers
 
-        from methods.backends.weights import revision_of
-
         device = torch.device(self.device)
         name = torch.cuda.get_device_name(device) if device.type == "cuda" else "cpu"
         return {
             "backend": "hf",
             "kind": "detector",
             "source": None if self.source is None else str(self.source),
-            "revision": None if self.source is None else revision_of(self.source),
             **self.identity(),
             "device": self.device,
             "device_name": name,

@@ -128,6 +128,7 @@ class OpenAIChatBackend:
         self.downgrade: dict[str, Any] | None = None  # the refusal that switched to plain text
         self.served_model: str | None = None  # the ``model`` the server names in its first completion
         self.system_fingerprint: str | None = None
+        self._identified = False  # identify() has asked once
         self.stats = {"requests": 0, "retries": 0, "failures": 0, "prompt_tokens": 0, "completion_tokens": 0}
 
     @staticmethod
@@ -272,15 +273,35 @@ class OpenAIChatBackend:
             return "off"
         return "json_object" if self.json_mode == "json_object" else "json_schema"
 
+    def identify(self) -> None:
+        """Read the served model id and ``system_fingerprint`` from a first reply, if none came yet:
+        one request of one token (counted in ``requests`` and ``tokens``). A server that fails it
+        leaves both unknown (a warning says so); a fatal error (nothing listens, 401, 404) stops the run."""
+        with self._lock:
+            if self.served_model is not None or self._identified:
+                return
+            self._identified = True
+        try:
+            self.chat([{"role": "user", "content": "Reply with OK."}], max_tokens=1)
+        except BackendFatalError:
+            raise
+        except BackendError as error:
+            self._warn(f"{self.base_url}: could not read the served model from a first reply ({error})")
+
     def identity(self) -> dict[str, Any]:
-        """What changes this model's answers, as far as a client can tell: part of every cache key
-        (the served model's ``root``, which vLLM reports as the checkpoint path, when known)."""
+        """What changes this model's answers, as far as a client can tell: part of every cache key and
+        of each session in the run metadata. The served model id and ``system_fingerprint`` come from the
+        first reply (:meth:`identify` asks for one), ``root`` from ``/models`` (vLLM: the checkpoint path)."""
+        self.identify()
         info = self.server_info() or {}
         return {
             "name": self.model,
+            "served_model": self.served_model,
+            "system_fingerprint": self.system_fingerprint,
             "root": info.get("root") if isinstance(info, dict) else None,
             "image_format": self.image_format,
             "json_mode": self.json_mode,
+            "extra_body": dict(sorted(self.extra_body.items())) or None,
         }
 
     def describe(self) -> dict[str, Any]:
