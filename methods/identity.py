@@ -37,9 +37,7 @@ def role_identity(backend: Any, **settings: Any) -> dict[str, Any]:
     """The backend's ``identity()`` (or its name), its detector thresholds, and the call ``settings``
     (the role's ``max_tokens``): the record a role's cache keys and the run metadata hold."""
     describe = getattr(backend, "identity", None)
-    record = (
-        dict(describe()) if callable(describe) else {"name": str(getattr(backend, "name", type(backend).__name__))}
-    )
+    record = dict(describe()) if callable(describe) else {"name": str(getattr(backend, "name", type(backend).__name__))}
     for key in DETECTOR_SETTINGS:
         if key not in record and isinstance(getattr(backend, key, None), (int, float)):
             record[key] = float(getattr(backend, key))

@@ -73,6 +73,12 @@ def test_kill_9_then_resume(tmp_path: Path):
     assert {r["sample_id"]: r["object_id"] for r in final} == expected
     meta = json.loads(out.with_suffix(".meta.json").read_text())
     assert meta["status"] == "complete" and len(meta["sessions"]) == 2
+    killed, resumed = meta["sessions"]
+    # the killed session: its rows counted from the file, its tokens unknown (it never ended)
+    assert killed["ended"] is None and killed["rows_written"] == len(written) and killed["tokens"] is None
+    assert killed["identity"]["llm"]["served_model"] == "m" and resumed["identity"] == killed["identity"]
+    assert resumed["ended"] and resumed["rows_written"] == N_ROWS - len(written)
+    assert resumed["tokens"]["prompt"] >= N_ROWS - len(written) and resumed["backends"][0]["role"] == "llm"
     assert meta["summary"]["rows"] == N_ROWS and meta["summary"]["resumed_rows"] == len(written)
     assert meta["summary"]["new_rows"] == N_ROWS - len(written) and meta["summary"]["repaired_bytes"] == 17
     # Nothing was asked twice beyond the batches in flight when the process died (pipeline of 2 x 2 rows).
