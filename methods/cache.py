@@ -257,3 +257,18 @@ def _iso(stamp: float | None) -> str | None:
     import datetime as _dt
 
     return _dt.datetime.fromtimestamp(float(stamp), _dt.timezone.utc).isoformat(timespec="seconds")
+
+
+def identity_summary(record: Mapping[str, Any] | None) -> str:
+    """A model identity on a few words: its name and what tells it apart (weights sha256 prefix,
+    served model and fingerprint), for ``cache ls``."""
+    if not record:
+        return "unknown"
+    parts = [str(record.get("name"))]
+    if record.get("weights_sha256"):
+        parts.append(f"weights {str(record['weights_sha256'])[:12]}")
+    if record.get("served_model"):
+        parts.append(f"served {record['served_model']}")
+    if record.get("system_fingerprint"):
+        parts.append(f"fingerprint {record['system_fingerprint']}")
+    return ", ".join(parts)

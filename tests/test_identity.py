@@ -211,3 +211,55 @@ def test_identity_record_and_differences():
     old = {"llm": {"served_model": "a", "system_fingerprint": "x"}, "vlm": {"name": "v"}}
     new = {"llm": {"served_model": "b", "system_fingerprint": "x"}}
     assert identity_differences(old, new) == ["llm.served_model 'a' -> 'b'", 'vlm {"name": "v"} -> <absent>']
+
+
+def test_cache_ls_and_prune_by_role_identity_and_age(tmp_path):
+    from typer.testing import CliRunner
+
+    from llmrg_data.cli.main import app
+    from methods.cache import DiskCache
+
+    folder = tmp_path / "cache"
+    cache = DiskCache(folder)
+    dino_a = {"name": "grounding-dino", "weights_sha256": "a" * 64}
+    dino_b = {"name": "grounding-dino", "weights_sha256": "b" * 64}
+    vlm = {"name": "same-name", "served_model": "model-a", "system_fingerprint": "fp-1"}
+    for i in range(3):
+        cache.put("detections", f"a{i}", [{"box": [0, 0, 1, 1]}], role="detector", identity=dino_a)
+    cache.put("detections", "b0", [], role="detector", identity=dino_b)
+    cache.put("captions", "c0", "a red truck", role="vlm", identity=vlm)
+    cache.close()
+    with sqlite3.connect(folder / "cache.sqlite") as db:  # one entry last used 40 days ago
+        db.execute("UPDATE entries SET last_used = last_used - 40 * 86400 WHERE key = 'a0'")
+        db.execute("CREATE TABLE cache (kind TEXT, key TEXT, value TEXT)")  # an old-format cache
+        db.execute("INSERT INTO cache VALUES ('detections', 'old', '[]')")
+    runner = CliRunner()
+    listed = runner.invoke(app, ["cache", "ls", "--cache-dir", str(folder), "--json"])
+    assert listed.exit_code == 0, listed.output
+    groups = sorted(json.loads(listed.output)["groups"], key=lambda g: (g["role"], -g["entries"]))
+    assert [(g["role"], g["kind"], g["entries"]) for g in groups] == [
+        ("detector", "detections", 3),
+        ("detector", "detections", 1),
+        ("vlm", "captions", 1),
+    ]
+    assert groups[0]["model"] == dino_a and groups[2]["model"]["served_model"] == "model-a"
+    assert json.loads(listed.output)["old_format_entries"] == 1
+    table = runner.invoke(app, ["cache", "ls", "--cache-dir", str(folder)])
+    assert "grounding-dino, weights aaaaaaaaaaaa" in table.output and "served model-a, fingerprint fp-1" in table.output
+    assert "1 entries in the old format" in table.output
+
+    def prune(*args: str) -> str:
+        result = runner.invoke(app, ["cache", "prune", "--cache-dir", str(folder), *args])
+        assert result.exit_code == 0, result.output
+        return result.output
+
+    assert "removed 1 entries" in prune("--role", "detector", "--older-than", "30")
+    assert "removed 1 entries" in prune("--identity", groups[1]["identity"])
+    remaining = json.loads(runner.invoke(app, ["cache", "ls", "--cache-dir", str(folder), "--json"]).output)
+    assert sorted((g["role"], g["entries"]) for g in remaining["groups"]) == [("detector", 2), ("vlm", 1)]
+    assert "removed 4 entries" in prune("--all")  # 3 entries and the old-format one
+    emptied = json.loads(runner.invoke(app, ["cache", "ls", "--cache-dir", str(folder), "--json"]).output)
+    assert emptied["groups"] == [] and emptied["old_format_entries"] == 0
+    # neither --all nor a filter: refused (no accidental wipe)
+    with pytest.raises(InputError, match="give --all, or at least one of --role, --older-than, --identity"):
+        runner.invoke(app, ["cache", "prune", "--cache-dir", str(folder)], catch_exceptions=False)
