@@ -225,7 +225,8 @@ def prune_cache(
         raise InputError(None, "cache prune: give --all, or at least one of --role, --older-than, --identity")
     if older_than_days is not None and older_than_days < 0:
         raise InputError(None, f"cache prune: --older-than must be >= 0 days, got {older_than_days:g}")
-    where, params = [], []
+    where: list[str] = []
+    params: list[str | float] = []
     if role is not None:
         where.append("role = ?")
         params.append(role)

@@ -144,7 +144,8 @@ def earlier_sessions(previous: Mapping[str, Any], rows_in_file: int) -> list[dic
     if isinstance(kept, list):
         sessions = [dict(session) for session in kept if isinstance(session, Mapping)]
     elif rows_in_file:
-        backends = previous.get("backends") if isinstance(previous.get("backends"), Mapping) else {}
+        recorded = previous.get("backends")
+        backends: Mapping[str, Any] = recorded if isinstance(recorded, Mapping) else {}
         sessions = [
             {
                 "started": previous.get("started"),

@@ -22,7 +22,7 @@ from llmrg_data.cli.main import app
 from llmrg_data.errors import InputError
 from llmrg_data.schema import read_table, write_table
 from methods import run_method
-from methods.identity import role_identity as model_identity
+from methods.identity import role_identity
 from methods.testing import OpenAITestServer, ScriptedChat, ScriptedDetector, request_text, write_test_data
 
 
@@ -202,8 +202,8 @@ def test_cache_keys_hold_weights_token_limit_and_image_encoding(tmp_path):
     png = OpenAIChatBackend("http://127.0.0.1:9/v1", "m", image_format="png")
     jpeg._server_info = png._server_info = None  # no server to ask
     jpeg._identified = png._identified = True  # nor a first reply to read the served model from
-    assert model_identity(jpeg, max_tokens=8) != model_identity(png, max_tokens=8)
-    assert model_identity(jpeg, max_tokens=8) != model_identity(jpeg, max_tokens=16)
+    assert role_identity(jpeg, max_tokens=8) != role_identity(png, max_tokens=8)
+    assert role_identity(jpeg, max_tokens=8) != role_identity(jpeg, max_tokens=16)
 
 
 def test_two_checkpoints_in_same_named_folders_hash_apart(tmp_path, monkeypatch):
