@@ -129,10 +129,15 @@ def resume_differences(
     lines = identity_differences(old, identity, exact=exact) if old or exact else []
     before = previous.get("prompt_hashes")
     if isinstance(before, Mapping):
-        for name in sorted(set(before) & set(prompt_hashes)):
-            if before[name] != prompt_hashes[name]:
-                lines.append(f"prompts.{name} {before[name][:12]!r} -> {prompt_hashes[name][:12]!r}")
+        for name in sorted(set(before) | set(prompt_hashes)):
+            a, b = before.get(name), prompt_hashes.get(name)
+            if a != b:
+                lines.append(f"prompts.{name} {_short(a)} -> {_short(b)}")
     return lines
+
+
+def _short(digest: str | None) -> str:
+    return _MISSING if digest is None else repr(str(digest)[:12])
 
 
 def earlier_sessions(previous: Mapping[str, Any], rows_in_file: int) -> list[dict[str, Any]]:

@@ -12,8 +12,9 @@ candidates ``shown``) and ``OUT.meta.json`` beside it (method, version, models, 
 config, prompt hashes, each backend's record -- weights sha256, chat template, structured-output
 mode and downgrade, token counts, versions, device -- the environment, data sha256, summary).
 Started again with the same arguments after a crash or kill -9, it continues where it stopped; a
-different method, data file or config is refused unless ``overwrite=True`` (the message names
-each key that differs). A method that chooses among candidates is refused before any work on
+different method, data file, config, model identity (weights sha256, served model, fingerprint:
+:mod:`methods.identity`) or prompt template is refused unless ``overwrite=True`` (the message names
+each key that differs, old and new); ``meta.json`` keeps a record of every session. A method that chooses among candidates is refused before any work on
 data that has none. Ctrl-C raises :class:`RunInterrupted` carrying the summary of what was saved.
 """
 

@@ -263,3 +263,19 @@ def test_cache_ls_and_prune_by_role_identity_and_age(tmp_path):
     # neither --all nor a filter: refused (no accidental wipe)
     with pytest.raises(InputError, match="give --all, or at least one of --role, --older-than, --identity"):
         runner.invoke(app, ["cache", "prune", "--cache-dir", str(folder)], catch_exceptions=False)
+
+
+def test_a_changed_prompt_template_is_named_in_the_refusal():
+    from methods.runmeta import resume_differences
+
+    previous = {
+        "sessions": [{"identity": {"llm": {"name": "m"}}, "rows_written": 3}],
+        "prompt_hashes": {"a.v1": "1" * 64},
+    }
+    assert resume_differences(previous, {"llm": {"name": "m"}}, {"a.v1": "2" * 64}) == [
+        "prompts.a.v1 '111111111111' -> '222222222222'"
+    ]
+    assert resume_differences(previous, {"llm": {"name": "m"}}, {"a.v2": "1" * 64}) == [
+        "prompts.a.v1 '111111111111' -> <absent>",
+        "prompts.a.v2 <absent> -> '111111111111'",
+    ]
