@@ -102,7 +102,7 @@ class PredictWorker:
         self.failure: tuple[str, str] | None = None  # (kind, one line)
         started = time.time()
         self.models: dict[str, str] = {}
-        self.identity: dict[str, dict[str, Any]] = {}
+        self.context: Any = None
         self.info: dict[str, Any] = {"pid": os.getpid(), "host": socket.gethostname(), "cache": "off"}
         self._sent: dict[str, Any] = {"calls": {}, "failures": {}, "cache": {}, "warnings": 0}
         self._first = True
@@ -131,7 +131,7 @@ class PredictWorker:
         built = _build_backends(spec.method_cls, resolved, None, self.warnings.append)
         context = make_context(resolved, built, images, self.cache, spec.prompts, self.counter, self.warnings.append)
         self.models = {role: context.model_name(role) for role in built}
-        self.identity = context.identities()
+        self.context = context
         self.method = spec.method_cls(context)
 
     def _stats(self) -> dict[str, Any]:
@@ -149,7 +149,8 @@ class PredictWorker:
         if self._first:
             stats["worker"] = self.info
             stats["models"] = self.models
-            stats["identity"] = self.identity
+            # after the first batch, so an HTTP model's identity comes from its replies (no extra request)
+            stats["identity"] = self.context.identities() if self.context is not None else {}
             self._first = False
         return stats
 
@@ -163,12 +164,12 @@ class PredictWorker:
         rows = batch.to_pylist()
         try:
             predictions = self.method.predict_batch(rows)
+            check_batch(self.spec.name, rows, predictions)
+            stats = [json.dumps(self._stats())] + [None] * (len(predictions) - 1)
         except BackendFatalError as error:
             return _fatal("backend", str(error))
         except InputError as error:
             return _fatal("input", error.line())
-        check_batch(self.spec.name, rows, predictions)
-        stats = [json.dumps(self._stats())] + [None] * (len(predictions) - 1)
         return pa.table(
             {
                 "sample_id": pa.array([p.sample_id for p in predictions], pa.string()),
