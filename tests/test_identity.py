@@ -279,3 +279,18 @@ def test_a_changed_prompt_template_is_named_in_the_refusal():
         "prompts.a.v1 '111111111111' -> <absent>",
         "prompts.a.v2 <absent> -> '111111111111'",
     ]
+
+
+def test_ray_workers_with_different_models_stop_the_run():
+    from methods.engine_ray import RayEngine
+    from methods.identity import MixedModelsError
+
+    engine = RayEngine.__new__(RayEngine)  # only the identity bookkeeping: no Ray needed
+    engine._identity = {}
+    engine._check_identity({"llm": {"served_model": "a"}})
+    engine._check_identity({"llm": {"served_model": "a"}})
+    with pytest.raises(
+        MixedModelsError, match=r"two Ray workers answer with different models: llm.served_model 'a' -> 'b'"
+    ):
+        engine._check_identity({"llm": {"served_model": "b"}})
+    assert engine.identity() == {"llm": {"served_model": "a"}}
