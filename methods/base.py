@@ -38,6 +38,7 @@ NO_TARGET = "no_target"
 NO_CATEGORY_MATCH = "no_category_match"
 INVALID_BOX = "invalid_box"
 ECHO = "echo"  # the reply repeats the prompt or a few-shot example instead of answering (methods.parsing)
+AMBIGUOUS = "ambiguous"  # the reply hedges between ids or gives two different answers (methods.parsing)
 
 FALLBACKS = ("none", "highest_score", "largest")
 # The optional keys a prediction row may carry, in the order they are written.
@@ -80,7 +81,7 @@ class Prediction:
     error: str | None = None
     fallback: str | None = None
     # How the row came about (the scorer ignores these keys; they are for audits and re-parsing):
-    parse: str | None = None  # how the answer was read: "json", "answer_line" or "none" ("box_text" for boxes)
+    parse: str | None = None  # how the answer was read: methods.parsing.PARSE_HOWS ("box_text" for boxes)
     prompt_sha256: str | None = None  # of the text of the conversation the model answered
     categories: list[str] | None = None  # llm-rg: the categories the LLM extracted
     shown: list[dict[str, Any]] | None = None  # the candidates the model saw, in order: {"id", "box"}
@@ -215,18 +216,23 @@ class Method:
         candidates: Sequence[Mapping[str, Any]],
         reply: str | BackendError,
         conversation: Sequence[Mapping[str, Any]] | None = None,
+        *,
+        reader: str = "strict",
+        bare_number: bool = False,
     ) -> Prediction:
         """The prediction for a model's id answer over ``candidates``: read from the reply only
-        (:func:`methods.parsing.parse_id`; ``conversation``, the messages the model answered, lets it
-        tell an echo from an answer). A backend error or an unreadable id gets its error type and the
-        declared fallback; the row records how the answer was read and what the model saw."""
-        from methods.parsing import parse_id  # methods.parsing imports this module
+        (:func:`methods.parsing.read_id` by ``reader``, ``strict`` or ``official_first_int``;
+        ``bare_number`` where the prompt asks for the bare index; ``conversation``, the messages the
+        model answered, lets it tell an echo from an answer). A backend error or an unreadable id gets
+        its error type and the declared fallback; the row records how the answer was read and what the
+        model saw."""
+        from methods.parsing import read_id  # methods.parsing imports this module
 
         prompt = conversation_text(conversation) if conversation is not None else None
         if isinstance(reply, BackendError):
             prediction = self.choose(row, candidates, None, error=BACKEND_ERROR, raw_output=str(reply))
         else:
-            parsed = parse_id(reply, len(candidates), prompt)
+            parsed = read_id(reply, len(candidates), prompt, reader=reader, bare_number=bare_number)
             pick = candidates[parsed.index] if parsed.index is not None else None
             prediction = self.choose(
                 row, candidates, pick, error=parsed.error, raw_output=reply, reasoning=parsed.reasoning
@@ -247,6 +253,8 @@ class Method:
         failed: Mapping[int, StageFailure] | None = None,
         json_schema: dict[str, Any] | None = None,
         extractions: Sequence[Any] = (),
+        reader: str = "strict",
+        bare_number: bool = False,
     ) -> list[Prediction]:
         """Send ``role`` the id question of each row in ``asked`` (``conversations``, in that order;
         ``max_tokens`` option) and read each answer over the row's ``chosen`` candidates: one
@@ -256,7 +264,8 @@ class Method:
         to reason first is sent without one, so the reasoning stays outside the JSON.
         ``extractions`` (one :class:`methods.proposals.Extraction` per row, when the candidates
         are detections): each row records the categories extracted, and a row the detector found
-        nothing for records how the extraction was read and its prompt's hash."""
+        nothing for records how the extraction was read and its prompt's hash. ``reader`` and
+        ``bare_number``: how each reply is read (:meth:`choose_from_reply`)."""
         replies = self.context.chat(role, conversations, json_schema=json_schema, max_tokens=self.opts["max_tokens"])
         answers = dict(zip(asked, replies))
         asked_conversations = dict(zip(asked, conversations))
@@ -265,7 +274,9 @@ class Method:
             if failed and i in failed:
                 prediction = self.choose_failed(row, chosen[i], failed[i])
             elif chosen[i]:
-                prediction = self.choose_from_reply(row, chosen[i], answers[i], asked_conversations[i])
+                prediction = self.choose_from_reply(
+                    row, chosen[i], answers[i], asked_conversations[i], reader=reader, bare_number=bare_number
+                )
             else:
                 prediction = Prediction(row["sample_id"], None, error=NO_CANDIDATES)
             if extractions:

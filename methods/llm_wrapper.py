@@ -11,13 +11,21 @@ xyxy pixel coordinates and score::
     * In box 0: 'the white car' with xyxy coordinates '[412.0, 520.5, 611.0, 702.0]' with score 0.52,
 
 then "Which box is best matching '<expression>' ? Answer with just the index of the best box.
-No explanation." and ``Answer:``. The reply is read by the project's answer parser
-(:func:`methods.parsing.parse_id`, with the rendered prompt for echo detection): a JSON object
-closing the reply, then an explicit answer on the last line, which includes a line that is only
-the index (`` 1.`` is ``answer_line``). The official prompt is zero-shot: it has no example
-block, so an echo is the prompt's opening line (or two consecutive lines of it) repeated. No
-JSON schema is sent, since the prompt asks for a bare index. ``prompt = "labels"`` is the class-label variant: ``Box i: <label>, [x1, y1, x2, y2]``
-per candidate and the JSON answer with reasoning on the last line.
+No explanation." and ``Answer:``. No JSON schema is sent, since the prompt asks for a bare index.
+
+``reader`` says how the reply is read, after the echo check against the rendered prompt (the
+official prompt is zero-shot, so an echo is its opening line repeated):
+
+- ``official_first_int`` (the paper config's): the authors' own reader
+  (``extract_int_result_from_LLM_gen`` in valeoai/LLM_wrapper), the first run of digits of the
+  generated text: "The best box is 2.", "2. The pedestrian...", "In box 2" are all 2. The row's
+  ``parse`` is ``official_first_int``.
+- ``strict`` (default): the project's reader (:func:`methods.parsing.parse_id`): a JSON answer,
+  explicit answers, and, since the official prompt asks for the bare index, a last line that is
+  only the index (`` 1.`` is ``bare_number``); a number in free text is no answer.
+
+``prompt = "labels"`` is the class-label variant: ``Box i: <label>, [x1, y1, x2, y2]`` per
+candidate and the JSON answer with reasoning on the last line (a bare number is no answer there).
 """
 
 from __future__ import annotations
@@ -28,6 +36,7 @@ from typing import Any
 from methods.base import Method, Option, Prediction
 from methods.categories import display_name
 from methods.common import CANDIDATE_OPTIONS, select_candidates
+from methods.parsing import READERS
 
 
 def box_lines(candidates: Sequence[Mapping[str, Any]]) -> str:
@@ -70,6 +79,9 @@ class LLMWrapper(Method):
             "data", "the data's candidates, or the detector's boxes for the whole expression", str, ("data", "detector")
         ),
         **CANDIDATE_OPTIONS,
+        "reader": Option(
+            "strict", "how the index is read: the project's strict reader, or the authors' first integer", str, READERS
+        ),
         "max_tokens": Option(256, "token limit of the answer", int),
     }
 
@@ -113,6 +125,6 @@ class LLMWrapper(Method):
                     expression=row["expression"],
                 )
             conversations.append([{"role": "user", "content": text}])
-        # Both prompts are read the same way; neither is sent with a JSON schema (the official one asks
-        # for a bare index, the label variant for reasoning before its JSON answer).
-        return self.ask_ids("llm", rows, chosen, asked, conversations)
+        # Neither prompt is sent with a JSON schema (the official one asks for a bare index, the label
+        # variant for reasoning before its JSON answer); only the official one asks for a bare number.
+        return self.ask_ids("llm", rows, chosen, asked, conversations, reader=self.opts["reader"], bare_number=official)

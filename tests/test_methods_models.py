@@ -119,7 +119,7 @@ def test_llm_rg_with_the_detector(data, tmp_path):
 def test_llm_wrapper_prompt_parse_failures_and_fallbacks(tmp_path):
     answers = {
         "command 0": '{"id": 2}',
-        "command 1": "Box 9",
+        "command 1": "Answer: 9",  # ("Box 9" is no answer: this prompt asks for JSON, not a bare number)
         "command 2": "no idea",
         "command 3": '{"reasoning": "r", "id": 1}',
         "command 4": BackendError("HTTP 500"),

@@ -168,3 +168,21 @@ def test_the_lidar_rows_run_on_nuscenes_prepared_with_lidar(name, nuscenes_lidar
     assert meta["config"]["options"]["position_source"] == "lidar"
     select = [text for text, _ in backends["llm"].seen if "[right, ahead, distance]" in text]
     assert select and "the median of the LiDAR points inside its box" in select[0]
+
+
+@pytest.mark.parametrize(
+    ("reader", "parse", "error"),
+    [("official_first_int", "official_first_int", None), ("strict", "none", "parse_failure")],
+)
+def test_the_llm_wrapper_row_reads_replies_as_its_authors_did(reader, parse, error, talk2car, tmp_path):
+    data, root = talk2car
+    config, backends = _fakes(load_config("paper/llm-wrapper"))
+    assert config["options"]["reader"] == "official_first_int"  # the shipped row: the authors' first-integer reader
+    backends["llm"].reply = lambda text, images: "In box 0: 'the car' is the best match."
+    config["options"]["reader"] = reader  # the strict reader stays an option
+    out = tmp_path / "run.jsonl"
+    run_method("llm-wrapper", data, out, {**config, "images": str(root)}, backends=backends)
+    rows = [json.loads(line) for line in out.read_text().splitlines()]
+    assert rows and {(r["parse"], r.get("error"), r.get("object_id")) for r in rows} == {
+        (parse, error, "d0" if error is None else None)
+    }

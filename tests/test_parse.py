@@ -1,5 +1,7 @@
-"""Answer parsing: the documented order (JSON closing the reply, then an explicit answer line,
-nothing else), echo detection from the rendered prompt, extraction answers, boxes in every convention."""
+"""Answer parsing: the documented order (think blocks left out, echo, JSON answers, explicit answers,
+a bare number only where the prompt asks for one, hedges ambiguous), echo detection from the rendered
+prompt, extraction answers, LLM-Wrapper's official reader, boxes in every convention. The reader's
+agreement with hand labels: tests/test_reply_corpus.py."""
 
 from __future__ import annotations
 
@@ -7,10 +9,12 @@ import pytest
 
 from methods.parsing import (
     is_echo,
+    official_first_int,
     parse_box_answer,
     parse_extraction,
     parse_id,
     prompt_parts,
+    read_id,
     smart_resize,
 )
 from methods.prompting import PromptStore
@@ -19,7 +23,7 @@ from methods.prompting import PromptStore
 @pytest.mark.parametrize(
     ("text", "n", "index", "error", "how"),
     [
-        # 1. a JSON object that closes the reply
+        # 1. a JSON answer, text around it allowed
         ('{"reasoning": "the white one", "id": 2}', 5, 2, None, "json"),
         ('```json\n{"reasoning": "x", "id": "3"}\n```', 5, 3, None, "json"),
         ('Step 1: objects 0 and 4 are cars.\nAnswer: {"reasoning": "left", "id": 4}', 5, 4, None, "json"),
@@ -28,22 +32,35 @@ from methods.prompting import PromptStore
         ('{"answer": 7}', 5, None, "id_out_of_range", "json"),
         ('{"id": null, "reasoning": "none fits"}', 5, None, "parse_failure", "json"),
         ('{"id": 1}.', 5, 1, None, "json"),
-        # 2. an explicit answer on the last non-empty line
+        ('{"id": 2}\n\nLet me know if you need anything else!', 5, 2, None, "json"),
+        ('<think>{"id": 0}?</think>\n{"id": 2}', 5, 2, None, "json"),  # think blocks are left out
+        ('{"id": 1}\n{"id": 3}', 5, None, "ambiguous", "json"),  # two different answers
+        ('{"id": "1 or 3"}', 5, None, "ambiguous", "json"),
+        # 2. explicit answers, markdown left out, text after them allowed
         ("Objects 0 and 2 are cars, 2 is on the left, so the referred object is 2.", 5, 2, None, "answer_line"),
         ("Objects 0 and 3 match. The answer is 3.", 5, 3, None, "answer_line"),
         ("I compared 1 with 2.\nFinal answer: 2", 5, 2, None, "answer_line"),
         ('the box: "id": 4', 5, 4, None, "answer_line"),
         ("id: 9", 5, None, "id_out_of_range", "answer_line"),
         ("answer: 1600", 5, None, "id_out_of_range", "answer_line"),
-        ("Box 3", 5, 3, None, "answer_line"),
-        ("I think so.\n2", 5, 2, None, "answer_line"),
-        ("-1", 5, None, "id_out_of_range", "answer_line"),
-        ("answer: 0 or answer: 1", 5, 1, None, "answer_line"),  # the last phrase on the line
+        ("**Answer:** 3", 5, 3, None, "answer_line"),
+        ("Answer: **3**", 5, 3, None, "answer_line"),
+        ("Answer: 2\nThe white car is next to the cone.", 5, 2, None, "answer_line"),
+        ("### Answer\n2", 5, 2, None, "answer_line"),
+        ("The final answer is: $\\boxed{4}$", 5, 4, None, "answer_line"),
+        ("Answer: 3 or 4", 5, None, "ambiguous", "answer_line"),  # a hedge is never an answer
+        ("Answer: 3/4", 5, None, "ambiguous", "answer_line"),
+        ("The referred object is probably 2, but it might also be 3.", 5, None, "ambiguous", "answer_line"),
+        ("answer: 0 or answer: 1", 5, None, "ambiguous", "answer_line"),  # two different answers
+        ("Answer: 2\nbut it could also be 3", 5, None, "ambiguous", "answer_line"),
+        ("It is either object 1 or object 3.", 5, None, "ambiguous", "none"),  # a hedge in prose
         # 3. nothing else: no first-integer rule
         ("object 4 looks right", 5, None, "parse_failure", "none"),
         ("The image is 1600 pixels wide and object 0 is a car.", 5, None, "parse_failure", "none"),
         ("Object 2, or else object 3.", 5, None, "parse_failure", "none"),
-        ("Answer: 2\nbut maybe not", 5, None, "parse_failure", "none"),  # the answer line must be the last
+        ("Box 3", 5, None, "parse_failure", "none"),  # a bare number only where the prompt asks for one
+        ("I think so.\n2", 5, None, "parse_failure", "none"),
+        ("<think>Object 2 is the van. Answer: 2", 5, None, "parse_failure", "none"),  # cut inside the thinking
         ('{"reasoning": "only text"}', 5, None, "parse_failure", "none"),
         ("I cannot tell which one.", 5, None, "parse_failure", "none"),
         ("", 5, None, "parse_failure", "none"),
@@ -53,6 +70,22 @@ from methods.prompting import PromptStore
 def test_parse_id_order(text, n, index, error, how):
     parsed = parse_id(text, n)
     assert (parsed.index, parsed.error, parsed.how) == (index, error, how)
+
+
+@pytest.mark.parametrize(
+    ("text", "index", "error"),
+    [
+        ("Box 3", 3, None),
+        ("I think so.\n2", 2, None),
+        (" 1.", 1, None),
+        ("[2]", 2, None),
+        ("-1", None, "id_out_of_range"),
+    ],
+)
+def test_a_bare_number_is_read_where_the_prompt_asks_for_it(text, index, error):
+    parsed = parse_id(text, 5, bare_number=True)
+    assert (parsed.index, parsed.error, parsed.how) == (index, error, "bare_number")
+    assert parse_id(text, 5).error == "parse_failure"
 
 
 def parse_box(*args, **kwargs):
@@ -72,9 +105,10 @@ def test_parse_id_keeps_reasoning():
     assert parse_id('Only object 1 is red.\n{"id": 1}', 2).reasoning == "Only object 1 is red."
 
 
-def test_parse_id_takes_the_closing_json_answer():
+def test_parse_id_reads_json_anywhere_but_only_one_answer():
+    assert parse_id('{"reasoning": "r", "id": 2}\nHope this helps: {"id": 2}', 3).index == 2  # the same answer twice
     text = 'Example: {"id": 0}. My answer: {"reasoning": "r", "id": 2}'
-    assert parse_id(text, 3).index == 2
+    assert parse_id(text, 3).error == "ambiguous"
 
 
 @pytest.fixture(scope="module")
@@ -151,10 +185,10 @@ def test_an_own_answer_is_not_echo(prompts):
 def test_the_official_wrapper_prompt_reads_a_bare_index_and_counts_echoes(prompts):
     official = prompts["official"]
     for reply, index in ((" 1.", 1), ("0", 0), ("Answer: 1", 1), ("[1]", 1), ('{"id": 0}', 0)):
-        parsed = parse_id(reply, 2, official)
-        assert (parsed.index, parsed.error) == (index, None) and parsed.how in ("answer_line", "json")
-    assert parse_id("box two", 2, official).error == "parse_failure"
-    assert parse_id("7", 2, official).error == "id_out_of_range"
+        parsed = parse_id(reply, 2, official, bare_number=True)
+        assert (parsed.index, parsed.error) == (index, None) and parsed.how in ("bare_number", "answer_line", "json")
+    assert parse_id("box two", 2, official, bare_number=True).error == "parse_failure"
+    assert parse_id("7", 2, official, bare_number=True).error == "id_out_of_range"
     # a base model continuing the prompt: its opening line repeated, its box lines with their numbers
     assert parse_id(official + " 0\n" + official, 2, official).error == "echo"
     box_lines = "\n".join(line for line in official.splitlines() if line.startswith("* In box"))
@@ -163,13 +197,60 @@ def test_the_official_wrapper_prompt_reads_a_bare_index_and_counts_echoes(prompt
     assert parse_id(box_lines + "\nSo the answer is 1.", 2, official).index == 1
 
 
+def read(parsed):
+    """``(index, error, how)`` of a :class:`methods.parsing.ParsedId`."""
+    return parsed.index, parsed.error, parsed.how
+
+
+OFFICIAL_SIX = (
+    "The best box is 2.",
+    "2. The pedestrian…",
+    "Box 2 is the best match.",
+    "I would choose box 2",
+    "index: 2",
+    "In box 2",
+)
+
+
+def test_the_official_llm_wrapper_reader_takes_the_first_integer(prompts):
+    official = prompts["official"]
+    for reply in OFFICIAL_SIX:
+        assert (
+            read(official_first_int(reply, 3, official))
+            == read(official_first_int(reply, 3))
+            == (2, None, "official_first_int")
+        )
+        assert read_id(reply, 3, official, reader="official_first_int").index == 2
+    # what the strict reader does with them: an explicit choice is read, a number in free text is not
+    strict = {reply: parse_id(reply, 3, official, bare_number=True) for reply in OFFICIAL_SIX}
+    assert {r: (p.index, p.how) for r, p in strict.items()} == {
+        "The best box is 2.": (2, "answer_line"),
+        "2. The pedestrian…": (None, "none"),
+        "Box 2 is the best match.": (2, "answer_line"),
+        "I would choose box 2": (2, "answer_line"),
+        "index: 2": (None, "none"),
+        "In box 2": (None, "none"),
+    }
+    # the authors' rule, faithfully: digits only (no sign), the first run of them, out of range is an error
+    assert read(official_first_int("'-1'", 3)) == (1, None, "official_first_int")
+    assert read(official_first_int("box 12 or 1", 3)) == (None, "id_out_of_range", "official_first_int")
+    assert read(official_first_int("box two", 3)) == (None, "parse_failure", "none")
+    assert read(official_first_int("", 3)) == (None, "parse_failure", "none")
+    # an echo is counted before any integer is taken: the prompt's opening line repeated, then its numbers
+    assert (
+        official_first_int(official.splitlines()[0] + "\nIn an image, there are 2 boxes", 3, official).error == "echo"
+    )
+    with pytest.raises(ValueError, match="reader must be one of"):
+        read_id("1", 3, reader="first")
+
+
 WHITE_CAR = '{"objects": [{"type": "car", "attributes": ["white"]}, {"type": "tree", "attributes": []}]}'
 
 
 @pytest.mark.parametrize(
     ("text", "expected", "how"),
     [
-        # 1. a JSON object that closes the reply
+        # 1. a JSON answer, text around it allowed
         (WHITE_CAR, [("car", ["white"]), ("tree", [])], "json"),
         (
             'Reasoning: the car.\n{"objects": [{"type": "Car", "attributes": ["White", "parked"]}, {"type": "car"}]}',
@@ -184,11 +265,13 @@ WHITE_CAR = '{"objects": [{"type": "car", "attributes": ["white"]}, {"type": "tr
             "json",
         ),
         ('{"objects": []}', [], "json"),
-        # 2. an explicit answer on the last non-empty line: types only
+        # 2. an explicit answer line: types only
         ("Objects: truck, the man", [("truck", []), ("man", [])], "answer_line"),
         ("Answer: bus, woman.", [("bus", []), ("woman", [])], "answer_line"),
+        ('Answer: {"objects": [{"type": "car", "attributes": []}]}\nI think so.', [("car", [])], "json"),  # text after
+        ('{"objects": ["bus", "woman"]}', [("bus", []), ("woman", [])], "json"),  # types as plain strings
+        ("**Objects:** truck", [("truck", [])], "answer_line"),
         # 3. nothing else
-        ('Answer: {"objects": [{"type": "car", "attributes": []}]}\nI think so.', [], "none"),  # not the last line
         ('["car", "tree"]', [], "none"),  # a bare list is no extraction
         ('{"categories": ["car", "tree"]}', [], "none"),  # another format than the prompt's
         ("car, tree", [], "none"),  # no label: not an explicit answer
