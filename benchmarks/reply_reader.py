@@ -100,9 +100,13 @@ def measure(parsing: ModuleType, rows: Sequence[dict[str, Any]], prompt_name: st
         (kind(row["label"]), kind(o) if kind(o) != "answer" or o == row["label"] else "wrong answer")
         for o, row in zip(outcomes, rows)
     )
+    splits: dict[str, list[bool]] = defaultdict(list)
+    for ok, row in zip(agree, rows):
+        splits[row["split"]].append(ok)
     return {
         "n": len(rows),
         "agreement": sum(agree) / len(rows),
+        "splits": {split: (sum(oks), len(oks)) for split, oks in sorted(splits.items())},
         "styles": {style: (sum(oks), len(oks)) for style, oks in sorted(styles.items())},
         "confusion": dict(confusion),
         "hedges_as_answers": sum(row["label"] == "ambiguous" and kind(o) == "answer" for o, row in zip(outcomes, rows)),
@@ -155,6 +159,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         else:
             print(f"{head[0]:<26}{head[1]:>8}{head[2]:>10}{head[3]:>20}")
         lines = [("all", (round(now["agreement"] * now["n"]), now["n"]), before and before["agreement"])]
+        lines += [
+            (f"split: {s}", c, before and before["splits"][s][0] / before["splits"][s][1])
+            for s, c in now["splits"].items()
+        ]
         lines += [(s, c, before and before["styles"][s][0] / before["styles"][s][1]) for s, c in now["styles"].items()]
         for style, (ok, total), old in lines:
             old_text = "-" if old is None else _pct(old)
