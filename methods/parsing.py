@@ -3,7 +3,7 @@
     parse_id('Objects 0 and 2 are cars ... so the referred object is 2.', n=5)  # index=2, how="answer_line"
     parse_id('I looked.\n{"id": 3}\n\nLet me know if...', n=5)                  # index=3, how="json"
     parse_id("**Answer:** 3 or 4", n=5)                                          # error="ambiguous"
-    parse_id("I pick 7", n=5)                                                    # parse_failure, how="none"
+    parse_id("Object 4 looks right", n=5)                                        # parse_failure, how="none"
     parse_id(" 2.", n=5, bare_number=True)                                       # index=2, how="bare_number"
     parse_id(reply, n=5, prompt=rendered_prompt)                                 # error="echo" for a copied prompt
     official_first_int("The best box is 2.", n=5)                                # index=2, how="official_first_int"
@@ -33,8 +33,8 @@ replies of instruction-tuned chat models (``tests/fixtures/replies/``,
    ``### Answer`` with the number on the next line, ``$\\boxed{3}$``), anywhere in the reply
    (text may follow): ``answer: N``, ``answer is N``, ``final answer: N``, ``id: N``, the
    closing phrases ``the referred object is N`` (also ``target``, ``chosen``, ``selected``,
-   ``correct``, ``best`` or ``matching`` object or box), ``object N is the best match`` and
-   ``I choose object N``. All of them must agree, else ``ambiguous``. An answer that names a
+   ``correct``, ``best`` or ``matching`` object or box, ``the best match is N``), ``object N is
+   the best match`` and ``I choose object N`` / ``I'd pick N``. All of them must agree, else ``ambiguous``. An answer that names a
    second id (``3 or 4``, ``3/4``, ``3 and 4``, ``3, or possibly 4``, ``... might also be 4``)
    is a hedge: ``ambiguous``, never an answer. For an extraction: ``answer: car, tree`` or
    ``objects: car, tree`` (types only, each at most three words; ``car or truck`` is a hedge).
@@ -42,7 +42,7 @@ replies of instruction-tuned chat models (``tests/fixtures/replies/``,
    official LLM-Wrapper prompt): a last line that is only the number (``2``, `` 1.``, ``Box 2``,
    ``[2]``). Under a prompt that asks for JSON a bare number is no answer.
 6. Anything else is ``parse_failure`` (``how="none"``), or ``ambiguous`` when the reply hedges in
-   prose (``either 1 or 3``, ``could be 1 or 3``, ``can't decide``). No first-integer rule: an
+   prose (``either 1 or 3``, ``could be 1 or 3``, ``object 1 or maybe object 0``, ``can't decide``). No first-integer rule: an
    image width or an example's id in free text never becomes an answer. An id outside
    ``0..n-1`` is ``id_out_of_range``.
 
@@ -145,7 +145,7 @@ _ANSWERS = [
     ),
     re.compile(r"(?:^|[\s{,])[\"']?\b(?:id|object_id)[\"']?\s*[:=]\s*[\"']?" + _NUM, re.IGNORECASE),
     re.compile(
-        r"\b(?:referred|target|chosen|selected|correct|best|matching|right)\s+(?:object|box|one)\s+is\s+"
+        r"\b(?:referred|target|chosen|selected|correct|best|matching|right)\s+(?:object|box|one|match)\s+is\s+"
         + _QUALIFIER
         + _OBJ
         + _NUM,
@@ -156,7 +156,8 @@ _ANSWERS = [
         re.IGNORECASE,
     ),
     re.compile(
-        r"\bI\s+(?:would\s+|will\s+)?(?:choose|pick|select|go\s+with)\s+(?:object|box)\s+" + _NUM, re.IGNORECASE
+        r"\bI(?:'d|\s+would|\s+will)?\s+(?:choose|pick|select|go\s+with)\s+(?:(?:object|box)\s+)?" + _NUM,
+        re.IGNORECASE,
     ),
 ]
 # An answer label alone on its line ("Answer:", "Final Answer"), its value on the next non-empty line.
@@ -177,7 +178,9 @@ _HEDGE_LATER = re.compile(
 )
 # A hedge in prose when no answer was given.
 _HEDGE_PROSE = re.compile(
-    r"\beither\b[^.\n]*\bor\b|\bcould\s+be\b[^.\n]*\bor\b|\bcan(?:not|'t|\s+not)\s+decide\b", re.IGNORECASE
+    r"\beither\b[^.\n]*\bor\b|\bcould\s+be\b[^.\n]*\bor\b|\bcan(?:not|'t|\s+not)\s+decide\b"
+    r"|\b(?:object|box)\s+#?\d+\s*,?\s+or\s+(?:maybe\s+|possibly\s+|perhaps\s+)?(?:object|box)\s+#?\d",
+    re.IGNORECASE,
 )
 _OBJECTS_LINE = re.compile(r"^\s*(?:final\s+)?(?:answer|objects)\s*[:=]\s*(?P<body>.*)$", re.IGNORECASE)
 _JSON_KEY = re.compile(r"\"[^\"]*\"\s*:")
@@ -362,12 +365,12 @@ def _line_objects(body: str) -> str | Objects | None:
         match = _OBJECTS_LINE.match(line)
         if not match or not match["body"].strip():
             continue
+        if re.search(r"\bor\b", match["body"], re.IGNORECASE):  # "car or truck", "woman (or person)": a hedge
+            return AMBIGUOUS
         pieces = [re.sub(r"^[\s\-\"'\[]+|[\s\"'\]\.]+$", "", p) for p in re.split(r"[,;]", match["body"])]
         pieces = [re.sub(r"^(?:the|a|an)\s+", "", p, flags=re.IGNORECASE) for p in pieces]
         if not pieces or not all(re.fullmatch(r"[A-Za-z][A-Za-z \-]*", p) and len(p.split()) <= 5 for p in pieces):
             continue
-        if any(re.search(r"\bor\b", p, re.IGNORECASE) for p in pieces):
-            return AMBIGUOUS
         if all(len(p.split()) <= 3 for p in pieces):
             return [(name, []) for name in dict.fromkeys(_words(p) for p in pieces)]
     return None
