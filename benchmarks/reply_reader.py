@@ -132,6 +132,19 @@ def baseline_parsing(commit: str = BASELINE_COMMIT) -> ModuleType | None:
     return module
 
 
+def _count(result: dict[str, Any], group: str, key: str) -> tuple[int, int]:
+    """``(agreeing, replies)`` of one group of a :func:`measure` result (``all``, a split or a style)."""
+    if group == "all":
+        return round(result["agreement"] * result["n"]), result["n"]
+    ok, total = result[group][key]
+    return int(ok), int(total)
+
+
+def _share(result: dict[str, Any], group: str, key: str) -> float:
+    ok, total = _count(result, group, key)
+    return ok / total
+
+
 def _pct(value: float) -> str:
     return f"{100 * value:.1f} %"
 
@@ -158,12 +171,19 @@ def main(argv: Sequence[str] | None = None) -> int:
             print("| " + " | ".join(head) + " |\n|" + "---|" * len(head))
         else:
             print(f"{head[0]:<26}{head[1]:>8}{head[2]:>10}{head[3]:>20}")
-        lines = [("all", (round(now["agreement"] * now["n"]), now["n"]), before and before["agreement"])]
-        lines += [
-            (f"split: {s}", c, before and before["splits"][s][0] / before["splits"][s][1])
-            for s, c in now["splits"].items()
+        groups = [
+            ("all", "all"),
+            *(("splits", split) for split in now["splits"]),
+            *(("styles", s) for s in now["styles"]),
         ]
-        lines += [(s, c, before and before["styles"][s][0] / before["styles"][s][1]) for s, c in now["styles"].items()]
+        lines = [
+            (
+                "all" if key == "all" else f"split: {key}" if group == "splits" else key,
+                _count(now, group, key),
+                None if before is None else _share(before, group, key),
+            )
+            for group, key in groups
+        ]
         for style, (ok, total), old in lines:
             old_text = "-" if old is None else _pct(old)
             cells = [
