@@ -256,9 +256,8 @@ def _ints(value: Any) -> list[int]:
         only = _ONLY_NUMBER.fullmatch(value)
         if only:
             return [int(only.group(1))]
-        return (
-            [int(v) for v in re.findall(r"-?\d+", value)] if _HEDGE_NEXT.search(re.sub(r"^\D*\d+", "", value)) else []
-        )
+        numbers = [int(v) for v in re.findall(r"-?\d+", value)]
+        return numbers if len(numbers) > 1 and re.search(r"\bor\b|\band\b|/", value, re.IGNORECASE) else []
     if isinstance(value, list):
         return [i for item in value for i in _ints(item)]
     return []
@@ -369,9 +368,7 @@ def _line_objects(body: str) -> str | Objects | None:
             return AMBIGUOUS
         pieces = [re.sub(r"^[\s\-\"'\[]+|[\s\"'\]\.]+$", "", p) for p in re.split(r"[,;]", match["body"])]
         pieces = [re.sub(r"^(?:the|a|an)\s+", "", p, flags=re.IGNORECASE) for p in pieces]
-        if not pieces or not all(re.fullmatch(r"[A-Za-z][A-Za-z \-]*", p) and len(p.split()) <= 5 for p in pieces):
-            continue
-        if all(len(p.split()) <= 3 for p in pieces):
+        if pieces and all(re.fullmatch(r"[A-Za-z][A-Za-z \-]*", p) and len(p.split()) <= 3 for p in pieces):
             return [(name, []) for name in dict.fromkeys(_words(p) for p in pieces)]
     return None
 

@@ -9,9 +9,10 @@ Fig. 2), reasoning first and the JSON answer on the last line::
 
     {"objects": [{"type": "car", "attributes": ["white"]}, {"type": "tree", "attributes": []}]}
 
-The reply is read by :func:`methods.parsing.parse_extraction` (the JSON object closing the
-reply, then an explicit ``answer: car, tree`` line, nothing else; a copied prompt or an example's
-answer repeated is ``echo``). (B) Grounding DINO gets one phrase per object, its attributes
+The reply is read by :func:`methods.parsing.parse_extraction` (``<think>`` blocks left out, the
+JSON answer anywhere in the reply, then an explicit ``answer: car, tree`` line, nothing else; a
+copied prompt or an example's answer repeated is ``echo``, two different answers or a hedge
+``car or truck`` is ``ambiguous``). (B) Grounding DINO gets one phrase per object, its attributes
 before its type ("white car . tree ."), for all the rows' images in one batched call; a
 detection keeps the type as ``category`` and, as ``phrase``, the words of its phrase the
 detector matched (Grounding DINO's tokens above its text threshold; the whole phrase where the
