@@ -13,7 +13,8 @@ so echo detection sees the prompt the reply answered.
 Printed per prompt and per style: agreement (the reader's outcome equals the label) of the
 current reader and of the baseline, measured in the same run: the reader as it was before it was
 measured (``methods/parsing.py`` at ``--baseline``, default the commit before the corpus, read
-with ``git show``), plus the confusion counts (label kind x outcome), hedges counted as answers
+with ``git show``), plus the confusion counts (label kind x outcome), hedged or conflicting replies
+read as an answer (label ``ambiguous``)
 and restated tasks called echoes. ``--errors`` lists each disagreement of the current reader.
 """
 
@@ -200,7 +201,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             if result is None:
                 continue
             print(
-                f"\n{name}: agreement {_pct(result['agreement'])}, hedges counted as answers "
+                f"\n{name}: agreement {_pct(result['agreement'])}, hedged or conflicting replies read as an answer "
                 f"{result['hedges_as_answers']}, restated tasks called echoes {result['restated_as_echo']}"
             )
             print(
