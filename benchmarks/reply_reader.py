@@ -13,9 +13,9 @@ so echo detection sees the prompt the reply answered.
 Printed per prompt and per style: agreement (the reader's outcome equals the label) of the
 current reader and of the baseline, measured in the same run: the reader as it was before it was
 measured (``methods/parsing.py`` at ``--baseline``, default the commit before the corpus, read
-with ``git show``), plus the confusion counts (label kind x outcome), hedged or conflicting replies
-read as an answer (label ``ambiguous``)
-and restated tasks called echoes. ``--errors`` lists each disagreement of the current reader.
+with ``git show``), plus the confusion counts (label kind x outcome), hedged or conflicting
+replies read as an answer (label ``ambiguous``) and restated tasks called echoes. ``--errors``
+lists each disagreement of the current reader.
 """
 
 from __future__ import annotations
