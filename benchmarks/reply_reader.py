@@ -7,7 +7,8 @@ style of an instruction-tuned chat model (Mistral-Instruct, Qwen2, Llama-3, Gemi
 pleasantries, restated tasks, ``<think>`` blocks, hedges, refusals, truncations) or of a base model
 echoing its prompt (Gemma 3 270M), with the answer a careful reader takes: an id (selection) or
 the list of object types (extraction), or ``echo`` / ``none`` / ``ambiguous``. ``contexts.json``
-gives each reply's prompt (template file and values), rendered here exactly as a run renders it,
+gives each reply's prompt (template file and values; ``llm_rg_select`` and ``llm_rg_select_3d``
+are measured together, as one prompt family), rendered here exactly as a run renders it,
 so echo detection sees the prompt the reply answered.
 
 Printed per prompt and per style: agreement (the reader's outcome equals the label) of the
@@ -32,7 +33,11 @@ from typing import Any
 
 REPO = Path(__file__).resolve().parents[1]
 CORPUS = REPO / "tests" / "fixtures" / "replies"
-PROMPT_FILES = {"llm_rg_select": "llm_rg_select.jsonl", "llm_rg_extract": "llm_rg_extract.jsonl"}
+# The corpus by prompt family: llm_rg_select and llm_rg_select_3d are one prompt (the 3D one adds positions), read alike.
+PROMPT_FILES = {
+    "llm_rg_select": ("llm_rg_select.jsonl", "llm_rg_select_3d.jsonl"),
+    "llm_rg_extract": ("llm_rg_extract.jsonl",),
+}
 BASELINE_COMMIT = "777f12f"  # methods/parsing.py before it was measured on the corpus
 EXTRACT_LIMIT = 6  # llm-rg's max_categories default
 KINDS = ("answer", "echo", "none", "ambiguous")
@@ -51,13 +56,15 @@ def load_corpus(corpus: Path = CORPUS) -> dict[str, list[dict[str, Any]]]:
         prompt = Prompt(template, version, path.read_text(encoding="utf-8"), "", str(path))
         rendered[name] = prompt.render(**context["values"])
     corpus_rows: dict[str, list[dict[str, Any]]] = {}
-    for prompt_name, file_name in PROMPT_FILES.items():
+    for prompt_name, file_names in PROMPT_FILES.items():
         rows = []
-        for number, line in enumerate((corpus / file_name).read_text(encoding="utf-8").splitlines(), start=1):
-            row = json.loads(line)
-            context = contexts[row["context"]]
-            row.update(line=number, prompt=rendered[row["context"]], n=context.get("n"))
-            rows.append(row)
+        for file_name in file_names:
+            lines = (corpus / file_name).read_text(encoding="utf-8").splitlines()
+            for number, line in enumerate(lines, start=1):
+                row = json.loads(line)
+                context = contexts[row["context"]]
+                row.update(file=file_name, line=number, prompt=rendered[row["context"]], n=context.get("n"))
+                rows.append(row)
         corpus_rows[prompt_name] = rows
     return corpus_rows
 
@@ -214,7 +221,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             print(f"\nagreement current / baseline: {now['agreement'] / before['agreement']:.2f}x")
         if args.errors:
             for row, outcome in now["errors"]:
-                print(f"\n  line {row['line']} ({row['style']}): label {row['label']!r}, read {outcome!r}")
+                where = f"{row['file']}:{row['line']}"
+                print(f"\n  {where} ({row['style']}): label {row['label']!r}, read {outcome!r}")
                 print("    " + json.dumps(row["reply"])[:300])
     return 0
 
