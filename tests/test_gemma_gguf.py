@@ -26,7 +26,7 @@ gemma_package = pytest.importorskip(
 
 from llmrg_data.errors import InputError  # noqa: E402
 from methods.backends.hf import CONVERSION_INFO, convert_gguf, load_chat_model  # noqa: E402
-from methods.base import ECHO, ID_OUT_OF_RANGE, PARSE_FAILURE, conversation_text  # noqa: E402
+from methods.base import AMBIGUOUS, ECHO, ID_OUT_OF_RANGE, PARSE_FAILURE, conversation_text  # noqa: E402
 from methods.common import select_candidates  # noqa: E402
 from methods.context import fallback_candidate  # noqa: E402
 from methods.parsing import is_echo, parse_extraction, parse_id, prompt_parts  # noqa: E402
@@ -260,13 +260,15 @@ def test_llm_rg_stages_a_and_d_with_gemma(gemma, demo, tmp_path_factory):
         assert not others
         assert prompt.startswith("<bos><start_of_turn>user\n") and prompt.endswith("<start_of_turn>model\n")
         objects = parse_extraction(reply, 6).objects  # read without the prompt: no echo rule applied
-        if record.get("error") in (ECHO, PARSE_FAILURE) and record.get("raw_output") == reply:
+        if record.get("error") in (ECHO, PARSE_FAILURE, AMBIGUOUS) and record.get("raw_output") == reply:
             # how the row's answer was read, and the extraction prompt it answered
             assert record["parse"] == parse_extraction(reply, 6, prompt=user).how
             assert record["prompt_sha256"] == hashlib.sha256(user.encode()).hexdigest()
             # (A) failed: the reply is the row's raw output; no detection to fall back on
             if record["error"] == PARSE_FAILURE:
                 assert not objects
+            elif record["error"] == AMBIGUOUS:  # two different answers (an answer, then examples it invents)
+                assert parse_extraction(reply, 6).error == AMBIGUOUS
             else:  # an echo: the prompt copied, or an example's objects the command does not name
                 assert is_echo(reply, user) or objects
             expected_errors[record["error"]] += 1
