@@ -79,6 +79,7 @@ from __future__ import annotations
 
 import re
 from dataclasses import dataclass, field
+from functools import lru_cache
 from typing import Any
 
 from methods.base import AMBIGUOUS, ECHO, ID_OUT_OF_RANGE, PARSE_FAILURE
@@ -407,10 +408,12 @@ class PromptParts:
     own: str  # everything after the examples (the row's own content), squashed
 
 
+@lru_cache(maxsize=4096)  # a template's lines repeat in every row's prompt
 def _is_answer(line: str) -> bool:
     return _read_id(line).how != "none" or _read_objects(line, 100)[1] != "none"
 
 
+@lru_cache(maxsize=64)  # read once per reply by the echo rules (twice for an extraction)
 def prompt_parts(prompt: str) -> PromptParts:
     """The prompt's opening line, its example block (ending at its last answer line) and the rest."""
     lines = [_squash(line) for line in prompt.splitlines() if line.strip()]
