@@ -15,8 +15,9 @@ Printed per prompt and per style: agreement (the reader's outcome equals the lab
 current reader and of the baseline, measured in the same run: the reader as it was before it was
 measured (``methods/parsing.py`` at ``--baseline``, default the commit before the corpus, read
 with ``git show``), plus the confusion counts (label kind x outcome), hedged or conflicting
-replies read as an answer (label ``ambiguous``) and restated tasks called echoes. ``--errors``
-lists each disagreement of the current reader.
+replies read as an answer (label ``ambiguous``) and restated tasks called echoes, and the reading
+time per reply (best of three passes, echo check included) of both. ``--errors`` lists each
+disagreement of the current reader.
 """
 
 from __future__ import annotations
@@ -25,6 +26,7 @@ import argparse
 import json
 import subprocess
 import sys
+import time
 from collections import Counter, defaultdict
 from collections.abc import Callable, Sequence
 from pathlib import Path
@@ -123,6 +125,20 @@ def measure(parsing: ModuleType, rows: Sequence[dict[str, Any]], prompt_name: st
     }
 
 
+def read_time(parsing: ModuleType, rows: Sequence[dict[str, Any]], prompt_name: str, rounds: int = 3) -> float:
+    """Seconds per reply, best of ``rounds``, each reply with a prompt of its own (as in a run: no two rows
+    share a rendered prompt, so nothing read from the prompt is reused across replies)."""
+    outcome_of = OUTCOMES[prompt_name]
+    best = float("inf")
+    for round_number in range(rounds):
+        own = [dict(row, prompt=f"{row['prompt']}\n(row {i}, round {round_number})") for i, row in enumerate(rows)]
+        start = time.perf_counter()
+        for row in own:
+            outcome_of(parsing, row)
+        best = min(best, (time.perf_counter() - start) / len(own))
+    return best
+
+
 def baseline_parsing(commit: str = BASELINE_COMMIT) -> ModuleType | None:
     """``methods/parsing.py`` as it was at ``commit`` (read with git), as a module; None without git history."""
     try:
@@ -217,8 +233,10 @@ def main(argv: Sequence[str] | None = None) -> int:
                     f"{label} -> {read}: {count}" for (label, read), count in sorted(result["confusion"].items())
                 )
             )
-        if before:
+        if before and baseline:
             print(f"\nagreement current / baseline: {now['agreement'] / before['agreement']:.2f}x")
+            fast, slow = read_time(current, rows, prompt_name), read_time(baseline, rows, prompt_name)
+            print(f"reading time per reply (echo check included): {fast * 1e3:.2f} ms, baseline {slow * 1e3:.2f} ms")
         if args.errors:
             for row, outcome in now["errors"]:
                 where = f"{row['file']}:{row['line']}"
