@@ -16,7 +16,8 @@ each pair is paired sample by sample. For each pair (A, B):
   wrong, ``b_only`` the reverse), :func:`evaluators.intervals.mcnemar_exact`;
 - ``p_holm``: Holm's step-down adjustment over all pairs; ``tied``: ``p_holm >= alpha`` (0.05).
 
-``tied_groups`` are the connected components of the "tied" graph, best accuracy first, each
+``intervals`` names the methods (accuracy and difference intervals, test) as stored names
+(:mod:`evaluators.interval_names` gives their human names). ``tied_groups`` are the connected components of the "tied" graph, best accuracy first, each
 listed best first (a method tied with nobody is a group of one); ``methods[i]["group"]`` is
 the 1-based index of its group. These are the leaderboard's rank groups.
 """
@@ -31,7 +32,8 @@ from typing import Any
 
 import numpy as np
 
-from evaluators.intervals import holm, mcnemar_exact, paired_difference_interval
+from evaluators.interval_names import TEST_METHOD, stored_interval_method
+from evaluators.intervals import DIFFERENCE_METHOD, holm, mcnemar_exact, paired_difference_interval
 from evaluators.params import ScoreParams, rule_text
 from llmrg_data.errors import InputError
 
@@ -142,8 +144,10 @@ def compare_predictions(
     n = len(gt)
     pairs, groups = paired_tests(hits, acc, alpha)
     interval_warnings = []
+    difference_method = DIFFERENCE_METHOD
     for index, pair in enumerate(pairs):
         interval = paired_difference_interval(hits[pair["a"]], hits[pair["b"]], gt.frame_codes)
+        difference_method = interval.method
         items = list(pair.items())
         pairs[index] = dict(items[:5] + [("ci95", interval.pair())] + items[5:])  # (after diff, as always)
         if interval.warning:
@@ -170,6 +174,11 @@ def compare_predictions(
         "alpha": alpha,
         "n_boot": n_boot,
         "seed": seed,
+        "intervals": {
+            "accuracy": stored_interval_method(reports[names[0]].summary),
+            "difference": difference_method,
+            "test": TEST_METHOD,
+        },
         "methods": methods,
         "pairs": pairs,
         "tied_groups": groups,

@@ -14,6 +14,7 @@ from rich.markup import escape
 from rich.table import Table
 from rich.text import Text
 
+from evaluators.interval_names import interval_name, stored_interval_method
 from evaluators.intervals import MIN_CLUSTERS
 from llmrg_data.cli.common import fits
 
@@ -50,7 +51,7 @@ def print_report(console: Console, result: dict[str, Any]) -> None:
     prov = result.get("provenance", {})
     where = " ".join(str(v) for v in (prov.get("dataset"), prov.get("split")) if v)
     title_line(console, f"{prov.get('predictions_file', 'predictions')} on {where or prov.get('data_file', 'data')}")
-    head = Table(caption=f"rule {result['rule']}; 95 % CI: clustered by frame")
+    head = Table(caption=f"rule {result['rule']}; {interval_caption(result)}")
     head.add_column("metric")
     head.add_column("value", justify="right")
     head.add_column("95 % CI", justify="right")
@@ -120,6 +121,18 @@ def print_report(console: Console, result: dict[str, Any]) -> None:
     )
 
 
+_CAPTION_METRICS = {"acc@0.5": "accuracies", "acc@[0.5:0.95]": "acc@[0.5:0.95]", "mean_iou": "mean IoU"}
+
+
+def interval_caption(result: dict[str, Any]) -> str:
+    """How the report's 95 % intervals were computed, read from the methods it stores:
+    ``95 % CI: frame-adjusted Wilson (accuracies), frame bootstrap (acc@[0.5:0.95], mean IoU)``."""
+    by_name: dict[str, list[str]] = {}
+    for metric, label in _CAPTION_METRICS.items():
+        by_name.setdefault(interval_name(stored_interval_method(result, metric)), []).append(label)
+    return "95 % CI: " + ", ".join(f"{name} ({', '.join(labels)})" for name, labels in by_name.items())
+
+
 def print_official(console: Console, official: dict[str, float]) -> None:
     """Talk2Car eval.py's row (AP50 ... AP95, AP50..95 in %, mIoU as a fraction), split into rows that fit."""
     title_line(console, "official Talk2Car eval.py (IoU > t), AP in %")
@@ -148,7 +161,8 @@ def print_comparison(console: Console, result: dict[str, Any]) -> None:
     """Methods with their accuracy, then every pair with its paired test (stacked, one pair a line, when the
     table does not fit the terminal: no name, interval or p-value is ever cut)."""
     title_line(console, f"methods on the same {result['n']:,} samples ({result['rule']})")
-    methods = Table()
+    intervals = result.get("intervals") or {}
+    methods = Table(caption=f"95 % CI {interval_name(intervals.get('accuracy'))}")
     methods.add_column("method")
     methods.add_column("acc@0.5 %", justify="right")
     methods.add_column("95 % CI", justify="right")
@@ -165,7 +179,11 @@ def print_comparison(console: Console, result: dict[str, Any]) -> None:
                 highlight=False,
                 markup=False,
             )
-    caption = f"McNemar exact, Holm over {len(result['pairs'])} pairs, alpha {result['alpha']}"
+        console.print(str(methods.caption), style="dim", highlight=False, markup=False)
+    caption = (
+        f"95 % CI {interval_name(intervals.get('difference'))}; {interval_name(intervals.get('test'))} over "
+        f"{len(result['pairs'])} pairs, alpha {result['alpha']}"
+    )
     title_line(console, "paired differences (A - B)")
     pairs = Table(caption=caption)
     for column in ("A", "B", "diff pp", "95 % CI", "A only", "B only", "p", "p Holm", "verdict"):

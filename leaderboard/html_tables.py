@@ -15,6 +15,7 @@ from __future__ import annotations
 from collections.abc import Callable
 from dataclasses import dataclass
 
+from evaluators.interval_names import interval_name, interval_phrase
 from leaderboard.escape import html_text as h
 from leaderboard.formatting import METRIC_LABELS, METRICS, column_digits, format_value, short_rule
 from leaderboard.tables import Breakdown, Row, SplitTable
@@ -81,7 +82,11 @@ def _columns(rows: list[Row], badges: Badges) -> list[Column]:
             ],
         ),
         Column(
-            _th("95 % CI", title="95 % bootstrap confidence interval (sorts by its width)", first="asc"),
+            _th(
+                "95 % CI",
+                title=f"{interval_phrase(r.ci_method for r in rows if r.ci is not None)} (sorts by its width)",
+                first="asc",
+            ),
             [
                 None
                 if r.ci is None
@@ -189,7 +194,10 @@ def breakdown_table(item: Breakdown) -> str:
                 text += '<span class="small" title="few samples: read with care">*</span>'
             if cell.few_frames:
                 text += f'<span class="small" title="interval from only {cell.frames} frames: rough">†</span>'
-            title = "" if cell.ci is None else f' title="95 % CI [{cell.ci[0]:.2f}, {cell.ci[1]:.2f}], n={cell.n}"'
+            title = ""
+            if cell.ci is not None:
+                method = h(interval_name(cell.ci_method))
+                title = f' title="95 % CI [{cell.ci[0]:.2f}, {cell.ci[1]:.2f}] ({method}), n={cell.n}"'
             parts.append(f'<td data-sort="{_num(cell.value)}"{title}>{text}</td>')
         out.append(f"<tr>{''.join(parts)}</tr>")
     out.append("</tbody></table></div>")

@@ -14,6 +14,7 @@ import hashlib
 import re
 from collections.abc import Iterable, Sequence
 
+from evaluators.interval_names import names_of, paired_test_phrase, stored_interval_method
 from evaluators.intervals import MIN_CLUSTERS
 from leaderboard.board import Entry
 from leaderboard.escape import html_text as h
@@ -211,6 +212,12 @@ def _entry_card(entry: Entry, stale: list[str], same: list[str] | None = None) -
     return "\n".join(out)
 
 
+def _test_methods(view: BoardView) -> list[str | None]:
+    """The stored paired tests behind the page's underlines (split tables and breakdowns)."""
+    tests = [table.test_method for table in view.splits.values() if table.compared]
+    return tests + [item.test_method for item in view.breakdowns.values() if item.significance]
+
+
 def _legend(view: BoardView) -> str:
     """What the page's marks mean: only the marks the page shows."""
     rows = [row for table in view.splits.values() for row in table.rows]
@@ -220,8 +227,8 @@ def _legend(view: BoardView) -> str:
         parts.append("<b>Bold</b>: best re-scored value.")
     if any(r.underline for r in rows) or any(c.underline for c in cells):
         parts.append(
-            '<span class="tied">Underlined</span>: not significantly worse than it (exact McNemar test on the same '
-            "samples, Holm-corrected, 5 % level)."
+            '<span class="tied">Underlined</span>: not significantly worse than it '
+            f"({h(paired_test_phrase(_test_methods(view)))}, 5 % level)."
         )
     if sum(1 for r in rows if not r.reported) > len(view.splits):
         parts.append("Methods with the same rank are statistically tied with each other.")
@@ -232,7 +239,7 @@ def _legend(view: BoardView) -> str:
             "re-scored rows (see the Rule column)."
         )
         if any(r.bold for r in rows if r.reported):
-            parts.append("Bold in their block marks the best reported value.")
+            parts.append("Bold in their block marks the best reported value among rows counted under the same rule.")
     if any(c.small_n and c.value is not None for c in cells):
         parts.append("* marks buckets with few samples.")
     if any(c.few_frames for c in cells):
@@ -275,10 +282,14 @@ def render_html(view: BoardView, versions: dict[str, str], extra_links: Sequence
     if config.description:
         body.append(f'<p class="lead">{h(config.description)}</p>')
     rescore_rule = "official: IoU > 0.5" if config.rule == "official" else "paper: IoU >= 0.5"
+    results = [result for e in board.entries if not e.is_reported for result in e.results.values()]
+    accuracy_ci = names_of(stored_interval_method(r) for r in results)
+    mean_iou_ci = names_of(stored_interval_method(r, "mean_iou") for r in results)
     body.append(
         f'<p class="meta">Re-scored entries: llmrg-data {h(versions.get("toolkit_version", "?"))}, scorer '
         f"{h(versions.get('scorer_version', '?'))}, taxonomy {h(versions.get('taxonomy_version', '?'))}, rule "
-        f"{h(rescore_rule)}, accuracy intervals frame-adjusted Wilson, mean IoU {config.n_boot} frame-bootstrap resamples (seed {config.seed}). "
+        f"{h(rescore_rule)}, 95 % intervals of accuracies {h(accuracy_ci)}, of mean IoU {h(mean_iou_ci)} "
+        f"({config.n_boot} resamples, seed {config.seed}). "
         f"{sum(1 for e in board.entries if not e.is_reported)} re-scored and "
         f"{sum(1 for e in board.entries if e.is_reported)} reported entries.</p></header>"
     )

@@ -11,6 +11,7 @@ with their rule, never with a CI or a rank. Every entry text goes through :func:
 
 from __future__ import annotations
 
+from evaluators.interval_names import interval_phrase, paired_test_phrase
 from evaluators.intervals import MIN_CLUSTERS
 from leaderboard.escape import markdown_text as md
 from leaderboard.formatting import DIMENSION_LABELS, column_digits, dataset_name, format_value, short_rule
@@ -45,13 +46,16 @@ def render_markdown(view: BoardView, versions: dict[str, str], ci: str | None = 
     check_ci_style(ci)
     board = view.board
     lines = [f"# {md(board.config.title)}", ""]
+    tests = [t.test_method for t in view.splits.values() if t.compared]
+    methods = [row.ci_method for t in view.splits.values() for row in t.rescored if row.ci is not None]
     if board.config.description:
         lines += [md(board.config.description), ""]
     lines += [
         f"Re-scored with llmrg-data {md(versions.get('toolkit_version', '?'))} (scorer "
         f"{md(versions.get('scorer_version', '?'))}, taxonomy {md(versions.get('taxonomy_version', '?'))}). "
         "Acc@0.5 in %. **Bold**: best re-scored value; <ins>underlined</ins>: not significantly worse "
-        "(exact McNemar test on the same samples, Holm-corrected, 5 % level); equal ranks are statistically tied. "
+        f"({paired_test_phrase(tests)}, 5 % level); equal ranks are statistically tied. "
+        f"Intervals: the {interval_phrase(methods)}. "
         "*Reported* rows are published numbers, not re-scored: no CI, rank or test, and their rule may differ.",
         "",
     ]

@@ -6,7 +6,7 @@
 Files written (atomically) into the output folder::
 
     index.html              the leaderboard page (inline CSS/JS/SVG, no network, works from file://)
-    tables.tex              booktabs tables to \\input into a paper (needs \\usepackage{booktabs})
+    tables.tex              booktabs tables to \\input into a paper (preamble: docs/leaderboard.md)
     tables-standalone.tex   the same tables in a document that pdflatex compiles as is
     leaderboard.md          Markdown tables for a README
     leaderboard.json        the numbers of every table, for scripts
@@ -19,9 +19,10 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from evaluators.interval_names import interval_phrase
 from leaderboard.board import Board, load_board, make_readable
 from leaderboard.render_html import render_html
-from leaderboard.render_latex import check_ci_style, latex_document, render_latex
+from leaderboard.render_latex import check_ci_style, check_layout, latex_document, render_latex
 from leaderboard.render_markdown import render_markdown
 from leaderboard.tables import BoardView, board_view
 from llmrg_data.errors import InputError
@@ -62,6 +63,7 @@ def summary_json(view: BoardView, versions: dict[str, str]) -> dict[str, Any]:
                     "rank": row.rank,
                     "acc@0.5": row.value,
                     "ci95": None if row.ci is None else list(row.ci),
+                    "ci_method": row.ci_method,
                     "n": row.n,
                     "rule": row.rule,
                     "best": row.bold,
@@ -70,13 +72,15 @@ def summary_json(view: BoardView, versions: dict[str, str]) -> dict[str, Any]:
                 }
             )
         splits.append({"dataset": dataset, "split": split, "compared": table.compared, "rows": rows})
+    methods = [row.ci_method for table in view.splits.values() for row in table.rescored if row.ci is not None]
     return {
         "title": view.board.config.title,
         "versions": versions,
         "rule": view.board.config.rule,
         "stale": view.stale,
         "splits": splits,
-        "note": "acc@0.5 and ci95 in percent; reported rows are published numbers (no CI, rank or test)",
+        "note": f"acc@0.5 and ci95 in percent; ci95: the {interval_phrase(methods)} (ci_method: as stored); "
+        "reported rows are published numbers (no CI, rank or test)",
     }
 
 
@@ -88,15 +92,20 @@ def build(
     gallery_images: str | Path | None = None,
     gallery_data: Sequence[str | Path] = (),
     ci: str | None = None,
+    latex_layout: str = "single",
 ) -> BuildResult:
     """Render the board into ``out_dir``; with ``fail_on_stale`` a stale result is an :class:`InputError`.
 
     ``extra_links`` are (label, href relative to ``out_dir``) pairs shown in the page's nav bar.
     With ``gallery_images`` (an image root) and ``gallery_data`` (the prepared splits), an error
     gallery is built for every re-scored entry and split under ``out_dir/galleries/`` and linked.
-    ``ci`` ("pm" or "brackets") adds the 95 % intervals to the LaTeX and Markdown tables.
+    ``ci`` ("pm" or "brackets") adds the 95 % intervals to the LaTeX and Markdown tables;
+    ``latex_layout`` "single" (default) fits every LaTeX table in one column of a two-column paper,
+    "double" sets them in ``table*`` across both (:mod:`leaderboard.render_latex`). A name the LaTeX
+    tables cannot print is an InputError before anything is written.
     """
     check_ci_style(ci)
+    check_layout(latex_layout)
     board = load_board(board_dir)
     view, versions = view_of(board)
     if fail_on_stale and view.stale:
@@ -104,6 +113,8 @@ def build(
     out = Path(out_dir)
     if out.exists() and not out.is_dir():
         raise InputError(out, "is not a folder")
+    latex = render_latex(view, versions, ci, latex_layout)  # (before the galleries: a name it refuses writes nothing)
+    markdown = render_markdown(view, versions, ci)
     links = list(extra_links)
     if gallery_images is not None:
         if not gallery_data:
@@ -120,8 +131,6 @@ def build(
                 )
             )
     html = render_html(view, versions, links)
-    latex = render_latex(view, versions, ci)
-    markdown = render_markdown(view, versions, ci)
     files = {
         "index.html": out / "index.html",
         "tables.tex": out / "tables.tex",
@@ -146,7 +155,11 @@ def build(
 
 
 def build_site(
-    board_dir: str | Path, out_dir: str | Path, extra_links: Sequence[tuple[str, str]] = (), ci: str | None = None
+    board_dir: str | Path,
+    out_dir: str | Path,
+    extra_links: Sequence[tuple[str, str]] = (),
+    ci: str | None = None,
+    latex_layout: str = "single",
 ) -> Path:
     """Build every output of the board into ``out_dir`` and return the path of ``index.html``."""
-    return build(board_dir, out_dir, extra_links=extra_links, ci=ci).index
+    return build(board_dir, out_dir, extra_links=extra_links, ci=ci, latex_layout=latex_layout).index

@@ -10,7 +10,9 @@ the terminal prints it (how each is written: :mod:`leaderboard.formatting`). Re-
 the 95 % CI, a rank from the scorer's paired comparisons (statistically tied rows share a rank), and the ``bold``
 (best re-scored value) and ``underline`` (not significantly worse than it) flags. Reported rows
 carry only the published value and its rule; they are never ranked, tested or given a CI, and
-they are marked apart in every output (bold marks the best reported value within their own block).
+they are marked apart in every output (bold marks the best reported value within their own block,
+among the rows counted under the same rule). Expression-type columns follow the taxonomy's order
+(``evaluators.taxonomy.TAGS``) in every split; other breakdowns put their largest bucket first.
 """
 
 from __future__ import annotations
@@ -18,8 +20,9 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Any, TypeVar
 
+from evaluators.interval_names import stored_interval_method, stored_test_method
 from leaderboard.board import Board, Entry
-from leaderboard.formatting import BREAKDOWN_DIMENSIONS, FRACTION_METRICS, METRICS, percent
+from leaderboard.formatting import BREAKDOWN_DIMENSIONS, FRACTION_METRICS, METRICS, percent, short_rule
 from leaderboard.ranking import rank_groups, ranks_from_groups, tied_with
 
 
@@ -42,6 +45,7 @@ class Row:
     note: str = ""
     stale: list[str] = field(default_factory=list)
     frames: int | None = None  # frames of the split (the clusters of its interval)
+    ci_method: str | None = None  # the stored method of the interval (evaluators.interval_names)
 
 
 @dataclass
@@ -53,6 +57,7 @@ class SplitTable:
     rows: list[Row]
     compared: bool  # whether paired comparisons exist for the re-scored rows
     notes: list[str] = field(default_factory=list)
+    test_method: str | None = None  # the stored paired test of the comparison (evaluators.interval_names)
 
     @property
     def rescored(self) -> list[Row]:
@@ -78,6 +83,7 @@ class Cell:
     reported: bool = False
     rule: str = ""
     frames: int | None = None  # frames of the bucket: its interval is rough below MIN_CLUSTERS
+    ci_method: str | None = None  # the stored method of the interval (evaluators.interval_names)
 
     @property
     def few_frames(self) -> bool:
@@ -109,6 +115,7 @@ class MethodTable:
     dataset: str
     splits: list[str]
     rows: list[MethodRow]
+    test_methods: list[str | None] = field(default_factory=list)  # the stored paired tests behind the underline
 
 
 @dataclass
@@ -122,6 +129,7 @@ class Breakdown:
     bucket_n: dict[str, int]
     rows: list[tuple[Entry, dict[str, Cell]]]
     significance: bool  # whether underline comes from per-bucket paired comparisons
+    test_method: str | None = None  # the stored paired test behind the underline
 
 
 @dataclass
@@ -211,6 +219,7 @@ def split_table(board: Board, dataset: str, split: str, stale: dict[str, list[st
                 failures=_failures(result),
                 stale=stale.get(entry.id, []),
                 frames=(result.get("bootstrap") or {}).get("clusters"),
+                ci_method=stored_interval_method(result),
             )
         )
     rescored.sort(key=lambda r: (-(r.value or 0.0), r.entry.name.lower(), r.entry.id))
@@ -242,9 +251,19 @@ def split_table(board: Board, dataset: str, split: str, stale: dict[str, list[st
         for row in rescored:
             if not row.bold and row.entry.id in tied:
                 row.underline = True
-    _mark_best(reported)
+    # Reported block: bold compares only numbers counted under the same rule (IoU > 0.5 is not IoU >= 0.5).
+    for same_rule in rows_by_rule(reported).values():
+        _mark_best(same_rule)
     notes += few_frames_notes(rescored)
-    return SplitTable(dataset, split, rescored + reported, compared, notes)
+    return SplitTable(dataset, split, rescored + reported, compared, notes, stored_test_method(comparison))
+
+
+def rows_by_rule(rows: list[Row]) -> dict[str, list[Row]]:
+    """Rows grouped by their rule as shown (``short_rule``), in their order."""
+    groups: dict[str, list[Row]] = {}
+    for row in rows:
+        groups.setdefault(short_rule(row.rule), []).append(row)
+    return groups
 
 
 def few_frames_notes(rows: list[Row]) -> list[str]:
@@ -280,6 +299,7 @@ def method_table(board: Board, dataset: str, tables: dict[tuple[str, str], Split
                 reported=row.reported,
                 rule=row.rule,
                 frames=row.frames,
+                ci_method=row.ci_method,
             )
     position = {split: index for index, split in enumerate(splits)}
     for row in rows.values():
@@ -296,7 +316,8 @@ def method_table(board: Board, dataset: str, tables: dict[tuple[str, str], Split
         later_first = sorted(-position[s] for s in row.group)
         return (1 if row.reported else 0, -len(row.group), later_first, -(value or 0.0), row.entry.name.lower())
 
-    return MethodTable(dataset, splits, [rows[i] for i in sorted(order, key=key)])
+    tests = [tables[(dataset, split)].test_method for split in splits if tables[(dataset, split)].compared]
+    return MethodTable(dataset, splits, [rows[i] for i in sorted(order, key=key)], tests)
 
 
 def breakdown(board: Board, dataset: str, split: str, dimension: str) -> Breakdown | None:
@@ -316,12 +337,18 @@ def breakdown(board: Board, dataset: str, split: str, dimension: str) -> Breakdo
                 bucket_n[bucket] = int(stats.get("n") or 0)
     if not found:
         return None
-    buckets.sort(key=lambda b: (-bucket_n[b], b))
+    if dimension == "expression_type":  # the vocabulary's order, the same in every split
+        from evaluators.taxonomy import TAGS
+
+        buckets = [t for t in TAGS if t in bucket_n] + sorted(b for b in buckets if b not in TAGS)
+    else:
+        buckets.sort(key=lambda b: (-bucket_n[b], b))
     comparison = board.comparisons.get((dataset, split)) or {}
     per_bucket = (comparison.get("breakdowns") or {}).get(dimension) or {}
     rows: list[tuple[Entry, dict[str, Cell]]] = []
     for entry in entries:
         table = (entry.results[(dataset, split)].get("breakdowns") or {}).get(dimension) or {}
+        method = stored_interval_method(entry.results[(dataset, split)])  # buckets: the headline accuracy's method
         cells = {}
         for bucket in buckets:
             stats = table.get(bucket)
@@ -338,6 +365,7 @@ def breakdown(board: Board, dataset: str, split: str, dimension: str) -> Breakdo
                 n=stats.get("n"),
                 small_n=bool(stats.get("small_n")),
                 frames=stats.get("frames"),
+                ci_method=method if ci is not None else None,
             )
         rows.append((entry, cells))
     significance = bool(per_bucket)
@@ -353,7 +381,7 @@ def breakdown(board: Board, dataset: str, split: str, dimension: str) -> Breakdo
             if not cells[bucket].bold and entry.id in tied:
                 cells[bucket].underline = True
     rows.sort(key=lambda item: (-(entry_value(item[0], dataset, split) or 0.0), item[0].name.lower()))
-    return Breakdown(dataset, split, dimension, buckets, bucket_n, rows, significance)
+    return Breakdown(dataset, split, dimension, buckets, bucket_n, rows, significance, stored_test_method(comparison))
 
 
 def entry_value(entry: Entry, dataset: str, split: str) -> float | None:

@@ -43,6 +43,7 @@ def build_talk2car(
     progress=None,  # type: ignore[no-untyped-def]
     copy_predictions: bool = False,
     ci: str | None = None,
+    latex_layout: str = "single",
 ):  # type: ignore[no-untyped-def]
     """Build the Talk2Car board into ``out_dir`` (the board under ``out_dir/board``); returns the BuildResult."""
     from leaderboard.board import load_board, write_config
@@ -94,7 +95,7 @@ def build_talk2car(
     except BaseException:
         shutil.rmtree(board_dir, ignore_errors=True)
         raise
-    return build(out / "board", out, ci=ci)
+    return build(out / "board", out, ci=ci, latex_layout=latex_layout)
 
 
 def unignored_in_clone(path: str | Path) -> Path | None:

@@ -39,13 +39,20 @@ FLAGS = {
     "data=": "--data",
     "copy_predictions=True": "--copy-predictions",
     "ci=": "--ci ",
+    "latex_layout=": "--latex-layout ",
     ": pass exists_ok=True to keep it": "",
 }
 CI = typer.Option(
     None,
     "--ci",
     metavar="STYLE",
-    help="Intervals in the LaTeX and Markdown tables: pm (value ±half-width) or brackets (value [lo, hi]).",
+    help="Intervals in the LaTeX and Markdown tables: pm (value ±half-width) or brackets (value \\[lo, hi]).",
+)
+LATEX_LAYOUT = typer.Option(
+    "single",
+    "--latex-layout",
+    metavar="LAYOUT",
+    help="LaTeX tables: single (each fits one column of a two-column paper) or double (table* across both).",
 )
 COPY = typer.Option(
     False,
@@ -147,6 +154,7 @@ def add_command(
     copy_predictions: bool = COPY,
 ) -> None:
     """Score a predictions file on each --data split and record it as an entry (the board is created if absent)."""
+    from evaluators.interval_names import interval_name, stored_interval_method
     from leaderboard.registry import add
     from llmrg_data.cli.common import cli_flags, warn
 
@@ -176,7 +184,10 @@ def add_command(
             warn(f"{dataset} {split}: {line}")
         ci = (result.get("ci95") or {}).get("acc@0.5") or [None, None]
         interval = "" if ci[0] is None else f" [{100 * ci[0]:.2f}, {100 * ci[1]:.2f}]"
-        _print(f"{entry.id}: {dataset} {split}: Acc@0.5 {100 * result['acc@0.5']:.2f}{interval} (n={result['n']})")
+        method = "" if ci[0] is None else f"95 % CI {interval_name(stored_interval_method(result))}, "
+        _print(
+            f"{entry.id}: {dataset} {split}: Acc@0.5 {100 * result['acc@0.5']:.2f}{interval} ({method}n={result['n']})"
+        )
 
 
 @leaderboard_app.command(
@@ -281,6 +292,7 @@ def build_command(
     ),
     data: Optional[list[Path]] = typer.Option(None, "--data", help="Prepared split for the galleries (repeatable)."),
     ci: Optional[str] = CI,
+    latex_layout: str = LATEX_LAYOUT,
 ) -> None:
     """Build the HTML page, LaTeX and Markdown tables; say which stored results are stale."""
     from leaderboard.site import build
@@ -288,7 +300,13 @@ def build_command(
 
     with cli_flags(FLAGS):
         result = build(
-            board, out, fail_on_stale=fail_on_stale, gallery_images=gallery_images, gallery_data=data or [], ci=ci
+            board,
+            out,
+            fail_on_stale=fail_on_stale,
+            gallery_images=gallery_images,
+            gallery_data=data or [],
+            ci=ci,
+            latex_layout=latex_layout,
         )
     for line in result.stale:
         warn(f"stale: {line}")
@@ -334,6 +352,7 @@ def talk2car_command(
     n_boot: Optional[int] = typer.Option(None, "--n-boot", help="Bootstrap resamples (default: the board's 1000)."),
     copy_predictions: bool = COPY,
     ci: Optional[str] = CI,
+    latex_layout: str = LATEX_LAYOUT,
 ) -> None:
     """Build the real Talk2Car board: C4AV baseline re-scored on val and test, plus the published rows."""
     from leaderboard.talk2car import build_talk2car, unignored_in_clone
@@ -341,7 +360,13 @@ def talk2car_command(
 
     with cli_flags(FLAGS):
         result = build_talk2car(
-            out, shared_data=shared_data, n_boot=n_boot, progress=_say, copy_predictions=copy_predictions, ci=ci
+            out,
+            shared_data=shared_data,
+            n_boot=n_boot,
+            progress=_say,
+            copy_predictions=copy_predictions,
+            ci=ci,
+            latex_layout=latex_layout,
         )
     for line in result.stale:
         warn(f"stale: {line}")
