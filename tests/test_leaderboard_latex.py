@@ -14,6 +14,7 @@ import pytest
 from test_leaderboard_render import LATEX_NAME, write_fake_board
 
 from leaderboard import build
+from leaderboard.render_latex import PREAMBLE
 
 
 def _pdflatex() -> str:
@@ -55,9 +56,7 @@ def test_fragments_compile_when_input_into_a_paper(tmp_path: Path) -> None:
     binary = _pdflatex()
     result = build(write_fake_board(tmp_path), tmp_path / "site")
     paper = tmp_path / "site" / "paper.tex"
-    paper.write_text(
-        "\\documentclass{article}\n\\usepackage{booktabs}\n\\begin{document}\n\\input{tables.tex}\n\\end{document}\n"
-    )
+    paper.write_text("\\documentclass{article}\n" + PREAMBLE + "\\begin{document}\n\\input{tables.tex}\n\\end{document}\n")
     run = _compile(binary, paper)
     assert run.returncode == 0, paper.with_suffix(".log").read_text(errors="replace")[-3000:]
     assert result.files["tables.tex"].exists()
@@ -119,16 +118,16 @@ def test_ci_styles_in_latex_and_markdown(tmp_path: Path, cli) -> None:
     assert "Small numbers" not in plain.files["tables.tex"].read_text()
     pm = build(board, tmp_path / "pm", ci="pm")
     latex = pm.files["tables.tex"].read_text()
-    assert re.search(r"\\textbf\{62\.00\} \{\\scriptsize \$\\pm\$\d+\.\d\d\}", latex), latex
-    assert "half the width of the 95\\% bootstrap confidence interval" in latex
+    assert re.search(r"\\textbf\{62\.00\}\\\\\{\\scriptsize \$\\pm\$\d+\.\d\d\}", latex), latex
+    assert "half the width of its 95 \\% confidence interval (frame-adjusted Wilson)" in latex
     assert re.search(r"\*\*62\.00\*\* ±\d+\.\d\d", pm.files["leaderboard.md"].read_text())
     brackets = build(board, tmp_path / "brackets", ci="brackets")
     assert re.search(
-        r"\\textbf\{62\.00\} \{\\scriptsize \[\d+\.\d\d, \d+\.\d\d\]\}", brackets.files["tables.tex"].read_text()
+        r"\\textbf\{62\.00\}\\\\\{\\scriptsize \[\d+\.\d\d, \d+\.\d\d\]\}", brackets.files["tables.tex"].read_text()
     )
     assert re.search(r"\*\*62\.00\*\* \[\d+\.\d\d, \d+\.\d\d\]", brackets.files["leaderboard.md"].read_text())
     # Reported cells never get an interval.
-    assert "70.25 {" not in latex and re.search(r"Published \\& Co\$\^\\dagger\$ & 70\.25 &", latex)
+    assert "70.25}" not in latex and re.search(r"Published \\& Co\$\^\\dagger\$ & 70\.25 &", latex), latex
     from llmrg_data.errors import InputError
 
     with pytest.raises(InputError, match="ci='x' must be one of pm, brackets"):

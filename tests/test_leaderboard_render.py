@@ -51,6 +51,7 @@ def fake_report(dataset: str, split: str, acc: float, pred_sha: str, data_sha: s
             "expression_type": {b: bucket(n, 0.02 * i) for i, (b, n) in enumerate(BUCKETS.items())},
             "category": {c: bucket(n, -0.03 * i) for i, (c, n) in enumerate(CATEGORIES.items())},
         },
+        "bootstrap": {"metrics": {"acc@0.5": {"method": "cluster-wilson"}, "mean_iou": {"method": "profiles"}}},
         "failures": {"null_box": 2, "outside_image": 0},
         "warnings": [],
         "provenance": {
@@ -123,7 +124,11 @@ def write_comparison(board: Path, split: str, shas: dict[str, str], tied: set[fr
         "seed": 0,
         "data_sha256": "d" * 64,
         "entries": dict(sorted(shas.items())),
-        "comparison": {"pairs": pairs, "tied_groups": []},
+        "comparison": {
+            "intervals": {"accuracy": "cluster-wilson", "difference": "cluster-agresti-min", "test": "exact-mcnemar-holm"},
+            "pairs": pairs,
+            "tied_groups": [],
+        },
     }
     (board / "comparisons").mkdir(exist_ok=True)
     (board / "comparisons" / f"toy.{split}.json").write_text(dumps(payload))
@@ -231,7 +236,7 @@ def test_split_table_ranks_flags_and_reported_rows(fake_board: Path) -> None:
         ("beta", 1, False, True, False),  # tied with the best: same rank, underlined
         ("gamma", 3, False, False, False),
         ("evil", 4, False, False, False),
-        ("published-co", None, True, False, True),  # reported: no rank, bold only within its block
+        ("published-co", None, False, False, True),  # reported: no rank; rules differ from the other's: no bold
         ("paper-method", None, False, False, True),
     ]
     reported = test.reported[0]
@@ -244,7 +249,7 @@ def test_split_table_ranks_flags_and_reported_rows(fake_board: Path) -> None:
     assert table.splits == ["val", "test"]
     assert [r.entry.id for r in table.rows][:4] == ["alpha", "beta", "gamma", "evil"]
     breakdown = view.breakdowns[("toy", "test", "expression_type")]
-    assert breakdown.buckets == ["spatial", "colour", "action", "ordinal"]
+    assert breakdown.buckets == ["spatial", "ordinal", "action", "colour"]  # the taxonomy's order; unknown tags last
     assert breakdown.rows[0][1]["ordinal"].small_n
 
 
@@ -252,7 +257,7 @@ def test_markdown_marks_reported_and_escapes(fake_board: Path, tmp_path: Path) -
     text = build(fake_board, tmp_path / "site").files["leaderboard.md"].read_text()
     assert r"x \| y \*bold\* \[link\](http://e.com)" in text
     assert "&lt;script&gt;alert(1)&lt;/script&gt;" in text and "<script>" not in text
-    assert "| Published &amp; Co *(reported)* | 70.25 | **71.00** | IoU &gt; 0.5 |" in text
+    assert "| Published &amp; Co *(reported)* | 70.25 | 71.00 | IoU &gt; 0.5 |" in text  # (alone under its rule)
     assert "| – | Paper\\_method | 38.70 | – | – | IoU &gt;= 0.5 | reported (A paper) |" in text
     assert "| 1 | Alpha | **62.00** | [58.50, 65.50] | 200 | IoU &gt;= 0.5 | re-scored |" in text
     assert "| 1 | x \\| y" in text and "<ins>60.00</ins>" in text
@@ -265,13 +270,14 @@ def test_markdown_marks_reported_and_escapes(fake_board: Path, tmp_path: Path) -
 
 
 def test_latex_escapes_and_marks(fake_board: Path, tmp_path: Path) -> None:
-    text = build(fake_board, tmp_path / "site").files["tables.tex"].read_text()
+    source = build(fake_board, tmp_path / "site").files["tables.tex"].read_text()
+    text = source.replace(r"\hspace{0pt}", "").replace(r"\allowbreak{}", "")  # (where a name may wrap)
     assert latex_text(LATEX_NAME) in text
     assert r"\textless{}script\textgreater{}alert(1)\textless{}/script\textgreater{}" in text
     assert r"\toprule" in text and r"\midrule" in text and r"\bottomrule" in text
     assert r"Alpha & \underline{58.00} & \textbf{62.00} & IoU $\geq$ 0.5 \\" in text
     assert r"x \textbar{} y *bold* [link](http://e.com) & \textbf{61.00} & \underline{60.00}" in text
-    assert r"Published \& Co$^\dagger$ & 70.25 & \textbf{71.00} & IoU $>$ 0.5 \\" in text
+    assert r"Published \& Co$^\dagger$ & 70.25 & 71.00 & IoU $>$ 0.5 \\" in text
     assert r"Paper\_method$^\dagger$ & -- & 38.70 & IoU $\geq$ 0.5 \\" in text
     assert "Acc@0.5 (\\%) by expression type" in text
     # No unescaped specials from entry text: every & outside escapes separates columns.
