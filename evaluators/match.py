@@ -22,6 +22,7 @@ from llmrg_data.arrow import bool_array, integers, one_array
 from llmrg_data.errors import InputError
 
 MISSING_ADVICE = "; pass missing_as_wrong=True to score them as misses"  # (the leaderboard says its own)
+WRONG_SPLIT_FIX = "Score them with data_path="  # + the sibling split's path (the leaderboard says its own)
 
 
 @dataclass
@@ -125,7 +126,7 @@ def _split_hint(preds: Predictions, gt: GroundTruth, overlap: int) -> str:
         return (
             f"; {best[0]:,} of the {len(preds):,} predictions are sample ids of split {best[1]!r} "
             f"({best[1]}.parquet beside it) and only {overlap:,} of this one: wrong split? "
-            f"Score them with data_path={best[2]}"
+            f"{WRONG_SPLIT_FIX}{best[2]}"
         )
     if overlap == 0:
         return f"; none of the {len(preds):,} prediction ids is in this data: predictions for another split or dataset?"

@@ -114,6 +114,7 @@ class Entry:
     results: dict[tuple[str, str], dict[str, Any]] = field(default_factory=dict)
     reported: list[ReportedResult] = field(default_factory=list)
     warnings: list[str] = field(default_factory=list)  # what add() found worth a look (not stored)
+    replaced: str | None = None  # what add(replace=True) replaced, in words (not stored)
 
     @property
     def is_reported(self) -> bool:

@@ -117,7 +117,7 @@ LATEX_MATH_MACROS = frozenset(
     "propto infty partial nabla forall exists emptyset in ni notin subset supset subseteq supseteq cap cup "
     "wedge vee neg setminus leftarrow rightarrow uparrow downarrow leftrightarrow Leftarrow Rightarrow "
     "Leftrightarrow mapsto cdots ldots vdots ddots prime ell hbar Re Im aleph wp sum prod int oint surd "
-    "sqrt perp parallel mid angle triangle nearrow searrow swarrow nwarrow ll gg prec succ".split()
+    "perp parallel mid angle triangle nearrow searrow swarrow nwarrow ll gg prec succ".split()
 )
 _MACRO_RE = re.compile(r"\\ensuremath\{\\([A-Za-z]+)\}|\\([A-Za-z]+|.)")
 

@@ -41,7 +41,7 @@ from leaderboard.board import (
 )
 from leaderboard.comparisons import compare_split, refresh_comparison, split_members, write_comparison
 from leaderboard.entry_file import read_entry
-from leaderboard.escape import safe_url
+from leaderboard.escape import latex_problem, safe_url
 from leaderboard.sources import file_ref, recorded_data, stored_report
 from llmrg_data.errors import InputError
 from llmrg_data.fileio import sha256_file
@@ -159,6 +159,9 @@ def _is_date(value: str) -> bool:
 def _choose_id(board: Board, name: str, entry_id: str | None, replace: bool) -> str:
     if not isinstance(name, str) or not name.strip():
         raise InputError(None, "the entry needs a non-empty name=")
+    problem = latex_problem(name)
+    if problem is not None:  # the LaTeX tables could not print it: refused now, not at build
+        raise InputError(None, f"the name {name!r} cannot be printed in the LaTeX tables: {problem}")
     chosen = check_entry_id(entry_id) if entry_id else slugify(name)
     existing = board.entry(chosen)
     if existing is not None and not replace:
@@ -291,7 +294,7 @@ def add(
             raise InputError(data_path, "data file not found")
         if progress:
             progress(f"scoring {predictions.name} on {data_path}")
-        report = score(predictions, data_path, board.config)
+        report = score(predictions, data_path, board.config, data_paths)
         pair = _split_of(report, data_path)
         if pair in reports:
             raise InputError(data_path, f"two --data files hold {pair[0]} {pair[1]}")
@@ -341,11 +344,24 @@ def add(
         )
     for (dataset, split), payload in comparisons.items():
         write_comparison(board.path, dataset, split, payload)
-    if old is not None:  # splits the replaced entry had and the new one has not: recompare without it
+    if old is not None:
+        entry.replaced = describe_entry(
+            old
+        )  # splits the replaced entry had and the new one has not: recompare without it
         for pair in old.splits():
             if pair not in reports:
                 refresh_comparison(board.path, pair, data_hint=None)
     return entry
+
+
+def describe_entry(entry: Entry) -> str:
+    """``'method-a' (Method A, added 2026-01-01; toy val 40.00)``: an entry in one line, for what was replaced."""
+    if entry.is_reported:
+        values = [f"{r.dataset} {r.split} {r.value:g}" for r in entry.reported]
+    else:
+        values = [f"{d} {s} {100 * r['acc@0.5']:.2f}" for (d, s), r in sorted(entry.results.items())]
+    added = f", added {entry.meta['added']}" if entry.meta.get("added") else ""
+    return f"{entry.id!r} ({entry.name}{added}; {', '.join(values) or 'no results'})"
 
 
 def _run_date(run: Mapping[str, Any]) -> str | None:
@@ -375,7 +391,13 @@ def remove(board_dir: str | Path, entry_id: str) -> None:
     board = load_board(board_dir)
     entry = board.entry(entry_id)
     if entry is None:
-        raise InputError(Path(board_dir) / ENTRIES_DIR, f"no entry with id {entry_id!r}")
+        named = [e.id for e in board.entries if e.name == entry_id or e.name.casefold() == entry_id.casefold()]
+        hint = (
+            f": {entry_id!r} is the name of entry {' and '.join(map(repr, named))}; remove it by its id"
+            if named
+            else ""
+        )
+        raise InputError(Path(board_dir) / ENTRIES_DIR, f"no entry with id {entry_id!r}{hint}")
     data = {pair: recorded_data(board, pair) for pair in entry.splits()}
     shutil.rmtree(entry.path)
     if not entry.is_reported:

@@ -10,6 +10,7 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 
 from leaderboard.board import RULES, Entry, ReportedResult, check_name
+from leaderboard.escape import latex_problem
 from leaderboard.registry import (
     _choose_id,
     _clean_meta,
@@ -18,6 +19,7 @@ from leaderboard.registry import (
     _open_or_new,
     _today,
     _write_entry,
+    describe_entry,
 )
 from llmrg_data.errors import InputError
 
@@ -43,6 +45,10 @@ def add_reported(
     chosen = _choose_id(board, name, entry_id, replace)
     if not results:
         raise InputError(None, "a reported entry needs at least one --result SPLIT=VALUE")
+    for result in results:
+        problem = latex_problem(result.rule)
+        if problem is not None:
+            raise InputError(None, f"rule {result.rule!r} cannot be printed in the LaTeX tables: {problem}")
     described = _clean_meta(
         {
             "authors": authors,
@@ -56,8 +62,12 @@ def add_reported(
     meta = _entry_head(chosen, name, "reported", described, baseline, models or {})
     meta["added"] = _today()
     meta["reported"] = [r.to_dict() for r in results]
+    old = board.entry(chosen)
     _ensure_config(board)
-    return _write_entry(board, chosen, meta, {})
+    entry = _write_entry(board, chosen, meta, {})
+    if old is not None:
+        entry.replaced = describe_entry(old)
+    return entry
 
 
 def reported_rule(rule: str, metric: str = "acc@0.5") -> str:

@@ -14,7 +14,7 @@ per-sample table.
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -29,19 +29,37 @@ BOARD_ADVICE = (
 PAIR_KEYS = ("a", "b", "acc_a", "acc_b", "diff", "p_value", "p_holm", "tied", "n", "a_only", "b_only")
 
 
-def score(predictions: Path, data: Path, config: BoardConfig) -> dict[str, Any]:
-    """Score one predictions file on one prepared split under the board's rule; bad input raises InputError."""
+def score(predictions: Path, data: Path, config: BoardConfig, data_files: Sequence[Path] = ()) -> dict[str, Any]:
+    """Score one predictions file on one prepared split under the board's rule; bad input raises InputError.
+
+    ``data_files``: every split the predictions are being added on (``add``'s ``data=``), so that a
+    refusal says the board's fix (in ``data=``'s terms), not the scorer's ``data_path=``."""
     from evaluators import score_predictions
-    from evaluators.match import MISSING_ADVICE
+    from evaluators.match import MISSING_ADVICE, WRONG_SPLIT_FIX
     from llmrg_data.errors import InputError
 
     try:
         report = score_predictions(predictions, data, rule=config.rule, n_boot=config.n_boot, seed=config.seed)
-    except InputError as error:  # a board has no missing_as_wrong: say what it takes instead
-        if MISSING_ADVICE not in error.message:
+    except InputError as error:  # a board has no missing_as_wrong, nor data_path=: say what it takes instead
+        message = error.message.replace(MISSING_ADVICE, BOARD_ADVICE)
+        if WRONG_SPLIT_FIX in message:
+            head, _, other = message.partition(WRONG_SPLIT_FIX)
+            message = head + _wrong_split_advice(Path(other), data, data_files)
+        if message == error.message:
             raise
-        raise InputError(error.path, error.message.replace(MISSING_ADVICE, BOARD_ADVICE), error.record) from None
+        raise InputError(error.path, message, error.record) from None
     return report.to_dict()
+
+
+def _wrong_split_advice(other: Path, data: Path, data_files: Sequence[Path]) -> str:
+    """What to do when the predictions belong to the split ``other`` rather than ``data``."""
+    given = {path.resolve() for path in data_files}
+    if other.resolve() in given:
+        return (
+            f"{other} is in data= already, and a board scores one file on every split it is added on: "
+            f"leave {data} out of data=, or add a file that predicts every sample id of both splits"
+        )
+    return f"pass {other} as data= instead of {data}"
 
 
 def _bucket_rows(table: Any) -> dict[str, dict[str, np.ndarray]]:

@@ -1,10 +1,14 @@
-"""The LaTeX tables compile with pdflatex (skips with a reason where pdflatex or booktabs is missing).
+"""The LaTeX tables compile with pdflatex and fit their column (skips with a reason where TeX is missing).
 
-Debian: ``apt-get install -y texlive-latex-base texlive-latex-recommended`` (booktabs is in the latter).
+Debian: ``apt-get install -y texlive-latex-base texlive-latex-recommended texlive-publishers
+texlive-fonts-recommended lmodern poppler-utils`` (booktabs and tabularx; IEEEtran.cls; the Times
+metrics IEEEtran loads; pdffonts). With ``LLMRG_REQUIRE_LATEX=1`` (``.ci/run`` as root) a missing
+tool fails the test instead of skipping it.
 """
 
 from __future__ import annotations
 
+import os
 import re
 import shutil
 import subprocess
@@ -16,16 +20,29 @@ from test_leaderboard_render import LATEX_NAME, write_fake_board
 from leaderboard import build
 from leaderboard.render_latex import PREAMBLE
 
+REQUIRE_LATEX = os.environ.get("LLMRG_REQUIRE_LATEX") == "1"
+
+
+def _missing(reason: str) -> None:
+    """Skip with ``reason``; fail where CI installed TeX and requires it (``LLMRG_REQUIRE_LATEX=1``)."""
+    if REQUIRE_LATEX:
+        pytest.fail(f"LLMRG_REQUIRE_LATEX=1 but {reason}")
+    pytest.skip(reason)
+
+
+def _tex_file(name: str, package: str) -> None:
+    kpsewhich = shutil.which("kpsewhich")
+    if kpsewhich is not None and not subprocess.run([kpsewhich, name], capture_output=True, text=True).stdout.strip():
+        _missing(f"{name} not found (Debian: apt-get install -y {package})")
+
 
 def _pdflatex() -> str:
     binary = shutil.which("pdflatex")
     if binary is None:
-        pytest.skip("pdflatex not found (Debian: apt-get install -y texlive-latex-base texlive-latex-recommended)")
-    kpsewhich = shutil.which("kpsewhich")
-    if kpsewhich is not None:
-        found = subprocess.run([kpsewhich, "booktabs.sty"], capture_output=True, text=True).stdout.strip()
-        if not found:
-            pytest.skip("booktabs.sty not found (Debian: apt-get install -y texlive-latex-recommended)")
+        _missing("pdflatex not found (Debian: apt-get install -y texlive-latex-base texlive-latex-recommended)")
+    assert binary is not None
+    _tex_file("booktabs.sty", "texlive-latex-recommended")
+    _tex_file("tabularx.sty", "texlive-latex-base")
     return binary
 
 
@@ -56,7 +73,9 @@ def test_fragments_compile_when_input_into_a_paper(tmp_path: Path) -> None:
     binary = _pdflatex()
     result = build(write_fake_board(tmp_path), tmp_path / "site")
     paper = tmp_path / "site" / "paper.tex"
-    paper.write_text("\\documentclass{article}\n" + PREAMBLE + "\\begin{document}\n\\input{tables.tex}\n\\end{document}\n")
+    paper.write_text(
+        "\\documentclass{article}\n" + PREAMBLE + "\\begin{document}\n\\input{tables.tex}\n\\end{document}\n"
+    )
     run = _compile(binary, paper)
     assert run.returncode == 0, paper.with_suffix(".log").read_text(errors="replace")[-3000:]
     assert result.files["tables.tex"].exists()
@@ -73,7 +92,8 @@ def test_broken_latex_is_caught(tmp_path: Path) -> None:
 def _pdffonts() -> str:
     binary = shutil.which("pdffonts")
     if binary is None:
-        pytest.skip("pdffonts not found (Debian: apt-get install -y poppler-utils)")
+        _missing("pdffonts not found (Debian: apt-get install -y poppler-utils)")
+    assert binary is not None
     return binary
 
 
@@ -138,3 +158,118 @@ def test_ci_styles_in_latex_and_markdown(tmp_path: Path, cli) -> None:
     assert "$\\pm$" in (tmp_path / "c" / "tables.tex").read_text()
     bad = cli("leaderboard", "build", "--board", board, "--out", tmp_path / "d", "--ci", "x")
     assert bad.code == 2 and "--ci 'x' must be one of pm, brackets" in bad.stderr
+
+
+# --- every table, every layout, every --ci style, in IEEEtran and article -------------------------
+# IEEEtran's conference class (two columns: \columnwidth 252 pt, \textwidth 516 pt), its geometry in a
+# two-column article (checked where the Times metrics IEEEtran loads are missing), and a plain article.
+IEEE = "\\documentclass[conference]{IEEEtran}\n"
+IEEE_GEOMETRY = (
+    "\\documentclass[10pt,twocolumn]{article}\n"
+    "\\usepackage[letterpaper,textwidth=516pt,columnsep=12pt,textheight=650pt]{geometry}\n"
+)
+ARTICLE = "\\documentclass{article}\n"
+OVERFULL = re.compile(r"Overfull \\hbox \(([\d.]+)pt too wide\)")
+
+
+def _paper(folder: Path, name: str, documentclass: str) -> Path:
+    """A paper that \\input{tables.tex} with the preamble docs/leaderboard.md gives."""
+    tex = folder / f"{name}.tex"
+    tex.write_text(documentclass + PREAMBLE + "\\begin{document}\n\\input{tables.tex}\n\\end{document}\n")
+    return tex
+
+
+def check_pdf(binary: str, pdffonts: str, tex: Path) -> None:
+    """``tex`` compiles without an error, no line is over 1 pt too wide, and no font is a Type 3 font."""
+    run = _compile(binary, tex)
+    log = tex.with_suffix(".log").read_text(errors="replace")
+    assert run.returncode == 0 and "\n! " not in log, f"{tex}: {log[-3000:]}"
+    assert "Missing character" not in log, tex
+    widths = [float(w) for w in OVERFULL.findall(log)]
+    if widths and max(widths) > 1.0:
+        at = log.index("Overfull \\hbox")
+        raise AssertionError(f"{tex}: Overfull \\hbox up to {max(widths)} pt: {log[at : at + 400]}")
+    fonts = _fonts(pdffonts, tex.with_suffix(".pdf"))
+    assert fonts and not [f for f in fonts if f[1] == "Type 3"], fonts
+
+
+def _ieee_available() -> bool:
+    """Whether IEEEtran.cls and the Times metrics it loads are installed (else only its geometry is checked)."""
+    kpsewhich = shutil.which("kpsewhich")
+    found = [
+        bool(subprocess.run([kpsewhich, f], capture_output=True, text=True).stdout.strip()) if kpsewhich else False
+        for f in ("IEEEtran.cls", "ptmr7t.tfm")
+    ]
+    if not all(found) and REQUIRE_LATEX:
+        pytest.fail("LLMRG_REQUIRE_LATEX=1 but IEEEtran.cls or the Times metrics are missing "
+                    "(Debian: texlive-publishers texlive-fonts-recommended)")  # fmt: skip
+    return all(found)
+
+
+def compile_every_layout(board: Path, out: Path) -> list[str]:
+    """Build ``board`` in both layouts with every --ci style and compile each in IEEEtran (or its geometry) and
+    article: ``single`` as ``table`` in a column and in a plain article, ``double`` as ``table*`` and standalone."""
+    binary, pdffonts = _pdflatex(), _pdffonts()
+    _tex_file("lmodern.sty", "lmodern")
+    classes = [("ieee-geometry", IEEE_GEOMETRY)] + ([("ieee", IEEE)] if _ieee_available() else [])
+    checked = []
+    for layout in ("single", "double"):
+        for ci in (None, "pm", "brackets"):
+            site = out / f"{layout}-{ci or 'none'}"
+            files = build(board, site, ci=ci, latex_layout=layout).files
+            tables = files["tables.tex"].read_text()
+            assert ("\\begin{table*}" in tables) == (layout == "double")
+            papers = [_paper(site, name, cls) for name, cls in classes]
+            papers.append(_paper(site, "article", ARTICLE) if layout == "single" else files["tables-standalone.tex"])
+            for paper in papers:
+                check_pdf(binary, pdffonts, paper)
+                checked.append(f"{layout} {ci} {paper.stem}")
+    return checked
+
+
+def test_every_table_fits_on_the_synthetic_board(tmp_path: Path) -> None:
+    board = write_fake_board(tmp_path)
+    from test_leaderboard_render import write_rescored
+
+    write_rescored(board, "greek", "α-Net (Éclair–ß, naïve)", {"val": 0.5, "test": 0.52})
+    write_rescored(board, "long", "LLM-RG/Qwen2-VL-7B+GroundingDINO_swin-T:v2.1", {"val": 0.4, "test": 0.41})
+    checked = compile_every_layout(board, tmp_path / "sites")
+    assert len(checked) >= 12  # 2 layouts x 3 --ci styles x (IEEE geometry, article or standalone)[, IEEEtran]
+    text = (tmp_path / "sites" / "single-none" / "tables.tex").read_text()
+    assert r"\ensuremath{\alpha}-\allowbreak{}Net" in text and "α" not in text  # pylatexenc's form, not the raw letter
+
+
+def test_every_table_fits_on_the_demo_board(tmp_path: Path) -> None:
+    from llmrg_data.demo.pipeline import run_demo
+
+    run_demo(tmp_path / "demo", n_frames=12)
+    compile_every_layout(tmp_path / "demo" / "board", tmp_path / "sites")
+
+
+@pytest.fixture(scope="module")
+def talk2car_board(tmp_path_factory: pytest.TempPathFactory, shared_data: Path) -> Path:
+    """The board `leaderboard talk2car` builds: the real C4AV predictions re-scored on val and test, and the
+    published rows (prepared from ../shared/data; skips without it)."""
+    from leaderboard.talk2car import build_talk2car
+
+    out = tmp_path_factory.mktemp("talk2car-site")
+    build_talk2car(out, shared_data=shared_data, n_boot=50)
+    return out / "board"
+
+
+def test_every_table_fits_on_the_talk2car_board(talk2car_board: Path, tmp_path: Path) -> None:
+    compile_every_layout(talk2car_board, tmp_path / "sites")
+
+
+def test_every_allowed_macro_compiles(tmp_path: Path) -> None:
+    """Each macro escape.py lets through (pylatexenc's forms) compiles with the documented preamble."""
+    from leaderboard.escape import LATEX_MATH_MACROS, LATEX_TEXT_MACROS
+
+    binary, pdffonts = _pdflatex(), _pdffonts()
+    _tex_file("lmodern.sty", "lmodern")
+    accents = {m for m in LATEX_TEXT_MACROS if len(m) == 1 or m in ("u", "v", "H", "c", "k", "r", "d", "b")}
+    body = " ".join(f"\\{m}{{a}}" if m in accents else f"{{\\{m}}}" for m in sorted(LATEX_TEXT_MACROS))
+    body += " " + " ".join(f"\\ensuremath{{\\{m}}}" for m in sorted(LATEX_MATH_MACROS))
+    tex = tmp_path / "macros.tex"
+    tex.write_text(ARTICLE + PREAMBLE + "\\begin{document}\n\\sloppy " + body + "\n\\end{document}\n")
+    check_pdf(binary, pdffonts, tex)

@@ -177,6 +177,8 @@ def add_command(
             progress=_say,
             copy_predictions=copy_predictions,
         )
+    if entry.replaced:
+        _print(f"replaced {entry.replaced}")
     for line in entry.warnings:
         warn(line)
     for (dataset, split), result in entry.results.items():
@@ -242,6 +244,8 @@ def add_reported_command(
             models=_models(model),
             replace=replace,
         )
+    if entry.replaced:
+        _print(f"replaced {entry.replaced}")
     values = ", ".join(f"{r.split} {r.value:g}" for r in entry.reported)
     _print(f"{entry.id}: reported {values} ({results[0].rule})")
 
