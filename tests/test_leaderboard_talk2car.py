@@ -86,10 +86,11 @@ def test_real_board_rescores_c4av(shared_data: Path, tmp_path: Path) -> None:
     assert rows[("test", "c4av-baseline-reported")]["ci95"] is None
     assert rows[("test", "c4av-baseline-reported")]["acc@0.5"] == 44.1
 
-    latex = result.files["tables.tex"].read_text()
+    latex = result.files["tables.tex"].read_text().replace("\\hspace{0pt}", "").replace("\\allowbreak{}", "")
     assert r"C4AV baseline & 43.51 & 44.05 & IoU $>$ 0.5 \\" in latex
     assert r"C4AV baseline$^\dagger$ & -- & 44.10 & IoU $>$ 0.5 \\" in latex
-    assert r"LLM-RG$^\dagger$ & 64.72 & 67.91 & IoU $\geq$ 0.5 \\" in latex
+    # Bold: the best reported value among the rows under the same rule (67.91 with IoU >= 0.5, 71.00 with IoU > 0.5).
+    assert r"LLM-RG$^\dagger$ & 64.72 & \textbf{67.91} & IoU $\geq$ 0.5 \\" in latex
     page = result.index.read_text()
     assert "44.05" in page and "Stacked VLBert" in page and "IoU &gt;= 0.5" in page
     markdown = result.files["leaderboard.md"].read_text()
@@ -98,14 +99,14 @@ def test_real_board_rescores_c4av(shared_data: Path, tmp_path: Path) -> None:
 
 def _table_rows(latex: str, label: str) -> list[str]:
     """The method names of the table with ``label``, in order (dagger and escapes kept)."""
-    block = latex[: latex.index(label)]
-    block = block[block.rindex("\\begin{tabular}") : block.rindex("\\end{tabular}")]
+    block = latex[latex.index(label) :]  # (the caption and label come above their table)
+    block = block[block.index("\\begin{tabular") : block.index("\\end{tabular")]
     return [line.split(" & ")[0] for line in block.splitlines() if line.endswith("\\\\") and " & " in line][1:]
 
 
 def test_paper_table_sorts_each_group_and_names_the_dataset(shared_data: Path, tmp_path: Path) -> None:
     result = build_talk2car(tmp_path / "site", shared_data=shared_data, n_boot=50)
-    latex = result.files["tables.tex"].read_text()
+    latex = result.files["tables.tex"].read_text().replace("\\hspace{0pt}", "").replace("\\allowbreak{}", "")
     names = [n.replace("$^\\dagger$", "") for n in _table_rows(latex, "tab:talk2car-results")]
     # Reported block: val+test rows by test, then test-only rows by test, then val-only rows by val,
     # so the best val-only row (77.93, bold) leads its group instead of ending the table.

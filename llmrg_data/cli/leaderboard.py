@@ -154,7 +154,7 @@ def add_command(
     copy_predictions: bool = COPY,
 ) -> None:
     """Score a predictions file on each --data split and record it as an entry (the board is created if absent)."""
-    from evaluators.interval_names import interval_name, stored_interval_method
+    from evaluators.interval_names import names_of, stored_interval_method
     from leaderboard.registry import add
     from llmrg_data.cli.common import cli_flags, warn
 
@@ -186,10 +186,9 @@ def add_command(
             warn(f"{dataset} {split}: {line}")
         ci = (result.get("ci95") or {}).get("acc@0.5") or [None, None]
         interval = "" if ci[0] is None else f" [{100 * ci[0]:.2f}, {100 * ci[1]:.2f}]"
-        method = "" if ci[0] is None else f"95 % CI {interval_name(stored_interval_method(result))}, "
-        _print(
-            f"{entry.id}: {dataset} {split}: Acc@0.5 {100 * result['acc@0.5']:.2f}{interval} ({method}n={result['n']})"
-        )
+        _print(f"{entry.id}: {dataset} {split}: Acc@0.5 {100 * result['acc@0.5']:.2f}{interval} (n={result['n']})")
+    if any(((r.get("ci95") or {}).get("acc@0.5") or [None])[0] is not None for r in entry.results.values()):
+        _print(f"95 % CI: {names_of(stored_interval_method(r) for r in entry.results.values())}")
 
 
 @leaderboard_app.command(
