@@ -125,7 +125,7 @@ _MACRO_RE = re.compile(r"\\ensuremath\{\\([A-Za-z]+)\}|\\([A-Za-z]+|.)")
 @functools.cache
 def _encoder() -> Any:
     """pylatexenc's encoder (imported on first use): unknown characters raise, quietly (this module says why)."""
-    from pylatexenc.latexencode import UnicodeToLatexEncoder
+    from pylatexenc.latexencode import UnicodeToLatexEncoder  # type: ignore[import-untyped]
 
     return UnicodeToLatexEncoder(unknown_char_policy="fail", unknown_char_warning=False, non_ascii_only=True)
 

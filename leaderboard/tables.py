@@ -219,7 +219,7 @@ def split_table(board: Board, dataset: str, split: str, stale: dict[str, list[st
                 failures=_failures(result),
                 stale=stale.get(entry.id, []),
                 frames=(result.get("bootstrap") or {}).get("clusters"),
-                ci_method=stored_interval_method(result),
+                ci_method=stored_interval_method(entry.results[(dataset, split)]),
             )
         )
     rescored.sort(key=lambda r: (-(r.value or 0.0), r.entry.name.lower(), r.entry.id))
