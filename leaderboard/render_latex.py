@@ -197,9 +197,9 @@ def _method_table(table: MethodTable, versions: dict[str, str], ci: str | None, 
 
 def _interval_sentence(cells: Iterable[Cell], ci: str) -> str:
     """The caption's sentence on the intervals, naming the stored method."""
-    what = r"$\pm$ half the width of" if ci == "pm" else "in brackets:"
+    what = r"$\pm$ half the width of its" if ci == "pm" else "its"
     phrase = latex_text(interval_phrase(c.ci_method for c in cells if c.ci is not None and c.value is not None))
-    return f"Small numbers under a value: {what} its {phrase}."
+    return f"Small numbers under a value: {what} {phrase}."
 
 
 def _underline_sentence(tests: Iterable[str | None]) -> str:

@@ -161,13 +161,8 @@ def test_ci_styles_in_latex_and_markdown(tmp_path: Path, cli) -> None:
 
 
 # --- every table, every layout, every --ci style, in IEEEtran and article -------------------------
-# IEEEtran's conference class (two columns: \columnwidth 252 pt, \textwidth 516 pt), its geometry in a
-# two-column article (checked where the Times metrics IEEEtran loads are missing), and a plain article.
+# IEEEtran's conference class (two columns: \columnwidth 252 pt, \textwidth 516 pt) and a plain article.
 IEEE = "\\documentclass[conference]{IEEEtran}\n"
-IEEE_GEOMETRY = (
-    "\\documentclass[10pt,twocolumn]{article}\n"
-    "\\usepackage[letterpaper,textwidth=516pt,columnsep=12pt,textheight=650pt]{geometry}\n"
-)
 ARTICLE = "\\documentclass{article}\n"
 OVERFULL = re.compile(r"Overfull \\hbox \(([\d.]+)pt too wide\)")
 
@@ -193,25 +188,40 @@ def check_pdf(binary: str, pdffonts: str, tex: Path) -> None:
     assert fonts and not [f for f in fonts if f[1] == "Type 3"], fonts
 
 
-def _ieee_available() -> bool:
-    """Whether IEEEtran.cls and the Times metrics it loads are installed (else only its geometry is checked)."""
+def _times_stand_in(folder: Path) -> None:
+    """Where the Times metrics IEEEtran loads at its start are not installed (texlive-fonts-recommended),
+    font definition files in ``folder`` that map Times to Latin Modern, which the preamble selects anyway."""
+    for encoding in ("OT1", "T1"):
+        lines = [f"\\ProvidesFile{{{encoding.lower()}ptm.fd}}[test: Times stands in as Latin Modern]"]
+        lines.append(f"\\DeclareFontFamily{{{encoding}}}{{ptm}}{{}}")
+        for series, target in (("m", "m"), ("b", "bx"), ("bx", "bx")):
+            for shape in ("n", "it", "sl", "sc"):
+                lines.append(
+                    f"\\DeclareFontShape{{{encoding}}}{{ptm}}{{{series}}}{{{shape}}}{{<->ssub * lmr/{target}/{shape}}}{{}}"
+                )
+        (folder / f"{encoding.lower()}ptm.fd").write_text("\n".join(lines) + "\n")
+
+
+def _ieee_times() -> bool:
+    """Whether IEEEtran's Times metrics are installed (IEEEtran.cls itself is required)."""
+    _tex_file("IEEEtran.cls", "texlive-publishers")
     kpsewhich = shutil.which("kpsewhich")
-    found = [
-        bool(subprocess.run([kpsewhich, f], capture_output=True, text=True).stdout.strip()) if kpsewhich else False
-        for f in ("IEEEtran.cls", "ptmr7t.tfm")
-    ]
-    if not all(found) and REQUIRE_LATEX:
-        pytest.fail("LLMRG_REQUIRE_LATEX=1 but IEEEtran.cls or the Times metrics are missing "
-                    "(Debian: texlive-publishers texlive-fonts-recommended)")  # fmt: skip
-    return all(found)
+    found = bool(kpsewhich) and bool(
+        subprocess.run([kpsewhich, "ptmr7t.tfm"], capture_output=True, text=True).stdout.strip()
+    )
+    if not found and REQUIRE_LATEX:
+        pytest.fail(
+            "LLMRG_REQUIRE_LATEX=1 but the Times metrics IEEEtran loads are missing (texlive-fonts-recommended)"
+        )
+    return found
 
 
 def compile_every_layout(board: Path, out: Path) -> list[str]:
-    """Build ``board`` in both layouts with every --ci style and compile each in IEEEtran (or its geometry) and
+    """Build ``board`` in both layouts with every --ci style and compile each in IEEEtran conference and in
     article: ``single`` as ``table`` in a column and in a plain article, ``double`` as ``table*`` and standalone."""
     binary, pdffonts = _pdflatex(), _pdffonts()
     _tex_file("lmodern.sty", "lmodern")
-    classes = [("ieee-geometry", IEEE_GEOMETRY)] + ([("ieee", IEEE)] if _ieee_available() else [])
+    times = _ieee_times()
     checked = []
     for layout in ("single", "double"):
         for ci in (None, "pm", "brackets"):
@@ -219,7 +229,9 @@ def compile_every_layout(board: Path, out: Path) -> list[str]:
             files = build(board, site, ci=ci, latex_layout=layout).files
             tables = files["tables.tex"].read_text()
             assert ("\\begin{table*}" in tables) == (layout == "double")
-            papers = [_paper(site, name, cls) for name, cls in classes]
+            if not times:
+                _times_stand_in(site)
+            papers = [_paper(site, "ieee", IEEE)]
             papers.append(_paper(site, "article", ARTICLE) if layout == "single" else files["tables-standalone.tex"])
             for paper in papers:
                 check_pdf(binary, pdffonts, paper)
@@ -234,7 +246,7 @@ def test_every_table_fits_on_the_synthetic_board(tmp_path: Path) -> None:
     write_rescored(board, "greek", "α-Net (Éclair–ß, naïve)", {"val": 0.5, "test": 0.52})
     write_rescored(board, "long", "LLM-RG/Qwen2-VL-7B+GroundingDINO_swin-T:v2.1", {"val": 0.4, "test": 0.41})
     checked = compile_every_layout(board, tmp_path / "sites")
-    assert len(checked) >= 12  # 2 layouts x 3 --ci styles x (IEEE geometry, article or standalone)[, IEEEtran]
+    assert len(checked) == 12  # 2 layouts x 3 --ci styles x (IEEEtran, article or standalone)
     text = (tmp_path / "sites" / "single-none" / "tables.tex").read_text()
     assert r"\ensuremath{\alpha}-\allowbreak{}Net" in text and "α" not in text  # pylatexenc's form, not the raw letter
 
