@@ -285,11 +285,16 @@ def render_html(view: BoardView, versions: dict[str, str], extra_links: Sequence
     results = [result for e in board.entries if not e.is_reported for result in e.results.values()]
     accuracy_ci = names_of(stored_interval_method(r) for r in results)
     mean_iou_ci = names_of(stored_interval_method(r, "mean_iou") for r in results)
+    intervals = (
+        f", 95 % intervals of accuracies {h(accuracy_ci)}, of mean IoU {h(mean_iou_ci)} "
+        f"({config.n_boot} resamples, seed {config.seed})"
+        if results
+        else ""
+    )
     body.append(
         f'<p class="meta">Re-scored entries: llmrg-data {h(versions.get("toolkit_version", "?"))}, scorer '
         f"{h(versions.get('scorer_version', '?'))}, taxonomy {h(versions.get('taxonomy_version', '?'))}, rule "
-        f"{h(rescore_rule)}, 95 % intervals of accuracies {h(accuracy_ci)}, of mean IoU {h(mean_iou_ci)} "
-        f"({config.n_boot} resamples, seed {config.seed}). "
+        f"{h(rescore_rule)}{intervals}. "
         f"{sum(1 for e in board.entries if not e.is_reported)} re-scored and "
         f"{sum(1 for e in board.entries if e.is_reported)} reported entries.</p></header>"
     )

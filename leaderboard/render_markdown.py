@@ -48,14 +48,15 @@ def render_markdown(view: BoardView, versions: dict[str, str], ci: str | None = 
     lines = [f"# {md(board.config.title)}", ""]
     tests = [t.test_method for t in view.splits.values() if t.compared]
     methods = [row.ci_method for t in view.splits.values() for row in t.rescored if row.ci is not None]
+    intervals = f"Intervals: the {interval_phrase(methods)}. " if methods else ""
     if board.config.description:
         lines += [md(board.config.description), ""]
     lines += [
         f"Re-scored with llmrg-data {md(versions.get('toolkit_version', '?'))} (scorer "
         f"{md(versions.get('scorer_version', '?'))}, taxonomy {md(versions.get('taxonomy_version', '?'))}). "
         "Acc@0.5 in %. **Bold**: best re-scored value; <ins>underlined</ins>: not significantly worse "
-        f"({paired_test_phrase(tests)}, 5 % level); equal ranks are statistically tied. "
-        f"Intervals: the {interval_phrase(methods)}. "
+        f"({paired_test_phrase(tests) if tests else 'the stored paired test'}, 5 % level); equal ranks are "
+        f"statistically tied. {intervals}"
         "*Reported* rows are published numbers, not re-scored: no CI, rank or test, and their rule may differ.",
         "",
     ]
