@@ -14,7 +14,7 @@ underlined (no significance test exists for them). Inside a block, rows with the
 group sorted by its last split's Acc@0.5; each column has one precision; the caption names the
 interval and the test that were stored and explains only the marks the table shows.
 
-Layouts (``layout``), both for every ``ci`` style (docs/leaderboard.md, "LaTeX tables"):
+Layouts (``layout``), both for every ``ci`` style (docs/leaderboard.md, "LaTeX tables in a paper"):
 
 - ``single`` (default): every table fits ``\\columnwidth`` of a two-column paper (IEEEtran conference:
   252 pt). Each table is a ``tabularx`` of the column's width in ``\\small`` whose Method (and Rule)
@@ -40,8 +40,9 @@ from leaderboard.tables import BoardView, Breakdown, Cell, MethodRow, MethodTabl
 DAGGER = r"$^\dagger$"
 CI_STYLES = ("pm", "brackets")
 LAYOUTS = ("single", "double")
-# At most this many bucket columns per part of a breakdown in a single column, by --ci style: the
-# Method column keeps >= 90 pt of IEEEtran's 252 pt (measured by tests/test_leaderboard_latex.py).
+# At most this many bucket columns per part of a breakdown in a single column, by --ci style: with
+# Talk2Car's expression types that leaves the Method column about 90 pt of IEEEtran's 252 pt
+# (tests/test_leaderboard_latex.py compiles every layout and style and fails on any overfull line).
 SINGLE_BUCKETS = {None: 4, "pm": 4, "brackets": 3}
 FEW_FRAMES = r"$^\ddagger$"  # a value whose interval comes from fewer than MIN_CLUSTERS frames
 PREAMBLE = (
