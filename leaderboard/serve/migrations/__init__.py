@@ -1,0 +1,1 @@
+"""Alembic migrations of the server's database (``llmrg-data serve --upgrade-db``)."""
