@@ -46,7 +46,7 @@ def public_result(report: Mapping[str, Any], hidden: bool, min_bucket: int, name
     out = _scrub_all(out, names)
     out["hidden_split"] = hidden
     if hidden:
-        withheld = 0
+        withheld: list[str] = []
         kept: dict[str, Any] = {}
         for dimension, buckets in (out.get("breakdowns") or {}).items():
             kept[dimension] = {}
@@ -54,7 +54,12 @@ def public_result(report: Mapping[str, Any], hidden: bool, min_bucket: int, name
                 if isinstance(values, dict) and int(values.get("n") or 0) >= min_bucket:
                     kept[dimension][bucket] = values
                 else:
-                    withheld += 1
+                    withheld.append(f"{dimension}/{bucket}")
         out["breakdowns"] = kept
-        out["withheld_buckets"] = {"count": withheld, "min_samples": min_bucket}
+        out["withheld_buckets"] = {"count": len(withheld), "min_samples": min_bucket}
+        # a warning naming a withheld bucket (e.g. its frame count) is withheld with it
+        shown = [w for w in out.get("warnings") or [] if not any(name in w for name in withheld)]
+        if len(shown) < len(out.get("warnings") or []):
+            shown.append(f"{len(out['warnings']) - len(shown)} warning(s) about withheld buckets are not shown")
+        out["warnings"] = shown
     return out

@@ -72,6 +72,17 @@ def _submission(engine: sa.Engine, sub_id: int) -> Any:
         ).one()
 
 
+def server_paths(settings: ServeSettings, row: Any) -> dict[str, str]:
+    """The server's paths a message may hold -> what a team may read: its file's name, data file names."""
+    return {
+        str(settings.uploads / row.stored_name): row.original_name,
+        str(settings.data) + os.sep: "",
+        str(settings.data): "the data folder",
+        str(settings.board) + os.sep: "",
+        str(settings.store) + os.sep: "",
+    }
+
+
 def _score(settings: ServeSettings, row: Any) -> tuple[dict[str, Any] | None, str | None]:
     """(report, None) or (None, the scorer's line with the server's paths replaced)."""
     from leaderboard.board import load_board
@@ -80,10 +91,9 @@ def _score(settings: ServeSettings, row: Any) -> tuple[dict[str, Any] | None, st
     from llmrg_data.errors import InputError
 
     upload = settings.uploads / row.stored_name
-    names = {str(upload): row.original_name, str(settings.data): f"the {row.split} data"}
+    names = server_paths(settings, row)
     try:
         data = data_file(settings, row.split)
-        names[str(data)] = f"the {row.split} data"
         return score(upload, data, load_board(settings.board).config), None
     except Refused as refused:
         return None, refused.message
@@ -127,7 +137,7 @@ def _publish_job(settings: ServeSettings, engine: sa.Engine, job: Job) -> str:
     row = _submission(engine, job.submission_id)
     entry_id = row.entry_id or entry_id_of(row)
     upload = settings.uploads / row.stored_name
-    names = {str(upload): row.original_name, str(settings.data): f"the {row.split} data"}
+    names = server_paths(settings, row)
     error = None
     try:
         with board_lock(settings):

@@ -228,7 +228,7 @@ def list_command(board: Optional[Path] = BOARD, store: Optional[Path] = STORE, d
         limit = "default" if team["daily_limit"] is None else team["daily_limit"]
         role = " (admin)" if team["is_admin"] else ""
         _print(
-            f"{team['id']}\t{team['name']}{role}\ttokens {team['tokens']}\tlimit {limit}\t"
+            f"{team['id']}  {team['name']}{role}  tokens {team['tokens']}  limit {limit}  "
             f"submissions {team['submissions']}"
         )
 
@@ -280,7 +280,8 @@ def audit_command(
     for line in entries(_engine(board, store, db), limit):
         when = dt.datetime.fromtimestamp(line["at"], dt.timezone.utc).strftime("%Y-%m-%d %H:%M:%S")
         _print(
-            f"{when}\t{line['actor']}\t{line['action']}\t{line['target']}\t{line['client'] or '-'}\t{line['detail'] or ''}"
+            f"{when}  {line['actor']}  {line['action']}  {line['target']}  from {line['client'] or '-'}  "
+            f"{line['detail'] or ''}".rstrip()
         )
 
 
