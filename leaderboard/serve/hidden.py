@@ -38,12 +38,12 @@ def _scrub_all(value: Any, names: Mapping[str, str]) -> Any:
 
 def public_result(report: Mapping[str, Any], hidden: bool, min_bucket: int, names: Mapping[str, str]) -> dict[str, Any]:
     """The report a team may see: no server paths; on a hidden split no bucket under ``min_bucket`` samples."""
-    out = copy.deepcopy(dict(report))
+    out: dict[str, Any] = copy.deepcopy(dict(report))
     provenance = dict(out.get("provenance") or {})
     for key in PROVENANCE_PATHS:
         provenance.pop(key, None)
     out["provenance"] = provenance
-    out = _scrub_all(out, names)
+    out = dict(_scrub_all(out, names))
     out["hidden_split"] = hidden
     if hidden:
         withheld: list[str] = []

@@ -80,7 +80,9 @@ def claim(engine: sa.Engine, worker: str, lease: float, team_jobs: int = 1) -> J
         row = conn.execute(
             jobs.update()
             .where(jobs.c.id == job_id)
-            .values(state="running", worker=worker, lease_until=now + lease, attempts=jobs.c.attempts + 1)
+            .values(
+                state="running", worker=worker, lease_until=now + lease, started_at=now, attempts=jobs.c.attempts + 1
+            )
             .returning(jobs.c.id, jobs.c.kind, jobs.c.submission_id, jobs.c.team_id, jobs.c.attempts)
         ).one()
     return Job(row.id, row.kind, row.submission_id, row.team_id, worker, row.attempts)

@@ -1,4 +1,4 @@
-"""The audit log: who submitted, published or revoked what, when and from where.
+"""The audit log (who submitted, published or revoked what, when and from where); when each job was taken.
 
 Revision ID: 0002
 Revises: 0001
@@ -16,7 +16,7 @@ depends_on = None
 
 
 def upgrade() -> None:
-    """Create the audit table."""
+    """Create the audit table; add jobs.started_at."""
     op.create_table(
         "audit",
         sa.Column("id", sa.Integer, primary_key=True),
@@ -27,8 +27,12 @@ def upgrade() -> None:
         sa.Column("client", sa.String(100), nullable=True),
         sa.Column("detail", sa.Text, nullable=True),
     )
+    with op.batch_alter_table("jobs") as batch:
+        batch.add_column(sa.Column("started_at", sa.Float, nullable=True))
 
 
 def downgrade() -> None:
-    """Drop it."""
+    """Drop them."""
+    with op.batch_alter_table("jobs") as batch:
+        batch.drop_column("started_at")
     op.drop_table("audit")
