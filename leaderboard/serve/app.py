@@ -115,6 +115,8 @@ def create_app(settings: ServeSettings, engine: sa.Engine | None = None) -> Fast
         title="llmrg-data evaluation server",
         version="1",
         description="Upload predictions, get them scored against hidden labels, publish to the board.",
+        docs_url=None,  # FastAPI's docs pages load scripts from a CDN; the schema is at /openapi.json
+        redoc_url=None,
     )
     app.state.settings = settings
     app.state.engine = engine
