@@ -185,6 +185,7 @@ def test_another_teams_submission_is_404(env: Env) -> None:
         env.client.post(f"/api/submissions/{sub['id']}/publish", headers={"Authorization": f"Bearer {b}"}).status_code
         == 404
     )
+    assert env.get(b, "/api/submissions/99999999999999999999").status_code == 422  # no database overflow (500)
     assert env.get(b, "/api/submissions").json() == []
     assert [s["id"] for s in env.get(a, "/api/submissions").json()] == [sub["id"]]
 

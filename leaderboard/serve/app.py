@@ -18,6 +18,7 @@ from typing import Any
 
 import sqlalchemy as sa
 from fastapi import Depends, FastAPI, HTTPException, Request
+from fastapi import Path as PathParam
 from fastapi.responses import JSONResponse, Response
 from pydantic import BaseModel
 from starlette.concurrency import run_in_threadpool
@@ -29,6 +30,7 @@ from leaderboard.serve.settings import ServeSettings
 from leaderboard.serve.tokens import authenticate, bearer
 from leaderboard.serve.uploads import UploadError, receive_upload, remove_stale_parts
 
+SUBMISSION_ID = PathParam(ge=1, le=2**53, description="The submission's id.")  # a database integer, never overflowing
 UNAUTHORIZED = "missing, malformed, revoked or unknown token"
 SECURITY_HEADERS = {
     "X-Content-Type-Options": "nosniff",
@@ -97,7 +99,7 @@ def client_address(request: Request) -> str:
 
 
 def create_app(settings: ServeSettings, engine: sa.Engine | None = None) -> FastAPI:
-    """The application for ``settings`` (the board is created if absent, its page built if missing)."""
+    """The application for ``settings`` (the board is created if absent; its page is built)."""
     from leaderboard.registry import init_board
     from leaderboard.serve.page import add_page_routes
     from leaderboard.serve.worker import board_lock, build_page
@@ -108,8 +110,7 @@ def create_app(settings: ServeSettings, engine: sa.Engine | None = None) -> Fast
     with board_lock(settings):
         if not (settings.board / "board.json").exists():
             init_board(settings.board)
-        if not (settings.site / "index.html").exists():
-            build_page(settings)
+        build_page(settings)  # the board as it is now (an admin may have changed it while the server was down)
     failures = AuthFailures(settings.auth_failures, settings.auth_window_seconds)
     app = FastAPI(
         title="llmrg-data evaluation server",
@@ -198,7 +199,7 @@ def create_app(settings: ServeSettings, engine: sa.Engine | None = None) -> Fast
         responses=_errors(401, 404, 429),
         summary="One submission: queued, scoring, done (with its result) or failed (with the scorer's line)",
     )
-    def get_submission(submission_id: int, team: dict[str, Any] = Depends(api_team)) -> dict[str, Any]:
+    def get_submission(submission_id: int = SUBMISSION_ID, team: dict[str, Any] = Depends(api_team)) -> dict[str, Any]:
         """One of the team's submissions."""
         return subs.view(engine, settings, team, submission_id)
 
@@ -209,7 +210,9 @@ def create_app(settings: ServeSettings, engine: sa.Engine | None = None) -> Fast
         responses=_errors(401, 403, 404, 409, 429),
         summary="Publish a scored submission on the board",
     )
-    def publish(submission_id: int, request: Request, team: dict[str, Any] = Depends(api_team)) -> dict[str, Any]:
+    def publish(
+        request: Request, submission_id: int = SUBMISSION_ID, team: dict[str, Any] = Depends(api_team)
+    ) -> dict[str, Any]:
         """Queue the submission for the board (the worker adds it and rebuilds the page)."""
         return subs.request_publish(engine, settings, team, submission_id, client_address(request))
 

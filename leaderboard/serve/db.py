@@ -2,11 +2,11 @@
 
     engine = open_database("sqlite:///board/.serve/serve.db")   # refuses a database not at the head revision
     upgrade_database(url)                                        # Alembic: create or migrate to the head
-    with begin(engine) as conn: conn.execute(select(teams))      # one transaction (SQLite: BEGIN IMMEDIATE)
+    with begin(engine) as conn: conn.execute(teams.insert()...)  # a write transaction (SQLite: BEGIN IMMEDIATE)
 
-SQLite runs in WAL mode with a busy timeout, and every transaction starts with ``BEGIN
-IMMEDIATE``, so a read-then-write (a limit check, then the insert) is never interleaved with
-another writer. PostgreSQL runs the same statements; where a row must be held (a team's quota,
+SQLite runs in WAL mode with a busy timeout, and every write transaction (:func:`begin`) starts
+with ``BEGIN IMMEDIATE``, so a read-then-write (a limit check, then the insert) is never
+interleaved with another writer; reads share the WAL snapshot. PostgreSQL runs the same statements; where a row must be held (a team's quota,
 a job's claim) the code adds ``FOR UPDATE`` (``SKIP LOCKED`` for claims).
 
 Tables: ``teams``, ``tokens`` (sha256 of each token, never the token), ``submissions`` (one per
@@ -102,6 +102,7 @@ audit = sa.Table(
 )
 
 MIGRATIONS = Path(__file__).with_name("migrations")
+IMMEDIATE = "llmrg_sqlite_immediate"  # the execution option that makes a SQLite transaction BEGIN IMMEDIATE
 
 
 def _alembic_config(url: str) -> Any:
@@ -186,7 +187,8 @@ def make_engine(url: str) -> sa.Engine:
 
         @sa.event.listens_for(engine, "begin")
         def _begin(conn: sa.Connection) -> None:
-            conn.exec_driver_sql("BEGIN IMMEDIATE")
+            # writers (begin() below) take the write lock up front; readers share the WAL snapshot
+            conn.exec_driver_sql("BEGIN IMMEDIATE" if conn.get_execution_options().get(IMMEDIATE) else "BEGIN")
 
     return engine
 
@@ -228,6 +230,8 @@ def open_database(url: str) -> sa.Engine:
 
 @contextmanager
 def begin(engine: sa.Engine) -> Iterator[sa.Connection]:
-    """One transaction: committed on success, rolled back on any exception."""
-    with engine.begin() as conn:
-        yield conn
+    """One write transaction (SQLite: ``BEGIN IMMEDIATE``): committed on success, rolled back on any exception."""
+    with engine.connect() as conn:
+        conn = conn.execution_options(**{IMMEDIATE: True})
+        with conn.begin():
+            yield conn

@@ -16,6 +16,7 @@ from typing import Any
 
 import sqlalchemy as sa
 from fastapi import FastAPI, Request
+from fastapi import Path as FastPath
 from fastapi.responses import HTMLResponse, RedirectResponse, Response
 
 from leaderboard.escape import html_text as h
@@ -230,7 +231,7 @@ def add_page_routes(app: FastAPI, settings: ServeSettings, engine: sa.Engine) ->
         return back(f"submission {sub_id} queued")
 
     @app.post("/submit/{submission_id}/publish", include_in_schema=False)
-    async def publish(submission_id: int, request: Request) -> Response:
+    async def publish(request: Request, submission_id: int = FastPath(ge=1, le=2**53)) -> Response:
         form = await request.form(max_files=0, max_fields=4)
         if not csrf_ok(request, str(form.get("csrf") or "")):
             return back("the form expired (CSRF check failed): try again")

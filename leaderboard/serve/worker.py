@@ -85,7 +85,7 @@ def server_paths(settings: ServeSettings, row: Any) -> dict[str, str]:
 
 def _score(settings: ServeSettings, row: Any) -> tuple[dict[str, Any] | None, str | None]:
     """(report, None) or (None, the scorer's line with the server's paths replaced)."""
-    from leaderboard.board import load_board
+    from leaderboard.board import BOARD_FILE, read_config
     from leaderboard.scorer import score
     from leaderboard.serve.submissions import Refused, data_file
     from llmrg_data.errors import InputError
@@ -94,7 +94,7 @@ def _score(settings: ServeSettings, row: Any) -> tuple[dict[str, Any] | None, st
     names = server_paths(settings, row)
     try:
         data = data_file(settings, row.split)
-        return score(upload, data, load_board(settings.board).config), None
+        return score(upload, data, read_config(settings.board / BOARD_FILE)), None
     except Refused as refused:
         return None, refused.message
     except InputError as error:

@@ -20,10 +20,15 @@ serve_app = typer.Typer(
     epilog=examples(
         'llmrg-data serve admin create-team "Lab A" --board board/',
         "llmrg-data serve --board board/ --data prepared/talk2car",
-        "llmrg-data serve --board board/ --data prepared/talk2car --db postgresql://board@127.0.0.1/board --upgrade-db",
     ),
 )
-admin_app = typer.Typer(help="Teams, tokens, limits, publishing and the audit log.", no_args_is_help=True)
+admin_app = typer.Typer(
+    help="Teams, tokens, limits, publishing and the audit log.",
+    no_args_is_help=True,
+    epilog=examples(
+        'llmrg-data serve admin create-team "Lab A" --board board/', "llmrg-data serve admin audit --board board/"
+    ),
+)
 serve_app.add_typer(admin_app, name="admin")
 
 BOARD = typer.Option(None, "--board", help="The board folder (created if absent).")
@@ -171,9 +176,11 @@ def _engine(board: Optional[Path], store: Optional[Path], db: Optional[str]) -> 
     return open_database(_settings(board, None, store, db).db_url)
 
 
-@admin_app.command("create-team", epilog=examples('llmrg-data serve admin create-team "Lab A" --board board/'))
+@admin_app.command(
+    "create-team", cls=PlainUsageCommand, epilog=examples('llmrg-data serve admin create-team "Lab A" --board board/')
+)
 def create_team_command(
-    name: str = typer.Argument(..., help="Team name (shown on the board)."),
+    name: str = typer.Argument(..., metavar="NAME", help="Team name (shown on the board)."),
     board: Optional[Path] = BOARD,
     store: Optional[Path] = STORE,
     db: Optional[str] = DB,
@@ -187,9 +194,13 @@ def create_team_command(
     _print(token)
 
 
-@admin_app.command("revoke-token", epilog=examples('llmrg-data serve admin revoke-token "Lab A" --board board/ --new'))
+@admin_app.command(
+    "revoke-token",
+    cls=PlainUsageCommand,
+    epilog=examples('llmrg-data serve admin revoke-token "Lab A" --board board/ --new'),
+)
 def revoke_token_command(
-    name: str = typer.Argument(..., help="Team name."),
+    name: str = typer.Argument(..., metavar="NAME", help="Team name."),
     board: Optional[Path] = BOARD,
     store: Optional[Path] = STORE,
     db: Optional[str] = DB,
@@ -204,10 +215,14 @@ def revoke_token_command(
         _print(f"new token (shown once): {token}")
 
 
-@admin_app.command("set-limit", epilog=examples('llmrg-data serve admin set-limit "Lab A" 10 --board board/'))
+@admin_app.command(
+    "set-limit", cls=PlainUsageCommand, epilog=examples('llmrg-data serve admin set-limit "Lab A" 10 --board board/')
+)
 def set_limit_command(
-    name: str = typer.Argument(..., help="Team name."),
-    limit: int = typer.Argument(..., help="Submissions per split per UTC day (-1: the server's --daily-limit)."),
+    name: str = typer.Argument(..., metavar="NAME", help="Team name."),
+    limit: int = typer.Argument(
+        ..., metavar="LIMIT", help="Submissions per split per UTC day (-1: the server's --daily-limit)."
+    ),
     board: Optional[Path] = BOARD,
     store: Optional[Path] = STORE,
     db: Optional[str] = DB,
@@ -243,7 +258,9 @@ def _publish(sub_id: int, board: Optional[Path], store: Optional[Path], db: Opti
     _print(f"submission {sub_id} ({sub['method']}, {sub['team']}): {sub['publish_job'] or 'nothing to do'}")
 
 
-@admin_app.command("publish", epilog=examples("llmrg-data serve admin publish 12 --board board/"))
+@admin_app.command(
+    "publish", cls=PlainUsageCommand, epilog=examples("llmrg-data serve admin publish 12 --board board/")
+)
 def publish_command(
     sub_id: int = typer.Argument(..., metavar="ID", help="Submission id."),
     board: Optional[Path] = BOARD,
@@ -254,7 +271,9 @@ def publish_command(
     _publish(sub_id, board, store, db, True)
 
 
-@admin_app.command("unpublish", epilog=examples("llmrg-data serve admin unpublish 12 --board board/"))
+@admin_app.command(
+    "unpublish", cls=PlainUsageCommand, epilog=examples("llmrg-data serve admin unpublish 12 --board board/")
+)
 def unpublish_command(
     sub_id: int = typer.Argument(..., metavar="ID", help="Submission id."),
     board: Optional[Path] = BOARD,
