@@ -190,6 +190,37 @@ def test_another_teams_submission_is_404(env: Env) -> None:
     assert [s["id"] for s in env.get(a, "/api/submissions").json()] == [sub["id"]]
 
 
+def test_an_admin_only_board_refuses_a_teams_publish_and_the_admin_publishes(env: Env) -> None:
+    from dataclasses import replace
+
+    from leaderboard.serve.app import create_app
+
+    client = TestClient(create_app(replace(env.settings, team_publish=False), env.engine))
+    team, admin = env.team("Lab A"), env.team("Organisers", admin=True)
+    sub = env.upload(team, env.board.predictions("cm.jsonl", "val"), split="val").json()
+    early = client.post(f"/api/submissions/{sub['id']}/publish", headers={"Authorization": f"Bearer {admin}"})
+    assert early.status_code == 409 and "is queued" in early.json()["detail"]
+    env.work()
+    refused = client.post(f"/api/submissions/{sub['id']}/publish", headers={"Authorization": f"Bearer {team}"})
+    assert refused.status_code == 403 and refused.json()["detail"] == "on this board only the admin publishes"
+    listed = client.get("/api/submissions", headers={"Authorization": f"Bearer {admin}"}).json()
+    assert [(s["id"], s["team"]) for s in listed] == [(sub["id"], "Lab A")]  # the admin sees every team's
+    done = client.post(f"/api/submissions/{sub['id']}/publish", headers={"Authorization": f"Bearer {admin}"})
+    assert done.status_code == 202 and done.json()["publish_job"] == "publish queued"
+    env.work()
+    assert env.get(team, f"/api/submissions/{sub['id']}").json()["published"]
+    from leaderboard.serve.admin import queue_publish
+
+    assert queue_publish(env.engine, env.settings, sub["id"], publish=False)["publish_job"] == "unpublish queued"
+    env.work()
+    assert not env.get(team, f"/api/submissions/{sub['id']}").json()["published"]
+    assert client.get("/api/leaderboard").json()["splits"] == []
+    from leaderboard.serve.db import audit
+
+    actions = [(a.actor, a.action) for a in env.rows(audit)]
+    assert ("Organisers", "publish") in actions and ("admin (cli)", "unpublish") in actions
+
+
 def test_daily_limit_is_429_with_retry_after_and_failed_ones_do_not_count(env: Env) -> None:
     token = env.team("Lab A")
     garbage = env.board.root / "garbage.jsonl"
