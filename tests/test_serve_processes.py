@@ -231,12 +231,16 @@ def test_the_readme_commands_host_a_board(tmp_path: Path, prepared: Path) -> Non
         assert scored.returncode == 0, scored.stderr
         assert "submission 1 queued" in scored.stdout and "predictions on talk2car test" in scored.stdout
         assert "warning(s) about withheld buckets are not shown" in scored.stderr
+        (tmp_path / "runs" / "garbage.jsonl").write_text("not json\n")
+        failed = run(submit.replace("runs/cm-test.jsonl", "runs/garbage.jsonl"))
+        assert failed.returncode == 2 and "Traceback" not in failed.stderr
+        assert "submission 2 failed: garbage.jsonl: line 1" in " ".join(failed.stderr.split())
         refused = run(submit.replace(token, "not-a-token"))
         assert refused.returncode == 2 and "Traceback" not in refused.stderr
         assert refused.stderr.strip().count("\n") == 0
         assert "the server refused it (401): missing, malformed, revoked or unknown token" in refused.stderr
         listed = run("llmrg-data serve admin list --board board")
-        assert "Lab A" in listed.stdout and "submissions 1" in listed.stdout
+        assert "Lab A" in listed.stdout and "submissions 2" in listed.stdout
         audit = run("llmrg-data serve admin audit --board board")
         lines = audit.stdout.strip().splitlines()  # newest first
         assert "  Lab A  submit  submission 1  from 127.0.0.1  test " in lines[-2]
