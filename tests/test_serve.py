@@ -331,6 +331,24 @@ def test_an_empty_file_and_bad_fields_are_refused_at_upload(env: Env) -> None:
         (env.upload(token, pred, method="  "), 400, "'method'"),
         (env.upload(token, pred, name="notes.txt"), 400, "must end in .jsonl"),
         (env.client.post("/api/submissions", headers={"Authorization": f"Bearer {token}"}, json={}), 415, "multipart"),
+        (
+            env.client.post(
+                "/api/submissions",
+                headers={"Authorization": f"Bearer {token}", "Content-Type": "multipart/form-data; boundary=b"},
+                content=b'--b\r\nContent-Disposition: form-data; name="file"; filename="x.jsonl"\r\n\r\n{}',
+            ),
+            400,
+            "truncated",
+        ),
+        (
+            env.client.post(
+                "/api/submissions",
+                headers={"Authorization": f"Bearer {token}", "Content-Type": "multipart/form-data; boundary=b"},
+                content=b"this is no multipart body at all",
+            ),
+            400,
+            "malformed multipart body",
+        ),
     ]
     for answer, status, words in cases:
         assert answer.status_code == status, answer.text

@@ -218,8 +218,12 @@ async def receive_upload(request: Any, folder: Path, max_bytes: int, file_field:
         receiver.upload.discard()
         raise
     except BaseException as error:  # a malformed body (the parser's error), a client gone mid-upload, ...
+        from starlette.requests import ClientDisconnect
+
         receiver.close()
         receiver.upload.discard()
+        if isinstance(error, ClientDisconnect):
+            raise UploadError(400, "the client went away during the upload") from None
         if isinstance(error, Exception) and type(error).__module__.startswith("python_multipart"):
             raise UploadError(400, f"malformed multipart body ({error})") from None
         raise
