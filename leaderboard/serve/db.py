@@ -4,7 +4,7 @@
     upgrade_database(url)                                        # Alembic: create or migrate to the head
     with begin(engine) as conn: conn.execute(teams.insert()...)  # a write transaction (SQLite: BEGIN IMMEDIATE)
 
-SQLite runs in WAL mode with a busy timeout, and every write transaction (:func:`begin`) starts
+SQLite runs in WAL mode (``synchronous=NORMAL``) with a busy timeout, and every write transaction (:func:`begin`) starts
 with ``BEGIN IMMEDIATE``, so a read-then-write (a limit check, then the insert) is never
 interleaved with another writer; reads share the WAL snapshot. PostgreSQL runs the same statements; where a row must be held (a team's quota,
 a job's claim) the code adds ``FOR UPDATE`` (``SKIP LOCKED`` for claims).
@@ -181,6 +181,9 @@ def make_engine(url: str) -> sa.Engine:
             dbapi_connection.isolation_level = None  # SQLAlchemy, not pysqlite, starts the transactions
             cursor = dbapi_connection.cursor()
             cursor.execute("PRAGMA journal_mode=WAL")
+            # WAL + NORMAL: a commit is not fsynced; a killed process loses nothing, a power cut may lose
+            # the last commits (never corrupts). FULL fsyncs each upload's commit (10 ms here: 2x fewer uploads/s).
+            cursor.execute("PRAGMA synchronous=NORMAL")
             cursor.execute("PRAGMA busy_timeout=30000")
             cursor.execute("PRAGMA foreign_keys=ON")
             cursor.close()

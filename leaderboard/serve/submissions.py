@@ -48,14 +48,19 @@ def known_splits(data: Path) -> list[str]:
     return sorted({p.stem for p in [*data.glob("*.parquet"), *data.glob("*/*.parquet")]})
 
 
-def data_file(settings: ServeSettings, split: str) -> Path:
-    """The prepared file of ``split`` (Refused 400 naming the splits this server scores; the path is never said)."""
-    from evaluators.ground_truth import resolve_data_path
-    from llmrg_data.errors import InputError
-
+def check_split(settings: ServeSettings, split: str) -> None:
+    """Refused 400 naming the splits this server scores, unless ``split`` is one (the path is never said)."""
     splits = known_splits(settings.data)
     if split not in splits:
         raise Refused(400, f"unknown split {split!r} (this server scores: {', '.join(splits) or 'none'})")
+
+
+def data_file(settings: ServeSettings, split: str) -> Path:
+    """The prepared file of ``split`` (Refused 400 for an unknown split or one the data folder cannot resolve)."""
+    from evaluators.ground_truth import resolve_data_path
+    from llmrg_data.errors import InputError
+
+    check_split(settings, split)
     try:
         return resolve_data_path(settings.data, split, None)
     except InputError as error:
@@ -78,7 +83,7 @@ def check_fields(settings: ServeSettings, fields: Mapping[str, str]) -> dict[str
     split = _text(fields, "split")
     if not split:
         raise Refused(400, "the form field 'split' (the split the predictions are for) is missing or empty")
-    data_file(settings, split)
+    check_split(settings, split)  # (the worker resolves its file, and fails the job with a line if it cannot)
     out: dict[str, Any] = {"method": method, "split": split}
     for key in ("paper_url", "code_url"):
         value = _text(fields, key)
