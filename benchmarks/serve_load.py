@@ -9,8 +9,9 @@ Measured in one run, for SQLite and (with ``--postgres`` or $LLMRG_TEST_POSTGRES
 - bare: :func:`leaderboard.scorer.score` of the file in this process, the call the worker makes
   (``evaluators.score_predictions`` under the board's rule, 1,000 bootstrap resamples), median of 5
   after one warm-up;
-- upload-to-result with 1 client and with 4 concurrent clients (each uploads, polls every 20 ms
-  until ``done``, uploads again; ``--rounds`` each), one worker, after one warm-up job (the
+- upload-to-result with 1 client and with 4 concurrent clients (each uploads, polls every
+  ``--poll`` seconds (default 0.05: each poll is a request the server answers on the worker's
+  two cores) until ``done``, uploads again; ``--rounds`` each), one worker, after one warm-up job (the
   worker's first job imports the scorer): p50 / p95 and the ratio to bare.
   Each time is split, from the database's stamps, into queueing (uploaded -> taken by the worker),
   scoring (taken -> result stored) and the rest (the upload itself, the worker's 0.1 s poll, the
@@ -103,7 +104,9 @@ def _percentile(values: list[float], q: float) -> float:
     return ordered[min(len(ordered) - 1, max(0, round(q * (len(ordered) - 1))))]
 
 
-def _one_db(db_url: str, prepared: Path, pred: Path, work: Path, rounds: int, uploads: int) -> dict[str, Any]:
+def _one_db(
+    db_url: str, prepared: Path, pred: Path, work: Path, rounds: int, uploads: int, poll: float
+) -> dict[str, Any]:
     import httpx
     import sqlalchemy as sa
     from serve_support import Server
@@ -140,7 +143,7 @@ def _one_db(db_url: str, prepared: Path, pred: Path, work: Path, rounds: int, up
                     ).json()["state"]
                     if state in ("done", "failed"):
                         break
-                    time.sleep(0.02)
+                    time.sleep(poll)
                 assert state == "done", state
                 out.append((sub["id"], time.perf_counter() - start))
         return out
@@ -201,6 +204,7 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--rounds", type=int, default=5, help="Uploads per client in the latency phases.")
     parser.add_argument("--uploads", type=int, default=100, help="Uploads in the throughput phase.")
+    parser.add_argument("--poll", type=float, default=0.05, help="Seconds between a client's status requests.")
     parser.add_argument("--postgres", default=os.environ.get("LLMRG_TEST_POSTGRES_URL"), help="PostgreSQL server URL.")
     args = parser.parse_args()
     work = Path(tempfile.mkdtemp(prefix="llmrg-serve-bench-"))
@@ -211,13 +215,21 @@ def main() -> None:
         print(f"bare leaderboard.scorer.score (median of 5, warm): {bare:.3f} s")
         results = {
             "sqlite": _one_db(
-                f"sqlite:///{work / 'sqlite' / 'serve.db'}", prepared, pred, work / "sqlite", args.rounds, args.uploads
+                f"sqlite:///{work / 'sqlite' / 'serve.db'}",
+                prepared,
+                pred,
+                work / "sqlite",
+                args.rounds,
+                args.uploads,
+                args.poll,
             )
         }
         if args.postgres:
             url, drop = _fresh_postgres(args.postgres)
             try:
-                results["postgresql"] = _one_db(url, prepared, pred, work / "postgresql", args.rounds, args.uploads)
+                results["postgresql"] = _one_db(
+                    url, prepared, pred, work / "postgresql", args.rounds, args.uploads, args.poll
+                )
             finally:
                 drop()
         else:
