@@ -75,13 +75,14 @@ def _wait(condition: Any, timeout: float = 90, step: float = 0.05) -> Any:
 
 
 def test_twenty_concurrent_uploads_from_four_teams(tmp_path: Path, db_url: str, prepared: Path) -> None:
+    """Two workers compete for the jobs: each is still taken once and scored once."""
     from leaderboard.serve.admin import create_team
     from leaderboard.serve.db import audit, jobs, submissions
 
     board = make_board(tmp_path, db_url, prepared)
     engine = _engine(board)
     tokens = {f"Team {i}": create_team(engine, f"Team {i}") for i in range(4)}
-    server = Server(serve_args(board, "--daily-limit", "4"), tmp_path / "server.log")
+    server = Server(serve_args(board, "--daily-limit", "4", "--workers", "2"), tmp_path / "server.log")
     try:
         files = [
             (token, board.predictions(f"t{t}-{k}.jsonl")) for t, token in enumerate(tokens.values()) for k in range(5)

@@ -1,6 +1,6 @@
-"""``llmrg-data serve`` as processes: uvicorn serving the app, and the worker beside it.
+"""``llmrg-data serve`` as processes: uvicorn serving the app, and the workers beside it.
 
-serve(settings, host="127.0.0.1", port=8000, worker=True)   # until interrupted; the worker is stopped by PID
+serve(settings, host="127.0.0.1", port=8000, workers=1)   # until interrupted; the workers are stopped by PID
 worker_main(settings)                                      # the worker process's body
 """
 
@@ -33,10 +33,10 @@ def serve(
     settings: ServeSettings,
     host: str = "127.0.0.1",
     port: int = 8000,
-    worker: bool = True,
+    workers: int = 1,
     forwarded_allow_ips: Sequence[str] = (),
 ) -> None:
-    """Serve the app with uvicorn (a worker process beside it unless ``worker=False``) until interrupted."""
+    """Serve the app with uvicorn, ``workers`` worker processes beside it (0: none), until interrupted."""
     import uvicorn
 
     from leaderboard.serve.app import create_app
@@ -44,10 +44,13 @@ def serve(
     app = create_app(settings)  # refuses an un-migrated database before anything starts
     if app.state.stale_parts:
         _say(f"removed {app.state.stale_parts} partial upload(s) left by a stopped server")
-    child = None
-    if worker:
-        child = multiprocessing.get_context("spawn").Process(target=worker_main, args=(settings,), name="llmrg-worker")
+    children = []
+    for number in range(workers):
+        child = multiprocessing.get_context("spawn").Process(
+            target=worker_main, args=(settings,), name=f"llmrg-worker-{number + 1}"
+        )
         child.start()
+        children.append(child)
         _say(f"worker started (pid {child.pid})")
     try:
         uvicorn.run(
@@ -59,6 +62,8 @@ def serve(
             log_level="warning",
         )
     finally:
-        if child is not None and child.is_alive():
-            child.terminate()
+        for child in children:
+            if child.is_alive():
+                child.terminate()
+        for child in children:
             child.join(10)

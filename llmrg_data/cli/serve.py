@@ -91,7 +91,8 @@ def serve_command(
     hidden: Optional[list[str]] = typer.Option(
         None, "--hidden", help="A split whose labels stay hidden (repeatable; default: test). --hidden none: none."
     ),
-    no_worker: bool = typer.Option(False, "--no-worker", help="Do not start a worker (run llmrg-data serve worker)."),
+    workers: int = typer.Option(1, "--workers", min=0, help="Worker processes to start beside the server."),
+    no_worker: bool = typer.Option(False, "--no-worker", help="Start no worker (run llmrg-data serve worker)."),
     max_upload_mib: float = typer.Option(100.0, "--max-upload-mib", help="Largest predictions file accepted (MiB)."),
     daily_limit: int = typer.Option(5, "--daily-limit", min=0, help="Submissions per team per split per UTC day."),
     min_bucket: int = typer.Option(
@@ -143,7 +144,13 @@ def serve_command(
     from leaderboard.serve.process import serve
 
     _print(f"serving {settings.board} on http://{host}:{port}/ (hidden: {', '.join(settings.hidden) or 'none'})")
-    serve(settings, host=host, port=port, worker=not no_worker, forwarded_allow_ips=forwarded_allow_ips or ())
+    serve(
+        settings,
+        host=host,
+        port=port,
+        workers=0 if no_worker else workers,
+        forwarded_allow_ips=forwarded_allow_ips or (),
+    )
 
 
 @serve_app.command("worker", epilog=examples("llmrg-data serve worker --board board/ --data prepared/talk2car"))
