@@ -1,6 +1,6 @@
 """Benchmark: ``llmrg-data serve`` under load, against the bare scoring time of the same file in the same run.
 
-    python benchmarks/serve_load.py [--rounds 5] [--uploads 100] [--postgres URL]
+    python benchmarks/serve_load.py [--rounds 5] [--uploads 100] [--poll 0.05] [--workers 1] [--postgres URL]
 
 The data is the real Talk2Car test split (2,447 rows, from ../shared/data, predictions: the C4AV
 baseline's test rows) when present, else the synthetic Talk2Car (and the row count is printed).
@@ -105,7 +105,7 @@ def _percentile(values: list[float], q: float) -> float:
 
 
 def _one_db(
-    db_url: str, prepared: Path, pred: Path, work: Path, rounds: int, uploads: int, poll: float
+    db_url: str, prepared: Path, pred: Path, work: Path, rounds: int, uploads: int, poll: float, workers: int
 ) -> dict[str, Any]:
     import httpx
     import sqlalchemy as sa
@@ -120,7 +120,7 @@ def _one_db(
     engine = open_database(db_url)
     tokens = [create_team(engine, f"Team {i}") for i in range(4)]
     args = ["--board", str(work / "board"), "--data", str(data), "--store", str(work / "store"), "--db", db_url]
-    server = Server([*args, "--daily-limit", "100000"], work / "server.log")
+    server = Server([*args, "--daily-limit", "100000", "--workers", str(workers)], work / "server.log")
     body = pred.read_bytes()
 
     def upload(client: httpx.Client, token: str) -> Any:
@@ -205,6 +205,7 @@ def main() -> None:
     parser.add_argument("--rounds", type=int, default=5, help="Uploads per client in the latency phases.")
     parser.add_argument("--uploads", type=int, default=100, help="Uploads in the throughput phase.")
     parser.add_argument("--poll", type=float, default=0.05, help="Seconds between a client's status requests.")
+    parser.add_argument("--workers", type=int, default=1, help="Worker processes beside the server (targets: 1).")
     parser.add_argument("--postgres", default=os.environ.get("LLMRG_TEST_POSTGRES_URL"), help="PostgreSQL server URL.")
     args = parser.parse_args()
     work = Path(tempfile.mkdtemp(prefix="llmrg-serve-bench-"))
@@ -212,7 +213,7 @@ def main() -> None:
         prepared, pred, what = _data(work)
         bare = _bare(prepared, pred)
         print(f"data: {what}; predictions {pred.stat().st_size / 1e3:.0f} kB")
-        print(f"bare leaderboard.scorer.score (median of 5, warm): {bare:.3f} s")
+        print(f"bare leaderboard.scorer.score (median of 5, warm): {bare:.3f} s; {args.workers} worker(s)")
         results = {
             "sqlite": _one_db(
                 f"sqlite:///{work / 'sqlite' / 'serve.db'}",
@@ -222,13 +223,14 @@ def main() -> None:
                 args.rounds,
                 args.uploads,
                 args.poll,
+                args.workers,
             )
         }
         if args.postgres:
             url, drop = _fresh_postgres(args.postgres)
             try:
                 results["postgresql"] = _one_db(
-                    url, prepared, pred, work / "postgresql", args.rounds, args.uploads, args.poll
+                    url, prepared, pred, work / "postgresql", args.rounds, args.uploads, args.poll, args.workers
                 )
             finally:
                 drop()
