@@ -95,6 +95,7 @@ def check_fields(settings: ServeSettings, fields: Mapping[str, str]) -> dict[str
 
 def accept(engine: sa.Engine, settings: ServeSettings, team: Mapping[str, Any], upload: Upload, client: str) -> int:
     """Record an upload as a submission with its score job (the part file kept), or Refused (file removed)."""
+    stored: str | None = None
     try:
         described = check_fields(settings, upload.fields)
         if upload.size == 0:
@@ -114,35 +115,30 @@ def accept(engine: sa.Engine, settings: ServeSettings, team: Mapping[str, Any], 
                     {"Retry-After": str(retry)},
                 )
             stored = upload.keep(settings.uploads)
-            try:
-                result = conn.execute(
-                    submissions.insert().values(
-                        team_id=team["id"],
-                        original_name=upload.file_name,
-                        stored_name=stored,
-                        sha256=upload.sha256,
-                        size=upload.size,
-                        client=client,
-                        state="queued",
-                        created_at=now,
-                        published=False,
-                        **described,
-                    )
+            result = conn.execute(
+                submissions.insert().values(
+                    team_id=team["id"],
+                    original_name=upload.file_name,
+                    stored_name=stored,
+                    sha256=upload.sha256,
+                    size=upload.size,
+                    client=client,
+                    state="queued",
+                    created_at=now,
+                    published=False,
+                    **described,
                 )
-                assert result.inserted_primary_key is not None
-                sub_id = int(result.inserted_primary_key[0])
-                enqueue(conn, "score", sub_id, team["id"])
-                audit_log.record(
-                    conn,
-                    team["name"],
-                    "submit",
-                    f"submission {sub_id}",
-                    client,
-                    f"{described['split']} {upload.sha256}",
-                )
-            except BaseException:
-                (settings.uploads / stored).unlink(missing_ok=True)
-                raise
+            )
+            assert result.inserted_primary_key is not None
+            sub_id = int(result.inserted_primary_key[0])
+            enqueue(conn, "score", sub_id, team["id"])
+            audit_log.record(
+                conn, team["name"], "submit", f"submission {sub_id}", client, f"{described['split']} {upload.sha256}"
+            )
+    except BaseException:
+        if stored is not None:  # renamed, but the transaction (or its commit) failed: no row names it
+            (settings.uploads / stored).unlink(missing_ok=True)
+        raise
     finally:
         upload.discard()
     return sub_id
