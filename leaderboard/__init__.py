@@ -18,7 +18,8 @@ A board is a folder of JSON files (see :mod:`leaderboard.board`); the scorer is 
 
 from __future__ import annotations
 
-from leaderboard.board import Board, BoardConfig, Entry, ReportedResult, load_board, rule_text
+from leaderboard.board import load_board, rule_text
+from leaderboard.records import Board, BoardConfig, Entry, ReportedResult
 from leaderboard.registry import add, init_board, remove
 from leaderboard.reported import add_reported
 from leaderboard.rescore import data_by_split, rescore

@@ -17,6 +17,8 @@ Layout (every file JSON, indented, keys in a fixed order)::
 A re-scored entry's ``entry.json`` keeps the predictions' sha256 and where they came from
 (``predictions.source``: a path relative to the board and an absolute one, see
 :mod:`leaderboard.sources`); the file itself is copied into the entry only when asked.
+The records (:class:`BoardConfig`, :class:`Entry`, :class:`ReportedResult`, :class:`Board`) and
+the layout's names are in :mod:`leaderboard.records`.
 
 Entries of kind ``reported`` hold published numbers in ``entry.json`` (``reported``: a list of
 ``{dataset, split, metric, value, rule, source}``, ``value`` in percent as published) and have no
@@ -29,175 +31,26 @@ import json
 import os
 import re
 import unicodedata
-from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from leaderboard.entry_file import read_entry
+from leaderboard.records import (
+    BOARD_FILE,
+    BOARD_FORMAT,
+    COMPARISONS_DIR,
+    DEFAULT_SPLIT_ORDER,
+    ENTRIES_DIR,
+    RULES,
+    Board,
+    BoardConfig,
+    Entry,
+    results_file,
+)
+from leaderboard.sources import recorded_data_file
 from llmrg_data.errors import InputError
-from llmrg_data.fileio import write_json_atomic
+from llmrg_data.fileio import sha256_file, write_json_atomic
 from llmrg_data.loaders.jsonfile import read_json
-
-BOARD_FORMAT = "llmrg-leaderboard/1"
-BOARD_FILE = "board.json"
-ENTRIES_DIR = "entries"
-COMPARISONS_DIR = "comparisons"
-ENTRY_FILE = "entry.json"
-RESULTS_DIR = "results"
-KINDS = ("rescored", "reported")
-RULES = ("official", "paper")  # the wording of each is evaluators.params.rule_text
-REPORTED_METRICS = ("acc@0.5", "acc@0.25", "acc@0.75", "acc@[0.5:0.95]", "mean_iou")
-DEFAULT_SPLIT_ORDER = ("train", "val", "test")
-_ID_RE = re.compile(r"^[a-z0-9][a-z0-9-]{0,79}$")
-_NAME_RE = re.compile(r"^[a-z0-9][a-z0-9_.-]{0,79}$")
-
-
-@dataclass
-class BoardConfig:
-    """``board.json``: how the board scores, compares and orders its entries."""
-
-    title: str = "Leaderboard"
-    description: str = ""
-    rule: str = "paper"
-    n_boot: int = 1000
-    seed: int = 0
-    split_order: list[str] = field(default_factory=lambda: list(DEFAULT_SPLIT_ORDER))
-
-    def to_dict(self) -> dict[str, Any]:
-        """The JSON form written to ``board.json``."""
-        return {
-            "format": BOARD_FORMAT,
-            "title": self.title,
-            "description": self.description,
-            "rule": self.rule,
-            "n_boot": self.n_boot,
-            "seed": self.seed,
-            "split_order": list(self.split_order),
-        }
-
-
-@dataclass
-class ReportedResult:
-    """A published number: ``value`` is in percent, as the paper or leaderboard printed it."""
-
-    dataset: str
-    split: str
-    value: float
-    rule: str
-    metric: str = "acc@0.5"
-    source: str = ""
-    note: str = ""
-
-    def to_dict(self) -> dict[str, Any]:
-        """The JSON form stored in ``entry.json``."""
-        out: dict[str, Any] = {
-            "dataset": self.dataset,
-            "split": self.split,
-            "metric": self.metric,
-            "value": self.value,
-            "rule": self.rule,
-            "source": self.source,
-        }
-        if self.note:
-            out["note"] = self.note
-        return out
-
-
-@dataclass
-class Entry:
-    """One submission: its metadata and, for re-scored entries, the scorer's results per split."""
-
-    id: str
-    name: str
-    kind: str
-    path: Path
-    meta: dict[str, Any]
-    results: dict[tuple[str, str], dict[str, Any]] = field(default_factory=dict)
-    reported: list[ReportedResult] = field(default_factory=list)
-    warnings: list[str] = field(default_factory=list)  # what add() found worth a look (not stored)
-
-    @property
-    def is_reported(self) -> bool:
-        """True for published numbers without predictions."""
-        return self.kind == "reported"
-
-    def __repr__(self) -> str:
-        """One line: id, name, kind and the Acc@0.5 of each split."""
-        if self.is_reported:
-            values = ", ".join(f"{r.dataset} {r.split} {r.value:g}" for r in self.reported)
-        else:
-            values = ", ".join(
-                f"{dataset} {split} {100 * float(result['acc@0.5']):.2f}"
-                for (dataset, split), result in self.results.items()
-            )
-        return f"Entry(id={self.id!r}, name={self.name!r}, kind={self.kind!r}, acc@0.5: {values or 'none'})"
-
-    @property
-    def board_path(self) -> Path:
-        """The board folder this entry belongs to (``BOARD/entries/<id>``)."""
-        return self.path.parent.parent
-
-    @property
-    def predictions_path(self) -> Path | None:
-        """The predictions file: the entry's copy, else the recorded source if it still exists (else ``None``)."""
-        from leaderboard.sources import resolve_ref
-
-        info = self.meta.get("predictions")
-        if not info:
-            return None
-        if info.get("file"):
-            return self.path / info["file"]
-        return resolve_ref(self.board_path, info.get("source"))
-
-    @property
-    def predictions_source(self) -> str:
-        """Where the predictions are (the copy's name, or the recorded source path), for messages."""
-        from leaderboard.sources import described_ref
-
-        info = self.meta.get("predictions") or {}
-        return str(info["file"]) if info.get("file") else described_ref(info.get("source"))
-
-    @property
-    def predictions_sha256(self) -> str | None:
-        """The sha256 recorded when the predictions were copied."""
-        info = self.meta.get("predictions")
-        return None if not info else info["sha256"]
-
-    def splits(self) -> list[tuple[str, str]]:
-        """The (dataset, split) pairs this entry has numbers for."""
-        if self.is_reported:
-            return list(dict.fromkeys((r.dataset, r.split) for r in self.reported))
-        return list(self.results)
-
-    def reported_for(self, dataset: str, split: str, metric: str = "acc@0.5") -> ReportedResult | None:
-        """The reported number for this split and metric, if any."""
-        for result in self.reported:
-            if (result.dataset, result.split, result.metric) == (dataset, split, metric):
-                return result
-        return None
-
-
-@dataclass
-class Board:
-    """A loaded board: its folder, its configuration, its entries and stored comparisons."""
-
-    path: Path
-    config: BoardConfig
-    entries: list[Entry]
-    comparisons: dict[tuple[str, str], dict[str, Any]]
-
-    def entry(self, entry_id: str) -> Entry | None:
-        """The entry with this id, or ``None``."""
-        return next((e for e in self.entries if e.id == entry_id), None)
-
-    def splits(self) -> list[tuple[str, str]]:
-        """Every (dataset, split) with at least one entry, datasets alphabetical, splits in board order."""
-        found = {pair for entry in self.entries for pair in entry.splits()}
-        order = {name: index for index, name in enumerate(self.config.split_order)}
-        return sorted(found, key=lambda pair: (pair[0], order.get(pair[1], len(order)), pair[1]))
-
-    def datasets(self) -> list[str]:
-        """The datasets of the board, alphabetical."""
-        return list(dict.fromkeys(dataset for dataset, _ in self.splits()))
 
 
 def slugify(name: str) -> str:
@@ -207,22 +60,6 @@ def slugify(name: str) -> str:
     return slug or "entry"
 
 
-def check_entry_id(entry_id: str, where: str | Path | None = None) -> str:
-    """``entry_id`` if it is a valid id (lowercase letters, digits, hyphens), else :class:`InputError`."""
-    if not isinstance(entry_id, str) or not _ID_RE.match(entry_id):
-        raise InputError(
-            where, f"entry id {entry_id!r} must be 1-80 lowercase letters, digits or hyphens, starting with one"
-        )
-    return entry_id
-
-
-def check_name(value: str, what: str, where: str | Path | None = None) -> str:
-    """A dataset or split name usable in a file name (lowercase letters, digits, ``_ . -``)."""
-    if not isinstance(value, str) or not _NAME_RE.match(value):
-        raise InputError(where, f"{what} {value!r} must be lowercase letters, digits, '_', '.' or '-'")
-    return value
-
-
 def rule_text(rule: str, threshold: float = 0.5) -> str:
     """The scorer's rule string for ``rule`` ("official"/"paper") at ``threshold``, e.g. ``official: IoU > 0.5``."""
     from evaluators.params import rule_text as scorer_rule_text
@@ -230,11 +67,6 @@ def rule_text(rule: str, threshold: float = 0.5) -> str:
     if rule not in RULES:
         raise InputError(None, f"unknown rule {rule!r} (expected official or paper)")
     return scorer_rule_text(rule, threshold)
-
-
-def results_file(dataset: str, split: str) -> str:
-    """The file name of a split's results and comparison: ``<dataset>.<split>.json``."""
-    return f"{dataset}.{split}.json"
 
 
 def read_config(path: Path) -> BoardConfig:
@@ -271,8 +103,6 @@ def read_config(path: Path) -> BoardConfig:
 
 def load_board(board_dir: str | Path) -> Board:
     """Read a board folder, checking every file; a problem raises :class:`InputError` naming the file."""
-    from leaderboard.entry_file import read_entry
-
     root = Path(board_dir)
     if not root.is_dir():
         raise InputError(root, "board folder not found" if not root.exists() else "is not a folder")
@@ -319,3 +149,15 @@ def make_readable(path: Path) -> None:
     paths = [path, *path.rglob("*")] if path.is_dir() else [path]
     for item in paths:
         item.chmod((0o777 if item.is_dir() else 0o666) & ~umask)
+
+
+def recorded_data(board: Board, pair: tuple[str, str]) -> Path | None:
+    """The data file a split's entries were scored on, if one still exists with its recorded sha256."""
+    for entry in board.entries:
+        result = entry.results.get(pair)
+        if result is None:
+            continue
+        file = recorded_data_file(board.path, result)
+        if file is not None and sha256_file(file) == (result.get("provenance") or {}).get("data_sha256"):
+            return file
+    return None

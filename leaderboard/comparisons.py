@@ -10,8 +10,8 @@ from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
-from leaderboard.board import COMPARISONS_DIR, Board, load_board, make_readable, results_file
-from leaderboard.sources import recorded_data
+from leaderboard.board import load_board, make_readable, recorded_data
+from leaderboard.records import COMPARISONS_DIR, Board, results_file
 from llmrg_data.fileio import sha256_file, write_json_atomic
 
 

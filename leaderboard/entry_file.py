@@ -10,7 +10,7 @@ import re
 from pathlib import Path
 from typing import Any
 
-from leaderboard.board import (
+from leaderboard.records import (
     ENTRY_FILE,
     KINDS,
     REPORTED_METRICS,

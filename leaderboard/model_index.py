@@ -31,7 +31,7 @@ from typing import TYPE_CHECKING, Any
 from llmrg_data.errors import InputError
 
 if TYPE_CHECKING:
-    from leaderboard.board import Board
+    from leaderboard.records import Board
 
 TASK_TYPE = "referring-expression-comprehension"
 TASK_NAME = "Referring Expression Comprehension"

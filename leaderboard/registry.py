@@ -21,7 +21,11 @@ from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
-from leaderboard.board import (
+from leaderboard.board import dumps, load_board, make_readable, recorded_data, slugify, write_config
+from leaderboard.comparisons import compare_split, refresh_comparison, split_members, write_comparison
+from leaderboard.entry_file import read_entry
+from leaderboard.escape import safe_url
+from leaderboard.records import (
     BOARD_FILE,
     ENTRIES_DIR,
     ENTRY_FILE,
@@ -32,17 +36,9 @@ from leaderboard.board import (
     Entry,
     check_entry_id,
     check_name,
-    dumps,
-    load_board,
-    make_readable,
     results_file,
-    slugify,
-    write_config,
 )
-from leaderboard.comparisons import compare_split, refresh_comparison, split_members, write_comparison
-from leaderboard.entry_file import read_entry
-from leaderboard.escape import safe_url
-from leaderboard.sources import file_ref, recorded_data, stored_report
+from leaderboard.sources import file_ref, stored_report
 from llmrg_data.errors import InputError
 from llmrg_data.fileio import sha256_file
 

@@ -16,7 +16,6 @@ from collections.abc import Iterable, Sequence
 from functools import partial
 
 from evaluators.intervals import MIN_CLUSTERS
-from leaderboard.board import Entry
 from leaderboard.escape import html_text as h
 from leaderboard.escape import safe_url
 from leaderboard.formatting import (
@@ -28,6 +27,7 @@ from leaderboard.formatting import (
     short_rule,
 )
 from leaderboard.html_tables import anchor, breakdown_table, split_tables
+from leaderboard.records import Entry
 from leaderboard.render_charts import PALETTE, breakdown_chart, charts, split_chart
 from leaderboard.tables import BoardView
 

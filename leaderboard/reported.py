@@ -9,7 +9,7 @@ from __future__ import annotations
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 
-from leaderboard.board import RULES, Entry, ReportedResult, check_name
+from leaderboard.records import RULES, Entry, ReportedResult, check_name
 from leaderboard.registry import (
     _choose_id,
     _clean_meta,
@@ -85,7 +85,7 @@ def parse_reported(
     note: str = "",
 ) -> list[ReportedResult]:
     """``["val=63.12", "test=63.78"]`` -> reported results (values in percent, as published)."""
-    from leaderboard.board import REPORTED_METRICS
+    from leaderboard.records import REPORTED_METRICS
 
     check_name(dataset, "dataset")
     if metric not in REPORTED_METRICS:

@@ -14,10 +14,11 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from leaderboard.board import ENTRIES_DIR, ENTRY_FILE, RESULTS_DIR, dumps, load_board, make_readable, results_file
+from leaderboard.board import dumps, load_board, make_readable, recorded_data
 from leaderboard.comparisons import compare_split, split_members, write_comparison
+from leaderboard.records import ENTRIES_DIR, ENTRY_FILE, RESULTS_DIR, results_file
 from leaderboard.registry import Progress, _split_of
-from leaderboard.sources import recorded_data, stored_report
+from leaderboard.sources import stored_report
 from llmrg_data.errors import InputError
 from llmrg_data.fileio import sha256_file, write_text_atomic
 

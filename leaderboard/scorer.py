@@ -20,7 +20,7 @@ from typing import Any
 
 import numpy as np
 
-from leaderboard.board import BoardConfig
+from leaderboard.records import BoardConfig
 
 BOARD_ADVICE = (
     "; a board ranks complete predictions only: predict every sample id of the split "

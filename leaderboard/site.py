@@ -19,7 +19,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from leaderboard.board import Board, load_board, make_readable
+from leaderboard.board import load_board, make_readable
+from leaderboard.records import Board
 from leaderboard.render_html import render_html
 from leaderboard.render_latex import check_ci_style, latex_document, render_latex
 from leaderboard.render_markdown import render_markdown

@@ -18,12 +18,7 @@ import json
 import os
 from collections.abc import Mapping
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
-
-from llmrg_data.fileio import sha256_file
-
-if TYPE_CHECKING:
-    from leaderboard.board import Board
+from typing import Any
 
 
 def file_ref(board_dir: str | Path, path: str | Path) -> dict[str, str]:
@@ -78,14 +73,3 @@ def recorded_data_file(board_dir: Path, result: Mapping[str, Any]) -> Path | Non
     """The data file a stored result was scored on, if it still exists (relative to the board, else absolute)."""
     prov = result.get("provenance") or {}
     return resolve_ref(board_dir, {"path": prov.get("data_file"), "absolute": prov.get("data_file_absolute")})
-
-
-def recorded_data(board: Board, pair: tuple[str, str]) -> Path | None:
-    for entry in board.entries:
-        result = entry.results.get(pair)
-        if result is None:
-            continue
-        file = recorded_data_file(board.path, result)
-        if file is not None and sha256_file(file) == (result.get("provenance") or {}).get("data_sha256"):
-            return file
-    return None

@@ -5,7 +5,7 @@ by_entry, lines = find_stale(load_board("board"))   # {entry id: [reasons]}, [ev
 
 from __future__ import annotations
 
-from leaderboard.board import Board
+from leaderboard.records import Board
 from leaderboard.sources import described_ref, recorded_data_file
 from llmrg_data.fileio import sha256_file
 

@@ -18,9 +18,9 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Any, TypeVar
 
-from leaderboard.board import Board, Entry
 from leaderboard.formatting import BREAKDOWN_DIMENSIONS, FRACTION_METRICS, METRICS, percent
 from leaderboard.ranking import rank_groups, ranks_from_groups, tied_with
+from leaderboard.records import Board, Entry
 
 
 @dataclass

@@ -54,7 +54,7 @@ def _rescored(board: Path, entry_id: str, name: str, reports: list[dict], **meta
 
 @pytest.fixture
 def board(tmp_path: Path) -> Path:
-    from leaderboard.board import ReportedResult
+    from leaderboard.records import ReportedResult
     from leaderboard.registry import init_board
     from leaderboard.reported import add_reported
 
@@ -153,7 +153,7 @@ def test_dump_yaml_quotes_every_string_safely() -> None:
 
 
 def test_board_without_rescored_entries_is_one_clear_error(tmp_path: Path) -> None:
-    from leaderboard.board import ReportedResult
+    from leaderboard.records import ReportedResult
     from leaderboard.reported import add_reported
 
     root = tmp_path / "board"
