@@ -13,7 +13,7 @@
     leaderboard.build_talk2car("/tmp/talk2car-site", shared_data="../shared/data")   # the real Talk2Car board
 
 A board is a folder of JSON files (see :mod:`leaderboard.board`); the scorer is ``evaluators``
-(see :mod:`leaderboard.scorer`). Documentation: ``docs/leaderboard.md``.
+(called through :mod:`leaderboard.evaluator_calls`). Documentation: ``docs/leaderboard.md``.
 """
 
 from __future__ import annotations

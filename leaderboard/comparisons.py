@@ -18,7 +18,7 @@ from llmrg_data.fileio import sha256_file, write_json_atomic
 def _comparison_payload(
     dataset: str, split: str, board: Board, members: Mapping[str, Path], data: Path, result: dict[str, Any]
 ) -> dict[str, Any]:
-    from leaderboard.scorer import current_versions
+    from leaderboard.evaluator_calls import current_versions
 
     versions = current_versions()
     return {
@@ -41,7 +41,7 @@ def compare_split(
     """The stored comparison payload for a split (``None`` when fewer than two entries are re-scored)."""
     if len(members) < 2:
         return None
-    from leaderboard.scorer import compare
+    from leaderboard.evaluator_calls import compare
 
     result = compare(members, data, board.config)
     return _comparison_payload(dataset, split, board, members, data, result)

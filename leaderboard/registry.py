@@ -260,7 +260,7 @@ def add(
     touched are recomputed. ``replace=True`` replaces an entry with the same id. The returned
     entry's ``warnings`` say what deserves a look (another entry with the same predictions file).
     """
-    from leaderboard.scorer import score
+    from leaderboard.evaluator_calls import score
 
     board = _open_or_new(board_dir)
     predictions = Path(predictions)

@@ -63,7 +63,7 @@ def rescore(
     in the stored results when it still exists with the same sha256. Everything is scored and
     compared before any file is written.
     """
-    from leaderboard.scorer import score
+    from leaderboard.evaluator_calls import score
 
     board = load_board(board_dir)
     given = data_by_split(data or [])

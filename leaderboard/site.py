@@ -42,7 +42,7 @@ class BuildResult:
 
 def view_of(board: Board) -> tuple[BoardView, dict[str, str]]:
     """The board's tables and the installed versions (stale results flagged)."""
-    from leaderboard.scorer import current_versions
+    from leaderboard.evaluator_calls import current_versions
     from leaderboard.stale import find_stale
 
     by_entry, lines = find_stale(board)

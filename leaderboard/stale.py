@@ -18,7 +18,7 @@ def find_stale(board: Board, check_data_files: bool = True) -> tuple[dict[str, l
     on different data, or (``check_data_files``) when the recorded data file now has another sha256.
     A split's comparison is stale when it is missing or covers other entries or file versions.
     """
-    from leaderboard.scorer import current_taxonomy, current_versions
+    from leaderboard.evaluator_calls import current_taxonomy, current_versions
 
     versions = current_versions()
     by_entry: dict[str, list[str]] = {}

@@ -17,8 +17,8 @@ import pytest
 from leaderboard import ReportedResult, add_reported, build, init_board, load_board
 from leaderboard.board import dumps
 from leaderboard.escape import html_text, latex_text, markdown_text, safe_url
+from leaderboard.evaluator_calls import current_versions
 from leaderboard.ranking import rank_groups, ranks_from_groups
-from leaderboard.scorer import current_versions
 from llmrg_data.errors import InputError
 
 SCRIPT_NAME = "<script>alert(1)</script>"

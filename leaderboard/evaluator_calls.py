@@ -1,4 +1,4 @@
-"""The leaderboard's only door to the scorer (``evaluators``): scoring, paired comparisons, versions.
+"""The leaderboard's calls into the scorer (``evaluators``): scoring, paired comparisons, versions.
 
     report = score(pred_path, data_path, config)       # report.to_dict() of evaluators.score_predictions
     cmp = compare({"id-a": path_a, "id-b": path_b}, data_path, config)
