@@ -20,7 +20,6 @@ name and arguments, with the 95 % CI, the number of samples and the sha256 of th
 
 from __future__ import annotations
 
-import json
 import math
 import re
 from collections.abc import Mapping, Sequence
@@ -332,8 +331,3 @@ def read_pwc_rows(path: str | Path) -> list[dict[str, Any]]:
     if not isinstance(payload, list) or not all(isinstance(row, dict) for row in payload):
         raise InputError(path, "expected a JSON list of row objects")
     return payload
-
-
-def to_json(payload: Any) -> str:
-    """Indented JSON text (for printing an export to stdout)."""
-    return json.dumps(payload, indent=2, ensure_ascii=False)
