@@ -66,10 +66,10 @@ def render_markdown(view: BoardView, versions: dict[str, str], ci: str | None = 
         digits = {
             s: column_digits([(r.cells[s].value, r.reported) for r in table.rows if s in r.cells]) for s in table.splits
         }
-        for row in table.rows:
-            name = md(row.entry.name) + (" *(reported)*" if row.reported else "")
-            rule = "; ".join(md(short_rule(r)) for r in row.rules)
-            rows.append([name, *(_cell(row.cells.get(s), digits[s], ci) for s in table.splits), rule])
+        for method_row in table.rows:
+            name = md(method_row.entry.name) + (" *(reported)*" if method_row.reported else "")
+            rule = "; ".join(md(short_rule(r)) for r in method_row.rules)
+            rows.append([name, *(_cell(method_row.cells.get(s), digits[s], ci) for s in table.splits), rule])
         lines += _table(["Method", *(md(s) for s in table.splits), "Rule"], rows, ["l", *"r" * len(table.splits), "l"])
         lines.append("")
         for (ds, split), split_table in view.splits.items():

@@ -177,8 +177,8 @@ def split_table(board: Board, dataset: str, split: str, stale: dict[str, list[st
     reported: list[Row] = []
     for entry in board.entries:
         if entry.is_reported:
-            result = entry.reported_for(dataset, split)
-            if result is None:
+            published = entry.reported_for(dataset, split)
+            if published is None:
                 continue
             metrics: dict[str, float | None] = {}
             for item in entry.reported:
@@ -188,11 +188,11 @@ def split_table(board: Board, dataset: str, split: str, stale: dict[str, list[st
                 Row(
                     entry=entry,
                     reported=True,
-                    value=result.value,
+                    value=published.value,
                     metrics=metrics,
-                    rule=result.rule,
-                    source=result.source,
-                    note=result.note,
+                    rule=published.rule,
+                    source=published.source,
+                    note=published.note,
                 )
             )
             continue
@@ -282,8 +282,10 @@ def method_table(board: Board, dataset: str, tables: dict[tuple[str, str], Split
                 frames=row.frames,
             )
     position = {split: index for index, split in enumerate(splits)}
-    for row in rows.values():
-        row.group = tuple(s for s in splits if row.cells.get(s) is not None and row.cells[s].value is not None)
+    for method_row in rows.values():
+        method_row.group = tuple(
+            s for s in splits if method_row.cells.get(s) is not None and method_row.cells[s].value is not None
+        )
 
     def key(entry_id: str) -> tuple[int, int, list[int], float, str]:
         # Re-scored block first. Inside a block, rows are grouped by the splits they have (all splits
@@ -359,8 +361,8 @@ def breakdown(board: Board, dataset: str, split: str, dimension: str) -> Breakdo
 def entry_value(entry: Entry, dataset: str, split: str) -> float | None:
     """An entry's Acc@0.5 (percent) on a split, re-scored or reported."""
     if entry.is_reported:
-        result = entry.reported_for(dataset, split)
-        return None if result is None else result.value
+        published = entry.reported_for(dataset, split)
+        return None if published is None else published.value
     result = entry.results.get((dataset, split))
     return None if result is None else percent(result.get("acc@0.5"))
 
