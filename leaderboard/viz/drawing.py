@@ -222,14 +222,16 @@ def draw_boxes(ax: Axes, row: Mapping[str, Any], style: PanelStyle, compare: boo
     target = as_box(row.get("target_box"))
     if target is not None:
         ax.add_patch(
-            Rectangle(target[:2], target[2], target[3], fill=False, edgecolor=GT_COLOR, linewidth=style.box_width)
+            Rectangle(
+                (target[0], target[1]), target[2], target[3], fill=False, edgecolor=GT_COLOR, linewidth=style.box_width
+            )
         )
     if compare:
         other = as_box(row.get("pred_box_b"))
         if other is not None:
             ax.add_patch(
                 Rectangle(
-                    other[:2],
+                    (other[0], other[1]),
                     other[2],
                     other[3],
                     fill=False,
@@ -241,12 +243,14 @@ def draw_boxes(ax: Axes, row: Mapping[str, Any], style: PanelStyle, compare: boo
     pred = as_box(row.get("pred_box"))
     if pred is not None:
         ax.add_patch(
-            Rectangle(pred[:2], pred[2], pred[3], fill=False, edgecolor=PRED_COLOR, linewidth=style.box_width * 0.7)
+            Rectangle(
+                (pred[0], pred[1]), pred[2], pred[3], fill=False, edgecolor=PRED_COLOR, linewidth=style.box_width * 0.7
+            )
         )
 
 
 def _rgb(color: str) -> tuple[int, int, int]:
-    return tuple(int(color[i : i + 2], 16) for i in (1, 3, 5))  # type: ignore[return-value]
+    return int(color[1:3], 16), int(color[3:5], 16), int(color[5:7], 16)
 
 
 def draw_thumbnail(
@@ -262,7 +266,7 @@ def draw_thumbnail(
     x0, y0, x1, y1 = region
     crop = image.crop((int(x0), int(y0), int(math.ceil(x1)), int(math.ceil(y1))))
     scale = width / max(1, crop.width)
-    thumb = crop.resize((width, max(1, round(crop.height * scale))), Image.LANCZOS)
+    thumb = crop.resize((width, max(1, round(crop.height * scale))), Image.Resampling.LANCZOS)
     draw = ImageDraw.Draw(thumb)
 
     def rect(box: list[float] | None, color: str, size: int) -> None:

@@ -26,6 +26,7 @@ from llmrg_data.errors import InputError
 
 if TYPE_CHECKING:
     import pandas as pd
+    from matplotlib.typing import RcKeyType
 
 FORMATS = ("png", "pdf", "svg")
 MARGIN_IN = 0.04
@@ -218,7 +219,7 @@ def _render_page(
     cell_h = image_in + caption_in
     fig_w = 2 * MARGIN_IN + cols * panel_width + (cols - 1) * GAP_X_IN
     fig_h = 2 * MARGIN_IN + rows * cell_h + (rows - 1) * GAP_Y_IN
-    rc = {
+    rc: dict[RcKeyType, Any] = {
         "font.family": "sans-serif",
         "font.sans-serif": [FONT_FAMILY],
         "font.size": style.font_size,

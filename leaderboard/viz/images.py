@@ -126,11 +126,11 @@ def load_region(
     image = open_rgb(path)
     width, height = image_size
     if image.size != (width, height):
-        image = image.resize((width, height), Image.BILINEAR)
+        image = image.resize((width, height), Image.Resampling.BILINEAR)
     x0, y0, x1, y1 = region
     box = (max(0, int(x0)), max(0, int(y0)), min(width, int(np.ceil(x1))), min(height, int(np.ceil(y1))))
     crop = image.crop(box)
     if crop.width > max_width:
         scale = max_width / crop.width
-        crop = crop.resize((max_width, max(1, round(crop.height * scale))), Image.LANCZOS)
+        crop = crop.resize((max_width, max(1, round(crop.height * scale))), Image.Resampling.LANCZOS)
     return np.asarray(crop), (float(box[0]), float(box[1]), float(box[2]), float(box[3]))
