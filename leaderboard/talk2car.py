@@ -23,8 +23,13 @@ from __future__ import annotations
 import shutil
 import tempfile
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from llmrg_data.errors import InputError
+
+if TYPE_CHECKING:
+    from leaderboard.registry import Progress
+    from leaderboard.site import BuildResult
 
 BOARD_DIR = Path(__file__).resolve().parent / "boards" / "talk2car"
 C4AV_ID = "c4av-baseline"
@@ -40,10 +45,10 @@ def build_talk2car(
     out_dir: str | Path,
     shared_data: str | Path = "../shared/data",
     n_boot: int | None = None,
-    progress=None,  # type: ignore[no-untyped-def]
+    progress: Progress | None = None,
     copy_predictions: bool = False,
     ci: str | None = None,
-):  # type: ignore[no-untyped-def]
+) -> BuildResult:
     """Build the Talk2Car board into ``out_dir`` (the board under ``out_dir/board``); returns the BuildResult."""
     from leaderboard.board import load_board, write_config
     from leaderboard.registry import add, publish_dir

@@ -224,7 +224,15 @@ def _card(row: dict[str, Any], thumb: str | None, frame: str | None) -> str:
     return f'<figure class="card k-{_e(kind)}">{image}<figcaption>{"".join(lines)}</figcaption></figure>'
 
 
-def _section(anchor: str, title: str, total: int, positions: list[int], records, thumbs, frames) -> str:  # type: ignore[no-untyped-def]
+def _section(
+    anchor: str,
+    title: str,
+    total: int,
+    positions: list[int],
+    records: list[dict[str, Any]],
+    thumbs: dict[int, str],
+    frames: dict[int, str],
+) -> str:
     cards = [_card(records[p], thumbs[p], frames.get(p)) for p in positions if p in thumbs]
     skipped = sum(1 for p in positions if p not in thumbs)
     note = f"showing {len(cards)} of {total}"
