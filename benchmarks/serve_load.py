@@ -6,7 +6,7 @@ The data is the real Talk2Car test split (2,447 rows, from ../shared/data, predi
 baseline's test rows) when present, else the synthetic Talk2Car (and the row count is printed).
 Measured in one run, for SQLite and (with ``--postgres`` or $LLMRG_TEST_POSTGRES_URL) PostgreSQL:
 
-- bare: :func:`leaderboard.scorer.score` of the file in this process, the call the worker makes
+- bare: :func:`leaderboard.evaluator_calls.score` of the file in this process, the call the worker makes
   (``evaluators.score_predictions`` under the board's rule, 1,000 bootstrap resamples), median of 5
   after one warm-up;
 - upload-to-result with 1 client and with 4 concurrent clients (each uploads, polls every
@@ -68,8 +68,8 @@ def _data(work: Path) -> tuple[Path, Path, str]:
 
 
 def _bare(prepared: Path, pred: Path) -> float:
-    from leaderboard.board import BoardConfig
-    from leaderboard.scorer import score
+    from leaderboard.evaluator_calls import score
+    from leaderboard.records import BoardConfig
 
     config = BoardConfig()
     score(pred, prepared, config)
@@ -213,7 +213,7 @@ def main() -> None:
         prepared, pred, what = _data(work)
         bare = _bare(prepared, pred)
         print(f"data: {what}; predictions {pred.stat().st_size / 1e3:.0f} kB")
-        print(f"bare leaderboard.scorer.score (median of 5, warm): {bare:.3f} s; {args.workers} worker(s)")
+        print(f"bare leaderboard.evaluator_calls.score (median of 5, warm): {bare:.3f} s; {args.workers} worker(s)")
         results = {
             "sqlite": _one_db(
                 f"sqlite:///{work / 'sqlite' / 'serve.db'}",

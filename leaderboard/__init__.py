@@ -13,12 +13,13 @@
     leaderboard.build_talk2car("/tmp/talk2car-site", shared_data="../shared/data")   # the real Talk2Car board
 
 A board is a folder of JSON files (see :mod:`leaderboard.board`); the scorer is ``evaluators``
-(see :mod:`leaderboard.scorer`). Documentation: ``docs/leaderboard.md``.
+(called through :mod:`leaderboard.evaluator_calls`). Documentation: ``docs/leaderboard.md``.
 """
 
 from __future__ import annotations
 
-from leaderboard.board import Board, BoardConfig, Entry, ReportedResult, load_board, rule_text
+from leaderboard.board import load_board, rule_text
+from leaderboard.records import Board, BoardConfig, Entry, ReportedResult
 from leaderboard.registry import add, init_board, remove
 from leaderboard.reported import add_reported
 from leaderboard.rescore import data_by_split, rescore

@@ -17,7 +17,6 @@ from functools import partial
 
 from evaluators.interval_names import names_of, paired_test_phrase, stored_interval_method
 from evaluators.intervals import MIN_CLUSTERS
-from leaderboard.board import Entry
 from leaderboard.escape import html_text as h
 from leaderboard.escape import safe_url
 from leaderboard.formatting import (
@@ -29,6 +28,7 @@ from leaderboard.formatting import (
     short_rule,
 )
 from leaderboard.html_tables import anchor, breakdown_table, split_tables
+from leaderboard.records import Entry
 from leaderboard.render_charts import PALETTE, breakdown_chart, charts, split_chart
 from leaderboard.tables import BoardView
 

@@ -9,8 +9,8 @@ from __future__ import annotations
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 
-from leaderboard.board import RULES, Entry, ReportedResult, check_name
 from leaderboard.escape import latex_problem
+from leaderboard.records import RULES, Entry, ReportedResult, check_name
 from leaderboard.registry import (
     _choose_id,
     _clean_meta,
@@ -95,7 +95,7 @@ def parse_reported(
     note: str = "",
 ) -> list[ReportedResult]:
     """``["val=63.12", "test=63.78"]`` -> reported results (values in percent, as published)."""
-    from leaderboard.board import REPORTED_METRICS
+    from leaderboard.records import REPORTED_METRICS
 
     check_name(dataset, "dataset")
     if metric not in REPORTED_METRICS:

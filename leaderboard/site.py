@@ -20,7 +20,8 @@ from pathlib import Path
 from typing import Any
 
 from evaluators.interval_names import interval_phrase
-from leaderboard.board import Board, load_board, make_readable
+from leaderboard.board import load_board, make_readable
+from leaderboard.records import Board
 from leaderboard.render_html import render_html
 from leaderboard.render_latex import check_ci_style, check_layout, latex_document, render_latex
 from leaderboard.render_markdown import render_markdown
@@ -42,7 +43,7 @@ class BuildResult:
 
 def view_of(board: Board) -> tuple[BoardView, dict[str, str]]:
     """The board's tables and the installed versions (stale results flagged)."""
-    from leaderboard.scorer import current_versions
+    from leaderboard.evaluator_calls import current_versions
     from leaderboard.stale import find_stale
 
     by_entry, lines = find_stale(board)

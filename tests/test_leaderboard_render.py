@@ -17,8 +17,8 @@ import pytest
 from leaderboard import ReportedResult, add_reported, build, init_board, load_board
 from leaderboard.board import dumps
 from leaderboard.escape import html_text, latex_text, markdown_text, safe_url
+from leaderboard.evaluator_calls import current_versions
 from leaderboard.ranking import rank_groups, ranks_from_groups
-from leaderboard.scorer import current_versions
 from llmrg_data.errors import InputError
 
 SCRIPT_NAME = "<script>alert(1)</script>"
@@ -125,7 +125,11 @@ def write_comparison(board: Path, split: str, shas: dict[str, str], tied: set[fr
         "data_sha256": "d" * 64,
         "entries": dict(sorted(shas.items())),
         "comparison": {
-            "intervals": {"accuracy": "cluster-wilson", "difference": "cluster-agresti-min", "test": "exact-mcnemar-holm"},
+            "intervals": {
+                "accuracy": "cluster-wilson",
+                "difference": "cluster-agresti-min",
+                "test": "exact-mcnemar-holm",
+            },
             "pairs": pairs,
             "tied_groups": [],
         },

@@ -91,7 +91,7 @@ def env(board: Board) -> Env:
 
 def test_upload_is_scored_publish_puts_it_on_the_page(env: Env) -> None:
     from leaderboard.board import load_board
-    from leaderboard.scorer import score
+    from leaderboard.evaluator_calls import score
 
     token = env.team("Lab A")
     pred = env.board.predictions("cm.jsonl", "val")
@@ -293,7 +293,7 @@ def test_oversize_upload_is_413_and_nothing_is_kept(env: Env, tmp_path: Path) ->
 )
 def test_a_bad_file_fails_with_the_scorers_line(env: Env, name: str, content: Any, expected: str | None) -> None:
     from leaderboard.board import load_board
-    from leaderboard.scorer import score
+    from leaderboard.evaluator_calls import score
     from llmrg_data.errors import InputError
 
     token = env.team("Lab A")

@@ -3,7 +3,7 @@
     run_worker(settings, engine, worker="host:1234")     # until stopped; once=True: until the queue is empty
     handle(settings, engine, job)                        # one claimed job
 
-A score job runs :func:`leaderboard.scorer.score` (``evaluators.score_predictions`` under the
+A score job runs :func:`leaderboard.evaluator_calls.score` (``evaluators.score_predictions`` under the
 board's rule, bootstrap and seed: exactly what ``leaderboard add`` runs) on the upload and the
 prepared split, which only this process reads. The result (or the scorer's one line, with the
 server's paths replaced) is stored in the same transaction that marks the job done, and only if
@@ -85,8 +85,9 @@ def server_paths(settings: ServeSettings, row: Any) -> dict[str, str]:
 
 def _score(settings: ServeSettings, row: Any) -> tuple[dict[str, Any] | None, str | None]:
     """(report, None) or (None, the scorer's line with the server's paths replaced)."""
-    from leaderboard.board import BOARD_FILE, read_config
-    from leaderboard.scorer import score
+    from leaderboard.board import read_config
+    from leaderboard.evaluator_calls import score
+    from leaderboard.records import BOARD_FILE
     from leaderboard.serve.submissions import Refused, data_file
     from llmrg_data.errors import InputError
 

@@ -1,4 +1,4 @@
-"""The leaderboard's only door to the scorer (``evaluators``): scoring, paired comparisons, versions.
+"""The leaderboard's calls into the scorer (``evaluators``): scoring, paired comparisons, versions.
 
     report = score(pred_path, data_path, config)       # report.to_dict() of evaluators.score_predictions
     cmp = compare({"id-a": path_a, "id-b": path_b}, data_path, config)
@@ -20,7 +20,7 @@ from typing import Any
 
 import numpy as np
 
-from leaderboard.board import BoardConfig
+from leaderboard.records import BoardConfig
 
 BOARD_ADVICE = (
     "; a board ranks complete predictions only: predict every sample id of the split "
