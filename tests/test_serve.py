@@ -389,7 +389,7 @@ def test_html_and_latex_metacharacters_are_escaped_everywhere(env: Env) -> None:
     env.work()
     page = env.client.get("/").text
     assert "<script>alert(1)</script>" not in page and "&lt;script&gt;alert(1)&lt;/script&gt;" in page
-    tex = (env.settings.site / "tables.tex").read_text()
+    tex = (env.settings.site / "tables.tex").read_text().replace("\\allowbreak{}", "")  # line-break points
     assert "\\textless{}script\\textgreater{}" in tex and "\\_\\%\\#" in tex
     env.client.cookies.set("llmrg_token", token)
     form = env.client.get("/submit")
