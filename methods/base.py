@@ -24,7 +24,7 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any, ClassVar
 
-from methods.backends.base import BackendError
+from methods.backends.base import BackendError, ContextLengthError, reply_evidence
 
 if TYPE_CHECKING:
     from methods.context import MethodContext
@@ -38,6 +38,10 @@ NO_TARGET = "no_target"
 NO_CATEGORY_MATCH = "no_category_match"
 INVALID_BOX = "invalid_box"
 ECHO = "echo"  # the reply repeats the prompt or a few-shot example instead of answering (methods.parsing)
+CONTEXT_LENGTH = "context_length"  # the prompt is longer than the model's context (the server said so)
+# ``parse`` of rows with no reply to read: the model call failed, or no model was asked (no candidates).
+NO_REPLY = "no_reply"
+NOT_ASKED = "not_asked"
 
 FALLBACKS = ("none", "highest_score", "largest")
 # The optional keys a prediction row may carry, in the order they are written.
@@ -49,9 +53,15 @@ RECORD_KEYS = (
     "error",
     "fallback",
     "parse",
+    "finish_reason",
+    "truncated",
+    "content_null",
+    "downgraded",
     "prompt_sha256",
     "categories",
+    "extraction",
     "shown",
+    "captions",
     "caption_keys",
 )
 
@@ -65,6 +75,7 @@ class StageFailure:
     raw: str | None = None
     parse: str | None = None
     prompt_sha256: str | None = None
+    evidence: Mapping[str, Any] = field(default_factory=dict)  # how the reply ended (reply_evidence)
 
 
 @dataclass
@@ -82,9 +93,24 @@ class Prediction:
     # How the row came about (the scorer ignores these keys; they are for audits and re-parsing):
     parse: str | None = None  # how the answer was read: "json", "answer_line" or "none" ("box_text" for boxes)
     prompt_sha256: str | None = None  # of the text of the conversation the model answered
+    # How the reply the row was read from ended (methods.backends.base.reply_evidence): the server's
+    # finish_reason, True flags only when so: cut by the token limit, content null (not ""), and the
+    # call whose structured-output refusal turned the schema off for the run.
+    finish_reason: str | None = None
+    truncated: bool | None = None
+    content_null: bool | None = None
+    downgraded: bool | None = None
     categories: list[str] | None = None  # llm-rg: the categories the LLM extracted
+    extraction: dict[str, Any] | None = None  # the extraction step (A): raw reply, parse, objects, evidence
     shown: list[dict[str, Any]] | None = None  # the candidates the model saw, in order: {"id", "box"}
+    captions: list[str] | None = None  # the caption of each candidate shown, in the same order
     caption_keys: list[str] | None = None  # the cache keys of their captions, in the same order
+
+    def add_evidence(self, evidence: Mapping[str, Any]) -> None:
+        """Set the reply's evidence keys (``finish_reason``, ``truncated``, ``content_null``, ``downgraded``)."""
+        for key in ("finish_reason", "truncated", "content_null", "downgraded"):
+            if key in evidence:
+                setattr(self, key, evidence[key])
 
     def to_dict(self) -> dict[str, Any]:
         """The JSON object: ``sample_id`` and ``box`` always, the other keys when set."""
@@ -207,6 +233,7 @@ class Method:
         """The prediction of a row whose earlier stage failed: its error, raw reply, parse and prompt hash."""
         prediction = self.choose(row, candidates, None, error=failure.error, raw_output=failure.raw)
         prediction.parse, prediction.prompt_sha256 = failure.parse, failure.prompt_sha256
+        prediction.add_evidence(failure.evidence)
         return prediction
 
     def choose_from_reply(
@@ -219,19 +246,22 @@ class Method:
         """The prediction for a model's id answer over ``candidates``: read from the reply only
         (:func:`methods.parsing.parse_id`; ``conversation``, the messages the model answered, lets it
         tell an echo from an answer). A backend error or an unreadable id gets its error type and the
-        declared fallback; the row records how the answer was read and what the model saw."""
+        declared fallback; the row records how the answer was read, how the reply ended and what the
+        model saw."""
         from methods.parsing import parse_id  # methods.parsing imports this module
 
         prompt = conversation_text(conversation) if conversation is not None else None
         if isinstance(reply, BackendError):
-            prediction = self.choose(row, candidates, None, error=BACKEND_ERROR, raw_output=str(reply))
+            prediction = self.choose(row, candidates, None, error=call_error(reply), raw_output=str(reply))
+            prediction.parse = NO_REPLY
         else:
             parsed = parse_id(reply, len(candidates), prompt)
             pick = candidates[parsed.index] if parsed.index is not None else None
             prediction = self.choose(
-                row, candidates, pick, error=parsed.error, raw_output=reply, reasoning=parsed.reasoning
+                row, candidates, pick, error=parsed.error, raw_output=str(reply), reasoning=parsed.reasoning
             )
             prediction.parse = parsed.how
+            prediction.add_evidence(reply_evidence(reply))
         prediction.shown = shown(candidates)
         if prompt is not None:
             prediction.prompt_sha256 = hashlib.sha256(prompt.encode("utf-8")).hexdigest()
@@ -267,11 +297,16 @@ class Method:
             elif chosen[i]:
                 prediction = self.choose_from_reply(row, chosen[i], answers[i], asked_conversations[i])
             else:
-                prediction = Prediction(row["sample_id"], None, error=NO_CANDIDATES)
+                prediction = Prediction(row["sample_id"], None, error=NO_CANDIDATES, parse=NOT_ASKED)
             if extractions:
                 extractions[i].record(prediction, detected_nothing=not chosen[i])
             predictions.append(prediction)
         return predictions
+
+
+def call_error(error: BackendError) -> str:
+    """The row's error type for a failed model call: ``context_length`` or ``backend_error``."""
+    return CONTEXT_LENGTH if isinstance(error, ContextLengthError) else BACKEND_ERROR
 
 
 def conversation_text(conversation: Sequence[Mapping[str, Any]]) -> str:

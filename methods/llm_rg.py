@@ -30,7 +30,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from llmrg_data.errors import InputError
-from methods.base import NO_CANDIDATES, Method, Option, Prediction, StageFailure
+from methods.base import NO_CANDIDATES, NOT_ASKED, Method, Option, Prediction, StageFailure
 from methods.categories import display_name
 from methods.common import CANDIDATE_OPTIONS, CAPTION_OPTIONS, captions_by_row, number, quote, select_candidates
 from methods.context import MethodContext
@@ -188,8 +188,11 @@ class LLMRG(Method):
                 prediction = self.choose_failed(row, candidates, chunk.failed[i])
             elif not candidates:
                 prediction = self.choose(row, candidates, None, error=NO_CANDIDATES)
+                prediction.parse = NOT_ASKED
             else:
                 prediction = self.choose_from_reply(row, candidates, answers[i], asked_conversations[i])
+                if self.opts["captions"] == "vlm":
+                    prediction.captions = chunk.captions.get(i)
                 prediction.caption_keys = chunk.caption_keys.get(i)
             if chunk.extractions:  # the extraction stage ran
                 chunk.extractions[i].record(prediction, detected_nothing=not candidates)

@@ -25,8 +25,8 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
-from methods.backends.base import BackendError
-from methods.base import BACKEND_ERROR, Option, Prediction, StageFailure
+from methods.backends.base import BackendError, reply_evidence
+from methods.base import BACKEND_ERROR, NO_REPLY, Option, Prediction, StageFailure, call_error
 from methods.common import select_candidates
 from methods.context import MethodContext
 from methods.parsing import EXTRACTION_SCHEMA, parse_extraction
@@ -44,13 +44,14 @@ PROPOSAL_OPTIONS: dict[str, Option] = {
 @dataclass
 class Extraction:
     """What (A) read from one reply: ``[(type, [attributes])]``, the raw reply, an error type or None,
-    how the answer was read (``parse``) and the sha256 of the prompt."""
+    how the answer was read (``parse``), the sha256 of the prompt and how the reply ended (``evidence``)."""
 
     objects: list[tuple[str, list[str]]] = field(default_factory=list)
     raw: str | None = None
     error: str | None = None
     parse: str | None = None
     prompt_sha256: str | None = None
+    evidence: dict[str, Any] = field(default_factory=dict)
 
     @property
     def categories(self) -> list[str]:
@@ -59,16 +60,33 @@ class Extraction:
 
     def failure(self) -> StageFailure:
         """The row's record when the extraction failed."""
-        return StageFailure(self.error or BACKEND_ERROR, self.raw, self.parse, self.prompt_sha256)
+        return StageFailure(self.error or BACKEND_ERROR, self.raw, self.parse, self.prompt_sha256, self.evidence)
+
+    def to_record(self) -> dict[str, Any]:
+        """(A) as a row keeps it under ``extraction``: the raw reply, how it was read, the objects
+        with their attributes, the error (if any), how the reply ended and the prompt's hash."""
+        record: dict[str, Any] = {
+            "raw": self.raw,
+            "parse": self.parse,
+            "objects": [{"type": name, "attributes": list(attributes)} for name, attributes in self.objects],
+        }
+        if self.error:
+            record["error"] = self.error
+        record.update(self.evidence)
+        record["prompt_sha256"] = self.prompt_sha256
+        return record
 
     def record(self, prediction: Prediction, detected_nothing: bool) -> None:
-        """Write (A) on a row's prediction: the categories extracted and, where the detector found
-        nothing (so the extraction is the row's last answer), how it was read and its prompt's hash.
-        A failed extraction writes nothing here: :meth:`failure` is the row's record."""
+        """Write (A) on a row's prediction: the whole extraction (``extraction``, every row), the
+        categories extracted and, where the detector found nothing (so the extraction is the row's
+        last answer), how it was read, how the reply ended and its prompt's hash. A failed
+        extraction's row record is :meth:`failure`'s."""
+        prediction.extraction = self.to_record()
         if self.error:
             return
         if detected_nothing:
             prediction.parse, prediction.prompt_sha256 = self.parse, self.prompt_sha256
+            prediction.add_evidence(self.evidence)
         prediction.categories = list(dict.fromkeys(self.categories)) or None
 
 
@@ -84,10 +102,10 @@ def extract_objects(ctx: MethodContext, rows: Sequence[Mapping[str, Any]]) -> li
     for text, reply in zip(texts, replies):
         digest = hashlib.sha256(text.encode("utf-8")).hexdigest()
         if isinstance(reply, BackendError):
-            results.append(Extraction(raw=str(reply), error=BACKEND_ERROR, prompt_sha256=digest))
+            results.append(Extraction(raw=str(reply), error=call_error(reply), parse=NO_REPLY, prompt_sha256=digest))
             continue
         parsed = parse_extraction(reply, int(ctx.options["max_categories"]), prompt=text)
-        results.append(Extraction(parsed.objects, reply, parsed.error, parsed.how, digest))
+        results.append(Extraction(parsed.objects, str(reply), parsed.error, parsed.how, digest, reply_evidence(reply)))
     return results
 
 

@@ -2,6 +2,7 @@
 
     meta = base_meta(name, method_cls, resolved, prompts, data, data_sha, previous)   # at the start
     meta["backends"] = backend_records(built)     # per role: model, weights sha256, template, tokens ...
+    meta["sent"] = sent_records(meta["backends"], new_rows)   # per role: what was actually sent
     meta["environment"] = environment()           # toolkit version and git commit, Python, torch, ...
     write_meta(meta_path, meta)                   # atomically (temporary file, then rename)
     config_differences(old_config, new_config)    # ["options.max_tokens: 48 -> 96", ...]
@@ -16,7 +17,7 @@ import datetime as _dt
 import platform
 import subprocess
 import sys
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -85,6 +86,40 @@ def token_totals(records: Mapping[str, Any]) -> dict[str, dict[str, int]]:
         if isinstance(tokens, Mapping):
             totals[role] = {"prompt": int(tokens.get("prompt") or 0), "completion": int(tokens.get("completion") or 0)}
     return totals
+
+
+def sent_records(records: Mapping[str, Any], new_rows: Sequence[Mapping[str, Any]]) -> dict[str, dict[str, Any]]:
+    """Per role, what this session actually sent (the backend's ``sent``: ``structured_output`` is
+    ``json_schema``, ``json_object``, ``none`` when no request carried a schema, or ``downgraded``;
+    request counts), and for a downgrade, the first row whose call was refused (``downgraded_at``:
+    its sample id and step, from the rows' ``downgraded`` flags, and the request count then).
+    Roles whose backend does not say (detectors, in-process test doubles) are left out."""
+    first = next(
+        (
+            (str(row["sample_id"]), step)
+            for row in new_rows
+            for step, flagged in (
+                ("extraction", (row.get("extraction") or {}).get("downgraded")),
+                ("answer", row.get("downgraded")),
+            )
+            if flagged
+        ),
+        None,
+    )
+    sent: dict[str, dict[str, Any]] = {}
+    for role, record in records.items():
+        if not isinstance(record, Mapping) or not isinstance(record.get("sent"), Mapping):
+            continue
+        entry = dict(record["sent"])
+        downgrade = record.get("downgrade")
+        if isinstance(downgrade, Mapping):
+            entry["downgraded_at"] = {
+                "sample_id": first[0] if first else None,
+                "step": first[1] if first else None,
+                "after_requests": downgrade.get("after_requests"),
+            }
+        sent[role] = entry
+    return sent
 
 
 def _flatten(config: Mapping[str, Any], prefix: str = "") -> dict[str, Any]:

@@ -40,7 +40,15 @@ from methods.output import PredictionLog, meta_path_for
 from methods.prompting import PromptStore
 from methods.registry import load_method
 from methods.run_summary import RunInterrupted, RunSummary, count_records  # noqa: F401 - re-exported
-from methods.runmeta import backend_records, config_differences, environment, now, token_totals, write_meta
+from methods.runmeta import (
+    backend_records,
+    config_differences,
+    environment,
+    now,
+    sent_records,
+    token_totals,
+    write_meta,
+)
 
 ProgressCallback = Callable[[int, int], None]
 
@@ -350,9 +358,8 @@ def run_method(
         meta["date"] = now()
         if records_by_role:
             meta["backends"] = records_by_role
-            meta["structured_output"] = {
-                role: r["structured_output"] for role, r in records_by_role.items() if "structured_output" in r
-            }
+            meta["sent"] = sent_records(records_by_role, records[len(existing) :])
+            meta["structured_output"] = {role: sent["structured_output"] for role, sent in meta["sent"].items()}
             meta["chat_templates"] = {
                 role: r["chat_template"] for role, r in records_by_role.items() if "chat_template" in r
             }

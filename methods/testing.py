@@ -30,6 +30,7 @@ from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
 from pathlib import Path
 from typing import Any
 
+from methods.backends.base import Reply
 from methods.base import Method, Option, Prediction
 
 Responder = Callable[[dict[str, Any]], Any]  # -> str | (status, payload) | (status, payload, headers)
@@ -64,14 +65,14 @@ class ScriptedChat:
         return dict(self._identity or {"name": self.name})
 
     def chat(self, messages: Any, *, max_tokens: int = 512, json_schema: dict[str, Any] | None = None) -> str:
-        """The scripted reply (an exception it returns is raised)."""
+        """The scripted reply (an exception it returns is raised; a :class:`Reply` is returned as it is)."""
         text, images = conversation_parts(messages)
         self.seen.append((text, images))
         self.schemas.append(json_schema)
         answer = self.respond(text, images)
         if isinstance(answer, Exception):
             raise answer
-        return str(answer)
+        return answer if isinstance(answer, Reply) else str(answer)
 
     def chat_many(self, conversations: Any, *, max_tokens: int = 512, json_schema: dict[str, Any] | None = None):
         """One scripted reply per conversation, in order."""
@@ -95,13 +96,13 @@ class ScriptedDetector:
         return [Detection((200.0, 50.0, 90.0, 70.0), "truck", 0.8), Detection((10.0, 60.0, 120.0, 90.0), "car", 0.6)]
 
 
-def completion(text: str, model: str = "test-model") -> dict[str, Any]:
-    """A minimal chat-completion response body carrying ``text``."""
+def completion(text: str | None, model: str = "test-model", finish_reason: str = "stop") -> dict[str, Any]:
+    """A minimal chat-completion response body carrying ``text`` (None: ``content: null``)."""
     return {
         "id": "chatcmpl-test",
         "object": "chat.completion",
         "model": model,
-        "choices": [{"index": 0, "message": {"role": "assistant", "content": text}, "finish_reason": "stop"}],
+        "choices": [{"index": 0, "message": {"role": "assistant", "content": text}, "finish_reason": finish_reason}],
         "usage": {"prompt_tokens": 1, "completion_tokens": 1, "total_tokens": 2},
     }
 

@@ -27,8 +27,8 @@ import hashlib
 from collections.abc import Mapping, Sequence
 from typing import Any
 
-from methods.backends.base import BackendError
-from methods.base import BACKEND_ERROR, Method, Option, Prediction, conversation_text
+from methods.backends.base import BackendError, reply_evidence
+from methods.base import NO_REPLY, Method, Option, Prediction, call_error, conversation_text
 from methods.box_answers import QWEN_FACTOR, QWEN_MAX_PIXELS, QWEN_MIN_PIXELS
 from methods.categories import display_name
 from methods.common import (
@@ -118,8 +118,8 @@ class NaiveVLM(_VLMMethod):
             candidates = select_candidates(row.get("candidates"), opts["max_candidates"], opts["min_score"])
             prompt_sha256 = hashlib.sha256(conversation_text(conversation).encode("utf-8")).hexdigest()
             if isinstance(reply, BackendError):
-                prediction = self.choose(row, candidates, None, error=BACKEND_ERROR, raw_output=str(reply))
-                prediction.prompt_sha256 = prompt_sha256
+                prediction = self.choose(row, candidates, None, error=call_error(reply), raw_output=str(reply))
+                prediction.parse, prediction.prompt_sha256 = NO_REPLY, prompt_sha256
                 predictions.append(prediction)
                 continue
             parsed = parse_box_answer(
@@ -132,10 +132,11 @@ class NaiveVLM(_VLMMethod):
                 factor=opts["patch_factor"],
             )
             if parsed.box is None:
-                prediction = self.choose(row, candidates, None, error=parsed.error, raw_output=reply)
+                prediction = self.choose(row, candidates, None, error=parsed.error, raw_output=str(reply))
             else:
-                prediction = Prediction(row["sample_id"], parsed.box, raw_output=reply)
+                prediction = Prediction(row["sample_id"], parsed.box, raw_output=str(reply))
             prediction.parse, prediction.prompt_sha256 = parsed.how, prompt_sha256
+            prediction.add_evidence(reply_evidence(reply))
             predictions.append(prediction)
         return predictions
 
@@ -226,5 +227,7 @@ class BoxesCaptionsVLM(_VLMMethod):
             )
         predictions = self.ask_ids("vlm", rows, chosen, asked, conversations, failed, extractions=extractions)
         for i, prediction in enumerate(predictions):
+            if self.opts["captions"] == "vlm":
+                prediction.captions = by_row.get(i)
             prediction.caption_keys = caption_keys.get(i)
         return predictions

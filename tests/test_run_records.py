@@ -92,7 +92,12 @@ def test_structured_output_refused_by_the_server_is_recorded_and_said(tmp_path):
     assert list(summary.downgrades) == ["llm"] and "HTTP 500" in summary.downgrades["llm"]
     assert any("structured output refused" in line for line in summary.alerts())
     meta = json.loads(out.with_suffix(".meta.json").read_text())
-    assert meta["structured_output"] == {"llm": "off"}
+    assert meta["structured_output"] == {"llm": "downgraded"}  # what was sent, not the mode now in use
+    flagged = [r["sample_id"] for r in _lines(out) if r["extraction"].get("downgraded")]
+    assert len(flagged) == 1  # the one call whose refusal turned the schema off (concurrent: any row)
+    downgraded_at = meta["sent"]["llm"]["downgraded_at"]
+    assert downgraded_at["sample_id"] == flagged[0] and downgraded_at["step"] == "extraction"
+    assert meta["sent"]["llm"]["schema_requests"] >= 1 and meta["sent"]["llm"]["plain_requests"] >= 4
     assert meta["backends"]["llm"]["downgrade"]["status"] == 500
     assert meta["backends"]["llm"]["tokens"]["prompt"] > 0 and summary.tokens["llm"]["completion"] > 0
     rows = _lines(out)

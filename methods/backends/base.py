@@ -9,9 +9,16 @@ model wants (a base64 data URL for HTTP, pixel tensors for transformers).
     replies = llm.chat_many([messages_a, messages_b])      # batched / concurrent
     found = detector.detect(image, ["car", "tree"])       # list[Detection], xywh pixels
 
+A reply is a :class:`Reply`: the text (a ``str``) that also says how it ended, for the row's
+evidence: ``reply.finish_reason`` (``"stop"``, ``"length"`` where the token limit cut it, or what
+the server said; None where a backend cannot tell), ``reply.truncated`` and ``reply.content_null``
+(the server sent ``content: null``, not an empty string). Backends that return a plain ``str``
+still work; their rows just carry no such evidence.
+
 Failures: a backend raises :class:`BackendError` for a call that failed after its retries (the
-row gets ``error="backend_error"``) and :class:`BackendFatalError` for a problem no retry can
-fix (wrong URL, bad API key, unknown model): the run stops with one line and can be resumed.
+row gets ``error="backend_error"``), :class:`ContextLengthError` for a prompt longer than the
+model's context (``error="context_length"``) and :class:`BackendFatalError` for a problem no retry
+can fix (wrong URL, bad API key, unknown model): the run stops with one line and can be resumed.
 """
 
 from __future__ import annotations
@@ -35,8 +42,52 @@ class Detection:
     phrase: str | None = None
 
 
+class Reply(str):
+    """A model's reply text, with how it ended (see the module docstring)."""
+
+    finish_reason: str | None
+    content_null: bool
+    downgraded: bool
+
+    def __new__(
+        cls, text: str, finish_reason: str | None = None, content_null: bool = False, downgraded: bool = False
+    ) -> Reply:
+        reply = super().__new__(cls, text)
+        reply.finish_reason = finish_reason
+        reply.content_null = content_null
+        reply.downgraded = downgraded  # this call's refusal of structured output turned it off for the run
+        return reply
+
+    def __reduce__(self) -> tuple[Any, ...]:  # pickled by the Ray engine with its attributes
+        return (Reply, (str(self), self.finish_reason, self.content_null, self.downgraded))
+
+    @property
+    def truncated(self) -> bool:
+        """The token limit cut the reply (``finish_reason == "length"``)."""
+        return self.finish_reason == "length"
+
+
+def reply_evidence(reply: object) -> dict[str, Any]:
+    """What a row records about how a reply ended: ``finish_reason`` (where the backend said),
+    ``truncated: True`` and ``content_null: True`` (only when so) and ``downgraded: True`` (the call
+    whose structured-output refusal turned the schema off). Nothing for a plain ``str``."""
+    if not isinstance(reply, Reply):
+        return {}
+    evidence: dict[str, Any] = {}
+    if reply.finish_reason is not None:
+        evidence["finish_reason"] = reply.finish_reason
+    for key in ("truncated", "content_null", "downgraded"):
+        if getattr(reply, key):
+            evidence[key] = True
+    return evidence
+
+
 class BackendError(Exception):
     """One model call failed (after the backend's own retries); the run goes on."""
+
+
+class ContextLengthError(BackendError):
+    """The prompt does not fit the model's context (an HTTP 400 saying so): the row gets ``context_length``."""
 
 
 class BackendFatalError(BackendError):

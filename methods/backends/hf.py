@@ -19,6 +19,8 @@ Generation is greedy (``do_sample=False``, the temperature-0 contract) and batch
 ``batch_size`` conversations, sorted by prompt length to limit padding, is left-padded and
 generated at once. ``json_schema`` is accepted for the protocol but not enforced (transformers has
 no constrained decoding); the prompts ask for JSON and the answer parser reads plain text too.
+Each reply is a :class:`~methods.backends.base.Reply` whose ``finish_reason`` is ``"length"`` when
+the model wrote ``max_tokens`` new tokens without a stop token (the limit cut it), else ``"stop"``.
 
 GGUF files (``gguf_file=``, needs ``gguf``) are dequantized to float32 once and saved, keyed by
 the file's sha256, under ``$LLMRG_DATA_MODEL_CACHE`` (default ``~/.cache/llmrg-data/models``), so
@@ -38,7 +40,7 @@ from pathlib import Path
 from typing import Any
 
 from llmrg_data.errors import InputError
-from methods.backends.base import Message
+from methods.backends.base import Message, Reply
 from methods.backends.gguf import convert_gguf, model_cache_dir, resolve_gguf  # noqa: F401 - re-exported
 from methods.backends.hf_common import (  # noqa: F401 - re-exported
     CONVERSION_INFO,
@@ -192,6 +194,7 @@ class HFChatModel:
             **self.identity(),
             "chat_template": self.template_source,
             "structured_output": "off (transformers has no constrained decoding)",
+            "sent": {"structured_output": "none"},  # a JSON schema is never passed to generate()
             "device": self.device,
             "device_name": device_name,
             "torch": torch.__version__,
@@ -246,7 +249,7 @@ class HFChatModel:
         """Replies in order; generated ``batch_size`` at a time, similar prompt lengths together."""
         rendered = [self.render(conversation) for conversation in conversations]
         order = sorted(range(len(rendered)), key=lambda i: (len(rendered[i][1]), len(rendered[i][0])))
-        replies: list[str] = [""] * len(rendered)
+        replies: list[str] = [Reply("")] * len(rendered)
         for start in range(0, len(order), self.batch_size):
             chunk = order[start : start + self.batch_size]
             texts = [rendered[i][0] for i in chunk]
@@ -255,7 +258,7 @@ class HFChatModel:
                 replies[i] = reply
         return replies
 
-    def _generate(self, texts: list[str], images: list[Any], max_tokens: int) -> list[str]:
+    def _generate(self, texts: list[str], images: list[Any], max_tokens: int) -> list[Reply]:
         import torch
 
         if self.kind == "vlm":
@@ -282,7 +285,13 @@ class HFChatModel:
         pad = self.pad_token_id
         self.completion_tokens += int((new_tokens != pad).sum()) if pad is not None else int(new_tokens.numel())
         decoded = self.tokenizer.batch_decode(new_tokens, skip_special_tokens=True)
-        return [text.strip() for text in decoded]
+        # A reply that holds none of the stop tokens ran into max_new_tokens: "length" (as OpenAI says).
+        stops = torch.tensor(self.stop_token_ids or [-1], device=new_tokens.device)
+        stopped = torch.isin(new_tokens, stops).any(dim=1).tolist()
+        return [
+            Reply(text.strip(), finish_reason="stop" if ended or new_tokens.shape[1] < max_tokens else "length")
+            for text, ended in zip(decoded, stopped)
+        ]
 
     def close(self) -> None:
         """Release the model's memory."""

@@ -19,11 +19,18 @@ a grammar), which is then not retried -- downgrades the backend once, for the re
 to plain text: the backend warns, asks the same call again without ``response_format`` and
 records the downgrade (:meth:`OpenAIChatBackend.describe`, written to the run's ``meta.json``).
 With ``json_mode = "json_schema"`` or ``"json_object"`` a refusal stops the run instead (the
-mode was asked for explicitly). Methods send a schema only with prompts that ask for the answer
+mode was asked for explicitly). A 4xx that says the prompt exceeds the model's context (vLLM's and
+OpenAI's "maximum context length", llama.cpp's "exceeds the available context size") is never
+taken for a refusal: that call fails as :class:`~methods.backends.base.ContextLengthError` (the
+row's error is ``context_length``) and the schema stays on. What was actually sent is counted
+(``sent`` in :meth:`OpenAIChatBackend.describe`: ``structured_output`` ``json_schema``,
+``json_object``, ``none`` when no request carried a schema, or ``downgraded``). Methods send a schema only with prompts that ask for the answer
 alone; a prompt that asks for reasoning first is sent without one (the reasoning stays outside
 the JSON, the answer is read from the last line).
 
-The server's token usage (``usage`` of each completion) is summed in ``stats``.
+Each reply is a :class:`~methods.backends.base.Reply` carrying the choice's ``finish_reason``
+(``"length"``: cut by ``max_tokens``) and whether ``content`` was null. The server's token usage
+(``usage`` of each completion) is summed in ``stats``.
 """
 
 from __future__ import annotations
@@ -39,7 +46,7 @@ from typing import Any
 
 import httpx
 
-from methods.backends.base import BackendError, BackendFatalError, Message
+from methods.backends.base import BackendError, BackendFatalError, ContextLengthError, Message, Reply
 from methods.backends.wire import (  # noqa: F401 - image_data_url re-exported
     image_data_url,
     proxy_configured,
@@ -53,11 +60,33 @@ DEFAULT_CONCURRENCY = 32  # requests in flight: what a vLLM server batches well
 # 4xx answers that are not about the request's options (auth, route/model, timeouts, rate limits).
 _NOT_A_REFUSAL = frozenset({401, 403, 404, 408, 409, 425, 429})
 _STRUCTURED_WORDS = ("response_format", "json_schema", "grammar")
+# How servers say a prompt is too long: OpenAI and vLLM ("This model's maximum context length is 4096
+# tokens", code context_length_exceeded; "... longer than the maximum model length of 4096"), llama.cpp
+# ("the request exceeds the available context size", type exceed_context_size_error).
+_CONTEXT_WORDS = (
+    "context length",
+    "context_length",
+    "context size",
+    "context_size",
+    "context window",
+    "maximum model length",
+)
+
+
+def exceeds_context(response: httpx.Response) -> bool:
+    """Whether ``response`` is a 4xx saying the prompt is longer than the model's context."""
+    if not 400 <= response.status_code < 500 or response.status_code in _NOT_A_REFUSAL:
+        return False
+    text = response.text.lower()
+    return any(words in text for words in _CONTEXT_WORDS)
 
 
 def refuses_structured_output(response: httpx.Response) -> bool:
-    """Whether ``response`` (to a request with ``response_format``) refuses structured output."""
+    """Whether ``response`` (to a request with ``response_format``) refuses structured output
+    (a context-length error is not a refusal: :func:`exceeds_context`)."""
     status = response.status_code
+    if exceeds_context(response):
+        return False
     if 400 <= status < 500:
         return status not in _NOT_A_REFUSAL
     if status >= 500:
@@ -129,6 +158,8 @@ class OpenAIChatBackend:
         self.served_model: str | None = None  # the ``model`` the server names in its first completion
         self.system_fingerprint: str | None = None
         self.stats = {"requests": 0, "retries": 0, "failures": 0, "prompt_tokens": 0, "completion_tokens": 0}
+        # what was sent: completions asked with a response_format, and without one
+        self.sent = {"schema_requests": 0, "plain_requests": 0}
 
     @staticmethod
     def _api_key(api_key_env: str | None) -> str | None:
@@ -225,9 +256,12 @@ class OpenAIChatBackend:
         response_format = self._response_format(json_schema)
         if response_format is not None:
             body["response_format"] = response_format
+        with self._lock:
+            self.sent["plain_requests" if response_format is None else "schema_requests"] += 1
         response = self._post(body)
+        downgraded = False
         if response_format is not None and refuses_structured_output(response):
-            response = self._downgrade(body, response)
+            response, downgraded = self._downgrade(body, response)
         if response.status_code in (401, 403):
             raise BackendFatalError(
                 f"{self.base_url}: HTTP {response.status_code} (check the API key): {server_message(response)}"
@@ -236,11 +270,13 @@ class OpenAIChatBackend:
             raise BackendFatalError(
                 f"{self.base_url}: HTTP 404 (wrong base URL or unknown model {self.model!r}): {server_message(response)}"
             )
+        if exceeds_context(response):
+            raise ContextLengthError(f"HTTP {response.status_code}: {server_message(response)}")
         if response.status_code >= 400:
             raise BackendError(f"HTTP {response.status_code}: {server_message(response)}")
-        return self._content(response)
+        return self._content(response, downgraded)
 
-    def _downgrade(self, body: dict[str, Any], refusal: httpx.Response) -> httpx.Response:
+    def _downgrade(self, body: dict[str, Any], refusal: httpx.Response) -> tuple[httpx.Response, bool]:
         """After a refusal of ``response_format``: plain text from now on (``auto``), or stop the run."""
         message = f"HTTP {refusal.status_code}: {server_message(refusal)}"
         if self.json_mode != "auto":
@@ -264,13 +300,28 @@ class OpenAIChatBackend:
                 f"{self.base_url} refused response_format ({message}): asking in plain text for the rest of the run"
             )
         body.pop("response_format", None)
-        return self._post(body)
+        with self._lock:
+            self.sent["plain_requests"] += 1
+        return self._post(body), first
 
     def structured_output(self) -> str:
         """The structured-output mode now in use: ``json_schema``, ``json_object`` or ``off``."""
         if self._json_refused:
             return "off"
         return "json_object" if self.json_mode == "json_object" else "json_schema"
+
+    def sent_record(self) -> dict[str, Any]:
+        """What was actually sent: ``structured_output`` (``downgraded`` after a refusal, ``none`` when
+        no completion carried a schema, else the mode) and the request counts with and without one."""
+        with self._lock:
+            sent = dict(self.sent)
+        if self.downgrade is not None:
+            mode = "downgraded"
+        elif not sent["schema_requests"]:
+            mode = "none"
+        else:
+            mode = self.structured_output()
+        return {"structured_output": mode, **sent}
 
     def identity(self) -> dict[str, Any]:
         """What changes this model's answers, as far as a client can tell: part of every cache key
@@ -298,6 +349,7 @@ class OpenAIChatBackend:
             "json_mode": self.json_mode,
             "structured_output": self.structured_output(),
             "downgrade": self.downgrade,
+            "sent": self.sent_record(),
             "concurrency": self.concurrency,
             "tokens": {"prompt": stats["prompt_tokens"], "completion": stats["completion_tokens"]},
             "requests": stats["requests"],
@@ -321,7 +373,7 @@ class OpenAIChatBackend:
         self._server_info = info
         return info
 
-    def _content(self, response: httpx.Response) -> str:
+    def _content(self, response: httpx.Response, downgraded: bool = False) -> Reply:
         try:
             payload = response.json()
             choice = payload["choices"][0]
@@ -337,7 +389,13 @@ class OpenAIChatBackend:
             self.stats["completion_tokens"] += int(usage.get("completion_tokens") or 0)
         if isinstance(content, list):  # some servers answer with content parts
             content = "".join(part.get("text", "") for part in content if isinstance(part, dict))
-        return content or ""
+        finish = choice.get("finish_reason") if isinstance(choice, dict) else None
+        return Reply(
+            str(content or ""),
+            finish_reason=None if finish is None else str(finish),
+            content_null=content is None,
+            downgraded=downgraded,
+        )
 
     # -- many requests -----------------------------------------------------------------------
     def _executor(self) -> ThreadPoolExecutor:
