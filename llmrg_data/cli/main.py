@@ -26,7 +26,7 @@ app = typer.Typer(
 )
 
 # Command modules, in the order their commands appear in --help.
-COMMAND_MODULES = ["prepare", "demo", "methods", "score", "leaderboard", "figures", "export"]
+COMMAND_MODULES = ["prepare", "demo", "methods", "runs", "score", "leaderboard", "figures", "export"]
 
 
 def _version_callback(value: bool) -> None:
