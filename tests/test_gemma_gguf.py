@@ -183,6 +183,8 @@ def test_gemma_prompts_use_gemmas_chat_format(gemma):
         [[{"role": "user", "content": "Say yes."}], [{"role": "user", "content": "Name a colour."}]], max_tokens=8
     )
     assert len(replies) == 2 and all(isinstance(r, str) and r for r in replies)
+    cut = gemma.chat([{"role": "user", "content": "Name three colours."}], max_tokens=1)
+    assert cut.finish_reason == "length" and cut.truncated  # the token limit cut it, and the reply says so
     assert "<end_of_turn>" not in "".join(replies) and "<bos>" not in "".join(replies)
 
 

@@ -144,6 +144,19 @@ def test_llm_loads_renders_and_answers_in_order(tiny):
     assert llm.chat_many([], max_tokens=4) == []
 
 
+def test_llm_replies_say_whether_the_token_limit_cut_them(tiny):
+    from methods.backends.base import Reply
+    from methods.backends.hf import load_chat_model
+
+    llm = load_chat_model(str(tiny.llm), batch_size=2)
+    conversations = [[{"role": "user", "content": "follow the red bus"}], [{"role": "user", "content": "car"}]]
+    cut = llm.chat_many(conversations, max_tokens=2)  # noise that never reaches <|im_end|> in two tokens
+    assert all(isinstance(r, Reply) and r.finish_reason == "length" and r.truncated for r in cut)
+    llm.stop_token_ids = list(range(len(llm.tokenizer)))  # every token ends the reply: it stops at once
+    stopped = llm.chat_many(conversations, max_tokens=4)
+    assert all(r.finish_reason == "stop" and not r.truncated for r in stopped)
+
+
 def test_llm_refuses_image_parts(tiny):
     from methods.backends.hf import load_chat_model
 
