@@ -129,7 +129,8 @@ def test_the_servers_refusal_of_json_schema_downgrades_the_run_and_it_says_so(se
     assert any(line.startswith("llm: structured output refused") for line in summary.alerts())
     meta = json.loads(out.with_suffix(".meta.json").read_text())
     llm = meta["backends"]["llm"]
-    assert meta["structured_output"] == {"llm": "off"} and llm["json_mode"] == "auto"
+    assert meta["structured_output"] == {"llm": "downgraded"} and llm["json_mode"] == "auto"
+    assert meta["sent"]["llm"]["downgraded_at"]["step"] == "extraction"  # the row whose call was refused
     assert llm["downgrade"]["status"] == 500 and llm["downgrade"]["after_requests"] >= 1
     assert llm["server"]["id"] == str(gguf)  # the server's own /models entry
     assert llm["tokens"]["prompt"] > 0 and summary.tokens["llm"]["prompt"] == llm["tokens"]["prompt"]
@@ -155,4 +156,6 @@ def test_echoes_through_the_server_are_echo_and_only_the_reply_is_read(server, d
         assert row["error"] == "echo", f"Gemma 270M answered instead of echoing: {raw[:300]!r}"
         assert len(raw) > 200 and prompt_parts(prompt).opening in " ".join(raw.split())
         assert row["parse"] == "none" and row["fallback"] == "highest_score"
+        assert row["finish_reason"] in ("stop", "length")  # llama.cpp's own finish_reason, kept on the row
+        assert row.get("truncated", False) == (row["finish_reason"] == "length")
     assert summary.echoes == 2 and any(line.startswith("every row failed") for line in summary.alerts())
