@@ -221,3 +221,35 @@ def test_reply_evidence_and_pickling():
     again = pickle.loads(pickle.dumps(reply))
     assert again == "cut" and again.finish_reason == "length"
     assert reply_evidence("plain") == {} and reply_evidence(Reply("", content_null=True)) == {"content_null": True}
+
+
+def test_vlm_rows_keep_their_evidence_and_captions(tmp_path):
+    """naive-vlm: a cut box answer is truncated, a failed call has parse no_reply or context_length;
+    boxes-captions-vlm: each shown candidate's caption is on the row."""
+    from methods.backends.base import BackendError
+
+    data = write_test_data(tmp_path, n_rows=3, images=True, expressions=["alpha", "bravo", "charlie"])
+
+    def boxes(text, images):
+        if "alpha" in text:
+            return Reply("[10, 20, 3", finish_reason="length")
+        if "bravo" in text:
+            return ContextLengthError("HTTP 400: " + CONTEXT_MESSAGE)
+        return BackendError("HTTP 422: unprocessable request")
+
+    out = tmp_path / "naive.jsonl"
+    run_method(
+        "naive-vlm", data, out, {"options": {"box_format": "xyxy-pixels"}}, backends={"vlm": ScriptedChat("v", boxes)}
+    )
+    cut, long, failed = _lines(out)
+    assert cut["error"] == "parse_failure" and cut["truncated"] is True and cut["finish_reason"] == "length"
+    assert long["error"] == "context_length" and long["parse"] == "no_reply"
+    assert failed["error"] == "backend_error" and failed["parse"] == "no_reply" and "finish_reason" not in failed
+
+    out = tmp_path / "boxes.jsonl"
+    chooser = ScriptedChat("v", lambda text, images: Reply('{"id": 2}', finish_reason="stop"))
+    captioner = ScriptedChat("c", lambda text, images: "a grey shape")
+    run_method("boxes-captions-vlm", data, out, {}, backends={"vlm": chooser, "captioner": captioner})
+    rows = _lines(out)
+    assert all(r["captions"] == ["a grey shape"] * 4 and len(r["caption_keys"]) == 4 for r in rows)
+    assert all(r["object_id"] == "c2" and r["finish_reason"] == "stop" and r["parse"] == "json" for r in rows)
