@@ -125,12 +125,17 @@ def _tokens(value: Any) -> dict[str, dict[str, int]]:
     }
 
 
+def _mapping(value: Any) -> Mapping[str, Any]:
+    """``value`` when it is a mapping, else an empty one (metadata written by other versions)."""
+    return value if isinstance(value, Mapping) else {}
+
+
 def _older_identity(meta: Mapping[str, Any]) -> dict[str, dict[str, Any]]:
     """Per role, the identity fields of the top-level ``backends`` records (or just the model name)."""
-    backends = meta.get("backends") if isinstance(meta.get("backends"), Mapping) else {}
+    backends = _mapping(meta.get("backends"))
     identity: dict[str, dict[str, Any]] = {}
     for role, model in dict(meta.get("models") or {}).items():
-        record = backends.get(role) if isinstance(backends.get(role), Mapping) else {}
+        record = _mapping(backends.get(role))
         entry = {key: record[key] for key in IDENTITY_KEYS if record.get(key) is not None}
         entry.setdefault("model", model)
         identity[str(role)] = entry
@@ -153,7 +158,7 @@ def _sessions(meta: Mapping[str, Any]) -> tuple[list[dict[str, Any]], int, bool]
             for s in listed
         ]
         return sessions, len(sessions), True
-    summary = meta.get("summary") if isinstance(meta.get("summary"), Mapping) else {}
+    summary = _mapping(meta.get("summary"))
     last = {
         "started": meta.get("started"),
         "ended": meta.get("date"),
@@ -201,7 +206,7 @@ def run_report(predictions: str | Path) -> RunReport:
             total = tokens.setdefault(role, {"prompt": 0, "completion": 0})
             total["prompt"] += pair["prompt"]
             total["completion"] += pair["completion"]
-    summary = meta.get("summary") if isinstance(meta.get("summary"), Mapping) else {}
+    summary = _mapping(meta.get("summary"))
 
     def counted(key: str) -> dict[str, int]:
         return dict(Counter(str(row[key]) for row in rows if row.get(key)).most_common())
