@@ -250,6 +250,8 @@ def run_method(
         "data_file": str(data),
         "environment": environment(),
         "backends": previous.get("backends") or {},
+        "sent": previous.get("sent") or {},
+        "structured_output": previous.get("structured_output") or {},
         "status": "running",
         "summary": previous.get("summary"),
         "engine": scale_out.describe() if scale_out else {"name": "local", "workers": 1},

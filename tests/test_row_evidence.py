@@ -169,6 +169,9 @@ def test_a_run_that_sends_no_schema_says_none(tmp_path):
     meta = json.loads(out.with_suffix(".meta.json").read_text())
     assert meta["structured_output"] == {"llm": "none"}
     assert meta["sent"]["llm"] == {"structured_output": "none", "schema_requests": 0, "plain_requests": 2}
+    run_method("llm-wrapper", data, out, config)  # complete: a session that sends nothing keeps the record
+    again = json.loads(out.with_suffix(".meta.json").read_text())
+    assert again["sent"] == meta["sent"] and again["structured_output"] == {"llm": "none"}
     assert all(r["finish_reason"] == "stop" for r in _lines(out))
 
 
