@@ -91,7 +91,9 @@ class Prediction:
     error: str | None = None
     fallback: str | None = None
     # How the row came about (the scorer ignores these keys; they are for audits and re-parsing):
-    parse: str | None = None  # how the answer was read: "json", "answer_line" or "none" ("box_text" for boxes)
+    # how the answer was read: "json", "answer_line" or "none" ("box_text" for boxes); "no_reply" where the
+    # call failed, "not_asked" where no model was asked (no candidates)
+    parse: str | None = None
     prompt_sha256: str | None = None  # of the text of the conversation the model answered
     # How the reply the row was read from ended (methods.backends.base.reply_evidence): the server's
     # finish_reason, True flags only when so: cut by the token limit, content null (not ""), and the
