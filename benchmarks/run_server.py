@@ -20,7 +20,10 @@ client), the server's own tokens per second (llama.cpp's ``llama_perf_context_pr
 the server's log: prompt tokens evaluated and tokens generated over its time on them), and the
 share of the runner's wall time spent outside the server (its wall time less the server's
 busy time in that window, over its wall time; the server answers one request at a time).
-Temperature 0 makes both passes generate the same tokens. Nothing is asserted.
+Temperature 0 makes both passes generate the same tokens. llama.cpp reuses the previous prompt's
+evaluated prefix, so before each pass the last prompt is sent once (untimed): both passes start
+from the same cache. Odd rounds run the bare client first, even rounds the runner first.
+Nothing is asserted.
 """
 
 from __future__ import annotations
@@ -172,22 +175,24 @@ def main() -> int:
         log_path = folder / "server.log"
         process, base_url = start_server(log_path)
         try:
-            bare_client(base_url, prompts[:1], 1, args.max_tokens)  # warm-up: the prompt prefix is cached
             results: list[dict[str, Any]] = []
-            for _ in range(args.rounds):
-                mark = len(log_path.read_text(errors="replace"))
-                bare = bare_client(base_url, prompts, args.concurrency, args.max_tokens)
-                middle = len(log_path.read_text(errors="replace"))
-                run = runner(base_url, data, folder / "run.jsonl", args.rows, args.concurrency, args.max_tokens)
-                text = log_path.read_text(errors="replace")
-                results.append(
-                    {
-                        "bare": bare,
-                        "runner": run,
-                        "bare_server": server_work(text[mark:middle]),
-                        "runner_server": server_work(text[middle:]),
-                    }
-                )
+            for number in range(args.rounds):
+                result: dict[str, Any] = {}
+                # odd rounds: bare client first; even rounds: the runner first (a drifting load evens out)
+                order = ("bare", "runner") if number % 2 == 0 else ("runner", "bare")
+                for which in order:
+                    # The same start for each pass: llama.cpp keeps the last prompt's tokens and evaluates
+                    # only what differs, so the last prompt goes first (untimed) and every pass starts there.
+                    bare_client(base_url, prompts[-1:], 1, 1)
+                    mark = len(log_path.read_text(errors="replace"))
+                    if which == "bare":
+                        result["bare"] = bare_client(base_url, prompts, args.concurrency, args.max_tokens)
+                    else:
+                        out = folder / "run.jsonl"
+                        result["runner"] = runner(base_url, data, out, args.rows, args.concurrency, args.max_tokens)
+                    result[f"{which}_server"] = server_work(log_path.read_text(errors="replace")[mark:])
+                result["order"] = order
+                results.append(result)
         finally:
             stop_server(process)
     n = len(prompts)
@@ -197,7 +202,7 @@ def main() -> int:
         work = result["runner_server"]
         served = work["prompt_tokens"] + work["generated"]
         outside = max(0.0, result["runner"] - work["seconds"]) / result["runner"]
-        print(f"round {number}:")
+        print(f"round {number} ({' first, then '.join(result['order'])}):")
         print(f"  bare client: {result['bare']:.2f} s, {bare_rate:.3f} rows/s")
         print(f"  llmrg-data run llm-rg: {result['runner']:.2f} s, {run_rate:.3f} rows/s")
         ratio = run_rate / bare_rate
@@ -206,8 +211,12 @@ def main() -> int:
             f"  server: {served / max(work['seconds'], 1e-9):.0f} tokens/s "
             f"(prompt {work['prompt_tokens'] / max(work['prompt_seconds'], 1e-9):.0f}/s over {work['prompt_tokens']:.0f}, "
             f"generation {work['generated'] / max(work['generate_seconds'], 1e-9):.1f}/s over {work['generated']:.0f}); "
-            f"busy {work['seconds']:.2f} s of the runner's {result['runner']:.2f} s "
-            f"(bare client's window: {result['bare_server']['seconds']:.2f} s of {result['bare']:.2f} s)"
+            f"busy {work['seconds']:.2f} s of the runner's {result['runner']:.2f} s"
+        )
+        bare_work = result["bare_server"]
+        print(
+            f"  server in the bare client's window: busy {bare_work['seconds']:.2f} s of {result['bare']:.2f} s, "
+            f"prompt {bare_work['prompt_tokens']:.0f} tokens, generated {bare_work['generated']:.0f}"
         )
         print(f"  runner's wall time outside the server: {outside:.1%}")
     return 0
