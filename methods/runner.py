@@ -51,6 +51,7 @@ from methods.runmeta import (
     now,
     open_session,
     resume_differences,
+    sent_records,
     token_totals,
     write_meta,
 )
@@ -274,6 +275,8 @@ def run_method(
         "data_file": str(data),
         "environment": environment(),
         "backends": previous.get("backends") or {},
+        "sent": previous.get("sent") or {},
+        "structured_output": previous.get("structured_output") or {},
         "status": "running",
         "summary": previous.get("summary"),
         "engine": scale_out.describe() if scale_out else {"name": "local", "workers": 1},
@@ -390,9 +393,8 @@ def run_method(
         meta["date"] = now()
         if records_by_role:
             meta["backends"] = records_by_role
-            meta["structured_output"] = {
-                role: r["structured_output"] for role, r in records_by_role.items() if "structured_output" in r
-            }
+            meta["sent"] = sent_records(records_by_role, records[len(existing) :])
+            meta["structured_output"] = {role: sent["structured_output"] for role, sent in meta["sent"].items()}
             meta["chat_templates"] = {
                 role: r["chat_template"] for role, r in records_by_role.items() if "chat_template" in r
             }
@@ -401,6 +403,8 @@ def run_method(
         summary.complete = meta["status"] == "complete"
         meta["summary"] = summary.to_dict()
         close_session(session, summary.new_rows, records_by_role)
+        if records_by_role:
+            session["sent"] = meta["sent"]  # what this session sent (the top-level key: the latest session's)
         if not summary.new_rows:  # a session is kept only where it wrote rows
             meta["sessions"].remove(session)
         # refused before this session wrote a row: the file's metadata stays as it was
