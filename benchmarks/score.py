@@ -277,7 +277,7 @@ def talk2car_figures(tmp: Path) -> dict[str, float] | None:
     entries = [c4av] + [_perturbed(c4av, tmp, k) for k in range(1, 10)]
     out: dict[str, float] = {}
     out["score"], out["score_cpu"] = median_wall_cpu(lambda: _cli("score", str(c4av), "--data", split))
-    imports = "import llmrg_data.cli.main, evaluators.report, evaluators.render, evaluators.aggregate"
+    imports = "import llmrg_data.cli.main, evaluators.report, llmrg_data.cli.render, evaluators.aggregate"
     out["imports"], out["imports_cpu"] = median_wall_cpu(
         lambda: subprocess.run([sys.executable, "-c", imports], check=True), repeat=5
     )

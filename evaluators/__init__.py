@@ -25,7 +25,7 @@ The steps follow pycocotools' COCOeval, each reading only what the one before pr
 2. accumulate: :mod:`~evaluators.aggregate` computes metrics, breakdowns and intervals
    (:mod:`~evaluators.intervals`; :mod:`~evaluators.bootstrap` for mean IoU) from that table alone; :mod:`~evaluators.compare` the paired tests;
 3. summarize: :mod:`~evaluators.report` assembles the result with its provenance, and
-   :mod:`~evaluators.render` prints it; neither recomputes anything.
+   :mod:`llmrg_data.cli.render` (the CLI) prints it; neither recomputes anything.
 
 Nothing here imports methods/, torch or transformers.
 """

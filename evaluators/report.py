@@ -2,7 +2,7 @@
 
 load (:mod:`~evaluators.predictions`, :mod:`~evaluators.ground_truth`) -> per-sample table
 (:mod:`~evaluators.per_sample`) -> aggregate (:mod:`~evaluators.aggregate`) -> this report, which
-the renderers (:mod:`~evaluators.render`, the JSON, the per-sample Parquet) only format.
+the renderers (:mod:`llmrg_data.cli.render`, the JSON, the per-sample Parquet) only format.
 
 report = score_predictions("runs/llm-rg.jsonl", "prepared/", split="test")
 report.to_dict()["acc@0.5"]          # 0.4405...

@@ -119,7 +119,7 @@ def score_command(
             dataset=dataset,
             taxonomy=taxonomy,
         )
-    from evaluators.render import print_report
+    from llmrg_data.cli.render import print_report
 
     report.write(json_path=json_out, per_sample_path=per_sample_out)
     for message in report.warnings:
@@ -153,7 +153,7 @@ def compare_command(
 ) -> None:
     """Compare predictions files pairwise: paired differences, exact McNemar with Holm, tied groups."""
     from evaluators.compare import compare_predictions
-    from evaluators.render import print_comparison
+    from llmrg_data.cli.render import print_comparison
     from evaluators.report import check_output_path
     from llmrg_data.cli.common import console, warn
     from llmrg_data.errors import InputError
