@@ -104,7 +104,6 @@ def run_method(
     data: str | Path,
     out: str | Path,
     config: Mapping[str, Any] | None = None,
-    show_progress: bool = False,
     *,
     backends: Mapping[str, Any] | None = None,
     overwrite: bool = False,
@@ -252,14 +251,6 @@ def run_method(
     log.open()
 
     # -- the loop -----------------------------------------------------------------------------
-    bar = None
-    task = None
-    if show_progress:
-        from llmrg_data.cli.common import progress
-
-        bar = progress(transient=False)
-        bar.start()
-        task = bar.add_task(name, total=total, completed=resumed)
     records = list(existing)
     pipeline = 2 if method_cls.thread_safe and all(getattr(b, "thread_safe", False) for b in built.values()) else 1
     pool = (
@@ -277,8 +268,6 @@ def run_method(
             log.append(batch_records)
             records.extend(batch_records)
             summary.new_rows += len(batch_records)
-            if bar is not None and task is not None:
-                bar.update(task, advance=len(batch_records))
             if on_progress is not None:
                 on_progress(resumed + summary.new_rows, total)
 
@@ -326,8 +315,6 @@ def run_method(
         if summary.interrupted:  # the signal may have come between a block's write and its count
             records = PredictionLog(out).read_existing()
             summary.new_rows = len(records) - resumed
-        if bar is not None:
-            bar.stop()
         records_by_role = backend_records(built) if built else {}
         for backend in built.values():
             close = getattr(backend, "close", None)

@@ -260,18 +260,27 @@ def run_command(
     if concurrency is not None and concurrency < 1:
         raise InputError(None, f"--concurrency must be at least 1, got {concurrency}")
 
-    from llmrg_data.cli.common import cli_flags
+    from contextlib import nullcontext
+
+    from llmrg_data.cli.common import cli_flags, progress
     from methods.runner import RunInterrupted, run_method
+
+    bar = progress(transient=False) if not quiet and not json_out else None
+    task = bar.add_task(method, total=None) if bar is not None else None
+
+    def show_progress(done: int, total: int) -> None:
+        if bar is not None and task is not None:
+            bar.update(task, completed=done, total=total)
 
     stopped_by, restore = _stop_on_signals()
     try:
-        with cli_flags(RUN_FLAGS):
+        with cli_flags(RUN_FLAGS), bar if bar is not None else nullcontext():
             summary = run_method(
                 method,
                 data,
                 out,
                 settings,
-                show_progress=not quiet and not json_out,
+                on_progress=show_progress,
                 overwrite=overwrite,
                 warn=warn,
                 config_source=source,
