@@ -216,7 +216,7 @@ def scorer_on_loaded(data: Path, predictions: Path, repeat: int = 2) -> float:
     from evaluators.params import ScoreParams
     from evaluators.predictions import load_predictions
     from evaluators.report import score_loaded
-    from evaluators.taxonomy import _tags_cached
+    from llmrg_data.taxonomy.tagger import _tags_cached
 
     times = []
     for _ in range(repeat):

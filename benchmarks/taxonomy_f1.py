@@ -83,7 +83,7 @@ GROUPS = {
 
 def measure(rows: Sequence[Mapping[str, object]], vocabulary: str) -> dict[str, object]:
     """Scores of one vocabulary on the dev rows, the held-out rows and all rows."""
-    from evaluators.taxonomy import TAGS, expression_tags
+    from llmrg_data.taxonomy import TAGS, expression_tags
 
     result: dict[str, object] = {"vocabulary": vocabulary}
     groups = {name: [r for r in rows if r["stratum"] in strata] for name, strata in GROUPS.items()}
@@ -96,7 +96,7 @@ def measure(rows: Sequence[Mapping[str, object]], vocabulary: str) -> dict[str, 
 
 
 def _table(result: Mapping[str, object], markdown: bool) -> list[str]:
-    from evaluators.taxonomy import TAGS
+    from llmrg_data.taxonomy import TAGS
 
     dev, held, every = result["dev"], result["held-out"], result["all"]
     head = ["type", "support dev/held-out", "precision", "recall", "F1 dev", "F1 held-out", "F1 all"]
@@ -126,7 +126,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"skipped: {SHARED} is absent (the real Talk2Car commands live in ../shared/data)")
         return 0
     sys.path.insert(0, str(REPO))
-    from evaluators.taxonomy import DEFAULT_VOCABULARIES, expression_tags
+    from llmrg_data.taxonomy import DEFAULT_VOCABULARIES, expression_tags
 
     target = args.taxonomy or DEFAULT_VOCABULARIES["driving"]
     rows = load_labelled()

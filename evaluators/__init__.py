@@ -21,7 +21,7 @@ The steps follow pycocotools' COCOeval, each reading only what the one before pr
    :mod:`~evaluators.formats`), :mod:`~evaluators.ground_truth` the prepared split,
    :mod:`~evaluators.match` joins them, and :mod:`~evaluators.per_sample` computes the per-sample
    table (IoU, hits, bucket codes from :mod:`~evaluators.buckets`, tags from
-   :mod:`~evaluators.taxonomy`, failure flags);
+   :mod:`llmrg_data.taxonomy`, failure flags);
 2. accumulate: :mod:`~evaluators.aggregate` computes metrics, breakdowns and intervals
    (:mod:`~evaluators.intervals`; :mod:`~evaluators.bootstrap` for mean IoU) from that table alone; :mod:`~evaluators.compare` the paired tests;
 3. summarize: :mod:`~evaluators.report` assembles the result with its provenance, and
@@ -38,7 +38,7 @@ if TYPE_CHECKING:
     from evaluators.compare import Comparison, compare_predictions
     from evaluators.predictions import Predictions, load_predictions
     from evaluators.report import Report, score_predictions
-    from evaluators.taxonomy import TAXONOMY_VERSION, expression_tags
+    from llmrg_data.taxonomy import TAXONOMY_VERSION, expression_tags
 
 __all__ = [
     "Comparison",
@@ -58,8 +58,8 @@ _WHERE = {
     "Comparison": "evaluators.compare",
     "load_predictions": "evaluators.predictions",
     "Predictions": "evaluators.predictions",
-    "expression_tags": "evaluators.taxonomy",
-    "TAXONOMY_VERSION": "evaluators.taxonomy",
+    "expression_tags": "llmrg_data.taxonomy",
+    "TAXONOMY_VERSION": "llmrg_data.taxonomy",
 }
 
 

@@ -31,7 +31,7 @@ from evaluators.buckets import DIMENSIONS
 from evaluators.intervals import MIN_CLUSTERS, Interval, proportion_interval
 from evaluators.params import METRICS, OFFICIAL_THRESHOLDS, SMALL_N, ScoreParams
 from evaluators.per_sample import SampleTable
-from evaluators.taxonomy import TAGS
+from llmrg_data.taxonomy.vocabulary import TAGS
 
 
 def _bootstrap(table: SampleTable, values: np.ndarray, params: ScoreParams, key: str) -> BootstrapResult:

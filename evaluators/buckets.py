@@ -87,9 +87,9 @@ def category_codes(gt: GroundTruth, params: ScoreParams | None = None) -> tuple[
 
 def expression_tags_of(gt: GroundTruth, params: ScoreParams | None = None) -> Found:
     """Per row: an index into the distinct tag sets, and those sets (from the data's tags column
-    when asked, else from :func:`evaluators.taxonomy.expression_tags` in the parameters'
+    when asked, else from :func:`llmrg_data.taxonomy.expression_tags` in the parameters'
     vocabulary, once per distinct text)."""
-    from evaluators.taxonomy import expression_tags
+    from llmrg_data.taxonomy import expression_tags
 
     sets: dict[tuple[str, ...], int] = {}
     if gt.tags is not None:

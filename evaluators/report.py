@@ -135,7 +135,7 @@ def score_predictions(
 
     ``rule="paper"``: hit when IoU >= 0.5; ``rule="official"``: Talk2Car eval.py (IoU > t).
     ``taxonomy``: the expression-type vocabulary (default: the data's, see
-    :func:`evaluators.taxonomy.vocabulary_for_dataset`); the bucket edges follow its domain.
+    :func:`llmrg_data.taxonomy.vocabulary_for_dataset`); the bucket edges follow its domain.
     Raises :class:`~llmrg_data.errors.InputError` for any problem in either file (the
     predictions' first).
     """
@@ -149,14 +149,13 @@ def score_predictions(
 
 
 def resolve_params(params: ScoreParams, gt: GroundTruth) -> ScoreParams:
-    """``params`` with the vocabulary (``taxonomy``, else that of an enclosing ``use_vocabulary``
-    block, else the data's) and the bucket domain (else the vocabulary's) filled in; an unknown
+    """``params`` with the vocabulary (``taxonomy``, else the data's) and the bucket domain (else the vocabulary's) filled in; an unknown
     vocabulary raises InputError."""
     import dataclasses
 
-    from evaluators.taxonomy import chosen_vocabulary, load_vocabulary, vocabulary_for_dataset
+    from llmrg_data.taxonomy import load_vocabulary, vocabulary_for_dataset
 
-    name = params.taxonomy or chosen_vocabulary() or vocabulary_for_dataset(gt.dataset, gt.meta)
+    name = params.taxonomy or vocabulary_for_dataset(gt.dataset, gt.meta)
     try:
         vocabulary = load_vocabulary(name)
     except KeyError as error:

@@ -83,8 +83,8 @@ def current_versions() -> dict[str, str]:
     """The versions a stored result must match to be current (the taxonomy: the driving default;
     a dataset's own is :func:`current_taxonomy`)."""
     from evaluators.params import SCORER_VERSION
-    from evaluators.taxonomy import TAXONOMY_VERSION
     from llmrg_data import __version__
+    from llmrg_data.taxonomy import TAXONOMY_VERSION
 
     return {"scorer_version": SCORER_VERSION, "taxonomy_version": TAXONOMY_VERSION, "toolkit_version": __version__}
 
@@ -92,6 +92,6 @@ def current_versions() -> dict[str, str]:
 def current_taxonomy(dataset: str | None, data_file: Path | None = None) -> str:
     """The vocabulary the scorer tags a dataset's expressions with today: the data file's (its
     metadata) when it is at hand, else the dataset's default."""
-    from evaluators.taxonomy import vocabulary_for_data, vocabulary_for_dataset
+    from llmrg_data.taxonomy import vocabulary_for_data, vocabulary_for_dataset
 
     return vocabulary_for_data(data_file) if data_file is not None else vocabulary_for_dataset(dataset)

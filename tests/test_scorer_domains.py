@@ -67,10 +67,7 @@ def test_taxonomy_argument_overrides_the_data_and_moves_the_edges(robot_split) -
     result = score_predictions(preds, data, n_boot=0, taxonomy="driving-v2").to_dict()
     assert result["taxonomy_version"] == "driving-v2" and result["buckets"]["domain"] == "driving"
     assert set(result["breakdowns"]["distance"]) == {"<15m"}  # driving edges: 1-4 m is all one bucket
-    from evaluators.taxonomy import use_vocabulary
-
-    with use_vocabulary("driving-v1"):  # a block around the call still chooses, as before
-        assert score_predictions(preds, data, n_boot=0).to_dict()["taxonomy_version"] == "driving-v1"
+    assert score_predictions(preds, data, n_boot=0, taxonomy="1.0").to_dict()["taxonomy_version"] == "driving-v1"
     with pytest.raises(InputError, match=r"^taxonomy=: unknown taxonomy 'driving-v9'"):
         score_predictions(preds, data, n_boot=0, taxonomy="driving-v9")
 

@@ -11,7 +11,7 @@ from pathlib import Path
 import pytest
 from benchmark_scripts import benchmark_module
 
-from evaluators.taxonomy import (
+from llmrg_data.taxonomy import (
     DEFAULT_VOCABULARIES,
     TAGS,
     explain,
@@ -19,7 +19,6 @@ from evaluators.taxonomy import (
     load_vocabulary,
     tags_for,
     tokenize,
-    use_vocabulary,
     vocabulary_for_data,
     vocabulary_for_dataset,
     word_lists,
@@ -172,10 +171,12 @@ def test_tokens_are_the_same_from_the_token_cache() -> None:
 
 
 def test_version_and_word_lists_are_exposed() -> None:
-    import evaluators.taxonomy as taxonomy
+    import llmrg_data.taxonomy as taxonomy
     from evaluators import TAXONOMY_VERSION
+    from evaluators import expression_tags as scorer_tags
 
     assert TAXONOMY_VERSION == taxonomy.TAXONOMY_VERSION == DEFAULT_VOCABULARIES["driving"] == "driving-v2"
+    assert scorer_tags is expression_tags  # (evaluators re-exports the taxonomy's)
     lists = word_lists()
     assert "red" in lists["COLORS"] and "second" in lists["ORDINALS"] and "parked" in lists["ACTIONS"]
     assert "lane" in lists["LAYOUT_WORDS"] and "us" in lists["EGO_WORDS"] and "you" in lists["EGO_WORDS"]
@@ -184,17 +185,15 @@ def test_version_and_word_lists_are_exposed() -> None:
 
 
 def test_selecting_a_vocabulary() -> None:
-    import evaluators.taxonomy as taxonomy
+    import llmrg_data.taxonomy as taxonomy
 
     assert load_vocabulary("1.0").name == "driving-v1"  # the published version's name selects it
-    with use_vocabulary("1.0"):
-        assert taxonomy.TAXONOMY_VERSION == "driving-v1"
-        assert expression_tags("slow down and let the bike pass") == ["category-only"]
-        with use_vocabulary("tabletop-v1"):
-            assert expression_tags("the ball closest to the robot") == ["spatial", "ordinal"]
-        assert taxonomy.TAXONOMY_VERSION == "driving-v1"
-    assert taxonomy.TAXONOMY_VERSION == "driving-v2"
-    assert expression_tags("slow down and let the bike pass") == ["action"]
+    assert expression_tags("slow down and let the bike pass", "1.0") == ["category-only"]
+    assert tags_for(["slow down and let the bike pass"], load_vocabulary("driving-v1")) == [["category-only"]]
+    assert expression_tags("the ball closest to the robot", "tabletop-v1") == ["spatial", "ordinal"]
+    assert expression_tags("slow down and let the bike pass") == ["action"]  # no argument: driving-v2
+    # each call names its vocabulary: no process-wide choice to set or to leak between calls
+    assert not hasattr(taxonomy, "use_vocabulary") and taxonomy.TAXONOMY_VERSION == "driving-v2"
     with pytest.raises(KeyError, match="unknown taxonomy 'driving-v9'.*driving-v2"):
         load_vocabulary("driving-v9")
     assert vocabulary_for_dataset("talk2car") == "driving-v2" and vocabulary_for_dataset("robot") == "tabletop-v1"
@@ -241,7 +240,7 @@ def test_driving_words_miss_tabletop_relations() -> None:
 
 
 def test_a_broken_vocabulary_file_is_refused(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
-    import evaluators.taxonomy as taxonomy
+    import llmrg_data.taxonomy.vocabulary as taxonomy
 
     payload = json.loads((taxonomy.HERE / "taxonomy-driving-v2.json").read_text())
     payload["rules"] = [*payload["rules"], "mind-reading"]

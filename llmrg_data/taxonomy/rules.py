@@ -2,22 +2,17 @@
 
     tag_tokens(tokenize(text, vocabulary), vocabulary)   # ("color", "spatial")
 
-:mod:`evaluators.taxonomy` holds the public functions and the vocabularies; this module holds
-only the reading of one tokenised expression. Every word comes from the vocabulary; rules that
-later vocabularies switch on (``vocabulary.rules``, names in :data:`evaluators.taxonomy.RULES`)
-are marked where they act, so a vocabulary without them reads exactly as taxonomy 1.0 did.
+:mod:`~llmrg_data.taxonomy.tagger` holds the public functions and
+:mod:`~llmrg_data.taxonomy.vocabulary` the vocabularies; this module holds only the reading of one
+tokenised expression. Every word comes from the vocabulary; rules that later vocabularies switch
+on (``vocabulary.rules``, names in :data:`llmrg_data.taxonomy.vocabulary.RULES`) are marked where they act, so a vocabulary without them reads exactly as taxonomy 1.0 did.
 docs/scoring.md describes the rules in prose.
 """
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
-
-from evaluators.taxonomy import _BOUNDARY, TAGS
-from evaluators.taxonomy_phrases import PhraseReader
-
-if TYPE_CHECKING:
-    from evaluators.taxonomy import Vocabulary
+from llmrg_data.taxonomy.phrases import PhraseReader
+from llmrg_data.taxonomy.vocabulary import BOUNDARY, TAGS, Vocabulary
 
 
 class Parse(PhraseReader):
@@ -78,7 +73,7 @@ class Parse(PhraseReader):
             if token == "," and "adjective-forms" in self.r and self.at(j - 1) in v.colors:
                 j -= 1  # "the white, work truck"
                 continue
-            if token in v.determiners or token in _BOUNDARY or token == ",":
+            if token in v.determiners or token in BOUNDARY or token == ",":
                 break
             if token in v.colors:
                 self.tags.add("color")
@@ -112,7 +107,7 @@ class Parse(PhraseReader):
             guard += 1
             token = self.t[i]
             nxt = self.at(i + 1)
-            if token in _BOUNDARY:
+            if token in BOUNDARY:
                 return
             if token in (",", "and"):
                 if nxt in v.relatives or nxt in v.actions or nxt in v.copulas or nxt in ("wearing", "dressed", "with"):
@@ -200,7 +195,7 @@ class Parse(PhraseReader):
             if token in v.spatial_preps or token == "with":
                 i = self.spatial_phrase(token, i + 1)
                 continue
-            if token in ("left", "right") and nxt in _BOUNDARY | {"", ","}:
+            if token in ("left", "right") and nxt in BOUNDARY | {"", ","}:
                 return  # "the car turned left" / a manoeuvre: not a modifier
             return
 
@@ -229,7 +224,7 @@ class Parse(PhraseReader):
             token = self.t[k]
             if token in v.object_nouns or token == "one":
                 return k
-            if token in v.ordinals and self.at(k + 1) in ("to", "from", "of", *_BOUNDARY, ""):
+            if token in v.ordinals and self.at(k + 1) in ("to", "from", "of", *BOUNDARY, ""):
                 return k - 1 if k - 1 > j else None  # "the closest to us": read from the ordinal on
             if not (
                 token in v.colors or token in v.size_adjectives or token in v.ordinals or token in v.spatial_adjectives
@@ -240,7 +235,7 @@ class Parse(PhraseReader):
     def let_before(self, head: int) -> bool:
         """A let-verb ("let", "allow") in the referent's clause before it ("let the bike pass")."""
         k = head - 1
-        while k >= 0 and self.t[k] not in _BOUNDARY and self.t[k] != ",":
+        while k >= 0 and self.t[k] not in BOUNDARY and self.t[k] != ",":
             if self.t[k] in self.v.let_verbs:
                 return True
             k -= 1
@@ -249,7 +244,7 @@ class Parse(PhraseReader):
     def fallback_head(self) -> int | None:
         """Without a known noun: the last word of the first determiner phrase ("the silver chevy malibu")."""
         v = self.v
-        stop = v.spatial_preps | v.relatives | v.copulas | v.ego_words | v.actions | {",", "and"} | _BOUNDARY
+        stop = v.spatial_preps | v.relatives | v.copulas | v.ego_words | v.actions | {",", "and"} | BOUNDARY
         if self.n > 1 and self.t[1] in v.copulas and self.t[0] not in stop and self.t[0] not in v.determiners:
             if self.t[0] not in v.nouns and self.t[0] not in v.pronoun_subjects and self.t[0] != "there":
                 return 0  # "andy is at the bus stop to our right"
@@ -270,7 +265,7 @@ class Parse(PhraseReader):
         """'on the left there is a man': a clause-initial spatial phrase before the referent."""
         v = self.v
         start = referent
-        while start > 0 and self.t[start - 1] not in _BOUNDARY:
+        while start > 0 and self.t[start - 1] not in BOUNDARY:
             start -= 1
         token = self.at(start)
         if token in v.directions and self.at(start + 1) in v.copulas | {"there", "is"}:

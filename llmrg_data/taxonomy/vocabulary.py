@@ -1,34 +1,23 @@
-"""Expression types: a deterministic, versioned, multi-label taxonomy of referring expressions.
+"""The taxonomy's vocabularies: one versioned JSON file of word lists, phrases and rules per domain.
 
-    expression_tags("follow the car in front of us in the left lane")   # ["spatial"]
-    expression_tags("park behind the van")                              # ["category-only"]
-    expression_tags("the ball closest to the robot", vocabulary="tabletop-v1")   # ["spatial", "ordinal"]
-    tags_for(list_of_texts)                                             # one list per text, cached per text
-    TAXONOMY_VERSION                                                    # the vocabulary in use, e.g. "driving-v2"
-    with use_vocabulary("driving-v1"): ...                              # score with the tags of taxonomy 1.0
+    load_vocabulary("driving-v2")          # a Vocabulary: frozen word sets as attributes, phrases, rules
+    load_vocabulary("1.0").name            # "driving-v1" (taxonomy 1.0, by its alias)
+    vocabulary_for_dataset("robot")        # "tabletop-v1"
+    vocabulary_for_data("val.parquet")     # the default of a prepared file, from its metadata
 
-The tags (``color``, ``spatial``, ``relational``, ``ordinal``, ``action``, ``category-only``) say
-how the expression identifies its *referent*: the rules (:mod:`evaluators.taxonomy_rules`) read
-the sentence's structure, the words come from a **vocabulary**, one versioned JSON file per domain
-beside this module (``taxonomy-driving-v2.json``, ``taxonomy-tabletop-v1.json``, ...). A
-vocabulary names its word lists, its multi-word phrases and the rules it switches on; a tabletop
-vocabulary ``extends`` a driving one with ``add``/``remove`` per list. The vocabulary's name is the
-taxonomy version every result carries, so changing a rule or a word means a new file; old files
-stay, so published breakdowns can be reproduced (``driving-v1`` is taxonomy 1.0 exactly).
-
-Which vocabulary: the ``vocabulary=`` argument, else the one made active by
-:func:`use_vocabulary` (``llmrg-data score --taxonomy NAME``), else the default of the driving
-domain. :func:`vocabulary_for_data` picks by a prepared file's metadata: its ``taxonomy`` key
-when the loader wrote one, else its ``dataset`` (``robot`` -> tabletop, anything else -> driving).
-docs/scoring.md explains the rules and the labelling guide the tagger is measured against.
+The files lie beside this module (``taxonomy-driving-v2.json``, ``taxonomy-tabletop-v1.json``,
+...). A vocabulary names its word lists, its multi-word phrases and the rules it switches on; a
+tabletop vocabulary ``extends`` a driving one with ``add``/``remove`` per list. The vocabulary's
+name is the taxonomy version every result carries, so changing a rule or a word means a new
+file; old files stay, so published breakdowns can be reproduced (``driving-v1`` is taxonomy 1.0
+exactly). :func:`vocabulary_for_dataset` picks by a prepared file's metadata: its ``taxonomy``
+key when the loader wrote one, else its ``dataset`` (``robot`` -> tabletop, anything else -> driving).
 """
 
 from __future__ import annotations
 
-import contextlib
 import json
-import re
-from collections.abc import Iterable, Iterator, Mapping, Sequence
+from collections.abc import Mapping
 from functools import lru_cache
 from pathlib import Path
 from typing import Any
@@ -36,6 +25,8 @@ from typing import Any
 TAGS = ("color", "spatial", "relational", "ordinal", "action", "category-only")
 HERE = Path(__file__).resolve().parent
 DEFAULT_VOCABULARIES = {"driving": "driving-v2", "tabletop": "tabletop-v1"}
+# The vocabulary of a call that names none (the driving default); results carry the one they used.
+TAXONOMY_VERSION = DEFAULT_VOCABULARIES["driving"]
 DATASET_DOMAINS = {"robot": "tabletop"}  # every other dataset (talk2car, talk2car-nuscenes, demo) is driving
 WORD_LISTS = (
     "hyphen_words determiners relatives copulas skip_in_chain pronoun_subjects pronoun_objects ego_words "
@@ -62,8 +53,7 @@ RULES = frozenset(
         "appearance-preps",  # worn/ridden things count as looks only after in/on/with: "behind that motorcycle"
     }
 )
-_BOUNDARY = frozenset(".!?;:")
-_TOKEN = re.compile(r"[a-z0-9]+(?:['’-][a-z0-9]+)*|[.!?;:,]")
+BOUNDARY = frozenset(".!?;:")  # tokens that end a clause
 
 
 class Vocabulary:
@@ -163,37 +153,6 @@ def load_vocabulary(name: str) -> Vocabulary:
     return Vocabulary(canonical, payload, vocabulary_files()[name])
 
 
-_ACTIVE: list[str] = []  # the stack use_vocabulary pushes onto; empty: the driving default
-
-
-def active_vocabulary() -> str:
-    """The name of the vocabulary used when none is passed."""
-    return _ACTIVE[-1] if _ACTIVE else DEFAULT_VOCABULARIES["driving"]
-
-
-def chosen_vocabulary() -> str | None:
-    """The vocabulary of the innermost :func:`use_vocabulary` block, or None outside any."""
-    return _ACTIVE[-1] if _ACTIVE else None
-
-
-@contextlib.contextmanager
-def use_vocabulary(name: str) -> Iterator[Vocabulary]:
-    """Make ``name`` the vocabulary of every call without ``vocabulary=`` inside the block (threads
-    started there included: it is process-wide, so nest it, never run two different ones at once)."""
-    vocabulary = load_vocabulary(name)
-    _ACTIVE.append(vocabulary.name)
-    try:
-        yield vocabulary
-    finally:
-        _ACTIVE.pop()
-
-
-def __getattr__(name: str) -> Any:
-    if name == "TAXONOMY_VERSION":  # the version of the active vocabulary, read at each import
-        return active_vocabulary()
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
-
-
 def vocabulary_for_dataset(dataset: str | None, meta: Mapping[str, Any] | None = None) -> str:
     """The default vocabulary of a dataset: the metadata's ``taxonomy`` (top level or under
     ``options``) when the loader wrote one, else the default of the dataset's domain."""
@@ -216,107 +175,8 @@ def vocabulary_for_data(path: str | Path) -> str:
     return vocabulary_for_dataset(meta.get("dataset"), meta)
 
 
-def _resolve(vocabulary: str | Vocabulary | None) -> Vocabulary:
+def resolve_vocabulary(vocabulary: str | Vocabulary | None) -> Vocabulary:
+    """``vocabulary`` itself, the vocabulary of that name, or (None) the driving default."""
     if isinstance(vocabulary, Vocabulary):
         return vocabulary
-    return load_vocabulary(vocabulary or active_vocabulary())
-
-
-def _token_parts(token: str, v: Vocabulary) -> tuple[str, ...]:
-    """One regex token's words: contractions expanded, a possessive 's dropped, other
-    apostrophes removed, a hyphenated word split unless it is a known word or phrase."""
-    if token in v.contractions:
-        return tuple(v.contractions[token].split())
-    if token.endswith("'s"):
-        token = token[:-2]
-    elif "'" in token:
-        token = token.replace("'", "")
-    if "-" in token and token not in v.hyphen_words and token not in v.phrases:
-        return tuple(part for part in token.split("-") if part)
-    return (token,)
-
-
-def tokenize(text: str, vocabulary: str | Vocabulary | None = None) -> list[str]:
-    """Lower-cased word tokens with contractions expanded and the vocabulary's phrases joined."""
-    v = _resolve(vocabulary)
-    raw: list[str] = []
-    cache = v.token_parts
-    for token in _TOKEN.findall(text.lower().replace("’", "'")):
-        parts = cache.get(token)
-        if parts is None:
-            parts = _token_parts(token, v)
-            if len(cache) < 100_000:
-                cache[token] = parts
-        raw += parts
-    out: list[str] = []
-    i, n = 0, len(raw)
-    while i < n:
-        word = raw[i]
-        longest = v.phrase_starts.get(word)  # (most words start no phrase: no join is tried for them)
-        found = _phrase_at(raw, i, longest, v.phrases) if longest else None
-        if found is None:
-            out.append(v.phrases.get(word, word))
-            i += 1
-        else:
-            out.append(found[0])
-            i += found[1]
-    return out
-
-
-def _phrase_at(raw: list[str], i: int, longest: int, phrases: Mapping[str, str]) -> tuple[str, int] | None:
-    """The joined form and length of the longest phrase (at most ``longest`` words) at ``raw[i]``."""
-    for size in range(min(longest, len(raw) - i), 1, -1):
-        phrase = " ".join(raw[i : i + size])
-        if phrase in phrases:
-            return phrases[phrase], size
-    return None
-
-
-@lru_cache(maxsize=65536)
-def _tags_cached(text: str, name: str | None = None) -> tuple[str, ...]:
-    from evaluators.taxonomy_rules import tag_tokens
-
-    v = load_vocabulary(name or active_vocabulary())
-    return tag_tokens(tokenize(text, v), v)
-
-
-def expression_tags(text: str | None, vocabulary: str | Vocabulary | None = None) -> list[str]:
-    """The expression-type tags of one referring expression (see the module docstring)."""
-    if not text:
-        return ["category-only"]
-    name = vocabulary.name if isinstance(vocabulary, Vocabulary) else (vocabulary or active_vocabulary())
-    return list(_tags_cached(text, name))
-
-
-def tags_for(texts: Iterable[str | None], vocabulary: str | Vocabulary | None = None) -> list[list[str]]:
-    """Tags for many expressions; each distinct text is parsed once."""
-    name = _resolve(vocabulary).name
-    cache: dict[str | None, list[str]] = {}
-    out = []
-    for text in texts:
-        tags = cache.get(text)
-        if tags is None:
-            tags = cache[text] = expression_tags(text, name)
-        out.append(tags)
-    return out
-
-
-def explain(text: str, vocabulary: str | Vocabulary | None = None) -> dict[str, object]:
-    """The tokens, the mentions, the referent and the tags of ``text`` (for debugging rules)."""
-    from evaluators.taxonomy_rules import Parse
-
-    v = _resolve(vocabulary)
-    parse = Parse(tokenize(text, v), v)
-    mentions = parse.mentions()
-    return {
-        "tokens": parse.t,
-        "mentions": [parse.t[m] for m in mentions],
-        "referent": parse.t[mentions[0]] if mentions else None,
-        "tags": expression_tags(text, v),
-        "version": v.name,
-    }
-
-
-def word_lists(vocabulary: str | Vocabulary | None = None) -> dict[str, Sequence[str]]:
-    """Every word list of a vocabulary, sorted (the documentation is generated from this)."""
-    return _resolve(vocabulary).word_lists()
+    return load_vocabulary(vocabulary or TAXONOMY_VERSION)

@@ -3,17 +3,12 @@
     reader.anchor(i)                 # ("layout", end): "the left lane" starting at token i
     reader.spatial_phrase("behind", i)   # tags "relational" for "behind the truck", returns the end
 
-The base of :class:`evaluators.taxonomy_rules.Parse`; every word comes from the vocabulary.
+The base of :class:`llmrg_data.taxonomy.rules.Parse`; every word comes from the vocabulary.
 """
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
-
-from evaluators.taxonomy import _BOUNDARY
-
-if TYPE_CHECKING:
-    from evaluators.taxonomy import Vocabulary
+from llmrg_data.taxonomy.vocabulary import BOUNDARY, Vocabulary
 
 
 class PhraseReader:
@@ -43,7 +38,7 @@ class PhraseReader:
         steps = 0
         while j < self.n and steps < 8:
             token = self.t[j]
-            if token in _BOUNDARY or token == "," or token == "and":
+            if token in BOUNDARY or token == "," or token == "and":
                 break
             if token in v.ego_possessives:
                 # "our right", "our lane": relative to us
@@ -77,7 +72,7 @@ class PhraseReader:
                 # "in red": a colour as the head of the phrase
                 after = self.at(j + 1)
                 if (
-                    after in _BOUNDARY
+                    after in BOUNDARY
                     or after in ("", ",", "and")
                     or after in v.spatial_preps
                     or ("adjective-forms" in self.r and (after in v.actions or after in v.relatives))
