@@ -127,8 +127,8 @@ def simulated_table(hits: np.ndarray, frame_codes: np.ndarray, dataset: np.ndarr
         gt=gt,
         iou=hits.astype(np.float64),
         hit=hits,
-        thresholds_hit=hits.astype(np.int64) * 10,
-        hit_025=hits,
+        thresholds=NO_BOOTSTRAP.threshold_columns,
+        hits=np.repeat(hits[:, None], len(NO_BOOTSTRAP.threshold_columns), axis=1),  # a hit at every threshold
         has_prediction=~no,
         has_box=~no,
         pred_box=np.zeros((n, 4)),

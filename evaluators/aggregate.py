@@ -3,9 +3,11 @@
     summary = accumulate(table, params)      # JSON-ready dict (no provenance yet)
     summary["acc@0.5"], summary["ci95"]["acc@0.5"], summary["breakdowns"]["category"]["car"]
 
-Metrics (fractions 0..1): ``acc@0.5`` (the headline: the mean of the table's ``hit``),
-``acc@0.25``, ``acc@0.75``, ``acc@[0.5:0.95]`` (the mean of Acc@t over t = 0.50, 0.55, ...,
-0.95) and ``mean_iou``. Under the official rule the same keys use ``IoU > t`` and ``official``
+Metrics (fractions 0..1), their keys from the parameters (:attr:`ScoreParams.metrics`): ``acc@t``
+for each of ``params.acc_thresholds`` (``acc@0.5``, the headline, is the mean of the table's
+``hit``; ``acc@0.25``, ``acc@0.75``), ``acc@[0.5:0.95]`` (the mean of Acc@t over
+``params.iou_thresholds``, t = 0.50, 0.55, ..., 0.95) and ``mean_iou``; every Acc@t is read from
+the table by its threshold. Under the official rule the same keys use ``IoU > t`` and ``official``
 holds eval.py's ``AP50``..``AP95``, ``AP50..95`` and ``mIoU``.
 
 Breakdowns: dimension -> bucket -> ``{"n", "hits", "acc@0.5", "mean_iou", "ci95", "small_n",
@@ -29,13 +31,13 @@ import numpy as np
 from evaluators.bootstrap import BootstrapResult, bootstrap_totals, cluster_totals, rng_for
 from evaluators.buckets import DIMENSIONS
 from evaluators.intervals import MIN_CLUSTERS, Interval, proportion_interval
-from evaluators.params import METRICS, OFFICIAL_THRESHOLDS, SMALL_N, ScoreParams
+from evaluators.params import SMALL_N, ScoreParams
 from evaluators.per_sample import SampleTable
 from llmrg_data.taxonomy.vocabulary import TAGS
 
 
 def _bootstrap(table: SampleTable, values: np.ndarray, params: ScoreParams, key: str) -> BootstrapResult:
-    """The frame bootstrap interval of ``mean(values)`` (mean IoU, Acc@[0.5:0.95]'s threshold counts)."""
+    """The frame bootstrap interval of ``mean(values)`` (mean IoU, the counts of Acc@[0.5:0.95]'s thresholds)."""
     weights, sums = cluster_totals(table.gt.frame_codes, values, table.gt.n_frames)
     integer = values.dtype != np.float64
     return bootstrap_totals(weights, sums, params.n_boot, rng_for(params.seed, key), integer)
@@ -49,41 +51,38 @@ def _proportion(table: SampleTable, hits: np.ndarray) -> Interval:
 def headline(table: SampleTable, params: ScoreParams) -> dict[str, Any]:
     """The headline metrics, their intervals and how they were drawn."""
     n = len(table)
-    values = {
-        "acc@0.5": table.hit,
-        "acc@0.25": table.hit_025,
-        "acc@0.75": table.thresholds_hit > 5,
-        "acc@[0.5:0.95]": table.thresholds_hit,  # hits over the 10 thresholds: / 10 below
-    }
     out: dict[str, Any] = {"n": n, "hits": int(np.count_nonzero(table.hit))}
     results: dict[str, BootstrapResult | Interval] = {}
-    for name, value in values.items():
-        scale = 10.0 if name == "acc@[0.5:0.95]" else 1.0
-        out[name] = (float(np.sum(value, dtype=np.int64)) / n if n else float("nan")) / scale
-        binary = name != "acc@[0.5:0.95]"
-        results[name] = _proportion(table, value) if binary else _bootstrap(table, value.astype(np.int64), params, name)
+    for name, threshold in zip(params.metrics, params.acc_thresholds):
+        hits = table.hits_at(threshold)
+        out[name] = float(np.count_nonzero(hits)) / n if n else float("nan")
+        results[name] = _proportion(table, hits)
+    averaged, scales = params.range_metric, {params.range_metric: float(len(params.iou_thresholds))}
+    counts = np.column_stack([table.hits_at(t) for t in params.iou_thresholds]).sum(axis=1, dtype=np.int64)
+    out[averaged] = (float(np.sum(counts, dtype=np.int64)) / n if n else float("nan")) / scales[averaged]
+    results[averaged] = _bootstrap(table, counts, params, averaged)  # hits over the thresholds: / their count
     out["mean_iou"] = float(np.mean(table.iou)) if n else float("nan")
     results["mean_iou"] = _bootstrap(table, table.iou, params, "mean_iou")
     ci: dict[str, list[float | None]] = {}
     methods: dict[str, Any] = {}
-    for name in METRICS:
-        scale = 10.0 if name == "acc@[0.5:0.95]" else 1.0
+    for name in params.metrics:
+        scale = scales.get(name, 1.0)
         result = results[name]
         ci[name] = [None if v is None else v / scale for v in result.pair()]
         grid = getattr(result, "grid", None)
         methods[name] = {"method": result.method, **({"grid": grid} if grid else {})}
     out["ci95"] = ci
-    out["interval_warnings"] = [w for w in (results["acc@0.5"].warning,) if w]
+    out["interval_warnings"] = [w for w in (results[params.headline_metric].warning,) if w]
     clusters = {"clusters": table.gt.n_frames, "unit": "frame_id"}
     out["bootstrap"] = {"n_boot": params.n_boot, "seed": params.seed, **clusters, "metrics": methods}
     return out
 
 
-def official_metrics(table: SampleTable) -> dict[str, float]:
+def official_metrics(table: SampleTable, params: ScoreParams) -> dict[str, float]:
     """Talk2Car eval.py's result dict (the table must be scored with rule="official")."""
     n = len(table)
-    aps = [float(np.mean(table.thresholds_hit > k)) if n else float("nan") for k in range(len(OFFICIAL_THRESHOLDS))]
-    result = {f"AP{int(100 * t)}": value for t, value in zip(OFFICIAL_THRESHOLDS, aps)}  # eval.py's "AP%d"
+    aps = [float(np.mean(table.hits_at(t))) if n else float("nan") for t in params.iou_thresholds]
+    result = {f"AP{int(100 * t)}": value for t, value in zip(params.iou_thresholds, aps)}  # eval.py's "AP%d"
     result["AP50..95"] = float(np.mean(aps))
     result["mIoU"] = float(np.mean(table.iou))
     return result
@@ -101,7 +100,7 @@ def _bucket(table: SampleTable, mask: np.ndarray, few: list[str], key: str) -> d
     return {
         "n": n,
         "hits": n_hit,
-        "acc@0.5": n_hit / n if n else None,
+        table.params.headline_metric: n_hit / n if n else None,
         "mean_iou": float(table.iou.take(rows).sum()) / n if n else None,
         "ci95": interval.pair(),
         "small_n": n < SMALL_N,
@@ -163,7 +162,7 @@ def accumulate(table: SampleTable, params: ScoreParams) -> dict[str, Any]:
     """Metrics, intervals, breakdowns and failure counts of a per-sample table."""
     out = headline(table, params)
     if table.rule == "official":
-        out["official"] = official_metrics(table)
+        out["official"] = official_metrics(table, params)
     few: list[str] = []
     out["breakdowns"] = breakdowns(table, few)
     if few:

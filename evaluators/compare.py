@@ -138,7 +138,8 @@ def compare_predictions(
     reports = {name: score_loaded(load_predictions(path, box_format), gt, params) for name, path in named.items()}
     names = list(named)
     hits = {name: reports[name].table.hit for name in names}
-    acc = {name: reports[name].summary["acc@0.5"] for name in names}
+    headline = params.headline_metric  # acc@0.5
+    acc = {name: reports[name].summary[headline] for name in names}
     n = len(gt)
     pairs, groups = paired_tests(hits, acc, alpha)
     interval_warnings = []
@@ -153,8 +154,8 @@ def compare_predictions(
         {
             "name": name,
             "file": str(named[name]),
-            "acc@0.5": acc[name],
-            "ci95": reports[name].summary["ci95"]["acc@0.5"],
+            headline: acc[name],
+            "ci95": reports[name].summary["ci95"][headline],
             "mean_iou": reports[name].summary["mean_iou"],
             "hits": int(hits[name].sum()),
             "group": group_of[name],

@@ -2,12 +2,18 @@
 
     params = ScoreParams()                       # rule "paper", thresholds 0.50..0.95, 1,000 resamples, seed 0
     params = ScoreParams(rule="official", n_boot=0)
-    params.thresholds                            # the Acc@t thresholds of the rule
+    params.iou_thresholds                        # the thresholds Acc@[0.5:0.95] averages (the rule's)
+    params.acc_thresholds                        # (0.5, 0.25, 0.75): each reported as acc@t
+    params.headline_threshold                    # 0.5: a row's hit, the breakdowns and the comparisons
+    params.metrics                               # ("acc@0.5", "acc@0.25", "acc@0.75", "acc@[0.5:0.95]", "mean_iou")
     rule_text("paper")                           # "paper: IoU >= t" (as every result shows it)
 
 Rules: ``paper`` counts a hit when IoU >= t (the default); ``official`` reproduces Talk2Car's
 ``eval.py``: IoU > t, the ground truth truncated to integers, thresholds ``np.arange(0.5, 1.0,
-0.05)`` as floats, exactly as eval.py builds them.
+0.05)`` as floats, exactly as eval.py builds them. The thresholds are data, as COCOeval's
+``iouThrs``: every Acc@t is looked up by its threshold in :attr:`ScoreParams.threshold_columns`
+(an Acc@t whose t is one of the rule's thresholds, within 1e-9, uses that one as the rule builds
+it: under ``official`` Acc@0.75 is IoU > eval.py's 0.7500000000000002).
 
 The breakdown buckets (edges and labels) are declared in :data:`BUCKET_EDGES` (driving) and
 :data:`DOMAIN_EDGES` (what differs per domain: tabletop distances); ``bucket_edges("tabletop")``
@@ -35,7 +41,9 @@ RULES = ("paper", "official")
 BOX_FORMATS = ("xywh", "xyxy")
 THRESHOLDS = tuple(round(0.5 + 0.05 * i, 2) for i in range(10))  # 0.50 .. 0.95, exact decimals
 OFFICIAL_THRESHOLDS = tuple(np.arange(0.5, 1.0, 0.05).tolist())  # as Talk2Car's eval.py builds them
-METRICS = ("acc@0.5", "acc@0.25", "acc@0.75", "acc@[0.5:0.95]", "mean_iou")
+ACC_THRESHOLDS = (0.5, 0.25, 0.75)  # each reported as acc@t, in this order
+HEADLINE_THRESHOLD = 0.5  # Acc@0.5: a row's hit, the breakdowns, the paired comparisons
+SAME_THRESHOLD = 1e-9  # two thresholds closer than this are one (0.75 and eval.py's 0.7500000000000002)
 SMALL_N = 30  # a bucket with fewer samples is flagged ``small_n``
 
 # dimension -> (edges, labels): value < edges[0] is labels[0], ..., and a last "unknown" label
@@ -85,6 +93,9 @@ class ScoreParams:
     tags_column: str | None = None
     taxonomy: str | None = None  # the expression-type vocabulary; None: the data's (see report.score_loaded)
     domain: str | None = None  # the bucket edges' domain; None: the vocabulary's
+    acc_thresholds: tuple[float, ...] = ACC_THRESHOLDS  # each reported as acc@t; the headline among them
+    iou_thresholds: tuple[float, ...] = ()  # the rising thresholds Acc@[lo:hi] averages; (): the rule's
+    headline_threshold: float = HEADLINE_THRESHOLD
 
     def __post_init__(self) -> None:
         if self.rule not in RULES:
@@ -95,8 +106,40 @@ class ScoreParams:
             raise InputError(None, f"n_boot must be >= 0, got {self.n_boot}")
         if self.seed < 0:
             raise InputError(None, f"seed must be >= 0, got {self.seed}")
+        if not self.iou_thresholds:
+            rule_thresholds = OFFICIAL_THRESHOLDS if self.rule == "official" else THRESHOLDS
+            object.__setattr__(self, "iou_thresholds", rule_thresholds)  # (frozen: set once, here)
+        every = (*self.acc_thresholds, *self.iou_thresholds)
+        if not all(0.0 < t <= 1.0 for t in every) or list(self.iou_thresholds) != sorted(self.iou_thresholds):
+            raise InputError(None, f"IoU thresholds must lie in (0, 1] and rise, got {every}")
+        if not any(abs(t - self.headline_threshold) < SAME_THRESHOLD for t in self.acc_thresholds):
+            raise InputError(
+                None, f"the headline threshold {self.headline_threshold:g} is not among {self.acc_thresholds}"
+            )
 
     @property
-    def thresholds(self) -> tuple[float, ...]:
-        """The thresholds of Acc@[0.5:0.95] (and of eval.py's AP50..AP95 under ``official``)."""
-        return OFFICIAL_THRESHOLDS if self.rule == "official" else THRESHOLDS
+    def threshold_columns(self) -> tuple[float, ...]:
+        """Every threshold a row's hit is computed at: the rule's ``iou_thresholds``, then each
+        Acc@t threshold that is not one of them (the columns of the per-sample ``hits``)."""
+        extra = [t for t in self.acc_thresholds if self.column(t, self.iou_thresholds) is None]
+        return (*self.iou_thresholds, *dict.fromkeys(extra))
+
+    @staticmethod
+    def column(threshold: float, columns: tuple[float, ...]) -> int | None:
+        """The index of ``threshold`` among ``columns`` (within :data:`SAME_THRESHOLD`), or None."""
+        return next((i for i, t in enumerate(columns) if abs(t - threshold) < SAME_THRESHOLD), None)
+
+    @property
+    def range_metric(self) -> str:
+        """The key of the mean Acc@t over ``iou_thresholds``: ``acc@[0.5:0.95]``."""
+        return f"acc@[{self.iou_thresholds[0]:g}:{self.iou_thresholds[-1]:g}]"
+
+    @property
+    def headline_metric(self) -> str:
+        """The key of the headline accuracy: ``acc@0.5``."""
+        return f"acc@{self.headline_threshold:g}"
+
+    @property
+    def metrics(self) -> tuple[str, ...]:
+        """The headline metrics' keys, in the result's order."""
+        return (*(f"acc@{t:g}" for t in self.acc_thresholds), self.range_metric, "mean_iou")

@@ -1,13 +1,14 @@
 """Step 1 of 3 (evaluate): the per-sample table, one row per scored expression.
 
     table = per_sample(preds, gt, matched, params)   # SampleTable of numpy arrays, data order
-    table.hit, table.iou, table.codes["distance"], table.to_arrow()
+    table.hit, table.iou, table.hits_at(0.75), table.codes["distance"], table.to_arrow()
 
-This is where Acc@0.5 is decided: ``hit`` is IoU >= 0.5 under the paper rule (IoU > 0.5 under
-``official``, with the ground truth truncated to integers as eval.py does). IoU is
+This is where Acc@t is decided: ``hits`` holds, per row, IoU >= t under the paper rule (IoU > t
+under ``official``, with the ground truth truncated to integers as eval.py does) at every
+threshold of :attr:`evaluators.params.ScoreParams.threshold_columns`, and ``hit`` is its column
+at the headline threshold (0.5). IoU is
 :func:`llmrg_data.boxes.iou_xywh` (eval.py's arithmetic). A missing prediction (with
-``missing_as_wrong``) or a null box (with an ``error``) has IoU 0. Each row also carries how
-many of the rule's thresholds it reaches, its bucket code in every dimension of
+``missing_as_wrong``) or a null box (with an ``error``) has IoU 0. Each row also carries its bucket code in every dimension of
 :data:`evaluators.buckets.DIMENSIONS`, its expression-type tags and its failure flags.
 """
 
@@ -37,9 +38,9 @@ class SampleTable:
     rule: str
     gt: GroundTruth
     iou: np.ndarray
-    hit: np.ndarray  # the Acc@0.5 hit of each row
-    thresholds_hit: np.ndarray  # how many of the rule's 10 thresholds 0.50..0.95 the row reaches
-    hit_025: np.ndarray
+    hit: np.ndarray  # each row's hit at the headline threshold (Acc@0.5)
+    thresholds: tuple[float, ...]  # the columns of ``hits`` (params.threshold_columns)
+    hits: np.ndarray  # (n, len(thresholds)) bool: the row's hit at each threshold
     has_prediction: np.ndarray
     has_box: np.ndarray
     pred_box: np.ndarray  # NaN rows where there is no box
@@ -52,6 +53,13 @@ class SampleTable:
 
     def __len__(self) -> int:
         return len(self.iou)
+
+    def hits_at(self, threshold: float) -> np.ndarray:
+        """Each row's hit at ``threshold`` (one of :attr:`thresholds`, looked up by value)."""
+        column = ScoreParams.column(threshold, self.thresholds)
+        if column is None:
+            raise KeyError(f"no hits at IoU threshold {threshold:g} (computed at {self.thresholds})")
+        return self.hits[:, column]
 
     def _column(self, name: str) -> pa.Array:
         """A dimension's labels per row: a string per row, or a list of tags (multi-label)."""
@@ -107,12 +115,12 @@ def _plain(array: pa.Array) -> pa.Array:
     return array.dictionary_decode() if pa.types.is_dictionary(array.type) else array
 
 
-def _count_thresholds(iou: np.ndarray, thresholds: tuple[float, ...], rule: str) -> np.ndarray:
-    """int8 per row: how many of the rising ``thresholds`` the IoU reaches under ``rule``."""
-    count = np.zeros(len(iou), dtype=np.int8)
-    for t in thresholds:
-        count += hits_at(iou, t, rule)
-    return count
+def _hits(iou: np.ndarray, thresholds: tuple[float, ...], rule: str) -> np.ndarray:
+    """(n, len(thresholds)) bool: whether each row's IoU reaches each threshold under ``rule``."""
+    hits = np.empty((len(iou), len(thresholds)), dtype=bool)
+    for column, t in enumerate(thresholds):
+        hits[:, column] = hits_at(iou, t, rule)
+    return hits
 
 
 def _outside(boxes: np.ndarray, has_box: np.ndarray, gt: GroundTruth) -> tuple[np.ndarray, np.ndarray]:
@@ -142,7 +150,8 @@ def per_sample(preds: Predictions, gt: GroundTruth, matched: Matched, params: Sc
     finite = pred_box if has_box.all() else np.where(has_box[:, None], pred_box, (-2.0, -2.0, 1.0, 1.0))
     iou = iou_xywh(finite, target)
     iou[~has_box] = 0.0
-    thresholds_hit = _count_thresholds(iou, params.thresholds, params.rule)
+    thresholds = params.threshold_columns
+    hits = _hits(iou, thresholds, params.rule)
     outside, fully = _outside(finite, has_box, gt)
     take = int_array(safe, valid=has_prediction)
     fields = {name: pc.take(array, take) for name, array in preds.fields.items()}
@@ -152,9 +161,9 @@ def per_sample(preds: Predictions, gt: GroundTruth, matched: Matched, params: Sc
         rule=params.rule,
         gt=gt,
         iou=iou,
-        hit=hits_at(iou, 0.5, params.rule),
-        thresholds_hit=thresholds_hit,
-        hit_025=hits_at(iou, 0.25, params.rule),
+        hit=hits[:, params.column(params.headline_threshold, thresholds)],
+        thresholds=thresholds,
+        hits=hits,
         has_prediction=has_prediction,
         has_box=has_box,
         pred_box=pred_box,

@@ -226,9 +226,7 @@ def _report(
     from llmrg_data.schema import SCHEMA_VERSION
 
     data_sha = gt.sha256
-    ordered: dict[str, Any] = {
-        key: summary[key] for key in ("n", "hits", "acc@0.5", "acc@0.25", "acc@0.75", "acc@[0.5:0.95]", "mean_iou")
-    }
+    ordered: dict[str, Any] = {key: summary[key] for key in ("n", "hits", *params.metrics)}
     ordered["ci95"] = summary["ci95"]
     ordered["rule"] = rule_text(params.rule)
     if "official" in summary:

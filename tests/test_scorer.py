@@ -649,3 +649,34 @@ def test_the_wrong_split_hint_reads_only_prepared_splits(tmp_path: Path) -> None
     write_split(tmp_path, val_rows, split="val")  # now a real val split beside it: named
     with pytest.raises(InputError, match=r"6 of the 6 predictions are sample ids of split 'val'"):
         score_predictions(write_jsonl(tmp_path / "p.jsonl", records), data, n_boot=0)
+
+
+def test_thresholds_are_parameters_looked_up_by_value(tmp_path: Path) -> None:
+    from evaluators.ground_truth import load_ground_truth
+    from evaluators.params import ScoreParams
+    from evaluators.predictions import load_predictions
+    from evaluators.report import score_loaded
+
+    rows = make_rows(4)
+    shifts = (0.0, 25.0, 43.0, 70.0)  # IoU (100 - dx) / (100 + dx): 1.0, 0.6, 0.399, 0.176
+    records = [{"sample_id": r["sample_id"], "box": [100.0 + dx, 100.0, 100.0, 100.0]} for r, dx in zip(rows, shifts)]
+    preds_path, data = write_jsonl(tmp_path / "p.jsonl", records), write_split(tmp_path, rows)
+    preds, gt = load_predictions(preds_path), load_ground_truth(data)
+    params = ScoreParams(n_boot=0, acc_thresholds=(0.3, 0.15), iou_thresholds=(0.5, 0.7), headline_threshold=0.3)
+    result = score_loaded(preds, gt, params).to_dict()
+    assert [key for key in result if key.startswith("acc@")] == ["acc@0.3", "acc@0.15", "acc@[0.5:0.7]"]
+    assert (result["acc@0.3"], result["acc@0.15"], result["acc@[0.5:0.7]"]) == (0.75, 1.0, 0.375)
+    assert result["hits"] == 3 and result["breakdowns"]["category"]["car"]["acc@0.3"] == 0.75  # the headline
+    default = score_loaded(preds, gt, ScoreParams(n_boot=0)).to_dict()
+    assert (default["acc@0.5"], default["acc@0.25"], default["acc@0.75"], default["acc@[0.5:0.95]"]) == (
+        0.5,
+        0.75,
+        0.25,
+        0.325,  # (1.0 reaches all 10 thresholds, 0.6 three: 0.5, 0.55, 0.6) / 40
+    )
+    official = ScoreParams(rule="official")  # Acc@0.75 is eval.py's own sixth threshold, 0.7500000000000002
+    assert official.threshold_columns[ScoreParams.column(0.75, official.threshold_columns)] == 0.7500000000000002
+    with pytest.raises(InputError, match="headline threshold 0.4 is not among"):
+        ScoreParams(headline_threshold=0.4)
+    with pytest.raises(InputError, match=r"must lie in \(0, 1\] and rise"):
+        ScoreParams(iou_thresholds=(0.7, 0.5))
