@@ -7,8 +7,7 @@ table = llmrg_data.load_table("prepared/talk2car/val.parquet")  # pyarrow Table
 
 from __future__ import annotations
 
-__version__ = "0.1.0"
-
-from llmrg_data.api import load, load_table, resolve_split_path  # noqa: E402
+from llmrg_data.api import load, load_table, resolve_split_path
+from llmrg_data.version import __version__
 
 __all__ = ["__version__", "load", "load_table", "resolve_split_path"]

@@ -28,9 +28,9 @@ import pyarrow as pa
 import pyarrow.compute as pc
 import pyarrow.parquet as pq
 
-from llmrg_data import __version__
 from llmrg_data.errors import InputError
 from llmrg_data.fileio import atomic_path
+from llmrg_data.version import __version__
 
 SCHEMA_VERSION = "1.1"
 # Nullable columns added after 1.0: files written before them read with those columns null.

@@ -1,51 +1,22 @@
-"""The rooms' dependency rules, checked on the source: llmrg_data never imports the other rooms
-(outside the CLI and the demo orchestrator), methods and evaluators never import each other."""
+"""The rooms' dependency rules, as import-linter contracts ([tool.importlinter] in pyproject.toml):
+the app layer (llmrg_data.cli, llmrg_data.demo) is imported by nothing else; llmrg_data outside it
+imports none of methods, evaluators, leaderboard; methods and evaluators are independent;
+leaderboard never imports methods; evaluators and leaderboard never import torch or transformers.
+CI runs ``lint-imports`` itself; this test runs the same check so that ``pytest`` keeps it too."""
 
 from __future__ import annotations
 
-import ast
+import os
+import subprocess
+import sys
 from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[1]
+LINT = "import sys; from importlinter.cli import lint_imports; sys.exit(lint_imports(no_cache=True, no_logo=True))"
 
 
-def _imports(path: Path) -> set[str]:
-    tree = ast.parse(path.read_text())
-    names: set[str] = set()
-    for node in ast.walk(tree):
-        if isinstance(node, ast.Import):
-            names.update(alias.name.split(".")[0] for alias in node.names)
-        elif isinstance(node, ast.ImportFrom) and node.module and not node.level:
-            names.add(node.module.split(".")[0])
-    return names
-
-
-def _room(room: str) -> list[Path]:
-    return sorted((REPO / room).rglob("*.py"))
-
-
-def test_llmrg_data_imports_no_other_room() -> None:
-    allowed = {REPO / "llmrg_data" / "demo" / "pipeline.py"}
-    offenders = {
-        str(path.relative_to(REPO)): sorted(_imports(path) & {"methods", "evaluators", "leaderboard"})
-        for path in _room("llmrg_data")
-        if "cli" not in path.relative_to(REPO).parts and path not in allowed
-    }
-    assert {k: v for k, v in offenders.items() if v} == {}
-
-
-def test_methods_and_evaluators_meet_only_through_files() -> None:
-    for room, forbidden in (
-        ("methods", {"evaluators", "leaderboard"}),
-        ("evaluators", {"methods", "leaderboard", "torch", "transformers"}),
-    ):
-        offenders = {str(p.relative_to(REPO)): sorted(_imports(p) & forbidden) for p in _room(room)}
-        assert {k: v for k, v in offenders.items() if v} == {}, room
-
-
-def test_leaderboard_never_imports_methods() -> None:
-    offenders = {
-        str(p.relative_to(REPO)): sorted(_imports(p) & {"methods", "torch", "transformers"})
-        for p in _room("leaderboard")
-    }
-    assert {k: v for k, v in offenders.items() if v} == {}
+def test_the_import_contracts_are_kept() -> None:
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(REPO), os.environ.get("PYTHONPATH", "")])}
+    result = subprocess.run([sys.executable, "-c", LINT], cwd=REPO, env=env, capture_output=True, text=True)
+    assert result.returncode == 0, result.stdout + result.stderr
+    assert "Contracts: 5 kept, 0 broken." in result.stdout

@@ -189,8 +189,8 @@ def table_to_coco(
 
 def export_coco(data: str | Path, out: str | Path, keep_unlabelled: bool = False) -> CocoExportStats:
     """Read a prepared Parquet file and write its COCO/RefCOCO JSON to ``out`` atomically."""
-    from llmrg_data import __version__
     from llmrg_data.schema import read_table
+    from llmrg_data.version import __version__
 
     table, meta = read_table(data)
     info = {
