@@ -53,10 +53,11 @@ def headline(table: SampleTable, params: ScoreParams) -> dict[str, Any]:
     n = len(table)
     out: dict[str, Any] = {"n": n, "hits": int(np.count_nonzero(table.hit))}
     results: dict[str, BootstrapResult | Interval] = {}
+    accuracies: dict[str, Interval] = {}
     for name, threshold in zip(params.metrics, params.acc_thresholds):
         hits = table.hits_at(threshold)
         out[name] = float(np.count_nonzero(hits)) / n if n else float("nan")
-        results[name] = _proportion(table, hits)
+        results[name] = accuracies[name] = _proportion(table, hits)
     averaged, scales = params.range_metric, {params.range_metric: float(len(params.iou_thresholds))}
     counts = np.column_stack([table.hits_at(t) for t in params.iou_thresholds]).sum(axis=1, dtype=np.int64)
     out[averaged] = (float(np.sum(counts, dtype=np.int64)) / n if n else float("nan")) / scales[averaged]
@@ -72,7 +73,7 @@ def headline(table: SampleTable, params: ScoreParams) -> dict[str, Any]:
         grid = getattr(result, "grid", None)
         methods[name] = {"method": result.method, **({"grid": grid} if grid else {})}
     out["ci95"] = ci
-    out["interval_warnings"] = [w for w in (results[params.headline_metric].warning,) if w]
+    out["interval_warnings"] = [w for w in (accuracies[params.headline_metric].warning,) if w]
     clusters = {"clusters": table.gt.n_frames, "unit": "frame_id"}
     out["bootstrap"] = {"n_boot": params.n_boot, "seed": params.seed, **clusters, "metrics": methods}
     return out

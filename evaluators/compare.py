@@ -27,13 +27,17 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from itertools import combinations
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any, cast
 
 import numpy as np
 
 from evaluators.intervals import holm, mcnemar_exact, paired_difference_interval
 from evaluators.params import ScoreParams, rule_text
 from llmrg_data.errors import InputError
+from llmrg_data.fileio import JSONObject
+
+if TYPE_CHECKING:
+    from evaluators.report import Report
 
 PROVENANCE_KEYS = ("data_file", "data_sha256", "dataset", "split", "scorer_version", "toolkit_version")
 
@@ -42,11 +46,11 @@ PROVENANCE_KEYS = ("data_file", "data_sha256", "dataset", "split", "scorer_versi
 class Comparison:
     """The result of :func:`compare_predictions`."""
 
-    summary: dict[str, Any]
-    reports: dict[str, Any] = field(default_factory=dict)
+    summary: JSONObject
+    reports: dict[str, Report] = field(default_factory=dict)
     warnings: list[str] = field(default_factory=list)
 
-    def to_dict(self) -> dict[str, Any]:
+    def to_dict(self) -> JSONObject:
         """The JSON-ready comparison."""
         import copy
 
@@ -71,7 +75,7 @@ def _names(preds: Mapping[str, str | Path] | Sequence[str | Path]) -> dict[str, 
     return out
 
 
-def _components(names: list[str], tied: set[tuple[str, str]], acc: dict[str, float]) -> list[list[str]]:
+def _components(names: list[str], tied: set[tuple[str, str]], acc: Mapping[str, float]) -> list[list[str]]:
     parent = {n: n for n in names}
 
     def find(x: str) -> str:
@@ -95,12 +99,19 @@ def paired_tests(
     """Every pair's exact McNemar test with Holm's adjustment, and the tied groups, from per-sample
     hit arrays of the same rows (name -> bool array) and their Acc@0.5 (as the reports give it)."""
     names = list(hits)
-    pairs = []
+    pairs: list[dict[str, Any]] = []
     for a, b in combinations(names, 2):
         a_only = int((hits[a] & ~hits[b]).sum())
         b_only = int((hits[b] & ~hits[a]).sum())
         p_value = mcnemar_exact(a_only, b_only)
-        pair = {"a": a, "b": b, "acc_a": acc[a], "acc_b": acc[b], "diff": acc[a] - acc[b], "p_value": p_value}
+        pair: dict[str, Any] = {
+            "a": a,
+            "b": b,
+            "acc_a": acc[a],
+            "acc_b": acc[b],
+            "diff": acc[a] - acc[b],
+            "p_value": p_value,
+        }
         pairs.append(pair | {"n": len(hits[a]), "a_only": a_only, "b_only": b_only})
     tied_pairs: set[tuple[str, str]] = set()
     for pair, p_holm in zip(pairs, holm([p["p_value"] for p in pairs])):
@@ -139,7 +150,7 @@ def compare_predictions(
     names = list(named)
     hits = {name: reports[name].table.hit for name in names}
     headline = params.headline_metric  # acc@0.5
-    acc = {name: reports[name].summary[headline] for name in names}
+    acc = {name: cast(float, reports[name].summary[headline]) for name in names}
     n = len(gt)
     pairs, groups = paired_tests(hits, acc, alpha)
     interval_warnings = []
@@ -155,17 +166,17 @@ def compare_predictions(
             "name": name,
             "file": str(named[name]),
             headline: acc[name],
-            "ci95": reports[name].summary["ci95"][headline],
+            "ci95": cast(JSONObject, reports[name].summary["ci95"])[headline],
             "mean_iou": reports[name].summary["mean_iou"],
             "hits": int(hits[name].sum()),
             "group": group_of[name],
-            "predictions_sha256": reports[name].summary["provenance"]["predictions_sha256"],
+            "predictions_sha256": cast(JSONObject, reports[name].summary["provenance"])["predictions_sha256"],
         }
         for name in sorted(names, key=lambda x: (-acc[x], x))
     ]
     warnings = [f"{name}: {w}" for name in names for w in reports[name].warnings] + interval_warnings[:1]
-    first = reports[names[0]].summary["provenance"]
-    summary = {
+    first = cast(JSONObject, reports[names[0]].summary["provenance"])
+    summary: JSONObject = {
         "n": n,
         "rule": rule_text(rule),
         "alpha": alpha,

@@ -228,7 +228,7 @@ def csv_table(data: bytes, text: str) -> pa.Table | None:
     except (pa.ArrowException, ValueError):
         return None
     nulls = np.vstack([~valid_mask(raw.column(c)) for c in COORDINATES])
-    no_box = nulls.all(axis=0)
+    no_box = np.asarray(nulls.all(axis=0))
     if not (nulls.any(axis=0) == no_box).all():
         return None  # a box with some cells empty: named record by record
     if raw.num_rows != text.count("\n") + (0 if text.endswith("\n") else 1) - 1:
@@ -278,8 +278,8 @@ def csv_records(text: str) -> Iterator[Record]:
                     problems.append(f"{name} is empty (a box needs all 4 of x, y, w, h, or none)")
                     break
                 value, problem = _csv_number(name, cell)
-                if problem:
-                    problems.append(problem)
+                if value is None:
+                    problems.append(str(problem))
                     break
                 box.append(value)
         yield Record(label, row[columns["sample_id"]], box, fields, problems[0] if problems else None)

@@ -199,8 +199,8 @@ def mcnemar_exact(b: int, c: int) -> float:
             term = term * (n - i + 1) // i
             tail += term
         return min(1.0, 2 * tail / 2**n)
-    i = np.arange(k, dtype=np.float64)  # large n: the pmf's logarithms by the same recurrence
-    log_pmf = -n * math.log(2.0) + np.concatenate([[0.0], np.cumsum(np.log(n - i) - np.log(i + 1))])
+    steps = np.arange(k, dtype=np.float64)  # large n: the pmf's logarithms by the same recurrence
+    log_pmf = -n * math.log(2.0) + np.concatenate([[0.0], np.cumsum(np.log(n - steps) - np.log(steps + 1))])
     top = float(log_pmf.max())
     return min(1.0, 2 * math.exp(top + math.log(float(np.exp(log_pmf - top).sum()))))
 

@@ -155,8 +155,11 @@ def per_sample(preds: Predictions, gt: GroundTruth, matched: Matched, params: Sc
     outside, fully = _outside(finite, has_box, gt)
     take = int_array(safe, valid=has_prediction)
     fields = {name: pc.take(array, take) for name, array in preds.fields.items()}
-    found = {d.name: d.buckets(gt, params) for d in DIMENSIONS}
-    found = {name: value for name, value in found.items() if value is not None}
+    found: dict[str, tuple[np.ndarray, Any]] = {}  # dimension -> (codes, labels), where the data has it
+    for dimension in DIMENSIONS:
+        value = dimension.buckets(gt, params)
+        if value is not None:
+            found[dimension.name] = value
     return SampleTable(
         rule=params.rule,
         gt=gt,

@@ -57,6 +57,7 @@ from llmrg_data.arrow import (
     valid_mask,
 )
 from llmrg_data.errors import InputError
+from llmrg_data.fileio import JSONObject
 
 ABSURD_PX = 1e5  # no camera image is 100,000 px wide: a larger coordinate is a unit or scale bug
 BOX_FORMATS = ("xywh", "xyxy")
@@ -72,7 +73,7 @@ class Predictions:
     boxes: np.ndarray
     has_box: np.ndarray
     fields: dict[str, pa.Array] = field(default_factory=dict)
-    meta: dict[str, Any] = field(default_factory=dict)
+    meta: JSONObject = field(default_factory=dict)  # the run metadata
     meta_source: str | None = None
     box_format: str = "xywh"
     labels: Callable[[int], str] | None = None
@@ -181,11 +182,11 @@ class Checker:
         for record in records:
             self.add(record)
         if self.first is not None:
-            record, message = self.first
+            where, message = self.first
             more = self.count - 1
             if more:
                 message += f" (and {more:,} more problem{'s' if more > 1 else ''} in this file)"
-            raise InputError(self.path, message, record)
+            raise InputError(self.path, message, where)
         if not self.seen:
             raise InputError(self.path, empty)
         columns: dict[str, Any] = {"sample_id": string_array(list(self.seen)), "box": float_list_array(self.boxes)}

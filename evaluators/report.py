@@ -15,9 +15,10 @@ report.warnings                      # ids not in the data, normalised-looking b
 from __future__ import annotations
 
 import copy
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, cast
 
 import numpy as np
 
@@ -26,10 +27,13 @@ from evaluators.params import SCORER_VERSION, ScoreParams, rule_text
 from evaluators.per_sample import SampleTable
 from evaluators.predictions import Predictions
 from llmrg_data.errors import InputError
+from llmrg_data.fileio import JSONObject, JSONValue
 
 if TYPE_CHECKING:
     import pandas as pd
     import pyarrow as pa
+
+    from evaluators.match import Matched
 
 __all__ = ["SCORER_VERSION", "Report", "score_loaded", "score_predictions"]
 
@@ -38,12 +42,12 @@ __all__ = ["SCORER_VERSION", "Report", "score_loaded", "score_predictions"]
 class Report:
     """A scored predictions file: the summary dict, the per-sample table and the warnings."""
 
-    summary: dict[str, Any]
+    summary: JSONObject
     table: SampleTable
     warnings: list[str] = field(default_factory=list)  # every warning, interval_warnings included
     interval_warnings: list[str] = field(default_factory=list)  # intervals from few frames
 
-    def to_dict(self) -> dict[str, Any]:
+    def to_dict(self) -> JSONObject:
         """The JSON-ready result (what ``--json`` writes)."""
         return copy.deepcopy(self.summary)
 
@@ -74,7 +78,10 @@ def check_output_path(path: str | Path | None, what: str) -> None:
 
 
 def write_outputs(
-    summary: dict[str, Any], table_fn: Any, json_path: str | Path | None, per_sample_path: str | Path | None
+    summary: JSONObject,
+    table_fn: Callable[[], pa.Table] | None,
+    json_path: str | Path | None,
+    per_sample_path: str | Path | None,
 ) -> None:
     """Write outputs so that either all of them appear or none (temporary files, then renames)."""
     import contextlib
@@ -182,7 +189,9 @@ def score_loaded(preds: Predictions, gt: GroundTruth, params: ScoreParams) -> Re
     return report
 
 
-def _run_warnings(preds: Any, gt: Any, table: SampleTable, matched: Any) -> tuple[list[str], dict[str, Any]]:
+def _run_warnings(
+    preds: Predictions, gt: GroundTruth, table: SampleTable, matched: Matched
+) -> tuple[list[str], dict[str, Any]]:
     """The report's warnings (data, join, box formats, data hash) and the run metadata."""
     warnings = [*gt.warnings, *matched.warnings]
     if _looks_normalised(preds):
@@ -211,10 +220,10 @@ def _run_warnings(preds: Any, gt: Any, table: SampleTable, matched: Any) -> tupl
 
 
 def _report(
-    preds: Any,
-    gt: Any,
+    preds: Predictions,
+    gt: GroundTruth,
     table: SampleTable,
-    matched: Any,
+    matched: Matched,
     summary: dict[str, Any],
     warnings: list[str],
     run: dict[str, Any],
@@ -254,10 +263,10 @@ def _report(
         "run_metadata": preds.meta_source,
     }
     ordered["run"] = run
-    return Report(summary=_json_clean(ordered), table=table, warnings=warnings)
+    return Report(summary=cast(JSONObject, _json_clean(ordered)), table=table, warnings=warnings)
 
 
-def _json_clean(value: Any) -> Any:
+def _json_clean(value: Any) -> JSONValue:
     """NaN/inf -> None, numpy scalars -> Python (so the dict is strict JSON)."""
     if isinstance(value, dict):
         return {k: _json_clean(v) for k, v in value.items()}

@@ -7,11 +7,16 @@ import hashlib
 import json
 import os
 import tempfile
-from collections.abc import Iterator
+from collections.abc import Iterator, Mapping, Sequence
 from pathlib import Path
-from typing import Any
+from typing import Any, Union
 
 from llmrg_data.errors import InputError
+
+# A JSON document as Python values (lists and dicts inside; read-only types, so a list[str] is one):
+# the type of the results the toolkit writes, such as the scorer's report.
+JSONValue = Union[None, bool, int, float, str, Sequence["JSONValue"], Mapping[str, "JSONValue"]]
+JSONObject = dict[str, JSONValue]
 
 
 def sha256_file(path: str | Path, chunk_size: int = 8 << 20) -> str:
@@ -90,7 +95,7 @@ def _same_file(a: Path, b: Path) -> bool:
         return False
 
 
-def check_outputs_apart(outputs: dict[str, str | Path | None], inputs: list[tuple[str, str | Path]]) -> None:
+def check_outputs_apart(outputs: Mapping[str, str | Path | None], inputs: Sequence[tuple[str, str | Path]]) -> None:
     """Fail early when an output path is one of the input files (``--json PRED.jsonl`` would
     replace the predictions with the result) or two outputs are one file (one would be lost).
 

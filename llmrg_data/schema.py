@@ -236,6 +236,7 @@ def _check_candidates(table: pa.Table, source: str | Path) -> None:
             if len(set(ids)) != len(ids) or None in ids:
                 raise InputError(source, "candidate ids are not unique", _record(table, index))
     boxes = flat.field("box")
+    bad: int | None
     if boxes.null_count:
         bad = int(np.flatnonzero(boxes.is_null().to_numpy(zero_copy_only=False))[0])
     else:

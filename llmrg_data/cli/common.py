@@ -14,7 +14,7 @@ from typing import TYPE_CHECKING
 from typer.core import TyperCommand
 
 if TYPE_CHECKING:
-    from rich.console import Console
+    from rich.console import Console, RenderableType
     from rich.progress import Progress
 
 _console: Console | None = None
@@ -55,7 +55,7 @@ def _rate_column_class():
     class RateColumn(ProgressColumn):
         """Items per second."""
 
-        def render(self, task) -> Text:  # type: ignore[no-untyped-def]
+        def render(self, task) -> Text:
             speed = task.finished_speed or task.speed
             return Text("" if speed is None else f"{speed:,.0f}/s", style="progress.data.speed")
 
@@ -104,7 +104,7 @@ def cli_flags(names: Mapping[str, str]) -> Iterator[None]:
         message = error.message
         for python_name, flag in sorted(names.items(), key=lambda item: -len(item[0])):
             guard = r"(?<![\w-])" if python_name[:1].isalnum() else ""  # a whole name, not the end of one
-            message = re.sub(guard + re.escape(python_name), lambda _match, flag=flag: flag, message)
+            message = re.sub(guard + re.escape(python_name), flag.replace("\\", r"\\"), message)  # (flag as is)
         if message == error.message:
             raise
         raise InputError(error.path, message, error.record) from None
@@ -123,12 +123,12 @@ class PlainUsageCommand(TyperCommand):
     literal to type; the conventional ``METHOD`` (optional ones stay ``[NAME]``) is what users know.
     """
 
-    def collect_usage_pieces(self, ctx):  # type: ignore[no-untyped-def]
+    def collect_usage_pieces(self, ctx):
         """The usage pieces, without the braces around required arguments."""
         return [re.sub(r"^\{(.+)\}$", r"\1", piece) for piece in super().collect_usage_pieces(ctx)]
 
 
-def fits(console: Console, renderable: object) -> bool:
+def fits(console: Console, renderable: RenderableType) -> bool:
     """Whether ``renderable`` (a rich Table) renders at the console's width with no cell wrapped or cut."""
     natural = console.measure(renderable, options=console.options.update_width(100_000)).maximum
     return natural <= console.width

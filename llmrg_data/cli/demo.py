@@ -42,14 +42,14 @@ def demo_command(
 
         few: set[int] = set()  # the frame counts of the intervals marked †
         for key, result in outputs.scores.items():
-            low, high = result["ci95"]["acc@0.5"]  # type: ignore[index]
-            frames = result["bootstrap"]["clusters"]  # type: ignore[index]
+            low, high = result["ci95"]["acc@0.5"]
+            frames = result["bootstrap"]["clusters"]
             if frames < MIN_CLUSTERS:
                 few.add(frames)
             table.add_row(
                 key,
                 str(result["n"]),
-                f"{100 * result['acc@0.5']:.2f}",  # type: ignore[operator]
+                f"{100 * result['acc@0.5']:.2f}",
                 f"[{100 * low:.1f}, {100 * high:.1f}]" + (" †" if frames < MIN_CLUSTERS else ""),
                 f"{result['mean_iou']:.3f}",
             )

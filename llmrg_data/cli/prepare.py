@@ -3,11 +3,14 @@
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Optional
+from typing import TYPE_CHECKING, Optional, cast
 
 import typer
 
 from llmrg_data.cli.common import examples
+
+if TYPE_CHECKING:
+    from rich.progress import TaskID
 
 prepare_app = typer.Typer(
     help="Normalise a dataset into the shared Parquet schema.",
@@ -53,7 +56,7 @@ def prepare_talk2car_command(
     from llmrg_data.loaders.talk2car import prepare_talk2car
 
     with progress() as bar:
-        tasks: dict[str, int] = {}
+        tasks: dict[str, TaskID] = {}
 
         def on_progress(name: str, done: int, total: int) -> None:
             if name not in tasks:
@@ -97,10 +100,10 @@ def prepare_nuscenes_command(
     """Prepare Talk2Car on the full nuScenes: GT candidates with 3D boxes, optional LiDAR cues."""
     from llmrg_data.cli.common import console, progress, warn
     from llmrg_data.cli.summary import print_prepare_summary
-    from llmrg_data.loaders.nuscenes import AGREEMENT_IOU, prepare_nuscenes
+    from llmrg_data.loaders.nuscenes import AGREEMENT_IOU, NuScenesSplitSummary, prepare_nuscenes
 
     with progress() as bar:
-        tasks: dict[str, int] = {}
+        tasks: dict[str, TaskID] = {}
 
         def on_progress(name: str, done: int, total: int) -> None:
             if name not in tasks:
@@ -117,7 +120,8 @@ def prepare_nuscenes_command(
             proposals=proposals,
             on_progress=on_progress,
         )
-    for summary in result.summaries.values():
+    summaries = cast("dict[str, NuScenesSplitSummary]", result.summaries)  # (prepare_nuscenes makes these)
+    for summary in summaries.values():
         if summary.missing_images:
             examples = ", ".join(summary.missing_image_examples)
             warn(f"{summary.split}: {summary.missing_images} camera images missing under {root} (e.g. {examples})")
@@ -147,10 +151,10 @@ def prepare_robot_command(
     """Prepare a robot capture folder (COCO boxes + JSONL expressions, optional depth) into the shared schema."""
     from llmrg_data.cli.common import console, progress
     from llmrg_data.cli.summary import print_prepare_summary
-    from llmrg_data.loaders.robot import prepare_robot
+    from llmrg_data.loaders.robot import RobotSplitSummary, prepare_robot
 
     with progress() as bar:
-        tasks: dict[str, int] = {}
+        tasks: dict[str, TaskID] = {}
 
         def on_progress(name: str, done: int, total: int) -> None:
             if name not in tasks:
@@ -158,7 +162,7 @@ def prepare_robot_command(
             bar.update(tasks[name], completed=done)
 
         result = prepare_robot(root, out, on_progress=on_progress)
-    for summary in result.summaries.values():
+    for summary in cast("dict[str, RobotSplitSummary]", result.summaries).values():  # (prepare_robot makes these)
         if summary.with_depth or summary.without_depth_reading:
             console().print(
                 f"{summary.split}: {summary.with_depth:,} candidates with a 3D centre from depth, "

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Optional
+from typing import Any, Optional
 
 import typer
 
@@ -124,7 +124,7 @@ def score_command(
     report.write(json_path=json_out, per_sample_path=per_sample_out)
     for message in report.warnings:
         warn(_as_flags(message))
-    result = report.to_dict()
+    result: dict[str, Any] = report.to_dict()  # (the JSON result, read by its documented keys)
     if quiet:
         console().print(
             f"acc@0.5 {100 * result['acc@0.5']:.2f} % ({result['hits']}/{result['n']}), "
@@ -153,9 +153,9 @@ def compare_command(
 ) -> None:
     """Compare predictions files pairwise: paired differences, exact McNemar with Holm, tied groups."""
     from evaluators.compare import compare_predictions
-    from llmrg_data.cli.render import print_comparison
     from evaluators.report import check_output_path
     from llmrg_data.cli.common import console, warn
+    from llmrg_data.cli.render import print_comparison
     from llmrg_data.errors import InputError
     from llmrg_data.fileio import check_outputs_apart, write_json_atomic
 

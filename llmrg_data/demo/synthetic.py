@@ -19,6 +19,7 @@ import json
 import random
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 from llmrg_data.fileio import write_json_atomic
 
@@ -177,9 +178,9 @@ def _draw(objects: list[SceneObject], path: Path, rng: random.Random) -> None:
     image.save(path, quality=85)
 
 
-def _proposals(objects: list[SceneObject], rng: random.Random) -> list[dict[str, object]]:
+def _proposals(objects: list[SceneObject], rng: random.Random) -> list[dict[str, Any]]:
     """CenterNet-like proposals: a jittered box per object plus a few low-score distractors."""
-    proposals = []
+    proposals: list[dict[str, Any]] = []
     for obj in objects:
         x, y, w, h = obj.box
         jitter = [rng.uniform(-0.06, 0.06) * w, rng.uniform(-0.06, 0.06) * h]
@@ -191,17 +192,17 @@ def _proposals(objects: list[SceneObject], rng: random.Random) -> list[dict[str,
         ]
         proposals.append({"bbox": box, "class": obj.name, "score": round(rng.uniform(0.55, 0.98), 3)})
     for _ in range(rng.randint(1, 3)):
-        w, h = rng.uniform(20, 160), rng.uniform(20, 120)
+        width, height = rng.uniform(20, 160), rng.uniform(20, 120)
         box = [
-            round(rng.uniform(0, IMAGE_WIDTH - w), 2),
-            round(rng.uniform(HORIZON - 40, IMAGE_HEIGHT - h), 2),
-            round(w, 2),
-            round(h, 2),
+            round(rng.uniform(0, IMAGE_WIDTH - width), 2),
+            round(rng.uniform(HORIZON - 40, IMAGE_HEIGHT - height), 2),
+            round(width, 2),
+            round(height, 2),
         ]
         proposals.append(
             {"bbox": box, "class": rng.choice(list(CATEGORIES)), "score": round(rng.uniform(0.05, 0.4), 3)}
         )
-    proposals.sort(key=lambda p: -float(p["score"]))  # type: ignore[arg-type]
+    proposals.sort(key=lambda p: -float(p["score"]))
     return proposals
 
 

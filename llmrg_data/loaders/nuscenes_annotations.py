@@ -54,7 +54,8 @@ class Annotations:
                 continue
             raw = [getattr(record, name) for record in records]
             try:  # (decoded as tuples of `length` floats: about 4x faster than lists, and their length checked)
-                array = np.array(decode_raw(raw, tuple[(float,) * length]), dtype=np.float64)
+                kind: Any = tuple[(float,) * length]  # type: ignore[misc]  # a runtime type for msgspec: `length` floats
+                array = np.array(decode_raw(raw, kind), dtype=np.float64)
             except msgspec.ValidationError:  # not `length` numbers somewhere: name the first such record
                 bad = next((row for row, value in enumerate(decode_raw(raw)) if not _numbers(value, length)), 0)
                 raise InputError(
@@ -65,7 +66,7 @@ class Annotations:
                 bad = int(np.flatnonzero(~finite)[0])
                 raise InputError(path, f"{name} is not finite", f"sample_annotation {strings['token'][bad]}")
             vectors[name] = array
-        result = cls(**strings, **vectors)  # type: ignore[arg-type]
+        result = cls(**strings, **vectors)  # type: ignore[arg-type]  # columns by field name: mypy cannot match ** dicts
         rows: dict[str, list[int]] = {}
         for row, sample in enumerate(result.sample_token):
             rows.setdefault(sample, []).append(row)

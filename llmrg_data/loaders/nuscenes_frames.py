@@ -63,7 +63,8 @@ class Frame:
         pass walk them all (2 s of 20; measured in benchmarks/nuscenes_tables.py)."""
         distances = np.linalg.norm(self.centers, axis=1).tolist() if len(self.centers) else []
         arrays = (self.boxes, self.centers, self.sizes, self.rotations)
-        return (*(list(map(tuple, array.tolist())) for array in arrays), distances)  # type: ignore[return-value]
+        boxes, centers, sizes, rotations = (list(map(tuple, array.tolist())) for array in arrays)
+        return boxes, centers, sizes, rotations, distances
 
 
 def _pose(tables: NuScenesTables, table: str, record: dict[str, Any]) -> tuple[list[float], list[float]]:

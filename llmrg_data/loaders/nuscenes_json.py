@@ -45,7 +45,7 @@ def read_table_file(path: Path, record_type: type[T]) -> tuple[list[T], str]:
         raise InputError(path, f"cannot be read ({error.strerror or error})") from None
     digest = hashlib.sha256(data).hexdigest()
     try:
-        return msgspec.json.decode(data, type=list[record_type]), digest
+        return msgspec.json.decode(data, type=list[record_type]), digest  # type: ignore[valid-type]  # a runtime type for msgspec
     except msgspec.ValidationError as error:
         raise _explain(path, data, record_type, error) from None
     except msgspec.DecodeError as error:

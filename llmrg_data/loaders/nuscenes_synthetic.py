@@ -28,6 +28,7 @@ import hashlib
 import json
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import numpy.typing as npt
@@ -161,7 +162,7 @@ def _sample_data(token: str, sample: str, pose: str, calib: str, stamp: int, fil
     }
 
 
-def _annotation(token: str, sample: str, instance: str, obj: PlacedObject, center: list[float], rotation: list[float]):  # type: ignore[no-untyped-def]
+def _annotation(token: str, sample: str, instance: str, obj: PlacedObject, center: list[float], rotation: list[float]):
     return {
         "token": token,
         "sample_token": sample,
@@ -282,7 +283,7 @@ def write_synthetic_nuscenes(
         result.non_key_camera_tokens.append(token)
         image_files.append(file)
 
-    tables: dict[str, list[dict[str, object]]] = {
+    tables: dict[str, list[dict[str, Any]]] = {
         "category": [{"token": category_tokens[n], "name": n, "description": n} for n in categories],
         "attribute": [],
         "visibility": [{"token": t, "level": level, "description": f"visibility {level}"} for t, level in VISIBILITY],

@@ -274,7 +274,7 @@ class NuScenesTables:
         )
         instance_tokens = set(annotations.instance_token)
         index("instance", (instance for instance in load("instance") if instance.token in instance_tokens))
-        category_of: dict[str, str] = {}
+        category_of: dict[str, Any] = {}  # instance token -> its category's name
         for row, instance_token in enumerate(annotations.instance_token):
             if instance_token not in category_of:
                 source = {"token": annotations.token[row]}
@@ -317,7 +317,7 @@ class NuScenesTables:
         centers, rotations = ann.translation[rows].copy(), ann.rotation[rows].copy()
         if sample.get("prev") and not record.get("is_key_frame"):
             previous = self.get("sample", sample["prev"])
-            before_rows = ann.by_sample.get(previous["token"], [])
+            before_rows = ann.by_sample.get(previous["token"], np.zeros(0, dtype=np.int64))
             by_instance = {ann.instance_token[row]: row for row in before_rows}
             t0, t1 = previous["timestamp"], sample["timestamp"]
             t = max(t0, min(t1, record["timestamp"]))

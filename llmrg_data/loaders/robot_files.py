@@ -143,7 +143,7 @@ def read_coco(path: Path) -> Any:
     for index, annotation in enumerate(payload["annotations"]):
         where = _checked_id(path, "annotations", "annotation", index, annotation, seen)
         seen.add(annotation["id"])
-        image = images.get(annotation.get("image_id"))  # type: ignore[arg-type]
+        image = images.get(annotation.get("image_id"))
         if image is None:
             raise InputError(path, f"annotation is on image_id {annotation.get('image_id')!r}, not in images", where)
         if annotation.get("category_id") not in categories:
@@ -170,11 +170,11 @@ def read_cameras(path: Path) -> dict[str, dict[str, Any]]:
     payload = read_json(path)
     if not isinstance(payload, dict) or not payload:
         raise InputError(path, "expected an object {camera name: {intrinsic: 3x3, ...}}")
-    cameras = {}
+    cameras: dict[str, dict[str, Any]] = {}
     for name, entry in payload.items():
         if not isinstance(entry, dict):
             raise InputError(path, "camera entry must be an object", name)
-        camera = {"intrinsic": _matrix(entry.get("intrinsic"), path, name), "extrinsic": None}
+        camera: dict[str, Any] = {"intrinsic": _matrix(entry.get("intrinsic"), path, name), "extrinsic": None}
         if entry.get("extrinsic") is not None:
             camera["extrinsic"] = read_pose(entry["extrinsic"], path, name, "extrinsic")
         cameras[name] = camera

@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -29,7 +30,7 @@ WALL_MM = 5000
 START_TIME = 1_700_000_000_000_000  # microseconds
 
 
-def _objects(rng: np.random.Generator) -> list[dict[str, object]]:
+def _objects(rng: np.random.Generator) -> list[dict[str, Any]]:
     count = int(rng.integers(3, 6))
     slots = np.linspace(-0.42, 0.42, count)  # fraction of the horizontal field of view
     objects = []
@@ -44,9 +45,9 @@ def _objects(rng: np.random.Generator) -> list[dict[str, object]]:
     return objects
 
 
-def _box(obj: dict[str, object]) -> list[float]:
-    x, y, z = obj["center"]  # type: ignore[misc]
-    w, h = obj["size"]  # type: ignore[misc]
+def _box(obj: dict[str, Any]) -> list[float]:
+    x, y, z = obj["center"]
+    w, h = obj["size"]
     f, cx, cy = INTRINSIC[0][0], INTRINSIC[0][2], INTRINSIC[1][2]
     u1, u2 = cx + f * (x - w / 2) / z, cx + f * (x + w / 2) / z
     v1, v2 = cy + f * (y - h / 2) / z, cy + f * (y + h / 2) / z
@@ -55,7 +56,7 @@ def _box(obj: dict[str, object]) -> list[float]:
     return [round(u1, 2), round(v1, 2), round(u2 - u1, 2), round(v2 - v1, 2)]
 
 
-def _expressions(objects: list[dict[str, object]], boxes: list[list[float]]) -> list[tuple[str, int, list[str]]]:
+def _expressions(objects: list[dict[str, Any]], boxes: list[list[float]]) -> list[tuple[str, int, list[str]]]:
     """(text, object index, tags) for the objects an unambiguous phrase can name."""
     out: list[tuple[str, int, list[str]]] = []
     for index, obj in enumerate(objects):
@@ -69,7 +70,7 @@ def _expressions(objects: list[dict[str, object]], boxes: list[list[float]]) -> 
                 out.append((f"the {obj['category']} on the left", index, ["spatial"]))
             elif index == order[-1]:
                 out.append((f"the {obj['category']} furthest to the right", index, ["spatial"]))
-            nearest = min(same_kind, key=lambda i: objects[i]["center"][2])  # type: ignore[index]
+            nearest = min(same_kind, key=lambda i: objects[i]["center"][2])
             if index == nearest:
                 out.append((f"the {obj['category']} closest to the robot", index, ["depth"]))
     return out
@@ -87,7 +88,10 @@ def generate_robot_capture(root: Path, n_images: int = 6, seed: int = 0) -> Path
     (root / "depth").mkdir(parents=True, exist_ok=True)
     categories = [{"id": i, "name": name, "supercategory": "object"} for i, name in enumerate(CATEGORIES, start=1)]
     category_ids = {c["name"]: c["id"] for c in categories}
-    images, annotations, expressions, poses = [], [], [], []
+    images: list[dict[str, Any]] = []
+    annotations: list[dict[str, Any]] = []
+    expressions: list[dict[str, Any]] = []
+    poses: list[dict[str, Any]] = []
     for frame in range(n_images):
         file_name = f"frame_{frame:04d}.jpg"
         objects = _objects(rng)
@@ -96,12 +100,12 @@ def generate_robot_capture(root: Path, n_images: int = 6, seed: int = 0) -> Path
         draw = ImageDraw.Draw(picture)
         draw.rectangle([0, int(INTRINSIC[1][2] + 30), WIDTH, HEIGHT], fill=(150, 130, 110))  # floor
         depth = np.full((HEIGHT, WIDTH), WALL_MM, dtype=np.uint16)
-        for obj, box in sorted(zip(objects, boxes), key=lambda pair: -pair[0]["center"][2]):  # type: ignore[index]
+        for obj, box in sorted(zip(objects, boxes), key=lambda pair: -pair[0]["center"][2]):
             x, y, w, h = box
             shape = draw.ellipse if obj["category"] == "ball" else draw.rectangle
             shape([x, y, x + w - 1, y + h - 1], fill=COLOURS[str(obj["colour"])], outline=(30, 30, 30))
             r0, r1, c0, c1 = box_pixel_ranges(box)
-            depth[r0:r1, c0:c1] = int(round(obj["center"][2] * 1000))  # type: ignore[index]
+            depth[r0:r1, c0:c1] = int(round(obj["center"][2] * 1000))
         holes = rng.integers(0, [HEIGHT, WIDTH], size=(200, 2))
         depth[holes[:, 0], holes[:, 1]] = 0  # missing readings
         picture.save(root / "images" / file_name, quality=85)
@@ -119,7 +123,7 @@ def generate_robot_capture(root: Path, n_images: int = 6, seed: int = 0) -> Path
                     "area": round(box[2] * box[3], 2),
                     "iscrowd": 0,
                     "attributes": {"colour": obj["colour"]},
-                    "center_3d": [round(v, 6) for v in obj["center"]],  # type: ignore[attr-defined]
+                    "center_3d": [round(v, 6) for v in obj["center"]],
                 }
             )
         for text, index, tags in _expressions(objects, boxes):

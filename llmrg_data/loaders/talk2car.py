@@ -174,7 +174,7 @@ def read_proposals(path: Path) -> dict[str, dict[str, list[dict[str, Any]]]]:
             for number, detection in enumerate(detections):
                 if not isinstance(detection, dict):
                     raise InputError(path, f"centernet[{number}] is not an object", where)
-                box = detection.get("bbox")
+                box: Any = detection.get("bbox")
                 problem = box_problem(box)
                 if problem:
                     raise InputError(path, f"centernet[{number}] bbox {problem}", where)

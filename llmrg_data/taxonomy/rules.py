@@ -321,10 +321,10 @@ def tag_tokens(tokens: list[str], v: Vocabulary) -> tuple[str, ...]:
         for pronoun in parse.coreferent_pronouns(referent):
             parse.chain(pronoun + 1)
     else:
-        pronoun = parse.first_pronoun()
-        head = parse.fallback_head() if pronoun is None and "fallback-head" in parse.r else None
-        if pronoun is not None:  # "i need to pick up james. he is on the left."
-            parse.chain(pronoun + 1)
+        first = parse.first_pronoun()
+        head = parse.fallback_head() if first is None and "fallback-head" in parse.r else None
+        if first is not None:  # "i need to pick up james. he is on the left."
+            parse.chain(first + 1)
         elif head is not None:
             parse.premodifiers(head)
             parse.chain(head + 1)

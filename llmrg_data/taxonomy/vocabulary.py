@@ -59,6 +59,46 @@ BOUNDARY = frozenset(".!?;:")  # tokens that end a clause
 class Vocabulary:
     """One vocabulary file, resolved: frozen word sets as attributes, phrases, rules."""
 
+    # the word lists (WORD_LISTS, then V2_WORD_LISTS), each set from the file in __init__
+    hyphen_words: frozenset[str]
+    determiners: frozenset[str]
+    relatives: frozenset[str]
+    copulas: frozenset[str]
+    skip_in_chain: frozenset[str]
+    pronoun_subjects: frozenset[str]
+    pronoun_objects: frozenset[str]
+    ego_words: frozenset[str]
+    ego_possessives: frozenset[str]
+    ego_verbs: frozenset[str]
+    vocatives: frozenset[str]
+    ego_nouns: frozenset[str]
+    object_nouns: frozenset[str]
+    layout_words: frozenset[str]
+    landmark_words: frozenset[str]
+    clothing_words: frozenset[str]
+    accessory_words: frozenset[str]
+    time_words: frozenset[str]
+    colors: frozenset[str]
+    ordinals: frozenset[str]
+    spatial_adjectives: frozenset[str]
+    directions: frozenset[str]
+    spatial_preps: frozenset[str]
+    weak_preps: frozenset[str]
+    appearance_preps: frozenset[str]
+    actions: frozenset[str]
+    action_adjectives: frozenset[str]
+    action_particles: frozenset[str]
+    size_adjectives: frozenset[str]
+    numbers: frozenset[str]
+    np_modifiers: frozenset[str]
+    path_preps: frozenset[str]
+    part_words: frozenset[str]
+    group_nouns: frozenset[str]
+    material_words: frozenset[str]
+    let_verbs: frozenset[str]
+    base_actions: frozenset[str]
+    modals: frozenset[str]
+
     def __init__(self, name: str, payload: Mapping[str, Any], path: Path) -> None:
         self.name = name
         self.domain = str(payload.get("domain", "driving"))
