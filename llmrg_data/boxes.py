@@ -43,12 +43,6 @@ def xyxy_to_xywh(boxes: npt.ArrayLike) -> FloatArray:
     return array
 
 
-def box_area_xywh(boxes: npt.ArrayLike) -> FloatArray:
-    """Areas ``w * h`` of (N, 4) xywh boxes."""
-    array = as_boxes(boxes)
-    return array[:, 2] * array[:, 3]
-
-
 def box_center_xywh(boxes: npt.ArrayLike) -> FloatArray:
     """Centres ``(x + w/2, y + h/2)`` of (N, 4) xywh boxes, shape (N, 2)."""
     array = as_boxes(boxes)
@@ -87,14 +81,6 @@ def iou_matrix_xywh(a: npt.ArrayLike, b: npt.ArrayLike) -> FloatArray:
     union = boxes_a[..., 2] * boxes_a[..., 3] + boxes_b[..., 2] * boxes_b[..., 3] - inter
     with np.errstate(divide="ignore", invalid="ignore"):
         return np.where(union > 0, inter / union, 0.0)
-
-
-def clip_xywh(boxes: npt.ArrayLike, width: float, height: float) -> FloatArray:
-    """Clip xywh boxes to the image ``[0, width] x [0, height]``."""
-    xyxy = xywh_to_xyxy(boxes)
-    xyxy[:, [0, 2]] = np.clip(xyxy[:, [0, 2]], 0.0, width)
-    xyxy[:, [1, 3]] = np.clip(xyxy[:, [1, 3]], 0.0, height)
-    return xyxy_to_xywh(xyxy)
 
 
 def outside_image_xywh(boxes: npt.ArrayLike, width: npt.ArrayLike, height: npt.ArrayLike) -> npt.NDArray[np.bool_]:

@@ -135,11 +135,6 @@ CANDIDATE_FIELDS: list[tuple[str, str]] = [
 ]
 
 
-def empty_row() -> dict[str, Any]:
-    """A row with every column present and set to null."""
-    return {name: None for name in COLUMN_NAMES}
-
-
 def rows_to_table(rows: Sequence[Mapping[str, Any]]) -> pa.Table:
     """Build a typed table from row dicts; missing keys become null, unknown keys are an error."""
     columns: dict[str, list[Any]] = {name: [] for name in COLUMN_NAMES}

@@ -8,7 +8,6 @@ from pycocotools import mask as coco_mask
 
 from llmrg_data.boxes import (
     box_center_xywh,
-    clip_xywh,
     iou_matrix_xywh,
     iou_xywh,
     outside_image_xywh,
@@ -46,9 +45,8 @@ def test_iou_matches_pycocotools_on_random_boxes() -> None:
     np.testing.assert_allclose(iou_matrix_xywh(pred[:20], target[:30]), full, atol=1e-12)
 
 
-def test_centre_clip_and_outside() -> None:
+def test_centre_and_outside() -> None:
     assert box_center_xywh([10, 20, 30, 40]).tolist() == [[25, 40]]
-    assert clip_xywh([[-10, -10, 30, 30]], 100, 100).tolist() == [[0, 0, 20, 20]]
     flags = outside_image_xywh([[0, 0, 10, 10], [95, 0, 10, 10], [-1, 5, 3, 3]], 100, 100)
     assert flags.tolist() == [False, True, True]
 

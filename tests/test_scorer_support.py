@@ -6,7 +6,7 @@ import json
 from pathlib import Path
 from typing import Any
 
-from llmrg_data.schema import empty_row, provenance, rows_to_table, write_table
+from llmrg_data.schema import provenance, rows_to_table, write_table
 
 
 def make_rows(n: int, frames: int | None = None, split: str = "test", **overrides: Any) -> list[dict[str, Any]]:
@@ -14,7 +14,7 @@ def make_rows(n: int, frames: int | None = None, split: str = "test", **override
     frames = frames or n
     rows = []
     for i in range(n):
-        row = empty_row()
+        row: dict[str, Any] = {}  # (rows_to_table makes every column it does not name null)
         row.update(
             sample_id=f"s{i:05d}",
             dataset="demo",
