@@ -26,6 +26,7 @@ from evaluators.params import ScoreParams, bucket_edges
 from llmrg_data.arrow import integers
 
 Found = tuple[np.ndarray, tuple[str, ...]] | tuple[np.ndarray, list[tuple[str, ...]]] | None
+NONE = "(none)"  # the tag set of a row without tags
 
 
 @dataclass(frozen=True)
@@ -79,10 +80,9 @@ def binned(name: str, value: Callable[[GroundTruth], np.ndarray]) -> Callable[[G
 def category_codes(gt: GroundTruth, params: ScoreParams | None = None) -> tuple[np.ndarray, tuple[str, ...]]:
     """The target's category group: the capture's own groups (metadata ``category_groups``), else
     the shared vocabulary's (:data:`llmrg_data.categories.BREAKDOWN_GROUPS`)."""
-    from evaluators.data_tags import data_category_groups
-    from llmrg_data.categories import BREAKDOWN_GROUPS, group_codes
+    from llmrg_data.categories import group_codes
 
-    return data_category_groups(gt) or (group_codes(gt.categories), BREAKDOWN_GROUPS)
+    return group_codes(gt.categories, gt.category_groups)
 
 
 def expression_tags_of(gt: GroundTruth, params: ScoreParams | None = None) -> Found:
@@ -99,15 +99,20 @@ def expression_tags_of(gt: GroundTruth, params: ScoreParams | None = None) -> Fo
     return np.array(per_set or [0], dtype=np.int64)[rows], list(sets)
 
 
-def _data_tags(gt: GroundTruth, params: ScoreParams) -> Found:
-    from evaluators.data_tags import data_tags_of
-
-    return None if gt.tags_column == "expression_tags" else data_tags_of(gt)  # (already the expression types)
+def data_tags_of(gt: GroundTruth, params: ScoreParams | None = None) -> Found:
+    """Per row an index into the distinct tag sets of the data's own ``expression_tags`` (robot
+    captures may tag their expressions; rows without tags form the ``(none)`` set), and those sets;
+    None when the data has none, or they already are the expression types (``tags_column``)."""
+    if gt.data_tags is None or gt.tags_column == "expression_tags":
+        return None
+    sets: dict[tuple[str, ...], int] = {}
+    codes = [sets.setdefault(tuple(dict.fromkeys(tags)) if tags else (NONE,), len(sets)) for tags in gt.data_tags]
+    return np.array(codes, dtype=np.int64), list(sets)
 
 
 DIMENSIONS = (
     Dimension("expression_type", "tags", expression_tags_of, multi_label=True),
-    Dimension("data_tags", "data_tags", _data_tags, multi_label=True),
+    Dimension("data_tags", "data_tags", data_tags_of, multi_label=True),
     Dimension("category", "category_group", category_codes),
     Dimension("distance", "distance_bucket", binned("distance", lambda gt: gt.distance)),
     Dimension("size", "size_bucket", binned("size", target_area)),

@@ -40,6 +40,7 @@ USED_COLUMNS = (
     "target_category",
     "target_box_3d",
     "candidates",
+    "expression_tags",
 )
 POSE_COLUMNS = ("camera_extrinsic", "ego_pose")  # read only when a 3D box is not in the camera frame
 REQUIRED_COLUMNS = ("sample_id", "frame_id", "expression", "image_width", "image_height", "target_box")
@@ -67,6 +68,8 @@ class GroundTruth:
     same_category: np.ndarray  # int64, -1 where candidates are unknown
     tags: list[list[str]] | None = None  # from tags_column, when asked
     tags_column: str | None = None
+    data_tags: list[list[str] | None] | None = None  # the data's own expression_tags column, where it has one
+    category_groups: dict[str, str] | None = None  # the metadata's {category name: group}, where it has them
     dropped_null_targets: int = 0
     warnings: list[str] = field(default_factory=list)
     other_splits: dict[str, Path] = field(default_factory=dict)
@@ -163,19 +166,20 @@ def target_distance(table: pa.Table) -> np.ndarray:
     return out
 
 
-def category_group_codes(meta: dict[str, Any], categories: pa.Array) -> np.ndarray:
-    """Breakdown group codes of category names: the capture's own groups (metadata
-    ``category_groups``) when it has them, else the shared vocabulary's."""
-    from evaluators.data_tags import category_groups_in
-    from llmrg_data.categories import group_codes
-
-    found = category_groups_in(meta, categories)
-    return group_codes(categories) if found is None else found[0]
+def category_groups_of(meta: dict[str, Any]) -> dict[str, str] | None:
+    """The metadata's ``category_groups`` {category name: group} (a robot capture's own), or None."""
+    groups = meta.get("category_groups")
+    return {str(k): str(v) for k, v in groups.items()} if isinstance(groups, dict) and groups else None
 
 
-def same_category_counts(table: pa.Table, target_groups: np.ndarray, meta: dict[str, Any] | None = None) -> np.ndarray:
-    """Per row: candidates whose breakdown group equals the target's (-1 where candidates are unknown)."""
+def same_category_counts(
+    table: pa.Table, target_groups: np.ndarray, groups: dict[str, str] | None = None
+) -> np.ndarray:
+    """Per row: candidates whose breakdown group equals the target's (-1 where candidates are
+    unknown); ``groups``: the capture's own (:func:`llmrg_data.categories.group_codes`)."""
     import pyarrow.compute as pc
+
+    from llmrg_data.categories import group_codes
 
     n = table.num_rows
     out = np.full(n, -1, dtype=np.int64)
@@ -184,8 +188,8 @@ def same_category_counts(table: pa.Table, target_groups: np.ndarray, meta: dict[
     candidates = one_array(table.column("candidates"))
     known = valid_mask(candidates)
     parents = integers(pc.list_parent_indices(candidates))
-    groups = category_group_codes(meta or {}, pc.struct_field(pc.list_flatten(candidates), "category"))
-    counts = np.bincount(parents[groups == target_groups[parents]], minlength=n)
+    candidate_groups, _ = group_codes(pc.struct_field(pc.list_flatten(candidates), "category"), groups)
+    counts = np.bincount(parents[candidate_groups == target_groups[parents]], minlength=n)
     out[known] = counts[known]
     return out
 
@@ -264,10 +268,12 @@ def load_ground_truth(
     """Read and check a prepared split for scoring (see the module docstring)."""
     import pyarrow.compute as pc
 
+    from llmrg_data.categories import group_codes
     from llmrg_data.fileio import sha256_file
 
     path = resolve_data_path(data, split, dataset)
-    table, meta = read_prepared(path, USED_COLUMNS + ((tags_column,) if tags_column else ()))
+    extra = (tags_column,) if tags_column and tags_column not in USED_COLUMNS else ()
+    table, meta = read_prepared(path, USED_COLUMNS + extra)
     missing = [c for c in REQUIRED_COLUMNS if c not in table.column_names]
     if missing:
         raise InputError(path, f"missing columns {missing}: not a prepared split")
@@ -285,6 +291,7 @@ def load_ground_truth(
     boxes = _boxes(table.column("target_box"), path, ids, "target_box")
     has_target = ~np.isnan(boxes[:, 0])
     dropped = int((~has_target).sum())
+    own_tags = "expression_tags" in table.column_names and table.column("expression_tags").null_count < n_all
     warnings: list[str] = []
     if dropped == n_all:
         raise InputError(
@@ -309,6 +316,7 @@ def load_ground_truth(
         if "target_category" in table.column_names
         else pa.nulls(n, pa.string())
     )
+    groups = category_groups_of(meta)
     frames = one_array(table.column("frame_id"))
     encoded = pc.dictionary_encode(frames)  # frames numbered in order of first appearance
     if "target_box_3d" in table.column_names:
@@ -334,9 +342,11 @@ def load_ground_truth(
         height=height,
         categories=categories,
         distance=target_distance(table),
-        same_category=same_category_counts(table, category_group_codes(meta, categories), meta),
+        same_category=same_category_counts(table, group_codes(categories, groups)[0], groups),
         tags=_column_tags(table, tags_column, path) if tags_column else None,
         tags_column=tags_column,
+        data_tags=table.column("expression_tags").to_pylist() if own_tags else None,
+        category_groups=groups,
         dropped_null_targets=dropped,
         warnings=warnings,
         other_splits={p.stem: p for p in sorted(path.parent.glob("*.parquet")) if p != path},

@@ -5,7 +5,8 @@
     display_name("human.pedestrian.adult")          # "pedestrian"
     mentioned_groups("park behind the silver van")  # ["car"]  (nuScenes files vans under car)
     breakdown_group("vehicle.trailer")              # "truck" (the scorer's coarser breakdown)
-    group_codes(pa.array([...]))                    # codes into BREAKDOWN_GROUPS, one lookup per distinct name
+    group_codes(pa.array([...]))                    # (codes, BREAKDOWN_GROUPS), one lookup per distinct name
+    group_codes(names, {"cup": "container"})        # (codes, ("container", "unknown")): a capture's own groups
 
 The groups follow the nuScenes category tree and its detection classes (vans, SUVs and jeeps are
 cars; pick-ups and lorries are trucks; scooters are motorcycles); methods match expressions and
@@ -18,6 +19,7 @@ everything else is ``other``; a missing or empty name is ``unknown``).
 from __future__ import annotations
 
 import re
+from collections.abc import Mapping
 
 import numpy as np
 import pyarrow as pa
@@ -216,17 +218,27 @@ def breakdown_group(category: str | None) -> str:
     return _BREAKDOWN.get(category_group(category) or "", "other")
 
 
-def group_codes(values: pa.Array | pa.ChunkedArray) -> np.ndarray:
-    """Breakdown groups as int8 codes into :data:`BREAKDOWN_GROUPS`, one lookup per distinct value."""
+def group_codes(
+    values: pa.Array | pa.ChunkedArray, groups: Mapping[str, str] | None = None
+) -> tuple[np.ndarray, tuple[str, ...]]:
+    """The breakdown group of each category name: (int codes, the group labels they index), one
+    lookup per distinct name. The labels are :data:`BREAKDOWN_GROUPS`; with ``groups`` (a
+    capture's own {category name: group}, its metadata's ``category_groups``), its sorted groups
+    plus ``unknown`` for every other name. The scorer's one category-group rule."""
     import pyarrow.compute as pc
 
     from llmrg_data.arrow import integers, one_array
 
+    labels = (*sorted(set(groups.values())), "unknown") if groups else BREAKDOWN_GROUPS
     values = one_array(values)
     if len(values) == 0:
-        return np.zeros(0, dtype=np.int8)
+        return np.zeros(0, dtype=np.int64 if groups else np.int8), labels
     encoded = values if pa.types.is_dictionary(values.type) else pc.dictionary_encode(values)
     names = encoded.dictionary.to_pylist()
-    codes = [BREAKDOWN_GROUPS.index(breakdown_group(name)) for name in names]
-    lookup = np.array([*codes, BREAKDOWN_GROUPS.index("unknown")], dtype=np.int8)
-    return lookup[integers(encoded.indices, fill=len(names))]
+    unknown = len(labels) - 1
+    if groups:
+        codes = [labels.index(groups[name]) if name in groups else unknown for name in names]
+    else:
+        codes = [BREAKDOWN_GROUPS.index(breakdown_group(name)) for name in names]
+    lookup = np.array([*codes, unknown], dtype=np.int64 if groups else np.int8)
+    return lookup[integers(encoded.indices, fill=len(names))], labels

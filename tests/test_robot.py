@@ -333,7 +333,7 @@ def test_label_studio_file_names_and_boxes_touching_the_border(broken: Path, tmp
 
 
 def test_data_tags_and_category_groups_for_a_breakdown(tmp_path: Path, capture: Path) -> None:
-    from evaluators.data_tags import data_category_groups, data_tags_of
+    from evaluators.buckets import category_codes, data_tags_of
     from evaluators.ground_truth import load_ground_truth
 
     split = robot.prepare_robot(capture, tmp_path / "out", category_groups={"cup": "container"}).paths["test"]
@@ -342,7 +342,7 @@ def test_data_tags_and_category_groups_for_a_breakdown(tmp_path: Path, capture: 
     codes, sets = data_tags_of(gt)
     assert [list(sets[c]) for c in codes] == [row["expression_tags"] for row in rows]  # the data's own tags
     assert set(sets) <= {("colour",), ("spatial",), ("depth",)}
-    codes, labels = data_category_groups(gt)
+    codes, labels = category_codes(gt)
     assert labels == ("ball", "bottle", "box", "container", "unknown")
     assert [labels[c] for c in codes] == [
         "container" if row["target_category"] == "cup" else row["target_category"] for row in rows
