@@ -18,10 +18,14 @@ refused structured output; it exits 1 when every row failed.
 
 from __future__ import annotations
 
+import contextlib
 from pathlib import Path
-from typing import Any, Optional
+from typing import TYPE_CHECKING, Any, Optional
 
 import typer
+
+if TYPE_CHECKING:
+    from rich.progress import TaskID
 
 # The library's messages name run_method's Python arguments; `run` says its own flags instead.
 RUN_FLAGS = {
@@ -260,21 +264,28 @@ def run_command(
     if concurrency is not None and concurrency < 1:
         raise InputError(None, f"--concurrency must be at least 1, got {concurrency}")
 
-    from contextlib import nullcontext
-
     from llmrg_data.cli.common import cli_flags, progress
     from methods.runner import RunInterrupted, run_method
 
     bar = progress(transient=False) if not quiet and not json_out else None
-    task = bar.add_task(method, total=None) if bar is not None else None
+    tasks: dict[str, TaskID] = {}  # the bar's one task, added (and the bar shown) at the first written batch
 
     def show_progress(done: int, total: int) -> None:
-        if bar is not None and task is not None:
-            bar.update(task, completed=done, total=total)
+        if bar is None:
+            return
+        if not tasks:
+            bar.start()
+            tasks[method] = bar.add_task(method, total=total)
+        bar.update(tasks[method], completed=done)
+
+    def stop_progress() -> None:
+        if bar is not None and tasks:
+            bar.stop()
 
     stopped_by, restore = _stop_on_signals()
     try:
-        with cli_flags(RUN_FLAGS), bar if bar is not None else nullcontext():
+        with cli_flags(RUN_FLAGS), contextlib.ExitStack() as stack:
+            stack.callback(stop_progress)  # (before any message below: the bar stops with the run)
             summary = run_method(
                 method,
                 data,
