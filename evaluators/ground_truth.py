@@ -266,12 +266,16 @@ def load_ground_truth(
     data: str | Path, split: str | None = None, dataset: str | None = None, tags_column: str | None = None
 ) -> GroundTruth:
     """Read and check a prepared split for scoring (see the module docstring)."""
+    return read_ground_truth(resolve_data_path(data, split, dataset), tags_column)
+
+
+def read_ground_truth(path: Path, tags_column: str | None = None) -> GroundTruth:
+    """:func:`load_ground_truth` of a data file already resolved (:func:`resolve_data_path`)."""
     import pyarrow.compute as pc
 
     from llmrg_data.categories import group_codes
     from llmrg_data.fileio import sha256_file
 
-    path = resolve_data_path(data, split, dataset)
     extra = (tags_column,) if tags_column and tags_column not in USED_COLUMNS else ()
     table, meta = read_prepared(path, USED_COLUMNS + extra)
     missing = [c for c in REQUIRED_COLUMNS if c not in table.column_names]

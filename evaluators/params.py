@@ -27,6 +27,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from llmrg_data.boxes import BOX_FORMATS
 from llmrg_data.errors import InputError
 
 # Results carry it; the leaderboard flags results of another version as stale. 1.2: accuracy and
@@ -38,7 +39,6 @@ from llmrg_data.errors import InputError
 # are those of 1.2 plus the new keys.
 SCORER_VERSION = "1.3"
 RULES = ("paper", "official")
-BOX_FORMATS = ("xywh", "xyxy")
 THRESHOLDS = tuple(round(0.5 + 0.05 * i, 2) for i in range(10))  # 0.50 .. 0.95, exact decimals
 OFFICIAL_THRESHOLDS = tuple(np.arange(0.5, 1.0, 0.05).tolist())  # as Talk2Car's eval.py builds them
 ACC_THRESHOLDS = (0.5, 0.25, 0.75)  # each reported as acc@t, in this order

@@ -56,11 +56,9 @@ from llmrg_data.arrow import (
     string_array,
     valid_mask,
 )
+from llmrg_data.boxes import ABSURD_PX, BOX_FORMATS, valid_boxes
 from llmrg_data.errors import InputError
 from llmrg_data.fileio import JSONObject
-
-ABSURD_PX = 1e5  # no camera image is 100,000 px wide: a larger coordinate is a unit or scale bug
-BOX_FORMATS = ("xywh", "xyxy")
 
 
 @dataclass
@@ -221,12 +219,7 @@ def validate(table: pa.Table, box_format: str) -> bool:
         return False
     flat = pc.list_flatten(box)
     values = float_view(flat)  # (read only here: no copy)
-    if flat.null_count or (len(values) and not (values.min() >= -ABSURD_PX and values.max() <= ABSURD_PX)):
-        return False
-    boxes = values.reshape(-1, 4)
-    if box_format == "xyxy":
-        return bool(((boxes[:, 2] > boxes[:, 0]) & (boxes[:, 3] > boxes[:, 1])).all())
-    return bool((boxes[:, 2] > 0).all() and (boxes[:, 3] > 0).all())
+    return not flat.null_count and bool(valid_boxes(values.reshape(-1, 4), box_format).all())
 
 
 def _read(path: Path, kind: str, data: bytes, box_format: str) -> tuple[pa.Table, list[str] | None, str]:

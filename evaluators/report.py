@@ -146,13 +146,13 @@ def score_predictions(
     Raises :class:`~llmrg_data.errors.InputError` for any problem in either file (the
     predictions' first).
     """
-    from evaluators.ground_truth import load_ground_truth, resolve_data_path
+    from evaluators.ground_truth import read_ground_truth, resolve_data_path
     from evaluators.predictions import load_predictions
 
     params = ScoreParams(rule, box_format, missing_as_wrong, n_boot, seed, tags_column, taxonomy)
     data_file = resolve_data_path(data_path, split, dataset)
     preds = load_predictions(pred_path, box_format=box_format)
-    return score_loaded(preds, load_ground_truth(data_file, tags_column=tags_column), params)
+    return score_loaded(preds, read_ground_truth(data_file, tags_column), params)
 
 
 def resolve_params(params: ScoreParams, gt: GroundTruth) -> ScoreParams:

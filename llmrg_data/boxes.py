@@ -7,14 +7,49 @@ The toolkit's one box convention is ``[x, y, w, h]`` in float pixels with a top-
     xyxy = xywh_to_xyxy(boxes)          # (N, 4) -> (N, 4)
     ious = iou_xywh(pred, target)       # row-wise IoU of two (N, 4) arrays
     matrix = iou_matrix_xywh(a, b)      # (N, 4) x (M, 4) -> (N, M)
+    valid_boxes(boxes)                  # (N,) bool: the one validity rule, for data and predictions alike
+    box_problem([1, 2, 0, 4])           # "has non-positive size w=0, h=4" (None for a valid box)
+
+A valid box has 4 finite numbers, none beyond ``ABSURD_PX`` pixels from the origin (no camera
+image is that wide: a larger coordinate is a unit or scale bug; boxes are never rescaled), and a
+positive size (``w > 0`` and ``h > 0``; as ``xyxy``: ``x2 > x1`` and ``y2 > y1``). The prepared
+data (:mod:`llmrg_data.schema`), the method runner and the scorer all check this rule.
 """
 
 from __future__ import annotations
+
+import math
+from typing import Any
 
 import numpy as np
 import numpy.typing as npt
 
 FloatArray = npt.NDArray[np.float64]
+BOX_FORMATS = ("xywh", "xyxy")  # the box formats a predictions file may use (xyxy is converted on reading)
+ABSURD_PX = 1e5  # no camera image is 100,000 px wide: a larger coordinate is a unit or scale bug
+
+
+def valid_boxes(boxes: npt.ArrayLike, box_format: str = "xywh") -> npt.NDArray[np.bool_]:
+    """The box rule (see the module docstring) per row of an (N, 4) array: a NaN or an infinity fails."""
+    array = as_boxes(boxes)
+    within = (np.abs(array) <= ABSURD_PX).all(axis=1)
+    if box_format == "xyxy":
+        return within & (array[:, 2] > array[:, 0]) & (array[:, 3] > array[:, 1])
+    return within & (array[:, 2] > 0) & (array[:, 3] > 0)
+
+
+def box_problem(box: Any) -> str | None:
+    """Why ``box`` (one xywh box as read from a file) breaks the box rule, or None: the message
+    follows the field's name (``target_box has non-positive size w=0, h=4``)."""
+    if not isinstance(box, (list, tuple)) or len(box) != 4:
+        return f"must be 4 numbers [x, y, w, h], got {box!r}"
+    if not all(isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) for v in box):
+        return f"must be 4 finite numbers, got {box!r}"
+    if any(abs(v) > ABSURD_PX for v in box):
+        return f"has a coordinate beyond {ABSURD_PX:g} px (boxes are pixels, never rescaled), got {box!r}"
+    if box[2] <= 0 or box[3] <= 0:
+        return f"has non-positive size w={box[2]}, h={box[3]}"
+    return None
 
 
 def as_boxes(boxes: npt.ArrayLike) -> FloatArray:

@@ -18,7 +18,6 @@ their candidates (Talk2Car: 64 proposals per command, about 2x duplication at wo
 from __future__ import annotations
 
 import json
-import math
 from collections.abc import Iterable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
@@ -28,6 +27,7 @@ import pyarrow as pa
 import pyarrow.compute as pc
 import pyarrow.parquet as pq
 
+from llmrg_data.boxes import box_problem, valid_boxes
 from llmrg_data.errors import InputError
 from llmrg_data.fileio import atomic_path
 from llmrg_data.version import __version__
@@ -213,8 +213,7 @@ def _first_bad_box(boxes: pa.ListArray) -> int | None:
     if not rows.size:
         return None
     values = pc.fill_null(pc.list_flatten(boxes), float("nan")).to_numpy(zero_copy_only=False).reshape(-1, 4)
-    bad = ~np.isfinite(values).all(axis=1) | (values[:, 2] <= 0) | (values[:, 3] <= 0)
-    hits = np.flatnonzero(bad)
+    hits = np.flatnonzero(~valid_boxes(values))
     return int(rows[hits[0]]) if hits.size else None
 
 
@@ -241,17 +240,6 @@ def _check_candidates(table: pa.Table, source: str | Path) -> None:
         candidate = flat[bad].as_py()
         problem = box_problem(candidate["box"])
         raise InputError(source, f"candidate {candidate['id']!r} box {problem}", _record(table, row))
-
-
-def box_problem(box: Any) -> str | None:
-    """Why ``box`` is not a valid xywh box (4 finite numbers, w > 0, h > 0), or None."""
-    if not isinstance(box, (list, tuple)) or len(box) != 4:
-        return f"must be 4 numbers [x, y, w, h], got {box!r}"
-    if not all(isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) for v in box):
-        return f"must be 4 finite numbers, got {box!r}"
-    if box[2] <= 0 or box[3] <= 0:
-        return f"has non-positive size w={box[2]}, h={box[3]}"
-    return None
 
 
 def _hf_feature(dtype: pa.DataType) -> dict[str, Any]:

@@ -54,3 +54,15 @@ def test_centre_and_outside() -> None:
 def test_bad_shape_is_rejected() -> None:
     with pytest.raises(ValueError, match="shape"):
         iou_xywh([[0, 0, 1]], [[0, 0, 1]])
+
+
+def test_one_box_rule_for_data_runner_and_scorer() -> None:
+    from llmrg_data.boxes import ABSURD_PX, box_problem, valid_boxes
+
+    boxes = [[0, 0, 10, 10], [0, 0, 0, 10], [np.nan, 0, 1, 1], [0, 0, ABSURD_PX + 1, 1], [5, 5, 4, 9]]
+    assert valid_boxes(boxes).tolist() == [True, False, False, False, False][:4] + [True]
+    assert valid_boxes([[5, 5, 4, 9]], "xyxy").tolist() == [False]  # as corners: x2 = 4 < x1 = 5
+    assert box_problem([0, 0, 10, 10]) is None
+    assert box_problem([0, 0, 0, 10]) == "has non-positive size w=0, h=10"
+    assert box_problem([0, 0, 3e7, 1]).startswith("has a coordinate beyond 100000 px")  # the scorer's limit too
+    assert box_problem([1, 2, 3]) == "must be 4 numbers [x, y, w, h], got [1, 2, 3]"

@@ -20,9 +20,9 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
+from llmrg_data.boxes import box_problem
 from llmrg_data.errors import InputError
 from llmrg_data.loaders.jsonfile import read_json
-from llmrg_data.schema import box_problem
 
 DEFAULT_DEPTH_SCALE = 0.001  # metres per depth unit: uint16 millimetres
 BOX_TOLERANCE = 0.01  # px: float round-off allowed past the image border

@@ -31,11 +31,12 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from llmrg_data.boxes import box_problem
 from llmrg_data.errors import InputError
 from llmrg_data.fileio import sha256_file
 from llmrg_data.loaders.images import image_size
 from llmrg_data.loaders.jsonfile import read_json
-from llmrg_data.schema import box_problem, provenance, rows_to_table, validate_table, write_table
+from llmrg_data.schema import provenance, rows_to_table, validate_table, write_table
 
 DATASET = "talk2car"
 KNOWN_SPLITS = ("train", "val", "test")
