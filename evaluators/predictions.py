@@ -44,7 +44,7 @@ from typing import Any
 import numpy as np
 import pyarrow as pa
 
-from evaluators import formats
+import evaluators.formats as formats  # (not `from evaluators import`: no lookup through the package)
 from evaluators.formats import NUMBER_FIELDS, OPTIONAL_FIELDS, Record, describe
 from llmrg_data.arrow import (
     box_values,
@@ -224,7 +224,6 @@ def validate(table: pa.Table, box_format: str) -> bool:
 
 def _read(path: Path, kind: str, data: bytes, box_format: str) -> tuple[pa.Table, list[str] | None, str]:
     """(table, labels or None for the default ones, format) of a text predictions file."""
-    checker = Checker(path, box_format)
     records = formats.talk2car_records(path, data) if kind == "json" else None
     if records is not None:
         boxes = [r.box for r in records]
@@ -235,17 +234,20 @@ def _read(path: Path, kind: str, data: bytes, box_format: str) -> tuple[pa.Table
             )
             if validate(table, box_format):
                 return table, [r.label for r in records], "talk2car-json"
-        return (*checker.table(records, "has no predictions"), "talk2car-json")
+        return (*Checker(path, box_format).table(records, "has no predictions"), "talk2car-json")
     if kind == "csv":
         text = formats.csv_text(path, data)
         table = formats.csv_table(data, text)
         if table is not None and validate(table, box_format):
             return table, None, "csv"
-        return (*checker.table(formats.csv_records(text), "has no predictions (only a header)"), "csv")
+        return (
+            *Checker(path, box_format).table(formats.csv_records(text), "has no predictions (only a header)"),
+            "csv",
+        )
     table = formats.jsonl_table(data)  # JSON Lines (or a .json file that holds them)
     if table is not None and validate(table, box_format):
         return table, None, "jsonl"
-    return (*checker.table(formats.jsonl_records(data), "has no predictions"), "jsonl")
+    return (*Checker(path, box_format).table(formats.jsonl_records(data), "has no predictions"), "jsonl")
 
 
 def _read_bytes(path: Path) -> bytes:
