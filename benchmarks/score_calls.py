@@ -7,14 +7,13 @@ with its proposals, the model-free ``category-match`` method on val), then runs 
 RUN --data prepared/talk2car/val.parquet`` in this process under :func:`sys.setprofile` and counts
 the distinct functions and methods of ``llmrg_data``, ``methods``, ``evaluators`` and ``leaderboard``
 that were entered: named ones only (not module bodies, lambdas, comprehensions or generator
-expressions), each counted once however often it runs, and the files they live in. ``--list``
-prints them. Only the score command is profiled; building the demo data is not counted.
+expressions; the body of a class that a lazy import defines during the command counts, as it
+did in the baseline), each counted once however often it runs, and the files they live in.
+``--list`` prints them. Only the score command is profiled; building the demo data is not counted.
 
-A measure of how far the way between the rooms winds, not of speed. Figures (this machine's
-Python, demo val split, 52 expressions):
-
-- before issue 27 (commit 777f12f): 159 functions in 26 files;
-- after issue 27: see benchmarks/README.md.
+A measure of how far the way between the rooms winds, not of speed. Figures (demo val split, 40
+expressions): before issue 27 (commit 777f12f) 159 functions in 26 files; the current count is
+in benchmarks/README.md.
 """
 
 from __future__ import annotations
