@@ -23,10 +23,11 @@ import pyarrow as pa
 
 from evaluators.ground_truth import GroundTruth
 from evaluators.params import ScoreParams, bucket_edges
-from llmrg_data.arrow import integers
+from llmrg_data.arrow import integers, string_array
 
 Found = tuple[np.ndarray, tuple[str, ...]] | tuple[np.ndarray, list[tuple[str, ...]]] | None
 NONE = "(none)"  # the tag set of a row without tags
+SEPARATOR = "\x1f"  # joins a row's tags into one string (a control character no tag holds)
 
 
 @dataclass(frozen=True)
@@ -87,16 +88,29 @@ def category_codes(gt: GroundTruth, params: ScoreParams | None = None) -> tuple[
 
 def expression_tags_of(gt: GroundTruth, params: ScoreParams | None = None) -> Found:
     """Per row: an index into the distinct tag sets, and those sets (from the data's tags column
-    when asked, else from :func:`llmrg_data.taxonomy.expression_tags` in the parameters'
-    vocabulary, once per distinct text)."""
-    from llmrg_data.taxonomy import expression_tags
-
+    when asked; else the types prepare stored when they are of the parameters' vocabulary; else
+    from :func:`llmrg_data.taxonomy.expression_tags` in that vocabulary, once per distinct text)."""
     sets: dict[tuple[str, ...], int] = {}
     if gt.tags is not None:
         return np.array([sets.setdefault(tuple(t), len(sets)) for t in gt.tags], dtype=np.int64), list(sets)
     taxonomy = params.taxonomy if params else None
+    if gt.expression_types is not None and gt.expression_types_vocabulary == taxonomy:
+        return stored_tag_sets(gt.expression_types)  # tagged by prepare in this vocabulary: not again
+    from llmrg_data.taxonomy import expression_tags
+
     per_set, rows = per_text(gt.expressions, lambda t: sets.setdefault(tuple(expression_tags(t, taxonomy)), len(sets)))
     return np.array(per_set or [0], dtype=np.int64)[rows], list(sets)
+
+
+def stored_tag_sets(types: pa.Array) -> tuple[np.ndarray, list[tuple[str, ...]]]:
+    """Per row an index into the distinct tag sets of a ``list<string>`` column, and those sets
+    (vectorised: each row's tags joined, the joined strings dictionary-encoded)."""
+    import pyarrow.compute as pc
+
+    separator = string_array([SEPARATOR])[0]  # (a Python str here would make pyarrow import pandas)
+    joined = pc.dictionary_encode(pc.binary_join(types, separator))
+    sets = [tuple(text.split(SEPARATOR)) if text else () for text in joined.dictionary.to_pylist()]
+    return integers(joined.indices, fill=0), sets
 
 
 def data_tags_of(gt: GroundTruth, params: ScoreParams | None = None) -> Found:

@@ -41,6 +41,7 @@ USED_COLUMNS = (
     "target_box_3d",
     "candidates",
     "expression_tags",
+    "expression_types",
 )
 POSE_COLUMNS = ("camera_extrinsic", "ego_pose")  # read only when a 3D box is not in the camera frame
 REQUIRED_COLUMNS = ("sample_id", "frame_id", "expression", "image_width", "image_height", "target_box")
@@ -69,6 +70,8 @@ class GroundTruth:
     tags: list[list[str]] | None = None  # from tags_column, when asked
     tags_column: str | None = None
     data_tags: list[list[str] | None] | None = None  # the data's own expression_tags column, where it has one
+    expression_types: pa.Array | None = None  # the taxonomy's tags stored by prepare (every row), where present
+    expression_types_vocabulary: str | None = None  # the vocabulary they were computed in
     category_groups: dict[str, str] | None = None  # the metadata's {category name: group}, where it has them
     dropped_null_targets: int = 0
     warnings: list[str] = field(default_factory=list)
@@ -296,6 +299,7 @@ def read_ground_truth(path: Path, tags_column: str | None = None) -> GroundTruth
     has_target = ~np.isnan(boxes[:, 0])
     dropped = int((~has_target).sum())
     own_tags = "expression_tags" in table.column_names and table.column("expression_tags").null_count < n_all
+    stored_types = "expression_types" in table.column_names and not table.column("expression_types").null_count
     warnings: list[str] = []
     if dropped == n_all:
         raise InputError(
@@ -350,6 +354,8 @@ def read_ground_truth(path: Path, tags_column: str | None = None) -> GroundTruth
         tags=_column_tags(table, tags_column, path) if tags_column else None,
         tags_column=tags_column,
         data_tags=table.column("expression_tags").to_pylist() if own_tags else None,
+        expression_types=one_array(table.column("expression_types")) if stored_types else None,
+        expression_types_vocabulary=meta.get("expression_types") if stored_types else None,
         category_groups=groups,
         dropped_null_targets=dropped,
         warnings=warnings,

@@ -30,12 +30,12 @@ import pyarrow.parquet as pq
 from llmrg_data.boxes import box_problem, valid_boxes
 from llmrg_data.errors import InputError
 from llmrg_data.fileio import atomic_path
+from llmrg_data.metadata import METADATA_KEY, provenance_in, read_metadata  # noqa: F401 - re-exported
 from llmrg_data.version import __version__
 
-SCHEMA_VERSION = "1.1"
+SCHEMA_VERSION = "1.2"
 # Nullable columns added after 1.0: files written before them read with those columns null.
-ADDED_COLUMNS = {"1.1": ("lidar_path", "lidar_to_camera")}
-METADATA_KEY = b"llmrg_data"
+ADDED_COLUMNS = {"1.1": ("lidar_path", "lidar_to_camera"), "1.2": ("expression_types",)}
 HF_METADATA_KEY = b"huggingface"
 
 _float_list = pa.list_(pa.float64())
@@ -110,6 +110,12 @@ COLUMNS: list[tuple[str, pa.DataType, bool, str]] = [
     ("candidates", pa.list_(CANDIDATE_TYPE), True, "candidate objects of the frame (see CANDIDATE_FIELDS)"),
     ("target_attributes", ATTRIBUTES_TYPE, True, "annotated attributes of the target (Talk2Car-Expr)"),
     ("expression_tags", pa.list_(pa.string()), True, "expression-type tags given by the data (optional)"),
+    (
+        "expression_types",
+        pa.list_(pa.string()),
+        True,
+        "the taxonomy's expression types, written by prepare (vocabulary: the metadata's expression_types)",
+    ),
 ]
 
 SCHEMA = pa.schema([pa.field(name, dtype, nullable=nullable) for name, dtype, nullable, _ in COLUMNS])
@@ -289,26 +295,29 @@ def with_metadata(table: pa.Table, meta: Mapping[str, Any]) -> pa.Table:
     return table.replace_schema_metadata(metadata)
 
 
+def with_expression_types(table: pa.Table, meta: Mapping[str, Any]) -> tuple[pa.Table, dict[str, Any]]:
+    """``table`` with the taxonomy's tags of every expression in ``expression_types`` (in the
+    vocabulary of the data, :func:`llmrg_data.taxonomy.vocabulary_for_dataset`) and ``meta`` with
+    that vocabulary's name under ``expression_types``, so scoring need not tag them again."""
+    from llmrg_data.taxonomy import tag_column, vocabulary_for_dataset
+
+    name = vocabulary_for_dataset(meta.get("dataset"), meta)
+    index = table.schema.get_field_index("expression_types")
+    column = tag_column(table.column("expression"), name)
+    return table.set_column(index, SCHEMA.field("expression_types"), column), {**meta, "expression_types": name}
+
+
 def write_table(table: pa.Table, path: str | Path, meta: Mapping[str, Any]) -> Path:
-    """Validate and write ``table`` to ``path`` atomically, with its metadata. Returns the path."""
+    """Validate and write ``table`` to ``path`` atomically, with its metadata and the expressions'
+    types (:func:`with_expression_types`). Returns the path."""
     path = Path(path)
+    if "expression_types" in table.column_names and "expression" in table.column_names:
+        table, meta = with_expression_types(table, meta)
     validate_table(table, source=path)
     table = with_metadata(table, meta)
     with atomic_path(path) as tmp:
         pq.write_table(table, tmp, compression="zstd")
     return path
-
-
-def read_metadata(path: str | Path) -> dict[str, Any]:
-    """The provenance record of a prepared Parquet file (empty dict if it has none)."""
-    return provenance_in(pq.read_schema(path).metadata)
-
-
-def provenance_in(metadata: Mapping[bytes, bytes] | None) -> dict[str, Any]:
-    """The provenance record in a Parquet file's key-value metadata (empty dict if none);
-    ValueError when it is not valid JSON."""
-    raw = (metadata or {}).get(METADATA_KEY)
-    return json.loads(raw) if raw else {}
 
 
 def check_parquet_path(path: Path) -> None:

@@ -19,6 +19,6 @@ def test_a_schema_1_0_file_reads_with_null_lidar_columns(tmp_path):
     old = old.replace_schema_metadata({**old.schema.metadata, METADATA_KEY: json.dumps(meta).encode()})
     pq.write_table(old, tmp_path / "old.parquet")
     read, provenance = read_table(tmp_path / "old.parquet")
-    assert provenance["schema_version"] == "1.0" and SCHEMA_VERSION == "1.1"
+    assert provenance["schema_version"] == "1.0" and SCHEMA_VERSION == "1.2"
     assert read.column("lidar_path").null_count == 3 and read.column("lidar_to_camera").null_count == 3
     assert read.to_pylist()[0]["lidar_to_camera"] is None

@@ -165,3 +165,29 @@ def test_a_new_dimension_is_one_registry_entry(tmp_path: Path, monkeypatch: pyte
     assert "parity_bucket" in table.column_names
     assert table.column("parity_bucket").to_pylist() == ["even", "odd"] * 10
     assert np.all(table.column("hit").to_numpy())
+
+
+def test_prepare_stores_the_expression_types_and_scoring_reuses_them(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    import llmrg_data.taxonomy as taxonomy
+    from llmrg_data.schema import read_table
+
+    rows = make_rows(4, expression="follow the red car on the left")
+    data = write_split(tmp_path, rows)
+    table, meta = read_table(data)
+    assert meta["expression_types"] == "driving-v2"  # the vocabulary of the data's dataset
+    assert table.column("expression_types").to_pylist() == [["color", "spatial"]] * 4
+    expected = score_predictions(write_jsonl(tmp_path / "p.jsonl", perfect(rows)), data, n_boot=0).to_dict()
+
+    def tag_again(*args: object) -> list[str]:
+        raise AssertionError("the expressions were tagged again at score time")
+
+    monkeypatch.setattr(taxonomy, "expression_tags", tag_again)
+    reused = score_predictions(write_jsonl(tmp_path / "p.jsonl", perfect(rows)), data, n_boot=0).to_dict()
+    assert reused["breakdowns"] == expected["breakdowns"] and set(reused["breakdowns"]["expression_type"]) == {
+        "color",
+        "spatial",
+    }
+    with pytest.raises(AssertionError, match="tagged again"):  # another vocabulary: tagged in that one
+        score_predictions(write_jsonl(tmp_path / "p.jsonl", perfect(rows)), data, n_boot=0, taxonomy="driving-v1")

@@ -22,7 +22,7 @@ each importing only those listed before it:
 docs/scoring.md explains the rules and the labelling guide the tagger is measured against.
 """
 
-from llmrg_data.taxonomy.tagger import explain, expression_tags, tags_for, word_lists
+from llmrg_data.taxonomy.tagger import explain, expression_tags, tag_column, tags_for, word_lists
 from llmrg_data.taxonomy.tokens import tokenize
 from llmrg_data.taxonomy.vocabulary import (
     DEFAULT_VOCABULARIES,
@@ -42,6 +42,7 @@ __all__ = [
     "explain",
     "expression_tags",
     "load_vocabulary",
+    "tag_column",
     "tags_for",
     "tokenize",
     "vocabulary_for_data",

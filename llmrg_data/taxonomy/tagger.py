@@ -4,12 +4,15 @@ expression_tags("park behind the van")                        # ["category-only"
 expression_tags("the ball closest to the robot", "tabletop-v1")   # ["spatial", "ordinal"]
 tags_for(list_of_texts, "driving-v1")                         # one list per text, each text parsed once
 explain("the red car on the left")                            # tokens, mentions, referent, tags
+tag_column(table.column("expression"), "driving-v2")          # list<string> per row (what prepare stores)
 """
 
 from __future__ import annotations
 
 from collections.abc import Iterable, Sequence
 from functools import lru_cache
+
+import pyarrow as pa
 
 from llmrg_data.taxonomy.rules import Parse, tag_tokens
 from llmrg_data.taxonomy.tokens import tokenize
@@ -42,6 +45,19 @@ def tags_for(texts: Iterable[str | None], vocabulary: str | Vocabulary | None = 
             tags = cache[text] = expression_tags(text, name)
         out.append(tags)
     return out
+
+
+def tag_column(expressions: pa.Array | pa.ChunkedArray, vocabulary: str | Vocabulary | None = None) -> pa.Array:
+    """The tags of every expression as a ``list<string>`` array, each distinct text tagged once
+    (a null expression gets a null)."""
+    import pyarrow.compute as pc
+
+    from llmrg_data.arrow import one_array
+
+    encoded = pc.dictionary_encode(one_array(expressions))
+    name = resolve_vocabulary(vocabulary).name
+    tags = pa.array([expression_tags(text, name) for text in encoded.dictionary.to_pylist()], pa.list_(pa.string()))
+    return pc.take(tags, encoded.indices)
 
 
 def explain(text: str, vocabulary: str | Vocabulary | None = None) -> dict[str, object]:

@@ -206,7 +206,7 @@ def vocabulary_for_dataset(dataset: str | None, meta: Mapping[str, Any] | None =
 def vocabulary_for_data(path: str | Path) -> str:
     """The default vocabulary of a prepared Parquet file, from its metadata (driving when the file
     cannot be read: the scorer reports a bad file itself)."""
-    from llmrg_data.schema import read_metadata
+    from llmrg_data.metadata import read_metadata
 
     try:
         meta = read_metadata(path)
