@@ -160,7 +160,7 @@ def resolve_params(params: ScoreParams, gt: GroundTruth) -> ScoreParams:
     vocabulary raises InputError."""
     import dataclasses
 
-    from llmrg_data.taxonomy import load_vocabulary, vocabulary_for_dataset
+    from llmrg_data.taxonomy.vocabulary import load_vocabulary, vocabulary_for_dataset
 
     name = params.taxonomy or vocabulary_for_dataset(gt.dataset, gt.meta)
     try:

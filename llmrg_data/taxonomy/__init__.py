@@ -22,18 +22,29 @@ each importing only those listed before it:
 docs/scoring.md explains the rules and the labelling guide the tagger is measured against.
 """
 
-from llmrg_data.taxonomy.tagger import explain, expression_tags, tag_column, tags_for, word_lists
-from llmrg_data.taxonomy.tokens import tokenize
-from llmrg_data.taxonomy.vocabulary import (
-    DEFAULT_VOCABULARIES,
-    TAGS,
-    TAXONOMY_VERSION,
-    Vocabulary,
-    load_vocabulary,
-    vocabulary_for_data,
-    vocabulary_for_dataset,
-)
+from typing import TYPE_CHECKING, Any
 
+if TYPE_CHECKING:
+    from llmrg_data.taxonomy.tagger import explain, expression_tags, tag_column, tags_for, word_lists
+    from llmrg_data.taxonomy.tokens import tokenize
+    from llmrg_data.taxonomy.vocabulary import (
+        DEFAULT_VOCABULARIES,
+        TAGS,
+        TAXONOMY_VERSION,
+        Vocabulary,
+        load_vocabulary,
+        vocabulary_for_data,
+        vocabulary_for_dataset,
+    )
+
+_WHERE = {
+    **dict.fromkeys(("explain", "expression_tags", "tag_column", "tags_for", "word_lists"), "tagger"),
+    "tokenize": "tokens",
+    **dict.fromkeys(
+        ("DEFAULT_VOCABULARIES", "TAGS", "TAXONOMY_VERSION", "Vocabulary", "load_vocabulary"), "vocabulary"
+    ),
+    **dict.fromkeys(("vocabulary_for_data", "vocabulary_for_dataset"), "vocabulary"),
+}
 __all__ = [
     "DEFAULT_VOCABULARIES",
     "TAGS",
@@ -49,3 +60,12 @@ __all__ = [
     "vocabulary_for_dataset",
     "word_lists",
 ]
+
+
+def __getattr__(name: str) -> Any:
+    """Import the public names lazily: scoring data whose types prepare stored never loads the rules."""
+    if name in _WHERE:
+        import importlib
+
+        return getattr(importlib.import_module(f"llmrg_data.taxonomy.{_WHERE[name]}"), name)
+    raise AttributeError(f"module 'llmrg_data.taxonomy' has no attribute {name!r}")
