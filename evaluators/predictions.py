@@ -44,7 +44,7 @@ from typing import Any
 import numpy as np
 import pyarrow as pa
 
-from evaluators import formats
+import evaluators.formats as formats  # (not `from evaluators import`: no lookup through the package)
 from evaluators.formats import NUMBER_FIELDS, OPTIONAL_FIELDS, Record, describe
 from llmrg_data.arrow import (
     box_values,
@@ -56,10 +56,9 @@ from llmrg_data.arrow import (
     string_array,
     valid_mask,
 )
+from llmrg_data.boxes import ABSURD_PX, BOX_FORMATS, valid_boxes
 from llmrg_data.errors import InputError
-
-ABSURD_PX = 1e5  # no camera image is 100,000 px wide: a larger coordinate is a unit or scale bug
-BOX_FORMATS = ("xywh", "xyxy")
+from llmrg_data.fileio import JSONObject
 
 
 @dataclass
@@ -72,7 +71,7 @@ class Predictions:
     boxes: np.ndarray
     has_box: np.ndarray
     fields: dict[str, pa.Array] = field(default_factory=dict)
-    meta: dict[str, Any] = field(default_factory=dict)
+    meta: JSONObject = field(default_factory=dict)  # the run metadata
     meta_source: str | None = None
     box_format: str = "xywh"
     labels: Callable[[int], str] | None = None
@@ -181,11 +180,11 @@ class Checker:
         for record in records:
             self.add(record)
         if self.first is not None:
-            record, message = self.first
+            where, message = self.first
             more = self.count - 1
             if more:
                 message += f" (and {more:,} more problem{'s' if more > 1 else ''} in this file)"
-            raise InputError(self.path, message, record)
+            raise InputError(self.path, message, where)
         if not self.seen:
             raise InputError(self.path, empty)
         columns: dict[str, Any] = {"sample_id": string_array(list(self.seen)), "box": float_list_array(self.boxes)}
@@ -220,17 +219,11 @@ def validate(table: pa.Table, box_format: str) -> bool:
         return False
     flat = pc.list_flatten(box)
     values = float_view(flat)  # (read only here: no copy)
-    if flat.null_count or (len(values) and not (values.min() >= -ABSURD_PX and values.max() <= ABSURD_PX)):
-        return False
-    boxes = values.reshape(-1, 4)
-    if box_format == "xyxy":
-        return bool(((boxes[:, 2] > boxes[:, 0]) & (boxes[:, 3] > boxes[:, 1])).all())
-    return bool((boxes[:, 2] > 0).all() and (boxes[:, 3] > 0).all())
+    return not flat.null_count and bool(valid_boxes(values.reshape(-1, 4), box_format).all())
 
 
 def _read(path: Path, kind: str, data: bytes, box_format: str) -> tuple[pa.Table, list[str] | None, str]:
     """(table, labels or None for the default ones, format) of a text predictions file."""
-    checker = Checker(path, box_format)
     records = formats.talk2car_records(path, data) if kind == "json" else None
     if records is not None:
         boxes = [r.box for r in records]
@@ -241,17 +234,20 @@ def _read(path: Path, kind: str, data: bytes, box_format: str) -> tuple[pa.Table
             )
             if validate(table, box_format):
                 return table, [r.label for r in records], "talk2car-json"
-        return (*checker.table(records, "has no predictions"), "talk2car-json")
+        return (*Checker(path, box_format).table(records, "has no predictions"), "talk2car-json")
     if kind == "csv":
         text = formats.csv_text(path, data)
         table = formats.csv_table(data, text)
         if table is not None and validate(table, box_format):
             return table, None, "csv"
-        return (*checker.table(formats.csv_records(text), "has no predictions (only a header)"), "csv")
+        return (
+            *Checker(path, box_format).table(formats.csv_records(text), "has no predictions (only a header)"),
+            "csv",
+        )
     table = formats.jsonl_table(data)  # JSON Lines (or a .json file that holds them)
     if table is not None and validate(table, box_format):
         return table, None, "jsonl"
-    return (*checker.table(formats.jsonl_records(data), "has no predictions"), "jsonl")
+    return (*Checker(path, box_format).table(formats.jsonl_records(data), "has no predictions"), "jsonl")
 
 
 def _read_bytes(path: Path) -> bytes:

@@ -2,7 +2,7 @@
 
 load (:mod:`~evaluators.predictions`, :mod:`~evaluators.ground_truth`) -> per-sample table
 (:mod:`~evaluators.per_sample`) -> aggregate (:mod:`~evaluators.aggregate`) -> this report, which
-the renderers (:mod:`~evaluators.render`, the JSON, the per-sample Parquet) only format.
+the renderers (:mod:`llmrg_data.cli.render`, the JSON, the per-sample Parquet) only format.
 
 report = score_predictions("runs/llm-rg.jsonl", "prepared/", split="test")
 report.to_dict()["acc@0.5"]          # 0.4405...
@@ -20,9 +20,10 @@ as well, so a notebook shows it.
 from __future__ import annotations
 
 import copy
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, cast
 
 import numpy as np
 
@@ -31,10 +32,13 @@ from evaluators.params import SCORER_VERSION, ScoreParams, rule_text
 from evaluators.per_sample import SampleTable
 from evaluators.predictions import Predictions
 from llmrg_data.errors import InputError
+from llmrg_data.fileio import JSONObject, JSONValue
 
 if TYPE_CHECKING:
     import pandas as pd
     import pyarrow as pa
+
+    from evaluators.match import Matched
 
 __all__ = ["SCORER_VERSION", "Report", "score_loaded", "score_predictions"]
 
@@ -43,12 +47,12 @@ __all__ = ["SCORER_VERSION", "Report", "score_loaded", "score_predictions"]
 class Report:
     """A scored predictions file: the summary dict, the per-sample table and the warnings."""
 
-    summary: dict[str, Any]
+    summary: JSONObject
     table: SampleTable
     warnings: list[str] = field(default_factory=list)  # every warning, interval_warnings included
     interval_warnings: list[str] = field(default_factory=list)  # intervals from few frames
 
-    def to_dict(self) -> dict[str, Any]:
+    def to_dict(self) -> JSONObject:
         """The JSON-ready result (what ``--json`` writes)."""
         return copy.deepcopy(self.summary)
 
@@ -80,7 +84,7 @@ class Report:
     @property
     def dimensions(self) -> list[str]:
         """The breakdown dimensions this report has (each a valid argument of :meth:`breakdown`)."""
-        return list(self.summary.get("breakdowns", {}))
+        return list(cast(JSONObject, self.summary.get("breakdowns", {})))
 
     def breakdown(self, dimension: str) -> pd.DataFrame:
         """One breakdown as a DataFrame, one row per bucket: numeric ``acc``, ``ci_low``, ``ci_high``
@@ -103,7 +107,10 @@ def check_output_path(path: str | Path | None, what: str) -> None:
 
 
 def write_outputs(
-    summary: dict[str, Any], table_fn: Any, json_path: str | Path | None, per_sample_path: str | Path | None
+    summary: JSONObject,
+    table_fn: Callable[[], pa.Table] | None,
+    json_path: str | Path | None,
+    per_sample_path: str | Path | None,
 ) -> None:
     """Write outputs so that either all of them appear or none (temporary files, then renames)."""
     import contextlib
@@ -164,17 +171,17 @@ def score_predictions(
 
     ``rule="paper"``: hit when IoU >= 0.5; ``rule="official"``: Talk2Car eval.py (IoU > t).
     ``taxonomy``: the expression-type vocabulary (default: the data's, see
-    :func:`evaluators.taxonomy.vocabulary_for_dataset`); the bucket edges follow its domain.
+    :func:`llmrg_data.taxonomy.vocabulary_for_dataset`); the bucket edges follow its domain.
     Raises :class:`~llmrg_data.errors.InputError` for any problem in either file (the
     predictions' first).
     """
-    from evaluators.ground_truth import load_ground_truth, resolve_data_path
+    from evaluators.ground_truth import read_ground_truth, resolve_data_path
     from evaluators.predictions import load_predictions
 
     params = ScoreParams(rule, box_format, missing_as_wrong, n_boot, seed, tags_column, taxonomy)
     data_file = resolve_data_path(data_path, split, dataset)
     preds = load_predictions(pred_path, box_format=box_format)
-    report = score_loaded(preds, load_ground_truth(data_file, tags_column=tags_column), params)
+    report = score_loaded(preds, read_ground_truth(data_file, tags_column), params)
     from evaluators.notebook import warn_all
 
     warn_all(report.warnings)
@@ -182,14 +189,13 @@ def score_predictions(
 
 
 def resolve_params(params: ScoreParams, gt: GroundTruth) -> ScoreParams:
-    """``params`` with the vocabulary (``taxonomy``, else that of an enclosing ``use_vocabulary``
-    block, else the data's) and the bucket domain (else the vocabulary's) filled in; an unknown
+    """``params`` with the vocabulary (``taxonomy``, else the data's) and the bucket domain (else the vocabulary's) filled in; an unknown
     vocabulary raises InputError."""
     import dataclasses
 
-    from evaluators.taxonomy import chosen_vocabulary, load_vocabulary, vocabulary_for_dataset
+    from llmrg_data.taxonomy.vocabulary import load_vocabulary, vocabulary_for_dataset
 
-    name = params.taxonomy or chosen_vocabulary() or vocabulary_for_dataset(gt.dataset, gt.meta)
+    name = params.taxonomy or vocabulary_for_dataset(gt.dataset, gt.meta)
     try:
         vocabulary = load_vocabulary(name)
     except KeyError as error:
@@ -216,7 +222,9 @@ def score_loaded(preds: Predictions, gt: GroundTruth, params: ScoreParams) -> Re
     return report
 
 
-def _run_warnings(preds: Any, gt: Any, table: SampleTable, matched: Any) -> tuple[list[str], dict[str, Any]]:
+def _run_warnings(
+    preds: Predictions, gt: GroundTruth, table: SampleTable, matched: Matched
+) -> tuple[list[str], dict[str, Any]]:
     """The report's warnings (data, join, box formats, data hash) and the run metadata."""
     warnings = [*gt.warnings, *matched.warnings]
     if _looks_normalised(preds):
@@ -245,10 +253,10 @@ def _run_warnings(preds: Any, gt: Any, table: SampleTable, matched: Any) -> tupl
 
 
 def _report(
-    preds: Any,
-    gt: Any,
+    preds: Predictions,
+    gt: GroundTruth,
     table: SampleTable,
-    matched: Any,
+    matched: Matched,
     summary: dict[str, Any],
     warnings: list[str],
     run: dict[str, Any],
@@ -260,9 +268,7 @@ def _report(
     from llmrg_data.schema import SCHEMA_VERSION
 
     data_sha = gt.sha256
-    ordered: dict[str, Any] = {
-        key: summary[key] for key in ("n", "hits", "acc@0.5", "acc@0.25", "acc@0.75", "acc@[0.5:0.95]", "mean_iou")
-    }
+    ordered: dict[str, Any] = {key: summary[key] for key in ("n", "hits", *params.metrics)}
     ordered["ci95"] = summary["ci95"]
     ordered["rule"] = rule_text(params.rule)
     if "official" in summary:
@@ -290,10 +296,10 @@ def _report(
         "run_metadata": preds.meta_source,
     }
     ordered["run"] = run
-    return Report(summary=_json_clean(ordered), table=table, warnings=warnings)
+    return Report(summary=cast(JSONObject, _json_clean(ordered)), table=table, warnings=warnings)
 
 
-def _json_clean(value: Any) -> Any:
+def _json_clean(value: Any) -> JSONValue:
     """NaN/inf -> None, numpy scalars -> Python (so the dict is strict JSON)."""
     if isinstance(value, dict):
         return {k: _json_clean(v) for k, v in value.items()}

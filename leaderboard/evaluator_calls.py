@@ -86,7 +86,7 @@ def compare(paths: Mapping[str, Path], data: Path, config: BoardConfig, buckets:
     for dimension, members in _bucket_rows(first).items():
         per_bucket: dict[str, Any] = {}
         for bucket, rows in members.items():
-            acc = {name: r.summary["breakdowns"][dimension][bucket]["acc@0.5"] for name, r in result.reports.items()}
+            acc = {name: _bucket_acc(r.summary, dimension, bucket) for name, r in result.reports.items()}
             pairs, groups = paired_tests({name: hit[rows] for name, hit in hits.items()}, acc)
             per_bucket[bucket] = {
                 "n": int(rows.sum()),
@@ -101,8 +101,8 @@ def current_versions() -> dict[str, str]:
     """The versions a stored result must match to be current (the taxonomy: the driving default;
     a dataset's own is :func:`current_taxonomy`)."""
     from evaluators.params import SCORER_VERSION
-    from evaluators.taxonomy import TAXONOMY_VERSION
     from llmrg_data import __version__
+    from llmrg_data.taxonomy import TAXONOMY_VERSION
 
     return {"scorer_version": SCORER_VERSION, "taxonomy_version": TAXONOMY_VERSION, "toolkit_version": __version__}
 
@@ -110,6 +110,11 @@ def current_versions() -> dict[str, str]:
 def current_taxonomy(dataset: str | None, data_file: Path | None = None) -> str:
     """The vocabulary the scorer tags a dataset's expressions with today: the data file's (its
     metadata) when it is at hand, else the dataset's default."""
-    from evaluators.taxonomy import vocabulary_for_data, vocabulary_for_dataset
+    from llmrg_data.taxonomy import vocabulary_for_data, vocabulary_for_dataset
 
     return vocabulary_for_data(data_file) if data_file is not None else vocabulary_for_dataset(dataset)
+
+
+def _bucket_acc(summary: Mapping[str, Any], dimension: str, bucket: str) -> float:
+    """Acc@0.5 of one breakdown bucket of a report's summary."""
+    return float(summary["breakdowns"][dimension][bucket]["acc@0.5"])

@@ -12,7 +12,7 @@ the 95 % CI, a rank from the scorer's paired comparisons (statistically tied row
 carry only the published value and its rule; they are never ranked, tested or given a CI, and
 they are marked apart in every output (bold marks the best reported value within their own block,
 among the rows counted under the same rule). Expression-type columns follow the taxonomy's order
-(``evaluators.taxonomy.TAGS``) in every split; other breakdowns put their largest bucket first.
+(``llmrg_data.taxonomy.TAGS``) in every split; other breakdowns put their largest bucket first.
 """
 
 from __future__ import annotations
@@ -340,7 +340,7 @@ def breakdown(board: Board, dataset: str, split: str, dimension: str) -> Breakdo
     if not found:
         return None
     if dimension == "expression_type":  # the vocabulary's order, the same in every split
-        from evaluators.taxonomy import TAGS
+        from llmrg_data.taxonomy import TAGS
 
         buckets = [t for t in TAGS if t in bucket_n] + sorted(b for b in buckets if b not in TAGS)
     else:

@@ -18,7 +18,6 @@ their candidates (Talk2Car: 64 proposals per command, about 2x duplication at wo
 from __future__ import annotations
 
 import json
-import math
 from collections.abc import Iterable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
@@ -28,14 +27,15 @@ import pyarrow as pa
 import pyarrow.compute as pc
 import pyarrow.parquet as pq
 
-from llmrg_data import __version__
+from llmrg_data.boxes import box_problem, valid_boxes
 from llmrg_data.errors import InputError
 from llmrg_data.fileio import atomic_path
+from llmrg_data.metadata import METADATA_KEY, provenance_in, read_metadata  # noqa: F401 - re-exported
+from llmrg_data.version import __version__
 
-SCHEMA_VERSION = "1.1"
+SCHEMA_VERSION = "1.2"
 # Nullable columns added after 1.0: files written before them read with those columns null.
-ADDED_COLUMNS = {"1.1": ("lidar_path", "lidar_to_camera")}
-METADATA_KEY = b"llmrg_data"
+ADDED_COLUMNS = {"1.1": ("lidar_path", "lidar_to_camera"), "1.2": ("expression_types",)}
 HF_METADATA_KEY = b"huggingface"
 
 _float_list = pa.list_(pa.float64())
@@ -110,6 +110,12 @@ COLUMNS: list[tuple[str, pa.DataType, bool, str]] = [
     ("candidates", pa.list_(CANDIDATE_TYPE), True, "candidate objects of the frame (see CANDIDATE_FIELDS)"),
     ("target_attributes", ATTRIBUTES_TYPE, True, "annotated attributes of the target (Talk2Car-Expr)"),
     ("expression_tags", pa.list_(pa.string()), True, "expression-type tags given by the data (optional)"),
+    (
+        "expression_types",
+        pa.list_(pa.string()),
+        True,
+        "the taxonomy's expression types, written by prepare (vocabulary: the metadata's expression_types)",
+    ),
 ]
 
 SCHEMA = pa.schema([pa.field(name, dtype, nullable=nullable) for name, dtype, nullable, _ in COLUMNS])
@@ -133,11 +139,6 @@ CANDIDATE_FIELDS: list[tuple[str, str]] = [
     ("lidar_points", "number of LiDAR points inside the box, nullable"),
     ("is_target", "true for the referred object when it is known"),
 ]
-
-
-def empty_row() -> dict[str, Any]:
-    """A row with every column present and set to null."""
-    return {name: None for name in COLUMN_NAMES}
 
 
 def rows_to_table(rows: Sequence[Mapping[str, Any]]) -> pa.Table:
@@ -218,8 +219,7 @@ def _first_bad_box(boxes: pa.ListArray) -> int | None:
     if not rows.size:
         return None
     values = pc.fill_null(pc.list_flatten(boxes), float("nan")).to_numpy(zero_copy_only=False).reshape(-1, 4)
-    bad = ~np.isfinite(values).all(axis=1) | (values[:, 2] <= 0) | (values[:, 3] <= 0)
-    hits = np.flatnonzero(bad)
+    hits = np.flatnonzero(~valid_boxes(values))
     return int(rows[hits[0]]) if hits.size else None
 
 
@@ -236,6 +236,7 @@ def _check_candidates(table: pa.Table, source: str | Path) -> None:
             if len(set(ids)) != len(ids) or None in ids:
                 raise InputError(source, "candidate ids are not unique", _record(table, index))
     boxes = flat.field("box")
+    bad: int | None
     if boxes.null_count:
         bad = int(np.flatnonzero(boxes.is_null().to_numpy(zero_copy_only=False))[0])
     else:
@@ -245,17 +246,6 @@ def _check_candidates(table: pa.Table, source: str | Path) -> None:
         candidate = flat[bad].as_py()
         problem = box_problem(candidate["box"])
         raise InputError(source, f"candidate {candidate['id']!r} box {problem}", _record(table, row))
-
-
-def box_problem(box: Any) -> str | None:
-    """Why ``box`` is not a valid xywh box (4 finite numbers, w > 0, h > 0), or None."""
-    if not isinstance(box, (list, tuple)) or len(box) != 4:
-        return f"must be 4 numbers [x, y, w, h], got {box!r}"
-    if not all(isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) for v in box):
-        return f"must be 4 finite numbers, got {box!r}"
-    if box[2] <= 0 or box[3] <= 0:
-        return f"has non-positive size w={box[2]}, h={box[3]}"
-    return None
 
 
 def _hf_feature(dtype: pa.DataType) -> dict[str, Any]:
@@ -305,26 +295,29 @@ def with_metadata(table: pa.Table, meta: Mapping[str, Any]) -> pa.Table:
     return table.replace_schema_metadata(metadata)
 
 
+def with_expression_types(table: pa.Table, meta: Mapping[str, Any]) -> tuple[pa.Table, dict[str, Any]]:
+    """``table`` with the taxonomy's tags of every expression in ``expression_types`` (in the
+    vocabulary of the data, :func:`llmrg_data.taxonomy.vocabulary_for_dataset`) and ``meta`` with
+    that vocabulary's name under ``expression_types``, so scoring need not tag them again."""
+    from llmrg_data.taxonomy import tag_column, vocabulary_for_dataset
+
+    name = vocabulary_for_dataset(meta.get("dataset"), meta)
+    index = table.schema.get_field_index("expression_types")
+    column = tag_column(table.column("expression"), name)
+    return table.set_column(index, SCHEMA.field("expression_types"), column), {**meta, "expression_types": name}
+
+
 def write_table(table: pa.Table, path: str | Path, meta: Mapping[str, Any]) -> Path:
-    """Validate and write ``table`` to ``path`` atomically, with its metadata. Returns the path."""
+    """Validate and write ``table`` to ``path`` atomically, with its metadata and the expressions'
+    types (:func:`with_expression_types`). Returns the path."""
     path = Path(path)
+    if "expression_types" in table.column_names and "expression" in table.column_names:
+        table, meta = with_expression_types(table, meta)
     validate_table(table, source=path)
     table = with_metadata(table, meta)
     with atomic_path(path) as tmp:
         pq.write_table(table, tmp, compression="zstd")
     return path
-
-
-def read_metadata(path: str | Path) -> dict[str, Any]:
-    """The provenance record of a prepared Parquet file (empty dict if it has none)."""
-    return provenance_in(pq.read_schema(path).metadata)
-
-
-def provenance_in(metadata: Mapping[bytes, bytes] | None) -> dict[str, Any]:
-    """The provenance record in a Parquet file's key-value metadata (empty dict if none);
-    ValueError when it is not valid JSON."""
-    raw = (metadata or {}).get(METADATA_KEY)
-    return json.loads(raw) if raw else {}
 
 
 def check_parquet_path(path: Path) -> None:

@@ -63,7 +63,7 @@ def test_every_output_names_the_interval_and_test_that_were_stored(tmp_path: Pat
 
 
 def test_terminal_report_and_comparison_name_their_stored_methods() -> None:
-    from evaluators.render import print_comparison, print_report
+    from llmrg_data.cli.render import print_comparison, print_report
 
     def text(printer, result) -> str:  # type: ignore[no-untyped-def]
         out = io.StringIO()
@@ -164,7 +164,7 @@ def test_expression_type_columns_in_the_vocabularys_order_in_every_split(tmp_pat
     view = leaderboard.site.view_of(leaderboard.load_board(board))[0]
     val = view.breakdowns[("toy", "val", "expression_type")].buckets
     test = view.breakdowns[("toy", "test", "expression_type")].buckets
-    assert val == test == ["spatial", "ordinal", "action", "colour"]  # evaluators.taxonomy.TAGS, then the rest
+    assert val == test == ["spatial", "ordinal", "action", "colour"]  # llmrg_data.taxonomy.TAGS, then the rest
 
 
 @pytest.mark.parametrize("command", ["build", "talk2car"])

@@ -67,10 +67,7 @@ def test_taxonomy_argument_overrides_the_data_and_moves_the_edges(robot_split) -
     result = score_predictions(preds, data, n_boot=0, taxonomy="driving-v2").to_dict()
     assert result["taxonomy_version"] == "driving-v2" and result["buckets"]["domain"] == "driving"
     assert set(result["breakdowns"]["distance"]) == {"<15m"}  # driving edges: 1-4 m is all one bucket
-    from evaluators.taxonomy import use_vocabulary
-
-    with use_vocabulary("driving-v1"):  # a block around the call still chooses, as before
-        assert score_predictions(preds, data, n_boot=0).to_dict()["taxonomy_version"] == "driving-v1"
+    assert score_predictions(preds, data, n_boot=0, taxonomy="1.0").to_dict()["taxonomy_version"] == "driving-v1"
     with pytest.raises(InputError, match=r"^taxonomy=: unknown taxonomy 'driving-v9'"):
         score_predictions(preds, data, n_boot=0, taxonomy="driving-v9")
 
@@ -168,3 +165,29 @@ def test_a_new_dimension_is_one_registry_entry(tmp_path: Path, monkeypatch: pyte
     assert "parity_bucket" in table.column_names
     assert table.column("parity_bucket").to_pylist() == ["even", "odd"] * 10
     assert np.all(table.column("hit").to_numpy())
+
+
+def test_prepare_stores_the_expression_types_and_scoring_reuses_them(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    import llmrg_data.taxonomy as taxonomy
+    from llmrg_data.schema import read_table
+
+    rows = make_rows(4, expression="follow the red car on the left")
+    data = write_split(tmp_path, rows)
+    table, meta = read_table(data)
+    assert meta["expression_types"] == "driving-v2"  # the vocabulary of the data's dataset
+    assert table.column("expression_types").to_pylist() == [["color", "spatial"]] * 4
+    expected = score_predictions(write_jsonl(tmp_path / "p.jsonl", perfect(rows)), data, n_boot=0).to_dict()
+
+    def tag_again(*args: object) -> list[str]:
+        raise AssertionError("the expressions were tagged again at score time")
+
+    monkeypatch.setattr(taxonomy, "expression_tags", tag_again)
+    reused = score_predictions(write_jsonl(tmp_path / "p.jsonl", perfect(rows)), data, n_boot=0).to_dict()
+    assert reused["breakdowns"] == expected["breakdowns"] and set(reused["breakdowns"]["expression_type"]) == {
+        "color",
+        "spatial",
+    }
+    with pytest.raises(AssertionError, match="tagged again"):  # another vocabulary: tagged in that one
+        score_predictions(write_jsonl(tmp_path / "p.jsonl", perfect(rows)), data, n_boot=0, taxonomy="driving-v1")

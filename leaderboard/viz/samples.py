@@ -129,7 +129,7 @@ def load_samples(
     extras = None
     if any(c not in per_sample.columns for c in EXTRA_COLUMNS):
         extras = _prediction_extras(predictions)
-    frame = join_samples(data_frame, per_sample, summary.get("rule", rule), extras)
+    frame = join_samples(data_frame, per_sample, str(summary.get("rule", rule)), extras)
     return SampleSet(
         frame=frame,
         rule=str(summary.get("rule", rule)),

@@ -3,11 +3,14 @@
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Optional
+from typing import TYPE_CHECKING, Optional, cast
 
 import typer
 
 from llmrg_data.cli.common import examples
+
+if TYPE_CHECKING:
+    from rich.progress import TaskID
 
 prepare_app = typer.Typer(
     help="Normalise a dataset into the shared Parquet schema.",
@@ -55,7 +58,7 @@ def prepare_talk2car_command(
     from llmrg_data.loaders.talk2car import prepare_talk2car
 
     with progress() as bar:
-        tasks: dict[str, int] = {}
+        tasks: dict[str, TaskID] = {}
 
         def on_progress(name: str, done: int, total: int) -> None:
             if name not in tasks:
@@ -99,10 +102,10 @@ def prepare_nuscenes_command(
     """Prepare Talk2Car on the full nuScenes: GT candidates with 3D boxes, optional LiDAR cues."""
     from llmrg_data.cli.common import console, progress, warn
     from llmrg_data.cli.summary import print_prepare_summary
-    from llmrg_data.loaders.nuscenes import AGREEMENT_IOU, prepare_nuscenes
+    from llmrg_data.loaders.nuscenes import AGREEMENT_IOU, NuScenesSplitSummary, prepare_nuscenes
 
     with progress() as bar:
-        tasks: dict[str, int] = {}
+        tasks: dict[str, TaskID] = {}
 
         def on_progress(name: str, done: int, total: int) -> None:
             if name not in tasks:
@@ -119,7 +122,8 @@ def prepare_nuscenes_command(
             proposals=proposals,
             on_progress=on_progress,
         )
-    for summary in result.summaries.values():
+    summaries = cast("dict[str, NuScenesSplitSummary]", result.summaries)  # (prepare_nuscenes makes these)
+    for summary in summaries.values():
         if summary.missing_images:
             examples = ", ".join(summary.missing_image_examples)
             warn(f"{summary.split}: {summary.missing_images} camera images missing under {root} (e.g. {examples})")
@@ -149,10 +153,10 @@ def prepare_robot_command(
     """Prepare a robot capture folder (COCO boxes + JSONL expressions, optional depth) into the shared schema."""
     from llmrg_data.cli.common import console, progress
     from llmrg_data.cli.summary import print_prepare_summary
-    from llmrg_data.loaders.robot import prepare_robot
+    from llmrg_data.loaders.robot import RobotSplitSummary, prepare_robot
 
     with progress() as bar:
-        tasks: dict[str, int] = {}
+        tasks: dict[str, TaskID] = {}
 
         def on_progress(name: str, done: int, total: int) -> None:
             if name not in tasks:
@@ -160,7 +164,7 @@ def prepare_robot_command(
             bar.update(tasks[name], completed=done)
 
         result = prepare_robot(root, out, on_progress=on_progress)
-    for summary in result.summaries.values():
+    for summary in cast("dict[str, RobotSplitSummary]", result.summaries).values():  # (prepare_robot makes these)
         if summary.with_depth or summary.without_depth_reading:
             console().print(
                 f"{summary.split}: {summary.with_depth:,} candidates with a 3D centre from depth, "

@@ -330,8 +330,8 @@ def submit_command(
     _print(f"submission {sub['id']} {sub['state']} ({sub['file_name']}, sha256 {sub['sha256'][:12]}…)")
     if not wait:
         return
-    from evaluators.render import print_report
     from llmrg_data.cli.common import console, warn
+    from llmrg_data.cli.render import print_report
 
     done = wait_for(server, token, sub["id"], path=predictions)
     result = done["result"]

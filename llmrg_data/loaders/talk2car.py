@@ -34,11 +34,12 @@ from pathlib import Path
 from typing import Any
 
 from llmrg_data import quaternions
+from llmrg_data.boxes import box_problem
 from llmrg_data.errors import InputError
 from llmrg_data.fileio import sha256_file
 from llmrg_data.loaders.images import image_size
 from llmrg_data.loaders.jsonfile import read_json
-from llmrg_data.schema import box_problem, provenance, rows_to_table, validate_table, write_table
+from llmrg_data.schema import provenance, rows_to_table, validate_table, write_table
 
 DATASET = "talk2car"
 KNOWN_SPLITS = ("train", "val", "test")
@@ -181,7 +182,7 @@ def read_proposals(path: Path) -> dict[str, dict[str, list[dict[str, Any]]]]:
             for number, detection in enumerate(detections):
                 if not isinstance(detection, dict):
                     raise InputError(path, f"centernet[{number}] is not an object", where)
-                box = detection.get("bbox")
+                box: Any = detection.get("bbox")
                 problem = box_problem(box)
                 if problem:
                     raise InputError(path, f"centernet[{number}] bbox {problem}", where)
