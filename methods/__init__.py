@@ -13,8 +13,9 @@ plus a ``.meta.json`` sidecar (see :mod:`methods.runner`); ``llmrg-data run`` is
 
 from __future__ import annotations
 
-from methods.base import Method, MethodInfo, Option, Prediction
+from methods.base import Method, MethodInfo, Option
 from methods.output import merge_predictions
+from methods.records import Prediction
 from methods.registry import ENTRY_POINT_GROUP, available, load_method, method_infos
 from methods.runner import RunInterrupted, RunSummary, run_method
 

@@ -16,9 +16,10 @@ from collections.abc import Mapping, Sequence
 from typing import Any
 
 from llmrg_data.boxes import iou_matrix_xywh
-from methods.base import NO_CANDIDATES, NO_CATEGORY_MATCH, NO_TARGET, Method, Prediction
+from methods.base import Method
 from methods.categories import category_group, mentioned_groups, mentioned_labels
 from methods.context import candidate_area, fallback_candidate
+from methods.records import NO_CANDIDATES, NO_CATEGORY_MATCH, NO_TARGET, Prediction
 
 
 class _ModelFree(Method):

@@ -32,7 +32,7 @@ import re
 from dataclasses import dataclass
 from typing import Any
 
-from methods.base import INVALID_BOX, PARSE_FAILURE
+from methods.records import INVALID_BOX, PARSE_FAILURE
 
 BOX_FORMATS = ("qwen2-vl", "qwen2.5-vl", "gemini", "xyxy-pixels", "xyxy-normalized")
 BOX_HOWS = ("json", "box_text", "none")

@@ -39,7 +39,8 @@ from typing import Any
 
 from llmrg_data.errors import InputError
 from methods.backends.factory import OPERATIONAL_KEYS, resolve_section
-from methods.base import FALLBACKS, Method
+from methods.base import Method
+from methods.records import FALLBACKS, ROLES
 
 if sys.version_info >= (3, 11):
     import tomllib
@@ -55,7 +56,6 @@ RUN_DEFAULTS: dict[str, Any] = {
     "limit": None,
 }
 SECTIONS = ("options", "prompts", "llm", "vlm", "captioner", "detector")
-ROLES = ("llm", "vlm", "captioner", "detector")
 CONFIGS_DIR = Path(__file__).resolve().parent / "configs"
 PLACEHOLDER = "FILL IN"  # how a shipped config marks a value the user must give
 RUN_OPERATIONAL = frozenset({"batch_size", "images", "cache_dir", "limit"})

@@ -19,11 +19,11 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from methods.backends.base import BackendError, CallCounter, Detection, chat_many_results
-from methods.base import FALLBACKS, Prediction
 from methods.cache import DiskCache
 from methods.identity import role_identity
 from methods.images import ImageStore
 from methods.prompting import PromptStore
+from methods.records import FALLBACKS, ROLES, Prediction
 
 
 def _stored(detection: Detection) -> dict[str, Any]:
@@ -208,8 +208,6 @@ def make_context(
 ) -> MethodContext:
     """The method's context from a resolved config (:func:`methods.config.resolve_config`) and its built
     backends: what the local runner and each Ray worker hand the method."""
-    from methods.config import ROLES
-
     max_tokens = {
         role: int(resolved[role]["max_tokens"]) for role in ROLES if (resolved.get(role) or {}).get("max_tokens")
     }

@@ -38,7 +38,8 @@ from typing import Any
 
 from llmrg_data.errors import InputError
 from methods.backends.base import BackendFatalError
-from methods.base import Method, Prediction
+from methods.base import Method
+from methods.records import Prediction
 
 ENGINES = ("local", "ray")
 EXTRA_HINT = "pip install 'llmrg-data[ray]'"

@@ -30,12 +30,13 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from llmrg_data.errors import InputError
-from methods.base import NO_CANDIDATES, NOT_ASKED, Method, Option, Prediction, StageFailure
+from methods.base import Method, Option
 from methods.categories import display_name
 from methods.common import CANDIDATE_OPTIONS, CAPTION_OPTIONS, captions_by_row, number, quote, select_candidates
 from methods.context import MethodContext
 from methods.positions import POSITION_SOURCES, LidarFrames, check_lidar_candidates, position_of
 from methods.proposals import PROPOSAL_OPTIONS, Extraction, detect_candidates, detection_inputs, extract_objects
+from methods.records import NO_CANDIDATES, NOT_ASKED, Prediction, StageFailure
 from methods.stages import run_stages
 
 POSITION_TEXT = {

@@ -33,10 +33,11 @@ from __future__ import annotations
 from collections.abc import Mapping, Sequence
 from typing import Any
 
-from methods.base import Method, Option, Prediction
+from methods.base import Method, Option
 from methods.categories import display_name
 from methods.common import CANDIDATE_OPTIONS, select_candidates
 from methods.parsing import READERS
+from methods.records import Prediction
 
 
 def box_lines(candidates: Sequence[Mapping[str, Any]]) -> str:

@@ -82,7 +82,6 @@ from dataclasses import dataclass, field
 from functools import lru_cache
 from typing import Any
 
-from methods.base import AMBIGUOUS, ECHO, ID_OUT_OF_RANGE, PARSE_FAILURE
 from methods.box_answers import (  # noqa: F401 - re-exported
     BOX_FORMATS,
     BOX_HOWS,
@@ -91,6 +90,7 @@ from methods.box_answers import (  # noqa: F401 - re-exported
     parse_box_answer,
     smart_resize,
 )
+from methods.records import AMBIGUOUS, ECHO, ID_OUT_OF_RANGE, PARSE_FAILURE
 
 ID_KEYS = ("id", "answer", "object_id", "index", "final_id", "final_answer", "choice", "box_id", "object")
 REASONING_KEYS = ("reasoning", "reason", "thought", "thoughts", "explanation", "rationale", "analysis")

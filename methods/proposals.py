@@ -27,10 +27,11 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from methods.backends.base import BackendError, reply_evidence
-from methods.base import BACKEND_ERROR, NO_REPLY, Option, Prediction, StageFailure, call_error
+from methods.base import Option, call_error
 from methods.common import select_candidates
 from methods.context import MethodContext
 from methods.parsing import EXTRACTION_SCHEMA, parse_extraction
+from methods.records import BACKEND_ERROR, NO_REPLY, Prediction, StageFailure
 
 PROPOSAL_OPTIONS: dict[str, Option] = {
     "candidates": Option(

@@ -33,11 +33,12 @@ from typing import Any
 
 from llmrg_data.errors import InputError
 from methods.backends.base import BackendFatalError, CallCounter
+from methods.backends.factory import build_backends
 from methods.base import Method
 from methods.cache import DiskCache
-from methods.config import ROLES
 from methods.images import ImageStore
 from methods.prompting import PromptStore
+from methods.records import ROLES, check_batch
 
 
 @dataclass
@@ -118,7 +119,6 @@ class PredictWorker:
 
     def _build(self) -> None:
         from methods.context import make_context
-        from methods.runner import _build_backends
 
         spec = self.spec
         resolved = worker_config(spec.resolved, spec.gpus)
@@ -128,7 +128,7 @@ class PredictWorker:
         images = ImageStore(spec.images_root) if spec.images_root else None
         if images is not None and not images.root.is_dir():
             raise InputError(images.root, f"the image folder is not on Ray node {socket.gethostname()}")
-        built = _build_backends(spec.method_cls, resolved, None, self.warnings.append)
+        built = build_backends(spec.method_cls, resolved, None, self.warnings.append)
         context = make_context(resolved, built, images, self.cache, spec.prompts, self.counter, self.warnings.append)
         self.models = {role: context.model_name(role) for role in built}
         self.context = context
@@ -156,8 +156,6 @@ class PredictWorker:
 
     def __call__(self, batch: Any) -> Any:
         import pyarrow as pa
-
-        from methods.runner import check_batch
 
         if self.failure is not None:
             return _fatal(*self.failure)

@@ -30,16 +30,18 @@ from typing import Any
 from llmrg_data import __version__
 from llmrg_data.errors import InputError
 from llmrg_data.fileio import sha256_file
-from llmrg_data.schema import box_problem, read_table
+from llmrg_data.schema import read_table
 from methods.backends.base import BackendFatalError, CallCounter
-from methods.base import Method, Prediction
+from methods.backends.factory import build_backends, close_backends
+from methods.base import Method
 from methods.cache import DiskCache
-from methods.config import ROLES, comparable, resolve_config
+from methods.config import comparable, resolve_config
 from methods.context import make_context
 from methods.identity import MixedModelsError
 from methods.images import ImageStore, check_images, resolve_image_root
 from methods.output import PredictionLog, meta_path_for
 from methods.prompting import PromptStore
+from methods.records import ROLES, Prediction, check_batch
 from methods.registry import load_method
 from methods.run_summary import RunInterrupted, RunSummary, count_records  # noqa: F401 - re-exported
 from methods.runmeta import (
@@ -76,27 +78,6 @@ def check_candidates(method: type[Method], options: Mapping[str, Any], table: An
     )
 
 
-def _check_prediction(method: str, row: Mapping[str, Any], prediction: Prediction) -> None:
-    """A method's prediction must be for its row and follow the contract (a bug otherwise)."""
-    if prediction.sample_id != row["sample_id"]:
-        raise RuntimeError(f"method {method} returned sample_id {prediction.sample_id!r} for {row['sample_id']!r}")
-    if prediction.box is None:
-        if not prediction.error:
-            raise RuntimeError(f"method {method} returned a null box without an error for {row['sample_id']!r}")
-        return
-    problem = box_problem(prediction.box)
-    if problem:
-        raise RuntimeError(f"method {method} returned a box that {problem} for {row['sample_id']!r}")
-
-
-def check_batch(method: str, rows: list[dict[str, Any]], predictions: list[Prediction]) -> None:
-    """One prediction per row, each for its row and following the contract (RuntimeError otherwise: a bug)."""
-    if len(predictions) != len(rows):
-        raise RuntimeError(f"method {method} returned {len(predictions)} predictions for {len(rows)} rows")
-    for row, prediction in zip(rows, predictions):
-        _check_prediction(method, row, prediction)
-
-
 def check_same_models(
     out: Path, previous: Mapping[str, Any], identity: Mapping[str, Mapping[str, Any]], prompt_hashes: Mapping[str, str]
 ) -> None:
@@ -106,30 +87,6 @@ def check_same_models(
         raise MixedModelsError(
             out, f"resume with a different model: {'; '.join(differences)} (pass overwrite=True to start over)"
         )
-
-
-def close_backends(built: Mapping[str, Any], given: Mapping[str, Any] | None) -> None:
-    """Close the backends this run built (not those handed in)."""
-    for backend in built.values():
-        close = getattr(backend, "close", None)
-        if callable(close) and not (given and backend in given.values()):
-            close()
-
-
-def _build_backends(
-    method: type[Method], resolved: Mapping[str, Any], given: Mapping[str, Any] | None, warn: Callable[[str], None]
-) -> dict[str, Any]:
-    from methods.backends.factory import make_chat_backend, make_detector
-
-    backends: dict[str, Any] = {}
-    for role in method.roles(resolved["options"]):
-        if given and role in given:
-            backends[role] = given[role]
-        elif role == "detector":
-            backends[role] = make_detector(resolved[role])
-        else:
-            backends[role] = make_chat_backend(role, resolved[role], warn)
-    return backends
 
 
 def run_method(
@@ -243,7 +200,7 @@ def run_method(
             resolved["cache_dir"] = str(out.parent / ".llmrg-cache")
         cache = DiskCache(resolved["cache_dir"])
         counter = CallCounter()
-        built = _build_backends(method_cls, resolved, backends, warn) if pending_index and not scale_out else {}
+        built = build_backends(method_cls, resolved, backends, warn) if pending_index and not scale_out else {}
         if scale_out and pending_index:  # connect and check the cluster before anything is written
             scale_out.connect(resolved)
     except BaseException:

@@ -31,7 +31,8 @@ from pathlib import Path
 from typing import Any
 
 from methods.backends.base import Reply
-from methods.base import Method, Option, Prediction
+from methods.base import Method, Option
+from methods.records import Prediction
 
 Responder = Callable[[dict[str, Any]], Any]  # -> str | (status, payload) | (status, payload, headers)
 

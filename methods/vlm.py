@@ -28,7 +28,7 @@ from collections.abc import Mapping, Sequence
 from typing import Any
 
 from methods.backends.base import BackendError, reply_evidence
-from methods.base import NO_REPLY, Method, Option, Prediction, call_error, conversation_text
+from methods.base import Method, Option, call_error, conversation_text
 from methods.box_answers import QWEN_FACTOR, QWEN_MAX_PIXELS, QWEN_MIN_PIXELS
 from methods.categories import display_name
 from methods.common import (
@@ -41,6 +41,7 @@ from methods.common import (
 )
 from methods.parsing import BOX_FORMATS, parse_box_answer
 from methods.proposals import PROPOSAL_OPTIONS, proposal_roles, row_candidates
+from methods.records import NO_REPLY, Prediction
 
 NAIVE_PROMPTS = {
     "qwen2-vl": "naive_vlm_qwen2vl",

@@ -26,10 +26,11 @@ gemma_package = pytest.importorskip(
 
 from llmrg_data.errors import InputError  # noqa: E402
 from methods.backends.hf import CONVERSION_INFO, convert_gguf, load_chat_model  # noqa: E402
-from methods.base import AMBIGUOUS, ECHO, ID_OUT_OF_RANGE, PARSE_FAILURE, conversation_text  # noqa: E402
+from methods.base import conversation_text  # noqa: E402
 from methods.common import select_candidates  # noqa: E402
 from methods.context import fallback_candidate  # noqa: E402
 from methods.parsing import is_echo, parse_extraction, parse_id, prompt_parts  # noqa: E402
+from methods.records import AMBIGUOUS, ECHO, ID_OUT_OF_RANGE, PARSE_FAILURE  # noqa: E402
 
 pytestmark = pytest.mark.models
 ROWS = 6  # rows of the demo val split each run covers

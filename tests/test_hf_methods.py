@@ -27,7 +27,7 @@ def _torchvision_works() -> bool:
 
 TORCHVISION = _torchvision_works()
 
-from methods.base import BACKEND_ERROR  # noqa: E402
+from methods.records import BACKEND_ERROR  # noqa: E402
 
 pytestmark = pytest.mark.models
 ROWS = 4

@@ -22,9 +22,12 @@ server the user runs. Unknown keys and missing required keys are one-line errors
 from __future__ import annotations
 
 from collections.abc import Callable, Mapping
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from llmrg_data.errors import InputError
+
+if TYPE_CHECKING:
+    from methods.base import Method
 
 OPENAI_KEYS: dict[str, Any] = {
     "backend": "openai",
@@ -157,3 +160,27 @@ def make_detector(section: Mapping[str, Any]) -> Any:
     if section.get("model"):
         detector.name = section["model"]
     return detector
+
+
+def close_backends(built: Mapping[str, Any], given: Mapping[str, Any] | None) -> None:
+    """Close the backends this run built (not those handed in)."""
+    for backend in built.values():
+        close = getattr(backend, "close", None)
+        if callable(close) and not (given and backend in given.values()):
+            close()
+
+
+def build_backends(
+    method: type[Method], resolved: Mapping[str, Any], given: Mapping[str, Any] | None, warn: Callable[[str], None]
+) -> dict[str, Any]:
+    """The backends ``method`` needs with the resolved config: those ``given`` by role, the others built
+    from their config tables (what the local runner and each Ray worker hand the method's context)."""
+    backends: dict[str, Any] = {}
+    for role in method.roles(resolved["options"]):
+        if given and role in given:
+            backends[role] = given[role]
+        elif role == "detector":
+            backends[role] = make_detector(resolved[role])
+        else:
+            backends[role] = make_chat_backend(role, resolved[role], warn)
+    return backends
