@@ -21,7 +21,7 @@ def serve(
     import asyncio
     import json
 
-    from methods.testing import completion
+    from methods.scripted import completion
 
     def response(text: str) -> bytes:
         body = json.dumps(completion(text)).encode()

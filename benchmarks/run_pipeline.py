@@ -4,7 +4,7 @@
 
 The models (all fakes, no GPU):
 
-- detector: ``methods.testing.FixedLatencyDetector``, one device, 40 ms per image (a batch of k
+- detector: ``methods.scripted.FixedLatencyDetector``, one device, 40 ms per image (a batch of k
   images holds it k x 40 ms), four boxes per image;
 - VLM (captions) and LLM (extraction, reasoning): OpenAI-compatible servers in their own
   processes (asyncio, 127.0.0.1) that answer each request after 30 ms (VLM, one request per
@@ -68,7 +68,7 @@ def main() -> int:
     from _chat_server import serve
 
     from methods import run_method
-    from methods.testing import FixedLatencyDetector, write_test_data
+    from methods.scripted import FixedLatencyDetector, write_test_data
 
     queue: multiprocessing.Queue = multiprocessing.Queue()  # type: ignore[type-arg]
     servers = []

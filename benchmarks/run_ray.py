@@ -12,7 +12,7 @@
    (``engine.worker_ready_s`` in the metadata) to the end, against the ideal for the rows written
    in it. The per-row overhead of the Ray path is that window's time per row less the ideal's.
 2. Scaling: a model-free test method spending ``--cpu-ms`` of CPU per row
-   (:class:`methods.testing.BusyMethod`) over ``--cpu-rows`` rows with 1 and with 2 actors, as
+   (:class:`methods.scripted.BusyMethod`) over ``--cpu-rows`` rows with 1 and with 2 actors, as
    rows per second after start-up (the same window).
 
 Targets: Ray within 1.25x of the ideal; scaling from 1 to 2 actors >= 1.7x on 2 cores.
@@ -95,7 +95,8 @@ def main() -> int:
 
     from methods import registry, run_method
 
-    registry.BUILTINS["test-busy"] = "methods.testing:BusyMethod"  # this process only; workers get the class
+    installed = registry.available  # this process only; workers get the class
+    registry.available = lambda: {**installed(), "test-busy": "methods.scripted:BusyMethod"}
     print(f"machine: {os.cpu_count()} CPUs, {_load()}")
     context = multiprocessing.get_context("spawn")
     with chat_server(args.delay, ANSWER) as base_url:

@@ -111,7 +111,7 @@ def server_work(log_text: str) -> dict[str, float]:
 def selection_prompts(data: Path, rows: int, max_tokens: int, folder: Path) -> list[str]:
     """The selection prompts ``llm-rg`` sends for the first ``rows`` rows, in order (a scripted model answers)."""
     from methods import run_method
-    from methods.testing import ScriptedChat
+    from methods.scripted import ScriptedChat
 
     recorder = ScriptedChat("gemma", lambda text, images: '{"id": 0}')
     config = {"options": {"candidates": "data", "captions": "none", "max_tokens": max_tokens}, "limit": rows}

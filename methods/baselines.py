@@ -4,7 +4,7 @@
 - ``largest``: the candidate with the largest box area.
 - ``center``: the candidate whose box centre is nearest the image centre.
 - ``category-match``: the highest-scoring candidate of a category the expression names
-  (nuScenes word lists in :mod:`methods.categories`; ties and missing scores go to the larger box).
+  (nuScenes word lists in :mod:`llmrg_data.categories`; ties and missing scores go to the larger box).
 
     from methods import run_method
     summary = run_method("largest", "prepared/talk2car/val.parquet", "runs/largest.jsonl")
@@ -16,8 +16,8 @@ from collections.abc import Mapping, Sequence
 from typing import Any
 
 from llmrg_data.boxes import iou_matrix_xywh
+from llmrg_data.categories import category_group, mentioned_groups, mentioned_labels
 from methods.base import Method
-from methods.categories import category_group, mentioned_groups, mentioned_labels
 from methods.context import candidate_area, fallback_candidate
 from methods.records import NO_CANDIDATES, NO_CATEGORY_MATCH, NO_TARGET, Prediction
 

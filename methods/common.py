@@ -12,9 +12,9 @@ import math
 from collections.abc import Container, Mapping, Sequence
 from typing import Any
 
+from llmrg_data.categories import display_name
 from methods.backends.base import BackendError
 from methods.base import Option
-from methods.categories import display_name
 from methods.context import MethodContext
 
 CANDIDATE_OPTIONS: dict[str, Option] = {

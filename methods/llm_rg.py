@@ -29,9 +29,9 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
+from llmrg_data.categories import display_name
 from llmrg_data.errors import InputError
 from methods.base import Method, Option
-from methods.categories import display_name
 from methods.common import CANDIDATE_OPTIONS, CAPTION_OPTIONS, captions_by_row, number, quote, select_candidates
 from methods.context import MethodContext
 from methods.positions import POSITION_SOURCES, LidarFrames, check_lidar_candidates, position_of

@@ -33,8 +33,8 @@ from __future__ import annotations
 from collections.abc import Mapping, Sequence
 from typing import Any
 
+from llmrg_data.categories import display_name
 from methods.base import Method, Option
-from methods.categories import display_name
 from methods.common import CANDIDATE_OPTIONS, select_candidates
 from methods.parsing import READERS
 from methods.records import Prediction

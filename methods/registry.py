@@ -5,9 +5,8 @@ Another package adds a method by declaring, in its own ``pyproject.toml``::
     [project.entry-points."llmrg_data.methods"]
     my-method = "my_package.module:MyMethod"      # a subclass of methods.base.Method
 
-The built-ins are registered the same way in this project's ``pyproject.toml``; ``BUILTINS``
-mirrors that table so a source checkout whose installed metadata predates a new built-in still
-finds it (a test keeps the two equal).
+The built-ins are registered the same way in this project's ``pyproject.toml`` (the only list of
+them: after adding one there, reinstall the project so its metadata carries the new entry point).
 
     names = available()                   # {"center": "methods.baselines:Center", ...}
     cls = load_method("llm-rg")           # the Method subclass
@@ -24,25 +23,10 @@ from methods.base import Method, MethodInfo
 
 ENTRY_POINT_GROUP = "llmrg_data.methods"
 
-BUILTINS: dict[str, str] = {
-    "llm-rg": "methods.llm_rg:LLMRG",
-    "naive-vlm": "methods.vlm:NaiveVLM",
-    "crops-vlm": "methods.vlm:CropsVLM",
-    "boxes-captions-vlm": "methods.vlm:BoxesCaptionsVLM",
-    "llm-wrapper": "methods.llm_wrapper:LLMWrapper",
-    "oracle": "methods.baselines:Oracle",
-    "largest": "methods.baselines:Largest",
-    "center": "methods.baselines:Center",
-    "category-match": "methods.baselines:CategoryMatch",
-}
-
 
 def available() -> dict[str, str]:
-    """Registered method name -> ``module:attribute`` (entry points, built-ins filled in)."""
-    found = {ep.name: ep.value for ep in entry_points(group=ENTRY_POINT_GROUP)}
-    for name, target in BUILTINS.items():
-        found.setdefault(name, target)
-    return dict(sorted(found.items()))
+    """Registered method name -> ``module:attribute`` (the installed entry points)."""
+    return dict(sorted((ep.name, ep.value) for ep in entry_points(group=ENTRY_POINT_GROUP)))
 
 
 def _import(target: str) -> object:

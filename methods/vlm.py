@@ -27,10 +27,10 @@ import hashlib
 from collections.abc import Mapping, Sequence
 from typing import Any
 
+from llmrg_data.categories import display_name
 from methods.backends.base import BackendError, reply_evidence
 from methods.base import Method, Option, call_error, conversation_text
 from methods.box_answers import QWEN_FACTOR, QWEN_MAX_PIXELS, QWEN_MIN_PIXELS
-from methods.categories import display_name
 from methods.common import (
     CANDIDATE_OPTIONS,
     CAPTION_OPTIONS,

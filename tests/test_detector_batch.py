@@ -17,7 +17,7 @@ def test_hf_detector_decodes_each_image_of_a_batch_with_its_own_labels(tmp_path)
     from PIL import Image
 
     from methods.backends.hf import load_detector
-    from methods.backends.hf_testing import build_tiny_grounding_dino
+    from methods.backends.hf_tiny import build_tiny_grounding_dino
 
     detector = load_detector(
         str(build_tiny_grounding_dino(tmp_path / "tiny-gdino")), box_threshold=0.35, text_threshold=0.25

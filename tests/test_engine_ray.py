@@ -24,7 +24,7 @@ from run_args import CLI, llm_wrapper_args
 from llmrg_data.errors import InputError
 from methods import registry, run_method
 from methods.config import comparable
-from methods.testing import OpenAITestServer, request_text, write_test_data
+from methods.scripted import OpenAITestServer, request_text, write_test_data
 
 ray = pytest.importorskip("ray", reason="the [ray] extra is not installed")
 
@@ -43,7 +43,8 @@ def cluster():
 
 @pytest.fixture
 def busy_method(monkeypatch: pytest.MonkeyPatch) -> str:
-    monkeypatch.setitem(registry.BUILTINS, "test-busy", "methods.testing:BusyMethod")
+    installed = registry.available
+    monkeypatch.setattr(registry, "available", lambda: {**installed(), "test-busy": "methods.scripted:BusyMethod"})
     return "test-busy"
 
 
@@ -315,7 +316,7 @@ def test_cli_bad_address_is_one_line_and_exit_2(tmp_path: Path):
 def test_a_local_transformers_model_is_built_on_each_worker(cluster: str, tmp_path: Path):
     pytest.importorskip("torch", reason="the [models] extra (torch) is not installed")
     pytest.importorskip("transformers", reason="the [models] extra (transformers) is not installed")
-    from methods.backends.hf_testing import build_tiny_causal_lm
+    from methods.backends.hf_tiny import build_tiny_causal_lm
 
     data = write_test_data(tmp_path, n_rows=6, images=False)
     folder = build_tiny_causal_lm(tmp_path / "models" / "tiny-llm")

@@ -230,7 +230,7 @@ def test_llm_wrapper_end_to_end_through_the_run_config(gguf_path, converted, dem
 def test_llm_rg_stages_a_and_d_with_gemma(gemma, demo, tmp_path_factory):
     """(A) Gemma extracts categories, (B) a tiny Grounding DINO detects them, (D) Gemma picks an id."""
     from methods import run_method
-    from methods.backends.hf_testing import build_tiny_grounding_dino
+    from methods.backends.hf_tiny import build_tiny_grounding_dino
 
     detector = build_tiny_grounding_dino(tmp_path_factory.mktemp("gdino") / "tiny-gdino")
     out = demo["root"] / "runs" / "llm-rg.jsonl"

@@ -29,7 +29,7 @@ gemma_package = pytest.importorskip(
 
 from methods import run_method  # noqa: E402
 from methods.parsing import parse_id, prompt_parts  # noqa: E402
-from methods.testing import ScriptedDetector, write_test_data  # noqa: E402
+from methods.scripted import ScriptedDetector, write_test_data  # noqa: E402
 
 pytestmark = pytest.mark.models
 STARTUP_SECONDS = 180

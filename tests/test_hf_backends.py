@@ -43,7 +43,7 @@ def _need_torchvision() -> None:
 
 @pytest.fixture(scope="module")
 def tiny(tmp_path_factory) -> SimpleNamespace:
-    from methods.backends.hf_testing import build_tiny_causal_lm, build_tiny_grounding_dino
+    from methods.backends.hf_tiny import build_tiny_causal_lm, build_tiny_grounding_dino
 
     root = tmp_path_factory.mktemp("tiny-models")
     return SimpleNamespace(
@@ -54,7 +54,7 @@ def tiny(tmp_path_factory) -> SimpleNamespace:
 @pytest.fixture(scope="module")
 def tiny_vlm_folder(tmp_path_factory) -> Path:
     _need_torchvision()
-    from methods.backends.hf_testing import build_tiny_qwen2_vl
+    from methods.backends.hf_tiny import build_tiny_qwen2_vl
 
     return build_tiny_qwen2_vl(tmp_path_factory.mktemp("tiny-vlm") / "tiny-qwen2-vl")
 
@@ -342,7 +342,7 @@ def test_vlm_without_torchvision_says_what_to_install(tmp_path):
     from transformers.models.qwen2_vl.image_processing_pil_qwen2_vl import Qwen2VLImageProcessorPil
 
     from methods.backends.hf import load_chat_model
-    from methods.backends.hf_testing import _qwen_tokenizer
+    from methods.backends.hf_tiny import _qwen_tokenizer
 
     folder = tmp_path / "qwen2-vl"
     Qwen2VLConfig().save_pretrained(folder)

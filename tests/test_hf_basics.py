@@ -16,7 +16,7 @@ REPO = Path(__file__).resolve().parents[1]
 # -- no torch needed -------------------------------------------------------------------------
 def test_importing_the_backend_module_imports_no_torch():
     code = (
-        "import sys; import methods.backends.hf, methods.backends.hf_testing, methods.backends.factory; "
+        "import sys; import methods.backends.hf, methods.backends.hf_tiny, methods.backends.factory; "
         "print(sorted(m for m in ('torch', 'transformers', 'torchvision') if m in sys.modules))"
     )
     result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=REPO, check=True)

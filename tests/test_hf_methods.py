@@ -37,7 +37,7 @@ ROWS = 4
 def setup(tmp_path_factory) -> dict[str, Path]:
     from llmrg_data.demo import generate_demo_talk2car
     from llmrg_data.loaders.talk2car import prepare_talk2car
-    from methods.backends.hf_testing import build_tiny_causal_lm, build_tiny_grounding_dino, build_tiny_qwen2_vl
+    from methods.backends.hf_tiny import build_tiny_causal_lm, build_tiny_grounding_dino, build_tiny_qwen2_vl
 
     root = tmp_path_factory.mktemp("hf-methods")
     source = generate_demo_talk2car(root / "talk2car", n_frames=3, seed=1)

@@ -17,7 +17,7 @@ from methods import run_method
 from methods.backends.base import BackendError, BackendFatalError
 from methods.backends.openai import OpenAIChatBackend
 from methods.parsing import ID_SCHEMA
-from methods.testing import OpenAITestServer, request_text, write_test_data
+from methods.scripted import OpenAITestServer, request_text, write_test_data
 
 
 def _backend(server: OpenAITestServer, **kwargs) -> OpenAIChatBackend:

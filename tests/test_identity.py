@@ -16,7 +16,7 @@ from methods import run_method
 from methods.identity import identity_differences, role_identity
 from methods.run_summary import RunInterrupted
 from methods.runmeta import earlier_sessions
-from methods.testing import OpenAITestServer, ScriptedChat, completion, write_test_data
+from methods.scripted import OpenAITestServer, ScriptedChat, completion, write_test_data
 
 
 def _server_answering(served_model: str, fingerprint: str | None, reply: str = '{"id": 2}') -> OpenAITestServer:
@@ -39,7 +39,7 @@ def _entries(cache: Path) -> list[tuple[str, str, str]]:
 @pytest.mark.models
 def test_two_detector_checkpoints_in_same_named_folders_get_their_own_entries(tmp_path):
     pytest.importorskip("torch")
-    from methods.backends.hf_testing import build_tiny_grounding_dino
+    from methods.backends.hf_tiny import build_tiny_grounding_dino
 
     data = write_test_data(tmp_path, n_rows=6, images=True, frames=6)
     folders = [

@@ -17,8 +17,8 @@ from llmrg_data.schema import read_table, rows_to_table, write_table
 from methods import run_method
 from methods.positions import position_of
 from methods.proposals import detector_labels
+from methods.scripted import FixedLatencyDetector, conversation_parts, write_test_data
 from methods.stages import run_stages
-from methods.testing import FixedLatencyDetector, conversation_parts, write_test_data
 
 
 class Chat:

@@ -13,8 +13,8 @@ from llmrg_data.cli.main import app
 from llmrg_data.errors import InputError
 from methods import Method, Prediction, available, load_method, method_infos, run_method
 from methods.base import Option
-from methods.registry import BUILTINS, ENTRY_POINT_GROUP
-from methods.testing import write_test_data
+from methods.registry import ENTRY_POINT_GROUP
+from methods.scripted import write_test_data
 
 REPO = Path(__file__).resolve().parents[1]
 NINE = {
@@ -45,12 +45,8 @@ def test_pyproject_registers_the_builtins_as_entry_points():
     else:  # pragma: no cover
         import tomli as tomllib
     table = tomllib.loads((REPO / "pyproject.toml").read_text())["project"]["entry-points"][ENTRY_POINT_GROUP]
-    assert table == BUILTINS
     assert set(table) == NINE
-    from importlib.metadata import entry_points
-
-    installed = {ep.name: ep.value for ep in entry_points(group=ENTRY_POINT_GROUP)}
-    assert {k: installed[k] for k in NINE if k in installed} == {k: BUILTINS[k] for k in installed if k in NINE}
+    assert {name: available()[name] for name in NINE} == table
 
 
 def test_all_nine_load_and_list():
@@ -444,7 +440,7 @@ def test_merge_predictions_of_two_splits(tmp_path) -> None:
 
 
 def test_category_match_reads_a_capture_own_labels() -> None:
-    from methods.categories import mentioned_labels
+    from llmrg_data.categories import mentioned_labels
 
     assert mentioned_labels("hand me the red cup next to the bottles", ["bottle", "cup", "ball"]) == ["cup", "bottle"]
     assert mentioned_labels("the ball", ["box"]) == []

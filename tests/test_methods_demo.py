@@ -11,7 +11,7 @@ import pytest
 from synthetic_data import demo_talk2car
 
 from methods import run_method
-from methods.testing import OpenAITestServer, request_text
+from methods.scripted import OpenAITestServer, request_text
 
 
 def _respond(request: dict) -> str:

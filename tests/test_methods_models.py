@@ -10,7 +10,7 @@ import pytest
 
 from methods import run_method
 from methods.backends.base import BackendError, ChatBackend, DetectorBackend
-from methods.testing import ScriptedChat, ScriptedDetector, write_test_data
+from methods.scripted import ScriptedChat, ScriptedDetector, write_test_data
 
 
 @pytest.fixture()

@@ -19,7 +19,7 @@ from methods import run_method
 from methods.backends.base import Detection
 from methods.config import load_config, resolve_config, shipped_configs
 from methods.registry import load_method
-from methods.testing import conversation_parts
+from methods.scripted import conversation_parts
 
 PAPER_ROWS = {
     "paper/llm-rg": "llm-rg",

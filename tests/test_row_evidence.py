@@ -1,6 +1,6 @@
 """Evidence on every row kind: how the reply ended (finish_reason, truncated, content null), the
 extraction step, the captions, ``parse`` everywhere, and a context-length error kept apart from a
-structured-output refusal. llm-rg runs against a real HTTP server (methods.testing.OpenAITestServer)."""
+structured-output refusal. llm-rg runs against a real HTTP server (methods.scripted.OpenAITestServer)."""
 
 from __future__ import annotations
 
@@ -14,7 +14,7 @@ import pytest
 from methods import run_method
 from methods.backends.base import ContextLengthError, Detection, Reply, reply_evidence
 from methods.backends.openai import OpenAIChatBackend, exceeds_context, refuses_structured_output
-from methods.testing import OpenAITestServer, ScriptedChat, completion, request_text, write_test_data
+from methods.scripted import OpenAITestServer, ScriptedChat, completion, request_text, write_test_data
 
 # One command per row kind; the word after "the" picks what the scripted server answers.
 KINDS = {

@@ -23,7 +23,7 @@ from llmrg_data.errors import InputError
 from llmrg_data.schema import read_table, write_table
 from methods import run_method
 from methods.identity import role_identity
-from methods.testing import OpenAITestServer, ScriptedChat, ScriptedDetector, request_text, write_test_data
+from methods.scripted import OpenAITestServer, ScriptedChat, ScriptedDetector, request_text, write_test_data
 
 
 def _lines(path: Path) -> list[dict]:

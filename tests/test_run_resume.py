@@ -16,7 +16,7 @@ from run_args import CLI, llm_wrapper_args
 from llmrg_data.errors import InputError
 from methods import run_method
 from methods.output import PredictionLog
-from methods.testing import OpenAITestServer, request_text, write_test_data
+from methods.scripted import OpenAITestServer, request_text, write_test_data
 
 N_ROWS = 40
 

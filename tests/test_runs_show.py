@@ -14,7 +14,7 @@ import pytest
 
 from methods import run_method
 from methods.run_report import REPLY_CHARS, run_report, shorten
-from methods.testing import OpenAITestServer, completion, request_text, write_test_data
+from methods.scripted import OpenAITestServer, completion, request_text, write_test_data
 
 WIDTH = 80
 LONG_FAILURE = "I cannot tell which box is meant here, " * 4

@@ -7,7 +7,7 @@ import json
 import pyarrow.parquet as pq
 
 from llmrg_data.schema import METADATA_KEY, SCHEMA_VERSION, read_table
-from methods.testing import write_test_data
+from methods.scripted import write_test_data
 
 
 def test_a_schema_1_0_file_reads_with_null_lidar_columns(tmp_path):

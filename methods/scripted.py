@@ -289,7 +289,8 @@ class BusyMethod(Method):
     It answers like ``largest`` (the largest candidate), so its rows are deterministic. Not
     registered as a plugin; tests and benchmarks add it to the registry themselves::
 
-        monkeypatch.setitem(methods.registry.BUILTINS, "test-busy", "methods.testing:BusyMethod")
+        installed = methods.registry.available
+        monkeypatch.setattr(methods.registry, "available", lambda: {**installed(), "test-busy": "methods.scripted:BusyMethod"})
 
     With ``pid_dir`` set, each instance writes an empty file named after its process id there
     (how the tests find a Ray worker's process to kill).

@@ -1,6 +1,6 @@
 """Tiny random-weight transformers models built from small configs, for tests (no download).
 
-    from methods.backends.hf_testing import build_tiny_grounding_dino, build_tiny_qwen2_vl, build_tiny_causal_lm
+    from methods.backends.hf_tiny import build_tiny_grounding_dino, build_tiny_qwen2_vl, build_tiny_causal_lm
 
     folder = build_tiny_qwen2_vl(tmp_path / "qwen2-vl")       # config, safetensors, tokenizer, processor
     vlm = load_chat_model(str(folder), kind="vlm")             # the real transformers code path
