@@ -19,14 +19,12 @@ Every prediction carries a box (xywh pixels) or, only together with an error typ
 
 from __future__ import annotations
 
-import hashlib
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any, ClassVar
 
-from methods.backends.base import BackendError, ContextLengthError, reply_evidence
-from methods.parsing import read_id
-from methods.records import BACKEND_ERROR, CONTEXT_LENGTH, NO_CANDIDATES, NO_REPLY, NOT_ASKED, Prediction, StageFailure
+from methods.backends.base import BackendError, ContextLengthError
+from methods.records import BACKEND_ERROR, CONTEXT_LENGTH, Prediction, StageFailure
 
 if TYPE_CHECKING:
     from methods.context import MethodContext
@@ -146,80 +144,6 @@ class Method:
         prediction.add_evidence(failure.evidence)
         return prediction
 
-    def choose_from_reply(
-        self,
-        row: Mapping[str, Any],
-        candidates: Sequence[Mapping[str, Any]],
-        reply: str | BackendError,
-        conversation: Sequence[Mapping[str, Any]] | None = None,
-        *,
-        reader: str = "strict",
-        bare_number: bool = False,
-    ) -> Prediction:
-        """The prediction for a model's id answer over ``candidates``: read from the reply only
-        (:func:`methods.parsing.read_id` by ``reader``, ``strict`` or ``official_first_int``;
-        ``bare_number`` where the prompt asks for the bare index; ``conversation``, the messages the
-        model answered, lets it tell an echo from an answer). A backend error or an unreadable id gets
-        its error type and the declared fallback; the row records how the answer was read, how the
-        reply ended and what the model saw."""
-        prompt = conversation_text(conversation) if conversation is not None else None
-        if isinstance(reply, BackendError):
-            prediction = self.choose(row, candidates, None, error=call_error(reply), raw_output=str(reply))
-            prediction.parse = NO_REPLY
-        else:
-            parsed = read_id(reply, len(candidates), prompt, reader=reader, bare_number=bare_number)
-            pick = candidates[parsed.index] if parsed.index is not None else None
-            prediction = self.choose(
-                row, candidates, pick, error=parsed.error, raw_output=str(reply), reasoning=parsed.reasoning
-            )
-            prediction.parse = parsed.how
-            prediction.add_evidence(reply_evidence(reply))
-        prediction.shown = shown(candidates)
-        if prompt is not None:
-            prediction.prompt_sha256 = hashlib.sha256(prompt.encode("utf-8")).hexdigest()
-        return prediction
-
-    def ask_ids(
-        self,
-        role: str,
-        rows: Sequence[Mapping[str, Any]],
-        chosen: Sequence[Sequence[Mapping[str, Any]]],
-        asked: Sequence[int],
-        conversations: Sequence[Any],
-        failed: Mapping[int, StageFailure] | None = None,
-        json_schema: dict[str, Any] | None = None,
-        extractions: Sequence[Any] = (),
-        reader: str = "strict",
-        bare_number: bool = False,
-    ) -> list[Prediction]:
-        """Send ``role`` the id question of each row in ``asked`` (``conversations``, in that order;
-        ``max_tokens`` option) and read each answer over the row's ``chosen`` candidates: one
-        prediction per row, ``no_candidates`` where a row has none, and for a row in ``failed``
-        (an earlier stage's :class:`StageFailure`) that failure. ``json_schema`` only for prompts
-        that ask for the answer alone (``methods.parsing.ID_SCHEMA``); a prompt that asks the model
-        to reason first is sent without one, so the reasoning stays outside the JSON.
-        ``extractions`` (one :class:`methods.proposals.Extraction` per row, when the candidates
-        are detections): each row records the categories extracted, and a row the detector found
-        nothing for records how the extraction was read and its prompt's hash. ``reader`` and
-        ``bare_number``: how each reply is read (:meth:`choose_from_reply`)."""
-        replies = self.context.chat(role, conversations, json_schema=json_schema, max_tokens=self.opts["max_tokens"])
-        answers = dict(zip(asked, replies))
-        asked_conversations = dict(zip(asked, conversations))
-        predictions = []
-        for i, row in enumerate(rows):
-            if failed and i in failed:
-                prediction = self.choose_failed(row, chosen[i], failed[i])
-            elif chosen[i]:
-                prediction = self.choose_from_reply(
-                    row, chosen[i], answers[i], asked_conversations[i], reader=reader, bare_number=bare_number
-                )
-            else:
-                prediction = Prediction(row["sample_id"], None, error=NO_CANDIDATES, parse=NOT_ASKED)
-            if extractions:
-                extractions[i].record(prediction, detected_nothing=not chosen[i])
-            predictions.append(prediction)
-        return predictions
-
 
 def call_error(error: BackendError) -> str:
     """The row's error type for a failed model call: ``context_length`` or ``backend_error``."""
@@ -236,14 +160,6 @@ def conversation_text(conversation: Sequence[Mapping[str, Any]]) -> str:
         elif isinstance(content, list):
             texts.append("\n".join(str(p.get("text", "")) for p in content if p.get("type") == "text"))
     return "\n\n".join(texts)
-
-
-def shown(candidates: Sequence[Mapping[str, Any]]) -> list[dict[str, Any]]:
-    """The candidates a model was shown, as the row records them: ``{"id", "box"}`` in order."""
-    return [
-        {"id": None if c.get("id") is None else str(c["id"]), "box": [round(float(v), 2) for v in c["box"]]}
-        for c in candidates
-    ]
 
 
 def _float_or_none(value: Any) -> float | None:

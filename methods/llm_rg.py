@@ -3,7 +3,7 @@
     llmrg-data run llm-rg --data val.parquet --out runs/llm-rg.jsonl --config paper/llm-rg
 
 (A) an LLM lists the objects the command names with their types and attributes ("Park near the
-white car under the tree" -> car [white], tree []; :mod:`methods.proposals`); (B) Grounding DINO
+white car under the tree" -> car [white], tree []; :mod:`methods.stages.extract`); (B) Grounding DINO
 detects one phrase per object ("white car . tree .") in a batch of images (``candidates =
 "detector"``), or the data's candidates are used (``candidates = "data"``: proposals or
 ground-truth objects); (C) a VLM captions each candidate crop (colour, material, shape,
@@ -19,7 +19,7 @@ Options (``[options]`` in the run config): ``candidates`` (data | detector),
 ``extract_max_tokens``, ``max_tokens``, ``stage_batch``.
 
 A batch from the runner is cut into chunks of ``stage_batch`` rows that flow through the four
-stages with one chunk per stage in flight (:mod:`methods.stages`): the detector works on chunk
+stages with one chunk per stage in flight (:mod:`methods.stage_pipeline`): the detector works on chunk
 k + 1 while chunk k is captioned and chunk k - 1 reasoned about.
 """
 
@@ -32,12 +32,15 @@ from typing import Any
 from llmrg_data.categories import display_name
 from llmrg_data.errors import InputError
 from methods.base import Method, Option
-from methods.common import CANDIDATE_OPTIONS, CAPTION_OPTIONS, captions_by_row, number, quote, select_candidates
+from methods.common import CANDIDATE_OPTIONS, number, quote, select_candidates
 from methods.context import MethodContext
 from methods.positions import POSITION_SOURCES, LidarFrames, check_lidar_candidates, position_of
-from methods.proposals import PROPOSAL_OPTIONS, Extraction, detect_candidates, detection_inputs, extract_objects
 from methods.records import NO_CANDIDATES, NOT_ASKED, Prediction, StageFailure
-from methods.stages import run_stages
+from methods.stage_pipeline import run_stages
+from methods.stages.caption import CAPTION_OPTIONS, captions_by_row
+from methods.stages.detect import PROPOSAL_OPTIONS, detect_candidates, detection_inputs
+from methods.stages.extract import Extraction, extract_objects
+from methods.stages.select import choose_from_reply
 
 POSITION_TEXT = {
     "lidar": "the median of the LiDAR points inside its box",
@@ -191,7 +194,7 @@ class LLMRG(Method):
                 prediction = self.choose(row, candidates, None, error=NO_CANDIDATES)
                 prediction.parse = NOT_ASKED
             else:
-                prediction = self.choose_from_reply(row, candidates, answers[i], asked_conversations[i])
+                prediction = choose_from_reply(self, row, candidates, answers[i], asked_conversations[i])
                 if self.opts["captions"] == "vlm":
                     prediction.captions = chunk.captions.get(i)
                 prediction.caption_keys = chunk.caption_keys.get(i)

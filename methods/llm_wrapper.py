@@ -38,6 +38,7 @@ from methods.base import Method, Option
 from methods.common import CANDIDATE_OPTIONS, select_candidates
 from methods.parsing import READERS
 from methods.records import Prediction
+from methods.stages.select import ask_ids
 
 
 def box_lines(candidates: Sequence[Mapping[str, Any]]) -> str:
@@ -101,7 +102,7 @@ class LLMWrapper(Method):
     def _candidates(self, rows: Sequence[dict[str, Any]]) -> list[list[dict[str, Any]]]:
         opts = self.opts
         if opts["candidates"] == "detector":
-            from methods.proposals import detect_candidates
+            from methods.stages.detect import detect_candidates
 
             return detect_candidates(self.context, rows, [[r["expression"]] for r in rows])
         return [select_candidates(r.get("candidates"), opts["max_candidates"], opts["min_score"]) for r in rows]
@@ -128,4 +129,6 @@ class LLMWrapper(Method):
             conversations.append([{"role": "user", "content": text}])
         # Neither prompt is sent with a JSON schema (the official one asks for a bare index, the label
         # variant for reasoning before its JSON answer); only the official one asks for a bare number.
-        return self.ask_ids("llm", rows, chosen, asked, conversations, reader=self.opts["reader"], bare_number=official)
+        return ask_ids(
+            self, "llm", rows, chosen, asked, conversations, reader=self.opts["reader"], bare_number=official
+        )

@@ -290,7 +290,8 @@ class BusyMethod(Method):
     registered as a plugin; tests and benchmarks add it to the registry themselves::
 
         installed = methods.registry.available
-        monkeypatch.setattr(methods.registry, "available", lambda: {**installed(), "test-busy": "methods.scripted:BusyMethod"})
+        busy = "methods.scripted:BusyMethod"
+        monkeypatch.setattr(methods.registry, "available", lambda: {**installed(), "test-busy": busy})
 
     With ``pid_dir`` set, each instance writes an empty file named after its process id there
     (how the tests find a Ray worker's process to kill).

@@ -14,8 +14,8 @@
   boxes, margin, caption prompt and token limit) is never asked twice.
 
 ``crops-vlm`` and ``boxes-captions-vlm`` take ``candidates = "detector"`` too: LLM-RG's stages
-(A) and (B) (:mod:`methods.proposals`; an ``llm`` role extracts, the ``detector`` finds), so
-a baseline sees exactly LLM-RG's candidates.
+(A) and (B) (:mod:`methods.stages.extract`, :mod:`methods.stages.detect`; an ``llm`` role extracts,
+the ``detector`` finds), so a baseline sees exactly LLM-RG's candidates.
 
     llmrg-data run naive-vlm --data val.parquet --out runs/qwen.jsonl \\
         --vlm-url http://127.0.0.1:8000/v1 --vlm-model Qwen2.5-VL-7B-Instruct --box-format qwen2.5-vl
@@ -31,17 +31,12 @@ from llmrg_data.categories import display_name
 from methods.backends.base import BackendError, reply_evidence
 from methods.base import Method, Option, call_error, conversation_text
 from methods.box_answers import QWEN_FACTOR, QWEN_MAX_PIXELS, QWEN_MIN_PIXELS
-from methods.common import (
-    CANDIDATE_OPTIONS,
-    CAPTION_OPTIONS,
-    captions_by_row,
-    crop_box,
-    draw_numbered_boxes,
-    select_candidates,
-)
+from methods.common import CANDIDATE_OPTIONS, crop_box, draw_numbered_boxes, select_candidates
 from methods.parsing import BOX_FORMATS, parse_box_answer
-from methods.proposals import PROPOSAL_OPTIONS, proposal_roles, row_candidates
 from methods.records import NO_REPLY, Prediction
+from methods.stages.caption import CAPTION_OPTIONS, captions_by_row
+from methods.stages.detect import PROPOSAL_OPTIONS, proposal_roles, row_candidates
+from methods.stages.select import ask_ids
 
 NAIVE_PROMPTS = {
     "qwen2-vl": "naive_vlm_qwen2vl",
@@ -178,7 +173,7 @@ class CropsVLM(_VLMMethod):
                 parts.append({"type": "image", "image": crop_box(image, candidate["box"], opts["crop_pad"])})
             parts.append({"type": "text", "text": prompt.render(n=len(chosen[i]), expression=row["expression"])})
             conversations.append([{"role": "user", "content": parts}])
-        return self.ask_ids("vlm", rows, chosen, asked, conversations, failed, extractions=extractions)
+        return ask_ids(self, "vlm", rows, chosen, asked, conversations, failed, extractions=extractions)
 
 
 class BoxesCaptionsVLM(_VLMMethod):
@@ -226,7 +221,7 @@ class BoxesCaptionsVLM(_VLMMethod):
             conversations.append(
                 [{"role": "user", "content": [{"type": "image", "image": drawn}, {"type": "text", "text": text}]}]
             )
-        predictions = self.ask_ids("vlm", rows, chosen, asked, conversations, failed, extractions=extractions)
+        predictions = ask_ids(self, "vlm", rows, chosen, asked, conversations, failed, extractions=extractions)
         for i, prediction in enumerate(predictions):
             if self.opts["captions"] == "vlm":
                 prediction.captions = by_row.get(i)

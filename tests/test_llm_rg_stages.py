@@ -16,9 +16,9 @@ from llmrg_data.errors import InputError
 from llmrg_data.schema import read_table, rows_to_table, write_table
 from methods import run_method
 from methods.positions import position_of
-from methods.proposals import detector_labels
 from methods.scripted import FixedLatencyDetector, conversation_parts, write_test_data
-from methods.stages import run_stages
+from methods.stage_pipeline import run_stages
+from methods.stages.detect import detector_labels
 
 
 class Chat:
