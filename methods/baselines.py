@@ -51,7 +51,7 @@ class Oracle(_ModelFree):
     name = "oracle"
     description = "Upper bound of the candidates: the candidate with the best IoU with the target."
 
-    def pick(self, row, candidates):  # type: ignore[no-untyped-def]
+    def pick(self, row: Mapping[str, Any], candidates: Sequence[Mapping[str, Any]]) -> tuple[Any, str | None]:
         target = row.get("target_box")
         if target is None:
             return None, NO_TARGET
@@ -66,7 +66,7 @@ class Largest(_ModelFree):
     name = "largest"
     description = "The candidate with the largest box area."
 
-    def pick(self, row, candidates):  # type: ignore[no-untyped-def]
+    def pick(self, row: Mapping[str, Any], candidates: Sequence[Mapping[str, Any]]) -> tuple[Any, str | None]:
         return fallback_candidate(candidates, "largest"), None
 
 
@@ -76,7 +76,7 @@ class Center(_ModelFree):
     name = "center"
     description = "The candidate whose box centre is nearest the image centre."
 
-    def pick(self, row, candidates):  # type: ignore[no-untyped-def]
+    def pick(self, row: Mapping[str, Any], candidates: Sequence[Mapping[str, Any]]) -> tuple[Any, str | None]:
         cx, cy = row["image_width"] / 2.0, row["image_height"] / 2.0
 
         def key(candidate: Mapping[str, Any]) -> tuple[float, float]:
@@ -92,7 +92,7 @@ class CategoryMatch(_ModelFree):
     name = "category-match"
     description = "The highest-scoring candidate of a category the expression names (else the fallback)."
 
-    def pick(self, row, candidates):  # type: ignore[no-untyped-def]
+    def pick(self, row: Mapping[str, Any], candidates: Sequence[Mapping[str, Any]]) -> tuple[Any, str | None]:
         groups = {category_group(c.get("category")) for c in candidates}
         for group in mentioned_groups(row["expression"]):
             if group in groups:

@@ -151,9 +151,9 @@ def resolve_config(method: type[Method], config: Mapping[str, Any] | None, sourc
     if unknown:
         known = sorted([*RUN_DEFAULTS, *SECTIONS])
         raise InputError(source, f"unknown keys {unknown} (known: {known})")
-    for section in SECTIONS:
-        if section in config and not isinstance(config[section], Mapping):
-            raise InputError(source, f"{section} must be a table, got {config[section]!r}")
+    for table_name in SECTIONS:
+        if table_name in config and not isinstance(config[table_name], Mapping):
+            raise InputError(source, f"{table_name} must be a table, got {config[table_name]!r}")
     if config.get("method") not in (None, method.name):
         raise InputError(source, f"config is for method {config['method']!r}, not {method.name!r}")
     resolved: dict[str, Any] = {key: config.get(key, default) for key, default in RUN_DEFAULTS.items()}
@@ -172,8 +172,8 @@ def resolve_config(method: type[Method], config: Mapping[str, Any] | None, sourc
     given = dict(config.get("options") or {})
     unknown = sorted(set(given) - set(method.options))
     if unknown:
-        known = sorted(method.options) or "none"
-        raise InputError(source, f"unknown options {unknown} for method {method.name!r} (its options: {known})")
+        its_options = sorted(method.options) or "none"
+        raise InputError(source, f"unknown options {unknown} for method {method.name!r} (its options: {its_options})")
     options = {name: given.get(name, option.default) for name, option in method.options.items()}
     for name, option in method.options.items():
         if option.required and options[name] is None:

@@ -113,7 +113,12 @@ class MethodContext:
         limit = max_tokens if max_tokens is not None else self.max_tokens.get(role, 512)
         backend = self.backend(role)
         with self._guard(backend):
-            results = chat_many_results(backend, conversations, max_tokens=limit, json_schema=json_schema)
+            results = chat_many_results(
+                backend,
+                conversations,  # type: ignore[arg-type]  # read only; backends type messages as dicts
+                max_tokens=limit,
+                json_schema=json_schema,
+            )
         if len(results) != len(conversations):
             raise RuntimeError(f"{role} backend returned {len(results)} replies for {len(conversations)} conversations")
         failures = sum(isinstance(r, BackendError) for r in results)

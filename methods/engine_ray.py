@@ -99,8 +99,8 @@ def probe_address(address: str) -> str:
             raise InputError(
                 None, f"address='auto': no running Ray cluster found ({' '.join(str(error).split())})"
             ) from None
-        if target is None:
-            raise InputError(None, "address='auto': no running Ray cluster found (start one with `ray start --head`)")
+    if target is None:
+        raise InputError(None, "address='auto': no running Ray cluster found (start one with `ray start --head`)")
     target = target.removeprefix("ray://")
     host, _, port = target.rpartition(":")
     if not host or not port.isdigit():

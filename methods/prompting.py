@@ -100,7 +100,7 @@ class PromptStore:
                     self._loaded[name] = _load(name, self._overrides[name], "custom")
                 elif name in self._builtin:
                     path = self._builtin[name]
-                    version = "v" + _FILE.match(path.name)["version"]  # type: ignore[index]
+                    version = "v" + _FILE.match(path.name)["version"]  # type: ignore[index]  # listed by _FILE
                     self._loaded[name] = _load(name, path, version)
                 else:
                     raise KeyError(f"no prompt template {name!r}")

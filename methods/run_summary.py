@@ -11,7 +11,7 @@
 from __future__ import annotations
 
 from collections import Counter
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
@@ -102,7 +102,7 @@ def _listing(counts: Mapping[str, int]) -> str:
     return ", ".join(f"{name} {count:,}" for name, count in counts.items())
 
 
-def count_records(summary: RunSummary, records: list[Mapping[str, Any]]) -> None:
+def count_records(summary: RunSummary, records: Sequence[Mapping[str, Any]]) -> None:
     """Fill the summary's whole-file counts (errors, fallbacks, parses, null boxes) from the rows."""
     errors: Counter[str] = Counter()
     fallbacks: Counter[str] = Counter()

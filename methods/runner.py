@@ -292,6 +292,7 @@ def run_method(
                 if pending_index:
                     scale_out.run(method_cls, table, pending_index, context, write)
             else:
+                assert method is not None  # built whenever the run is local
                 for start in range(0, len(pending_index), batch_size):
                     rows = table.take(pending_index[start : start + batch_size]).to_pylist()
                     if pool is None:

@@ -188,7 +188,7 @@ class OpenAITestServer:
     def base_url(self) -> str:
         """``http://127.0.0.1:PORT/v1``."""
         host, port = self._httpd.server_address[:2]
-        return f"http://{host}:{port}/v1"
+        return f"http://{host!s}:{port}/v1"
 
     def start(self) -> OpenAITestServer:
         """Serve on a background thread."""
@@ -363,7 +363,10 @@ class FixedLatencyDetector:
             self.batches.append(len(images))
             self.asked.extend(list(labels) for labels in label_lists)
         return [
-            [Detection(tuple(box), label if label in labels else labels[0], score) for box, label, score in self.boxes]
+            [
+                Detection((box[0], box[1], box[2], box[3]), label if label in labels else labels[0], score)
+                for box, label, score in self.boxes
+            ]
             for labels in label_lists
         ]
 

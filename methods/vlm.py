@@ -97,7 +97,8 @@ class NaiveVLM(_VLMMethod):
         conversations = []
         sent_sizes = []
         for row in rows:
-            image = _downscale(self.context.images.load(row), opts["max_side"])  # type: ignore[union-attr]
+            loaded = self.context.images.load(row)  # type: ignore[union-attr]  # needs_images
+            image = _downscale(loaded, opts["max_side"])
             sent_sizes.append(image.size)
             units = (
                 f"pixels of this {image.width} x {image.height} image"
@@ -166,7 +167,7 @@ class CropsVLM(_VLMMethod):
         conversations = []
         for i in asked:
             row = rows[i]
-            image = self.context.images.load(row)  # type: ignore[union-attr]
+            image = self.context.images.load(row)  # type: ignore[union-attr]  # needs_images
             parts: list[dict[str, Any]] = []
             for k, candidate in enumerate(chosen[i]):
                 parts.append({"type": "text", "text": f"Object {k}:"})
@@ -212,7 +213,8 @@ class BoxesCaptionsVLM(_VLMMethod):
         conversations = []
         for i in asked:
             row = rows[i]
-            drawn = draw_numbered_boxes(self.context.images.load(row), [c["box"] for c in chosen[i]])  # type: ignore[union-attr]
+            image = self.context.images.load(row)  # type: ignore[union-attr]  # needs_images
+            drawn = draw_numbered_boxes(image, [c["box"] for c in chosen[i]])
             lines = "\n".join(
                 f"{k}: {display_name(c.get('category'))}" + (f" - {caption}" if caption else "")
                 for k, (c, caption) in enumerate(zip(chosen[i], by_row[i]))

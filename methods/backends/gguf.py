@@ -86,7 +86,7 @@ def convert_gguf(gguf_path: str | Path, cache_dir: str | Path | None = None) -> 
         except (OSError, ValueError, KeyError, RuntimeError) as error:
             raise _load_error(gguf_path, "GGUF file", error) from None
         # Dequantized weights are plain tensors: drop the quantizer so save_pretrained writes them.
-        model.hf_quantizer = None
+        model.hf_quantizer = None  # type: ignore[assignment]  # transformers types it without None, its "no quantizer"
         if hasattr(model.config, "quantization_config"):
             del model.config.quantization_config
         model.save_pretrained(work)

@@ -220,6 +220,7 @@ class HFChatModel:
     def render(self, messages: Sequence[Message]) -> tuple[str, list[Any]]:
         """The prompt text for one conversation (generation prompt added) and its images."""
         if self.kind == "vlm":
+            assert self.processor is not None  # a VLM is loaded with its processor
             converted, images = _with_images(messages)
             text = self.processor.apply_chat_template(
                 converted, chat_template=self.chat_template, tokenize=False, add_generation_prompt=True
@@ -262,6 +263,7 @@ class HFChatModel:
         import torch
 
         if self.kind == "vlm":
+            assert self.processor is not None  # a VLM is loaded with its processor
             inputs = self.processor(text=texts, images=images or None, padding=True, return_tensors="pt")
         else:
             inputs = self.tokenizer(texts, padding=True, add_special_tokens=False, return_tensors="pt")

@@ -159,7 +159,7 @@ def _bert_tokenizer() -> Any:
     import string
 
     from tokenizers import Tokenizer, decoders, models, normalizers, pre_tokenizers, processors
-    from transformers import BertTokenizerFast
+    from transformers import BertTokenizerFast  # type: ignore[attr-defined]  # a lazy export transformers' stubs omit
 
     specials = ["[PAD]", "[UNK]", "[CLS]", "[SEP]", "[MASK]"]
     pieces = list(string.punctuation) + list(string.ascii_lowercase + string.digits)
@@ -199,7 +199,7 @@ def build_tiny_grounding_dino(folder: str | Path, seed: int = 0, num_queries: in
     folder = Path(folder)
     tokenizer = _bert_tokenizer()
     config = GroundingDinoConfig(
-        backbone_config=SwinConfig(
+        backbone_config=SwinConfig(  # type: ignore[call-arg]  # out_features/out_indices: set via kwargs, unstubbed
             image_size=64,
             patch_size=4,
             embed_dim=8,

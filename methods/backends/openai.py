@@ -185,7 +185,7 @@ class OpenAIChatBackend:
 
     def _send(self, url: str, body: dict[str, Any]) -> httpx.Response:
         if self._transport is None:  # proxies configured: the full Client
-            return self._client.post(url, json=body)  # type: ignore[union-attr]
+            return self._client.post(url, json=body)  # type: ignore[union-attr]  # built when no transport is
         request = httpx.Request(
             "POST",
             url,
@@ -377,6 +377,8 @@ class OpenAIChatBackend:
             "retries": stats["retries"],
             "failures": stats["failures"],
         }
+
+    _server_info: dict[str, Any] | None  # set by server_info's first call
 
     def server_info(self) -> dict[str, Any] | None:
         """The server's ``/models`` entry for this model (``None`` if it does not say), asked once."""
