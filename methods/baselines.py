@@ -4,7 +4,7 @@
 - ``largest``: the candidate with the largest box area.
 - ``center``: the candidate whose box centre is nearest the image centre.
 - ``category-match``: the highest-scoring candidate of a category the expression names
-  (nuScenes word lists in :mod:`methods.categories`; ties and missing scores go to the larger box).
+  (nuScenes word lists in :mod:`llmrg_data.categories`; ties and missing scores go to the larger box).
 
     from methods import run_method
     summary = run_method("largest", "prepared/talk2car/val.parquet", "runs/largest.jsonl")
@@ -16,9 +16,10 @@ from collections.abc import Mapping, Sequence
 from typing import Any
 
 from llmrg_data.boxes import iou_matrix_xywh
-from methods.base import NO_CANDIDATES, NO_CATEGORY_MATCH, NO_TARGET, Method, Prediction
-from methods.categories import category_group, mentioned_groups, mentioned_labels
+from llmrg_data.categories import category_group, mentioned_groups, mentioned_labels
+from methods.base import Method
 from methods.context import candidate_area, fallback_candidate
+from methods.records import NO_CANDIDATES, NO_CATEGORY_MATCH, NO_TARGET, Prediction
 
 
 class _ModelFree(Method):
@@ -50,7 +51,7 @@ class Oracle(_ModelFree):
     name = "oracle"
     description = "Upper bound of the candidates: the candidate with the best IoU with the target."
 
-    def pick(self, row, candidates):  # type: ignore[no-untyped-def]
+    def pick(self, row: Mapping[str, Any], candidates: Sequence[Mapping[str, Any]]) -> tuple[Any, str | None]:
         target = row.get("target_box")
         if target is None:
             return None, NO_TARGET
@@ -65,7 +66,7 @@ class Largest(_ModelFree):
     name = "largest"
     description = "The candidate with the largest box area."
 
-    def pick(self, row, candidates):  # type: ignore[no-untyped-def]
+    def pick(self, row: Mapping[str, Any], candidates: Sequence[Mapping[str, Any]]) -> tuple[Any, str | None]:
         return fallback_candidate(candidates, "largest"), None
 
 
@@ -75,7 +76,7 @@ class Center(_ModelFree):
     name = "center"
     description = "The candidate whose box centre is nearest the image centre."
 
-    def pick(self, row, candidates):  # type: ignore[no-untyped-def]
+    def pick(self, row: Mapping[str, Any], candidates: Sequence[Mapping[str, Any]]) -> tuple[Any, str | None]:
         cx, cy = row["image_width"] / 2.0, row["image_height"] / 2.0
 
         def key(candidate: Mapping[str, Any]) -> tuple[float, float]:
@@ -91,7 +92,7 @@ class CategoryMatch(_ModelFree):
     name = "category-match"
     description = "The highest-scoring candidate of a category the expression names (else the fallback)."
 
-    def pick(self, row, candidates):  # type: ignore[no-untyped-def]
+    def pick(self, row: Mapping[str, Any], candidates: Sequence[Mapping[str, Any]]) -> tuple[Any, str | None]:
         groups = {category_group(c.get("category")) for c in candidates}
         for group in mentioned_groups(row["expression"]):
             if group in groups:

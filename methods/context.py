@@ -19,11 +19,11 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from methods.backends.base import BackendError, CallCounter, Detection, chat_many_results
-from methods.base import FALLBACKS, Prediction
 from methods.cache import DiskCache
 from methods.identity import role_identity
 from methods.images import ImageStore
 from methods.prompting import PromptStore
+from methods.records import FALLBACKS, ROLES, Prediction
 
 
 def _stored(detection: Detection) -> dict[str, Any]:
@@ -113,7 +113,12 @@ class MethodContext:
         limit = max_tokens if max_tokens is not None else self.max_tokens.get(role, 512)
         backend = self.backend(role)
         with self._guard(backend):
-            results = chat_many_results(backend, conversations, max_tokens=limit, json_schema=json_schema)
+            results = chat_many_results(
+                backend,
+                conversations,  # type: ignore[arg-type]  # read only; backends type messages as dicts
+                max_tokens=limit,
+                json_schema=json_schema,
+            )
         if len(results) != len(conversations):
             raise RuntimeError(f"{role} backend returned {len(results)} replies for {len(conversations)} conversations")
         failures = sum(isinstance(r, BackendError) for r in results)
@@ -208,8 +213,6 @@ def make_context(
 ) -> MethodContext:
     """The method's context from a resolved config (:func:`methods.config.resolve_config`) and its built
     backends: what the local runner and each Ray worker hand the method."""
-    from methods.config import ROLES
-
     max_tokens = {
         role: int(resolved[role]["max_tokens"]) for role in ROLES if (resolved.get(role) or {}).get("max_tokens")
     }

@@ -38,7 +38,8 @@ from typing import Any
 
 from llmrg_data.errors import InputError
 from methods.backends.base import BackendFatalError
-from methods.base import Method, Prediction
+from methods.base import Method
+from methods.records import Prediction
 
 ENGINES = ("local", "ray")
 EXTRA_HINT = "pip install 'llmrg-data[ray]'"
@@ -98,8 +99,8 @@ def probe_address(address: str) -> str:
             raise InputError(
                 None, f"address='auto': no running Ray cluster found ({' '.join(str(error).split())})"
             ) from None
-        if target is None:
-            raise InputError(None, "address='auto': no running Ray cluster found (start one with `ray start --head`)")
+    if target is None:
+        raise InputError(None, "address='auto': no running Ray cluster found (start one with `ray start --head`)")
     target = target.removeprefix("ray://")
     host, _, port = target.rpartition(":")
     if not host or not port.isdigit():

@@ -14,8 +14,8 @@
   boxes, margin, caption prompt and token limit) is never asked twice.
 
 ``crops-vlm`` and ``boxes-captions-vlm`` take ``candidates = "detector"`` too: LLM-RG's stages
-(A) and (B) (:mod:`methods.proposals`; an ``llm`` role extracts, the ``detector`` finds), so
-a baseline sees exactly LLM-RG's candidates.
+(A) and (B) (:mod:`methods.stages.extract`, :mod:`methods.stages.detect`; an ``llm`` role extracts,
+the ``detector`` finds), so a baseline sees exactly LLM-RG's candidates.
 
     llmrg-data run naive-vlm --data val.parquet --out runs/qwen.jsonl \\
         --vlm-url http://127.0.0.1:8000/v1 --vlm-model Qwen2.5-VL-7B-Instruct --box-format qwen2.5-vl
@@ -27,20 +27,16 @@ import hashlib
 from collections.abc import Mapping, Sequence
 from typing import Any
 
+from llmrg_data.categories import display_name
 from methods.backends.base import BackendError, reply_evidence
-from methods.base import NO_REPLY, Method, Option, Prediction, call_error, conversation_text
+from methods.base import Method, Option, call_error, conversation_text
 from methods.box_answers import QWEN_FACTOR, QWEN_MAX_PIXELS, QWEN_MIN_PIXELS
-from methods.categories import display_name
-from methods.common import (
-    CANDIDATE_OPTIONS,
-    CAPTION_OPTIONS,
-    captions_by_row,
-    crop_box,
-    draw_numbered_boxes,
-    select_candidates,
-)
+from methods.common import CANDIDATE_OPTIONS, crop_box, draw_numbered_boxes, select_candidates
 from methods.parsing import BOX_FORMATS, parse_box_answer
-from methods.proposals import PROPOSAL_OPTIONS, proposal_roles, row_candidates
+from methods.records import NO_REPLY, Prediction
+from methods.stages.caption import CAPTION_OPTIONS, captions_by_row
+from methods.stages.detect import PROPOSAL_OPTIONS, proposal_roles, row_candidates
+from methods.stages.select import ask_ids
 
 NAIVE_PROMPTS = {
     "qwen2-vl": "naive_vlm_qwen2vl",
@@ -101,7 +97,8 @@ class NaiveVLM(_VLMMethod):
         conversations = []
         sent_sizes = []
         for row in rows:
-            image = _downscale(self.context.images.load(row), opts["max_side"])  # type: ignore[union-attr]
+            loaded = self.context.images.load(row)  # type: ignore[union-attr]  # needs_images
+            image = _downscale(loaded, opts["max_side"])
             sent_sizes.append(image.size)
             units = (
                 f"pixels of this {image.width} x {image.height} image"
@@ -170,14 +167,14 @@ class CropsVLM(_VLMMethod):
         conversations = []
         for i in asked:
             row = rows[i]
-            image = self.context.images.load(row)  # type: ignore[union-attr]
+            image = self.context.images.load(row)  # type: ignore[union-attr]  # needs_images
             parts: list[dict[str, Any]] = []
             for k, candidate in enumerate(chosen[i]):
                 parts.append({"type": "text", "text": f"Object {k}:"})
                 parts.append({"type": "image", "image": crop_box(image, candidate["box"], opts["crop_pad"])})
             parts.append({"type": "text", "text": prompt.render(n=len(chosen[i]), expression=row["expression"])})
             conversations.append([{"role": "user", "content": parts}])
-        return self.ask_ids("vlm", rows, chosen, asked, conversations, failed, extractions=extractions)
+        return ask_ids(self, "vlm", rows, chosen, asked, conversations, failed, extractions=extractions)
 
 
 class BoxesCaptionsVLM(_VLMMethod):
@@ -216,7 +213,8 @@ class BoxesCaptionsVLM(_VLMMethod):
         conversations = []
         for i in asked:
             row = rows[i]
-            drawn = draw_numbered_boxes(self.context.images.load(row), [c["box"] for c in chosen[i]])  # type: ignore[union-attr]
+            image = self.context.images.load(row)  # type: ignore[union-attr]  # needs_images
+            drawn = draw_numbered_boxes(image, [c["box"] for c in chosen[i]])
             lines = "\n".join(
                 f"{k}: {display_name(c.get('category'))}" + (f" - {caption}" if caption else "")
                 for k, (c, caption) in enumerate(zip(chosen[i], by_row[i]))
@@ -225,7 +223,7 @@ class BoxesCaptionsVLM(_VLMMethod):
             conversations.append(
                 [{"role": "user", "content": [{"type": "image", "image": drawn}, {"type": "text", "text": text}]}]
             )
-        predictions = self.ask_ids("vlm", rows, chosen, asked, conversations, failed, extractions=extractions)
+        predictions = ask_ids(self, "vlm", rows, chosen, asked, conversations, failed, extractions=extractions)
         for i, prediction in enumerate(predictions):
             if self.opts["captions"] == "vlm":
                 prediction.captions = by_row.get(i)

@@ -26,10 +26,11 @@ gemma_package = pytest.importorskip(
 
 from llmrg_data.errors import InputError  # noqa: E402
 from methods.backends.hf import CONVERSION_INFO, convert_gguf, load_chat_model  # noqa: E402
-from methods.base import AMBIGUOUS, ECHO, ID_OUT_OF_RANGE, PARSE_FAILURE, conversation_text  # noqa: E402
+from methods.base import conversation_text  # noqa: E402
 from methods.common import select_candidates  # noqa: E402
 from methods.context import fallback_candidate  # noqa: E402
 from methods.parsing import is_echo, parse_extraction, parse_id, prompt_parts  # noqa: E402
+from methods.records import AMBIGUOUS, ECHO, ID_OUT_OF_RANGE, PARSE_FAILURE  # noqa: E402
 
 pytestmark = pytest.mark.models
 ROWS = 6  # rows of the demo val split each run covers
@@ -229,7 +230,7 @@ def test_llm_wrapper_end_to_end_through_the_run_config(gguf_path, converted, dem
 def test_llm_rg_stages_a_and_d_with_gemma(gemma, demo, tmp_path_factory):
     """(A) Gemma extracts categories, (B) a tiny Grounding DINO detects them, (D) Gemma picks an id."""
     from methods import run_method
-    from methods.backends.hf_testing import build_tiny_grounding_dino
+    from methods.backends.hf_tiny import build_tiny_grounding_dino
 
     detector = build_tiny_grounding_dino(tmp_path_factory.mktemp("gdino") / "tiny-gdino")
     out = demo["root"] / "runs" / "llm-rg.jsonl"

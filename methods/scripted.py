@@ -31,7 +31,8 @@ from pathlib import Path
 from typing import Any
 
 from methods.backends.base import Reply
-from methods.base import Method, Option, Prediction
+from methods.base import Method, Option
+from methods.records import Prediction
 
 Responder = Callable[[dict[str, Any]], Any]  # -> str | (status, payload) | (status, payload, headers)
 
@@ -187,7 +188,7 @@ class OpenAITestServer:
     def base_url(self) -> str:
         """``http://127.0.0.1:PORT/v1``."""
         host, port = self._httpd.server_address[:2]
-        return f"http://{host}:{port}/v1"
+        return f"http://{host!s}:{port}/v1"
 
     def start(self) -> OpenAITestServer:
         """Serve on a background thread."""
@@ -288,7 +289,9 @@ class BusyMethod(Method):
     It answers like ``largest`` (the largest candidate), so its rows are deterministic. Not
     registered as a plugin; tests and benchmarks add it to the registry themselves::
 
-        monkeypatch.setitem(methods.registry.BUILTINS, "test-busy", "methods.testing:BusyMethod")
+        installed = methods.registry.available
+        busy = "methods.scripted:BusyMethod"
+        monkeypatch.setattr(methods.registry, "available", lambda: {**installed(), "test-busy": busy})
 
     With ``pid_dir`` set, each instance writes an empty file named after its process id there
     (how the tests find a Ray worker's process to kill).
@@ -360,7 +363,10 @@ class FixedLatencyDetector:
             self.batches.append(len(images))
             self.asked.extend(list(labels) for labels in label_lists)
         return [
-            [Detection(tuple(box), label if label in labels else labels[0], score) for box, label, score in self.boxes]
+            [
+                Detection((box[0], box[1], box[2], box[3]), label if label in labels else labels[0], score)
+                for box, label, score in self.boxes
+            ]
             for labels in label_lists
         ]
 
