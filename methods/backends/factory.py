@@ -22,12 +22,18 @@ server the user runs. Unknown keys and missing required keys are one-line errors
 from __future__ import annotations
 
 from collections.abc import Callable, Mapping
-from typing import TYPE_CHECKING, Any
+from typing import Any, Protocol
 
 from llmrg_data.errors import InputError
 
-if TYPE_CHECKING:
-    from methods.base import Method
+
+class NeedsBackends(Protocol):
+    """What :func:`build_backends` reads of a method class (:class:`methods.base.Method` has it): the model
+    roles its options need. A protocol, so that the backends package does not import ``methods.base``."""
+
+    @classmethod
+    def roles(cls, options: Mapping[str, Any]) -> tuple[str, ...]: ...
+
 
 OPENAI_KEYS: dict[str, Any] = {
     "backend": "openai",
@@ -171,7 +177,10 @@ def close_backends(built: Mapping[str, Any], given: Mapping[str, Any] | None) ->
 
 
 def build_backends(
-    method: type[Method], resolved: Mapping[str, Any], given: Mapping[str, Any] | None, warn: Callable[[str], None]
+    method: type[NeedsBackends],
+    resolved: Mapping[str, Any],
+    given: Mapping[str, Any] | None,
+    warn: Callable[[str], None],
 ) -> dict[str, Any]:
     """The backends ``method`` needs with the resolved config: those ``given`` by role, the others built
     from their config tables (what the local runner and each Ray worker hand the method's context)."""
