@@ -96,7 +96,7 @@ def latex_text(text: object) -> str:
 
 # The macros pylatexenc may write that compile with pdflatex, T1 fontenc and the LaTeX kernel alone
 # (text accents, the T1 letters, the kernel's text symbols) and the math symbols of plain LaTeX.
-# tests/test_leaderboard_latex.py compiles every one of them.
+# tests/leaderboard/test_leaderboard_latex.py compiles every one of them.
 LATEX_TEXT_MACROS = frozenset(
     "' ` ^ \" ~ = . u v H c k r d b "
     "ss SS o O ae AE oe OE aa AA l L i j dh DH th TH ng NG dj DJ "
@@ -159,7 +159,7 @@ def markdown_text(text: object) -> str:
     ``\\ ` * _ [ ] | ~ $`` get a backslash (``$`` starts math on GitHub), ``& < >`` become entities;
     the ``:`` of ``://`` and the ``.`` of ``www.`` get a backslash too, so that no URL in a name becomes a link
     (e-mail addresses still do: GitHub links them whatever the escaping). Checked with cmarkgfm,
-    GitHub's own renderer (tests/test_leaderboard_markdown.py).
+    GitHub's own renderer (tests/leaderboard/test_leaderboard_markdown.py).
     """
     line = one_line(text)
     line = line.replace("&", "&amp;").replace("<", "&lt;").replace(">", "&gt;")

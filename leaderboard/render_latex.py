@@ -42,7 +42,7 @@ CI_STYLES = ("pm", "brackets")
 LAYOUTS = ("single", "double")
 # At most this many bucket columns per part of a breakdown in a single column, by --ci style: with
 # Talk2Car's expression types that leaves the Method column about 90 pt of IEEEtran's 252 pt
-# (tests/test_leaderboard_latex.py compiles every layout and style and fails on any overfull line).
+# (tests/leaderboard/test_leaderboard_latex.py compiles every layout and style and fails on any overfull line).
 SINGLE_BUCKETS = {None: 4, "pm": 4, "brackets": 3}
 FEW_FRAMES = r"$^\ddagger$"  # a value whose interval comes from fewer than MIN_CLUSTERS frames
 PREAMBLE = (

@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# A throw-away PostgreSQL cluster for the server tests (tests/test_serve*.py), on 127.0.0.1 and a free port.
+# A throw-away PostgreSQL cluster for the server tests (tests/serve/test_serve*.py), on 127.0.0.1 and a free port.
 #   url=$(bash tests/postgres_cluster.sh start DIR)   # initdb + pg_ctl start as a non-root user; prints the URL
 #   bash tests/postgres_cluster.sh stop DIR           # pg_ctl stop (the postmaster's PID in DIR/data)
 # Debian's `postgresql` package puts the binaries in /usr/lib/postgresql/*/bin. As root the cluster runs

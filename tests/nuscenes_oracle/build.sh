@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# The devkit oracle for tests/test_nuscenes_oracle.py: nuscenes-devkit 1.2.0 in its own small
+# The devkit oracle for tests/llmrg_data/test_nuscenes_oracle.py: nuscenes-devkit 1.2.0 in its own small
 # environment (it pins numpy < 2), run on the project's synthetic nuScenes.
 #   bash tests/nuscenes_oracle/build.sh [MAIN_PYTHON]   # MAIN_PYTHON: where llmrg_data is installed
 # Writes .cache/nuscenes-oracle.json (the tests read it, or $LLMRG_NUSCENES_ORACLE); the venv

@@ -1,4 +1,4 @@
-"""The devkit's values on the project's synthetic nuScenes, for tests/test_nuscenes_oracle.py.
+"""The devkit's values on the project's synthetic nuScenes, for tests/llmrg_data/test_nuscenes_oracle.py.
 
     ORACLE_PYTHON tests/nuscenes_oracle/compute.py FIXTURE_ROOT OUT.json
 

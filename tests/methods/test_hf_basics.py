@@ -10,7 +10,7 @@ import pytest
 
 from llmrg_data.errors import InputError
 
-REPO = Path(__file__).resolve().parents[1]
+REPO = Path(__file__).resolve().parents[2]
 
 
 # -- no torch needed -------------------------------------------------------------------------

@@ -16,7 +16,7 @@ from methods.base import Option
 from methods.registry import ENTRY_POINT_GROUP
 from methods.scripted import write_test_data
 
-REPO = Path(__file__).resolve().parents[1]
+REPO = Path(__file__).resolve().parents[2]
 NINE = {
     "llm-rg",
     "naive-vlm",

@@ -1,7 +1,7 @@
 """Renderers, escaping, ranks and reported rows, on boards written in the board format.
 
 The boards here hold result files shaped like the scorer's ``report.to_dict()`` so that the
-renderers are tested without scoring; tests/test_leaderboard.py scores real files end to end.
+renderers are tested without scoring; tests/leaderboard/test_leaderboard.py scores real files end to end.
 """
 
 from __future__ import annotations

@@ -181,7 +181,7 @@ def test_gt_positions_need_data_candidates(data, tmp_path):
 
 # -- extraction -----------------------------------------------------------------------------------
 def test_detector_phrases_carry_the_attributes():
-    # how the extraction answer is read: tests/test_parse.py (parse_extraction)
+    # how the extraction answer is read: tests/methods/test_parse.py (parse_extraction)
     assert detector_labels([("car", ["white"]), ("tree", [])]) == ["white car", "tree"]
     assert detector_labels([("car", ["white"])], use_attributes=False) == ["car"]
 

@@ -22,7 +22,7 @@ from test_leaderboard_render import write_fake_board
 
 from leaderboard import build
 
-REPO = Path(__file__).resolve().parents[1]
+REPO = Path(__file__).resolve().parents[2]
 AXE = REPO / ".cache" / "npm" / "node_modules" / "axe-core" / "axe.min.js"
 WIDTHS = (1440, 1024, 390)
 MIN_LABEL_PX = 10.0

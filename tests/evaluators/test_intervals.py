@@ -255,7 +255,7 @@ def test_difference_is_clipped_and_antisymmetric() -> None:
 
 def _robot_like(folder: Path) -> tuple[Path, Path, Path]:
     """37 commands in 6 frames, 26 of them right (the demo's robot split), and a second method."""
-    from test_scorer_support import make_rows, perfect, write_jsonl, write_split
+    from scorer_data import make_rows, perfect, write_jsonl, write_split
 
     rows = make_rows(37, frames=6)
     data = write_split(folder / "prepared", rows)

@@ -10,7 +10,7 @@ from pathlib import Path
 import numpy as np
 import pyarrow as pa
 import pytest
-from test_scorer_support import make_rows, perfect, write_jsonl, write_split
+from scorer_data import make_rows, perfect, write_jsonl, write_split
 
 from evaluators import score_predictions
 from llmrg_data.errors import InputError

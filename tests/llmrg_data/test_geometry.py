@@ -8,7 +8,7 @@ import pytest
 from llmrg_data import geometry, quaternions
 
 # The devkit is no dependency (it pins numpy < 2): where it is importable these tests also compare
-# with it directly; everywhere its numbers come from the oracle file (tests/test_nuscenes_oracle.py).
+# with it directly; everywhere its numbers come from the oracle file (tests/llmrg_data/test_nuscenes_oracle.py).
 try:
     import pyquaternion
     from nuscenes.utils import data_classes, geometry_utils

@@ -9,7 +9,7 @@ import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
 import pytest
-from test_scorer_support import make_rows, perfect, write_jsonl, write_split
+from scorer_data import make_rows, perfect, write_jsonl, write_split
 from typer.testing import CliRunner
 
 from evaluators import score_predictions

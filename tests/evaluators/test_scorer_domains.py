@@ -7,7 +7,7 @@ from pathlib import Path
 
 import pyarrow.parquet as pq
 import pytest
-from test_scorer_support import make_rows, perfect, write_jsonl, write_split
+from scorer_data import make_rows, perfect, write_jsonl, write_split
 
 from evaluators import compare_predictions, score_predictions
 from llmrg_data.errors import InputError

@@ -1,7 +1,7 @@
 """Answer parsing: the documented order (think blocks left out, echo, JSON answers, explicit answers,
 a bare number only where the prompt asks for one, hedges ambiguous), echo detection from the rendered
 prompt, extraction answers, LLM-Wrapper's official reader, boxes in every convention. The reader's
-agreement with hand labels: tests/test_reply_corpus.py."""
+agreement with hand labels: tests/methods/test_reply_corpus.py."""
 
 from __future__ import annotations
 

@@ -22,7 +22,7 @@ from llmrg_data.loaders.nuscenes_frames import camera_frame, frame_lidar_points
 from llmrg_data.loaders.nuscenes_synthetic import SyntheticNuScenes, write_synthetic_nuscenes
 from llmrg_data.loaders.nuscenes_tables import NuScenesTables
 
-REPO = Path(__file__).resolve().parents[1]
+REPO = Path(__file__).resolve().parents[2]
 ORACLE = Path(os.environ.get("LLMRG_NUSCENES_ORACLE", REPO / ".cache" / "nuscenes-oracle.json"))
 
 

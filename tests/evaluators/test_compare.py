@@ -7,7 +7,7 @@ import math
 from pathlib import Path
 
 import pytest
-from test_scorer_support import make_rows, perfect, write_jsonl, write_split
+from scorer_data import make_rows, perfect, write_jsonl, write_split
 from typer.testing import CliRunner
 
 from evaluators import compare_predictions

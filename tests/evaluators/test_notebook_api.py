@@ -13,7 +13,7 @@ import pytest
 import llmrg_data
 from llmrg_data.schema import SCHEMA, provenance, rows_to_table, write_table
 
-README = Path(__file__).resolve().parents[1] / "README.md"
+README = Path(__file__).resolve().parents[2] / "README.md"
 
 
 def _python_cell() -> str:
@@ -103,7 +103,7 @@ def test_readme_examples_write_nothing_git_would_take(tmp_path: Path) -> None:
 
 def _toy_files(tmp_path: Path) -> tuple[dict[str, Path], Path]:
     """A toy split (60 rows on 30 frames) and three predictions files, one named with HTML in it."""
-    from test_scorer_support import make_rows, perfect, write_jsonl, write_split
+    from scorer_data import make_rows, perfect, write_jsonl, write_split
 
     rows = make_rows(60, frames=30)
     data = write_split(tmp_path, rows)
@@ -179,7 +179,7 @@ def test_comparison_repr_html_and_pairs(tmp_path: Path) -> None:
 
 
 def test_warnings_are_raised_for_a_notebook_and_printed_once_by_the_cli(tmp_path: Path, cli) -> None:
-    from test_scorer_support import make_rows, perfect, write_jsonl, write_split
+    from scorer_data import make_rows, perfect, write_jsonl, write_split
 
     from evaluators import compare_predictions, score_predictions
     from llmrg_data.errors import ScoreWarning
