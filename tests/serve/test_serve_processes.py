@@ -134,9 +134,13 @@ def test_a_worker_killed_mid_job_is_scored_once_after_the_lease(tmp_path: Path, 
         assert killed is not None, "no worker was caught mid-job in 5 tries"
         job = next(j for j in _rows(engine, jobs) if j.submission_id == killed)
         assert job.state == "running" and job.attempts == 1
-        second = subprocess.Popen([*worker_args, "--once"], env=env, stderr=subprocess.DEVNULL)
-        _wait(lambda: [r for r in _rows(engine, submissions) if r.id == killed and r.state == "done"])
-        second.wait(120)
+        # a worker that polls (not --once: the killed worker's lease of 2 s may still run when it starts)
+        second = subprocess.Popen(worker_args, env=env, stderr=subprocess.DEVNULL)
+        try:
+            _wait(lambda: [r for r in _rows(engine, submissions) if r.id == killed and r.state == "done"])
+        finally:
+            second.terminate()  # by its own PID
+            second.wait(30)
     finally:
         server.stop()
     job = next(j for j in _rows(engine, jobs) if j.submission_id == killed)
