@@ -1,4 +1,5 @@
-"""The page's SVG charts: Acc@0.5 with its 95 % CI per method, per split and per bucket.
+"""The page's SVG charts: Acc@0.5 with its 95 % CI per method, per split and per bucket (each title names
+the interval method stored with the results, :mod:`evaluators.interval_names`).
 
     svg = split_chart(table, colors)         # one row per method: a dot (re-scored) or a hollow diamond (reported)
     svg = breakdown_chart(item, colors)      # one group per bucket, one row per re-scored method
@@ -15,6 +16,7 @@ from __future__ import annotations
 from collections.abc import Callable
 from dataclasses import dataclass
 
+from evaluators.interval_names import names_of
 from leaderboard.escape import html_text as h
 from leaderboard.formatting import DIMENSION_LABELS, column_digits, format_value
 from leaderboard.tables import Breakdown, SplitTable
@@ -99,7 +101,8 @@ def split_chart(table: SplitTable, colors: dict[str, str], layout: Layout = WIDE
     height = top + row_h * len(rows) + 30
     scale = (x1 - x0) / 100.0
     digits = column_digits([(r.value, r.reported) for r in rows])  # one precision, as in the split's table
-    title = f"Acc@0.5 with 95 % CI, {table.dataset} {table.split}"
+    method = names_of(r.ci_method for r in rows if r.ci is not None)  # as stored with the results
+    title = f"Acc@0.5 with 95 % CI ({method}), {table.dataset} {table.split}"
     out = _svg_open(title, layout.width, height)
     out += _axis(x0, x1, top, top + row_h * len(rows), 0, 100)
     for index, row in enumerate(rows):
@@ -133,9 +136,9 @@ def breakdown_chart(item: Breakdown, colors: dict[str, str], layout: Layout = WI
     group_h = layout.label_h + methods * row_h + group_gap
     height = top + group_h * len(item.buckets) + 30 + 18 * methods
     scale = (x1 - x0) / 100.0
-    title = (
-        f"Acc@0.5 with 95 % CI per {DIMENSION_LABELS.get(item.dimension, item.dimension)}, {item.dataset} {item.split}"
-    )
+    method = names_of(c.ci_method for _, cells in item.rows for c in cells.values() if c.ci is not None)
+    dimension = DIMENSION_LABELS.get(item.dimension, item.dimension)
+    title = f"Acc@0.5 with 95 % CI ({method}) per {dimension}, {item.dataset} {item.split}"
     out = _svg_open(title, layout.width, height)
     plot_bottom = top + group_h * len(item.buckets)
     out += _axis(x0, x1, top, plot_bottom, 0, 100)

@@ -46,6 +46,8 @@ def test_every_output_names_the_interval_and_test_that_were_stored(tmp_path: Pat
     assert "95 % intervals of accuracies frame-adjusted Wilson" in before["index.html"]
     assert "Intervals: the 95 % confidence interval (frame-adjusted Wilson)." in before["leaderboard.md"]
     assert "(frame-adjusted Wilson)" in json.loads(before["leaderboard.json"])["note"]
+    assert "Acc@0.5 with 95 % CI (frame-adjusted Wilson), " in before["index.html"]  # the charts' titles
+    assert "Acc@0.5 with 95 % CI (frame-adjusted Wilson) per " in before["index.html"]
     for text in before.values():
         assert "bootstrap confidence" not in text
 
