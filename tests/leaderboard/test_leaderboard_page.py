@@ -18,6 +18,7 @@ from pathlib import Path
 from typing import Any
 
 import pytest
+from chromium_flags import CHROMIUM_FLAGS
 from test_leaderboard_render import write_fake_board
 
 from leaderboard import build
@@ -26,17 +27,7 @@ REPO = Path(__file__).resolve().parents[2]
 AXE = REPO / ".cache" / "npm" / "node_modules" / "axe-core" / "axe.min.js"
 WIDTHS = (1440, 1024, 390)
 MIN_LABEL_PX = 10.0
-FLAGS = (
-    "--headless",
-    "--no-sandbox",
-    "--disable-gpu",
-    "--disable-quic",
-    "--no-first-run",
-    "--disable-background-networking",
-    "--disable-component-update",
-    "--disable-sync",
-    "--disable-dev-shm-usage",
-)
+FLAGS = CHROMIUM_FLAGS
 
 
 def _missing(reason: str) -> None:

@@ -13,6 +13,7 @@ import time
 from pathlib import Path
 
 import pytest
+from chromium_flags import CHROMIUM_FLAGS
 
 pytest.importorskip("fastapi", reason="the [serve] extra is not installed")
 webdriver = pytest.importorskip("selenium.webdriver", reason="selenium is not installed")
@@ -20,17 +21,7 @@ webdriver = pytest.importorskip("selenium.webdriver", reason="selenium is not in
 from serve_support import Server, make_board, prepare_splits, serve_args  # noqa: E402
 
 pytestmark = pytest.mark.slow
-FLAGS = [
-    "--headless",
-    "--no-sandbox",
-    "--disable-gpu",
-    "--disable-quic",
-    "--no-first-run",
-    "--disable-background-networking",
-    "--disable-component-update",
-    "--disable-sync",
-    "--disable-dev-shm-usage",
-]
+FLAGS = CHROMIUM_FLAGS
 METHOD = "Form <b>upload</b>"
 
 
