@@ -50,6 +50,18 @@ def _until(browser, condition, timeout: float = 60):
     raise AssertionError(f"timed out on {browser.current_url}: {browser.page_source[-1500:]}")
 
 
+def _submit(browser, button) -> None:
+    """Click a form's button and wait until the browser has left the page (the answer to the POST has loaded):
+    reading the page before that finds the old page's elements, which go stale under the reader."""
+    from selenium.webdriver.common.by import By
+    from selenium.webdriver.support import expected_conditions
+    from selenium.webdriver.support.ui import WebDriverWait
+
+    old_page = browser.find_element(By.TAG_NAME, "html")
+    button.click()
+    WebDriverWait(browser, 60).until(expected_conditions.staleness_of(old_page))
+
+
 def test_upload_through_the_form_then_publish(tmp_path: Path) -> None:
     from selenium.webdriver.common.by import By
     from selenium.webdriver.support.ui import Select
@@ -69,17 +81,17 @@ def test_upload_through_the_form_then_publish(tmp_path: Path) -> None:
         browser = _browser(profile)
         browser.get(server.url + "/submit")
         browser.find_element(By.NAME, "token").send_keys(token)
-        browser.find_element(By.CSS_SELECTOR, "#login button").click()
+        _submit(browser, browser.find_element(By.CSS_SELECTOR, "#login button"))
         assert "Submissions of Lab <i>A</i>" in browser.find_element(By.TAG_NAME, "h1").text  # as text, escaped
         browser.find_element(By.NAME, "file").send_keys(str(pred))
         browser.find_element(By.NAME, "method").send_keys(METHOD)
         Select(browser.find_element(By.NAME, "split")).select_by_value("val")
-        browser.find_element(By.CSS_SELECTOR, "#upload button").click()
+        _submit(browser, browser.find_element(By.CSS_SELECTOR, "#upload button"))
         assert "submission 1 queued" in browser.find_element(By.ID, "message").text
         state = lambda: browser.find_element(By.CSS_SELECTOR, "#submission-1 .state").text  # noqa: E731
         _until(browser, lambda: state() == "done")
         assert "Acc@0.5" in browser.find_element(By.ID, "submission-1").text
-        browser.find_element(By.ID, "publish-1").click()
+        _submit(browser, browser.find_element(By.ID, "publish-1"))
         _until(browser, lambda: "published" in browser.find_element(By.ID, "submission-1").text)
         browser.get(server.url + "/")
         assert METHOD in browser.find_element(By.TAG_NAME, "body").text  # "<b>" shown as text, not markup
