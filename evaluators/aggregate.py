@@ -43,11 +43,6 @@ def _bootstrap(table: SampleTable, values: np.ndarray, params: ScoreParams, key:
     return bootstrap_totals(weights, sums, params.n_boot, rng_for(params.seed, key), integer)
 
 
-def _proportion(table: SampleTable, hits: np.ndarray) -> Interval:
-    """The frame-adjusted Wilson interval of an accuracy (:func:`evaluators.intervals.proportion_interval`)."""
-    return proportion_interval(hits, table.gt.frame_codes)
-
-
 def headline(table: SampleTable, params: ScoreParams) -> dict[str, Any]:
     """The headline metrics, their intervals and how they were drawn."""
     n = len(table)
@@ -57,7 +52,7 @@ def headline(table: SampleTable, params: ScoreParams) -> dict[str, Any]:
     for name, threshold in zip(params.metrics, params.acc_thresholds):
         hits = table.hits_at(threshold)
         out[name] = float(np.count_nonzero(hits)) / n if n else float("nan")
-        results[name] = accuracies[name] = _proportion(table, hits)
+        results[name] = accuracies[name] = proportion_interval(hits, table.gt.frame_codes)
     averaged, scales = params.range_metric, {params.range_metric: float(len(params.iou_thresholds))}
     counts = np.column_stack([table.hits_at(t) for t in params.iou_thresholds]).sum(axis=1, dtype=np.int64)
     out[averaged] = (float(np.sum(counts, dtype=np.int64)) / n if n else float("nan")) / scales[averaged]

@@ -40,15 +40,11 @@ class Dimension:
     multi_label: bool = False  # buckets gives (index per row into tag sets, the sets)
 
 
-def _encoded(texts: pa.Array) -> pa.DictionaryArray:
-    import pyarrow.compute as pc
-
-    return texts if pa.types.is_dictionary(texts.type) else pc.dictionary_encode(texts)
-
-
 def per_text(texts: pa.Array, function: Callable[[str], object]) -> tuple[list[object], np.ndarray]:
     """``function`` of each distinct text, and per row the index of its text's value."""
-    encoded = _encoded(texts)
+    import pyarrow.compute as pc
+
+    encoded = texts if pa.types.is_dictionary(texts.type) else pc.dictionary_encode(texts)
     values = [function(text) for text in encoded.dictionary.to_pylist()]
     return values, integers(encoded.indices, fill=0)
 

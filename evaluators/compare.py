@@ -18,7 +18,7 @@ each pair is paired sample by sample. For each pair (A, B):
 - ``p_holm``: Holm's step-down adjustment over all pairs; ``tied``: ``p_holm >= alpha`` (0.05).
 
 ``intervals`` names the methods (accuracy and difference intervals, test) as stored names
-(:mod:`evaluators.interval_names` gives their human names). ``tied_groups`` are the connected components of the "tied" graph, best accuracy first, each
+(:mod:`evaluators.intervals` gives their human names). ``tied_groups`` are the connected components of the "tied" graph, best accuracy first, each
 listed best first (a method tied with nobody is a group of one); ``methods[i]["group"]`` is
 the 1-based index of its group. These are the leaderboard's rank groups.
 
@@ -38,13 +38,14 @@ from typing import TYPE_CHECKING, Any, cast
 
 import numpy as np
 
-from evaluators.interval_names import TEST_METHOD, stored_interval_method
 from evaluators.intervals import (
     DIFFERENCE_METHOD,
+    TEST_METHOD,
     few_clusters_warning,
     holm,
     mcnemar_exact,
     paired_difference_interval,
+    stored_interval_method,
 )
 from evaluators.params import ScoreParams, rule_text
 from llmrg_data.errors import InputError
@@ -181,7 +182,7 @@ def compare_predictions(
     """Score every file on the same data rows and compare every pair (see the module docstring)."""
     from evaluators.ground_truth import load_ground_truth
     from evaluators.predictions import load_predictions
-    from evaluators.report import score_loaded
+    from evaluators.report import score_loaded, warn_all
 
     if not 0 < alpha < 1:
         raise InputError(None, f"alpha must be between 0 and 1, got {alpha}")
@@ -242,7 +243,5 @@ def compare_predictions(
         "warnings": warnings,
         "provenance": {key: first[key] for key in PROVENANCE_KEYS},
     }
-    from evaluators.notebook import warn_all
-
     warn_all(warnings)
     return Comparison(summary=summary, reports=reports, warnings=warnings)

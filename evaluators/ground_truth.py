@@ -169,12 +169,6 @@ def target_distance(table: pa.Table) -> np.ndarray:
     return out
 
 
-def category_groups_of(meta: dict[str, Any]) -> dict[str, str] | None:
-    """The metadata's ``category_groups`` {category name: group} (a robot capture's own), or None."""
-    groups = meta.get("category_groups")
-    return {str(k): str(v) for k, v in groups.items()} if isinstance(groups, dict) and groups else None
-
-
 def same_category_counts(
     table: pa.Table, target_groups: np.ndarray, groups: dict[str, str] | None = None
 ) -> np.ndarray:
@@ -324,7 +318,8 @@ def read_ground_truth(path: Path, tags_column: str | None = None) -> GroundTruth
         if "target_category" in table.column_names
         else pa.nulls(n, pa.string())
     )
-    groups = category_groups_of(meta)
+    own_groups = meta.get("category_groups")  # a robot capture's own {category name: group}, or None
+    groups = {str(k): str(v) for k, v in own_groups.items()} if isinstance(own_groups, dict) and own_groups else None
     frames = one_array(table.column("frame_id"))
     encoded = pc.dictionary_encode(frames)  # frames numbered in order of first appearance
     if "target_box_3d" in table.column_names:

@@ -1,4 +1,4 @@
-"""Confidence intervals for accuracies on clustered samples, and the paired tests of ``compare``.
+"""Confidence intervals on clustered samples, the paired tests of ``compare``, and every stored method's name.
 
     iv = proportion_interval(hits, frames)              # hits: 0/1 per sample; frames: its cluster id
     iv.lo, iv.hi, iv.method, iv.n_clusters, iv.warning  # warning: None, or why the interval is rough
@@ -30,14 +30,27 @@ coverage: docs/scoring.md, "Confidence intervals"; ``benchmarks/ci_coverage.py``
 Both warn when the samples come from fewer than ``MIN_CLUSTERS`` frames: the correlation is then
 estimated from a handful of frames and the interval is rough (in simulation it still covered at
 least 90 % of the time, but not reliably 95 %).
+
+**Names.** Every interval and test method the scorer stores (these, the bootstrap's of
+:mod:`evaluators.bootstrap`, the paired test) has its human name here, and every caption,
+tooltip, legend and note that says how an interval was computed reads the method stored with the
+result and names it through :func:`interval_name`, so a result scored another way is described
+as it was scored. A method not listed is shown by its stored name; a result that stores none is
+described as such (:data:`UNRECORDED`), never guessed:
+
+    interval_name("cluster-wilson")            # "frame-adjusted Wilson"
+    stored_interval_method(result)             # "cluster-wilson": result["bootstrap"]["metrics"]["acc@0.5"]["method"]
+    stored_test_method(comparison)             # "exact-mcnemar-holm": comparison["intervals"]["test"]
+    interval_phrase(["cluster-wilson"])        # "95 % confidence interval (frame-adjusted Wilson)"
+    names_of(["cluster-wilson", "profiles"])   # "frame-adjusted Wilson or frame bootstrap"
 """
 
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Iterable, Mapping, Sequence
 from statistics import NormalDist
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import numpy as np
 
@@ -217,3 +230,58 @@ def holm(p_values: Sequence[float]) -> list[float]:
         running = max(running, min(1.0, (m - rank) * p[index]))
         adjusted[index] = running
     return adjusted
+
+
+# Stored method name -> what a reader calls it. The bootstrap's names are evaluators.bootstrap's
+# BootstrapResult.method values (the bootstrap's exact or binned resampling of frames).
+INTERVAL_NAMES = {
+    PROPORTION_METHOD: "frame-adjusted Wilson",
+    DIFFERENCE_METHOD: "frame-adjusted Agresti\u2013Min",
+    "profiles": "frame bootstrap",
+    "clusters": "frame bootstrap",
+    "binned-profiles": "frame bootstrap (binned)",
+    "none": "no interval (no bootstrap resamples)",
+}
+TEST_METHOD = "exact-mcnemar-holm"  # the paired test of evaluators.compare, as stored in a comparison
+TEST_NAMES = {TEST_METHOD: "exact McNemar test on the same samples, Holm-corrected"}
+UNRECORDED = "method not recorded"
+
+
+def interval_name(method: object) -> str:
+    """The human name of a stored interval (or test) method; an unknown one as stored, a missing one as such."""
+    if not isinstance(method, str) or not method:
+        return UNRECORDED
+    return INTERVAL_NAMES.get(method) or TEST_NAMES.get(method) or method
+
+
+def names_of(methods: Iterable[object]) -> str:
+    """The distinct human names of ``methods`` in their first order, joined with "or"."""
+    return " or ".join(dict.fromkeys(interval_name(m) for m in methods)) or UNRECORDED
+
+
+def stored_interval_method(result: Mapping[str, Any], metric: str = "acc@0.5") -> str | None:
+    """The interval method a scorer result stores for ``metric`` (``bootstrap.metrics.METRIC.method``), or None."""
+    metrics = (result.get("bootstrap") or {}).get("metrics") or {}
+    method = (metrics.get(metric) or {}).get("method") if isinstance(metrics, Mapping) else None
+    return method if isinstance(method, str) and method else None
+
+
+def stored_test_method(comparison: Mapping[str, Any] | None) -> str | None:
+    """The paired test a stored comparison (``compare_predictions(...).to_dict()``, or a board's comparison file
+    holding it under ``comparison``) names in ``intervals.test``, or None."""
+    if not comparison:
+        return None
+    summary = comparison.get("comparison", comparison)
+    method = ((summary.get("intervals") if isinstance(summary, Mapping) else None) or {}).get("test")
+    return method if isinstance(method, str) and method else None
+
+
+def interval_phrase(methods: Iterable[object]) -> str:
+    """``95 % confidence interval (frame-adjusted Wilson)`` for the stored interval methods of a set of values."""
+    return f"95 % confidence interval ({names_of(methods)})"
+
+
+def paired_test_phrase(methods: Iterable[object]) -> str:
+    """``exact McNemar test on the same samples, Holm-corrected`` for stored test methods (or says none is stored)."""
+    names = names_of(methods)
+    return "paired test (method not recorded)" if names == UNRECORDED else names

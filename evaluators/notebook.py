@@ -14,11 +14,11 @@ from __future__ import annotations
 
 import html
 import math
-import warnings
 from collections.abc import Iterable, Sequence
 from typing import TYPE_CHECKING, Any
 
-from llmrg_data.errors import InputError, ScoreWarning
+from evaluators.intervals import stored_interval_method
+from llmrg_data.errors import InputError
 
 if TYPE_CHECKING:
     import pandas as pd
@@ -62,9 +62,8 @@ def _where(provenance: dict[str, Any]) -> str:
 
 
 def interval_method(summary: dict[str, Any], metric: str = "acc@0.5") -> str:
-    """The name of the method that drew ``metric``'s interval, as the result records it."""
-    metrics = summary.get("bootstrap", {}).get("metrics", {})
-    return str(metrics.get(metric, {}).get("method", "?"))
+    """The name of the method that drew ``metric``'s interval, as the result records it ("?" where it records none)."""
+    return stored_interval_method(summary, metric) or "?"
 
 
 def report_line(summary: dict[str, Any]) -> str:
@@ -168,10 +167,3 @@ def pairs_frame(summary: dict[str, Any]) -> pd.DataFrame:
             }
         )
     return pd.DataFrame(rows, columns=list(PAIR_COLUMNS))
-
-
-def warn_all(messages: Iterable[str], stacklevel: int = 3) -> None:
-    """Raise each message as a :class:`~llmrg_data.errors.ScoreWarning`, so a notebook shows it
-    (the CLI prints the same messages itself and ignores these)."""
-    for message in messages:
-        warnings.warn(message, ScoreWarning, stacklevel=stacklevel)

@@ -115,14 +115,6 @@ def _plain(array: pa.Array) -> pa.Array:
     return array.dictionary_decode() if pa.types.is_dictionary(array.type) else array
 
 
-def _hits(iou: np.ndarray, thresholds: tuple[float, ...], rule: str) -> np.ndarray:
-    """(n, len(thresholds)) bool: whether each row's IoU reaches each threshold under ``rule``."""
-    hits = np.empty((len(iou), len(thresholds)), dtype=bool)
-    for column, t in enumerate(thresholds):
-        hits[:, column] = hits_at(iou, t, rule)
-    return hits
-
-
 def _outside(boxes: np.ndarray, has_box: np.ndarray, gt: GroundTruth) -> tuple[np.ndarray, np.ndarray]:
     """Boxes partly outside the image, and wholly outside it (``boxes``: finite in every row)."""
     from llmrg_data.boxes import outside_image_xywh
@@ -151,7 +143,9 @@ def per_sample(preds: Predictions, gt: GroundTruth, matched: Matched, params: Sc
     iou = iou_xywh(finite, target)
     iou[~has_box] = 0.0
     thresholds = params.threshold_columns
-    hits = _hits(iou, thresholds, params.rule)
+    hits = np.empty((len(iou), len(thresholds)), dtype=bool)  # whether each row's IoU reaches each threshold
+    for column, threshold in enumerate(thresholds):
+        hits[:, column] = hits_at(iou, threshold, params.rule)
     outside, fully = _outside(finite, has_box, gt)
     take = int_array(safe, valid=has_prediction)
     fields = {name: pc.take(array, take) for name, array in preds.fields.items()}

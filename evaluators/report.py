@@ -20,7 +20,7 @@ as well, so a notebook shows it.
 from __future__ import annotations
 
 import copy
-from collections.abc import Callable
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, cast
@@ -182,10 +182,19 @@ def score_predictions(
     data_file = resolve_data_path(data_path, split, dataset)
     preds = load_predictions(pred_path, box_format=box_format)
     report = score_loaded(preds, read_ground_truth(data_file, tags_column), params)
-    from evaluators.notebook import warn_all
-
     warn_all(report.warnings)
     return report
+
+
+def warn_all(messages: Iterable[str], stacklevel: int = 3) -> None:
+    """Raise each message as a :class:`~llmrg_data.errors.ScoreWarning`, so a notebook shows it
+    (the CLI prints the same messages itself and ignores these)."""
+    import warnings
+
+    from llmrg_data.errors import ScoreWarning
+
+    for message in messages:
+        warnings.warn(message, ScoreWarning, stacklevel=stacklevel)
 
 
 def resolve_params(params: ScoreParams, gt: GroundTruth) -> ScoreParams:

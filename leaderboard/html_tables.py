@@ -17,7 +17,7 @@ from __future__ import annotations
 from collections.abc import Callable
 from dataclasses import dataclass
 
-from evaluators.interval_names import interval_name, interval_phrase
+from evaluators.intervals import interval_name, interval_phrase
 from leaderboard.escape import html_text as h
 from leaderboard.formatting import METRIC_LABELS, METRICS, column_digits, format_value, short_rule
 from leaderboard.tables import Breakdown, Row, SplitTable

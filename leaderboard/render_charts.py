@@ -1,5 +1,5 @@
 """The page's SVG charts: Acc@0.5 with its 95 % CI per method, per split and per bucket (each title names
-the interval method stored with the results, :mod:`evaluators.interval_names`).
+the interval method stored with the results, :mod:`evaluators.intervals`).
 
     svg = split_chart(table, colors)         # one row per method: a dot (re-scored) or a hollow diamond (reported)
     svg = breakdown_chart(item, colors)      # one group per bucket, one row per re-scored method
@@ -16,7 +16,7 @@ from __future__ import annotations
 from collections.abc import Callable
 from dataclasses import dataclass
 
-from evaluators.interval_names import names_of
+from evaluators.intervals import names_of
 from leaderboard.escape import html_text as h
 from leaderboard.formatting import DIMENSION_LABELS, column_digits, format_value
 from leaderboard.tables import Breakdown, SplitTable

@@ -15,8 +15,7 @@ import re
 from collections.abc import Iterable, Sequence
 from functools import partial
 
-from evaluators.interval_names import names_of, paired_test_phrase, stored_interval_method
-from evaluators.intervals import MIN_CLUSTERS
+from evaluators.intervals import MIN_CLUSTERS, names_of, paired_test_phrase, stored_interval_method
 from leaderboard.escape import html_text as h
 from leaderboard.escape import safe_url
 from leaderboard.formatting import (

@@ -30,8 +30,7 @@ import math
 import re
 from collections.abc import Iterable
 
-from evaluators.interval_names import interval_phrase, paired_test_phrase
-from evaluators.intervals import MIN_CLUSTERS
+from evaluators.intervals import MIN_CLUSTERS, interval_phrase, paired_test_phrase
 from leaderboard.escape import LatexError, latex_text, one_line
 from leaderboard.formatting import DIMENSION_LABELS, column_digits, dataset_name, format_value, short_rule
 from leaderboard.records import ENTRY_FILE

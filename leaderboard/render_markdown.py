@@ -11,8 +11,7 @@ with their rule, never with a CI or a rank. Every entry text goes through :func:
 
 from __future__ import annotations
 
-from evaluators.interval_names import interval_phrase, paired_test_phrase
-from evaluators.intervals import MIN_CLUSTERS
+from evaluators.intervals import MIN_CLUSTERS, interval_phrase, paired_test_phrase
 from leaderboard.escape import markdown_text as md
 from leaderboard.formatting import DIMENSION_LABELS, column_digits, dataset_name, format_value, short_rule
 from leaderboard.render_latex import check_ci_style

@@ -19,7 +19,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from evaluators.interval_names import interval_phrase
+from evaluators.intervals import interval_phrase
 from leaderboard.board import load_board, make_readable
 from leaderboard.records import Board
 from leaderboard.render_html import render_html

@@ -20,7 +20,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Any, TypeVar
 
-from evaluators.interval_names import stored_interval_method, stored_test_method
+from evaluators.intervals import stored_interval_method, stored_test_method
 from leaderboard.formatting import BREAKDOWN_DIMENSIONS, FRACTION_METRICS, METRICS, percent, short_rule
 from leaderboard.ranking import rank_groups, ranks_from_groups, tied_with
 from leaderboard.records import Board, Entry
@@ -45,7 +45,7 @@ class Row:
     note: str = ""
     stale: list[str] = field(default_factory=list)
     frames: int | None = None  # frames of the split (the clusters of its interval)
-    ci_method: str | None = None  # the stored method of the interval (evaluators.interval_names)
+    ci_method: str | None = None  # the stored method of the interval (evaluators.intervals)
 
 
 @dataclass
@@ -57,7 +57,7 @@ class SplitTable:
     rows: list[Row]
     compared: bool  # whether paired comparisons exist for the re-scored rows
     notes: list[str] = field(default_factory=list)
-    test_method: str | None = None  # the stored paired test of the comparison (evaluators.interval_names)
+    test_method: str | None = None  # the stored paired test of the comparison (evaluators.intervals)
 
     @property
     def rescored(self) -> list[Row]:
@@ -83,7 +83,7 @@ class Cell:
     reported: bool = False
     rule: str = ""
     frames: int | None = None  # frames of the bucket: its interval is rough below MIN_CLUSTERS
-    ci_method: str | None = None  # the stored method of the interval (evaluators.interval_names)
+    ci_method: str | None = None  # the stored method of the interval (evaluators.intervals)
 
     @property
     def few_frames(self) -> bool:

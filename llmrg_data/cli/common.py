@@ -101,13 +101,19 @@ def cli_flags(names: Mapping[str, str]) -> Iterator[None]:
     try:
         yield
     except InputError as error:
-        message = error.message
-        for python_name, flag in sorted(names.items(), key=lambda item: -len(item[0])):
-            guard = r"(?<![\w-])" if python_name[:1].isalnum() else ""  # a whole name, not the end of one
-            message = re.sub(guard + re.escape(python_name), flag.replace("\\", r"\\"), message)  # (flag as is)
+        message = as_flags(error.message, names)
         if message == error.message:
             raise
         raise InputError(error.path, message, error.record) from None
+
+
+def as_flags(message: str, names: Mapping[str, str]) -> str:
+    """``message`` with the Python argument names in ``names`` as this command's flags (whole names only,
+    the longest first): for the library's warnings, which a command prints itself."""
+    for python_name, flag in sorted(names.items(), key=lambda item: -len(item[0])):
+        guard = r"(?<![\w-])" if python_name[:1].isalnum() else ""  # a whole name, not the end of one
+        message = re.sub(guard + re.escape(python_name), flag.replace("\\", r"\\"), message)  # (flag as is)
+    return message
 
 
 def examples(*commands: str) -> str:

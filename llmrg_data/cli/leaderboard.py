@@ -154,7 +154,7 @@ def add_command(
     copy_predictions: bool = COPY,
 ) -> None:
     """Score a predictions file on each --data split and record it as an entry (the board is created if absent)."""
-    from evaluators.interval_names import names_of, stored_interval_method
+    from evaluators.intervals import names_of, stored_interval_method
     from leaderboard.registry import add
     from llmrg_data.cli.common import cli_flags, warn
 

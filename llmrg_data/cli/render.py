@@ -14,8 +14,7 @@ from rich.markup import escape
 from rich.table import Table
 from rich.text import Text
 
-from evaluators.interval_names import interval_name, stored_interval_method
-from evaluators.intervals import MIN_CLUSTERS
+from evaluators.intervals import MIN_CLUSTERS, interval_name, stored_interval_method
 from llmrg_data.cli.common import fits
 
 _DIMENSION_TITLES = {

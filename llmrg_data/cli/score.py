@@ -52,13 +52,6 @@ FLAGS = {
 }
 
 
-def _as_flags(message: str) -> str:
-    """A library warning with its Python argument names as this command's flags."""
-    for python_name, flag in FLAGS.items():
-        message = message.replace(python_name, flag)
-    return message
-
-
 def _data_file(data: Path, split: Optional[str], dataset: Optional[str]) -> Path:
     """The data file a --data folder names (as given when it does not resolve: scoring reports that)."""
     from evaluators.ground_truth import resolve_data_path
@@ -96,7 +89,7 @@ def score_command(
 ) -> None:
     """Score a predictions file: Acc@0.5 with 95 % CIs and breakdowns by expression type, category, distance, ..."""
     from evaluators.report import check_output_path, score_predictions
-    from llmrg_data.cli.common import console, warn
+    from llmrg_data.cli.common import as_flags, console, warn
     from llmrg_data.fileio import check_outputs_apart
 
     check_output_path(json_out, "--json")
@@ -123,7 +116,7 @@ def score_command(
 
     report.write(json_path=json_out, per_sample_path=per_sample_out)
     for message in report.warnings:
-        warn(_as_flags(message))
+        warn(as_flags(message, FLAGS))
     result: dict[str, Any] = report.to_dict()  # (the JSON result, read by its documented keys)
     if quiet:
         console().print(
@@ -154,7 +147,7 @@ def compare_command(
     """Compare predictions files pairwise: paired differences, exact McNemar with Holm, tied groups."""
     from evaluators.compare import compare_predictions
     from evaluators.report import check_output_path
-    from llmrg_data.cli.common import console, warn
+    from llmrg_data.cli.common import as_flags, console, warn
     from llmrg_data.cli.render import print_comparison
     from llmrg_data.errors import InputError
     from llmrg_data.fileio import check_outputs_apart, write_json_atomic
@@ -191,5 +184,5 @@ def compare_command(
     if json_out is not None:
         write_json_atomic(json_out, comparison.to_dict())
     for message in comparison.warnings:
-        warn(_as_flags(message))
+        warn(as_flags(message, FLAGS))
     print_comparison(console(), comparison.to_dict())
