@@ -44,6 +44,8 @@ USED_COLUMNS = (
     "expression_types",
 )
 POSE_COLUMNS = ("camera_extrinsic", "ego_pose")  # read only when a 3D box is not in the camera frame
+READ_FIELDS = {"target_box_3d": ("center", "frame"), "candidates": ("category",)}  # of these, only what is used
+AS_DICTIONARY = ("dataset", "split", "expression", "target_category")  # few distinct texts: read encoded
 REQUIRED_COLUMNS = ("sample_id", "frame_id", "expression", "image_width", "image_height", "target_box")
 
 
@@ -212,44 +214,6 @@ def _column_tags(table: pa.Table, name: str, path: Path) -> list[list[str]]:
     raise InputError(path, f"column {name!r} must be list<string> or a comma-separated string, got {kind}")
 
 
-def read_prepared(path: Path, columns: tuple[str, ...]) -> tuple[pa.Table, dict[str, Any]]:
-    """:func:`llmrg_data.schema.read_table`'s checks (file, Parquet, schema version, column types),
-    reading only ``columns`` (those present): of ``target_box_3d`` the centre and frame, of
-    ``candidates`` the category (the rest of them is most of the file)."""
-    import pyarrow.parquet as pq
-
-    from llmrg_data.schema import SCHEMA, check_parquet_path, check_schema_version, provenance_in
-
-    check_parquet_path(path)
-    try:
-        handle = pq.ParquetFile(path)
-        meta = provenance_in(handle.schema_arrow.metadata)
-    except (pa.ArrowException, OSError) as error:
-        raise InputError(path, f"not a readable Parquet file ({error})") from None
-    except ValueError:
-        raise InputError(path, "has unreadable llmrg_data metadata") from None
-    check_schema_version(path, meta)
-    schema = handle.schema_arrow
-    wanted = [c for c in columns if c in schema.names]
-    for name in wanted:
-        if name in SCHEMA.names and not schema.field(name).type.equals(SCHEMA.field(name).type):
-            raise InputError(
-                path, f"column {name!r} has type {schema.field(name).type}, expected {SCHEMA.field(name).type}"
-            )
-    as_dictionary = [c for c in ("dataset", "split", "expression", "target_category") if c in wanted]
-    handle.close()
-    handle = pq.ParquetFile(path, read_dictionary=as_dictionary)  # few distinct texts: no hashing of every row
-    nested = {"target_box_3d": ["target_box_3d.center", "target_box_3d.frame"]}
-    leaves = [handle.schema.column(i).path for i in range(len(handle.schema))]
-    nested["candidates"] = [p for p in leaves if p.startswith("candidates.") and p.endswith(".category")][:1]
-    selected = [leaf for name in wanted for leaf in (nested.get(name) or [name])]
-    try:
-        with handle:
-            return handle.read(columns=selected), meta
-    except (pa.ArrowException, OSError) as error:
-        raise InputError(path, f"not a readable Parquet file ({error})") from None
-
-
 def _single_value(table: pa.Table, name: str) -> str | None:
     import pyarrow.compute as pc
 
@@ -272,9 +236,10 @@ def read_ground_truth(path: Path, tags_column: str | None = None) -> GroundTruth
 
     from llmrg_data.categories import group_codes
     from llmrg_data.fileio import sha256_file
+    from llmrg_data.schema import read_columns
 
     extra = (tags_column,) if tags_column and tags_column not in USED_COLUMNS else ()
-    table, meta = read_prepared(path, USED_COLUMNS + extra)
+    table, meta = read_columns(path, USED_COLUMNS + extra, READ_FIELDS, AS_DICTIONARY)
     missing = [c for c in REQUIRED_COLUMNS if c not in table.column_names]
     if missing:
         raise InputError(path, f"missing columns {missing}: not a prepared split")
@@ -325,7 +290,7 @@ def read_ground_truth(path: Path, tags_column: str | None = None) -> GroundTruth
     if "target_box_3d" in table.column_names:
         box_frames = pc.unique(pc.struct_field(table.column("target_box_3d"), "frame")).to_pylist()
         if any(frame not in (None, "camera") for frame in box_frames):  # poses needed: read them too
-            poses, _ = read_prepared(path, POSE_COLUMNS)
+            poses, _ = read_columns(path, POSE_COLUMNS)
             poses = poses.filter(bool_array(has_target)) if dropped else poses
             for name in poses.column_names:
                 table = table.append_column(name, poses.column(name))

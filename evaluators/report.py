@@ -94,18 +94,6 @@ class Report:
         return breakdown_frame(self.summary, dimension)
 
 
-def check_output_path(path: str | Path | None, what: str) -> None:
-    """Fail early (before scoring) when an output path cannot be written."""
-    if path is None:
-        return
-    target = Path(path)
-    if target.is_dir():
-        raise InputError(target, f"is a directory; {what} needs a file path")
-    parent = target.parent if str(target.parent) else Path(".")
-    if parent.exists() and not parent.is_dir():
-        raise InputError(parent, f"is not a folder (for {what})")
-
-
 def write_outputs(
     summary: JSONObject,
     table_fn: Callable[[], pa.Table] | None,

@@ -86,6 +86,18 @@ def write_json_atomic(path: str | Path, payload: Any, indent: int | None = 2) ->
     write_text_atomic(path, json.dumps(payload, indent=indent, sort_keys=False, ensure_ascii=False) + "\n")
 
 
+def check_output_path(path: str | Path | None, what: str) -> None:
+    """Fail early (before any work) when an output path cannot be written: a folder, or a parent that is a file."""
+    if path is None:
+        return
+    target = Path(path)
+    if target.is_dir():
+        raise InputError(target, f"is a directory; {what} needs a file path")
+    parent = target.parent if str(target.parent) else Path(".")
+    if parent.exists() and not parent.is_dir():
+        raise InputError(parent, f"is not a folder (for {what})")
+
+
 def _same_file(a: Path, b: Path) -> bool:
     try:
         if a.exists() and b.exists():

@@ -9,6 +9,7 @@ loads typed with pandas, pyarrow and ``datasets.load_dataset("parquet", ...)`` a
     validate_table(table, source="val.parquet")       # raises InputError on the first problem
     write_table(table, path, provenance)              # atomic write, metadata attached
     table, meta = read_table(path)                    # typed table and its provenance
+    table, meta = read_columns(path, ["sample_id", "candidates"], fields={"candidates": ["category"]})
 
 Candidates (ground-truth objects, region proposals, detections) are a nested list column
 ``candidates`` on each row, so a row is self-contained; frames with several expressions repeat
@@ -351,6 +352,55 @@ def read_table(path: str | Path, validate: bool = True) -> tuple[pa.Table, dict[
     if validate:
         validate_table(table.select(COLUMN_NAMES) if set(COLUMN_NAMES) <= set(table.column_names) else table, path)
     return table, meta
+
+
+def read_columns(
+    path: Path,
+    columns: Sequence[str],
+    fields: Mapping[str, Sequence[str]] | None = None,
+    as_dictionary: Sequence[str] = (),
+) -> tuple[pa.Table, dict[str, Any]]:
+    """Only ``columns`` of a prepared Parquet file (those it has), with :func:`read_table`'s checks of
+    the file, its schema version and each column's type, and its provenance.
+
+    ``fields``: of a struct or list-of-struct column, only these fields (``{"candidates":
+    ["category"]}``: the rest of the candidates is most of the file); ``as_dictionary``: text
+    columns read dictionary-encoded (few distinct texts: no hashing of every row)."""
+    check_parquet_path(path)
+    try:
+        handle = pq.ParquetFile(path)
+        meta = provenance_in(handle.schema_arrow.metadata)
+    except (pa.ArrowException, OSError) as error:
+        raise InputError(path, f"not a readable Parquet file ({error})") from None
+    except ValueError:
+        raise InputError(path, "has unreadable llmrg_data metadata") from None
+    check_schema_version(path, meta)
+    schema = handle.schema_arrow
+    wanted = [c for c in columns if c in schema.names]
+    for name in wanted:
+        if name in SCHEMA.names and not schema.field(name).type.equals(SCHEMA.field(name).type):
+            raise InputError(
+                path, f"column {name!r} has type {schema.field(name).type}, expected {SCHEMA.field(name).type}"
+            )
+    handle.close()
+    handle = pq.ParquetFile(path, read_dictionary=[c for c in as_dictionary if c in wanted])
+    leaves = [handle.schema.column(i).path for i in range(len(handle.schema))]
+    selected: list[str] = []
+    for name in wanted:
+        if not (fields or {}).get(name):
+            selected.append(name)
+            continue
+        for field_name in (fields or {})[
+            name
+        ]:  # the field's own path: "target_box_3d.center", "candidates.list.element.category"
+            marker = f".{field_name}"
+            paths = [leaf for leaf in leaves if leaf.startswith(f"{name}.") and marker in leaf[len(name) :]]
+            selected += [paths[0][: paths[0].index(marker, len(name)) + len(marker)]] if paths else []
+    try:
+        with handle:
+            return handle.read(columns=selected), meta
+    except (pa.ArrowException, OSError) as error:
+        raise InputError(path, f"not a readable Parquet file ({error})") from None
 
 
 def _with_added_columns(table: pa.Table) -> pa.Table:

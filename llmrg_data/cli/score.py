@@ -88,9 +88,9 @@ def score_command(
     quiet: bool = typer.Option(False, "--quiet", "-q", help="Print only the headline line."),
 ) -> None:
     """Score a predictions file: Acc@0.5 with 95 % CIs and breakdowns by expression type, category, distance, ..."""
-    from evaluators.report import check_output_path, score_predictions
+    from evaluators.report import score_predictions
     from llmrg_data.cli.common import as_flags, console, warn
-    from llmrg_data.fileio import check_outputs_apart
+    from llmrg_data.fileio import check_output_path, check_outputs_apart
 
     check_output_path(json_out, "--json")
     check_output_path(per_sample_out, "--per-sample")
@@ -146,11 +146,10 @@ def compare_command(
 ) -> None:
     """Compare predictions files pairwise: paired differences, exact McNemar with Holm, tied groups."""
     from evaluators.compare import compare_predictions
-    from evaluators.report import check_output_path
     from llmrg_data.cli.common import as_flags, console, warn
     from llmrg_data.cli.render import print_comparison
     from llmrg_data.errors import InputError
-    from llmrg_data.fileio import check_outputs_apart, write_json_atomic
+    from llmrg_data.fileio import check_output_path, check_outputs_apart, write_json_atomic
 
     check_output_path(json_out, "--json")
     inputs = [("predictions file", path) for path in predictions] + [("data file", _data_file(data, split, dataset))]
