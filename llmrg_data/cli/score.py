@@ -52,17 +52,6 @@ FLAGS = {
 }
 
 
-def _data_file(data: Path, split: Optional[str], dataset: Optional[str]) -> Path:
-    """The data file a --data folder names (as given when it does not resolve: scoring reports that)."""
-    from evaluators.ground_truth import resolve_data_path
-    from llmrg_data.errors import InputError
-
-    try:
-        return resolve_data_path(data, split, dataset)
-    except InputError:
-        return data
-
-
 def score_command(
     predictions: Path = typer.Argument(
         ..., metavar="PREDICTIONS", help="Predictions: .jsonl, .json (Talk2Car dict), .csv or .parquet."
@@ -88,28 +77,27 @@ def score_command(
     quiet: bool = typer.Option(False, "--quiet", "-q", help="Print only the headline line."),
 ) -> None:
     """Score a predictions file: Acc@0.5 with 95 % CIs and breakdowns by expression type, category, distance, ..."""
+    from evaluators.ground_truth import resolve_data_path
     from evaluators.report import score_predictions
-    from llmrg_data.cli.common import as_flags, console, warn
+    from llmrg_data.cli.common import as_flags, cli_flags, console, warn
     from llmrg_data.fileio import check_output_path, check_outputs_apart
 
     check_output_path(json_out, "--json")
     check_output_path(per_sample_out, "--per-sample")
+    with cli_flags(FLAGS):
+        data_file = resolve_data_path(data, split, dataset)  # (once: scoring is given the file)
     outputs = {"--json": json_out, "--per-sample": per_sample_out}
-    check_outputs_apart(outputs, [("predictions file", predictions), ("data file", _data_file(data, split, dataset))])
-    from llmrg_data.cli.common import cli_flags
-
+    check_outputs_apart(outputs, [("predictions file", predictions), ("data file", data_file)])
     with cli_flags(FLAGS):
         report = score_predictions(
             predictions,
-            data,
+            data_file,
             rule="official" if official else "paper",
             box_format=box_format,
             missing_as_wrong=missing_as_wrong,
             n_boot=n_boot,
             seed=seed,
             tags_column=tags_column,
-            split=split,
-            dataset=dataset,
             taxonomy=taxonomy,
         )
     from llmrg_data.cli.render import print_report
@@ -146,13 +134,16 @@ def compare_command(
 ) -> None:
     """Compare predictions files pairwise: paired differences, exact McNemar with Holm, tied groups."""
     from evaluators.compare import compare_predictions
-    from llmrg_data.cli.common import as_flags, console, warn
+    from evaluators.ground_truth import resolve_data_path
+    from llmrg_data.cli.common import as_flags, cli_flags, console, warn
     from llmrg_data.cli.render import print_comparison
     from llmrg_data.errors import InputError
     from llmrg_data.fileio import check_output_path, check_outputs_apart, write_json_atomic
 
     check_output_path(json_out, "--json")
-    inputs = [("predictions file", path) for path in predictions] + [("data file", _data_file(data, split, dataset))]
+    with cli_flags(FLAGS):
+        data_file = resolve_data_path(data, split, dataset)  # (once: the comparison is given the file)
+    inputs = [("predictions file", path) for path in predictions] + [("data file", data_file)]
     check_outputs_apart({"--json": json_out}, inputs)
     if label:
         if len(label) != len(predictions):
@@ -165,19 +156,15 @@ def compare_command(
             raise InputError(None, "--label names must be distinct")
     else:
         named = list(predictions)
-    from llmrg_data.cli.common import cli_flags
-
     with cli_flags(FLAGS):
         comparison = compare_predictions(
             named,
-            data,
+            data_file,
             n_boot=n_boot,
             seed=seed,
             rule="official" if official else "paper",
             box_format=box_format,
             missing_as_wrong=missing_as_wrong,
-            split=split,
-            dataset=dataset,
             alpha=alpha,
         )
     if json_out is not None:
