@@ -1,15 +1,20 @@
-"""The resumable predictions file: append-only JSON Lines, fsync'ed per batch, repaired on restart.
+"""The resumable predictions file and its run metadata: one reader of each.
 
     log = PredictionLog("runs/llm-rg.jsonl")
     existing = log.read_existing() # rows already written (a truncated last line is cut off first)
     log.open()
     log.append([prediction.to_dict(), ...])    # one write + flush + fsync per batch
     log.close()
+    rows = PredictionLog(path).read_existing(repair=False)   # reads only: a partial last line is left out
+    meta = read_run_meta(path, "pass overwrite=True to start over")   # OUT.meta.json as a dict
 
 A run killed at any moment (kill -9) leaves complete lines plus at most one partial last line;
 :meth:`PredictionLog.read_existing` truncates the partial line, so no completed row is lost and none is
-written twice. A malformed line anywhere else, or a repeated ``sample_id``, is an InputError:
-that file was not written by this toolkit, or was edited.
+written twice (with ``repair=False`` it leaves the file alone and counts the line in ``partial_bytes``).
+A malformed line anywhere else, or a repeated ``sample_id``, is an InputError: that file was not
+written by this toolkit, or was edited. :func:`read_run_meta` is the one reader of the sidecar: a
+missing, unreadable or invalid one, or one that is not a JSON object, is an InputError that ends in
+what the caller advises doing about it.
 """
 
 from __future__ import annotations
@@ -30,27 +35,58 @@ def meta_path_for(predictions: str | Path) -> Path:
     return sidecar_path(predictions)
 
 
+def read_run_meta(predictions: str | Path, advice: str) -> dict[str, Any]:
+    """The run metadata beside ``predictions`` (:func:`meta_path_for`), as a dict.
+
+    A missing sidecar is an InputError naming the predictions file; an unreadable one, one that is not
+    valid JSON or not a JSON object, an InputError naming the sidecar. Each message ends in ``advice``
+    (what the caller's user can do about it, e.g. ``"pass overwrite=True to start over"``).
+    """
+    path = Path(predictions)
+    meta_path = meta_path_for(path)
+    if not meta_path.is_file():
+        raise InputError(path, f"has no run metadata {meta_path.name} beside it: {advice}")
+    try:
+        meta = json.loads(meta_path.read_bytes())
+    except OSError as error:
+        raise InputError(meta_path, f"run metadata cannot be read ({error.strerror or error}): {advice}") from None
+    except ValueError as error:  # json.JSONDecodeError, or UnicodeDecodeError for bytes that are not text
+        where = f"line {error.lineno} column {error.colno}" if isinstance(error, json.JSONDecodeError) else "encoding"
+        raise InputError(meta_path, f"run metadata is not valid JSON ({where}): {advice}") from None
+    if not isinstance(meta, dict):
+        raise InputError(meta_path, f"run metadata must be a JSON object, got {type(meta).__name__}: {advice}")
+    return meta
+
+
 class PredictionLog:
     """An append-only JSONL predictions file."""
 
     def __init__(self, path: str | Path) -> None:
         self.path = Path(path)
-        self.repaired_bytes = 0
+        self.partial_bytes = 0  # the partial last line found by the last read_existing (0: none)
+        self.repaired_bytes = 0  # the bytes it cut off (repair=True)
         self._handle: BinaryIO | None = None
 
-    def read_existing(self) -> list[dict[str, Any]]:
-        """The complete rows on disk; cuts off a partial last line (``repaired_bytes`` counts it)."""
+    def read_existing(self, *, repair: bool = True) -> list[dict[str, Any]]:
+        """The complete rows on disk; a repeated ``sample_id`` or a malformed line is an InputError.
+
+        A partial last line (the bytes after the last newline) is left out and its size kept in
+        ``partial_bytes``; with ``repair`` (resuming) it is also cut off the file (``repaired_bytes``),
+        without it the file is only read (a report of a run in progress, a merge).
+        """
+        self.partial_bytes = self.repaired_bytes = 0
         if not self.path.exists():
             return []
         data = self.path.read_bytes()
         end = data.rfind(b"\n") + 1
-        if end < len(data):
-            self.repaired_bytes = len(data) - end
+        self.partial_bytes = len(data) - end
+        if self.partial_bytes and repair:
+            self.repaired_bytes = self.partial_bytes
             with open(self.path, "r+b") as handle:
                 handle.truncate(end)
                 handle.flush()
                 os.fsync(handle.fileno())
-            data = data[:end]
+        data = data[:end]
         rows: list[dict[str, Any]] = []
         seen: set[str] = set()
         for number, line in enumerate(data.split(b"\n")[:-1], start=1):
@@ -111,7 +147,6 @@ def merge_predictions(parts: Iterable[str | Path], out: str | Path) -> Path:
     data sha256 and summary under ``parts``. Both files are written atomically.
     """
     from llmrg_data.fileio import atomic_path, sha256_file, write_json_atomic
-    from llmrg_data.loaders.jsonfile import read_json
 
     paths = [Path(part) for part in parts]
     if not paths:
@@ -124,19 +159,22 @@ def merge_predictions(parts: Iterable[str | Path], out: str | Path) -> Path:
             raise InputError(path, "predictions file not found")
         if sum(p.resolve() == path.resolve() for p in paths) > 1:
             raise InputError(path, "is given twice")
-        meta_path = meta_path_for(path)
-        if not meta_path.is_file():
-            raise InputError(path, f"has no run metadata {meta_path.name}: merge only files written by llmrg-data run")
-        meta = read_json(meta_path)
-        if not isinstance(meta, dict):
-            raise InputError(meta_path, f"run metadata must be a JSON object, got {type(meta).__name__}")
+        meta = read_run_meta(path, "merge only files written by llmrg-data run")
         if meta.get("status") != "complete":
             raise InputError(path, "the run is incomplete: finish it (rerun the same command) before merging")
         for key in ("method", "config", "prompt_hashes", "models"):
             if metas and _run_identity(meta, key) != _run_identity(metas[0], key):
                 raise InputError(path, f"its run differs from {paths[0].name} in {key!r}: these are different runs")
         metas.append(meta)
-        for row in PredictionLog(path).read_existing():
+        log = PredictionLog(path)
+        part_rows = log.read_existing(repair=False)  # a merge only reads its parts
+        if log.partial_bytes:
+            raise InputError(
+                path,
+                f"ends in a partial last line ({log.partial_bytes} bytes), which a complete run never leaves: "
+                "the file was edited or is being written",
+            )
+        for row in part_rows:
             if row["sample_id"] in seen:
                 raise InputError(path, f"sample_id {row['sample_id']!r} is also in {seen[row['sample_id']]}")
             seen[row["sample_id"]] = path

@@ -6,6 +6,7 @@
     report.parses, report.errors, report.finish_reasons, report.truncated, report.content_null
     report.tokens        # {role: {"prompt": n, "completion": m}}, summed over the sessions
     report.failure_replies   # the five most common replies of failed rows: {"reply", "rows", "errors"}
+    report.partial_lines     # 1 where the file ends in a partial line (a run in progress): left out, not an error
     report.to_dict()     # what ``llmrg-data runs show OUT --json`` prints
     print_report(console, report)   # what ``llmrg-data runs show OUT`` prints (fits 80 columns)
 
@@ -14,12 +15,13 @@ rows). Metadata written before that list existed (``sessions`` a count) holds on
 session's backends and tokens: the report then shows one session made of the top-level fields and
 says how many sessions there were (``sessions_recorded`` is False). Failure replies are grouped by
 their first :data:`REPLY_CHARS` characters, whitespace collapsed, so replies that differ only
-after that count as one.
+after that count as one. The rows are read by :class:`methods.output.PredictionLog` without repairing
+(a repeated ``sample_id`` or a malformed line is an InputError), the metadata by
+:func:`methods.output.read_run_meta`.
 """
 
 from __future__ import annotations
 
-import json
 from collections import Counter
 from collections.abc import Mapping, Sequence
 from dataclasses import asdict, dataclass, field
@@ -55,6 +57,7 @@ class RunReport:
     status: str | None
     rows: int
     total: int | None
+    partial_lines: int = 0  # 1 where the file ends in a partial line (left out of ``rows``)
     identity: dict[str, dict[str, Any]] = field(default_factory=dict)
     sessions: list[dict[str, Any]] = field(default_factory=list)
     sessions_count: int = 0
@@ -76,39 +79,6 @@ def shorten(text: str | None, limit: int = REPLY_CHARS) -> str:
     """``text`` on one line (whitespace collapsed), cut to ``limit`` characters with ``...``."""
     line = " ".join(str(text or "").split())
     return line if len(line) <= limit else line[: limit - 3].rstrip() + "..."
-
-
-def read_rows(path: Path) -> list[dict[str, Any]]:
-    """The rows of a predictions file; a line that is not a JSON object is an InputError naming it."""
-    rows = []
-    with open(path, encoding="utf-8") as handle:
-        for number, line in enumerate(handle, start=1):
-            if not line.strip():
-                continue
-            try:
-                record = json.loads(line)
-            except ValueError:
-                raise InputError(
-                    path, "not valid JSON (a partial last line is cut off by resuming the run)", f"line {number}"
-                ) from None
-            if not isinstance(record, dict) or not isinstance(record.get("sample_id"), str):
-                raise InputError(path, "expected an object with a string sample_id", f"line {number}")
-            rows.append(record)
-    return rows
-
-
-def _read_meta(path: Path, meta_path: Path) -> dict[str, Any]:
-    if not meta_path.is_file():
-        raise InputError(
-            path, f"has no run metadata {meta_path.name} beside it: only runs of llmrg-data run have a report"
-        )
-    try:
-        meta = json.loads(meta_path.read_text(encoding="utf-8"))
-    except ValueError:
-        raise InputError(meta_path, "not valid JSON") from None
-    if not isinstance(meta, dict):
-        raise InputError(meta_path, f"run metadata must be a JSON object, got {type(meta).__name__}")
-    return meta
 
 
 def _tokens(value: Any) -> dict[str, dict[str, int]]:
@@ -191,14 +161,14 @@ def _failure_replies(rows: Sequence[Mapping[str, Any]]) -> list[dict[str, Any]]:
 
 def run_report(predictions: str | Path) -> RunReport:
     """The report of the run that wrote ``predictions`` (its ``.meta.json`` beside it); reads only."""
-    from methods.output import meta_path_for
+    from methods.output import PredictionLog, meta_path_for, read_run_meta
 
     path = Path(predictions)
     if not path.is_file():
         raise InputError(path, "predictions file not found")
-    meta_path = meta_path_for(path)
-    meta = _read_meta(path, meta_path)
-    rows = read_rows(path)
+    meta = read_run_meta(path, "only runs of llmrg-data run have a report")
+    log = PredictionLog(path)
+    rows = log.read_existing(repair=False)  # a report never writes: a partial last line is left out
     sessions, count, recorded = _sessions(meta)
     tokens: dict[str, dict[str, int]] = {}
     for session in sessions:
@@ -213,11 +183,12 @@ def run_report(predictions: str | Path) -> RunReport:
 
     return RunReport(
         predictions=str(path),
-        meta=str(meta_path),
+        meta=str(meta_path_for(path)),
         method=meta.get("method"),
         method_version=meta.get("method_version"),
         status=meta.get("status"),
         rows=len(rows),
+        partial_lines=1 if log.partial_bytes else 0,
         total=summary.get("total"),
         identity=dict(sessions[-1]["identity"]),
         sessions=[{k: v for k, v in s.items() if k != "identity"} for s in sessions],
@@ -231,6 +202,11 @@ def run_report(predictions: str | Path) -> RunReport:
         tokens=tokens,
         failure_replies=_failure_replies(rows),
     )
+
+
+def partial_line_note(count: int) -> str:
+    """The line that says a report left out a partial last line (``count`` is 0 or 1)."""
+    return f"{count} partial last line (a run in progress, or killed mid-write: resuming cuts it)"
 
 
 def _listing(counts: Mapping[str, int]) -> str:
@@ -301,3 +277,5 @@ def print_report(console: Any, report: RunReport) -> None:
         for item in report.failure_replies:
             replies.add_row(f"  {item['rows']:,}", Text(f"{', '.join(item['errors'])}: {item['reply']}"))
         console.print(replies)
+    if report.partial_lines:
+        console.print(Text(partial_line_note(report.partial_lines), style="bold yellow"))

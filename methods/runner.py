@@ -39,7 +39,7 @@ from methods.config import comparable, resolve_config
 from methods.context import make_context
 from methods.identity import MixedModelsError
 from methods.images import ImageStore, check_images, resolve_image_root
-from methods.output import PredictionLog, meta_path_for
+from methods.output import PredictionLog, meta_path_for, read_run_meta
 from methods.prompting import PromptStore
 from methods.records import ROLES, Prediction, check_batch
 from methods.registry import load_method
@@ -142,18 +142,7 @@ def run_method(
     # -- resume or start over ----------------------------------------------------------------
     previous: dict[str, Any] = {}
     if not overwrite and out.exists():
-        if not meta_path.is_file():
-            raise InputError(
-                out, f"exists without its run metadata {meta_path.name}: pass overwrite=True to start over"
-            )
-        import json
-
-        try:
-            previous = json.loads(meta_path.read_text(encoding="utf-8"))
-        except ValueError:
-            raise InputError(meta_path, "not valid JSON: pass overwrite=True to start over") from None
-        if not isinstance(previous, dict):
-            raise InputError(meta_path, "is not a JSON object: pass overwrite=True to start over")
+        previous = read_run_meta(out, "pass overwrite=True to start over")
         if previous.get("method") != name:
             raise InputError(
                 out, f"holds a run of {previous.get('method')!r}, not {name!r}: pass overwrite=True to replace it"

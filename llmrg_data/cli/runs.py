@@ -39,11 +39,13 @@ def show_command(
     """The run's identity, sessions, counts by parse and by error, tokens and most common failure replies."""
     import json
 
-    from llmrg_data.cli.common import console
-    from methods.run_report import print_report, run_report
+    from llmrg_data.cli.common import console, warn
+    from methods.run_report import partial_line_note, print_report, run_report
 
     report = run_report(out)
     if as_json:
         typer.echo(json.dumps(report.to_dict(), indent=2, ensure_ascii=False))
+        if report.partial_lines:  # stdout stays JSON; the terminal report prints this line itself
+            warn(partial_line_note(report.partial_lines))
     else:
         print_report(console(), report)

@@ -431,11 +431,12 @@ def test_merge_predictions_of_two_splits(tmp_path) -> None:
     meta_path.write_text("{oops")
     with pytest.raises(InputError) as info:
         merge_predictions([tmp_path / "center.jsonl"], tmp_path / "broken.jsonl")
-    assert info.value.line() == f"{meta_path}: not valid JSON (line 1 column 2)"
+    advice = "merge only files written by llmrg-data run"
+    assert info.value.line() == f"{meta_path}: run metadata is not valid JSON (line 1 column 2): {advice}"
     meta_path.write_text("[]")
     with pytest.raises(InputError) as info:
         merge_predictions([tmp_path / "center.jsonl"], tmp_path / "broken.jsonl")
-    assert info.value.line() == f"{meta_path}: run metadata must be a JSON object, got list"
+    assert info.value.line() == f"{meta_path}: run metadata must be a JSON object, got list: {advice}"
     assert not (tmp_path / "broken.jsonl").exists()
 
 

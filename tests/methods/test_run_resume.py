@@ -95,14 +95,27 @@ def test_partial_line_is_repaired_and_complete_lines_kept(tmp_path: Path):
     assert path.read_bytes() == b'{"sample_id": "a", "box": null, "error": "x"}\n'
 
 
-def test_corrupt_or_duplicated_lines_are_refused(tmp_path: Path):
+def test_reading_without_repair_leaves_the_partial_line_out_and_the_file_alone(tmp_path: Path):
+    path = tmp_path / "p.jsonl"
+    written = b'{"sample_id": "a", "box": null, "error": "x"}\n{"sample_id": "b", "bo'
+    path.write_bytes(written)
+    log = PredictionLog(path)
+    assert [r["sample_id"] for r in log.read_existing(repair=False)] == ["a"]
+    assert log.partial_bytes == len(b'{"sample_id": "b", "bo') and log.repaired_bytes == 0
+    assert path.read_bytes() == written
+    path.write_bytes(written[: written.index(b"\n") + 1])  # whole again: the next read counts nothing
+    assert len(log.read_existing(repair=False)) == 1 and log.partial_bytes == 0
+
+
+@pytest.mark.parametrize("repair", [True, False])
+def test_corrupt_or_duplicated_lines_are_refused(tmp_path: Path, repair: bool):
     path = tmp_path / "p.jsonl"
     path.write_text('{"sample_id": "a", "box": null}\nnot json\n{"sample_id": "c", "box": null}\n')
     with pytest.raises(InputError, match="p.jsonl: line 2: not valid JSON"):
-        PredictionLog(path).read_existing()
+        PredictionLog(path).read_existing(repair=repair)
     path.write_text('{"sample_id": "a", "box": null}\n{"sample_id": "a", "box": null}\n')
     with pytest.raises(InputError, match="line 2: sample_id 'a' appears twice"):
-        PredictionLog(path).read_existing()
+        PredictionLog(path).read_existing(repair=repair)
 
 
 def test_resume_refuses_another_run_and_overwrite_starts_over(tmp_path: Path):
@@ -127,13 +140,13 @@ def test_resume_refuses_another_run_and_overwrite_starts_over(tmp_path: Path):
     summary = run_method("center", data, out, overwrite=True)
     assert summary.resumed_rows == 0 and {r["object_id"] for r in _records(out)} == {"c3"}
     out.with_suffix(".meta.json").unlink()
-    with pytest.raises(InputError, match="exists without its run metadata r.meta.json: pass overwrite=True"):
+    with pytest.raises(InputError, match="has no run metadata r.meta.json beside it: pass overwrite=True"):
         run_method("center", data, out)
     out.with_suffix(".meta.json").write_text("{oops")
-    with pytest.raises(InputError, match="r.meta.json: not valid JSON: pass overwrite=True to start over"):
+    with pytest.raises(InputError, match=r"r.meta.json: run metadata is not valid JSON \(line 1 column 2\): pass ove"):
         run_method("center", data, out)
     out.with_suffix(".meta.json").write_text("[]")
-    with pytest.raises(InputError, match="r.meta.json: is not a JSON object: pass overwrite=True to start over"):
+    with pytest.raises(InputError, match="r.meta.json: run metadata must be a JSON object, got list: pass overwrite"):
         run_method("center", data, out)
 
 

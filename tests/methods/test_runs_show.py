@@ -1,6 +1,6 @@
 """``llmrg-data runs show OUT``: identity, sessions, counts by parse and error, tokens and the most common
-failure replies, at 80 columns and as JSON; a file without its meta.json or with a broken line is one
-line and exit 2."""
+failure replies, at 80 columns and as JSON; a file without its meta.json, with a broken line or a repeated
+sample_id is one line and exit 2; a partial last line is left out and said in one line; nothing is written."""
 
 from __future__ import annotations
 
@@ -136,6 +136,35 @@ def test_bad_input_is_one_line_and_exit_2(run, tmp_path):
         assert result.returncode == 2 and result.stdout == "", (path, result.stdout, result.stderr)
         assert len(result.stderr.strip().splitlines()) == 1 and message in result.stderr, result.stderr
         assert "Traceback" not in result.stderr
+
+
+def test_a_partial_last_line_is_left_out_and_said_in_one_line_and_nothing_is_written(run, tmp_path):
+    out = tmp_path / "live.jsonl"
+    out.write_bytes(run.read_bytes() + b'{"sample_id": "s0')  # a run in progress, or killed mid-write
+    meta = tmp_path / "live.meta.json"
+    meta.write_bytes(run.with_suffix(".meta.json").read_bytes())
+    written = (out.read_bytes(), meta.read_bytes())
+    note = "1 partial last line (a run in progress, or killed mid-write: resuming cuts it)"
+    result = _cli("runs", "show", out)
+    assert result.returncode == 0, result.stderr
+    assert [line for line in result.stdout.splitlines() if "partial last line" in line] == [note], result.stdout
+    assert "6 of 6 rows" in result.stdout  # the six whole rows, not the partial one
+    as_json = _cli("runs", "show", out, "--json")
+    assert as_json.returncode == 0, as_json.stderr
+    report = json.loads(as_json.stdout)
+    assert report["partial_lines"] == 1 and report["rows"] == 6 and note in as_json.stderr
+    assert (out.read_bytes(), meta.read_bytes()) == written  # runs show only reads
+    assert "partial last line" not in _cli("runs", "show", run).stdout and run_report(run).partial_lines == 0
+
+
+def test_a_repeated_sample_id_is_refused(run, tmp_path):
+    out = tmp_path / "twice.jsonl"
+    first = run.read_text().splitlines(keepends=True)[0]
+    out.write_text(run.read_text() + first)
+    (tmp_path / "twice.meta.json").write_text(run.with_suffix(".meta.json").read_text())
+    result = _cli("runs", "show", out)
+    assert result.returncode == 2 and result.stdout == "", result.stdout
+    assert f"{out}: line 7: sample_id " in result.stderr and "appears twice" in result.stderr, result.stderr
 
 
 def test_metadata_written_before_sessions_were_listed_shows_one_session_and_says_so(run, tmp_path):
