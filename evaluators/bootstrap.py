@@ -46,11 +46,7 @@ class BootstrapResult:
 
     def pair(self) -> list[float | None]:
         """``[lo, hi]`` with NaN as None (JSON-ready)."""
-        return [_clean(self.lo), _clean(self.hi)]
-
-
-def _clean(value: float) -> float | None:
-    return None if value is None or not np.isfinite(value) else float(value)
+        return [float(v) if v is not None and np.isfinite(v) else None for v in (self.lo, self.hi)]
 
 
 def rng_for(seed: int, key: str) -> np.random.Generator:

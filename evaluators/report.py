@@ -20,7 +20,7 @@ as well, so a notebook shows it.
 from __future__ import annotations
 
 import copy
-from collections.abc import Callable, Iterable
+from collections.abc import Iterable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, cast
@@ -66,8 +66,23 @@ class Report:
         return self.per_sample_table().to_pandas()
 
     def write(self, json_path: str | Path | None = None, per_sample_path: str | Path | None = None) -> None:
-        """Write the JSON result and/or the per-sample Parquet, each atomically."""
-        write_outputs(self.summary, self.per_sample_table if per_sample_path else None, json_path, per_sample_path)
+        """Write the JSON result and/or the per-sample Parquet so that either all of them appear or none
+        (temporary files, then renames)."""
+        import contextlib
+        import json
+
+        import pyarrow.parquet as pq
+
+        from llmrg_data.fileio import atomic_path
+
+        with contextlib.ExitStack() as stack:
+            if per_sample_path is not None:
+                pq.write_table(
+                    self.per_sample_table(), stack.enter_context(atomic_path(per_sample_path)), compression="zstd"
+                )
+            if json_path is not None:
+                text = json.dumps(self.summary, indent=2, ensure_ascii=False, allow_nan=False) + "\n"
+                stack.enter_context(atomic_path(json_path)).write_text(text, "utf-8")
 
     def __repr__(self) -> str:
         """One line: split, n, Acc@0.5 with its interval and the interval's method, rule."""
@@ -92,30 +107,6 @@ class Report:
         from evaluators.notebook import breakdown_frame
 
         return breakdown_frame(self.summary, dimension)
-
-
-def write_outputs(
-    summary: JSONObject,
-    table_fn: Callable[[], pa.Table] | None,
-    json_path: str | Path | None,
-    per_sample_path: str | Path | None,
-) -> None:
-    """Write outputs so that either all of them appear or none (temporary files, then renames)."""
-    import contextlib
-
-    import pyarrow.parquet as pq
-
-    from llmrg_data.fileio import atomic_path
-
-    with contextlib.ExitStack() as stack:
-        if per_sample_path is not None and table_fn is not None:
-            tmp = stack.enter_context(atomic_path(per_sample_path))
-            pq.write_table(table_fn(), tmp, compression="zstd")
-        if json_path is not None:
-            import json
-
-            tmp_json = stack.enter_context(atomic_path(json_path))
-            tmp_json.write_text(json.dumps(summary, indent=2, ensure_ascii=False, allow_nan=False) + "\n", "utf-8")
 
 
 def _looks_normalised(preds: Predictions) -> bool:
