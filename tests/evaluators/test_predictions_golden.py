@@ -1,0 +1,62 @@
+"""Every error text of the predictions validation, pinned: hundreds of seeded bad files in every format.
+
+The cases come from :func:`bad_predictions.bad_cases` (seed 27). ``tests/fixtures/bad_predictions_errors.json``
+holds what the record-by-record validation (``Checker``, before the one vectorised pass; commit a531d17)
+made of each: the error's record label and message, or the number of predictions read. It was made,
+and is regenerated only on purpose (a message meant to change), with that code first on the path::
+
+    git archive a531d17 | tar -x -C /tmp/old
+    cd /tmp/old && PYTHONPATH=/tmp/old:REPO/tests python -c "from pathlib import Path; \\
+        from bad_predictions import write_golden; write_golden(Path('REPO/tests/fixtures/bad_predictions_errors.json'))"
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+from bad_predictions import bad_cases, outcome
+
+GOLDEN = Path(__file__).resolve().parents[1] / "fixtures" / "bad_predictions_errors.json"
+
+
+def test_every_case_gives_the_pinned_error_text(tmp_path: Path) -> None:
+    expected = json.loads(GOLDEN.read_text(encoding="utf-8"))
+    cases = bad_cases()
+    assert [case.name for case in cases] == [item["name"] for item in expected]
+    differences = [
+        (got, want) for got, want in zip((outcome(case, tmp_path) for case in cases), expected) if got != want
+    ]
+    assert not differences, f"{len(differences)} of {len(cases)} differ, first: {differences[0]}"
+
+
+def test_the_cases_cover_every_format_and_rule() -> None:
+    expected = json.loads(GOLDEN.read_text(encoding="utf-8"))
+    suffixes = {case.suffix for case in bad_cases()}
+    assert suffixes == {".jsonl", ".json", ".csv", ".parquet"}
+    messages = " | ".join(item.get("message", "") for item in expected)
+    for text in (
+        "not valid JSON",
+        "expected an object",
+        "has no 'box' key",
+        "has no sample_id",
+        "sample_id must be a string",
+        "sample_id is empty",
+        "duplicate sample_id (first at",
+        "score must be a number or null",
+        "score is nan (must be finite)",
+        "must be a string or null",
+        "box is null without an 'error'",
+        "box must be a list of 4 numbers",
+        "box must be exactly 4 numbers",
+        "must be a number, got",
+        "(must be finite)",
+        "is absurd",
+        "width and height must be > 0",
+        "(xyxy)",
+        "fields, the header has",
+        "more problems in this file",
+        "the Talk2Car dict format has no 'error'",
+    ):
+        assert text in messages, text
+    assert sum("rows" in item for item in expected) >= 20  # valid files too
