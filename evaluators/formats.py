@@ -1,13 +1,18 @@
-"""The accepted predictions formats, read into a typed arrow table or into records.
+"""The accepted predictions formats, each read into typed columns: reading only, no value rule.
 
     kind = detect_format(path, head)            # "jsonl", "json", "csv" or "parquet"
-    table = jsonl_table(data)                   # arrow's reading, or None where it does not take the file
-    records = jsonl_records(data)               # one Record per line, with any parse problem
+    reading = read_jsonl(data)                  # also read_talk2car, read_csv, read_parquet
+    reading.table                               # sample_id: string, box: list<float64>, optional fields
+    reading.problems, reading.wrong_type        # what the columns cannot hold, per row
 
-Each format has a native reader (pyarrow's JSON Lines, CSV and Parquet readers) and a reader of
-records, one by one, used only when the native reading fails or the table it gives does not pass
-:func:`evaluators.predictions.validate` (it then names the first bad record). Parquet files are
-always read natively; their records come from the table. The Talk2Car dict is read by ``json``.
+Each format is read natively where arrow takes the file (pyarrow's JSON Lines, CSV and Parquet
+readers). Where it refuses it (a line that is not JSON or not an object, a string where a number
+must be, a CSV row with the wrong number of fields or a cell that is not a number, a box that is
+not a list, blank lines), the records are read one by one with ``json``/``csv`` into the same
+typed columns, plus, per row, the problem of a record that could not be read (``problems``) and
+the columns whose value had the wrong type (``wrong_type``, left null in the table). Every rule
+on the values (ids, scores, null boxes, the box rule) is decided in one vectorised pass by
+:func:`evaluators.predictions.check`. The Talk2Car dict is read by ``json``.
 """
 
 from __future__ import annotations
@@ -15,7 +20,10 @@ from __future__ import annotations
 import csv
 import io
 import json
-from collections.abc import Iterator
+import math
+import re
+import sys
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -23,7 +31,7 @@ from typing import Any
 import numpy as np
 import pyarrow as pa
 
-from llmrg_data.arrow import box_array, numbers, valid_mask
+from llmrg_data.arrow import box_array, float_list_array, numbers, one_array, optional_floats, string_array, valid_mask
 from llmrg_data.errors import InputError
 
 STRING_FIELDS = ("object_id", "raw_output", "reasoning", "error", "fallback")
@@ -40,7 +48,8 @@ _SCHEMA = pa.schema(
 
 @dataclass
 class Record:
-    """One prediction as read, before validation."""
+    """One prediction as the file writes it (before any typing), with the problem of a record that
+    could not be read."""
 
     label: str  # "line 7", "row 3", "key 'abc'"
     sample_id: Any = None
@@ -103,15 +112,95 @@ def detect_format(path: Path, head: bytes) -> str:
     )
 
 
+@dataclass
+class Reading:
+    """A predictions file as read: typed columns, and per row what they cannot hold."""
+
+    table: pa.Table  # sample_id: string, box: list<float64>, the optional fields present (see _SCHEMA)
+    format: str  # "jsonl", "talk2car-json", "csv" or "parquet"
+    record: Callable[[int], Record]  # row i as the file writes it (for the message that names it)
+    labels: list[str] | None = None  # per row; None: ``label_format`` from ``first_label``
+    label_format: str = "row {}"
+    first_label: int = 0
+    problems: dict[int, str] = field(default_factory=dict)  # rows whose record could not be read, and why
+    wrong_type: dict[str, np.ndarray] = field(default_factory=dict)  # column -> rows of another type (null)
+    empty: str = "has no predictions"  # the message when there are no rows
+
+    def label(self, row: int) -> str:
+        """``line 7``, ``row 3`` or ``key 'abc'``."""
+        return self.labels[row] if self.labels is not None else self.label_format.format(row + self.first_label)
+
+
+def _number(value: Any, huge: float) -> float | None:
+    """A JSON number as float64 (an integer beyond float64 becomes ``huge`` with its sign); None otherwise."""
+    if not isinstance(value, (int, float)) or isinstance(value, bool):
+        return None
+    try:
+        return float(value)
+    except OverflowError:
+        return huge if value > 0 else -huge
+
+
+def records_reading(records: list[Record], fmt: str, empty: str = "has no predictions") -> Reading:
+    """Records read one by one as typed columns: a value of the wrong type is null and flagged in
+    ``wrong_type``; a box integer too large for float64 is kept beyond ``ABSURD_PX``."""
+    n = len(records)
+    wrong = {name: np.zeros(n, dtype=bool) for name in ("sample_id", "box", *OPTIONAL_FIELDS)}
+    ids: list[str | None] = []
+    boxes: list[list[float | None] | None] = []
+    values: dict[str, list[Any]] = {name: [] for name in OPTIONAL_FIELDS}
+    for row, rec in enumerate(records):
+        sid, box = rec.sample_id, rec.box
+        ids.append(sid if isinstance(sid, str) else None)
+        wrong["sample_id"][row] = sid is not None and not isinstance(sid, str)
+        if isinstance(box, (list, tuple)):
+            boxes.append([_number(v, sys.float_info.max) for v in box])
+        else:
+            boxes.append(None)
+            wrong["box"][row] = box is not None
+        for name in OPTIONAL_FIELDS:
+            value = rec.fields.get(name)
+            typed = _number(value, math.inf) if name in NUMBER_FIELDS else value if isinstance(value, str) else None
+            values[name].append(typed)
+            wrong[name][row] = value is not None and typed is None
+    columns: dict[str, pa.Array] = {"sample_id": string_array(ids), "box": float_list_array(boxes)}
+    for name in OPTIONAL_FIELDS:
+        if any(v is not None for v in values[name]):
+            columns[name] = (optional_floats if name in NUMBER_FIELDS else string_array)(values[name])
+    return Reading(
+        pa.table(columns),
+        fmt,
+        records.__getitem__,
+        labels=[rec.label for rec in records],
+        problems={row: rec.problem for row, rec in enumerate(records) if rec.problem},
+        wrong_type={name: mask for name, mask in wrong.items() if mask.any()},
+        empty=empty,
+    )
+
+
+def _table_record(table: pa.Table, label: Callable[[int], str]) -> Callable[[int], Record]:
+    """Row i of a typed table as a record (the values as the file holds them)."""
+
+    def record(row: int) -> Record:
+        values = table.slice(row, 1).to_pylist()[0]
+        fields = {name: values.get(name) for name in OPTIONAL_FIELDS}
+        return Record(label(row), values["sample_id"], values["box"], fields)
+
+    return record
+
+
 def _line_count(data: bytes) -> int:
     """Lines of ``data`` (a last line without its newline counts)."""
     return data.count(b"\n") + (0 if data.endswith(b"\n") else 1)
 
 
 def jsonl_table(data: bytes) -> pa.Table | None:
-    """arrow's reading of JSON Lines ``data``: None unless it gives one row per line, with boxes."""
+    """arrow's reading of JSON Lines ``data``: None unless it gives one row per line (no blank line),
+    with boxes. (A first line ``null`` is not given to arrow: pyarrow 26's reader crashes on it.)"""
     import pyarrow.json as pj
 
+    if re.match(rb"\s*null", data) or re.search(rb"(^|\n)[ \t\r]*(\n|$)", data.removesuffix(b"\n")):
+        return None
     try:
         table = pj.read_json(
             pa.BufferReader(data),
@@ -144,30 +233,59 @@ def _json_error(error: Exception) -> str:
     return f"not valid JSON ({error})"
 
 
+def _line_record(raw: bytes, label: str) -> Record:
+    """One JSON Lines line as a record, with the problem of a line that is not a record."""
+    try:
+        obj = json.loads(raw.decode("utf-8"), object_pairs_hook=no_duplicate_keys)
+    except (ValueError, UnicodeDecodeError) as error:
+        return Record(label, problem=_json_error(error))
+    if not isinstance(obj, dict):
+        kind = "an array" if isinstance(obj, list) else describe(obj)
+        return Record(label, problem=f'expected an object {{"sample_id": ..., "box": [x, y, w, h]}}, got {kind}')
+    if "box" not in obj:
+        return Record(label, sample_id=obj.get("sample_id"), problem="has no 'box' key")
+    return Record(label, obj.get("sample_id"), obj["box"], {name: obj.get(name) for name in OPTIONAL_FIELDS})
+
+
 def jsonl_records(data: bytes) -> Iterator[Record]:
     """One record per non-blank line."""
     for number, raw in enumerate(data.split(b"\n"), start=1):
-        if not raw.strip():
-            continue
-        label = f"line {number}"
-        try:
-            obj = json.loads(raw.decode("utf-8"), object_pairs_hook=no_duplicate_keys)
-        except (ValueError, UnicodeDecodeError) as error:
-            yield Record(label, problem=_json_error(error))
-            continue
-        if not isinstance(obj, dict):
-            kind = "an array" if isinstance(obj, list) else describe(obj)
-            yield Record(label, problem=f'expected an object {{"sample_id": ..., "box": [x, y, w, h]}}, got {kind}')
-            continue
-        if "box" not in obj:
-            yield Record(label, sample_id=obj.get("sample_id"), problem="has no 'box' key")
-            continue
-        yield Record(label, obj.get("sample_id"), obj["box"], {name: obj.get(name) for name in OPTIONAL_FIELDS})
+        if raw.strip():
+            yield _line_record(raw, f"line {number}")
 
 
-def talk2car_records(path: Path, data: bytes) -> list[Record] | None:
-    """The records of the Talk2Car dict ``{command_token: [x, y, w, h]}``; None when the file is
-    JSON Lines after all (several JSON values, or one record object)."""
+def read_jsonl(data: bytes) -> Reading:
+    """A JSON Lines file: arrow's reading when it takes the file, else its records one by one. Where
+    arrow gives a null box the line is read again to tell a missing 'box' key (or a line ``null``)
+    from ``"box": null``; an infinite box value in arrow's reading may be an integer beyond float64,
+    so such a file is read record by record."""
+    table = jsonl_table(data)
+    if table is not None:
+        import pyarrow.compute as pc
+
+        values = pc.list_flatten(table.column("box"))
+        if values.null_count < len(values) and np.isinf(numbers(values, fill=0.0)).any():
+            table = None
+    if table is None:
+        return records_reading(list(jsonl_records(data)), "jsonl")
+    ends = np.flatnonzero(np.frombuffer(data, dtype=np.uint8) == ord("\n")) if table.column("box").null_count else None
+
+    def record(row: int) -> Record:
+        nonlocal ends
+        if ends is None:
+            ends = np.flatnonzero(np.frombuffer(data, dtype=np.uint8) == ord("\n"))
+        start = 0 if row == 0 else int(ends[row - 1]) + 1
+        end = int(ends[row]) if row < len(ends) else len(data)
+        return _line_record(data[start:end], f"line {row + 1}")
+
+    null_boxes = np.flatnonzero(~valid_mask(table.column("box")))
+    problems = {int(row): problem for row in null_boxes if (problem := record(int(row)).problem)}
+    return Reading(table, "jsonl", record, label_format="line {}", first_label=1, problems=problems)
+
+
+def read_talk2car(path: Path, data: bytes) -> Reading | None:
+    """The Talk2Car dict ``{command_token: [x, y, w, h]}``; None when the file is JSON Lines after
+    all (several JSON values, or one record object)."""
     try:
         payload = json.loads(data.decode("utf-8-sig"), object_pairs_hook=no_duplicate_keys)
     except json.JSONDecodeError as error:
@@ -190,7 +308,8 @@ def talk2car_records(path: Path, data: bytes) -> list[Record] | None:
     if not payload:
         raise InputError(path, "has no predictions (empty object)")
     null = "box is null (the Talk2Car dict format has no 'error')"
-    return [Record(f"key {k!r}", k, v, problem=null if v is None else None) for k, v in payload.items()]
+    records = [Record(f"key {k!r}", k, v, problem=null if v is None else None) for k, v in payload.items()]
+    return records_reading(records, "talk2car-json")
 
 
 def csv_text(path: Path, data: bytes) -> str:
@@ -242,7 +361,12 @@ def csv_table(data: bytes, text: str) -> pa.Table | None:
         return None  # blank lines
     values = np.column_stack([numbers(raw.column(c)) for c in COORDINATES])
     values[no_box] = 0.0
-    columns = {"sample_id": raw.column("sample_id"), "box": box_array(values, valid=~no_box)}
+    ids = one_array(raw.column("sample_id"))
+    if ids.null_count:  # an empty cell is an empty id, as the csv module reads it
+        import pyarrow.compute as pc
+
+        ids = pc.fill_null(ids, "")
+    columns = {"sample_id": ids, "box": box_array(values, valid=~no_box)}
     return pa.table(columns | {n: raw.column(n) for n in OPTIONAL_FIELDS if n in raw.column_names})
 
 
@@ -346,10 +470,24 @@ def parquet_table(path: Path, stream: bytes | None = None) -> tuple[pa.Table, di
     return table, meta, (f"{path.name} (Parquet metadata llmrg_run)" if raw_meta else None)
 
 
-def table_records(table: pa.Table) -> Iterator[Record]:
-    """The records of a typed table (a Parquet file's), labelled ``row i``."""
-    names = [n for n in OPTIONAL_FIELDS if n in table.column_names]
-    ids, boxes = table.column("sample_id").to_pylist(), table.column("box").to_pylist()
-    extra = {n: table.column(n).to_pylist() for n in names}
-    for index in range(table.num_rows):
-        yield Record(f"row {index}", ids[index], boxes[index], {n: extra[n][index] for n in names})
+def read_csv(path: Path, data: bytes) -> Reading:
+    """A CSV file: arrow's reading when it takes the file, else its records one by one."""
+    text = csv_text(path, data)
+    table = csv_table(data, text)
+    if table is None:
+        return records_reading(list(csv_records(text)), "csv", "has no predictions (only a header)")
+    label = "line {}".format
+    return Reading(
+        table,
+        "csv",
+        _table_record(table, lambda row: label(row + 2)),
+        label_format="line {}",
+        first_label=2,
+        empty="has no predictions (only a header)",
+    )
+
+
+def read_parquet(path: Path, stream: bytes | None = None) -> tuple[Reading, dict[str, Any], str | None]:
+    """A Parquet file read by :func:`parquet_table`, with its run metadata and where that came from."""
+    table, meta, meta_source = parquet_table(path, stream)
+    return Reading(table, "parquet", _table_record(table, "row {}".format)), meta, meta_source

@@ -24,19 +24,20 @@ with a non-empty ``error``; it is scored as a miss.
 Validation: every box must be exactly 4 finite numbers with ``w > 0`` and ``h > 0`` (for
 ``box_format="xyxy"``: ``x2 > x1`` and ``y2 > y1``) and no coordinate beyond ``ABSURD_PX``
 pixels; sample ids must be non-empty strings and unique. Boxes are never rescaled and never chosen
-among several. A file is read natively and checked at once by :func:`validate`; only when that
-fails is it read record by record, each record checked by :meth:`Checker.add`, to name the first
-bad one: an :class:`~llmrg_data.errors.InputError` naming the file, the line/row/key, the sample
-id and what is wrong, followed by the count of further problems in the file.
+among several. :mod:`evaluators.formats` reads a file into typed columns (natively, or record by
+record where arrow refuses it, with the problems of the records it could not read); :func:`check`
+then decides every rule in one vectorised pass, one boolean mask per rule in the order above, and
+names the first bad record from those masks: an :class:`~llmrg_data.errors.InputError` naming the
+file, the line/row/key, the sample id and what is wrong, followed by the count of further problems
+in the file.
 """
 
 from __future__ import annotations
 
 import hashlib
 import json
-import math
 import re
-from collections.abc import Callable, Iterable
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -45,20 +46,14 @@ import numpy as np
 import pyarrow as pa
 
 import evaluators.formats as formats  # (not `from evaluators import`: no lookup through the package)
-from evaluators.formats import NUMBER_FIELDS, OPTIONAL_FIELDS, Record, describe
-from llmrg_data.arrow import (
-    box_values,
-    float_list_array,
-    float_view,
-    numbers,
-    one_array,
-    optional_floats,
-    string_array,
-    valid_mask,
-)
-from llmrg_data.boxes import ABSURD_PX, BOX_FORMATS, valid_boxes
+from evaluators.formats import NUMBER_FIELDS, OPTIONAL_FIELDS, Reading, describe
+from llmrg_data.arrow import bool_array, integers, numbers, one_array, valid_mask
+from llmrg_data.boxes import ABSURD_PX, BOX_FORMATS, box_rule
 from llmrg_data.errors import InputError
 from llmrg_data.fileio import JSONObject
+
+Rule = tuple[np.ndarray, Callable[[int], str]]  # rows that break a rule, and the message for one of them
+NULL_BOX = 'box is null without an \'error\' (a null box must say why, e.g. "error": "parse_failure")'
 
 
 @dataclass
@@ -91,163 +86,134 @@ def _short(box: Any) -> str:
     return text if len(text) <= 80 else text[:77] + "..."
 
 
-def box_problem(box: Any, box_format: str = "xywh") -> str | None:
-    """Why ``box`` is not a valid predicted box, or None. ``None`` itself is handled by the caller."""
-    names = "[x, y, w, h]" if box_format == "xywh" else "[x1, y1, x2, y2]"
-    if not isinstance(box, (list, tuple)):
-        return f"box must be a list of 4 numbers {names}, got {describe(box)}"
-    if len(box) != 4:
-        return f"box must be exactly 4 numbers {names}, got {len(box)} values {_short(box)}"
-    for index, value in enumerate(box):
-        if not isinstance(value, (int, float)) or isinstance(value, bool):
-            return f"box[{index}] must be a number, got {describe(value)}"
-        if isinstance(value, float) and not math.isfinite(value):
-            return f"box[{index}] is {value} (must be finite)"
-        if abs(value) > ABSURD_PX:  # (an integer too large for a float is shown by its first digits)
-            shown = f"{value:g}" if abs(value) < 1e300 else f"{str(value)[:12]}..."
-            return f"box[{index}] = {shown} is absurd (|value| > {ABSURD_PX:g} px; boxes are pixels, never rescaled)"
-    x, y, a, b = (float(v) for v in box)
-    if box_format == "xyxy":
-        if a <= x or b <= y:
-            return f"box {_short(box)} is empty: x2 must exceed x1 and y2 must exceed y1 (xyxy)"
-    elif a <= 0 or b <= 0:
-        return f"box {_short(box)} has w={a:g}, h={b:g}: width and height must be > 0"
-    return None
+def _absurd(value: Any) -> str:
+    """An absurd coordinate as written: an integer too large for ``:g`` by its first digits."""
+    return f"{value:g}" if abs(value) < 1e300 else f"{str(value)[:12]}..."
 
 
-def _field_problem(name: str, value: Any) -> str | None:
-    if value is None:
-        return None
-    if name in NUMBER_FIELDS:
-        if not isinstance(value, (int, float)) or isinstance(value, bool):
-            return f"{name} must be a number or null, got {describe(value)}"
-        return None if math.isfinite(value) else f"{name} is {value} (must be finite)"
-    return None if isinstance(value, str) else f"{name} must be a string or null, got {describe(value)}"
-
-
-def _record_problem(rec: Record, seen: dict[str, str], box_format: str) -> str | None:
-    """The first problem of one record, in the order the rules are listed in the module docstring."""
-    sid = rec.sample_id
-    if rec.problem:
-        return rec.problem
-    if sid is None:
-        return "has no sample_id"
-    if not isinstance(sid, str):
-        return f"sample_id must be a string, got {describe(sid)}"
-    if not sid:
-        return "sample_id is empty"
-    if sid in seen:
-        return f"duplicate sample_id (first at {seen[sid]})"
-    for name in OPTIONAL_FIELDS:
-        problem = _field_problem(name, rec.fields.get(name))
-        if problem:
-            return problem
-    if rec.box is None:
-        if rec.fields.get("error"):
-            return None
-        return 'box is null without an \'error\' (a null box must say why, e.g. "error": "parse_failure")'
-    return box_problem(rec.box, box_format)
-
-
-class Checker:
-    """Checks records one by one, keeping the valid values, the first problem and a count."""
-
-    def __init__(self, path: Path, box_format: str) -> None:
-        self.path, self.box_format = path, box_format
-        self.first: tuple[str, str] | None = None
-        self.count = 0
-        self.seen: dict[str, str] = {}
-        self.boxes: list[Any] = []
-        self.values: dict[str, list[Any]] = {name: [] for name in OPTIONAL_FIELDS}
-
-    def add(self, rec: Record) -> None:
-        """Check one record: keep it when valid, else count its problem."""
-        problem = _record_problem(rec, self.seen, self.box_format)
-        if problem:
-            sid = rec.sample_id
-            where = rec.label if not isinstance(sid, str) or not sid else f"{rec.label} (sample_id {sid})"
-            self.count += 1
-            self.first = self.first or (where, problem)
-            return
-        self.seen[rec.sample_id] = rec.label
-        self.boxes.append(None if rec.box is None else [float(v) for v in rec.box])
-        for name in OPTIONAL_FIELDS:
-            self.values[name].append(rec.fields.get(name))
-
-    def table(self, records: Iterable[Record], empty: str) -> tuple[pa.Table, list[str]]:
-        """Check every record; raise the first problem (with the count of the others), else the
-        valid records as a table and their labels. ``empty``: the message when there are none."""
-        for record in records:
-            self.add(record)
-        if self.first is not None:
-            where, message = self.first
-            more = self.count - 1
-            if more:
-                message += f" (and {more:,} more problem{'s' if more > 1 else ''} in this file)"
-            raise InputError(self.path, message, where)
-        if not self.seen:
-            raise InputError(self.path, empty)
-        columns: dict[str, Any] = {"sample_id": string_array(list(self.seen)), "box": float_list_array(self.boxes)}
-        for name in OPTIONAL_FIELDS:
-            if any(v is not None for v in self.values[name]):
-                columns[name] = (optional_floats if name in NUMBER_FIELDS else string_array)(self.values[name])
-        return pa.table(columns), list(self.seen.values())
-
-
-def validate(table: pa.Table, box_format: str) -> bool:
-    """True when every record of a typed table passes every rule (vectorised; a NaN or an infinity
-    fails the bounds)."""
+def _box_values(box: pa.Array) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(lengths (n,), -1 where null; (n, 4) float64 values of the 4-value lists, NaN elsewhere;
+    (n, 4) True where such a list holds a null) of a list<float64> array."""
     import pyarrow.compute as pc
 
+    n = len(box)
+    lengths = integers(pc.list_value_length(box))
+    four = lengths == 4
+    flat = box.values  # (the offsets point into the whole child array)
+    if four.all() and box.offset == 0 and len(flat) == 4 * n and not flat.null_count:
+        return lengths, numbers(flat).reshape(n, 4), np.zeros((n, 4), dtype=bool)
+    values, missing = np.full((n, 4), np.nan), np.zeros((n, 4), dtype=bool)
+    at = integers(box.offsets)[:-1][four][:, None] + np.arange(4)
+    values[four], missing[four] = numbers(flat)[at], ~valid_mask(flat)[at]
+    return lengths, values, missing
+
+
+def _duplicates(ids: pa.Array, usable: np.ndarray, other_bad: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Rows whose id (``usable``: a non-empty string) is that of an earlier row kept as valid (the
+    first one with that id that breaks no other rule), and for each row that kept row (n where none)."""
+    import pyarrow.compute as pc
+
+    n = len(ids)
+    kept = np.full(n, n)
+    candidates = ids if usable.all() else ids.filter(bool_array(usable))
+    if pc.count_distinct(candidates).as_py() == len(candidates):
+        return np.zeros(n, dtype=bool), kept
+    codes = integers(pc.dictionary_encode(ids).indices)  # -1 where null
+    keep = np.flatnonzero(usable & ~other_bad)
+    first = np.full(int(codes.max()) + 2, n)  # (the last slot answers code -1)
+    present, at = np.unique(codes[keep], return_index=True)
+    first[present] = keep[at]
+    kept = first[codes]
+    return usable & (kept < np.arange(n)), kept
+
+
+def check(reading: Reading, path: Path, box_format: str) -> np.ndarray:
+    """The one validation pass: a mask per rule, in the order of the module docstring, over the
+    typed columns; raise an InputError naming the first bad record (the smallest row that breaks
+    any rule, with the first rule it breaks) and the count of the others. Return the (n, 4) boxes
+    as written (NaN rows where null)."""
+    import pyarrow.compute as pc
+
+    table, n, record = reading.table, reading.table.num_rows, reading.record
+    if n == 0:
+        raise InputError(path, reading.empty)
+    none = np.zeros(n, dtype=bool)
+    wrong = {name: reading.wrong_type.get(name, none) for name in ("sample_id", "box", *OPTIONAL_FIELDS)}
+    unread = none.copy()
+    unread[list(reading.problems)] = True
     ids = one_array(table.column("sample_id"))
-    if ids.null_count or table.num_rows == 0 or int(pc.min(pc.binary_length(ids)).as_py()) == 0:
-        return False
-    if len(pc.unique(ids)) != len(ids):
-        return False
-    for name in (n for n in NUMBER_FIELDS if n in table.column_names):
-        if not np.isfinite(numbers(table.column(name), fill=0.0)).all():
-            return False
+    id_missing = ~valid_mask(ids) & ~wrong["sample_id"]
+    id_empty = numbers(pc.binary_length(ids), fill=1.0) == 0
+    rules: list[Rule] = [
+        (unread, reading.problems.__getitem__),
+        (wrong["sample_id"], lambda r: f"sample_id must be a string, got {describe(record(r).sample_id)}"),
+        (id_missing, lambda r: "has no sample_id"),
+        (id_empty, lambda r: "sample_id is empty"),
+    ]
+    duplicate_at = len(rules)
+    for name in OPTIONAL_FIELDS:
+        kind = "a number" if name in NUMBER_FIELDS else "a string"
+        rules += [
+            (wrong[name], lambda r, f=name, k=kind: f"{f} must be {k} or null, got {describe(record(r).fields.get(f))}")
+        ]
+        if name in NUMBER_FIELDS and name in table.column_names:
+            values = numbers(table.column(name), fill=0.0)
+            rules += [(~np.isfinite(values), lambda r, f=name, v=values: f"{f} is {float(v[r])} (must be finite)")]
     box = one_array(table.column("box"))
-    valid = valid_mask(box)
-    if box.null_count:
-        if "error" not in table.column_names:
-            return False
+    has_error = none
+    if "error" in table.column_names:
         has_error = numbers(pc.utf8_length(table.column("error")), fill=0.0) > 0
-        if not has_error[~valid].all():
-            return False
-    if not np.all(numbers(pc.list_value_length(box), fill=4.0) == 4):
-        return False
-    flat = pc.list_flatten(box)
-    values = float_view(flat)  # (read only here: no copy)
-    return not flat.null_count and bool(valid_boxes(values.reshape(-1, 4), box_format).all())
-
-
-def _read(path: Path, kind: str, data: bytes, box_format: str) -> tuple[pa.Table, list[str] | None, str]:
-    """(table, labels or None for the default ones, format) of a text predictions file."""
-    records = formats.talk2car_records(path, data) if kind == "json" else None
-    if records is not None:
-        boxes = [r.box for r in records]
-        numbers_only = all(type(b) is list and len(b) == 4 and all(type(v) in (int, float) for v in b) for b in boxes)
-        if numbers_only and all(abs(v) <= ABSURD_PX for b in boxes for v in b):  # then each is a float64
-            table = pa.table(
-                {"sample_id": string_array([r.sample_id for r in records]), "box": float_list_array(boxes)}
+    names = "[x, y, w, h]" if box_format == "xywh" else "[x1, y1, x2, y2]"
+    lengths, boxes, missing = _box_values(box)
+    four = lengths == 4
+    rules += [
+        ((lengths < 0) & ~wrong["box"] & ~has_error, lambda r: NULL_BOX),
+        (wrong["box"], lambda r: f"box must be a list of 4 numbers {names}, got {describe(record(r).box)}"),
+        (
+            (lengths >= 0) & ~four,
+            lambda r: f"box must be exactly 4 numbers {names}, got {lengths[r]} values {_short(record(r).box)}",
+        ),
+    ]
+    finite, within, positive = box_rule(boxes, box_format)
+    for i in range(4):  # each value: a number, finite, not absurd
+        rules += [
+            (missing[:, i], lambda r, i=i: f"box[{i}] must be a number, got {describe(record(r).box[i])}"),
+            (four & ~missing[:, i] & ~finite[:, i], lambda r, i=i: f"box[{i}] is {record(r).box[i]} (must be finite)"),
+            (
+                finite[:, i] & ~within[:, i],
+                lambda r, i=i: (
+                    f"box[{i}] = {_absurd(record(r).box[i])} is absurd "
+                    f"(|value| > {ABSURD_PX:g} px; boxes are pixels, never rescaled)"
+                ),
+            ),
+        ]
+    if box_format == "xyxy":
+        size = "is empty: x2 must exceed x1 and y2 must exceed y1 (xyxy)"
+        rules.append((four & within.all(axis=1) & ~positive, lambda r: f"box {_short(record(r).box)} {size}"))
+    else:
+        rules.append(
+            (
+                four & within.all(axis=1) & ~positive,
+                lambda r: (
+                    f"box {_short(record(r).box)} has w={boxes[r, 2]:g}, h={boxes[r, 3]:g}: "
+                    "width and height must be > 0"
+                ),
             )
-            if validate(table, box_format):
-                return table, [r.label for r in records], "talk2car-json"
-        return (*Checker(path, box_format).table(records, "has no predictions"), "talk2car-json")
-    if kind == "csv":
-        text = formats.csv_text(path, data)
-        table = formats.csv_table(data, text)
-        if table is not None and validate(table, box_format):
-            return table, None, "csv"
-        return (
-            *Checker(path, box_format).table(formats.csv_records(text), "has no predictions (only a header)"),
-            "csv",
         )
-    table = formats.jsonl_table(data)  # JSON Lines (or a .json file that holds them)
-    if table is not None and validate(table, box_format):
-        return table, None, "jsonl"
-    return (*Checker(path, box_format).table(formats.jsonl_records(data), "has no predictions"), "jsonl")
+    other_bad = np.logical_or.reduce([mask for mask, _ in rules])
+    usable = ~wrong["sample_id"] & ~id_missing & ~id_empty & ~unread
+    duplicate, kept = _duplicates(ids, usable, other_bad)
+    rules.insert(duplicate_at, (duplicate, lambda r: f"duplicate sample_id (first at {reading.label(int(kept[r]))})"))
+    bad = other_bad | duplicate
+    if not bad.any():
+        return boxes
+    row = int(np.argmax(bad))
+    message = next(problem(row) for mask, problem in rules if mask[row])
+    more = int(bad.sum()) - 1
+    if more:
+        message += f" (and {more:,} more problem{'s' if more > 1 else ''} in this file)"
+    sid, where = record(row).sample_id, reading.label(row)
+    raise InputError(path, message, f"{where} (sample_id {sid})" if isinstance(sid, str) and sid else where)
 
 
 def _read_bytes(path: Path) -> bytes:
@@ -291,28 +257,25 @@ def load_predictions(path: str | Path, box_format: str = "xywh") -> Predictions:
         raise InputError(path, "is empty")
     kind = "parquet" if text_at is None else formats.detect_format(path, data[text_at.start() : text_at.start() + 4096])
     meta: dict[str, Any] = {}
-    meta_source = labels = None
+    meta_source = None
     if kind == "parquet":
-        table, meta, meta_source = formats.parquet_table(path, data if pipe else None)
-        fmt = "parquet"
-        if not validate(table, box_format):
-            table, labels = Checker(path, box_format).table(formats.table_records(table), "has no predictions")
-    else:
-        table, labels, fmt = _read(path, kind, data, box_format)
+        reading, meta, meta_source = formats.read_parquet(path, data if pipe else None)
+    elif kind == "csv":
+        reading = formats.read_csv(path, data)
+    else:  # the Talk2Car dict, or JSON Lines (also in a .json file)
+        reading = (formats.read_talk2car(path, data) if kind == "json" else None) or formats.read_jsonl(data)
+    boxes = check(reading, path, box_format)
+    table = reading.table
     side = _read_sidecar(path)
     if side is not None:
         meta, meta_source = side, sidecar_path(path).name
-    box = one_array(table.column("box"))
-    boxes = box_values(box)
-    has_box = valid_mask(box)
+    has_box = valid_mask(table.column("box"))
     if box_format == "xyxy":
         boxes[:, 2:] -= boxes[:, :2]
     fields = {n: one_array(table.column(n)) for n in OPTIONAL_FIELDS if n in table.column_names}
-    default = {"jsonl": "line {}", "csv": "line {}"}.get(fmt, "row {}")
-    first = {"jsonl": 1, "csv": 2}.get(fmt, 0)
     return Predictions(
         path=path,
-        format=fmt,
+        format=reading.format,
         sample_ids=one_array(table.column("sample_id")),
         boxes=boxes,
         has_box=has_box,
@@ -320,6 +283,6 @@ def load_predictions(path: str | Path, box_format: str = "xywh") -> Predictions:
         meta=meta,
         meta_source=meta_source,
         box_format=box_format,
-        labels=(lambda i: labels[i]) if labels is not None else (lambda i: default.format(i + first)),
+        labels=reading.label,
         sha256=hashlib.sha256(data).hexdigest() if data else sha256_file(path),
     )

@@ -84,19 +84,21 @@ def box_array(boxes: np.ndarray, valid: np.ndarray | None = None) -> pa.Array:
     )
 
 
-def float_list_array(rows: Sequence[Sequence[float] | None]) -> pa.Array:
-    """Python lists of floats (or None) as list<float64>."""
+def float_list_array(rows: Sequence[Sequence[float | None] | None]) -> pa.Array:
+    """Python lists of floats (or None: a null list, or a null value in a list) as list<float64>."""
     valid = np.fromiter((r is not None for r in rows), dtype=bool, count=len(rows))
     lengths = np.fromiter((0 if r is None else len(r) for r in rows), dtype=np.int64, count=len(rows))
     offsets = np.zeros(len(rows) + 1, dtype=np.int32)
     np.cumsum(lengths, out=offsets[1:])
-    flat = np.fromiter((v for r in rows if r is not None for v in r), dtype=np.float64, count=int(lengths.sum()))
+    values = [v for r in rows if r is not None for v in r]
+    flat = np.fromiter((np.nan if v is None else v for v in values), dtype=np.float64, count=len(values))
+    present = np.fromiter((v is not None for v in values), dtype=bool, count=len(values))
     return pa.Array.from_buffers(
         pa.list_(pa.float64()),
         len(rows),
         [_validity(valid), pa.py_buffer(offsets)],
         null_count=_null_count(valid),
-        children=[float_array(flat)],
+        children=[float_array(flat, present)],
     )
 
 

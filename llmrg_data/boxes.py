@@ -8,6 +8,7 @@ The toolkit's one box convention is ``[x, y, w, h]`` in float pixels with a top-
     ious = iou_xywh(pred, target)       # row-wise IoU of two (N, 4) arrays
     matrix = iou_matrix_xywh(a, b)      # (N, 4) x (M, 4) -> (N, M)
     valid_boxes(boxes)                  # (N,) bool: the one validity rule, for data and predictions alike
+    finite, within, positive = box_rule(boxes)   # its parts, per value and per row (to name what fails)
     box_problem([1, 2, 0, 4])           # "has non-positive size w=0, h=4" (None for a valid box)
 
 A valid box has 4 finite numbers, none beyond ``ABSURD_PX`` pixels from the origin (no camera
@@ -29,13 +30,25 @@ BOX_FORMATS = ("xywh", "xyxy")  # the box formats a predictions file may use (xy
 ABSURD_PX = 1e5  # no camera image is 100,000 px wide: a larger coordinate is a unit or scale bug
 
 
+def box_rule(
+    boxes: npt.ArrayLike, box_format: str = "xywh"
+) -> tuple[npt.NDArray[np.bool_], npt.NDArray[np.bool_], npt.NDArray[np.bool_]]:
+    """The box rule's parts for an (N, 4) array: (N, 4) finite values, (N, 4) values within
+    ``ABSURD_PX`` (a NaN or an infinity is not), (N,) positive size (``xyxy``: x2 > x1, y2 > y1)."""
+    array = as_boxes(boxes)
+    with np.errstate(invalid="ignore"):
+        within = np.abs(array) <= ABSURD_PX
+        if box_format == "xyxy":
+            positive = (array[:, 2] > array[:, 0]) & (array[:, 3] > array[:, 1])
+        else:
+            positive = (array[:, 2] > 0) & (array[:, 3] > 0)
+    return np.isfinite(array), within, positive
+
+
 def valid_boxes(boxes: npt.ArrayLike, box_format: str = "xywh") -> npt.NDArray[np.bool_]:
     """The box rule (see the module docstring) per row of an (N, 4) array: a NaN or an infinity fails."""
-    array = as_boxes(boxes)
-    within = (np.abs(array) <= ABSURD_PX).all(axis=1)
-    if box_format == "xyxy":
-        return within & (array[:, 2] > array[:, 0]) & (array[:, 3] > array[:, 1])
-    return within & (array[:, 2] > 0) & (array[:, 3] > 0)
+    _, within, positive = box_rule(boxes, box_format)
+    return within.all(axis=1) & positive
 
 
 def box_problem(box: Any) -> str | None:

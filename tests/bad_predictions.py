@@ -308,7 +308,7 @@ def bad_cases(seed: int = 27, per_kind: int = 150) -> list[Case]:
     each (about a tenth of them valid), then large files."""
     rng = random.Random(seed)
     cases: list[Case] = []
-    for number in range(per_kind):
+    for _ in range(per_kind):
         for make in (_jsonl_case, _jsonl_case, _csv_case, _talk2car_case, _parquet_case):
             cases.append(make(rng, len(cases), rng.choice(["xywh", "xywh", "xyxy"])))
     cases += [_big_case(rng, len(cases) + number, suffix) for number, suffix in enumerate([".jsonl", ".csv"] * 3)]

@@ -2,7 +2,8 @@
 
 The cases come from :func:`bad_predictions.bad_cases` (seed 27). ``tests/fixtures/bad_predictions_errors.json``
 holds what the record-by-record validation (``Checker``, before the one vectorised pass; commit a531d17)
-made of each: the error's record label and message, or the number of predictions read. It was made,
+made of each: the error's record label and message, or the number of predictions read (``CHANGED``
+below: the two outcomes that differ on purpose). It was made,
 and is regenerated only on purpose (a message meant to change), with that code first on the path::
 
     git archive a531d17 | tar -x -C /tmp/old
@@ -18,10 +19,26 @@ from pathlib import Path
 from bad_predictions import bad_cases, outcome
 
 GOLDEN = Path(__file__).resolve().parents[1] / "fixtures" / "bad_predictions_errors.json"
+# The two outcomes that changed on purpose: files the old code accepted only because arrow's reading of
+# them passed, although its own record-by-record rules (used when any other line was bad) reject them.
+CHANGED = {
+    "jsonl0105": {  # a line without a 'box' key but with an 'error': arrow reads it as a null box
+        "name": "jsonl0105",
+        "names_file": True,
+        "record": "line 29 (sample_id s00028)",
+        "message": "has no 'box' key",
+    },
+    "jsonl0200": {  # two objects on line 14 and a blank line at the end: as many rows as lines, 21 read
+        "name": "jsonl0200",
+        "names_file": True,
+        "record": "line 14",
+        "message": "not valid JSON (Extra data at column 42)",
+    },
+}
 
 
 def test_every_case_gives_the_pinned_error_text(tmp_path: Path) -> None:
-    expected = json.loads(GOLDEN.read_text(encoding="utf-8"))
+    expected = [CHANGED.get(item["name"], item) for item in json.loads(GOLDEN.read_text(encoding="utf-8"))]
     cases = bad_cases()
     assert [case.name for case in cases] == [item["name"] for item in expected]
     differences = [
