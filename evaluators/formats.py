@@ -21,7 +21,6 @@ import csv
 import io
 import json
 import math
-import re
 import sys
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
@@ -189,17 +188,19 @@ def _table_record(table: pa.Table, label: Callable[[int], str]) -> Callable[[int
     return record
 
 
-def _line_count(data: bytes) -> int:
-    """Lines of ``data`` (a last line without its newline counts)."""
-    return data.count(b"\n") + (0 if data.endswith(b"\n") else 1)
+def _line_ends(data: bytes) -> np.ndarray:
+    """The offsets of the newlines of ``data``."""
+    return np.flatnonzero(np.frombuffer(data, dtype=np.uint8) == ord("\n"))
 
 
-def jsonl_table(data: bytes) -> pa.Table | None:
-    """arrow's reading of JSON Lines ``data``: None unless it gives one row per line (no blank line),
-    with boxes. (A first line ``null`` is not given to arrow: pyarrow 26's reader crashes on it.)"""
+def jsonl_table(data: bytes, ends: np.ndarray) -> pa.Table | None:
+    """arrow's reading of JSON Lines ``data`` (newlines at ``ends``): None unless every line starts
+    with ``{`` (no blank line; no line ``null``, on which pyarrow 26's reader crashes) and it gives
+    one row per line, so that row i is line i + 1."""
     import pyarrow.json as pj
 
-    if re.match(rb"\s*null", data) or re.search(rb"(^|\n)[ \t\r]*(\n|$)", data.removesuffix(b"\n")):
+    starts = np.concatenate(([0], ends[:-1] + 1 if data.endswith(b"\n") else ends + 1))
+    if not (np.frombuffer(data, dtype=np.uint8)[starts] == ord("{")).all():
         return None
     try:
         table = pj.read_json(
@@ -209,7 +210,7 @@ def jsonl_table(data: bytes) -> pa.Table | None:
         )
     except (pa.ArrowException, ValueError):
         return None
-    if table.num_rows != _line_count(data) or "box" not in table.column_names:
+    if table.num_rows != len(starts):
         return None
     # the optional fields that no line has are left out, and the blocks' chunks are joined once
     used = [n for n in table.column_names if n in ("sample_id", "box") or table.column(n).null_count < table.num_rows]
@@ -256,24 +257,20 @@ def jsonl_records(data: bytes) -> Iterator[Record]:
 
 def read_jsonl(data: bytes) -> Reading:
     """A JSON Lines file: arrow's reading when it takes the file, else its records one by one. Where
-    arrow gives a null box the line is read again to tell a missing 'box' key (or a line ``null``)
-    from ``"box": null``; an infinite box value in arrow's reading may be an integer beyond float64,
+    arrow gives a null box the line is read again to tell a missing 'box' key from ``"box": null``; an infinite box value in arrow's reading may be an integer beyond float64,
     so such a file is read record by record."""
-    table = jsonl_table(data)
+    ends = _line_ends(data)
+    table = jsonl_table(data, ends)
     if table is not None:
         import pyarrow.compute as pc
 
         values = pc.list_flatten(table.column("box"))
-        if values.null_count < len(values) and np.isinf(numbers(values, fill=0.0)).any():
+        if np.isinf(numbers(values, fill=0.0)).any():
             table = None
     if table is None:
         return records_reading(list(jsonl_records(data)), "jsonl")
-    ends = np.flatnonzero(np.frombuffer(data, dtype=np.uint8) == ord("\n")) if table.column("box").null_count else None
 
     def record(row: int) -> Record:
-        nonlocal ends
-        if ends is None:
-            ends = np.flatnonzero(np.frombuffer(data, dtype=np.uint8) == ord("\n"))
         start = 0 if row == 0 else int(ends[row - 1]) + 1
         end = int(ends[row]) if row < len(ends) else len(data)
         return _line_record(data[start:end], f"line {row + 1}")

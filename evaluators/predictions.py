@@ -116,7 +116,7 @@ def _duplicates(ids: pa.Array, usable: np.ndarray, other_bad: np.ndarray) -> tup
     n = len(ids)
     kept = np.full(n, n)
     candidates = ids if usable.all() else ids.filter(bool_array(usable))
-    if pc.count_distinct(candidates).as_py() == len(candidates):
+    if len(pc.unique(candidates)) == len(candidates):
         return np.zeros(n, dtype=bool), kept
     codes = integers(pc.dictionary_encode(ids).indices)  # -1 where null
     keep = np.flatnonzero(usable & ~other_bad)
