@@ -188,11 +188,6 @@ def _table_record(table: pa.Table, label: Callable[[int], str]) -> Callable[[int
     return record
 
 
-def _line_ends(data: bytes) -> np.ndarray:
-    """The offsets of the newlines of ``data``."""
-    return np.flatnonzero(np.frombuffer(data, dtype=np.uint8) == ord("\n"))
-
-
 def jsonl_table(data: bytes, ends: np.ndarray) -> pa.Table | None:
     """arrow's reading of JSON Lines ``data`` (newlines at ``ends``): None unless every line starts
     with ``{`` (no blank line; no line ``null``, on which pyarrow 26's reader crashes) and it gives
@@ -259,7 +254,7 @@ def read_jsonl(data: bytes) -> Reading:
     """A JSON Lines file: arrow's reading when it takes the file, else its records one by one. Where
     arrow gives a null box the line is read again to tell a missing 'box' key from ``"box": null``; an infinite box value in arrow's reading may be an integer beyond float64,
     so such a file is read record by record."""
-    ends = _line_ends(data)
+    ends = np.flatnonzero(np.frombuffer(data, dtype=np.uint8) == ord("\n"))
     table = jsonl_table(data, ends)
     if table is not None:
         import pyarrow.compute as pc
