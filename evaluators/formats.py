@@ -17,6 +17,7 @@ on the values (ids, scores, null boxes, the box rule) is decided in one vectoris
 
 from __future__ import annotations
 
+import codecs
 import csv
 import io
 import json
@@ -188,13 +189,12 @@ def _table_record(table: pa.Table, label: Callable[[int], str]) -> Callable[[int
     return record
 
 
-def jsonl_table(data: bytes, ends: np.ndarray) -> pa.Table | None:
-    """arrow's reading of JSON Lines ``data`` (newlines at ``ends``): None unless every line starts
-    with ``{`` (no blank line; no line ``null``, on which pyarrow 26's reader crashes) and it gives
-    one row per line, so that row i is line i + 1."""
+def jsonl_table(data: bytes, starts: np.ndarray) -> pa.Table | None:
+    """arrow's reading of JSON Lines ``data`` (lines beginning at ``starts``): None unless every line
+    starts with ``{`` (no blank line; no line ``null``, on which pyarrow 26's reader crashes) and it
+    gives one row per line, so that row i is line i + 1."""
     import pyarrow.json as pj
 
-    starts = np.concatenate(([0], ends[:-1] + 1 if data.endswith(b"\n") else ends + 1))
     if not (np.frombuffer(data, dtype=np.uint8)[starts] == ord("{")).all():
         return None
     try:
@@ -255,7 +255,9 @@ def read_jsonl(data: bytes) -> Reading:
     arrow gives a null box the line is read again to tell a missing 'box' key from ``"box": null``; an infinite box value in arrow's reading may be an integer beyond float64,
     so such a file is read record by record."""
     ends = np.flatnonzero(np.frombuffer(data, dtype=np.uint8) == ord("\n"))
-    table = jsonl_table(data, ends)
+    first = len(codecs.BOM_UTF8) if data.startswith(codecs.BOM_UTF8) else 0  # (arrow reads past a BOM)
+    starts = np.concatenate(([first], ends[:-1] + 1 if data.endswith(b"\n") else ends + 1))
+    table = jsonl_table(data, starts)
     if table is not None:
         import pyarrow.compute as pc
 
@@ -266,9 +268,8 @@ def read_jsonl(data: bytes) -> Reading:
         return records_reading(list(jsonl_records(data)), "jsonl")
 
     def record(row: int) -> Record:
-        start = 0 if row == 0 else int(ends[row - 1]) + 1
         end = int(ends[row]) if row < len(ends) else len(data)
-        return _line_record(data[start:end], f"line {row + 1}")
+        return _line_record(data[int(starts[row]) : end], f"line {row + 1}")
 
     null_boxes = np.flatnonzero(~valid_mask(table.column("box")))
     problems = {int(row): problem for row in null_boxes if (problem := record(int(row)).problem)}

@@ -46,13 +46,13 @@ import numpy as np
 import pyarrow as pa
 
 import evaluators.formats as formats  # (not `from evaluators import`: no lookup through the package)
-from evaluators.formats import NUMBER_FIELDS, OPTIONAL_FIELDS, Reading, describe
+from evaluators.formats import NUMBER_FIELDS, OPTIONAL_FIELDS, Reading, Record, describe
 from llmrg_data.arrow import bool_array, integers, numbers, one_array, valid_mask
 from llmrg_data.boxes import ABSURD_PX, BOX_FORMATS, box_rule
 from llmrg_data.errors import InputError
 from llmrg_data.fileio import JSONObject
 
-Rule = tuple[np.ndarray, Callable[[int], str]]  # rows that break a rule, and the message for one of them
+Rule = tuple[np.ndarray, Callable[[int, Record], str]]  # rows that break a rule; the message for (row, record)
 NULL_BOX = 'box is null without an \'error\' (a null box must say why, e.g. "error": "parse_failure")'
 
 
@@ -145,20 +145,20 @@ def check(reading: Reading, path: Path, box_format: str) -> np.ndarray:
     id_missing = ~valid_mask(ids) & ~wrong["sample_id"]
     id_empty = numbers(pc.binary_length(ids), fill=1.0) == 0
     rules: list[Rule] = [
-        (unread, reading.problems.__getitem__),
-        (wrong["sample_id"], lambda r: f"sample_id must be a string, got {describe(record(r).sample_id)}"),
-        (id_missing, lambda r: "has no sample_id"),
-        (id_empty, lambda r: "sample_id is empty"),
+        (unread, lambda r, rec: reading.problems[r]),
+        (wrong["sample_id"], lambda r, rec: f"sample_id must be a string, got {describe(rec.sample_id)}"),
+        (id_missing, lambda r, rec: "has no sample_id"),
+        (id_empty, lambda r, rec: "sample_id is empty"),
     ]
     duplicate_at = len(rules)
     for name in OPTIONAL_FIELDS:
         kind = "a number" if name in NUMBER_FIELDS else "a string"
         rules += [
-            (wrong[name], lambda r, f=name, k=kind: f"{f} must be {k} or null, got {describe(record(r).fields.get(f))}")
+            (wrong[name], lambda r, rec, f=name, k=kind: f"{f} must be {k} or null, got {describe(rec.fields.get(f))}")
         ]
         if name in NUMBER_FIELDS and name in table.column_names:
             values = numbers(table.column(name), fill=0.0)
-            rules += [(~np.isfinite(values), lambda r, f=name, v=values: f"{f} is {float(v[r])} (must be finite)")]
+            rules += [(~np.isfinite(values), lambda r, rec, f=name, v=values: f"{f} is {float(v[r])} (must be finite)")]
     box = one_array(table.column("box"))
     has_error = none
     if "error" in table.column_names:
@@ -167,52 +167,50 @@ def check(reading: Reading, path: Path, box_format: str) -> np.ndarray:
     lengths, boxes, missing = _box_values(box)
     four = lengths == 4
     rules += [
-        ((lengths < 0) & ~wrong["box"] & ~has_error, lambda r: NULL_BOX),
-        (wrong["box"], lambda r: f"box must be a list of 4 numbers {names}, got {describe(record(r).box)}"),
+        ((lengths < 0) & ~wrong["box"] & ~has_error, lambda r, rec: NULL_BOX),
+        (wrong["box"], lambda r, rec: f"box must be a list of 4 numbers {names}, got {describe(rec.box)}"),
         (
             (lengths >= 0) & ~four,
-            lambda r: f"box must be exactly 4 numbers {names}, got {lengths[r]} values {_short(record(r).box)}",
+            lambda r, rec: f"box must be exactly 4 numbers {names}, got {lengths[r]} values {_short(rec.box)}",
         ),
     ]
     finite, within, positive = box_rule(boxes, box_format)
     for i in range(4):  # each value: a number, finite, not absurd
         rules += [
-            (missing[:, i], lambda r, i=i: f"box[{i}] must be a number, got {describe(record(r).box[i])}"),
-            (four & ~missing[:, i] & ~finite[:, i], lambda r, i=i: f"box[{i}] is {record(r).box[i]} (must be finite)"),
+            (missing[:, i], lambda r, rec, i=i: f"box[{i}] must be a number, got {describe(rec.box[i])}"),
+            (four & ~missing[:, i] & ~finite[:, i], lambda r, rec, i=i: f"box[{i}] is {rec.box[i]} (must be finite)"),
             (
                 finite[:, i] & ~within[:, i],
-                lambda r, i=i: (
-                    f"box[{i}] = {_absurd(record(r).box[i])} is absurd "
+                lambda r, rec, i=i: (
+                    f"box[{i}] = {_absurd(rec.box[i])} is absurd "
                     f"(|value| > {ABSURD_PX:g} px; boxes are pixels, never rescaled)"
                 ),
             ),
         ]
-    if box_format == "xyxy":
-        size = "is empty: x2 must exceed x1 and y2 must exceed y1 (xyxy)"
-        rules.append((four & within.all(axis=1) & ~positive, lambda r: f"box {_short(record(r).box)} {size}"))
-    else:
-        rules.append(
-            (
-                four & within.all(axis=1) & ~positive,
-                lambda r: (
-                    f"box {_short(record(r).box)} has w={boxes[r, 2]:g}, h={boxes[r, 3]:g}: "
-                    "width and height must be > 0"
-                ),
-            )
+    size = "has w={:g}, h={:g}: width and height must be > 0"
+    size = "is empty: x2 must exceed x1 and y2 must exceed y1 (xyxy)" if box_format == "xyxy" else size
+    rules += [
+        (
+            four & within.all(axis=1) & ~positive,
+            lambda r, rec: f"box {_short(rec.box)} " + size.format(boxes[r, 2], boxes[r, 3]),
         )
+    ]
     other_bad = np.logical_or.reduce([mask for mask, _ in rules])
     usable = ~wrong["sample_id"] & ~id_missing & ~id_empty & ~unread
     duplicate, kept = _duplicates(ids, usable, other_bad)
-    rules.insert(duplicate_at, (duplicate, lambda r: f"duplicate sample_id (first at {reading.label(int(kept[r]))})"))
+    rules.insert(
+        duplicate_at, (duplicate, lambda r, rec: f"duplicate sample_id (first at {reading.label(int(kept[r]))})")
+    )
     bad = other_bad | duplicate
     if not bad.any():
         return boxes
     row = int(np.argmax(bad))
-    message = next(problem(row) for mask, problem in rules if mask[row])
+    rec = record(row)
+    message = next(problem(row, rec) for mask, problem in rules if mask[row])
     more = int(bad.sum()) - 1
     if more:
         message += f" (and {more:,} more problem{'s' if more > 1 else ''} in this file)"
-    sid, where = record(row).sample_id, reading.label(row)
+    sid, where = rec.sample_id, reading.label(row)
     raise InputError(path, message, f"{where} (sample_id {sid})" if isinstance(sid, str) and sid else where)
 
 

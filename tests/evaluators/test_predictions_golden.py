@@ -16,6 +16,7 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+import pytest
 from bad_predictions import bad_cases, outcome
 
 GOLDEN = Path(__file__).resolve().parents[1] / "fixtures" / "bad_predictions_errors.json"
@@ -77,3 +78,80 @@ def test_the_cases_cover_every_format_and_rule() -> None:
     ):
         assert text in messages, text
     assert sum("rows" in item for item in expected) >= 20  # valid files too
+
+
+def _error(path: Path, box_format: str = "xywh") -> str:
+    from evaluators import load_predictions
+    from llmrg_data.errors import InputError
+
+    with pytest.raises(InputError) as info:
+        load_predictions(path, box_format=box_format)
+    return info.value.line().removeprefix(f"{path}: ")
+
+
+def test_a_late_bad_record_is_named_without_reading_the_file_again(tmp_path: Path, monkeypatch) -> None:
+    import evaluators.formats as formats
+
+    lines = [json.dumps({"sample_id": f"id{i}", "box": [i % 500, 10, 20, 30]}) for i in range(3000)]
+    lines[2500] = json.dumps({"sample_id": "id2500", "box": [1, 2, 3, 0]})
+    lines[2700] = json.dumps({"sample_id": "id0", "box": [1, 2, 3, 4]})
+    path = tmp_path / "big.jsonl"
+    path.write_text("\n".join(lines) + "\n")
+    parsed: list[bytes] = []
+    real = formats._line_record
+    monkeypatch.setattr(formats, "_line_record", lambda raw, label: parsed.append(raw) or real(raw, label))
+    message = _error(path)
+    assert message == (
+        "line 2501 (sample_id id2500): box [1, 2, 3, 0] has w=3, h=0: width and height must be > 0 "
+        "(and 1 more problem in this file)"
+    )
+    assert parsed == [lines[2500].encode()]  # only the named line, for its message
+
+
+@pytest.mark.parametrize(
+    ("content", "message"),
+    [
+        # pyarrow's reader crashes on a first line `null`: never given to it
+        ('null\n{"sample_id": "a", "box": [1, 2, 3, 4]}\n', 'line 1: expected an object {"sample_id": ..., "box"'),
+        # no 'box' key is a problem even when every other line is valid (arrow reads it as a null box)
+        ('{"sample_id": "a", "box": [1, 2, 3, 4]}\n{"sample_id": "b", "error": "x"}\n', "line 2 (sample_id b): has no"),
+        # two objects on one line, with a blank line: as many rows as lines, but not one per line
+        (
+            '{"sample_id": "a", "box": [1, 2, 3, 4]} {"sample_id": "c", "box": [1, 2, 3, 4]}\n\n',
+            "line 1: not valid JSON (Extra data at column 41)",
+        ),
+        # an integer beyond float64 (arrow reads it as inf) is absurd, shown by its first digits
+        (
+            '{"sample_id": "a", "box": [1, 2, 1' + "0" * 400 + ", 4]}\n",
+            "line 1 (sample_id a): box[2] = 100000000000... is absurd",
+        ),
+        ('{"sample_id": "a", "box": [1, 2, Infinity, 4]}\n', "line 1 (sample_id a): box[2] is inf (must be finite)"),
+        # a non-number at index 2 loses to a non-finite value at index 0
+        ('{"sample_id": "a", "box": [NaN, 2, "3", 4]}\n', "line 1 (sample_id a): box[0] is nan (must be finite)"),
+        # a duplicate only of an earlier valid record, and named before the record's own problems
+        (
+            '{"sample_id": "a", "box": [1, 2, 0, 4]}\n{"sample_id": "a", "box": [1, 2, 3, 4]}\n'
+            '{"sample_id": "a", "box": null}\n',
+            "line 1 (sample_id a): box [1, 2, 0, 4] has w=0, h=4: width and height must be > 0 "
+            "(and 1 more problem in this file)",
+        ),
+        (
+            '{"sample_id": "a", "box": [1, 2, 3, 4]}\n{"sample_id": "a", "box": null, "score": "x"}\n',
+            "line 2 (sample_id a): duplicate sample_id (first at line 1)",
+        ),
+    ],
+    ids=[
+        "first-line-null",
+        "no-box-key",
+        "two-objects",
+        "huge-int",
+        "infinity",
+        "nan-first",
+        "dup-of-bad",
+        "dup-first",
+    ],
+)
+def test_jsonl_precedence(tmp_path: Path, content: str, message: str) -> None:
+    path = tmp_path / "p.jsonl"
+    path.write_text(content)
+    assert _error(path).startswith(message)
