@@ -234,9 +234,11 @@ def _csv_case(rng: random.Random, number: int, box_format: str) -> Case:
             what = rng.choice(["cell", "cell", "id", "fields", "nullbox", "dup"])
             if what == "cell":
                 position = columns.index(rng.choice(["x", "y", "w", "h", "score"] if "score" in columns else "xywh"))
-                cells_list[position] = rng.choice(CSV_CELLS)
+                if position < len(cells_list):  # (a row may have lost fields)
+                    cells_list[position] = rng.choice(CSV_CELLS)
             elif what == "id":
-                cells_list[columns.index("sample_id")] = rng.choice(["", " ", '"a,b"'])
+                if columns.index("sample_id") < len(cells_list):
+                    cells_list[columns.index("sample_id")] = rng.choice(["", " ", '"a,b"'])
             elif what == "fields":
                 cells_list = cells_list[:-1] if rng.random() < 0.5 else cells_list + ["extra"]
             elif what == "nullbox":
@@ -245,7 +247,7 @@ def _csv_case(rng: random.Random, number: int, box_format: str) -> Case:
                         cells_list[columns.index(name)] = ""
                 if "error" in columns and rng.random() < 0.5 and columns.index("error") < len(cells_list):
                     cells_list[columns.index("error")] = "parse_failure"
-            elif index > 1:
+            elif index > 1 and columns.index("sample_id") < len(cells_list):
                 cells_list[columns.index("sample_id")] = f"s{rng.randrange(index - 1):04d}"
         lines[index] = ",".join(cells_list)
     if rng.random() < 0.25:
