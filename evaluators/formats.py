@@ -12,7 +12,10 @@ not a list, blank lines), the records are read one by one with ``json``/``csv`` 
 typed columns, plus, per row, the problem of a record that could not be read (``problems``) and
 the columns whose value had the wrong type (``wrong_type``, left null in the table). Every rule
 on the values (ids, scores, null boxes, the box rule) is decided in one vectorised pass by
-:func:`evaluators.predictions.check`. The Talk2Car dict is read by ``json``.
+:func:`evaluators.predictions.check`. The Talk2Car dict is read by ``json``. Two things arrow's
+JSON Lines reading cannot tell are read again: a line whose box arrow gives as null (``"box": null``
+or no 'box' key at all), and an infinite box value (``Infinity``, or an integer beyond float64,
+which is absurd rather than infinite): such a file is read record by record.
 """
 
 from __future__ import annotations
@@ -119,16 +122,10 @@ class Reading:
     table: pa.Table  # sample_id: string, box: list<float64>, the optional fields present (see _SCHEMA)
     format: str  # "jsonl", "talk2car-json", "csv" or "parquet"
     record: Callable[[int], Record]  # row i as the file writes it (for the message that names it)
-    labels: list[str] | None = None  # per row; None: ``label_format`` from ``first_label``
-    label_format: str = "row {}"
-    first_label: int = 0
+    label: Callable[[int], str]  # row i's place in the file: "line 7", "row 3", "key 'abc'"
     problems: dict[int, str] = field(default_factory=dict)  # rows whose record could not be read, and why
     wrong_type: dict[str, np.ndarray] = field(default_factory=dict)  # column -> rows of another type (null)
     empty: str = "has no predictions"  # the message when there are no rows
-
-    def label(self, row: int) -> str:
-        """``line 7``, ``row 3`` or ``key 'abc'``."""
-        return self.labels[row] if self.labels is not None else self.label_format.format(row + self.first_label)
 
 
 def _number(value: Any, huge: float) -> float | None:
@@ -171,22 +168,24 @@ def records_reading(records: list[Record], fmt: str, empty: str = "has no predic
         pa.table(columns),
         fmt,
         records.__getitem__,
-        labels=[rec.label for rec in records],
+        [rec.label for rec in records].__getitem__,
         problems={row: rec.problem for row, rec in enumerate(records) if rec.problem},
         wrong_type={name: mask for name, mask in wrong.items() if mask.any()},
         empty=empty,
     )
 
 
-def _table_record(table: pa.Table, label: Callable[[int], str]) -> Callable[[int], Record]:
-    """Row i of a typed table as a record (the values as the file holds them)."""
+def _table_reading(
+    table: pa.Table, fmt: str, label: Callable[[int], str], empty: str = "has no predictions"
+) -> Reading:
+    """A table arrow read: row i's record comes from the typed values (they are the file's)."""
 
     def record(row: int) -> Record:
         values = table.slice(row, 1).to_pylist()[0]
         fields = {name: values.get(name) for name in OPTIONAL_FIELDS}
         return Record(label(row), values["sample_id"], values["box"], fields)
 
-    return record
+    return Reading(table, fmt, record, label, empty=empty)
 
 
 def jsonl_table(data: bytes, starts: np.ndarray) -> pa.Table | None:
@@ -273,7 +272,7 @@ def read_jsonl(data: bytes) -> Reading:
 
     null_boxes = np.flatnonzero(~valid_mask(table.column("box")))
     problems = {int(row): problem for row in null_boxes if (problem := record(int(row)).problem)}
-    return Reading(table, "jsonl", record, label_format="line {}", first_label=1, problems=problems)
+    return Reading(table, "jsonl", record, lambda row: f"line {row + 1}", problems)
 
 
 def read_talk2car(path: Path, data: bytes) -> Reading | None:
@@ -420,7 +419,7 @@ def _is_number(kind: pa.DataType) -> bool:
     return pa.types.is_integer(kind) or pa.types.is_floating(kind)
 
 
-def parquet_table(path: Path, stream: bytes | None = None) -> tuple[pa.Table, dict[str, Any], str | None]:
+def read_parquet(path: Path, stream: bytes | None = None) -> tuple[Reading, dict[str, Any], str | None]:
     """A predictions Parquet file (``stream``: the bytes of a pipe), its columns checked and cast
     to the common types, with its run metadata (Parquet key ``llmrg_run``) and where that came from."""
     import pyarrow.parquet as pq
@@ -460,7 +459,8 @@ def parquet_table(path: Path, stream: bytes | None = None) -> tuple[pa.Table, di
         if not ((_is_number(kind) if number else _is_text(kind)) or pa.types.is_null(kind)):
             raise InputError(path, f"column {name!r} has type {kind}, expected {'a number' if number else 'a string'}")
     table = pa.table({n: table.column(n).cast(_SCHEMA.field(n).type) for n in table.column_names})
-    return table, meta, (f"{path.name} (Parquet metadata llmrg_run)" if raw_meta else None)
+    source = f"{path.name} (Parquet metadata llmrg_run)" if raw_meta else None
+    return _table_reading(table, "parquet", "row {}".format), meta, source
 
 
 def read_csv(path: Path, data: bytes) -> Reading:
@@ -469,18 +469,4 @@ def read_csv(path: Path, data: bytes) -> Reading:
     table = csv_table(data, text)
     if table is None:
         return records_reading(list(csv_records(text)), "csv", "has no predictions (only a header)")
-    label = "line {}".format
-    return Reading(
-        table,
-        "csv",
-        _table_record(table, lambda row: label(row + 2)),
-        label_format="line {}",
-        first_label=2,
-        empty="has no predictions (only a header)",
-    )
-
-
-def read_parquet(path: Path, stream: bytes | None = None) -> tuple[Reading, dict[str, Any], str | None]:
-    """A Parquet file read by :func:`parquet_table`, with its run metadata and where that came from."""
-    table, meta, meta_source = parquet_table(path, stream)
-    return Reading(table, "parquet", _table_record(table, "row {}".format)), meta, meta_source
+    return _table_reading(table, "csv", lambda row: f"line {row + 2}", "has no predictions (only a header)")

@@ -26,10 +26,13 @@ Validation: every box must be exactly 4 finite numbers with ``w > 0`` and ``h > 
 pixels; sample ids must be non-empty strings and unique. Boxes are never rescaled and never chosen
 among several. :mod:`evaluators.formats` reads a file into typed columns (natively, or record by
 record where arrow refuses it, with the problems of the records it could not read); :func:`check`
-then decides every rule in one vectorised pass, one boolean mask per rule in the order above, and
-names the first bad record from those masks: an :class:`~llmrg_data.errors.InputError` naming the
-file, the line/row/key, the sample id and what is wrong, followed by the count of further problems
-in the file.
+then decides every rule in one vectorised pass, one boolean mask per rule, in this order for one
+record: a problem of reading it, its sample_id (missing, not a string, empty), a duplicate of the
+first earlier record that is valid, the optional fields (``score`` first), a null box without an
+``error``, the box (not a list, not 4 values, then value by value: a number, finite, not absurd),
+its size. The first bad record is the first row any mask marks, named with the first rule it
+breaks: an :class:`~llmrg_data.errors.InputError` naming the file, the line/row/key, the sample id
+and what is wrong, followed by the count of further problems in the file.
 """
 
 from __future__ import annotations
