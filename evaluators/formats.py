@@ -188,29 +188,6 @@ def _table_reading(
     return Reading(table, fmt, record, label, empty=empty)
 
 
-def jsonl_table(data: bytes, starts: np.ndarray) -> pa.Table | None:
-    """arrow's reading of JSON Lines ``data`` (lines beginning at ``starts``): None unless every line
-    starts with ``{`` (no blank line; no line ``null``, on which pyarrow 26's reader crashes) and it
-    gives one row per line, so that row i is line i + 1."""
-    import pyarrow.json as pj
-
-    if not (np.frombuffer(data, dtype=np.uint8)[starts] == ord("{")).all():
-        return None
-    try:
-        table = pj.read_json(
-            pa.BufferReader(data),
-            read_options=pj.ReadOptions(block_size=16 << 20),
-            parse_options=pj.ParseOptions(explicit_schema=_SCHEMA, unexpected_field_behavior="ignore"),
-        )
-    except (pa.ArrowException, ValueError):
-        return None
-    if table.num_rows != len(starts):
-        return None
-    # the optional fields that no line has are left out, and the blocks' chunks are joined once
-    used = [n for n in table.column_names if n in ("sample_id", "box") or table.column(n).null_count < table.num_rows]
-    return table.select(used).combine_chunks()
-
-
 def _decode_problem(error: json.JSONDecodeError, where: str) -> str:
     """``json``'s message with its position: "Unterminated string starting at line 1 column 9" (the message
     may already end in "at")."""
@@ -250,21 +227,32 @@ def jsonl_records(data: bytes) -> Iterator[Record]:
 
 
 def read_jsonl(data: bytes) -> Reading:
-    """A JSON Lines file: arrow's reading when it takes the file, else its records one by one. Where
-    arrow gives a null box the line is read again to tell a missing 'box' key from ``"box": null``; an infinite box value in arrow's reading may be an integer beyond float64,
-    so such a file is read record by record."""
+    """A JSON Lines file. arrow reads it when every line starts with ``{`` (no blank line; no line
+    ``null``, on which pyarrow 26's reader crashes), it gives one row per line (row i is line i + 1)
+    and no box value is infinite (it may be an integer beyond float64: absurd, not infinite); else
+    its records are read one by one. Where arrow gives a null box the line is read again, to tell a
+    missing 'box' key from ``"box": null``."""
+    import pyarrow.compute as pc
+    import pyarrow.json as pj
+
     ends = np.flatnonzero(np.frombuffer(data, dtype=np.uint8) == ord("\n"))
     first = len(codecs.BOM_UTF8) if data.startswith(codecs.BOM_UTF8) else 0  # (arrow reads past a BOM)
     starts = np.concatenate(([first], ends[:-1] + 1 if data.endswith(b"\n") else ends + 1))
-    table = jsonl_table(data, starts)
-    if table is not None:
-        import pyarrow.compute as pc
-
-        values = pc.list_flatten(table.column("box"))
-        if np.isinf(numbers(values, fill=0.0)).any():
+    table: pa.Table | None = None
+    if (np.frombuffer(data, dtype=np.uint8)[starts] == ord("{")).all():
+        try:
+            table = pj.read_json(
+                pa.BufferReader(data),
+                read_options=pj.ReadOptions(block_size=16 << 20),
+                parse_options=pj.ParseOptions(explicit_schema=_SCHEMA, unexpected_field_behavior="ignore"),
+            )
+        except (pa.ArrowException, ValueError):
             table = None
-    if table is None:
+    if table is None or table.num_rows != len(starts) or np.isinf(numbers(pc.list_flatten(table["box"]), 0.0)).any():
         return records_reading(list(jsonl_records(data)), "jsonl")
+    # the optional fields that no line has are left out, and the blocks' chunks are joined once
+    used = [n for n in table.column_names if n in ("sample_id", "box") or table.column(n).null_count < table.num_rows]
+    table = table.select(used).combine_chunks()
 
     def record(row: int) -> Record:
         end = int(ends[row]) if row < len(ends) else len(data)
