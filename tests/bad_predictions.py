@@ -175,8 +175,8 @@ def _break(rng: random.Random, records: list[dict[str, Any]], bad_rows: int) -> 
         index = rng.randrange(len(records))
         record = records[index]
         for _ in range(rng.choice([1, 1, 2, 3])):
-            mutation = rng.choice(MUTATIONS + ["duplicate"])  # type: ignore[operator]
-            if mutation == "duplicate":
+            mutation = rng.choice([*MUTATIONS, None])  # None: a duplicate id
+            if mutation is None:
                 if index:
                     record["sample_id"] = records[rng.randrange(index)].get("sample_id", "s00000")
             else:

@@ -89,7 +89,9 @@ def _error(path: Path, box_format: str = "xywh") -> str:
     return info.value.line().removeprefix(f"{path}: ")
 
 
-def test_a_late_bad_record_is_named_without_reading_the_file_again(tmp_path: Path, monkeypatch) -> None:
+def test_a_late_bad_record_is_named_without_reading_the_file_again(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
     import evaluators.formats as formats
 
     lines = [json.dumps({"sample_id": f"id{i}", "box": [i % 500, 10, 20, 30]}) for i in range(3000)]
