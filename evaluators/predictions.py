@@ -224,24 +224,9 @@ def _read_bytes(path: Path) -> bytes:
         raise InputError(path, f"cannot be read ({error.strerror or error})") from None
 
 
-def _read_sidecar(path: Path) -> dict[str, Any] | None:
-    from llmrg_data.fileio import sidecar_path
-
-    side = sidecar_path(path)
-    if not side.is_file():
-        return None
-    try:
-        payload = json.loads(side.read_text(encoding="utf-8-sig"))
-    except (OSError, ValueError, UnicodeDecodeError) as error:
-        raise InputError(side, f"run metadata is not valid JSON ({error})") from None
-    if not isinstance(payload, dict):
-        raise InputError(side, f"run metadata must be a JSON object, got {describe(payload)}")
-    return payload
-
-
 def load_predictions(path: str | Path, box_format: str = "xywh") -> Predictions:
     """Read and validate a predictions file (see the module docstring); raise InputError on any problem."""
-    from llmrg_data.fileio import sha256_file, sidecar_path
+    from llmrg_data.fileio import read_sidecar, sha256_file, sidecar_path
 
     path = Path(path)
     if box_format not in BOX_FORMATS:
@@ -267,7 +252,7 @@ def load_predictions(path: str | Path, box_format: str = "xywh") -> Predictions:
         reading = (formats.read_talk2car(path, data) if kind == "json" else None) or formats.read_jsonl(data)
     boxes = check(reading, path, box_format)
     table = reading.table
-    side = _read_sidecar(path)
+    side = read_sidecar(path)
     if side is not None:
         meta, meta_source = side, sidecar_path(path).name
     has_box = valid_mask(table.column("box"))

@@ -40,7 +40,7 @@ from leaderboard.records import (
 )
 from leaderboard.sources import file_ref, stored_report
 from llmrg_data.errors import InputError
-from llmrg_data.fileio import sha256_file
+from llmrg_data.fileio import read_sidecar, sha256_file
 
 _DATE_RE = re.compile(r"^\d{4}(-\d{2}(-\d{2})?)?$")
 META_KEYS = ("authors", "team", "paper_url", "code_url", "date", "description")
@@ -174,18 +174,6 @@ def _sidecar(predictions: Path) -> Path:
     return sidecar_path(predictions)
 
 
-def _read_run_meta(predictions: Path) -> dict[str, Any]:
-    sidecar = _sidecar(predictions)
-    if not sidecar.is_file():
-        return {}
-    from llmrg_data.loaders.jsonfile import read_json
-
-    payload = read_json(sidecar)
-    if not isinstance(payload, dict):
-        raise InputError(sidecar, f"run metadata must be an object, got {type(payload).__name__}")
-    return payload
-
-
 def _split_of(report: dict[str, Any], data: Path) -> tuple[str, str]:
     prov = report.get("provenance") or {}
     dataset, split = prov.get("dataset"), prov.get("split")
@@ -273,7 +261,7 @@ def add(
     if not data_paths:
         raise InputError(None, "pass at least one data file (a prepared split) to score the predictions on")
     chosen = _choose_id(board, name, entry_id, replace)
-    run = _read_run_meta(predictions)
+    run = read_sidecar(predictions) or {}
     described = _clean_meta(
         {
             "authors": authors,

@@ -35,6 +35,28 @@ def sidecar_path(path: str | Path) -> Path:
     return path.with_suffix(".meta.json") if path.suffix else path.with_name(path.name + ".meta.json")
 
 
+def read_sidecar(predictions: str | Path, advice: str = "") -> dict[str, Any] | None:
+    """The run metadata beside a predictions file (:func:`sidecar_path`) as a dict, or None where there is none.
+
+    One reader for the runner, the scorer and the leaderboard: a sidecar that cannot be read, is not
+    valid JSON or is not a JSON object is an InputError naming it, its message ending in ``advice``
+    where one is given (what the caller's user can do about it)."""
+    side = sidecar_path(predictions)
+    if not side.is_file():
+        return None
+    suffix = f": {advice}" if advice else ""
+    try:
+        payload = json.loads(side.read_bytes())  # (bytes: a UTF-8 byte order mark is read past)
+    except OSError as error:
+        raise InputError(side, f"run metadata cannot be read ({error.strerror or error}){suffix}") from None
+    except ValueError as error:  # json.JSONDecodeError, or UnicodeDecodeError for bytes that are not text
+        where = f"line {error.lineno} column {error.colno}" if isinstance(error, json.JSONDecodeError) else "encoding"
+        raise InputError(side, f"run metadata is not valid JSON ({where}){suffix}") from None
+    if not isinstance(payload, dict):
+        raise InputError(side, f"run metadata must be a JSON object, got {type(payload).__name__}{suffix}")
+    return payload
+
+
 def _umask() -> int:
     mask = os.umask(0)
     os.umask(mask)

@@ -42,19 +42,12 @@ def read_run_meta(predictions: str | Path, advice: str) -> dict[str, Any]:
     valid JSON or not a JSON object, an InputError naming the sidecar. Each message ends in ``advice``
     (what the caller's user can do about it, e.g. ``"pass overwrite=True to start over"``).
     """
+    from llmrg_data.fileio import read_sidecar
+
     path = Path(predictions)
-    meta_path = meta_path_for(path)
-    if not meta_path.is_file():
-        raise InputError(path, f"has no run metadata {meta_path.name} beside it: {advice}")
-    try:
-        meta = json.loads(meta_path.read_bytes())
-    except OSError as error:
-        raise InputError(meta_path, f"run metadata cannot be read ({error.strerror or error}): {advice}") from None
-    except ValueError as error:  # json.JSONDecodeError, or UnicodeDecodeError for bytes that are not text
-        where = f"line {error.lineno} column {error.colno}" if isinstance(error, json.JSONDecodeError) else "encoding"
-        raise InputError(meta_path, f"run metadata is not valid JSON ({where}): {advice}") from None
-    if not isinstance(meta, dict):
-        raise InputError(meta_path, f"run metadata must be a JSON object, got {type(meta).__name__}: {advice}")
+    meta = read_sidecar(path, advice)
+    if meta is None:
+        raise InputError(path, f"has no run metadata {meta_path_for(path).name} beside it: {advice}")
     return meta
 
 
