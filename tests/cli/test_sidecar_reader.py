@@ -1,7 +1,8 @@
-"""One reader of a run's sidecar (``PRED.meta.json``) for the three rooms that read it: the runner
-(``methods.output.read_run_meta``, with its callers' advice), the scorer (``load_predictions``) and the
-leaderboard (``add``). Each problem has one wording, naming the sidecar; a missing sidecar is the runner's
-error and nothing to the scorer and the leaderboard."""
+"""One reader of a run's sidecar (``PRED.meta.json``, :func:`llmrg_data.fileio.read_sidecar`) for every
+room that reads it: the runner's three commands (resuming a run, merging runs, ``runs show``, through
+``methods.output.read_run_meta`` with each one's advice), the scorer (``load_predictions``) and the
+leaderboard (``add``). Each problem has one wording, naming the sidecar; a missing sidecar is an error to
+the runner's commands and nothing to the scorer and the leaderboard."""
 
 from __future__ import annotations
 
@@ -15,8 +16,8 @@ from evaluators import load_predictions
 from leaderboard.registry import add
 from llmrg_data.errors import InputError
 from llmrg_data.fileio import read_sidecar
-from methods import run_method
-from methods.output import read_run_meta
+from methods import merge_predictions, run_method
+from methods.run_report import run_report
 from methods.scripted import write_test_data
 
 
@@ -30,43 +31,62 @@ def finished(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path]:
     return data, out
 
 
-READERS: dict[str, tuple[Callable[[Path, Path, Path], object], str]] = {
-    "runner": (lambda data, out, board: read_run_meta(out, "pass overwrite=True to start over"), ": pass overwrite"),
-    "scorer": (lambda data, out, board: load_predictions(out), ""),
-    "leaderboard": (lambda data, out, board: add(board, out, data, "largest"), ""),
+Reader = Callable[[Path, Path], object]  # (data, predictions) -> whatever the reader gives
+RUNNER: dict[str, tuple[Reader, str]] = {  # name -> (call, the advice its messages end in)
+    "resume": (lambda data, out: run_method("largest", data, out), "pass overwrite=True to start over"),
+    "merge": (
+        lambda data, out: merge_predictions([out], out.with_name("merged.jsonl")),
+        "merge only files written by llmrg-data run",
+    ),
+    "runs show": (lambda data, out: run_report(out), "only runs of llmrg-data run have a report"),
 }
-PROBLEMS = {
-    "invalid": ("{oops", "run metadata is not valid JSON (line 1 column 2)"),
-    "not an object": ("[1, 2]", "run metadata must be a JSON object, got list"),
+OTHERS: dict[str, tuple[Reader, str]] = {
+    "scorer": (lambda data, out: load_predictions(out), ""),
+    "leaderboard": (lambda data, out: add(out.with_name("board"), out, data, "largest"), ""),
+}
+PROBLEMS = {  # what the sidecar holds -> what the message says
+    "invalid": (b"{oops", "run metadata is not valid JSON (line 1 column 2)"),
+    "not an object": (b"[1, 2]", "run metadata must be a JSON object, got list"),
     "not text": (b"\xff\xfe{", "run metadata is not valid JSON (encoding)"),
 }
 
 
+def _copy(source: Path, folder: Path) -> tuple[Path, Path]:
+    out = folder / "r.jsonl"
+    shutil.copyfile(source, out)
+    return out, folder / "r.meta.json"
+
+
 @pytest.mark.parametrize("problem", PROBLEMS)
-@pytest.mark.parametrize("reader", READERS)
-def test_every_room_says_a_bad_sidecar_in_one_wording(
+@pytest.mark.parametrize("reader", [*RUNNER, *OTHERS])
+def test_every_reader_says_a_bad_sidecar_in_one_wording(
     finished: tuple[Path, Path], tmp_path: Path, reader: str, problem: str
 ) -> None:
     data, source = finished
-    out = tmp_path / "r.jsonl"
-    shutil.copyfile(source, out)
-    meta = tmp_path / "r.meta.json"
+    out, meta = _copy(source, tmp_path)
     content, wording = PROBLEMS[problem]
-    meta.write_bytes(content if isinstance(content, bytes) else content.encode())
-    call, advice = READERS[reader]
+    meta.write_bytes(content)
+    call, advice = {**RUNNER, **OTHERS}[reader]
     with pytest.raises(InputError) as info:
-        call(data, out, tmp_path / "board")
-    assert info.value.line().startswith(f"{meta}: {wording}{advice}")
-    assert not (tmp_path / "board").exists()
+        call(data, out)
+    assert info.value.line() == f"{meta}: {wording}" + (f": {advice}" if advice else "")
+    assert out.read_bytes() == source.read_bytes()
+    assert not (tmp_path / "merged.jsonl").exists() and not (tmp_path / "board").exists()
 
 
-def test_a_missing_sidecar_is_none_to_the_reader_and_the_runners_error(finished: tuple[Path, Path], tmp_path: Path):
+@pytest.mark.parametrize("reader", RUNNER)
+def test_a_missing_sidecar_is_the_runners_error(finished: tuple[Path, Path], tmp_path: Path, reader: str) -> None:
+    data, source = finished
+    out, _ = _copy(source, tmp_path)
+    call, advice = RUNNER[reader]
+    with pytest.raises(InputError) as info:
+        call(data, out)
+    assert info.value.line() == f"{out}: has no run metadata r.meta.json beside it: {advice}"
+
+
+def test_a_missing_sidecar_is_nothing_to_the_scorer(finished: tuple[Path, Path], tmp_path: Path) -> None:
     _, source = finished
-    out = tmp_path / "r.jsonl"
-    shutil.copyfile(source, out)
-    assert read_sidecar(out) is None
-    assert load_predictions(out).meta == {}
-    with pytest.raises(InputError, match=r"r.jsonl: has no run metadata r.meta.json beside it: merge only"):
-        read_run_meta(out, "merge only files written by llmrg-data run")
-    shutil.copyfile(source.with_suffix(".meta.json"), tmp_path / "r.meta.json")
-    assert read_sidecar(out) == load_predictions(out).meta == read_run_meta(out, "") != {}
+    out, meta = _copy(source, tmp_path)
+    assert read_sidecar(out) is None and load_predictions(out).meta == {}
+    shutil.copyfile(source.with_suffix(".meta.json"), meta)
+    assert read_sidecar(out) == load_predictions(out).meta != {}
