@@ -61,6 +61,19 @@ class CliResult:
         return f"CliResult(code={self.code}, stdout={self.stdout[-500:]!r}, stderr={self.stderr[-500:]!r})"
 
 
+@pytest.fixture(scope="session")
+def finished_run(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path]:
+    """A complete model-free run (``largest`` on 3 generated rows): (data, predictions file ``r.jsonl``)."""
+    from methods import run_method
+    from methods.scripted import write_test_data
+
+    folder = tmp_path_factory.mktemp("finished-run")
+    data = write_test_data(folder, n_rows=3, images=False)
+    out = folder / "r.jsonl"
+    run_method("largest", data, out)
+    return data, out
+
+
 @pytest.fixture
 def cli(capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch):
     """Run ``llmrg-data ARGS...`` in-process through the real entry point (``main``)."""

@@ -18,18 +18,6 @@ from llmrg_data.errors import InputError
 from llmrg_data.fileio import read_sidecar
 from methods import merge_predictions, run_method
 from methods.run_report import run_report
-from methods.scripted import write_test_data
-
-
-@pytest.fixture(scope="module")
-def finished(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path]:
-    """A complete run of ``largest``: (data, predictions file)."""
-    folder = tmp_path_factory.mktemp("sidecar")
-    data = write_test_data(folder, n_rows=3, images=False)
-    out = folder / "r.jsonl"
-    run_method("largest", data, out)
-    return data, out
-
 
 Reader = Callable[[Path, Path], object]  # (data, predictions) -> whatever the reader gives
 RUNNER: dict[str, tuple[Reader, str]] = {  # name -> (call, the advice its messages end in)
@@ -60,9 +48,9 @@ def _copy(source: Path, folder: Path) -> tuple[Path, Path]:
 @pytest.mark.parametrize("problem", PROBLEMS)
 @pytest.mark.parametrize("reader", [*RUNNER, *OTHERS])
 def test_every_reader_says_a_bad_sidecar_in_one_wording(
-    finished: tuple[Path, Path], tmp_path: Path, reader: str, problem: str
+    finished_run: tuple[Path, Path], tmp_path: Path, reader: str, problem: str
 ) -> None:
-    data, source = finished
+    data, source = finished_run
     out, meta = _copy(source, tmp_path)
     content, wording = PROBLEMS[problem]
     meta.write_bytes(content)
@@ -75,8 +63,8 @@ def test_every_reader_says_a_bad_sidecar_in_one_wording(
 
 
 @pytest.mark.parametrize("reader", RUNNER)
-def test_a_missing_sidecar_is_the_runners_error(finished: tuple[Path, Path], tmp_path: Path, reader: str) -> None:
-    data, source = finished
+def test_a_missing_sidecar_is_the_runners_error(finished_run: tuple[Path, Path], tmp_path: Path, reader: str) -> None:
+    data, source = finished_run
     out, _ = _copy(source, tmp_path)
     call, advice = RUNNER[reader]
     with pytest.raises(InputError) as info:
@@ -84,8 +72,8 @@ def test_a_missing_sidecar_is_the_runners_error(finished: tuple[Path, Path], tmp
     assert info.value.line() == f"{out}: has no run metadata r.meta.json beside it: {advice}"
 
 
-def test_a_missing_sidecar_is_nothing_to_the_scorer(finished: tuple[Path, Path], tmp_path: Path) -> None:
-    _, source = finished
+def test_a_missing_sidecar_is_nothing_to_the_scorer(finished_run: tuple[Path, Path], tmp_path: Path) -> None:
+    _, source = finished_run
     out, meta = _copy(source, tmp_path)
     assert read_sidecar(out) is None and load_predictions(out).meta == {}
     shutil.copyfile(source.with_suffix(".meta.json"), meta)

@@ -9,22 +9,11 @@ from pathlib import Path
 import pytest
 
 from llmrg_data.errors import InputError
-from methods import merge_predictions, run_method
-from methods.scripted import write_test_data
+from methods import merge_predictions
 
 
-@pytest.fixture(scope="module")
-def finished(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path]:
-    """A complete run of ``largest``: (data, predictions file)."""
-    folder = tmp_path_factory.mktemp("run-files")
-    data = write_test_data(folder, n_rows=3, images=False)
-    out = folder / "r.jsonl"
-    run_method("largest", data, out)
-    return data, out
-
-
-def test_merge_reads_its_parts_only_and_refuses_a_partial_last_line(finished: tuple[Path, Path], tmp_path: Path):
-    _, source = finished
+def test_merge_reads_its_parts_only_and_refuses_a_partial_last_line(finished_run: tuple[Path, Path], tmp_path: Path):
+    _, source = finished_run
     out = tmp_path / "r.jsonl"
     shutil.copyfile(source, out)
     shutil.copyfile(source.with_suffix(".meta.json"), tmp_path / "r.meta.json")
