@@ -235,11 +235,12 @@ def read_jsonl(data: bytes) -> Reading:
     import pyarrow.compute as pc
     import pyarrow.json as pj
 
-    ends = np.flatnonzero(np.frombuffer(data, dtype=np.uint8) == ord("\n"))
+    raw = np.frombuffer(data, dtype=np.uint8)  # (a view of the bytes, no copy)
+    ends = np.flatnonzero(raw == ord("\n"))
     first = len(codecs.BOM_UTF8) if data.startswith(codecs.BOM_UTF8) else 0  # (arrow reads past a BOM)
     starts = np.concatenate(([first], ends[:-1] + 1 if data.endswith(b"\n") else ends + 1))
     table: pa.Table | None = None
-    if (np.frombuffer(data, dtype=np.uint8)[starts] == ord("{")).all():
+    if (raw[starts] == ord("{")).all():
         try:
             table = pj.read_json(
                 pa.BufferReader(data),

@@ -387,12 +387,11 @@ def read_columns(
     leaves = [handle.schema.column(i).path for i in range(len(handle.schema))]
     selected: list[str] = []
     for name in wanted:
-        if not (fields or {}).get(name):
+        chosen = (fields or {}).get(name)
+        if not chosen:
             selected.append(name)
-            continue
-        for field_name in (fields or {})[
-            name
-        ]:  # the field's own path: "target_box_3d.center", "candidates.list.element.category"
+        # each field by its own path: "target_box_3d.center", or "candidates.list.element.category" in a list
+        for field_name in chosen or ():
             marker = f".{field_name}"
             paths = [leaf for leaf in leaves if leaf.startswith(f"{name}.") and marker in leaf[len(name) :]]
             selected += [paths[0][: paths[0].index(marker, len(name)) + len(marker)]] if paths else []

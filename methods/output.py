@@ -12,9 +12,10 @@ A run killed at any moment (kill -9) leaves complete lines plus at most one part
 :meth:`PredictionLog.read_existing` truncates the partial line, so no completed row is lost and none is
 written twice (with ``repair=False`` it leaves the file alone and counts the line in ``partial_bytes``).
 A malformed line anywhere else, or a repeated ``sample_id``, is an InputError: that file was not
-written by this toolkit, or was edited. :func:`read_run_meta` is the one reader of the sidecar: a
-missing, unreadable or invalid one, or one that is not a JSON object, is an InputError that ends in
-what the caller advises doing about it.
+written by this toolkit, or was edited. :func:`read_run_meta` reads the sidecar through
+:func:`llmrg_data.fileio.read_sidecar` (the scorer's and the leaderboard's reader too): a missing,
+unreadable or invalid one, or one that is not a JSON object, is an InputError that ends in what the
+caller advises doing about it.
 """
 
 from __future__ import annotations
