@@ -5,13 +5,12 @@ from __future__ import annotations
 import contextlib
 import io
 import json
-import sys
 from pathlib import Path
 
 import pytest
 from pycocotools.coco import COCO
+from run_args import run_cli
 
-from llmrg_data.cli.main import main
 from llmrg_data.export.coco import export_coco, table_to_coco, tokenize
 from llmrg_data.loaders.robot import prepare_robot
 from llmrg_data.loaders.robot_synthetic import generate_robot_capture
@@ -21,14 +20,6 @@ from llmrg_data.schema import provenance, read_table, rows_to_table, write_table
 def load_coco(path: Path) -> COCO:
     with contextlib.redirect_stdout(io.StringIO()):
         return COCO(str(path))
-
-
-def run_cli(args: list[str], monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]) -> tuple[int, str]:
-    monkeypatch.setattr(sys, "argv", ["llmrg-data", *args])
-    with pytest.raises(SystemExit) as info:
-        main()
-    captured = capsys.readouterr()
-    return int(info.value.code or 0), captured.err + captured.out
 
 
 @pytest.fixture(scope="module")

@@ -12,15 +12,15 @@ from __future__ import annotations
 import hashlib
 import json
 import shutil
-import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
+from run_args import run_cli
 from typer.testing import CliRunner
 
 from llmrg_data import geometry
-from llmrg_data.cli.main import app, main
+from llmrg_data.cli.main import app
 from llmrg_data.errors import InputError
 from llmrg_data.loaders import nuscenes as loader
 from llmrg_data.loaders.nuscenes_synthetic import SyntheticNuScenes, write_synthetic_nuscenes
@@ -174,14 +174,6 @@ def test_disagreeing_2d_box_is_reported(tmp_path: Path, nusc, scene: SyntheticNu
     assert summary.disagreements == 1 and summary.disagreement_examples[0].startswith("a" * 32)
     rows = read_table(result.paths["val"])[0].to_pylist()
     assert rows[0]["target_box"] == [10.0, 10.0, 50.0, 50.0]  # the command's ground truth is kept
-
-
-def run_cli(args: list[str], monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]) -> tuple[int, str]:
-    """Run the real entry point (error handling included); return the exit status and stderr."""
-    monkeypatch.setattr(sys, "argv", ["llmrg-data", *args])
-    with pytest.raises(SystemExit) as info:
-        main()
-    return int(info.value.code or 0), capsys.readouterr().err
 
 
 def expect_error(args: list[str], message: str, out: Path, monkeypatch, capsys) -> None:  # type: ignore[no-untyped-def]

@@ -5,14 +5,13 @@ from __future__ import annotations
 
 import json
 import shutil
-import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
 from PIL import Image
+from run_args import run_cli
 
-from llmrg_data.cli.main import main
 from llmrg_data.errors import InputError
 from llmrg_data.loaders import robot
 from llmrg_data.loaders.robot_synthetic import INTRINSIC, generate_robot_capture
@@ -44,14 +43,6 @@ def rewrite_coco(root: Path, change) -> None:  # type: ignore[no-untyped-def]
     coco = load_json(root / "annotations.json")
     change(coco)
     (root / "annotations.json").write_text(json.dumps(coco))
-
-
-def run_cli(args: list[str], monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]) -> tuple[int, str]:
-    monkeypatch.setattr(sys, "argv", ["llmrg-data", *args])
-    with pytest.raises(SystemExit) as info:
-        main()
-    captured = capsys.readouterr()
-    return int(info.value.code or 0), captured.err + captured.out
 
 
 def test_generator_writes_a_complete_capture(capture: Path) -> None:
