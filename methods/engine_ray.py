@@ -277,8 +277,8 @@ class RayEngine:
         try:
             for block in dataset.iter_batches(batch_size=None, batch_format="pyarrow"):
                 columns = block.to_pydict()
-                if columns["stats"] and columns["stats"][0]:
-                    self._merge(json.loads(columns["stats"][0]), context)
+                for stats in filter(None, columns["stats"]):  # one per worker batch the block holds
+                    self._merge(json.loads(stats), context)
                 predictions = [Prediction(**json.loads(text)) for text in columns["prediction"]]
                 for prediction in predictions:
                     if prediction.sample_id not in pending or prediction.sample_id in written:
@@ -309,7 +309,7 @@ class RayEngine:
             info = stats["worker"]
             self.processes[f"{info['host']}:{info['pid']}"] = info
             self.models.update(stats.get("models") or {})
-            self._check_identity(stats.get("identity") or {})
+        self._check_identity(stats.get("identity") or {})  # every batch's: batches may come back in any order
 
     def _check_identity(self, identity: dict[str, Any]) -> None:
         """Keep the first worker's model identities; a worker with others stops the run before its rows are written."""

@@ -146,11 +146,12 @@ class PredictWorker:
             "warnings": self.warnings[self._sent["warnings"] :],
         }
         self._sent = {"calls": calls, "failures": failures, "cache": cache, "warnings": len(self.warnings)}
+        # with every batch (after it, so an HTTP model's identity comes from its replies, no extra request):
+        # the driver may get a worker's second batch before its first, and needs the identity before a row is written
+        stats["identity"] = self.context.identities() if self.context is not None else {}
         if self._first:
             stats["worker"] = self.info
             stats["models"] = self.models
-            # after the first batch, so an HTTP model's identity comes from its replies (no extra request)
-            stats["identity"] = self.context.identities() if self.context is not None else {}
             self._first = False
         return stats
 

@@ -280,6 +280,29 @@ def test_workers_put_local_models_on_their_gpu_and_choose_their_cache(tmp_path: 
     assert choose_cache(spec) == (None, "off")
 
 
+def test_the_identity_comes_with_every_batch_in_any_order(tmp_path: Path):
+    """Ray may hand the driver a worker's second batch before its first (seen in a resume after kill -9):
+    every batch's report carries the models' identity, so it is known before the first row is written,
+    and a batch with other models stops the run."""
+    from methods.backends.base import CallCounter
+    from methods.cache import DiskCache
+    from methods.engine_ray import RayEngine
+    from methods.identity import MixedModelsError
+
+    class Context:
+        counter = CallCounter()
+        cache = DiskCache(None)
+
+    engine = RayEngine(None, 2, 0.0, 1.0, lambda message: None, ray.__version__)
+    identity = {"llm": {"name": "m", "served_model": "m", "system_fingerprint": None}}
+    later_batch = {"calls": {"llm": 3}, "failures": {}, "cache": {}, "warnings": [], "identity": identity}
+    engine._merge(later_batch, Context())  # (no "worker": not this worker's first report)
+    assert engine.identity() == identity and Context.counter.calls["llm"] == 3
+    other = {"llm": {**identity["llm"], "served_model": "other"}}
+    with pytest.raises(MixedModelsError, match="llm.served_model 'm' -> 'other'"):
+        engine._merge({**later_batch, "identity": other}, Context())
+
+
 def test_bad_arguments_stop_before_any_work(cluster: str, tmp_path: Path, monkeypatch: pytest.MonkeyPatch):
     data = write_test_data(tmp_path, n_rows=4, images=False)
     out = tmp_path / "p.jsonl"
