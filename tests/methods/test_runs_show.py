@@ -35,7 +35,8 @@ def _answer(request):
         return '{"id": 2}'
     if "car" in command:
         return LONG_FAILURE
-    return 200, completion("The person is box", finish_reason="length")
+    # (named as the server names every other reply: the first reply read gives the session's served model)
+    return 200, completion("The person is box", request["model"], finish_reason="length")
 
 
 @pytest.fixture(scope="module")
