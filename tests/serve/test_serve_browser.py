@@ -51,15 +51,23 @@ def _until(browser, condition, timeout: float = 60):
 
 
 def _submit(browser, button) -> None:
-    """Click a form's button and wait until the browser has left the page (the answer to the POST has loaded):
-    reading the page before that finds the old page's elements, which go stale under the reader."""
-    from selenium.webdriver.common.by import By
-    from selenium.webdriver.support import expected_conditions
+    """Click a form's button and wait until the answer to the POST has loaded: reading the page before
+    that finds the old page's elements, which go stale under the reader.
+
+    The old page is marked, and the wait is for a loaded document without the mark. Asking whether the
+    old ``<html>`` element went stale instead raced the navigation: while Chromium swaps documents it can
+    answer "Node with given id does not belong to the document", an error selenium does not map to a
+    stale element (CI on fa68218). Errors while the documents swap are retried until the deadline."""
+    from selenium.common.exceptions import WebDriverException
     from selenium.webdriver.support.ui import WebDriverWait
 
-    old_page = browser.find_element(By.TAG_NAME, "html")
+    browser.execute_script("document.documentElement.dataset.leaving = 'yes'")
     button.click()
-    WebDriverWait(browser, 60).until(expected_conditions.staleness_of(old_page))
+    WebDriverWait(browser, 60, ignored_exceptions=(WebDriverException,)).until(
+        lambda driver: driver.execute_script(
+            "return document.readyState === 'complete' && document.documentElement.dataset.leaving === undefined"
+        )
+    )
 
 
 def test_upload_through_the_form_then_publish(tmp_path: Path) -> None:
