@@ -78,3 +78,30 @@ def test_a_missing_sidecar_is_nothing_to_the_scorer(finished_run: tuple[Path, Pa
     assert read_sidecar(out) is None and load_predictions(out).meta == {}
     shutil.copyfile(source.with_suffix(".meta.json"), meta)
     assert read_sidecar(out) == load_predictions(out).meta != {}
+
+
+@pytest.mark.parametrize("reader", [*RUNNER, *OTHERS])
+def test_a_sidecar_that_cannot_be_read_is_named_by_every_reader(
+    finished_run: tuple[Path, Path], tmp_path: Path, reader: str, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """A sidecar that is there but refuses reading (root reads past file modes, so the refusal is made
+    by hand, for the sidecar only)."""
+    data, source = finished_run
+    out, meta = _copy(source, tmp_path)
+    shutil.copyfile(source.with_suffix(".meta.json"), meta)
+    read_bytes = Path.read_bytes
+
+    def refuse_the_sidecar(path: Path) -> bytes:
+        if path == meta:
+            raise PermissionError(13, "Permission denied", str(path))
+        return read_bytes(path)
+
+    monkeypatch.setattr(Path, "read_bytes", refuse_the_sidecar)
+    call, advice = {**RUNNER, **OTHERS}[reader]
+    with pytest.raises(InputError) as info:
+        call(data, out)
+    assert info.value.line() == f"{meta}: run metadata cannot be read (Permission denied)" + (
+        f": {advice}" if advice else ""
+    )
+    assert out.read_bytes() == source.read_bytes()
+    assert not (tmp_path / "merged.jsonl").exists() and not (tmp_path / "board").exists()

@@ -17,23 +17,13 @@ import pytest
 pytest.importorskip("fastapi", reason="the [serve] extra is not installed")
 pytest.importorskip("sqlalchemy", reason="the [serve] extra is not installed")
 
-from serve_support import Board, fresh_database, make_board, prepare_splits  # noqa: E402
+from serve_support import Board, make_board  # noqa: E402
 
 with warnings.catch_warnings():
     warnings.simplefilter("ignore")
     from fastapi.testclient import TestClient
 
 NAME = "<script>alert(1)</script> & $\\frac{a}{b}$_%#"
-
-
-@pytest.fixture(params=["sqlite", "postgresql"])
-def db_url(request: pytest.FixtureRequest, tmp_path: Path):
-    yield from fresh_database(request.param, tmp_path)
-
-
-@pytest.fixture(scope="module")
-def prepared(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    return prepare_splits(tmp_path_factory.mktemp("talk2car"))
 
 
 @pytest.fixture

@@ -23,19 +23,9 @@ import pytest
 pytest.importorskip("fastapi", reason="the [serve] extra is not installed")
 pytest.importorskip("uvicorn", reason="the [serve] extra is not installed")
 
-from serve_support import REPO, Board, Server, free_port, fresh_database, make_board, prepare_splits, serve_args  # noqa: E402
+from serve_support import REPO, Board, Server, free_port, make_board, serve_args  # noqa: E402
 
 pytestmark = pytest.mark.slow
-
-
-@pytest.fixture(params=["sqlite", "postgresql"])
-def db_url(request: pytest.FixtureRequest, tmp_path: Path):
-    yield from fresh_database(request.param, tmp_path)
-
-
-@pytest.fixture(scope="module")
-def prepared(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    return prepare_splits(tmp_path_factory.mktemp("talk2car"))
 
 
 def _engine(board: Board) -> Any:
