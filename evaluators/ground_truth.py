@@ -25,6 +25,7 @@ from typing import Any
 import numpy as np
 import pyarrow as pa
 
+from llmrg_data.api import resolve_split_path
 from llmrg_data.arrow import bool_array, box_values, float_view, integers, numbers, one_array, valid_mask
 from llmrg_data.errors import InputError
 
@@ -81,20 +82,6 @@ class GroundTruth:
 
     def __len__(self) -> int:
         return len(self.sample_ids)
-
-
-def resolve_data_path(data: str | Path, split: str | None = None, dataset: str | None = None) -> Path:
-    """The Parquet file of ``split`` in a prepare output folder, or ``data`` itself when it is a file."""
-    from llmrg_data.api import resolve_split_path
-
-    path = Path(data)
-    if path.is_dir() and split is None:
-        found = sorted(
-            str(p.relative_to(path).with_suffix("")) for p in [*path.glob("*.parquet"), *path.glob("*/*.parquet")]
-        )
-        listing = f" (found: {', '.join(found)})" if found else " (it holds no prepared .parquet files)"
-        raise InputError(path, f"is a folder: pass split= to choose the split{listing}")
-    return resolve_split_path(path, split, dataset)
 
 
 def _row(ids: pa.Array, i: int) -> str:
@@ -227,11 +214,11 @@ def load_ground_truth(
     data: str | Path, split: str | None = None, dataset: str | None = None, tags_column: str | None = None
 ) -> GroundTruth:
     """Read and check a prepared split for scoring (see the module docstring)."""
-    return read_ground_truth(resolve_data_path(data, split, dataset), tags_column)
+    return read_ground_truth(resolve_split_path(data, split, dataset), tags_column)
 
 
 def read_ground_truth(path: Path, tags_column: str | None = None) -> GroundTruth:
-    """:func:`load_ground_truth` of a data file already resolved (:func:`resolve_data_path`)."""
+    """:func:`load_ground_truth` of a data file already resolved (:func:`llmrg_data.api.resolve_split_path`)."""
     import pyarrow.compute as pc
 
     from llmrg_data.categories import group_codes

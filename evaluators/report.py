@@ -154,11 +154,12 @@ def score_predictions(
     Raises :class:`~llmrg_data.errors.InputError` for any problem in either file (the
     predictions' first).
     """
-    from evaluators.ground_truth import read_ground_truth, resolve_data_path
+    from evaluators.ground_truth import read_ground_truth
     from evaluators.predictions import load_predictions
+    from llmrg_data.api import resolve_split_path
 
     params = ScoreParams(rule, box_format, missing_as_wrong, n_boot, seed, tags_column, taxonomy)
-    data_file = resolve_data_path(data_path, split, dataset)
+    data_file = resolve_split_path(data_path, split, dataset)
     preds = load_predictions(pred_path, box_format=box_format)
     report = score_loaded(preds, read_ground_truth(data_file, tags_column), params)
     warn_all(report.warnings)

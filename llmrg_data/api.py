@@ -24,7 +24,11 @@ def resolve_split_path(path_or_dir: str | Path, split: str | None = None, datase
     if not path.is_dir():
         raise InputError(path, "is not a regular file or a folder: expected a prepared .parquet file")
     if split is None:
-        raise InputError(path, "is a folder: say which split to load")
+        found = sorted(
+            str(p.relative_to(path).with_suffix("")) for p in [*path.glob("*.parquet"), *path.glob("*/*.parquet")]
+        )
+        listing = f" (found: {', '.join(found)})" if found else " (it holds no prepared .parquet files)"
+        raise InputError(path, f"is a folder: pass split= to choose the split{listing}")
     direct = path / f"{split}.parquet"
     if direct.is_file():
         return direct

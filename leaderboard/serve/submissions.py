@@ -57,12 +57,12 @@ def check_split(settings: ServeSettings, split: str) -> None:
 
 def data_file(settings: ServeSettings, split: str) -> Path:
     """The prepared file of ``split`` (Refused 400 for an unknown split or one the data folder cannot resolve)."""
-    from evaluators.ground_truth import resolve_data_path
+    from llmrg_data.api import resolve_split_path
     from llmrg_data.errors import InputError
 
     check_split(settings, split)
     try:
-        return resolve_data_path(settings.data, split, None)
+        return resolve_split_path(settings.data, split, None)
     except InputError as error:
         raise Refused(400, f"split {split!r}: {error.message.replace(str(settings.data), 'the data folder')}") from None
 

@@ -77,15 +77,15 @@ def score_command(
     quiet: bool = typer.Option(False, "--quiet", "-q", help="Print only the headline line."),
 ) -> None:
     """Score a predictions file: Acc@0.5 with 95 % CIs and breakdowns by expression type, category, distance, ..."""
-    from evaluators.ground_truth import resolve_data_path
     from evaluators.report import score_predictions
+    from llmrg_data.api import resolve_split_path
     from llmrg_data.cli.common import as_flags, cli_flags, console, warn
     from llmrg_data.fileio import check_output_path, check_outputs_apart
 
     check_output_path(json_out, "--json")
     check_output_path(per_sample_out, "--per-sample")
     with cli_flags(FLAGS):
-        data_file = resolve_data_path(data, split, dataset)  # (once: scoring is given the file)
+        data_file = resolve_split_path(data, split, dataset)  # (once: scoring is given the file)
     outputs = {"--json": json_out, "--per-sample": per_sample_out}
     check_outputs_apart(outputs, [("predictions file", predictions), ("data file", data_file)])
     with cli_flags(FLAGS):
@@ -134,7 +134,7 @@ def compare_command(
 ) -> None:
     """Compare predictions files pairwise: paired differences, exact McNemar with Holm, tied groups."""
     from evaluators.compare import compare_predictions
-    from evaluators.ground_truth import resolve_data_path
+    from llmrg_data.api import resolve_split_path
     from llmrg_data.cli.common import as_flags, cli_flags, console, warn
     from llmrg_data.cli.render import print_comparison
     from llmrg_data.errors import InputError
@@ -142,7 +142,7 @@ def compare_command(
 
     check_output_path(json_out, "--json")
     with cli_flags(FLAGS):
-        data_file = resolve_data_path(data, split, dataset)  # (once: the comparison is given the file)
+        data_file = resolve_split_path(data, split, dataset)  # (once: the comparison is given the file)
     inputs = [("predictions file", path) for path in predictions] + [("data file", data_file)]
     check_outputs_apart({"--json": json_out}, inputs)
     if label:

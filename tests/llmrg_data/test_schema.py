@@ -152,8 +152,12 @@ def test_read_table_errors(tmp_path: Path) -> None:
 def test_load_resolves_folders(tmp_path: Path) -> None:
     write_table(rows_to_table([_row()]), tmp_path / "talk2car" / "val.parquet", provenance("talk2car", "val", []))
     assert llmrg_data.load(tmp_path, split="val")["sample_id"].tolist() == ["a"]
-    with pytest.raises(InputError, match="say which split"):
+    with pytest.raises(InputError) as folder:
         llmrg_data.load(tmp_path)
+    assert folder.value.line() == f"{tmp_path}: is a folder: pass split= to choose the split (found: talk2car/val)"
+    (tmp_path / "empty").mkdir()
+    with pytest.raises(InputError, match=r"choose the split \(it holds no prepared .parquet files\)"):
+        llmrg_data.load(tmp_path / "empty")
     with pytest.raises(InputError, match="no test.parquet"):
         llmrg_data.load(tmp_path, split="test")
 
