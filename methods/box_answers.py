@@ -4,7 +4,7 @@
     parse_box_answer('{"box_2d": [100, 250, 500, 750]}', "gemini", (1600, 900)).how   # "json"
     smart_resize(900, 1600)                                     # (896, 1596): Qwen's input size
 
-Box conventions (``BOX_FORMATS``), declared per run, never guessed:
+Box conventions (``ANSWER_BOX_FORMATS``), declared per run, never guessed:
 
 - ``qwen2-vl``: ``(x1,y1),(x2,y2)`` corners normalised to 0-1000 (inside ``<|box_start|>`` tokens
   or not), or ``[x1, y1, x2, y2]`` on 0-1000.
@@ -34,7 +34,7 @@ from typing import Any
 
 from methods.records import INVALID_BOX, PARSE_FAILURE
 
-BOX_FORMATS = ("qwen2-vl", "qwen2.5-vl", "gemini", "xyxy-pixels", "xyxy-normalized")
+ANSWER_BOX_FORMATS = ("qwen2-vl", "qwen2.5-vl", "gemini", "xyxy-pixels", "xyxy-normalized")
 BOX_HOWS = ("json", "box_text", "none")
 # Qwen2-VL/Qwen2.5-VL processor defaults for smart_resize: patch size x merge size, area bounds in pixels.
 QWEN_FACTOR = 28
@@ -126,8 +126,8 @@ def parse_box_answer(
     ``image_size`` is the original ``(width, height)``; ``sent_size`` the size of the image the
     model was given when it was downscaled before sending (default: the original).
     """
-    if box_format not in BOX_FORMATS:
-        raise ValueError(f"box_format must be one of {', '.join(BOX_FORMATS)}, got {box_format!r}")
+    if box_format not in ANSWER_BOX_FORMATS:
+        raise ValueError(f"box_format must be one of {', '.join(ANSWER_BOX_FORMATS)}, got {box_format!r}")
     if not text or not text.strip():
         return ParsedBox(None, PARSE_FAILURE, "none")
     width, height = image_size

@@ -69,7 +69,7 @@ is itself an answer (a JSON answer, ``Answer: N`` or ``Answer: car, tree``; a ba
 cue with nothing after it is no answer, so a zero-shot prompt has no example block). Nothing is
 hard-coded, so rewritten prompts are covered as they are.
 
-Boxes (``parse_box_answer``, ``smart_resize``, ``BOX_FORMATS``) are read by
+Boxes (``parse_box_answer``, ``smart_resize``, ``ANSWER_BOX_FORMATS``) are read by
 :mod:`methods.box_answers`, re-exported here; a box answer's ``how`` is ``json`` (the format's
 keyed JSON object), ``box_text`` (the format's corners or ``[x1, y1, x2, y2]`` in the text) or
 ``none``.
@@ -83,7 +83,7 @@ from functools import lru_cache
 from typing import Any
 
 from methods.box_answers import (  # noqa: F401 - re-exported
-    BOX_FORMATS,
+    ANSWER_BOX_FORMATS,
     BOX_HOWS,
     ParsedBox,
     json_values,

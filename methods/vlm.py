@@ -32,7 +32,7 @@ from methods.backends.base import BackendError, reply_evidence
 from methods.base import Method, Option, call_error, conversation_text
 from methods.box_answers import QWEN_FACTOR, QWEN_MAX_PIXELS, QWEN_MIN_PIXELS
 from methods.common import CANDIDATE_OPTIONS, crop_box, draw_numbered_boxes, select_candidates
-from methods.parsing import BOX_FORMATS, parse_box_answer
+from methods.parsing import ANSWER_BOX_FORMATS, parse_box_answer
 from methods.records import NO_REPLY, Prediction
 from methods.stages.caption import CAPTION_OPTIONS, captions_by_row
 from methods.stages.detect import PROPOSAL_OPTIONS, proposal_roles, row_candidates
@@ -73,7 +73,7 @@ class NaiveVLM(_VLMMethod):
     name = "naive-vlm"
     description = "The VLM gets the image and the command and answers a box (declared box_format)."
     options = {
-        "box_format": Option(None, "how the model writes boxes", str, BOX_FORMATS, required=True),
+        "box_format": Option(None, "how the model writes boxes", str, ANSWER_BOX_FORMATS, required=True),
         "max_side": Option(None, "downscale the image so its longer side is at most this (pixels)", int),
         "min_pixels": Option(QWEN_MIN_PIXELS, "qwen2.5-vl: the processor's min_pixels (smart_resize)", int),
         "max_pixels": Option(QWEN_MAX_PIXELS, "qwen2.5-vl: the processor's max_pixels (smart_resize)", int),
