@@ -293,8 +293,8 @@ def read_talk2car(path: Path, data: bytes) -> Reading | None:
     return records_reading(records, "talk2car-json")
 
 
-def csv_text(path: Path, data: bytes) -> str:
-    """The CSV file's text, its header checked (sample_id, x, y, w, h, no column twice)."""
+def csv_text(path: Path, data: bytes) -> tuple[str, list[str]]:
+    """The CSV file's text and its header's names, the header checked (sample_id, x, y, w, h, no column twice)."""
     try:
         text = data.decode("utf-8-sig")
     except UnicodeDecodeError:
@@ -308,14 +308,14 @@ def csv_text(path: Path, data: bytes) -> str:
         raise InputError(path, f"CSV header must have sample_id,x,y,w,h; missing {', '.join(missing)}{hint}", "line 1")
     if len(set(header)) != len(header):
         raise InputError(path, "CSV header repeats a column name", "line 1")
-    return text
+    return text, header
 
 
-def csv_table(data: bytes, text: str) -> pa.Table | None:
-    """arrow's reading of a CSV file: None where it does not take it, or a box is half given."""
+def csv_table(data: bytes, text: str, header: list[str]) -> pa.Table | None:
+    """arrow's reading of a CSV file (``header``: its names, from :func:`csv_text`): None where it
+    does not take it, or a box is half given."""
     import pyarrow.csv as pcsv
 
-    header = [h.strip() for h in next(csv.reader([text.split("\n", 1)[0].strip("\r")]))]
     include = ["sample_id", *COORDINATES] + [n for n in OPTIONAL_FIELDS if n in header]
     types = {"sample_id": pa.string(), **{c: pa.float64() for c in (*COORDINATES, *NUMBER_FIELDS)}}
     types.update({n: pa.string() for n in STRING_FIELDS})
@@ -454,8 +454,8 @@ def read_parquet(path: Path, stream: bytes | None = None) -> tuple[Reading, dict
 
 def read_csv(path: Path, data: bytes) -> Reading:
     """A CSV file: arrow's reading when it takes the file, else its records one by one."""
-    text = csv_text(path, data)
-    table = csv_table(data, text)
+    text, header = csv_text(path, data)
+    table = csv_table(data, text, header)
     if table is None:
         return records_reading(list(csv_records(text)), "csv", "has no predictions (only a header)")
     return _table_reading(table, "csv", lambda row: f"line {row + 2}", "has no predictions (only a header)")
