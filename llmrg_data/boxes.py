@@ -56,7 +56,9 @@ def box_problem(box: Any) -> str | None:
     follows the field's name (``target_box has non-positive size w=0, h=4``)."""
     if not isinstance(box, (list, tuple)) or len(box) != 4:
         return f"must be 4 numbers [x, y, w, h], got {box!r}"
-    if not all(isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) for v in box):
+    numbers = all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in box)
+    # (an int is finite however large; beyond float64 math.isfinite raises on it, and the next rule calls it absurd)
+    if not numbers or any(isinstance(v, float) and not math.isfinite(v) for v in box):
         return f"must be 4 finite numbers, got {box!r}"
     if any(abs(v) > ABSURD_PX for v in box):
         return f"has a coordinate beyond {ABSURD_PX:g} px (boxes are pixels, never rescaled), got {box!r}"

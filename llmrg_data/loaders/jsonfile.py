@@ -1,8 +1,9 @@
-"""Reading JSON inputs with errors that name the file."""
+"""Reading JSON inputs with errors that name the file, and the check of a JSON number."""
 
 from __future__ import annotations
 
 import json
+import math
 from pathlib import Path
 from typing import Any
 
@@ -26,3 +27,14 @@ def read_json(path: Path) -> Any:
     except (json.JSONDecodeError, UnicodeDecodeError) as error:
         where = f"line {error.lineno} column {error.colno}" if isinstance(error, json.JSONDecodeError) else "encoding"
         raise InputError(path, f"not valid JSON ({where})") from None
+
+
+def finite_number(value: Any) -> bool:
+    """A JSON number that float64 holds as a finite value: not a boolean, not NaN or an infinity, and
+    not an integer beyond float64 (JSON allows any number of digits; ``math.isfinite`` raises on it)."""
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        return False
+    try:
+        return math.isfinite(value)
+    except OverflowError:
+        return False

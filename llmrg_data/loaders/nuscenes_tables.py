@@ -33,6 +33,7 @@ import numpy.typing as npt
 
 from llmrg_data import geometry, quaternions
 from llmrg_data.errors import InputError
+from llmrg_data.loaders.jsonfile import finite_number
 from llmrg_data.loaders.nuscenes_annotations import Annotations
 from llmrg_data.loaders.nuscenes_json import decode_raw, raw_field, read_table_file
 
@@ -345,11 +346,7 @@ class NuScenesTables:
     def vector(self, record: dict[str, Any], name: str, length: int, table: str) -> list[float]:
         """``record[name]`` as ``length`` finite floats; InputError naming the table and record otherwise."""
         value = record.get(name)
-        if (
-            not isinstance(value, list)
-            or len(value) != length
-            or not all(isinstance(v, (int, float)) and np.isfinite(v) for v in value)
-        ):
+        if not isinstance(value, list) or len(value) != length or not all(finite_number(v) for v in value):
             raise InputError(self.path(table), f"{name} is not {length} finite numbers", f"{table} {record['token']}")
         return [float(v) for v in value]
 

@@ -22,7 +22,7 @@ import numpy.typing as npt
 
 from llmrg_data.boxes import box_problem
 from llmrg_data.errors import InputError
-from llmrg_data.loaders.jsonfile import read_json
+from llmrg_data.loaders.jsonfile import finite_number, read_json
 
 DEFAULT_DEPTH_SCALE = 0.001  # metres per depth unit: uint16 millimetres
 BOX_TOLERANCE = 0.01  # px: float round-off allowed past the image border
@@ -89,11 +89,7 @@ def read_pose(value: Any, path: Path, record: str, name: str) -> dict[str, list[
     out = {}
     for key, length in (("translation", 3), ("rotation", 4)):
         numbers = value.get(key)
-        if (
-            not isinstance(numbers, list)
-            or len(numbers) != length
-            or not all(isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) for v in numbers)
-        ):
+        if not isinstance(numbers, list) or len(numbers) != length or not all(finite_number(v) for v in numbers):
             raise InputError(path, f"{name}.{key} must be {length} finite numbers, got {numbers!r}", record)
         out[key] = [float(v) for v in numbers]
     if math.isclose(float(np.linalg.norm(out["rotation"])), 0.0):

@@ -122,6 +122,8 @@ def _float_list(values: Any, path: Path, record: str, name: str, length: int) ->
             number = float(value)  # rotation is stored as strings in the official files
         except (TypeError, ValueError):
             raise InputError(path, f"{name} has a non-numeric value {value!r}", record) from None
+        except OverflowError:  # an integer beyond float64
+            raise InputError(path, f"{name} has a non-finite value {value!r}", record) from None
         if not math.isfinite(number):
             raise InputError(path, f"{name} has a non-finite value {value!r}", record)
         out.append(number)

@@ -66,3 +66,6 @@ def test_one_box_rule_for_data_runner_and_scorer() -> None:
     assert box_problem([0, 0, 0, 10]) == "has non-positive size w=0, h=10"
     assert box_problem([0, 0, 3e7, 1]).startswith("has a coordinate beyond 100000 px")  # the scorer's limit too
     assert box_problem([1, 2, 3]) == "must be 4 numbers [x, y, w, h], got [1, 2, 3]"
+    huge = [0, 0, 10**400, 1]  # an integer beyond float64 (JSON allows it): absurd, not a crash
+    assert box_problem(huge) == f"has a coordinate beyond 100000 px (boxes are pixels, never rescaled), got {huge!r}"
+    assert box_problem([0, 0, float("inf"), 1]) == "must be 4 finite numbers, got [0, 0, inf, 1]"

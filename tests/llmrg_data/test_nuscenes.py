@@ -256,6 +256,9 @@ def test_dangling_reference_is_one_clear_error(tmp_path: Path, nusc, scene, monk
         ("sample_annotation", "size", None, "size is not 3 numbers"),
         ("ego_pose", "translation", [1, 2], "translation is not 3 finite numbers"),
         ("ego_pose", "rotation", "north", "rotation is not 4 finite numbers"),
+        ("ego_pose", "translation", [1, 2, 10**400], "translation is not 3 finite numbers"),  # beyond float64
+        ("ego_pose", "rotation", [True, 0, 0, 0], "rotation is not 4 finite numbers"),
+        ("sample_annotation", "translation", [1, 2, 10**400], "translation is not 3 numbers"),
     ],
 )
 def test_bad_vectors_of_the_records_kept_are_named(

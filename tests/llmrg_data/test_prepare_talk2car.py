@@ -223,9 +223,19 @@ BAD_INPUTS = [
     ),
     ("3-number box", {"commands": [{**_full(0), "2d_box": [1, 2, 3]}]}, "2d_box must be 4 numbers"),
     (
+        "integer beyond float64",
+        {"commands": [{**_full(0), "2d_box": [1, 2, 10**400, 4]}]},
+        "2d_box has a coordinate beyond 100000 px",
+    ),
+    (
         "string rotation",
         {"commands": [{**_full(0), "rotation": ["a", "0", "0", "0"]}]},
         "rotation has a non-numeric value 'a'",
+    ),
+    (
+        "rotation integer beyond float64",
+        {"commands": [{**_full(0), "rotation": [10**400, 0, 0, 0]}]},
+        "rotation has a non-finite value 1000",
     ),
 ]
 

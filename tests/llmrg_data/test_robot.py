@@ -276,6 +276,18 @@ def test_splits_and_ids_from_the_expressions(broken: Path, tmp_path: Path) -> No
             "poses.jsonl",
             "line 1: pose.translation must be 3 finite numbers",
         ),
+        (  # an integer beyond float64 (JSON allows it): one clear line, not an OverflowError
+            lambda r: (r / "poses.jsonl").write_text(
+                '{"image": "frame_0000.jpg", "translation": [0, 0, ' + "9" * 400 + '], "rotation": [1, 0, 0, 0]}\n'
+            ),
+            "poses.jsonl",
+            "line 1: pose.translation must be 3 finite numbers",
+        ),
+        (
+            lambda r: rewrite_coco(r, lambda c: c["annotations"][0].update(bbox=[0, 0, 10**400, 20])),
+            "annotations.json",
+            "annotations[0] (id 1): bbox has a coordinate beyond 100000 px",
+        ),
         (lambda r: (r / "annotations.json").unlink(), "annotations.json", "file not found"),
     ],
     ids=[
@@ -293,6 +305,8 @@ def test_splits_and_ids_from_the_expressions(broken: Path, tmp_path: Path) -> No
         "depth-8-bit",
         "bad-intrinsic",
         "bad-pose",
+        "pose-integer-beyond-float64",
+        "bbox-integer-beyond-float64",
         "no-coco",
     ],
 )
