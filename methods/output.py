@@ -27,28 +27,20 @@ from pathlib import Path
 from typing import Any, BinaryIO
 
 from llmrg_data.errors import InputError
-
-
-def meta_path_for(predictions: str | Path) -> Path:
-    """The sidecar metadata path (:func:`llmrg_data.fileio.sidecar_path`)."""
-    from llmrg_data.fileio import sidecar_path
-
-    return sidecar_path(predictions)
+from llmrg_data.fileio import read_sidecar, sidecar_path
 
 
 def read_run_meta(predictions: str | Path, advice: str) -> dict[str, Any]:
-    """The run metadata beside ``predictions`` (:func:`meta_path_for`), as a dict.
+    """The run metadata beside ``predictions`` (:func:`llmrg_data.fileio.sidecar_path`), as a dict.
 
     A missing sidecar is an InputError naming the predictions file; an unreadable one, one that is not
     valid JSON or not a JSON object, an InputError naming the sidecar. Each message ends in ``advice``
     (what the caller's user can do about it, e.g. ``"pass overwrite=True to start over"``).
     """
-    from llmrg_data.fileio import read_sidecar
-
     path = Path(predictions)
     meta = read_sidecar(path, advice)
     if meta is None:
-        raise InputError(path, f"has no run metadata {meta_path_for(path).name} beside it: {advice}")
+        raise InputError(path, f"has no run metadata {sidecar_path(path).name} beside it: {advice}")
     return meta
 
 
@@ -187,5 +179,5 @@ def merge_predictions(parts: Iterable[str | Path], out: str | Path) -> Path:
         }
         for path, meta in zip(paths, metas)
     ]
-    write_json_atomic(meta_path_for(out), merged)
+    write_json_atomic(sidecar_path(out), merged)
     return out

@@ -161,7 +161,8 @@ def _failure_replies(rows: Sequence[Mapping[str, Any]]) -> list[dict[str, Any]]:
 
 def run_report(predictions: str | Path) -> RunReport:
     """The report of the run that wrote ``predictions`` (its ``.meta.json`` beside it); reads only."""
-    from methods.output import PredictionLog, meta_path_for, read_run_meta
+    from llmrg_data.fileio import sidecar_path
+    from methods.output import PredictionLog, read_run_meta
 
     path = Path(predictions)
     if not path.is_file():
@@ -183,7 +184,7 @@ def run_report(predictions: str | Path) -> RunReport:
 
     return RunReport(
         predictions=str(path),
-        meta=str(meta_path_for(path)),
+        meta=str(sidecar_path(path)),
         method=meta.get("method"),
         method_version=meta.get("method_version"),
         status=meta.get("status"),

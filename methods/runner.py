@@ -29,7 +29,7 @@ from typing import Any
 
 from llmrg_data import __version__
 from llmrg_data.errors import InputError
-from llmrg_data.fileio import sha256_file
+from llmrg_data.fileio import sha256_file, sidecar_path
 from llmrg_data.schema import read_table
 from methods.backends.base import BackendFatalError, CallCounter
 from methods.backends.factory import build_backends, close_backends
@@ -39,7 +39,7 @@ from methods.config import comparable, resolve_config
 from methods.context import make_context
 from methods.identity import MixedModelsError
 from methods.images import ImageStore, check_images, resolve_image_root
-from methods.output import PredictionLog, meta_path_for, read_run_meta
+from methods.output import PredictionLog, read_run_meta
 from methods.prompting import PromptStore
 from methods.records import ROLES, Prediction, check_batch
 from methods.registry import load_method
@@ -132,7 +132,7 @@ def run_method(
     out = Path(out)
     if out.suffix != ".jsonl":
         raise InputError(out, "predictions are written as JSON Lines: the output file must end in .jsonl")
-    meta_path = meta_path_for(out)
+    meta_path = sidecar_path(out)
     data = Path(data)
     table, provenance = read_table(data)
     data_sha = sha256_file(data)
