@@ -7,7 +7,7 @@ Commands raise :class:`~llmrg_data.errors.InputError` for bad input; :func:`main
 from __future__ import annotations
 
 import re
-from collections.abc import Iterator, Mapping
+from collections.abc import Callable, Iterator, Mapping
 from contextlib import contextmanager
 from typing import TYPE_CHECKING
 
@@ -15,7 +15,7 @@ from typer.core import TyperCommand
 
 if TYPE_CHECKING:
     from rich.console import Console, RenderableType
-    from rich.progress import Progress
+    from rich.progress import Progress, TaskID
 
 _console: Console | None = None
 _err_console: Console | None = None
@@ -86,6 +86,22 @@ def progress(transient: bool = True) -> Progress:
         console=err_console(),
         transient=transient,
     )
+
+
+def progress_by_name(bar: Progress, prefix: str = "") -> Callable[[str, int, int], None]:
+    """An ``on_progress(name, done, total)`` callback that shows one task per name on ``bar``
+    (described ``prefix + name``), added at that name's first call. The bar starts then, so nothing
+    is drawn before the work has begun (rich's start and stop do nothing when repeated, or when the
+    bar never started)."""
+    tasks: dict[str, TaskID] = {}
+
+    def on_progress(name: str, done: int, total: int) -> None:
+        if name not in tasks:
+            bar.start()
+            tasks[name] = bar.add_task(prefix + name, total=total)
+        bar.update(tasks[name], completed=done)
+
+    return on_progress
 
 
 @contextmanager

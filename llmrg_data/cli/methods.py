@@ -20,12 +20,9 @@ from __future__ import annotations
 
 import contextlib
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, Optional
+from typing import Any, Optional
 
 import typer
-
-if TYPE_CHECKING:
-    from rich.progress import TaskID
 
 # The library's messages name run_method's Python arguments; `run` says its own flags instead.
 RUN_FLAGS = {
@@ -264,28 +261,21 @@ def run_command(
     if concurrency is not None and concurrency < 1:
         raise InputError(None, f"--concurrency must be at least 1, got {concurrency}")
 
-    from llmrg_data.cli.common import cli_flags, progress
+    from llmrg_data.cli.common import cli_flags, progress, progress_by_name
     from methods.runner import RunInterrupted, run_method
 
     bar = progress(transient=False) if not quiet and not json_out else None
-    tasks: dict[str, TaskID] = {}  # the bar's one task, added (and the bar shown) at the first written batch
+    by_name = progress_by_name(bar) if bar is not None else None  # (the bar shows at the first written batch)
 
     def show_progress(done: int, total: int) -> None:
-        if bar is None:
-            return
-        if not tasks:
-            bar.start()
-            tasks[method] = bar.add_task(method, total=total)
-        bar.update(tasks[method], completed=done)
-
-    def stop_progress() -> None:
-        if bar is not None and tasks:
-            bar.stop()
+        if by_name is not None:
+            by_name(method, done, total)
 
     stopped_by, restore = _stop_on_signals()
     try:
         with cli_flags(RUN_FLAGS), contextlib.ExitStack() as stack:
-            stack.callback(stop_progress)  # (before any message below: the bar stops with the run)
+            if bar is not None:
+                stack.callback(bar.stop)  # (before any message below: the bar stops with the run)
             summary = run_method(
                 method,
                 data,

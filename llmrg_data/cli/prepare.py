@@ -3,14 +3,11 @@
 from __future__ import annotations
 
 from pathlib import Path
-from typing import TYPE_CHECKING, Optional, cast
+from typing import Optional, cast
 
 import typer
 
 from llmrg_data.cli.common import examples
-
-if TYPE_CHECKING:
-    from rich.progress import TaskID
 
 prepare_app = typer.Typer(
     help="Normalise a dataset into the shared Parquet schema.",
@@ -53,18 +50,12 @@ def prepare_talk2car_command(
     ),
 ) -> None:
     """Prepare Talk2Car commands (every released variant) into the shared schema."""
-    from llmrg_data.cli.common import console, progress, warn
+    from llmrg_data.cli.common import console, progress, progress_by_name, warn
     from llmrg_data.cli.summary import print_prepare_summary
     from llmrg_data.loaders.talk2car import prepare_talk2car
 
     with progress() as bar:
-        tasks: dict[str, TaskID] = {}
-
-        def on_progress(name: str, done: int, total: int) -> None:
-            if name not in tasks:
-                tasks[name] = bar.add_task(f"talk2car {name}", total=total)
-            bar.update(tasks[name], completed=done)
-
+        on_progress = progress_by_name(bar, "talk2car ")
         result = prepare_talk2car(root, out, splits=split, proposals=proposals, expr_dir=expr, on_progress=on_progress)
     for summary in result.summaries.values():
         if summary.missing_images and summary.images_found:
@@ -100,18 +91,12 @@ def prepare_nuscenes_command(
     ),
 ) -> None:
     """Prepare Talk2Car on the full nuScenes: GT candidates with 3D boxes, optional LiDAR cues."""
-    from llmrg_data.cli.common import console, progress, warn
+    from llmrg_data.cli.common import console, progress, progress_by_name, warn
     from llmrg_data.cli.summary import print_prepare_summary
     from llmrg_data.loaders.nuscenes import AGREEMENT_IOU, NuScenesSplitSummary, prepare_nuscenes
 
     with progress() as bar:
-        tasks: dict[str, TaskID] = {}
-
-        def on_progress(name: str, done: int, total: int) -> None:
-            if name not in tasks:
-                tasks[name] = bar.add_task(f"nuscenes {name}", total=total)
-            bar.update(tasks[name], completed=done)
-
+        on_progress = progress_by_name(bar, "nuscenes ")
         result = prepare_nuscenes(
             root,
             out,
@@ -151,18 +136,12 @@ def prepare_robot_command(
     out: Path = typer.Option(..., "--out", help="Output folder; files go to OUT/robot/{split}.parquet."),
 ) -> None:
     """Prepare a robot capture folder (COCO boxes + JSONL expressions, optional depth) into the shared schema."""
-    from llmrg_data.cli.common import console, progress
+    from llmrg_data.cli.common import console, progress, progress_by_name
     from llmrg_data.cli.summary import print_prepare_summary
     from llmrg_data.loaders.robot import RobotSplitSummary, prepare_robot
 
     with progress() as bar:
-        tasks: dict[str, TaskID] = {}
-
-        def on_progress(name: str, done: int, total: int) -> None:
-            if name not in tasks:
-                tasks[name] = bar.add_task(f"robot {name}", total=total)
-            bar.update(tasks[name], completed=done)
-
+        on_progress = progress_by_name(bar, "robot ")
         result = prepare_robot(root, out, on_progress=on_progress)
     for summary in cast("dict[str, RobotSplitSummary]", result.summaries).values():  # (prepare_robot makes these)
         if summary.with_depth or summary.without_depth_reading:
