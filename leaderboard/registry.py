@@ -40,7 +40,7 @@ from leaderboard.records import (
 )
 from leaderboard.sources import file_ref, stored_report
 from llmrg_data.errors import InputError
-from llmrg_data.fileio import read_sidecar, sha256_file
+from llmrg_data.fileio import read_sidecar, sha256_file, sidecar_path
 
 _DATE_RE = re.compile(r"^\d{4}(-\d{2}(-\d{2})?)?$")
 META_KEYS = ("authors", "team", "paper_url", "code_url", "date", "description")
@@ -166,12 +166,6 @@ def _choose_id(board: Board, name: str, entry_id: str | None, replace: bool) -> 
             f"an entry with id {chosen!r} exists ({existing.name!r}): pass replace=True, or entry_id= to add a new one",
         )
     return chosen
-
-
-def _sidecar(predictions: Path) -> Path:
-    from llmrg_data.fileio import sidecar_path
-
-    return sidecar_path(predictions)
 
 
 def _split_of(report: dict[str, Any], data: Path) -> tuple[str, str]:
@@ -312,8 +306,9 @@ def add(
     if copy_predictions:
         meta["predictions"]["file"] = file_name
         files[file_name] = predictions
-        if _sidecar(predictions).is_file():
-            files["predictions.meta.json"] = _sidecar(predictions)
+        side = sidecar_path(predictions)
+        if side.is_file():
+            files["predictions.meta.json"] = side
             meta["predictions"]["run_metadata"] = "predictions.meta.json"
     for (dataset, split), report in reports.items():
         stored = stored_report(report, board.path, data_paths[list(reports).index((dataset, split))])
