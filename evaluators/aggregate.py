@@ -53,16 +53,16 @@ def headline(table: SampleTable, params: ScoreParams) -> dict[str, Any]:
         hits = table.hits_at(threshold)
         out[name] = float(np.count_nonzero(hits)) / n if n else float("nan")
         results[name] = accuracies[name] = proportion_interval(hits, table.gt.frame_codes)
-    averaged, scales = params.range_metric, {params.range_metric: float(len(params.iou_thresholds))}
+    averaged, n_thresholds = params.range_metric, float(len(params.iou_thresholds))
     counts = np.column_stack([table.hits_at(t) for t in params.iou_thresholds]).sum(axis=1, dtype=np.int64)
-    out[averaged] = (float(np.sum(counts, dtype=np.int64)) / n if n else float("nan")) / scales[averaged]
+    out[averaged] = (float(np.sum(counts, dtype=np.int64)) / n if n else float("nan")) / n_thresholds
     results[averaged] = _bootstrap(table, counts, params, averaged)  # hits over the thresholds: / their count
     out["mean_iou"] = float(np.mean(table.iou)) if n else float("nan")
     results["mean_iou"] = _bootstrap(table, table.iou, params, "mean_iou")
     ci: dict[str, list[float | None]] = {}
     methods: dict[str, Any] = {}
     for name in params.metrics:
-        scale = scales.get(name, 1.0)
+        scale = n_thresholds if name == averaged else 1.0
         result = results[name]
         ci[name] = [None if v is None else v / scale for v in result.pair()]
         grid = getattr(result, "grid", None)

@@ -52,10 +52,9 @@ from llmrg_data.errors import InputError
 from llmrg_data.fileio import JSONObject
 
 if TYPE_CHECKING:
-    from evaluators.report import Report
-
-if TYPE_CHECKING:
     import pandas as pd
+
+    from evaluators.report import Report
 
 PROVENANCE_KEYS = ("data_file", "data_sha256", "dataset", "split", "scorer_version", "toolkit_version")
 
