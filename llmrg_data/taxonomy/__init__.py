@@ -41,9 +41,17 @@ _WHERE = {
     **dict.fromkeys(("explain", "expression_tags", "tag_column", "tags_for", "word_lists"), "tagger"),
     "tokenize": "tokens",
     **dict.fromkeys(
-        ("DEFAULT_VOCABULARIES", "TAGS", "TAXONOMY_VERSION", "Vocabulary", "load_vocabulary"), "vocabulary"
+        (
+            "DEFAULT_VOCABULARIES",
+            "TAGS",
+            "TAXONOMY_VERSION",
+            "Vocabulary",
+            "load_vocabulary",
+            "vocabulary_for_data",
+            "vocabulary_for_dataset",
+        ),
+        "vocabulary",
     ),
-    **dict.fromkeys(("vocabulary_for_data", "vocabulary_for_dataset"), "vocabulary"),
 }
 __all__ = [
     "DEFAULT_VOCABULARIES",
