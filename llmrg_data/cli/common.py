@@ -88,11 +88,14 @@ def progress(transient: bool = True) -> Progress:
     )
 
 
-def progress_by_name(bar: Progress, prefix: str = "") -> Callable[[str, int, int], None]:
-    """An ``on_progress(name, done, total)`` callback that shows one task per name on ``bar``
-    (described ``prefix + name``), added at that name's first call. The bar starts then, so nothing
-    is drawn before the work has begun (rich's start and stop do nothing when repeated, or when the
-    bar never started)."""
+@contextmanager
+def progress_by_name(prefix: str = "", transient: bool = True) -> Iterator[Callable[[str, int, int], None]]:
+    """A progress bar (:func:`progress`) for a block, as an ``on_progress(name, done, total)``
+    callback that shows one task per name (described ``prefix + name``), added at that name's first
+    call. The bar starts then, and at the end of the block it stops only if it started: nothing is
+    drawn before the work has begun, and an error raised before it is the only line printed (rich's
+    stop of a bar on a non-terminal prints a blank line)."""
+    bar = progress(transient=transient)
     tasks: dict[str, TaskID] = {}
 
     def on_progress(name: str, done: int, total: int) -> None:
@@ -101,7 +104,11 @@ def progress_by_name(bar: Progress, prefix: str = "") -> Callable[[str, int, int
             tasks[name] = bar.add_task(prefix + name, total=total)
         bar.update(tasks[name], completed=done)
 
-    return on_progress
+    try:
+        yield on_progress
+    finally:
+        if bar.live.is_started:
+            bar.stop()
 
 
 @contextmanager

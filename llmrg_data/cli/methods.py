@@ -261,21 +261,19 @@ def run_command(
     if concurrency is not None and concurrency < 1:
         raise InputError(None, f"--concurrency must be at least 1, got {concurrency}")
 
-    from llmrg_data.cli.common import cli_flags, progress, progress_by_name
+    from llmrg_data.cli.common import cli_flags, progress_by_name
     from methods.runner import RunInterrupted, run_method
-
-    bar = progress(transient=False) if not quiet and not json_out else None
-    by_name = progress_by_name(bar) if bar is not None else None  # (the bar shows at the first written batch)
-
-    def show_progress(done: int, total: int) -> None:
-        if by_name is not None:
-            by_name(method, done, total)
 
     stopped_by, restore = _stop_on_signals()
     try:
         with cli_flags(RUN_FLAGS), contextlib.ExitStack() as stack:
-            if bar is not None:
-                stack.callback(bar.stop)  # (before any message below: the bar stops with the run)
+            # the bar shows at the first written batch and stops with the run, before any message below
+            by_name = stack.enter_context(progress_by_name(transient=False)) if not quiet and not json_out else None
+
+            def show_progress(done: int, total: int) -> None:
+                if by_name is not None:
+                    by_name(method, done, total)
+
             summary = run_method(
                 method,
                 data,

@@ -50,12 +50,11 @@ def prepare_talk2car_command(
     ),
 ) -> None:
     """Prepare Talk2Car commands (every released variant) into the shared schema."""
-    from llmrg_data.cli.common import console, progress, progress_by_name, warn
+    from llmrg_data.cli.common import console, progress_by_name, warn
     from llmrg_data.cli.summary import print_prepare_summary
     from llmrg_data.loaders.talk2car import prepare_talk2car
 
-    with progress() as bar:
-        on_progress = progress_by_name(bar, "talk2car ")
+    with progress_by_name("talk2car ") as on_progress:
         result = prepare_talk2car(root, out, splits=split, proposals=proposals, expr_dir=expr, on_progress=on_progress)
     for summary in result.summaries.values():
         if summary.missing_images and summary.images_found:
@@ -91,12 +90,11 @@ def prepare_nuscenes_command(
     ),
 ) -> None:
     """Prepare Talk2Car on the full nuScenes: GT candidates with 3D boxes, optional LiDAR cues."""
-    from llmrg_data.cli.common import console, progress, progress_by_name, warn
+    from llmrg_data.cli.common import console, progress_by_name, warn
     from llmrg_data.cli.summary import print_prepare_summary
     from llmrg_data.loaders.nuscenes import AGREEMENT_IOU, NuScenesSplitSummary, prepare_nuscenes
 
-    with progress() as bar:
-        on_progress = progress_by_name(bar, "nuscenes ")
+    with progress_by_name("nuscenes ") as on_progress:
         result = prepare_nuscenes(
             root,
             out,
@@ -136,12 +134,11 @@ def prepare_robot_command(
     out: Path = typer.Option(..., "--out", help="Output folder; files go to OUT/robot/{split}.parquet."),
 ) -> None:
     """Prepare a robot capture folder (COCO boxes + JSONL expressions, optional depth) into the shared schema."""
-    from llmrg_data.cli.common import console, progress, progress_by_name
+    from llmrg_data.cli.common import console, progress_by_name
     from llmrg_data.cli.summary import print_prepare_summary
     from llmrg_data.loaders.robot import RobotSplitSummary, prepare_robot
 
-    with progress() as bar:
-        on_progress = progress_by_name(bar, "robot ")
+    with progress_by_name("robot ") as on_progress:
         result = prepare_robot(root, out, on_progress=on_progress)
     for summary in cast("dict[str, RobotSplitSummary]", result.summaries).values():  # (prepare_robot makes these)
         if summary.with_depth or summary.without_depth_reading:
