@@ -36,6 +36,7 @@ from llmrg_data.errors import InputError
 from methods.identity import identity_key
 
 DB_NAME = "cache.sqlite"
+BUSY_SECONDS = 30  # how long an open or a write waits for another process's lock
 OLD_TABLE = "cache"  # entries keyed without the model identity (before identity records): never read
 SCHEMA = (
     "CREATE TABLE IF NOT EXISTS entries (kind TEXT, key TEXT, value TEXT, role TEXT, identity TEXT, "
@@ -155,12 +156,30 @@ class DiskCache:
 
 
 def _open(path: Path) -> sqlite3.Connection:
-    db = sqlite3.connect(path, check_same_thread=False, timeout=30)
-    db.execute("PRAGMA journal_mode=WAL")
+    db = sqlite3.connect(path, check_same_thread=False, timeout=BUSY_SECONDS)
+    _use_wal(db)
     for statement in SCHEMA:
         db.execute(statement)
     db.commit()
     return db
+
+
+def _use_wal(db: sqlite3.Connection) -> None:
+    """Put the database in WAL mode (it stays so in the file), waiting as long as for any other lock.
+
+    SQLite does not wait on the busy timeout for this change when another process is opening the
+    same new file at that moment: it answers "database is locked" at once (Ray workers sharing a cache
+    folder: 11 of 480 simultaneous opens by 8 processes). The change is asked again until it is made
+    or ``BUSY_SECONDS`` have passed."""
+    deadline = time.monotonic() + BUSY_SECONDS
+    while True:
+        try:
+            db.execute("PRAGMA journal_mode=WAL")
+            return
+        except sqlite3.OperationalError as error:
+            if "locked" not in str(error) or time.monotonic() > deadline:
+                raise
+            time.sleep(0.05)
 
 
 def _existing(folder: str | Path) -> sqlite3.Connection:
